@@ -1,0 +1,133 @@
+"""The per-vertex pipeline of semantics.md sections 2-7 over a whole mesh, and the dump of
+`spec/api.md`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from renderer.gx.lighting import ChannelResult, LightCache, evaluate_channel
+from renderer.gx.sampling import selected_texel, texcoords
+from renderer.mesh import normalize_rows
+from renderer.scene import CHANNELS, Scene
+
+F64 = NDArray[np.float64]
+WHITE = np.array([255, 255, 255, 255], dtype=np.uint8)
+
+
+@dataclass
+class VertexResult:
+    position_eye: F64  # (N, 3)
+    normal_eye: F64  # (N, 3), unit or zero
+    channels: dict[str, ChannelResult]  # color*: (N, 3), alpha*: (N, 1)
+    texcoords: list[F64] = field(default_factory=list)  # per texgen, (N, 2)
+    texels: dict[int, NDArray[np.int64]] = field(default_factory=dict)  # texgen -> (N, 2)
+    fast: bool = False
+
+    def pair(self, p: int) -> F64:
+        """Pair p as RGBA (N, 4): 8-bit values, or floats in fast accuracy."""
+        return np.concatenate([self.channels[f"color{p}"].out, self.channels[f"alpha{p}"].out], axis=1)
+
+
+def eye_space(scene: Scene) -> tuple[F64, F64]:
+    view = scene.camera.view
+    pos = scene.mesh.positions @ view[:3, :3].T + view[:3, 3]
+    normal_matrix = np.linalg.inv(view[:3, :3]).T
+    nor = normalize_rows(scene.mesh.normals @ normal_matrix.T)
+    return pos, nor
+
+
+def vertex_colours(scene: Scene) -> tuple[F64, F64]:
+    """Pair 0 reads COLOR_0; pair 1 reads COLOR_1 if present, else COLOR_0; absent: opaque
+    white (semantics.md section 2)."""
+    n = scene.mesh.vertex_count
+    c0 = scene.mesh.colors0
+    c1 = scene.mesh.colors1 if scene.mesh.colors1 is not None else c0
+    white = np.broadcast_to(WHITE, (n, 4))
+    return (
+        (c0 if c0 is not None else white).astype(np.float64),
+        (c1 if c1 is not None else white).astype(np.float64),
+    )
+
+
+def sampled_texgens(scene: Scene) -> dict[int, int]:
+    """texgen -> the texture the first stage sampling it uses."""
+    out: dict[int, int] = {}
+    for stage in scene.stages:
+        if stage.texgen is not None and stage.texture is not None:
+            out.setdefault(stage.texgen, stage.texture)
+    return out
+
+
+def evaluate(scene: Scene, *, detail: bool = False) -> VertexResult:
+    fast = scene.accuracy == "fast"
+    pos, nor = eye_space(scene)
+    cache = LightCache(pos, nor, scene.lights)
+    vcol = vertex_colours(scene)
+    n = scene.mesh.vertex_count
+    results: dict[str, ChannelResult] = {}
+    for c, name in enumerate(CHANNELS):
+        pair, is_alpha = c // 2, c % 2 == 1
+        comps = slice(3, 4) if is_alpha else slice(0, 3)
+        ch = scene.channels[c]
+
+        def source(kind: str, register: tuple[int, int, int, int], pair: int = pair) -> F64:
+            if kind == "vertex":
+                return vcol[pair][:, comps]
+            return np.broadcast_to(np.asarray(register[comps], dtype=np.float64), (n, comps.stop - comps.start))
+
+        material = source(ch.material_source, scene.material[pair])
+        ambient = source(ch.ambient_source, scene.ambient[pair]) if ch.lighting else material
+        res = evaluate_channel(ch, comps, np.asarray(material), np.asarray(ambient), cache, fast)
+        if not detail:
+            res.lights = {}
+        results[name] = res
+    result = VertexResult(pos, nor, results, fast=fast)
+    pairs = (result.pair(0), result.pair(1))
+    uv = (scene.mesh.uv0, scene.mesh.uv1)
+    result.texcoords = [texcoords(tg, pairs, uv, fast) for tg in scene.texgens]
+    for tg, tex in sampled_texgens(scene).items():
+        result.texels[tg] = selected_texel(scene.textures[tex], result.texcoords[tg], fast)
+    return result
+
+
+def _values(arr: F64, fast: bool, flat: bool) -> Any:
+    data = arr[:, 0] if flat else arr
+    if fast:
+        return np.round(data, 7).tolist()
+    return data.astype(np.int64).tolist()
+
+
+def dump(result: VertexResult, *, detail: bool = False) -> dict[str, Any]:
+    """The per-vertex dump of `spec/api.md`, in glTF vertex order."""
+    fast = result.fast
+    ch = result.channels
+    out: dict[str, Any] = {
+        "count": int(result.position_eye.shape[0]),
+        "position_eye": np.round(result.position_eye, 9).tolist(),
+        "normal_eye": np.round(result.normal_eye, 9).tolist(),
+        "color0": _values(ch["color0"].out, fast, False),
+        "alpha0": _values(ch["alpha0"].out, fast, True),
+        "color1": _values(ch["color1"].out, fast, False),
+        "alpha1": _values(ch["alpha1"].out, fast, True),
+        "texcoords": [np.round(st, 9).tolist() for st in result.texcoords],
+        "texels": [result.texels[k].tolist() for k in sorted(result.texels)],
+    }
+    if detail:
+        det: dict[str, Any] = {}
+        for name, res in ch.items():
+            if res.sum is None:
+                continue
+            s = res.sum[:, 0] if name.startswith("alpha") else res.sum
+            det[name] = {
+                "sum": np.round(s, 9).tolist(),
+                "lights": {
+                    str(i): {"attenuation": np.round(a, 9).tolist(), "diffuse": np.round(d, 9).tolist()}
+                    for i, (a, d) in sorted(res.lights.items())
+                },
+            }
+        out["detail"] = det
+    return out

@@ -1,0 +1,92 @@
+"""PNG encode and texture decode through OpenImageIO, with explicit alpha handling.
+
+OpenImageIO's Python binding reads and writes files only, so each call goes through a private
+temporary directory that is removed before the call returns. Alpha is never (un)premultiplied:
+`oiio:UnassociatedAlpha = 1` on read and write (research/peers.md finding 10), so a ramp's alpha
+reaches ALPHA0/ALPHA1 exactly as stored.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from renderer.errors import SceneError
+
+_TMP_ROOT = "/dev/shm" if os.access("/dev/shm", os.W_OK) else None  # RAM-backed when possible
+
+
+def _oiio():  # type: ignore[no-untyped-def]
+    import OpenImageIO as oiio  # deferred: keeps `import renderer` light
+
+    return oiio
+
+
+def _sniff(data: bytes) -> str | None:
+    if data[:8] == b"\x89PNG\r\n\x1a\n":
+        return ".png"
+    if data[:3] == b"\xff\xd8\xff":
+        return ".jpg"
+    return None
+
+
+def decode_image(
+    data: bytes, loc: tuple[str | int, ...], max_size: int = 1024
+) -> NDArray[np.uint8]:
+    """A PNG or JPEG as (H, W, 4) uint8, row 0 first; grey and RGB gain opaque alpha."""
+    suffix = _sniff(data)
+    if suffix is None:
+        raise SceneError(loc, "is not a PNG or JPEG image")
+    oiio = _oiio()
+    with tempfile.TemporaryDirectory(prefix="toonlit-", dir=_TMP_ROOT) as tmp:
+        path = Path(tmp) / f"in{suffix}"
+        path.write_bytes(data)
+        config = oiio.ImageSpec()
+        config.attribute("oiio:UnassociatedAlpha", 1)
+        inp = oiio.ImageInput.open(str(path), config)
+        if inp is None:
+            raise SceneError(loc, f"cannot be decoded: {oiio.geterror() or 'unknown error'}")
+        try:
+            spec = inp.spec()
+            if spec.width > max_size or spec.height > max_size:
+                raise SceneError(
+                    loc, f"is {spec.width}x{spec.height}; textures are at most {max_size}x{max_size}"
+                )
+            pixels = inp.read_image(0, 0, 0, spec.nchannels, "uint8")
+        finally:
+            inp.close()
+    if pixels is None:
+        raise SceneError(loc, "cannot be decoded")
+    arr = np.asarray(pixels, dtype=np.uint8).reshape(spec.height, spec.width, spec.nchannels)
+    if arr.shape[2] == 1:
+        arr = np.repeat(arr, 3, axis=2)
+    elif arr.shape[2] == 2:  # grey + alpha
+        arr = np.concatenate([np.repeat(arr[:, :, :1], 3, axis=2), arr[:, :, 1:]], axis=2)
+    if arr.shape[2] == 3:
+        arr = np.concatenate([arr, np.full(arr.shape[:2] + (1,), 255, np.uint8)], axis=2)
+    return np.ascontiguousarray(arr[:, :, :4])
+
+
+def encode_png(pixels: NDArray[np.uint8], compression: int = 6) -> bytes:
+    """(H, W, C) uint8, row 0 at the top, as PNG bytes. Deterministic: same pixels, same bytes."""
+    oiio = _oiio()
+    h, w, c = pixels.shape
+    spec = oiio.ImageSpec(w, h, c, "uint8")
+    spec.attribute("oiio:UnassociatedAlpha", 1)
+    spec.attribute("png:compressionLevel", compression)
+    with tempfile.TemporaryDirectory(prefix="toonlit-", dir=_TMP_ROOT) as tmp:
+        path = Path(tmp) / "out.png"
+        out = oiio.ImageOutput.create(str(path))
+        if out is None or not out.open(str(path), spec):
+            raise RuntimeError(f"PNG encode failed: {oiio.geterror()}")
+        try:
+            ok = out.write_image(np.ascontiguousarray(pixels))
+        finally:
+            out.close()
+        if not ok:
+            raise RuntimeError(f"PNG encode failed: {out.geterror()}")
+        return path.read_bytes()

@@ -1,0 +1,668 @@
+"""Meshes: glTF 2.0 (GLB or JSON with embedded data), raw arrays and builtin shapes.
+
+Loading is safe by construction: every URI in the model is checked before any data is decoded,
+and only `data:` URIs are read, unless the caller passes a `resolver` (the command line's
+`mesh.file` form, which may read the model's own relative files). Vertex order is the glTF order
+(semantics.md section 2): primitives in node-traversal order, concatenated, never merged.
+"""
+
+from __future__ import annotations
+
+import base64
+import binascii
+import json
+import math
+import struct
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from renderer.errors import LimitError, MeshError
+
+F64 = NDArray[np.float64]
+MAX_COORD = 1e6  # semantics.md section 9
+SUPPORTED_EXTENSIONS = frozenset({"KHR_mesh_quantization", "KHR_materials_unlit"})
+Resolver = Callable[[str], bytes]
+
+
+@dataclass(frozen=True, eq=False)
+class Mesh:
+    positions: F64  # (N, 3), world space (node transforms applied)
+    normals: F64  # (N, 3), world space, unit length or zero
+    indices: NDArray[np.uint32]  # (T, 3)
+    colors0: NDArray[np.uint8] | None = None  # (N, 4) RGBA8
+    colors1: NDArray[np.uint8] | None = None
+    uv0: F64 | None = None  # (N, 2)
+    uv1: F64 | None = None
+    images: tuple[bytes, ...] = ()  # embedded glTF images, in glTF order
+
+    @property
+    def vertex_count(self) -> int:
+        return int(self.positions.shape[0])
+
+    @property
+    def triangle_count(self) -> int:
+        return int(self.indices.shape[0])
+
+    def bounds(self) -> tuple[F64, F64]:
+        return self.positions.min(axis=0), self.positions.max(axis=0)
+
+
+@dataclass(frozen=True)
+class MeshLimits:
+    max_vertices: int = 2_000_000
+    max_triangles: int = 4_000_000
+
+
+# ------------------------------------------------------------------------------------ utilities
+
+
+def normalize_rows(v: F64) -> F64:
+    """Unit rows; a row shorter than 1e-12 becomes 0 (the zero guard of semantics.md section 4)."""
+    sq = np.einsum("ij,ij->i", v, v)
+    ok = sq >= 1e-24
+    out = np.zeros_like(v)
+    out[ok] = v[ok] / np.sqrt(sq[ok])[:, None]
+    return out
+
+
+def smooth_normals(positions: F64, indices: NDArray[np.uint32]) -> F64:
+    """Area-weighted face normals summed over every vertex at the same position, so split
+    vertices (seams, unindexed triangles) still get one smooth normal. Order is unchanged."""
+    _, key = np.unique(positions, axis=0, return_inverse=True)
+    key = key.reshape(-1)
+    tri = positions[indices]
+    face = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    acc = np.zeros((int(key.max()) + 1 if key.size else 0, 3))
+    for c in range(3):
+        np.add.at(acc, key[indices[:, c]], face)
+    return normalize_rows(acc[key])
+
+
+def check_mesh(mesh: Mesh, limits: MeshLimits | None) -> Mesh:
+    if limits is not None:
+        if mesh.vertex_count > limits.max_vertices:
+            raise LimitError(
+                ("mesh",),
+                f"has {mesh.vertex_count} vertices; the limit is {limits.max_vertices}",
+            )
+        if mesh.triangle_count > limits.max_triangles:
+            raise LimitError(
+                ("mesh",),
+                f"has {mesh.triangle_count} triangles; the limit is {limits.max_triangles}",
+            )
+    if mesh.vertex_count == 0 or mesh.triangle_count == 0:
+        raise MeshError("has no triangles")
+    big = np.abs(mesh.positions).max(axis=1) > MAX_COORD
+    if big.any():
+        k = int(np.argmax(big))
+        raise MeshError(
+            f"vertex {k} lies at {mesh.positions[k].tolist()} after transforms, beyond the "
+            f"bound {MAX_COORD:g}"
+        )
+    return mesh
+
+
+# --------------------------------------------------------------------------------------- arrays
+
+
+def from_arrays(
+    positions: Any,
+    normals: Any = None,
+    colors: Any = None,
+    uvs: Any = None,
+    indices: Any = None,
+    limits: MeshLimits | None = None,
+) -> Mesh:
+    pos = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
+    n = pos.shape[0]
+    if indices is None:
+        idx = np.arange(n, dtype=np.uint32).reshape(-1, 3)
+    else:
+        idx = np.asarray(indices, dtype=np.uint32).reshape(-1, 3)
+    nor = (
+        normalize_rows(np.asarray(normals, dtype=np.float64).reshape(-1, 3))
+        if normals is not None
+        else smooth_normals(pos, idx)
+    )
+    col = None if colors is None else np.asarray(colors, dtype=np.uint8).reshape(-1, 4)
+    uv = None if uvs is None else np.asarray(uvs, dtype=np.float64).reshape(-1, 2)
+    return check_mesh(Mesh(pos, nor, idx, colors0=col, uv0=uv), limits)
+
+
+# ------------------------------------------------------------------------------------- builtins
+
+
+def _grid_indices(nu: int, nv: int) -> NDArray[np.uint32]:
+    """Triangles of an nu x nv grid that wraps in both directions."""
+    i, j = np.meshgrid(np.arange(nu), np.arange(nv), indexing="ij")
+    a = i * nv + j
+    b = ((i + 1) % nu) * nv + j
+    c = ((i + 1) % nu) * nv + (j + 1) % nv
+    d = i * nv + (j + 1) % nv
+    tris = np.stack([np.stack([a, b, c], -1), np.stack([a, c, d], -1)], axis=2)
+    return tris.reshape(-1, 3).astype(np.uint32)
+
+
+def _tube(center: F64, normal: F64, binormal: F64, radius: float, nv: int) -> tuple[F64, F64, F64]:
+    theta = np.arange(nv) * (2 * np.pi / nv)
+    ct, st = np.cos(theta)[None, :, None], np.sin(theta)[None, :, None]
+    offs = ct * normal[:, None, :] + st * binormal[:, None, :]
+    pos = center[:, None, :] + radius * offs
+    nu = center.shape[0]
+    u = np.repeat(np.arange(nu) / nu, nv)
+    v = np.tile(np.arange(nv) / nv, nu)
+    return pos.reshape(-1, 3), offs.reshape(-1, 3), np.stack([u, v], -1)
+
+
+def builtin(name: str, detail: int, limits: MeshLimits | None = None) -> Mesh:
+    if name == "sphere":
+        import trimesh  # deferred: trimesh is only needed for this shape
+
+        ico = trimesh.creation.icosphere(subdivisions=detail, radius=1.0)
+        pos = np.asarray(ico.vertices, dtype=np.float64)
+        idx = np.asarray(ico.faces, dtype=np.uint32)
+        nor = normalize_rows(pos)
+        uv = np.stack(
+            [0.5 + np.arctan2(pos[:, 0], pos[:, 2]) / (2 * np.pi), 0.5 + np.arcsin(np.clip(pos[:, 1], -1, 1)) / np.pi],
+            -1,
+        )
+        return check_mesh(Mesh(pos, nor, idx, uv0=uv), limits)
+    if name == "torus":
+        nu, nv = 8 << detail, 4 << detail
+        phi = np.arange(nu) * (2 * np.pi / nu)
+        center = 0.7 * np.stack([np.cos(phi), np.sin(phi), np.zeros(nu)], -1)
+        normal = np.stack([np.cos(phi), np.sin(phi), np.zeros(nu)], -1)
+        binormal = np.tile([0.0, 0.0, 1.0], (nu, 1))
+        pos, nor, uv = _tube(center, normal, binormal, 0.3, nv)
+        return check_mesh(Mesh(pos, nor, _grid_indices(nu, nv), uv0=uv), limits)
+    if name == "knot":
+        # A (2, 3) torus knot tube; the Frenet frame of a closed curve is periodic, so no seam.
+        nu, nv = 32 << detail, 2 << detail
+        t = np.arange(nu) * (2 * np.pi / nu)
+
+        def curve(t: F64) -> F64:
+            r = 0.55 + 0.25 * np.cos(3 * t)
+            return np.stack([r * np.cos(2 * t), r * np.sin(2 * t), 0.25 * np.sin(3 * t)], -1)
+
+        h = 1e-4
+        c = curve(t)
+        d1 = (curve(t + h) - curve(t - h)) / (2 * h)
+        d2 = (curve(t + h) - 2 * c + curve(t - h)) / (h * h)
+        tangent = normalize_rows(d1)
+        binormal = normalize_rows(np.cross(d1, d2))
+        normal = np.cross(binormal, tangent)
+        # (normal, -binormal, tangent) is the torus's handedness, so triangles face outwards
+        pos, nor, uv = _tube(c, normal, -binormal, 0.12, nv)
+        return check_mesh(Mesh(pos, nor, _grid_indices(nu, nv), uv0=uv), limits)
+    if name == "cube":
+        # 24 vertices: each face its own four, so every face keeps its flat normal.
+        pos_l, nor_l, uv_l, idx_l = [], [], [], []
+        for axis in range(3):
+            for sign in (1.0, -1.0):
+                n = np.zeros(3)
+                n[axis] = sign
+                u_ax, v_ax = np.roll(np.eye(3), -(axis + 1), axis=0)[:2] * np.array([[sign], [1.0]])
+                base = len(pos_l)
+                for du, dv in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
+                    pos_l.append(n + du * u_ax + dv * v_ax)
+                    nor_l.append(n)
+                    uv_l.append(((du + 1) / 2, (dv + 1) / 2))
+                idx_l += [(base, base + 1, base + 2), (base, base + 2, base + 3)]
+        return check_mesh(
+            Mesh(
+                0.5 * np.array(pos_l),
+                np.array(nor_l),
+                np.array(idx_l, dtype=np.uint32),
+                uv0=np.array(uv_l, dtype=np.float64),
+            ),
+            limits,
+        )
+    raise MeshError(f"unknown builtin {name!r}", ("mesh", "builtin"))
+
+
+# ----------------------------------------------------------------------------------------- glTF
+
+_COMPONENTS = {
+    5120: (np.int8, 127.0),
+    5121: (np.uint8, 255.0),
+    5122: (np.int16, 32767.0),
+    5123: (np.uint16, 65535.0),
+    5125: (np.uint32, None),
+    5126: (np.float32, None),
+}
+_TYPE_SIZE = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
+_GLB_MAGIC = b"glTF"
+_CHUNK_JSON = 0x4E4F534A
+_CHUNK_BIN = 0x004E4942
+
+
+def parse_glb(data: bytes) -> tuple[dict[str, Any], bytes | None]:
+    if len(data) < 20 or data[:4] != _GLB_MAGIC:
+        raise MeshError("is not a GLB file (no 'glTF' magic)")
+    version, length = struct.unpack_from("<II", data, 4)
+    if version != 2:
+        raise MeshError(f"GLB version {version} is not supported (glTF 2.0 only)")
+    if length > len(data):
+        raise MeshError(f"GLB header says {length} bytes but the file has {len(data)}")
+    offset, doc, binary = 12, None, None
+    while offset + 8 <= length:
+        chunk_len, chunk_type = struct.unpack_from("<II", data, offset)
+        body = data[offset + 8 : offset + 8 + chunk_len]
+        if len(body) != chunk_len:
+            raise MeshError("GLB chunk runs past the end of the file")
+        if chunk_type == _CHUNK_JSON and doc is None:
+            try:
+                doc = json.loads(body.decode("utf-8"))
+            except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as e:
+                raise MeshError(f"GLB JSON chunk is not valid JSON: {e}") from None
+        elif chunk_type == _CHUNK_BIN and binary is None:
+            binary = bytes(body)
+        offset = _next_chunk(data, offset + 8 + chunk_len, length)
+    if not isinstance(doc, dict):
+        raise MeshError("GLB has no JSON chunk")
+    return doc, binary
+
+
+def _next_chunk(data: bytes, end: int, length: int) -> int:
+    """Chunks are padded to 4 bytes; some writers (trimesh's pins.glb) omit the padding, so
+    take the unpadded offset when only it holds a known chunk header."""
+    aligned = end + (-end % 4)
+
+    def known(at: int) -> bool:
+        if at + 8 > length:
+            return False
+        chunk_len, chunk_type = struct.unpack_from("<II", data, at)
+        return chunk_type in (_CHUNK_JSON, _CHUNK_BIN) and at + 8 + chunk_len <= length
+
+    return end if aligned != end and not known(aligned) and known(end) else aligned
+
+
+def _decode_data_uri(uri: str, where: str) -> bytes:
+    head, sep, payload = uri.partition(",")
+    if not sep or not head.endswith(";base64"):
+        raise MeshError(f"{where}: only base64 data: URIs are supported")
+    try:
+        return base64.b64decode(payload, validate=True)
+    except (binascii.Error, ValueError):
+        raise MeshError(f"{where}: data: URI is not valid base64") from None
+
+
+def _check_uris(doc: dict[str, Any], resolver: Resolver | None, source: str) -> None:
+    """Refuse every external URI before anything is decoded: the service never opens a path or
+    URL that a request names."""
+    for kind in ("buffers", "images"):
+        items = doc.get(kind, [])
+        if not isinstance(items, list):
+            raise MeshError(f"{kind} must be a list", ("mesh", source, kind))
+        for i, item in enumerate(items):
+            uri = item.get("uri") if isinstance(item, dict) else None
+            if uri is None:
+                continue
+            if not isinstance(uri, str):
+                raise MeshError("uri must be a string", ("mesh", source, kind, i, "uri"))
+            if uri.startswith("data:"):
+                continue
+            if resolver is None:
+                shown = uri if len(uri) <= 80 else uri[:77] + "..."
+                raise MeshError(
+                    f"external URI {shown!r} refused: only data: URIs are accepted (embed the "
+                    "data, or send a .glb)",
+                    ("mesh", source, kind, i, "uri"),
+                )
+
+
+class _Gltf:
+    def __init__(self, doc: dict[str, Any], binary: bytes | None, resolver: Resolver | None, source: str):
+        self.doc = doc
+        self.source = source
+        asset = doc.get("asset")
+        if not isinstance(asset, dict) or not str(asset.get("version", "")).startswith("2"):
+            raise MeshError("not a glTF 2.0 document (asset.version must be 2.x)", ("mesh", source, "asset"))
+        required = doc.get("extensionsRequired", [])
+        unsupported = sorted(set(required) - SUPPORTED_EXTENSIONS) if isinstance(required, list) else ["?"]
+        if unsupported:
+            raise MeshError(
+                f"requires unsupported extensions {unsupported}; supported: {sorted(SUPPORTED_EXTENSIONS)}",
+                ("mesh", source, "extensionsRequired"),
+            )
+        _check_uris(doc, resolver, source)
+        self.buffers: list[bytes] = []
+        for i, buf in enumerate(doc.get("buffers", [])):
+            uri = buf.get("uri")
+            if uri is None:
+                if binary is None:
+                    raise MeshError("buffer has no uri and there is no GLB binary chunk", ("mesh", source, "buffers", i))
+                data = binary
+            elif uri.startswith("data:"):
+                data = _decode_data_uri(uri, f"buffers[{i}]")
+            else:
+                assert resolver is not None  # _check_uris refused it otherwise
+                data = resolver(uri)
+            length = int(buf.get("byteLength", len(data)))
+            if len(data) < length:
+                raise MeshError(
+                    f"buffer has {len(data)} bytes, fewer than its byteLength {length}",
+                    ("mesh", source, "buffers", i),
+                )
+            self.buffers.append(data)
+        self.resolver = resolver
+
+    def _list(self, key: str) -> list[Any]:
+        v = self.doc.get(key, [])
+        if not isinstance(v, list):
+            raise MeshError(f"{key} must be a list", ("mesh", self.source, key))
+        return v
+
+    def _get(self, key: str, i: Any) -> dict[str, Any]:
+        items = self._list(key)
+        if not isinstance(i, int) or not 0 <= i < len(items) or not isinstance(items[i], dict):
+            raise MeshError(f"{key}[{i}] does not exist", ("mesh", self.source, key))
+        item: dict[str, Any] = items[i]
+        return item
+
+    def buffer_view(self, i: int) -> tuple[memoryview, int | None]:
+        view = self._get("bufferViews", i)
+        b = view.get("buffer")
+        if not isinstance(b, int) or not 0 <= b < len(self.buffers):
+            raise MeshError(f"bufferViews[{i}] names a missing buffer", ("mesh", self.source, "bufferViews", i))
+        start = int(view.get("byteOffset", 0))
+        length = int(view["byteLength"])
+        data = self.buffers[b]
+        if start < 0 or start + length > len(data):
+            raise MeshError(
+                f"bufferViews[{i}] spans bytes {start}..{start + length} of a {len(data)}-byte buffer",
+                ("mesh", self.source, "bufferViews", i),
+            )
+        stride = view.get("byteStride")
+        return memoryview(data)[start : start + length], (int(stride) if stride else None)
+
+    def _read(self, view_index: int, offset: int, ctype: int, ncomp: int, count: int, where: str) -> NDArray[Any]:
+        dtype, _ = _COMPONENTS[ctype]
+        itemsize = np.dtype(dtype).itemsize
+        elem = itemsize * ncomp
+        view, stride = self.buffer_view(view_index)
+        stride = stride or elem
+        need = offset + stride * (count - 1) + elem if count else 0
+        if offset < 0 or need > len(view):
+            raise MeshError(
+                f"{where} needs {need} bytes but its buffer view has {len(view)} "
+                "(buffer shorter than its accessor)",
+                ("mesh", self.source, "accessors"),
+            )
+        if count == 0:
+            return np.zeros((0, ncomp), dtype=dtype)
+        if stride == elem:
+            raw = np.frombuffer(view, dtype=dtype, count=count * ncomp, offset=offset)
+            return raw.reshape(count, ncomp)
+        rows = np.lib.stride_tricks.as_strided(
+            np.frombuffer(view, dtype=np.uint8, offset=offset),
+            shape=(count, elem),
+            strides=(stride, 1),
+        )
+        return np.ascontiguousarray(rows).view(dtype).reshape(count, ncomp)
+
+    def accessor(self, i: int, *, as_float: bool = True) -> NDArray[Any]:
+        acc = self._get("accessors", i)
+        where = f"accessors[{i}]"
+        ctype = acc.get("componentType")
+        if ctype not in _COMPONENTS:
+            raise MeshError(f"{where} has unknown componentType {ctype}", ("mesh", self.source, "accessors", i))
+        ncomp = _TYPE_SIZE.get(acc.get("type", ""), 0)
+        if not ncomp:
+            raise MeshError(f"{where} has unknown type {acc.get('type')!r}", ("mesh", self.source, "accessors", i))
+        count = int(acc.get("count", 0))
+        if "bufferView" in acc:
+            data = self._read(acc["bufferView"], int(acc.get("byteOffset", 0)), ctype, ncomp, count, where).copy()
+        else:
+            data = np.zeros((count, ncomp), dtype=_COMPONENTS[ctype][0])
+        sparse = acc.get("sparse")
+        if sparse is not None:
+            n = int(sparse["count"])
+            ind = sparse["indices"]
+            ictype = ind.get("componentType")
+            if ictype not in (5121, 5123, 5125):
+                raise MeshError(f"{where}: sparse indices must be unsigned", ("mesh", self.source, "accessors", i))
+            idx = self._read(ind["bufferView"], int(ind.get("byteOffset", 0)), ictype, 1, n, where + ".sparse.indices")
+            vals = sparse["values"]
+            values = self._read(vals["bufferView"], int(vals.get("byteOffset", 0)), ctype, ncomp, n, where + ".sparse.values")
+            idx = idx.reshape(-1).astype(np.int64)
+            if n and (idx.max() >= count):
+                raise MeshError(f"{where}: sparse index beyond count {count}", ("mesh", self.source, "accessors", i))
+            data[idx] = values
+        if not as_float:
+            return data
+        out = data.astype(np.float64)
+        scale = _COMPONENTS[ctype][1]
+        if acc.get("normalized") and scale is not None:
+            out = out / scale
+            if ctype in (5120, 5122):
+                out = np.maximum(out, -1.0)  # glTF: signed normalised values clamp at -1
+        if not np.isfinite(out).all():
+            raise MeshError(f"{where} holds a NaN or infinite value", ("mesh", self.source, "accessors", i))
+        return out
+
+    def images(self) -> tuple[bytes, ...]:
+        out = []
+        for i, img in enumerate(self._list("images")):
+            if "bufferView" in img:
+                view, _ = self.buffer_view(img["bufferView"])
+                out.append(bytes(view))
+            elif isinstance(img.get("uri"), str) and img["uri"].startswith("data:"):
+                out.append(_decode_data_uri(img["uri"], f"images[{i}]"))
+            elif "uri" in img and self.resolver is not None:
+                out.append(self.resolver(img["uri"]))
+            else:
+                out.append(b"")
+        return tuple(out)
+
+    def node_order(self) -> Iterator[tuple[dict[str, Any], F64]]:
+        """Nodes with their world matrices, depth first in the order the scene lists them."""
+        nodes = self._list("nodes")
+        scenes = self._list("scenes")
+        if scenes:
+            s = self.doc.get("scene", 0)
+            roots = self._get("scenes", s).get("nodes", [])
+        else:
+            children = {c for n in nodes for c in n.get("children", [])}
+            roots = [i for i in range(len(nodes)) if i not in children]
+        stack = [(r, np.eye(4), 0) for r in reversed(roots)]
+        while stack:
+            i, parent, depth = stack.pop()
+            if depth > 64:
+                raise MeshError("node hierarchy deeper than 64 (or cyclic)", ("mesh", self.source, "nodes"))
+            node = self._get("nodes", i)
+            world = parent @ _local_matrix(node)
+            yield node, world
+            for c in reversed(node.get("children", [])):
+                stack.append((c, world, depth + 1))
+
+
+def _local_matrix(node: dict[str, Any]) -> F64:
+    if "matrix" in node:
+        return np.asarray(node["matrix"], dtype=np.float64).reshape(4, 4).T  # column-major
+    t = np.asarray(node.get("translation", [0, 0, 0]), dtype=np.float64)
+    x, y, z, w = (float(v) for v in node.get("rotation", [0, 0, 0, 1]))
+    s = np.asarray(node.get("scale", [1, 1, 1]), dtype=np.float64)
+    r = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+    m = np.eye(4)
+    m[:3, :3] = r * s[None, :]
+    m[:3, 3] = t
+    return m
+
+
+def _triangles(mode: int, idx: NDArray[np.int64], where: tuple[str | int, ...]) -> NDArray[np.int64]:
+    if mode == 4:
+        if idx.size % 3:
+            raise MeshError(f"triangle list of {idx.size} indices is not a multiple of 3", where)
+        return idx.reshape(-1, 3)
+    if mode == 5:  # strip: keep the winding of every triangle (glTF 2.0 section 3.7.2.1)
+        n = idx.size - 2
+        if n < 1:
+            return np.zeros((0, 3), dtype=np.int64)
+        k = np.arange(n)
+        odd = k % 2
+        return np.stack([idx[k], idx[k + 1 + odd], idx[k + 2 - odd]], -1)
+    if mode == 6:  # fan
+        n = idx.size - 2
+        if n < 1:
+            return np.zeros((0, 3), dtype=np.int64)
+        k = np.arange(n)
+        return np.stack([idx[k + 1], idx[k + 2], np.full(n, idx[0])], -1)
+    names = {0: "points", 1: "lines", 2: "line loop", 3: "line strip"}
+    raise MeshError(f"primitive mode {mode} ({names.get(mode, 'unknown')}) refused: triangles only", where)
+
+
+def _colors(arr: F64) -> NDArray[np.uint8]:
+    if arr.shape[1] == 3:
+        arr = np.concatenate([arr, np.ones((arr.shape[0], 1))], axis=1)
+    # semantics.md section 2: a vertex colour becomes 8-bit by round(x*255)
+    return np.floor(np.clip(arr, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+
+
+def from_gltf(
+    doc: dict[str, Any],
+    binary: bytes | None = None,
+    *,
+    resolver: Resolver | None = None,
+    limits: MeshLimits | None = None,
+    source: str = "gltf",
+) -> Mesh:
+    if not isinstance(doc, dict):
+        raise MeshError("glTF must be a JSON object", ("mesh", source))
+    g = _Gltf(doc, binary, resolver, source)
+    pos_l: list[F64] = []
+    nor_l: list[F64] = []
+    idx_l: list[NDArray[np.int64]] = []
+    col0: list[NDArray[np.uint8] | None] = []
+    col1: list[NDArray[np.uint8] | None] = []
+    uv0: list[F64 | None] = []
+    uv1: list[F64 | None] = []
+    base = 0
+    for node, world in g.node_order():
+        if "mesh" not in node:
+            continue
+        mesh = g._get("meshes", node["mesh"])
+        normal_m = np.linalg.inv(world[:3, :3]).T if abs(np.linalg.det(world[:3, :3])) > 1e-300 else np.zeros((3, 3))
+        for p, prim in enumerate(mesh.get("primitives", [])):
+            where: tuple[str | int, ...] = ("mesh", source, "meshes", int(node["mesh"]), "primitives", p)
+            mode = int(prim.get("mode", 4))
+            if mode not in (4, 5, 6):
+                _triangles(mode, np.zeros(0, dtype=np.int64), where)
+            attrs = prim.get("attributes", {})
+            if "POSITION" not in attrs:
+                raise MeshError("primitive has no POSITION", where)
+            pos = g.accessor(attrs["POSITION"])[:, :3]
+            n = pos.shape[0]
+            if limits is not None and base + n > limits.max_vertices:
+                raise LimitError(("mesh",), f"has more than {limits.max_vertices} vertices (the limit)")
+            if "indices" in prim:
+                raw = g.accessor(prim["indices"], as_float=False).reshape(-1).astype(np.int64)
+                if raw.size and (raw.min() < 0 or raw.max() >= n):
+                    raise MeshError(f"index {int(raw.max())} out of range for {n} vertices", where)
+            else:
+                raw = np.arange(n, dtype=np.int64)
+            tris = _triangles(mode, raw, where)
+            world_pos = pos @ world[:3, :3].T + world[:3, 3]
+            if "NORMAL" in attrs:
+                nor = normalize_rows(g.accessor(attrs["NORMAL"])[:, :3] @ normal_m.T)
+            else:
+                nor = smooth_normals(world_pos, tris.astype(np.uint32))
+            pos_l.append(world_pos)
+            nor_l.append(nor)
+            idx_l.append(tris + base)
+            col0.append(_colors(g.accessor(attrs["COLOR_0"])) if "COLOR_0" in attrs else None)
+            col1.append(_colors(g.accessor(attrs["COLOR_1"])) if "COLOR_1" in attrs else None)
+            uv0.append(g.accessor(attrs["TEXCOORD_0"])[:, :2] if "TEXCOORD_0" in attrs else None)
+            uv1.append(g.accessor(attrs["TEXCOORD_1"])[:, :2] if "TEXCOORD_1" in attrs else None)
+            base += n
+    if not pos_l:
+        raise MeshError("contains no triangle primitives in its scene", ("mesh", source))
+    sizes = [p.shape[0] for p in pos_l]
+
+    def join(parts: list[Any], width: int, fill: float, dtype: Any) -> Any:
+        if all(x is None for x in parts):
+            return None
+        return np.concatenate(
+            [x if x is not None else np.full((s, width), fill, dtype=dtype) for x, s in zip(parts, sizes, strict=True)]
+        ).astype(dtype)
+
+    return check_mesh(
+        Mesh(
+            positions=np.concatenate(pos_l),
+            normals=np.concatenate(nor_l),
+            indices=np.concatenate(idx_l).astype(np.uint32),
+            colors0=join(col0, 4, 255, np.uint8),  # absent: opaque white (semantics.md section 2)
+            colors1=join(col1, 4, 255, np.uint8),
+            uv0=join(uv0, 2, 0.0, np.float64),
+            uv1=join(uv1, 2, 0.0, np.float64),
+            images=g.images(),
+        ),
+        limits,
+    )
+
+
+def from_glb(
+    data: bytes, *, resolver: Resolver | None = None, limits: MeshLimits | None = None, source: str = "glb"
+) -> Mesh:
+    doc, binary = parse_glb(data)
+    return from_gltf(doc, binary, resolver=resolver, limits=limits, source=source)
+
+
+def decode_base64(text: str, loc: tuple[str | int, ...]) -> bytes:
+    try:
+        return base64.b64decode(text, validate=True)
+    except (binascii.Error, ValueError):
+        raise MeshError("is not valid base64", loc) from None
+
+
+def load_file(path: str, *, limits: MeshLimits | None = None) -> Mesh:
+    """The command line's `mesh.file`: a .glb or .gltf on disk, whose own relative files
+    (buffers, images) are read from beside it."""
+    from pathlib import Path
+
+    p = Path(path)
+    try:
+        data = p.read_bytes()
+    except OSError as e:
+        raise MeshError(f"cannot read {path}: {e.strerror}", ("mesh", "file")) from None
+    root = p.parent.resolve()
+
+    def resolver(uri: str) -> bytes:
+        from urllib.parse import unquote, urlparse
+
+        if urlparse(uri).scheme:
+            raise MeshError(f"URI {uri!r} refused: only relative file names and data: URIs", ("mesh", "file"))
+        target = (root / unquote(uri)).resolve()
+        if not target.is_relative_to(root):
+            raise MeshError(f"URI {uri!r} points outside the model's folder", ("mesh", "file"))
+        try:
+            return target.read_bytes()
+        except OSError as e:
+            raise MeshError(f"cannot read {uri!r} next to the model: {e.strerror}", ("mesh", "file")) from None
+
+    if data[:4] == _GLB_MAGIC:
+        return from_glb(data, resolver=resolver, limits=limits, source="file")
+    try:
+        doc = json.loads(data.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as e:
+        raise MeshError(f"{path} is neither GLB nor glTF JSON: {e}", ("mesh", "file")) from None
+    return from_gltf(doc, resolver=resolver, limits=limits, source="file")
+
+
+def frame(mesh: Mesh, fov_y_deg: float) -> tuple[F64, F64, float]:
+    """Eye and target that fit the mesh's bounding sphere in fov_y (api.md: camera absent)."""
+    lo, hi = mesh.bounds()
+    center = (lo + hi) / 2
+    radius = float(np.linalg.norm(hi - lo) / 2) or 1.0
+    dist = radius / math.sin(math.radians(fov_y_deg) / 2)
+    return center + np.array([0.0, 0.0, dist]), center, radius

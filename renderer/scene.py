@@ -1,0 +1,126 @@
+"""The renderer's frozen scene: what `schemas.boundary` builds from a validated document.
+
+Registers are already filled from the presets (semantics.md section 5) and every vector is in
+eye space, so the GX reference and the shaders read the same state.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from renderer.mesh import Mesh
+
+Accuracy = Literal["hardware", "reference", "fast"]
+CHANNELS = ("color0", "alpha0", "color1", "alpha1")
+Vec3 = tuple[float, float, float]
+RGBA = tuple[int, int, int, int]
+
+
+@dataclass(frozen=True)
+class Light:
+    """One light's registers, in eye space (semantics.md section 5)."""
+
+    kind: Literal["point", "spot", "directional", "specular"]
+    color: RGBA
+    position: Vec3  # P
+    direction: Vec3  # D: the reversed direction, or the half-angle vector H for specular
+    a: Vec3
+    k: Vec3
+
+
+@dataclass(frozen=True)
+class Channel:
+    lighting: bool
+    material_source: Literal["register", "vertex"]
+    ambient_source: Literal["register", "vertex"]
+    lights: tuple[int, ...]  # ascending
+    diffuse: Literal["none", "signed", "clamp"]
+    attenuation: Literal["none", "spot", "specular"]
+
+    @property
+    def is_alpha(self) -> bool:  # pragma: no cover - trivial
+        return False
+
+
+@dataclass(frozen=True)
+class Texgen:
+    source: Literal["color0", "color1", "uv0", "uv1"]
+    matrix: tuple[Vec3, Vec3]
+
+
+@dataclass(frozen=True, eq=False)
+class Texture:
+    texels: NDArray[np.uint8]  # (H, W, 4): row j is t index j, column i is s index i
+    filter: Literal["nearest", "linear"]
+    wrap: Literal["clamp", "repeat", "mirror"]
+    texel_rule: Literal["seed", "gl"]
+
+    @property
+    def width(self) -> int:
+        return int(self.texels.shape[1])
+
+    @property
+    def height(self) -> int:
+        return int(self.texels.shape[0])
+
+
+@dataclass(frozen=True)
+class StageOp:
+    a: str
+    b: str
+    c: str
+    d: str
+    bias: float
+    scale: float
+
+
+@dataclass(frozen=True)
+class Stage:
+    texgen: int | None  # None when the stage samples no texture
+    texture: int | None
+    raster: Literal["pair0", "pair1", "none"]
+    color: StageOp
+    alpha: StageOp
+    konst: RGBA
+
+
+@dataclass(frozen=True, eq=False)
+class Camera:
+    view: NDArray[np.float64]  # 4x4, world -> eye
+    projection: NDArray[np.float64]  # 4x4, eye -> clip (OpenGL conventions)
+
+
+@dataclass(frozen=True)
+class ImageSettings:
+    width: int
+    height: int
+    background: RGBA
+    cull: Literal["none", "back", "front"]
+
+
+@dataclass(frozen=True)
+class Outputs:
+    images: tuple[str, ...] = ("final",)
+    vertices: bool = True
+    vertex_detail: bool = False
+
+
+@dataclass(frozen=True, eq=False)
+class Scene:
+    mesh: Mesh
+    camera: Camera
+    image: ImageSettings
+    lights: tuple[Light, ...]
+    channels: tuple[Channel, Channel, Channel, Channel]  # COLOR0, ALPHA0, COLOR1, ALPHA1
+    material: tuple[RGBA, RGBA]  # per pair
+    ambient: tuple[RGBA, RGBA]
+    texgens: tuple[Texgen, ...]
+    textures: tuple[Texture, ...]
+    stages: tuple[Stage, ...]  # never empty: the default stage is filled in
+    accuracy: Accuracy = "hardware"
+    lighting_rate: Literal["vertex", "pixel"] = "vertex"
+    outputs: Outputs = field(default_factory=Outputs)

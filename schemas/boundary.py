@@ -1,0 +1,248 @@
+"""The one boundary: a validated scene document becomes the renderer's frozen scene.
+
+Loads the mesh, fills the light registers from the presets (semantics.md section 5), moves
+lights into eye space, resolves defaults (camera framing, channel masks, the default stage) and
+checks the bounds that need resolved values (coefficients from presets, mesh extent).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from renderer import mesh as meshes
+from renderer.errors import SceneError
+from renderer.gx import presets
+from renderer.images import decode_image
+from renderer.scene import (
+    Camera,
+    Channel,
+    ImageSettings,
+    Light,
+    Outputs,
+    Stage,
+    StageOp,
+    Texgen,
+    Texture,
+)
+from renderer.scene import Scene as RenderScene
+from schemas import scene as doc
+from schemas.scene import CHANNEL_NAMES, MAX_COEFFICIENT, stage_ops, stage_uses_texture
+
+F64 = NDArray[np.float64]
+
+
+def load_mesh(
+    m: doc.Mesh, *, base_dir: Path | None = None, limits: meshes.MeshLimits | None = None
+) -> meshes.Mesh:
+    if m.builtin is not None:
+        return meshes.builtin(m.builtin, m.detail, limits)
+    if m.arrays is not None:
+        a = m.arrays
+        return meshes.from_arrays(a.positions, a.normals, a.colors, a.uvs, a.indices, limits)
+    if m.glb is not None:
+        return meshes.from_glb(meshes.decode_base64(m.glb, ("mesh", "glb")), limits=limits)
+    if m.gltf is not None:
+        return meshes.from_gltf(m.gltf, limits=limits)
+    assert m.file is not None
+    path = Path(m.file)
+    if base_dir is not None and not path.is_absolute():
+        path = base_dir / path
+    return meshes.load_file(str(path), limits=limits)
+
+
+def look_at(eye: F64, target: F64, up: F64) -> F64:
+    f = target - eye
+    f = f / np.linalg.norm(f)
+    s = np.cross(f, up)
+    s = s / np.linalg.norm(s)
+    u = np.cross(s, f)
+    m = np.eye(4)
+    m[0, :3], m[1, :3], m[2, :3] = s, u, -f
+    m[:3, 3] = -m[:3, :3] @ eye
+    return m
+
+
+def perspective(fov_y_deg: float, aspect: float, near: float, far: float) -> F64:
+    f = 1.0 / math.tan(math.radians(fov_y_deg) / 2.0)
+    m = np.zeros((4, 4))
+    m[0, 0], m[1, 1] = f / aspect, f
+    m[2, 2] = (far + near) / (near - far)
+    m[2, 3] = 2.0 * far * near / (near - far)
+    m[3, 2] = -1.0
+    return m
+
+
+def orthographic(height: float, aspect: float, near: float, far: float) -> F64:
+    m = np.eye(4)
+    m[0, 0] = 2.0 / (height * aspect)
+    m[1, 1] = 2.0 / height
+    m[2, 2] = -2.0 / (far - near)
+    m[2, 3] = -(far + near) / (far - near)
+    return m
+
+
+def make_camera(c: doc.Camera | None, mesh: meshes.Mesh, width: int, height: int) -> Camera:
+    aspect = width / height
+    if c is None:
+        # api.md: target the bounding box centre, eye on +z at the distance that fits the
+        # bounding sphere in fov_y; near and far hug the sphere.
+        c0 = doc.Camera()
+        eye, target, radius = meshes.frame(mesh, c0.fov_y)
+        dist = float(np.linalg.norm(eye - target))
+        near, far = max(dist - 2.0 * radius, dist * 1e-3), dist + 2.0 * radius
+        view = look_at(eye, target, np.array([0.0, 1.0, 0.0]))
+        return Camera(view, perspective(c0.fov_y, aspect, near, far))
+    view = look_at(np.array(c.eye), np.array(c.target), np.array(c.up))
+    if c.projection == "perspective":
+        proj = perspective(c.fov_y, aspect, c.near, c.far)
+    else:
+        proj = orthographic(c.ortho_height, aspect, c.near, c.far)
+    return Camera(view, proj)
+
+
+def _vec(v: F64 | list[float]) -> tuple[float, float, float]:
+    return (float(v[0]), float(v[1]), float(v[2]))
+
+
+def make_light(i: int, light: doc.Light, view: F64) -> Light:
+    pos = None if light.position is None else np.array(light.position, dtype=np.float64)
+    direction = None if light.direction is None else np.array(light.direction, dtype=np.float64)
+    if light.space == "world":
+        # Lights are given in world space and moved by V: position as a point, direction as a
+        # vector (semantics.md section 2).
+        if pos is not None:
+            pos = view[:3, :3] @ pos + view[:3, 3]
+        if direction is not None:
+            direction = view[:3, :3] @ direction
+    P, D = presets.position_and_direction(
+        light.kind,
+        None if pos is None else _vec(pos),
+        None if direction is None else _vec(direction),
+    )
+    if light.kind == "spot":
+        a = presets.spot_coefficients(light.spot.fn, light.spot.cutoff)
+        k = presets.distance_coefficients(
+            light.distance.fn, light.distance.ref_distance, light.distance.ref_brightness
+        )
+        sources = {"a": "spot", "k": "distance"}
+    elif light.kind == "specular":
+        a, k = presets.shininess_coefficients(light.shininess)
+        sources = {"a": "shininess", "k": "shininess"}
+    else:
+        a = (1.0, 0.0, 0.0)
+        # A point light may still fade with distance; with the default `off` preset this is
+        # the table's (1, 0, 0).
+        k = (
+            presets.distance_coefficients(
+                light.distance.fn, light.distance.ref_distance, light.distance.ref_brightness
+            )
+            if light.kind == "point"
+            else (1.0, 0.0, 0.0)
+        )
+        sources = {"a": "a", "k": "distance" if light.kind == "point" else "k"}
+    if light.a is not None:
+        a, sources["a"] = _vec(light.a), "a"
+    if light.k is not None:
+        k, sources["k"] = _vec(light.k), "k"
+    for name, coeffs in (("a", a), ("k", k)):
+        worst = max(abs(x) for x in coeffs)
+        if not worst <= MAX_COEFFICIENT:
+            raise SceneError(
+                ("lights", i, sources[name]),
+                f"gives {name} = {[round(x, 6) for x in coeffs]}, beyond the bound "
+                f"{MAX_COEFFICIENT:g} on |{name}_i|",
+            )
+    color = (light.color[0], light.color[1], light.color[2], light.color[3])
+    return Light(light.kind, color, P, D, a, k)
+
+
+def _stage(stage: doc.Stage) -> Stage:
+    colour, alpha = stage_ops(stage)
+    uses = stage_uses_texture(stage)
+    k = stage.konst
+    return Stage(
+        texgen=stage.texgen if uses else None,
+        texture=stage.texture if uses else None,
+        raster=stage.raster,
+        color=StageOp(**colour),
+        alpha=StageOp(**alpha),
+        konst=(k[0], k[1], k[2], k[3]),
+    )
+
+
+def default_stages(document: doc.Scene) -> list[doc.Stage]:
+    """Without stages: `modulate` of texture 0 and pair 0 when a texture exists, else `passclr`
+    of pair 0 (semantics.md section 8)."""
+    if document.stages:
+        return list(document.stages)
+    if document.textures:
+        return [doc.Stage(preset="modulate", texgen=0, texture=0, raster="pair0")]
+    return [doc.Stage(preset="passclr", raster="pair0")]
+
+
+def make_texture(t: int, tex: doc.Texture, mesh: meshes.Mesh) -> Texture:
+    if tex.rows is not None:
+        texels = np.array(tex.rows, dtype=np.uint8)
+    elif tex.png is not None:
+        texels = decode_image(meshes.decode_base64(tex.png, ("textures", t, "png")), ("textures", t, "png"))
+    else:
+        assert tex.mesh_image is not None
+        if tex.mesh_image >= len(mesh.images) or not mesh.images[tex.mesh_image]:
+            raise SceneError(
+                ("textures", t, "mesh_image"),
+                f"the mesh has no embedded image {tex.mesh_image} (it has {len(mesh.images)})",
+            )
+        texels = decode_image(mesh.images[tex.mesh_image], ("textures", t, "mesh_image"))
+    return Texture(np.ascontiguousarray(texels), tex.filter, tex.wrap, tex.texel_rule)
+
+
+def to_render_scene(
+    document: doc.Scene,
+    *,
+    base_dir: Path | None = None,
+    limits: meshes.MeshLimits | None = None,
+    mesh: meshes.Mesh | None = None,
+) -> RenderScene:
+    """The frozen renderer scene. `mesh` may be passed when the caller loaded it already (a
+    multipart upload); `base_dir` resolves the command line's `mesh.file`."""
+    if mesh is None:
+        mesh = load_mesh(document.mesh, base_dir=base_dir, limits=limits)
+    img = document.image
+    camera = make_camera(document.camera, mesh, img.width, img.height)
+    lights = tuple(make_light(i, light, camera.view) for i, light in enumerate(document.lights))
+    channels = []
+    for name in CHANNEL_NAMES:
+        ch: doc.Channel = getattr(document.channels, name)
+        mask = tuple(sorted(ch.lights)) if ch.lights is not None else tuple(range(len(lights)))
+        channels.append(
+            Channel(ch.lighting, ch.material_source, ch.ambient_source, mask, ch.diffuse, ch.attenuation)
+        )
+    r = document.registers
+
+    def rgba(v: list[int]) -> tuple[int, int, int, int]:
+        return (v[0], v[1], v[2], v[3])
+
+    texgens = tuple(
+        Texgen(t.source, (_vec(t.matrix[0]), _vec(t.matrix[1]))) for t in document.texgens
+    )
+    textures = tuple(make_texture(t, tex, mesh) for t, tex in enumerate(document.textures))
+    out = document.outputs
+    return RenderScene(
+        mesh=mesh,
+        camera=camera,
+        image=ImageSettings(img.width, img.height, rgba(img.background), img.cull),
+        lights=lights,
+        channels=(channels[0], channels[1], channels[2], channels[3]),
+        material=(rgba(r.material0), rgba(r.material1)),
+        ambient=(rgba(r.ambient0), rgba(r.ambient1)),
+        texgens=texgens,
+        textures=textures,
+        stages=tuple(_stage(s) for s in default_stages(document)),
+        accuracy=document.accuracy,
+        lighting_rate=document.lighting_rate,
+        outputs=Outputs(tuple(out.images), out.vertices, out.vertex_detail),
+    )

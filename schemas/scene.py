@@ -1,0 +1,547 @@
+"""The scene document of `spec/api.md` as pydantic models.
+
+Defaults and bounds follow the spec (semantics.md section 9 for the bounds). Unknown fields are
+refused everywhere, so a typo never passes silently. Cross-field rules are model validators that
+raise with the location of the offending field.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Any, Literal
+
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
+from pydantic_core import InitErrorDetails, PydanticCustomError, ValidationError
+
+MAX_LIGHTS = 8
+MAX_TEXGENS = 8
+MAX_TEXTURES = 8
+MAX_STAGES = 8
+MAX_IMAGE_SIZE = 4096
+MAX_TEXTURE_SIZE = 1024
+MAX_MESH_COORD = 1e6
+MAX_LIGHT_POSITION = 1e7
+MAX_COEFFICIENT = 1e6
+MAX_BUILTIN_DETAIL = 8
+MAX_CAMERA_COORD = 1e7
+
+Byte = Annotated[int, Field(ge=0, le=255)]
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+RGBA8 = Annotated[list[Byte], Field(min_length=4, max_length=4)]
+Vec3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
+Vec2 = Annotated[list[Finite], Field(min_length=2, max_length=2)]
+Coefficients = Annotated[
+    list[Annotated[float, Field(allow_inf_nan=False, ge=-MAX_COEFFICIENT, le=MAX_COEFFICIENT)]],
+    Field(min_length=3, max_length=3),
+]
+
+LightIndex = Annotated[int, Field(ge=0, le=MAX_LIGHTS - 1)]
+ChannelName = Literal["color0", "alpha0", "color1", "alpha1"]
+CHANNEL_NAMES: tuple[ChannelName, ...] = ("color0", "alpha0", "color1", "alpha1")
+ImageName = Literal["final", "color0", "alpha0", "color1", "alpha1", "texcoord0", "texel0"]
+StageInput = Literal[
+    "prev",
+    "texture",
+    "raster",
+    "konst",
+    "one",
+    "half",
+    "zero",
+    # Colour-op only: the alpha of an input broadcast to RGB (the TEV's *_ALPHA colour inputs),
+    # e.g. to add a specular ALPHA0 channel onto the colour (seed [0077]).
+    "prev_alpha",
+    "texture_alpha",
+    "raster_alpha",
+    "konst_alpha",
+]
+ALPHA_ONLY_INVALID = ("prev_alpha", "texture_alpha", "raster_alpha", "konst_alpha")
+
+
+class Model(BaseModel):
+    # strict: "1" is not a number and 1.5 is not a colour; floats still accept integers.
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
+
+
+def _error(loc: tuple[str | int, ...], msg: str, value: Any = None) -> InitErrorDetails:
+    return {
+        "type": PydanticCustomError("value_error", "{msg}", {"msg": msg}),
+        "loc": loc,
+        "input": value,
+    }
+
+
+def _norm(v: list[float]) -> float:
+    return math.sqrt(sum(x * x for x in v))
+
+
+# ----------------------------------------------------------------------------------------- mesh
+
+
+class MeshArrays(Model):
+    positions: Annotated[list[Vec3], Field(min_length=3)]
+    normals: list[Vec3] | None = None
+    colors: list[RGBA8] | None = None
+    uvs: list[Vec2] | None = None
+    indices: Annotated[list[Annotated[int, Field(ge=0)]], Field(min_length=3)] | None = None
+
+    @model_validator(mode="after")
+    def _consistent(self) -> MeshArrays:
+        n = len(self.positions)
+        errors: list[InitErrorDetails] = []
+        for name in ("normals", "colors", "uvs"):
+            arr = getattr(self, name)
+            if arr is not None and len(arr) != n:
+                errors.append(
+                    _error((name,), f"has {len(arr)} entries but positions has {n}", len(arr))
+                )
+        if self.indices is None:
+            if n % 3:
+                errors.append(
+                    _error(("positions",), f"without indices the count must be a multiple of 3, got {n}")
+                )
+        else:
+            if len(self.indices) % 3:
+                errors.append(
+                    _error(
+                        ("indices",),
+                        f"count must be a multiple of 3 (triangles), got {len(self.indices)}",
+                    )
+                )
+            for k, i in enumerate(self.indices):
+                if i >= n:
+                    errors.append(
+                        _error(("indices", k), f"index {i} is out of range for {n} positions", i)
+                    )
+                    break
+        for k, p in enumerate(self.positions):
+            if max(abs(x) for x in p) > MAX_MESH_COORD:
+                errors.append(
+                    _error(("positions", k), f"coordinate beyond the bound {MAX_MESH_COORD:g}", p)
+                )
+                break
+        if errors:
+            raise ValidationError.from_exception_data("MeshArrays", errors)
+        return self
+
+
+class Mesh(Model):
+    """Exactly one of glb, gltf, arrays, builtin (or file, on the command line only)."""
+
+    glb: str | None = Field(default=None, description="base64 of a .glb file")
+    gltf: dict[str, Any] | None = Field(
+        default=None, description="glTF 2.0 JSON; buffers and images as data: URIs only"
+    )
+    arrays: MeshArrays | None = None
+    builtin: Literal["sphere", "torus", "knot", "cube"] | None = None
+    detail: Annotated[int, Field(ge=0, le=MAX_BUILTIN_DETAIL)] = 3
+    file: str | None = Field(
+        default=None, description="command line only: a .glb/.gltf path next to the scene file"
+    )
+
+    @model_validator(mode="after")
+    def _one_source(self, info: ValidationInfo) -> Mesh:
+        given = [k for k in ("glb", "gltf", "arrays", "builtin", "file") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise PydanticCustomError(
+                "value_error",
+                "give exactly one of glb, gltf, arrays, builtin; got {given}",
+                {"given": ", ".join(given) or "none"},
+            )
+        if "detail" in self.model_fields_set and self.builtin is None:
+            raise ValidationError.from_exception_data(
+                "Mesh", [_error(("detail",), "only applies to a builtin mesh", self.detail)]
+            )
+        if self.file is not None and not (info.context or {}).get("allow_file", False):
+            raise ValidationError.from_exception_data(
+                "Mesh",
+                [
+                    _error(
+                        ("file",),
+                        "mesh.file is accepted by the command line only; send the model "
+                        "embedded (glb or gltf with data: URIs)",
+                        self.file,
+                    )
+                ],
+            )
+        return self
+
+
+# --------------------------------------------------------------------------------------- camera
+
+
+class Camera(Model):
+    eye: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 3.0])
+    target: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
+    up: Vec3 = Field(default_factory=lambda: [0.0, 1.0, 0.0])
+    projection: Literal["perspective", "orthographic"] = "perspective"
+    fov_y: Annotated[float, Field(gt=0.0, lt=180.0, allow_inf_nan=False)] = 45.0
+    ortho_height: Annotated[float, Field(gt=0.0, le=MAX_CAMERA_COORD, allow_inf_nan=False)] = 2.0
+    near: Annotated[float, Field(gt=0.0, allow_inf_nan=False)] = 0.1
+    far: Annotated[float, Field(gt=0.0, le=MAX_CAMERA_COORD * 10, allow_inf_nan=False)] = 100.0
+
+    @model_validator(mode="after")
+    def _geometry(self) -> Camera:
+        errors: list[InitErrorDetails] = []
+        for name in ("eye", "target"):
+            v = getattr(self, name)
+            if max(abs(x) for x in v) > MAX_CAMERA_COORD:
+                errors.append(_error((name,), f"coordinate beyond the bound {MAX_CAMERA_COORD:g}", v))
+        view = [t - e for t, e in zip(self.target, self.eye, strict=True)]
+        dist = _norm(view)
+        if dist < 1e-9:
+            errors.append(_error(("eye",), "eye equals target: no view direction", self.eye))
+        elif _norm(self.up) < 1e-12:
+            errors.append(_error(("up",), "up must be non-zero", self.up))
+        else:
+            u = self.up
+            cross = [
+                view[1] * u[2] - view[2] * u[1],
+                view[2] * u[0] - view[0] * u[2],
+                view[0] * u[1] - view[1] * u[0],
+            ]
+            if _norm(cross) <= 1e-9 * dist * _norm(u):
+                errors.append(_error(("up",), "up is parallel to the view direction", self.up))
+        if self.near >= self.far:
+            errors.append(_error(("near",), f"near ({self.near}) must be less than far ({self.far})"))
+        if errors:
+            raise ValidationError.from_exception_data("Camera", errors)
+        return self
+
+
+class Image(Model):
+    width: Annotated[int, Field(ge=1, le=MAX_IMAGE_SIZE)] = 512
+    height: Annotated[int, Field(ge=1, le=MAX_IMAGE_SIZE)] = 512
+    background: RGBA8 = Field(default_factory=lambda: [0, 0, 0, 0])
+    cull: Literal["none", "back", "front"] = "none"
+
+
+# --------------------------------------------------------------------------------------- lights
+
+SpotFn = Literal["off", "flat", "cos", "cos2", "sharp", "ring1", "ring2"]
+DistanceFn = Literal["off", "gentle", "medium", "steep"]
+
+
+class Spot(Model):
+    cutoff: Annotated[float, Field(gt=0.0, le=90.0, allow_inf_nan=False)] = 30.0
+    fn: SpotFn = "off"
+
+
+class Distance(Model):
+    ref_distance: Annotated[float, Field(gt=0.0, le=MAX_LIGHT_POSITION, allow_inf_nan=False)] = 1.0
+    ref_brightness: Annotated[float, Field(gt=0.0, lt=1.0, allow_inf_nan=False)] = 0.5
+    fn: DistanceFn = "off"
+
+
+class Light(Model):
+    kind: Literal["point", "spot", "directional", "specular"] = "point"
+    space: Literal["world", "view"] = "world"
+    color: RGBA8 = Field(default_factory=lambda: [255, 255, 255, 255])
+    position: Vec3 | None = None
+    direction: Vec3 | None = None
+    spot: Spot = Field(default_factory=Spot)
+    distance: Distance = Field(default_factory=Distance)
+    shininess: Annotated[float, Field(ge=0.0, le=2 * MAX_COEFFICIENT, allow_inf_nan=False)] = 16.0
+    a: Coefficients | None = None
+    k: Coefficients | None = None
+
+    @model_validator(mode="after")
+    def _needs(self) -> Light:
+        errors: list[InitErrorDetails] = []
+        if self.kind in ("point", "spot") and self.position is None:
+            errors.append(_error(("position",), f"a {self.kind} light needs a position"))
+        if self.kind in ("spot", "directional", "specular") and self.direction is None:
+            errors.append(_error(("direction",), f"a {self.kind} light needs a direction"))
+        if self.position is not None and _norm(self.position) > MAX_LIGHT_POSITION:
+            errors.append(
+                _error(
+                    ("position",), f"|position| is beyond the bound {MAX_LIGHT_POSITION:g}", self.position
+                )
+            )
+        if self.direction is not None and _norm(self.direction) < 1e-12:
+            errors.append(_error(("direction",), "direction must be non-zero", self.direction))
+        if errors:
+            raise ValidationError.from_exception_data("Light", errors)
+        return self
+
+
+def _default_light() -> list[Light]:
+    return [Light(kind="directional", direction=[-1.0, -1.0, -1.0])]
+
+
+# ------------------------------------------------------------------------------------- channels
+
+
+class Channel(Model):
+    lighting: bool = False
+    material_source: Literal["register", "vertex"] = "register"
+    ambient_source: Literal["register", "vertex"] = "register"
+    lights: Annotated[list[LightIndex], Field(max_length=MAX_LIGHTS)] | None = Field(
+        default=None, description="light indices; default every light given"
+    )
+    diffuse: Literal["clamp", "signed", "none"] = "clamp"
+    attenuation: Literal["spot", "specular", "none"] = "spot"
+
+    @field_validator("lights")
+    @classmethod
+    def _unique(cls, v: list[int] | None) -> list[int] | None:
+        if v is not None and len(set(v)) != len(v):
+            raise ValueError(f"light indices must be unique, got {v}")
+        return v
+
+
+class LitChannel(Channel):
+    lighting: bool = True
+
+
+class Channels(Model):
+    color0: LitChannel = Field(default_factory=LitChannel)
+    alpha0: Channel = Field(default_factory=Channel)
+    color1: Channel = Field(default_factory=Channel)
+    alpha1: Channel = Field(default_factory=Channel)
+
+
+class Registers(Model):
+    material0: RGBA8 = Field(default_factory=lambda: [255, 255, 255, 255])
+    ambient0: RGBA8 = Field(default_factory=lambda: [0, 0, 0, 255])
+    material1: RGBA8 = Field(default_factory=lambda: [255, 255, 255, 255])
+    ambient1: RGBA8 = Field(default_factory=lambda: [0, 0, 0, 255])
+
+
+# ------------------------------------------------------------------------------ texgens, textures
+
+
+class Texgen(Model):
+    source: Literal["color0", "color1", "uv0", "uv1"] = "color0"
+    matrix: Annotated[list[Vec3], Field(min_length=2, max_length=2)] = Field(
+        default_factory=lambda: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
+        description="2x3, applied to uv sources only",
+    )
+
+
+class Texture(Model):
+    rows: (
+        Annotated[
+            list[Annotated[list[RGBA8], Field(min_length=1, max_length=MAX_TEXTURE_SIZE)]],
+            Field(min_length=1, max_length=MAX_TEXTURE_SIZE),
+        ]
+        | None
+    ) = None
+    png: str | None = Field(default=None, description="base64 PNG, RGBA8, no colour conversion")
+    mesh_image: Annotated[int, Field(ge=0)] | None = Field(
+        default=None, description="an image embedded in the glTF mesh, by index"
+    )
+    filter: Literal["nearest", "linear"] = "nearest"
+    wrap: Literal["clamp", "repeat", "mirror"] = "clamp"
+    texel_rule: Literal["seed", "gl"] = "seed"
+
+    @model_validator(mode="after")
+    def _one_source(self) -> Texture:
+        given = [k for k in ("rows", "png", "mesh_image") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise PydanticCustomError(
+                "value_error",
+                "give exactly one of rows, png, mesh_image; got {given}",
+                {"given": ", ".join(given) or "none"},
+            )
+        if self.rows is not None:
+            width = len(self.rows[0])
+            for j, row in enumerate(self.rows):
+                if len(row) != width:
+                    raise ValidationError.from_exception_data(
+                        "Texture",
+                        [_error(("rows", j), f"ragged rows: row {j} has {len(row)} texels, row 0 has {width}")],
+                    )
+        return self
+
+
+# ----------------------------------------------------------------------------------------- stages
+
+
+class StageOp(Model):
+    """One op of a stage; a field left out takes the preset's value."""
+
+    a: StageInput | None = None
+    b: StageInput | None = None
+    c: StageInput | None = None
+    d: StageInput | None = None
+    bias: float | None = None
+    scale: float | None = None
+
+    @field_validator("bias")
+    @classmethod
+    def _bias(cls, v: float | None) -> float | None:
+        if v is None:
+            return v
+        if v not in (0.0, 0.5, -0.5):
+            raise ValueError(f"bias must be 0, 0.5 or -0.5, got {v}")
+        return float(v)
+
+    @field_validator("scale")
+    @classmethod
+    def _scale(cls, v: float | None) -> float | None:
+        if v is None:
+            return v
+        if v not in (0.5, 1.0, 2.0, 4.0):
+            raise ValueError(f"scale must be 0.5, 1, 2 or 4, got {v}")
+        return float(v)
+
+
+class Stage(Model):
+    texgen: Annotated[int, Field(ge=0, le=MAX_TEXGENS - 1)] = 0
+    texture: Annotated[int, Field(ge=0, le=MAX_TEXTURES - 1)] = 0
+    raster: Literal["pair0", "pair1", "none"] = "pair0"
+    preset: Literal["modulate", "replace", "passclr", "decal", "blend"] = "modulate"
+    color: StageOp | None = None
+    alpha: StageOp | None = None
+    konst: RGBA8 = Field(default_factory=lambda: [255, 255, 255, 255])
+
+    @model_validator(mode="after")
+    def _alpha_inputs(self) -> Stage:
+        if self.alpha is not None:
+            for name in ("a", "b", "c", "d"):
+                v = getattr(self.alpha, name)
+                if v in ALPHA_ONLY_INVALID:
+                    raise ValidationError.from_exception_data(
+                        "Stage",
+                        [_error(("alpha", name), f"'{v}' is a colour-op input; the alpha op takes "
+                                "prev, texture, raster, konst, one, half, zero", v)],
+                    )
+        return self
+
+
+class Outputs(Model):
+    images: Annotated[list[ImageName], Field(max_length=7)] = Field(default_factory=lambda: ["final"])
+    vertices: bool = True
+    vertex_detail: bool = False
+
+    @field_validator("images")
+    @classmethod
+    def _unique(cls, v: list[str]) -> list[str]:
+        if len(set(v)) != len(v):
+            raise ValueError(f"image names must be unique, got {v}")
+        return v
+
+
+# ------------------------------------------------------------------------------------------ scene
+
+
+class Scene(Model):
+    mesh: Mesh
+    camera: Camera | None = Field(default=None, description="absent: the view frames the mesh")
+    image: Image = Field(default_factory=Image)
+    lights: Annotated[list[Light], Field(max_length=MAX_LIGHTS)] = Field(default_factory=_default_light)
+    channels: Channels = Field(default_factory=Channels)
+    registers: Registers = Field(default_factory=Registers)
+    texgens: Annotated[list[Texgen], Field(max_length=MAX_TEXGENS)] = Field(default_factory=list)
+    textures: Annotated[list[Texture], Field(max_length=MAX_TEXTURES)] = Field(default_factory=list)
+    stages: Annotated[list[Stage], Field(max_length=MAX_STAGES)] = Field(default_factory=list)
+    accuracy: Literal["hardware", "reference", "fast"] = "hardware"
+    lighting_rate: Literal["vertex", "pixel"] = "vertex"
+    outputs: Outputs = Field(default_factory=Outputs)
+
+    @model_validator(mode="after")
+    def _references(self) -> Scene:
+        errors: list[InitErrorDetails] = []
+        n_lights = len(self.lights)
+        for name in CHANNEL_NAMES:
+            ch: Channel = getattr(self.channels, name)
+            for k, i in enumerate(ch.lights or []):
+                if i >= n_lights:
+                    errors.append(
+                        _error(
+                            ("channels", name, "lights", k),
+                            f"light {i} is not in lights (which has {n_lights})",
+                            i,
+                        )
+                    )
+        for s, stage in enumerate(self.stages):
+            uses_texture = stage_uses_texture(stage)
+            explicit = stage.model_fields_set
+            if (uses_texture or "texgen" in explicit) and stage.texgen >= len(self.texgens):
+                errors.append(
+                    _error(
+                        ("stages", s, "texgen"),
+                        f"texgen {stage.texgen} is not in texgens (which has {len(self.texgens)})",
+                        stage.texgen,
+                    )
+                )
+            if (uses_texture or "texture" in explicit) and stage.texture >= len(self.textures):
+                errors.append(
+                    _error(
+                        ("stages", s, "texture"),
+                        f"texture {stage.texture} is not in textures (which has {len(self.textures)})",
+                        stage.texture,
+                    )
+                )
+        if not self.stages and self.textures and not self.texgens:
+            errors.append(
+                _error(
+                    ("texgens",),
+                    "a texture is given and no stages: the default stage samples texture 0 with "
+                    "texgen 0, so give at least one texgen",
+                )
+            )
+        if self.textures and any(t.mesh_image is not None for t in self.textures):
+            if self.mesh.arrays is not None or self.mesh.builtin is not None:
+                for t, tex in enumerate(self.textures):
+                    if tex.mesh_image is not None:
+                        errors.append(
+                            _error(("textures", t, "mesh_image"), "the mesh is not a glTF model")
+                        )
+        if errors:
+            raise ValidationError.from_exception_data("Scene", errors)
+        return self
+
+
+PRESET_OPS: dict[str, tuple[dict[str, str], dict[str, str]]] = {
+    # (colour op, alpha op) as (a, b, c, d) of out = d + (1-c)*a + c*b  (semantics.md section 8)
+    "modulate": (
+        {"a": "zero", "b": "texture", "c": "raster", "d": "zero"},
+        {"a": "zero", "b": "texture", "c": "raster", "d": "zero"},
+    ),
+    "replace": (
+        {"a": "zero", "b": "zero", "c": "zero", "d": "texture"},
+        {"a": "zero", "b": "zero", "c": "zero", "d": "texture"},
+    ),
+    "passclr": (
+        {"a": "zero", "b": "zero", "c": "zero", "d": "raster"},
+        {"a": "zero", "b": "zero", "c": "zero", "d": "raster"},
+    ),
+    # GX_DECAL: lerp(raster, texture, texture alpha); alpha from the raster.
+    "decal": (
+        {"a": "raster", "b": "texture", "c": "texture_alpha", "d": "zero"},
+        {"a": "zero", "b": "zero", "c": "zero", "d": "raster"},
+    ),
+    # GX_BLEND: raster*(1 - texture) + texture; alpha modulated.
+    "blend": (
+        {"a": "raster", "b": "one", "c": "texture", "d": "zero"},
+        {"a": "zero", "b": "texture", "c": "raster", "d": "zero"},
+    ),
+}
+
+
+def _merge(preset: dict[str, str], op: StageOp | None) -> dict[str, Any]:
+    out: dict[str, Any] = {**preset, "bias": 0.0, "scale": 1.0}
+    if op is not None:
+        out.update({k: v for k, v in op.model_dump().items() if v is not None})
+    return out
+
+
+def stage_ops(stage: Stage) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The stage's colour and alpha ops as dicts (a, b, c, d, bias, scale): the preset's, with
+    every field given in the stage's explicit `color` / `alpha` taking its place."""
+    colour, alpha = PRESET_OPS[stage.preset]
+    return _merge(colour, stage.color), _merge(alpha, stage.alpha)
+
+
+def stage_uses_texture(stage: Stage) -> bool:
+    colour, alpha = stage_ops(stage)
+    inputs = {op[n] for op in (colour, alpha) for n in ("a", "b", "c", "d")}
+    return bool(inputs & {"texture", "texture_alpha"})

@@ -1,0 +1,77 @@
+"""The `toonlit` command line: render, bench (and serve, batch as they arrive)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from renderer.errors import SceneError
+from schemas.parse import SceneInvalid, parse_scene, scene_error
+
+
+def _print_invalid(source: str, exc: SceneInvalid) -> None:
+    print(f"toonlit: {source}: invalid scene", file=sys.stderr)
+    for e in exc.errors:
+        loc = ".".join(str(p) for p in e["loc"]) or "(document)"
+        print(f"  {loc}: {e['msg']}", file=sys.stderr)
+
+
+def cmd_render(args: argparse.Namespace) -> int:
+    from service.render import render_document, write_outputs
+
+    path = Path(args.scene)
+    try:
+        text = path.read_bytes()
+    except OSError as e:
+        print(f"toonlit: cannot read {path}: {e.strerror}", file=sys.stderr)
+        return 2
+    try:
+        document = parse_scene(text, allow_file=True)
+        result = render_document(document, base_dir=path.parent.resolve())
+    except SceneInvalid as exc:
+        _print_invalid(str(path), exc)
+        return 2
+    except SceneError as exc:
+        _print_invalid(str(path), scene_error(exc))
+        return 2
+    written = write_outputs(result, Path(args.out))
+    for name in written:
+        print(Path(args.out) / name)
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from service import bench
+
+    report = bench.run(args.which, repeat=args.repeat)
+    print(json.dumps(report, indent=2) if args.json else bench.format_report(report))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="toonlit", description="Toon-lit rendering of glTF scenes.")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    r = sub.add_parser("render", help="render a scene file into a folder")
+    r.add_argument("scene", help="scene JSON (spec/api.md)")
+    r.add_argument("--out", default=".", help="output folder (default: .)")
+    r.set_defaults(func=cmd_render)
+
+    b = sub.add_parser("bench", help="benchmarks that print numbers")
+    b.add_argument("which", choices=["reference"], help="which benchmark")
+    b.add_argument("--repeat", type=int, default=5, help="timed repetitions (median reported)")
+    b.add_argument("--json", action="store_true", help="print the report as JSON")
+    b.set_defaults(func=cmd_bench)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    code: int = args.func(args)
+    return code
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

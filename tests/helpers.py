@@ -1,0 +1,43 @@
+"""Small builders shared by the tests: one-vertex scenes with an identity view."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from renderer import gx
+from renderer.gx.evaluate import VertexResult
+from renderer.scene import Scene
+from schemas.boundary import to_render_scene
+from schemas.parse import parse_scene
+
+# eye at the origin looking down -z with +y up: the view matrix is the identity
+IDENTITY_CAMERA = {"eye": [0.0, 0.0, 0.0], "target": [0.0, 0.0, -1.0], "up": [0.0, 1.0, 0.0]}
+
+
+def triangle_at(p: list[float], n: list[float]) -> dict[str, Any]:
+    """A tiny triangle whose first vertex is at p with normal n (all three share n)."""
+    q = [p, [p[0] + 1e-3, p[1], p[2]], [p[0], p[1] + 1e-3, p[2]]]
+    return {"arrays": {"positions": q, "normals": [n, n, n]}}
+
+
+def scene(doc: dict[str, Any]) -> Scene:
+    doc = {"camera": IDENTITY_CAMERA, **doc}
+    return to_render_scene(parse_scene(doc))
+
+
+def vertex0(doc: dict[str, Any], detail: bool = True) -> VertexResult:
+    return gx.evaluate(scene(doc), detail=detail)
+
+
+def view_light(**kw: Any) -> dict[str, Any]:
+    return {"space": "view", **kw}
+
+
+def lit(channel: str = "color0", **kw: Any) -> dict[str, Any]:
+    return {channel: {"lighting": True, **kw}}
+
+
+def first(arr: np.ndarray) -> Any:
+    return arr[0].tolist()

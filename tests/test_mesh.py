@@ -1,0 +1,350 @@
+"""Mesh loading: every shared model, glTF features, and each refusal."""
+
+from __future__ import annotations
+
+import json
+import struct
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from renderer import mesh as meshes
+from renderer.errors import LimitError, MeshError
+from tests.gltf_builder import TRI, Builder, pack_glb
+
+GLB_MODELS = [
+    "BoxInterleaved.glb", "BoxTextured.glb", "CesiumMilkTruck.glb", "Duck.glb", "boolean.glb",
+    "cubevc.glb", "monkey.glb", "nested.glb", "no_indices_3storybuilding.glb", "pins.glb",
+    "simple_pole.glb", "testplate.glb",
+]
+EXTERNAL = ["TestScene.gltf", "Mesh_PrimitiveMode_04.gltf"]
+EMBEDDED_JSON = ["rgb_cube_with_primitives.gltf"]
+
+
+# ---- an independent reader of POSITION data, the oracle for vertex order ----------------------
+
+
+def _glb_parts(data: bytes) -> tuple[dict[str, Any], bytes]:
+    (json_len,) = struct.unpack_from("<I", data, 12)
+    doc = json.loads(data[20 : 20 + json_len])
+    rest = 20 + json_len
+    for start in (rest + (-rest % 4), rest):  # some writers skip the chunk padding
+        if start + 8 <= len(data) and struct.unpack_from("<I", data, start + 4)[0] == 0x004E4942:
+            (n,) = struct.unpack_from("<I", data, start)
+            return doc, data[start + 8 : start + 8 + n]
+    return doc, b""
+
+
+def _trs(node: dict[str, Any]) -> np.ndarray:
+    if "matrix" in node:
+        return np.array(node["matrix"], dtype=float).reshape(4, 4, order="F")
+    x, y, z, w = node.get("rotation", [0, 0, 0, 1])
+    rot = np.array([[w * w + x * x - y * y - z * z, 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                    [2 * (x * y + w * z), w * w - x * x + y * y - z * z, 2 * (y * z - w * x)],
+                    [2 * (x * z - w * y), 2 * (y * z + w * x), w * w - x * x - y * y + z * z]])
+    out = np.eye(4)
+    out[:3, :3] = rot @ np.diag(node.get("scale", [1, 1, 1]))
+    out[:3, 3] = node.get("translation", [0, 0, 0])
+    return out
+
+
+def _positions_oracle(doc: dict[str, Any], buffers: list[bytes]) -> list[np.ndarray]:
+    """World POSITION arrays per primitive, in node-traversal order (recursive walk)."""
+    out: list[np.ndarray] = []
+
+    def walk(i: int, parent: np.ndarray) -> None:
+        node = doc["nodes"][i]
+        world = parent @ _trs(node)
+        if "mesh" in node:
+            for prim in doc["meshes"][node["mesh"]]["primitives"]:
+                acc = doc["accessors"][prim["attributes"]["POSITION"]]
+                view = doc["bufferViews"][acc["bufferView"]]
+                stride = view.get("byteStride", 12)
+                base = view.get("byteOffset", 0) + acc.get("byteOffset", 0)
+                buf = buffers[view["buffer"]]
+                pts = np.array([struct.unpack_from("<3f", buf, base + k * stride) for k in range(acc["count"])])
+                out.append(pts @ world[:3, :3].T + world[:3, 3])
+        for c in node.get("children", []):
+            walk(c, world)
+
+    for r in doc["scenes"][doc.get("scene", 0)]["nodes"]:
+        walk(r, np.eye(4))
+    return out
+
+
+def _oracle_for(path: Path) -> list[np.ndarray]:
+    data = path.read_bytes()
+    if path.suffix == ".glb":
+        doc, blob = _glb_parts(data)
+        buffers = [blob if "uri" not in b else b"" for b in doc["buffers"]]
+    else:
+        import base64
+
+        doc = json.loads(data)
+        buffers = []
+        for b in doc["buffers"]:
+            uri = b["uri"]
+            buffers.append(base64.b64decode(uri.split(",", 1)[1]) if uri.startswith("data:")
+                           else (path.parent / uri).read_bytes())
+    return _positions_oracle(doc, buffers)
+
+
+def _check_order(mesh: meshes.Mesh, path: Path) -> None:
+    prims = _oracle_for(path)
+    assert mesh.vertex_count == sum(p.shape[0] for p in prims)
+    np.testing.assert_allclose(mesh.positions[0], prims[0][0], rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(mesh.positions[-1], prims[-1][-1], rtol=1e-6, atol=1e-6)
+    offset = 0
+    for p in prims:  # every primitive lies where the traversal puts it
+        np.testing.assert_allclose(mesh.positions[offset : offset + p.shape[0]], p, rtol=1e-6, atol=1e-5)
+        offset += p.shape[0]
+
+
+@pytest.mark.parametrize("name", GLB_MODELS)
+def test_every_glb_model_loads_in_gltf_order(assets: Path, name: str) -> None:
+    mesh = meshes.from_glb((assets / name).read_bytes())
+    assert mesh.triangle_count > 0
+    assert np.isfinite(mesh.normals).all()
+    assert mesh.indices.max() < mesh.vertex_count
+    _check_order(mesh, assets / name)
+
+
+@pytest.mark.parametrize("name", EMBEDDED_JSON)
+def test_embedded_gltf_json_loads(assets: Path, name: str) -> None:
+    mesh = meshes.from_gltf(json.loads((assets / name).read_text()))
+    _check_order(mesh, assets / name)
+
+
+@pytest.mark.parametrize("name", EXTERNAL)
+def test_external_bin_loads_through_the_file_form_only(assets: Path, name: str) -> None:
+    doc = json.loads((assets / name).read_text())
+    with pytest.raises(MeshError) as exc:
+        meshes.from_gltf(doc)
+    assert exc.value.loc == ("mesh", "gltf", "buffers", 0, "uri")
+    assert "external URI" in exc.value.msg
+    mesh = meshes.load_file(str(assets / name))
+    _check_order(mesh, assets / name)
+
+
+def test_known_counts(assets: Path) -> None:
+    assert meshes.from_glb((assets / "Duck.glb").read_bytes()).vertex_count == 2399
+    assert meshes.from_glb((assets / "CesiumMilkTruck.glb").read_bytes()).vertex_count == 3564
+    assert meshes.from_glb((assets / "monkey.glb").read_bytes()).vertex_count == 1966
+
+
+def test_vertex_colours_become_8_bit(assets: Path) -> None:
+    mesh = meshes.from_glb((assets / "cubevc.glb").read_bytes())
+    assert mesh.colors0 is not None and mesh.colors0.dtype == np.uint8
+    assert mesh.colors0.shape == (mesh.vertex_count, 4)
+
+
+def test_missing_normals_are_computed_smooth(assets: Path) -> None:
+    mesh = meshes.from_glb((assets / "pins.glb").read_bytes())  # no NORMAL
+    lengths = np.linalg.norm(mesh.normals, axis=1)
+    assert np.allclose(lengths[lengths > 0], 1.0)
+    # vertices at the same position share one normal
+    _, first, inverse = np.unique(mesh.positions, axis=0, return_index=True, return_inverse=True)
+    np.testing.assert_allclose(mesh.normals, mesh.normals[first][inverse.reshape(-1)], atol=1e-12)
+
+
+def test_embedded_images_are_kept(assets: Path) -> None:
+    mesh = meshes.from_glb((assets / "Duck.glb").read_bytes())
+    assert len(mesh.images) == 1 and mesh.images[0][:4] == b"\x89PNG"
+
+
+# ---- features -----------------------------------------------------------------------------------
+
+
+def test_triangle_strip_and_fan_are_converted() -> None:
+    b = Builder()
+    quad = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0], [0, 2, 0]], dtype=np.float32)
+    b.mesh([{"attributes": {"POSITION": b.accessor(quad)}, "mode": 5}])
+    b.mesh([{"attributes": {"POSITION": b.accessor(quad)}, "mode": 6}])
+    mesh = meshes.from_gltf(b.gltf())
+    assert mesh.vertex_count == 10
+    # strip (glTF 2.0: v_i, v_{i+1+i%2}, v_{i+2-i%2}): (0,1,2), (1,3,2), (2,3,4); fan: (1,2,0), ...
+    assert mesh.indices.tolist() == [[0, 1, 2], [1, 3, 2], [2, 3, 4], [6, 7, 5], [7, 8, 5], [8, 9, 5]]
+
+
+def test_node_transforms_apply_to_positions_and_normals() -> None:
+    b = Builder()
+    normals = np.array([[0, 0, 1]] * 3, dtype=np.float32)
+    b.mesh([{"attributes": {"POSITION": b.accessor(TRI), "NORMAL": b.accessor(normals)}}],
+           {"translation": [10, 0, 0], "rotation": [0, 0.7071067811865476, 0, 0.7071067811865476], "scale": [2, 2, 2]})
+    mesh = meshes.from_gltf(b.gltf())
+    np.testing.assert_allclose(mesh.positions[1], [10, 0, -2], atol=1e-6)  # x axis rotated onto -z, doubled
+    np.testing.assert_allclose(mesh.normals[0], [1, 0, 0], atol=1e-6)
+
+
+def test_normalised_integer_accessors() -> None:
+    b = Builder()
+    col = np.array([[255, 0, 128, 255], [0, 255, 0, 64], [10, 20, 30, 40]], dtype=np.uint8)
+    uv = np.array([[0, 0], [65535, 32768], [65535, 65535]], dtype=np.uint16)
+    nrm = np.array([[0, 0, 127], [0, -128, 0], [127, 0, 0]], dtype=np.int8)
+    b.mesh([{"attributes": {"POSITION": b.accessor(TRI), "COLOR_0": b.accessor(col, normalized=True),
+                            "TEXCOORD_0": b.accessor(uv, normalized=True),
+                            "NORMAL": b.accessor(np.pad(nrm, ((0, 0), (0, 1)))[:, :3], normalized=True)}}])
+    mesh = meshes.from_gltf(b.gltf())
+    assert mesh.colors0 is not None and mesh.colors0.tolist() == col.tolist()
+    assert mesh.uv0 is not None
+    np.testing.assert_allclose(mesh.uv0[1], [1.0, 32768 / 65535])
+    np.testing.assert_allclose(mesh.normals[1], [0, -1, 0])  # -128 clamps to -1
+
+
+def test_sparse_accessor_is_applied() -> None:
+    b = Builder()
+    acc = b.accessor(TRI)
+    idx = b.view(np.array([2], dtype=np.uint16).tobytes())
+    val = b.view(np.array([[5, 5, 5]], dtype=np.float32).tobytes())
+    b.doc["accessors"][acc]["sparse"] = {"count": 1, "indices": {"bufferView": idx, "componentType": 5123},
+                                         "values": {"bufferView": val}}
+    b.mesh([{"attributes": {"POSITION": acc}}])
+    mesh = meshes.from_gltf(b.gltf())
+    assert mesh.positions[2].tolist() == [5, 5, 5]
+
+
+def test_sparse_accessor_without_buffer_view_starts_from_zeros() -> None:
+    b = Builder()
+    idx = b.view(np.array([0, 1, 2], dtype=np.uint8).tobytes())
+    val = b.view(TRI.tobytes())
+    b.doc["accessors"].append({"componentType": 5126, "count": 3, "type": "VEC3",
+                               "sparse": {"count": 3, "indices": {"bufferView": idx, "componentType": 5121},
+                                          "values": {"bufferView": val}}})
+    b.mesh([{"attributes": {"POSITION": 0}}])
+    assert meshes.from_gltf(b.gltf()).positions.tolist() == TRI.tolist()
+
+
+def test_interleaved_stride(assets: Path) -> None:
+    mesh = meshes.from_glb((assets / "BoxInterleaved.glb").read_bytes())
+    assert mesh.vertex_count == 24
+    np.testing.assert_allclose(np.linalg.norm(mesh.normals, axis=1), 1.0, atol=1e-6)
+
+
+# ---- refusals -----------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("uri", ["model.bin", "file:///etc/passwd", "http://example.com/a.bin", "/etc/passwd", "../x.bin"])
+def test_external_uri_in_gltf_json_is_refused(uri: str) -> None:
+    b = Builder()
+    b.mesh([{"attributes": {"POSITION": b.accessor(TRI)}}])
+    doc = b.gltf()
+    doc["buffers"][0]["uri"] = uri
+    with pytest.raises(MeshError, match="external URI") as exc:
+        meshes.from_gltf(doc)
+    assert exc.value.loc[-1] == "uri"
+
+
+def test_external_uri_in_glb_is_refused() -> None:
+    b = Builder()
+    b.mesh([{"attributes": {"POSITION": b.accessor(TRI)}}])
+    with pytest.raises(MeshError, match="external URI"):
+        meshes.from_glb(b.glb(buffer_uri="file:///etc/passwd"), source="glb")
+
+
+def test_external_image_uri_is_refused_before_any_decoding() -> None:
+    b = Builder()
+    b.mesh([{"attributes": {"POSITION": b.accessor(TRI)}}])
+    doc = b.gltf()
+    doc["images"] = [{"uri": "texture.png"}]
+    doc["buffers"][0]["uri"] = "data:application/octet-stream;base64,!!!not base64"
+    # the URI check comes first: the bad base64 is never reached
+    with pytest.raises(MeshError, match="external URI") as exc:
+        meshes.from_gltf(doc)
+    assert exc.value.loc == ("mesh", "gltf", "images", 0, "uri")
+
+
+@pytest.mark.parametrize("mode", [0, 1, 2, 3])
+def test_points_and_lines_are_refused(mode: int) -> None:
+    b = Builder()
+    b.mesh([{"attributes": {"POSITION": b.accessor(TRI)}, "mode": mode}])
+    with pytest.raises(MeshError, match="triangles only"):
+        meshes.from_gltf(b.gltf())
+
+
+def test_unknown_required_extension_is_refused() -> None:
+    b = Builder()
+    b.mesh([{"attributes": {"POSITION": b.accessor(TRI)}}])
+    doc = b.gltf()
+    doc["extensionsRequired"] = ["KHR_draco_mesh_compression"]
+    with pytest.raises(MeshError, match="KHR_draco_mesh_compression") as exc:
+        meshes.from_gltf(doc)
+    assert exc.value.loc[-1] == "extensionsRequired"
+
+
+def test_buffer_shorter_than_its_accessor_is_refused() -> None:
+    b = Builder()
+    acc = b.accessor(TRI)
+    b.doc["accessors"][acc]["count"] = 4  # one more vertex than the view holds
+    b.mesh([{"attributes": {"POSITION": acc}}])
+    with pytest.raises(MeshError, match="buffer shorter than its accessor"):
+        meshes.from_gltf(b.gltf())
+
+
+def test_truncated_glb_is_refused() -> None:
+    b = Builder()
+    b.mesh([{"attributes": {"POSITION": b.accessor(TRI)}}])
+    data = b.glb()
+    with pytest.raises(MeshError):
+        meshes.from_glb(data[:-20])
+    with pytest.raises(MeshError, match="magic"):
+        meshes.from_glb(b"not a glb at all, clearly")
+
+
+def test_index_out_of_range_is_refused() -> None:
+    b = Builder()
+    b.mesh([{"attributes": {"POSITION": b.accessor(TRI)}, "indices": b.accessor(np.array([0, 1, 3], dtype=np.uint16))}])
+    with pytest.raises(MeshError, match="out of range"):
+        meshes.from_gltf(b.gltf())
+
+
+def test_coordinates_beyond_the_bound_after_transforms() -> None:
+    b = Builder()
+    b.mesh([{"attributes": {"POSITION": b.accessor(TRI)}}], {"scale": [2e6, 2e6, 2e6]})
+    with pytest.raises(MeshError, match="beyond the bound"):
+        meshes.from_gltf(b.gltf())
+
+
+def test_vertex_limit() -> None:
+    with pytest.raises(LimitError, match="limit"):
+        meshes.builtin("sphere", 5, meshes.MeshLimits(max_vertices=1000))
+
+
+def test_file_form_stays_inside_the_model_folder(tmp_path: Path) -> None:
+    b = Builder()
+    b.mesh([{"attributes": {"POSITION": b.accessor(TRI)}}])
+    doc = b.gltf()
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "secret.bin").write_bytes(bytes(b.blob))
+    doc["buffers"][0]["uri"] = "../secret.bin"
+    (tmp_path / "sub" / "m.gltf").write_text(json.dumps(doc))
+    with pytest.raises(MeshError, match="outside"):
+        meshes.load_file(str(tmp_path / "sub" / "m.gltf"))
+    doc["buffers"][0]["uri"] = "ok.bin"
+    (tmp_path / "sub" / "ok.bin").write_bytes(bytes(b.blob))
+    (tmp_path / "sub" / "m.gltf").write_text(json.dumps(doc))
+    assert meshes.load_file(str(tmp_path / "sub" / "m.gltf")).vertex_count == 3
+
+
+# ---- builtins -----------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(("name", "detail", "count"), [("sphere", 0, 12), ("sphere", 5, 10242), ("sphere", 7, 163842),
+                                                       ("cube", 3, 24), ("torus", 2, 32 * 16), ("knot", 3, 256 * 16)])
+def test_builtins(name: str, detail: int, count: int) -> None:
+    mesh = meshes.builtin(name, detail)
+    assert mesh.vertex_count == count
+    np.testing.assert_allclose(np.linalg.norm(mesh.normals, axis=1), 1.0, atol=1e-9)
+    # outward normals: the triangles wind counter-clockwise seen from outside
+    tri = mesh.positions[mesh.indices]
+    face = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    assert (np.einsum("ij,ij->i", face, mesh.normals[mesh.indices[:, 0]]) > 0).mean() > 0.99
+
+
+def test_glb_with_padding_bytes() -> None:
+    b = Builder()
+    b.mesh([{"attributes": {"POSITION": b.accessor(TRI)}}])
+    doc = json.loads(json.dumps(b.doc))
+    doc["buffers"] = [{"byteLength": len(b.blob)}]
+    assert meshes.from_glb(pack_glb(doc, bytes(b.blob))).vertex_count == 3
