@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 import tempfile
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -20,7 +21,7 @@ from renderer.errors import SceneError
 _TMP_ROOT = "/dev/shm" if os.access("/dev/shm", os.W_OK) else None  # RAM-backed when possible
 
 
-def _oiio():  # type: ignore[no-untyped-def]
+def _oiio() -> Any:
     import OpenImageIO as oiio  # deferred: keeps `import renderer` light
 
     return oiio
@@ -54,7 +55,8 @@ def decode_image(
             spec = inp.spec()
             if spec.width > max_size or spec.height > max_size:
                 raise SceneError(
-                    loc, f"is {spec.width}x{spec.height}; textures are at most {max_size}x{max_size}"
+                    loc,
+                    f"is {spec.width}x{spec.height}; textures are at most {max_size}x{max_size}",
                 )
             pixels = inp.read_image(0, 0, 0, spec.nchannels, "uint8")
         finally:
@@ -67,7 +69,7 @@ def decode_image(
     elif arr.shape[2] == 2:  # grey + alpha
         arr = np.concatenate([np.repeat(arr[:, :, :1], 3, axis=2), arr[:, :, 1:]], axis=2)
     if arr.shape[2] == 3:
-        arr = np.concatenate([arr, np.full(arr.shape[:2] + (1,), 255, np.uint8)], axis=2)
+        arr = np.concatenate([arr, np.full((*arr.shape[:2], 1), 255, np.uint8)], axis=2)
     return np.ascontiguousarray(arr[:, :, :4])
 
 

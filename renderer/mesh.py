@@ -167,7 +167,10 @@ def builtin(name: str, detail: int, limits: MeshLimits | None = None) -> Mesh:
         idx = np.asarray(ico.faces, dtype=np.uint32)
         nor = normalize_rows(pos)
         uv = np.stack(
-            [0.5 + np.arctan2(pos[:, 0], pos[:, 2]) / (2 * np.pi), 0.5 + np.arcsin(np.clip(pos[:, 1], -1, 1)) / np.pi],
+            [
+                0.5 + np.arctan2(pos[:, 0], pos[:, 2]) / (2 * np.pi),
+                0.5 + np.arcsin(np.clip(pos[:, 1], -1, 1)) / np.pi,
+            ],
             -1,
         )
         return check_mesh(Mesh(pos, nor, idx, uv0=uv), limits)
@@ -184,9 +187,10 @@ def builtin(name: str, detail: int, limits: MeshLimits | None = None) -> Mesh:
         nu, nv = 32 << detail, 2 << detail
         t = np.arange(nu) * (2 * np.pi / nu)
 
-        def curve(t: F64) -> F64:
+        def curve(t: NDArray[np.floating[Any]]) -> F64:
             r = 0.55 + 0.25 * np.cos(3 * t)
-            return np.stack([r * np.cos(2 * t), r * np.sin(2 * t), 0.25 * np.sin(3 * t)], -1)
+            out: F64 = np.stack([r * np.cos(2 * t), r * np.sin(2 * t), 0.25 * np.sin(3 * t)], -1)
+            return out
 
         h = 1e-4
         c = curve(t)
@@ -200,7 +204,10 @@ def builtin(name: str, detail: int, limits: MeshLimits | None = None) -> Mesh:
         return check_mesh(Mesh(pos, nor, _grid_indices(nu, nv), uv0=uv), limits)
     if name == "cube":
         # 24 vertices: each face its own four, so every face keeps its flat normal.
-        pos_l, nor_l, uv_l, idx_l = [], [], [], []
+        pos_l: list[F64] = []
+        nor_l: list[F64] = []
+        uv_l: list[tuple[float, float]] = []
+        idx_l: list[tuple[int, int, int]] = []
         for axis in range(3):
             for sign in (1.0, -1.0):
                 n = np.zeros(3)
@@ -316,14 +323,20 @@ def _check_uris(doc: dict[str, Any], resolver: Resolver | None, source: str) -> 
 
 
 class _Gltf:
-    def __init__(self, doc: dict[str, Any], binary: bytes | None, resolver: Resolver | None, source: str):
+    def __init__(
+        self, doc: dict[str, Any], binary: bytes | None, resolver: Resolver | None, source: str
+    ):
         self.doc = doc
         self.source = source
         asset = doc.get("asset")
         if not isinstance(asset, dict) or not str(asset.get("version", "")).startswith("2"):
-            raise MeshError("not a glTF 2.0 document (asset.version must be 2.x)", ("mesh", source, "asset"))
+            raise MeshError(
+                "not a glTF 2.0 document (asset.version must be 2.x)", ("mesh", source, "asset")
+            )
         required = doc.get("extensionsRequired", [])
-        unsupported = sorted(set(required) - SUPPORTED_EXTENSIONS) if isinstance(required, list) else ["?"]
+        unsupported = (
+            sorted(set(required) - SUPPORTED_EXTENSIONS) if isinstance(required, list) else ["?"]
+        )
         if unsupported:
             raise MeshError(
                 f"requires unsupported extensions {unsupported}; supported: {sorted(SUPPORTED_EXTENSIONS)}",
@@ -335,7 +348,10 @@ class _Gltf:
             uri = buf.get("uri")
             if uri is None:
                 if binary is None:
-                    raise MeshError("buffer has no uri and there is no GLB binary chunk", ("mesh", source, "buffers", i))
+                    raise MeshError(
+                        "buffer has no uri and there is no GLB binary chunk",
+                        ("mesh", source, "buffers", i),
+                    )
                 data = binary
             elif uri.startswith("data:"):
                 data = _decode_data_uri(uri, f"buffers[{i}]")
@@ -368,7 +384,9 @@ class _Gltf:
         view = self._get("bufferViews", i)
         b = view.get("buffer")
         if not isinstance(b, int) or not 0 <= b < len(self.buffers):
-            raise MeshError(f"bufferViews[{i}] names a missing buffer", ("mesh", self.source, "bufferViews", i))
+            raise MeshError(
+                f"bufferViews[{i}] names a missing buffer", ("mesh", self.source, "bufferViews", i)
+            )
         start = int(view.get("byteOffset", 0))
         length = int(view["byteLength"])
         data = self.buffers[b]
@@ -380,7 +398,9 @@ class _Gltf:
         stride = view.get("byteStride")
         return memoryview(data)[start : start + length], (int(stride) if stride else None)
 
-    def _read(self, view_index: int, offset: int, ctype: int, ncomp: int, count: int, where: str) -> NDArray[Any]:
+    def _read(
+        self, view_index: int, offset: int, ctype: int, ncomp: int, count: int, where: str
+    ) -> NDArray[Any]:
         dtype, _ = _COMPONENTS[ctype]
         itemsize = np.dtype(dtype).itemsize
         elem = itemsize * ncomp
@@ -410,13 +430,20 @@ class _Gltf:
         where = f"accessors[{i}]"
         ctype = acc.get("componentType")
         if ctype not in _COMPONENTS:
-            raise MeshError(f"{where} has unknown componentType {ctype}", ("mesh", self.source, "accessors", i))
+            raise MeshError(
+                f"{where} has unknown componentType {ctype}", ("mesh", self.source, "accessors", i)
+            )
         ncomp = _TYPE_SIZE.get(acc.get("type", ""), 0)
         if not ncomp:
-            raise MeshError(f"{where} has unknown type {acc.get('type')!r}", ("mesh", self.source, "accessors", i))
+            raise MeshError(
+                f"{where} has unknown type {acc.get('type')!r}",
+                ("mesh", self.source, "accessors", i),
+            )
         count = int(acc.get("count", 0))
         if "bufferView" in acc:
-            data = self._read(acc["bufferView"], int(acc.get("byteOffset", 0)), ctype, ncomp, count, where).copy()
+            data = self._read(
+                acc["bufferView"], int(acc.get("byteOffset", 0)), ctype, ncomp, count, where
+            ).copy()
         else:
             data = np.zeros((count, ncomp), dtype=_COMPONENTS[ctype][0])
         sparse = acc.get("sparse")
@@ -425,13 +452,33 @@ class _Gltf:
             ind = sparse["indices"]
             ictype = ind.get("componentType")
             if ictype not in (5121, 5123, 5125):
-                raise MeshError(f"{where}: sparse indices must be unsigned", ("mesh", self.source, "accessors", i))
-            idx = self._read(ind["bufferView"], int(ind.get("byteOffset", 0)), ictype, 1, n, where + ".sparse.indices")
+                raise MeshError(
+                    f"{where}: sparse indices must be unsigned",
+                    ("mesh", self.source, "accessors", i),
+                )
+            idx = self._read(
+                ind["bufferView"],
+                int(ind.get("byteOffset", 0)),
+                ictype,
+                1,
+                n,
+                where + ".sparse.indices",
+            )
             vals = sparse["values"]
-            values = self._read(vals["bufferView"], int(vals.get("byteOffset", 0)), ctype, ncomp, n, where + ".sparse.values")
+            values = self._read(
+                vals["bufferView"],
+                int(vals.get("byteOffset", 0)),
+                ctype,
+                ncomp,
+                n,
+                where + ".sparse.values",
+            )
             idx = idx.reshape(-1).astype(np.int64)
             if n and (idx.max() >= count):
-                raise MeshError(f"{where}: sparse index beyond count {count}", ("mesh", self.source, "accessors", i))
+                raise MeshError(
+                    f"{where}: sparse index beyond count {count}",
+                    ("mesh", self.source, "accessors", i),
+                )
             data[idx] = values
         if not as_float:
             return data
@@ -442,7 +489,9 @@ class _Gltf:
             if ctype in (5120, 5122):
                 out = np.maximum(out, -1.0)  # glTF: signed normalised values clamp at -1
         if not np.isfinite(out).all():
-            raise MeshError(f"{where} holds a NaN or infinite value", ("mesh", self.source, "accessors", i))
+            raise MeshError(
+                f"{where} holds a NaN or infinite value", ("mesh", self.source, "accessors", i)
+            )
         return out
 
     def images(self) -> tuple[bytes, ...]:
@@ -473,7 +522,9 @@ class _Gltf:
         while stack:
             i, parent, depth = stack.pop()
             if depth > 64:
-                raise MeshError("node hierarchy deeper than 64 (or cyclic)", ("mesh", self.source, "nodes"))
+                raise MeshError(
+                    "node hierarchy deeper than 64 (or cyclic)", ("mesh", self.source, "nodes")
+                )
             node = self._get("nodes", i)
             world = parent @ _local_matrix(node)
             yield node, world
@@ -500,7 +551,9 @@ def _local_matrix(node: dict[str, Any]) -> F64:
     return m
 
 
-def _triangles(mode: int, idx: NDArray[np.int64], where: tuple[str | int, ...]) -> NDArray[np.int64]:
+def _triangles(
+    mode: int, idx: NDArray[np.int64], where: tuple[str | int, ...]
+) -> NDArray[np.int64]:
     if mode == 4:
         if idx.size % 3:
             raise MeshError(f"triangle list of {idx.size} indices is not a multiple of 3", where)
@@ -519,7 +572,9 @@ def _triangles(mode: int, idx: NDArray[np.int64], where: tuple[str | int, ...]) 
         k = np.arange(n)
         return np.stack([idx[k + 1], idx[k + 2], np.full(n, idx[0])], -1)
     names = {0: "points", 1: "lines", 2: "line loop", 3: "line strip"}
-    raise MeshError(f"primitive mode {mode} ({names.get(mode, 'unknown')}) refused: triangles only", where)
+    raise MeshError(
+        f"primitive mode {mode} ({names.get(mode, 'unknown')}) refused: triangles only", where
+    )
 
 
 def _colors(arr: F64) -> NDArray[np.uint8]:
@@ -552,9 +607,20 @@ def from_gltf(
         if "mesh" not in node:
             continue
         mesh = g._get("meshes", node["mesh"])
-        normal_m = np.linalg.inv(world[:3, :3]).T if abs(np.linalg.det(world[:3, :3])) > 1e-300 else np.zeros((3, 3))
+        normal_m = (
+            np.linalg.inv(world[:3, :3]).T
+            if abs(np.linalg.det(world[:3, :3])) > 1e-300
+            else np.zeros((3, 3))
+        )
         for p, prim in enumerate(mesh.get("primitives", [])):
-            where: tuple[str | int, ...] = ("mesh", source, "meshes", int(node["mesh"]), "primitives", p)
+            where: tuple[str | int, ...] = (
+                "mesh",
+                source,
+                "meshes",
+                int(node["mesh"]),
+                "primitives",
+                p,
+            )
             mode = int(prim.get("mode", 4))
             if mode not in (4, 5, 6):
                 _triangles(mode, np.zeros(0, dtype=np.int64), where)
@@ -564,7 +630,9 @@ def from_gltf(
             pos = g.accessor(attrs["POSITION"])[:, :3]
             n = pos.shape[0]
             if limits is not None and base + n > limits.max_vertices:
-                raise LimitError(("mesh",), f"has more than {limits.max_vertices} vertices (the limit)")
+                raise LimitError(
+                    ("mesh",), f"has more than {limits.max_vertices} vertices (the limit)"
+                )
             if "indices" in prim:
                 raw = g.accessor(prim["indices"], as_float=False).reshape(-1).astype(np.int64)
                 if raw.size and (raw.min() < 0 or raw.max() >= n):
@@ -593,7 +661,10 @@ def from_gltf(
         if all(x is None for x in parts):
             return None
         return np.concatenate(
-            [x if x is not None else np.full((s, width), fill, dtype=dtype) for x, s in zip(parts, sizes, strict=True)]
+            [
+                x if x is not None else np.full((s, width), fill, dtype=dtype)
+                for x, s in zip(parts, sizes, strict=True)
+            ]
         ).astype(dtype)
 
     return check_mesh(
@@ -612,7 +683,11 @@ def from_gltf(
 
 
 def from_glb(
-    data: bytes, *, resolver: Resolver | None = None, limits: MeshLimits | None = None, source: str = "glb"
+    data: bytes,
+    *,
+    resolver: Resolver | None = None,
+    limits: MeshLimits | None = None,
+    source: str = "glb",
 ) -> Mesh:
     doc, binary = parse_glb(data)
     return from_gltf(doc, binary, resolver=resolver, limits=limits, source=source)
@@ -641,14 +716,18 @@ def load_file(path: str, *, limits: MeshLimits | None = None) -> Mesh:
         from urllib.parse import unquote, urlparse
 
         if urlparse(uri).scheme:
-            raise MeshError(f"URI {uri!r} refused: only relative file names and data: URIs", ("mesh", "file"))
+            raise MeshError(
+                f"URI {uri!r} refused: only relative file names and data: URIs", ("mesh", "file")
+            )
         target = (root / unquote(uri)).resolve()
         if not target.is_relative_to(root):
             raise MeshError(f"URI {uri!r} points outside the model's folder", ("mesh", "file"))
         try:
             return target.read_bytes()
         except OSError as e:
-            raise MeshError(f"cannot read {uri!r} next to the model: {e.strerror}", ("mesh", "file")) from None
+            raise MeshError(
+                f"cannot read {uri!r} next to the model: {e.strerror}", ("mesh", "file")
+            ) from None
 
     if data[:4] == _GLB_MAGIC:
         return from_glb(data, resolver=resolver, limits=limits, source="file")

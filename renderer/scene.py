@@ -41,10 +41,6 @@ class Channel:
     diffuse: Literal["none", "signed", "clamp"]
     attenuation: Literal["none", "spot", "specular"]
 
-    @property
-    def is_alpha(self) -> bool:  # pragma: no cover - trivial
-        return False
-
 
 @dataclass(frozen=True)
 class Texgen:

@@ -188,7 +188,9 @@ def make_texture(t: int, tex: doc.Texture, mesh: meshes.Mesh) -> Texture:
     if tex.rows is not None:
         texels = np.array(tex.rows, dtype=np.uint8)
     elif tex.png is not None:
-        texels = decode_image(meshes.decode_base64(tex.png, ("textures", t, "png")), ("textures", t, "png"))
+        texels = decode_image(
+            meshes.decode_base64(tex.png, ("textures", t, "png")), ("textures", t, "png")
+        )
     else:
         assert tex.mesh_image is not None
         if tex.mesh_image >= len(mesh.images) or not mesh.images[tex.mesh_image]:
@@ -219,7 +221,9 @@ def to_render_scene(
         ch: doc.Channel = getattr(document.channels, name)
         mask = tuple(sorted(ch.lights)) if ch.lights is not None else tuple(range(len(lights)))
         channels.append(
-            Channel(ch.lighting, ch.material_source, ch.ambient_source, mask, ch.diffuse, ch.attenuation)
+            Channel(
+                ch.lighting, ch.material_source, ch.ambient_source, mask, ch.diffuse, ch.attenuation
+            )
         )
     r = document.registers
 

@@ -16,7 +16,9 @@ class SceneInvalid(Exception):
     def __init__(self, errors: list[dict[str, Any]], malformed: bool = False) -> None:
         self.errors = errors
         self.malformed = malformed  # not JSON at all (400) rather than an invalid scene (422)
-        super().__init__("; ".join(f"{'.'.join(map(str, e['loc'])) or '(document)'}: {e['msg']}" for e in errors))
+        super().__init__(
+            "; ".join(f"{'.'.join(map(str, e['loc'])) or '(document)'}: {e['msg']}" for e in errors)
+        )
 
 
 def _clean_loc(loc: tuple[Any, ...]) -> list[str | int]:

@@ -104,7 +104,10 @@ class MeshArrays(Model):
         if self.indices is None:
             if n % 3:
                 errors.append(
-                    _error(("positions",), f"without indices the count must be a multiple of 3, got {n}")
+                    _error(
+                        ("positions",),
+                        f"without indices the count must be a multiple of 3, got {n}",
+                    )
                 )
         else:
             if len(self.indices) % 3:
@@ -147,7 +150,9 @@ class Mesh(Model):
 
     @model_validator(mode="after")
     def _one_source(self, info: ValidationInfo) -> Mesh:
-        given = [k for k in ("glb", "gltf", "arrays", "builtin", "file") if getattr(self, k) is not None]
+        given = [
+            k for k in ("glb", "gltf", "arrays", "builtin", "file") if getattr(self, k) is not None
+        ]
         if len(given) != 1:
             raise PydanticCustomError(
                 "value_error",
@@ -192,7 +197,9 @@ class Camera(Model):
         for name in ("eye", "target"):
             v = getattr(self, name)
             if max(abs(x) for x in v) > MAX_CAMERA_COORD:
-                errors.append(_error((name,), f"coordinate beyond the bound {MAX_CAMERA_COORD:g}", v))
+                errors.append(
+                    _error((name,), f"coordinate beyond the bound {MAX_CAMERA_COORD:g}", v)
+                )
         view = [t - e for t, e in zip(self.target, self.eye, strict=True)]
         dist = _norm(view)
         if dist < 1e-9:
@@ -209,7 +216,9 @@ class Camera(Model):
             if _norm(cross) <= 1e-9 * dist * _norm(u):
                 errors.append(_error(("up",), "up is parallel to the view direction", self.up))
         if self.near >= self.far:
-            errors.append(_error(("near",), f"near ({self.near}) must be less than far ({self.far})"))
+            errors.append(
+                _error(("near",), f"near ({self.near}) must be less than far ({self.far})")
+            )
         if errors:
             raise ValidationError.from_exception_data("Camera", errors)
         return self
@@ -261,7 +270,9 @@ class Light(Model):
         if self.position is not None and _norm(self.position) > MAX_LIGHT_POSITION:
             errors.append(
                 _error(
-                    ("position",), f"|position| is beyond the bound {MAX_LIGHT_POSITION:g}", self.position
+                    ("position",),
+                    f"|position| is beyond the bound {MAX_LIGHT_POSITION:g}",
+                    self.position,
                 )
             )
         if self.direction is not None and _norm(self.direction) < 1e-12:
@@ -356,7 +367,12 @@ class Texture(Model):
                 if len(row) != width:
                     raise ValidationError.from_exception_data(
                         "Texture",
-                        [_error(("rows", j), f"ragged rows: row {j} has {len(row)} texels, row 0 has {width}")],
+                        [
+                            _error(
+                                ("rows", j),
+                                f"ragged rows: row {j} has {len(row)} texels, row 0 has {width}",
+                            )
+                        ],
                     )
         return self
 
@@ -410,14 +426,22 @@ class Stage(Model):
                 if v in ALPHA_ONLY_INVALID:
                     raise ValidationError.from_exception_data(
                         "Stage",
-                        [_error(("alpha", name), f"'{v}' is a colour-op input; the alpha op takes "
-                                "prev, texture, raster, konst, one, half, zero", v)],
+                        [
+                            _error(
+                                ("alpha", name),
+                                f"'{v}' is a colour-op input; the alpha op takes "
+                                "prev, texture, raster, konst, one, half, zero",
+                                v,
+                            )
+                        ],
                     )
         return self
 
 
 class Outputs(Model):
-    images: Annotated[list[ImageName], Field(max_length=7)] = Field(default_factory=lambda: ["final"])
+    images: Annotated[list[ImageName], Field(max_length=7)] = Field(
+        default_factory=lambda: list[ImageName](["final"])
+    )
     vertices: bool = True
     vertex_detail: bool = False
 
@@ -436,7 +460,9 @@ class Scene(Model):
     mesh: Mesh
     camera: Camera | None = Field(default=None, description="absent: the view frames the mesh")
     image: Image = Field(default_factory=Image)
-    lights: Annotated[list[Light], Field(max_length=MAX_LIGHTS)] = Field(default_factory=_default_light)
+    lights: Annotated[list[Light], Field(max_length=MAX_LIGHTS)] = Field(
+        default_factory=_default_light
+    )
     channels: Channels = Field(default_factory=Channels)
     registers: Registers = Field(default_factory=Registers)
     texgens: Annotated[list[Texgen], Field(max_length=MAX_TEXGENS)] = Field(default_factory=list)
@@ -488,13 +514,12 @@ class Scene(Model):
                     "texgen 0, so give at least one texgen",
                 )
             )
-        if self.textures and any(t.mesh_image is not None for t in self.textures):
-            if self.mesh.arrays is not None or self.mesh.builtin is not None:
-                for t, tex in enumerate(self.textures):
-                    if tex.mesh_image is not None:
-                        errors.append(
-                            _error(("textures", t, "mesh_image"), "the mesh is not a glTF model")
-                        )
+        if self.mesh.arrays is not None or self.mesh.builtin is not None:
+            for t, tex in enumerate(self.textures):
+                if tex.mesh_image is not None:
+                    errors.append(
+                        _error(("textures", t, "mesh_image"), "the mesh is not a glTF model")
+                    )
         if errors:
             raise ValidationError.from_exception_data("Scene", errors)
         return self

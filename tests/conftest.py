@@ -13,5 +13,7 @@ EXAMPLES = ROOT / "examples"
 @pytest.fixture(scope="session")
 def assets() -> Path:
     if not ASSETS.is_dir():
-        pytest.fail(f"the shared test models are missing: {ASSETS} (CI lays ../shared beside the clone)")
+        pytest.fail(
+            f"the shared test models are missing: {ASSETS} (CI lays ../shared beside the clone)"
+        )
     return ASSETS

@@ -9,29 +9,49 @@ from typing import Any
 
 import numpy as np
 
-CTYPE = {np.dtype(np.float32): 5126, np.dtype(np.uint8): 5121, np.dtype(np.uint16): 5123,
-         np.dtype(np.uint32): 5125, np.dtype(np.int8): 5120, np.dtype(np.int16): 5122}
+CTYPE = {
+    np.dtype(np.float32): 5126,
+    np.dtype(np.uint8): 5121,
+    np.dtype(np.uint16): 5123,
+    np.dtype(np.uint32): 5125,
+    np.dtype(np.int8): 5120,
+    np.dtype(np.int16): 5122,
+}
 TYPES = {1: "SCALAR", 2: "VEC2", 3: "VEC3", 4: "VEC4"}
 
 
 class Builder:
     def __init__(self) -> None:
         self.blob = bytearray()
-        self.doc: dict[str, Any] = {"asset": {"version": "2.0"}, "bufferViews": [], "accessors": [],
-                                    "meshes": [], "nodes": [], "scenes": [{"nodes": []}], "scene": 0}
+        self.doc: dict[str, Any] = {
+            "asset": {"version": "2.0"},
+            "bufferViews": [],
+            "accessors": [],
+            "meshes": [],
+            "nodes": [],
+            "scenes": [{"nodes": []}],
+            "scene": 0,
+        }
 
     def view(self, data: bytes) -> int:
         while len(self.blob) % 4:
             self.blob.append(0)
-        self.doc["bufferViews"].append({"buffer": 0, "byteOffset": len(self.blob), "byteLength": len(data)})
+        self.doc["bufferViews"].append(
+            {"buffer": 0, "byteOffset": len(self.blob), "byteLength": len(data)}
+        )
         self.blob += data
         return len(self.doc["bufferViews"]) - 1
 
     def accessor(self, arr: np.ndarray, normalized: bool = False, **extra: Any) -> int:
         arr = np.ascontiguousarray(arr)
         ncomp = 1 if arr.ndim == 1 else arr.shape[1]
-        acc = {"bufferView": self.view(arr.tobytes()), "componentType": CTYPE[arr.dtype],
-               "count": arr.shape[0], "type": TYPES[ncomp], **extra}
+        acc = {
+            "bufferView": self.view(arr.tobytes()),
+            "componentType": CTYPE[arr.dtype],
+            "count": arr.shape[0],
+            "type": TYPES[ncomp],
+            **extra,
+        }
         if normalized:
             acc["normalized"] = True
         self.doc["accessors"].append(acc)
@@ -61,7 +81,12 @@ def pack_glb(doc: dict[str, Any], blob: bytes) -> bytes:
     js = json.dumps(doc).encode()
     js += b" " * (-len(js) % 4)
     blob = blob + b"\0" * (-len(blob) % 4)
-    body = struct.pack("<II", len(js), 0x4E4F534A) + js + struct.pack("<II", len(blob), 0x004E4942) + blob
+    body = (
+        struct.pack("<II", len(js), 0x4E4F534A)
+        + js
+        + struct.pack("<II", len(blob), 0x004E4942)
+        + blob
+    )
     return b"glTF" + struct.pack("<II", 2, 12 + len(body)) + body
 
 

@@ -26,8 +26,11 @@ def run(mesh: dict, lights: list[dict], channel: dict, registers: dict | None = 
 
 def test_vertex_exactly_at_a_light_uses_the_normal() -> None:
     # L falls back to N and d to 0: clamp diffuse N.N = 1, spot attenuation a0 / k0 = 1
-    r = run(triangle_at([0.0, 0.0, -2.0], [0.0, 0.0, 1.0]), [{"kind": "point", "position": [0.0, 0.0, -2.0]}],
-            {"diffuse": "clamp", "attenuation": "spot"})
+    r = run(
+        triangle_at([0.0, 0.0, -2.0], [0.0, 0.0, 1.0]),
+        [{"kind": "point", "position": [0.0, 0.0, -2.0]}],
+        {"diffuse": "clamp", "attenuation": "spot"},
+    )
     att, dif = r.channels["color0"].lights[0]
     assert (att[0], dif[0]) == (1.0, 1.0)
     assert r.channels["color0"].out[0].tolist() == [255, 255, 255]
@@ -38,8 +41,15 @@ def test_vertex_at_spot_light_with_distance_uses_k0() -> None:
     # d = 0: the denominator is k0 alone; x = max(0, N.D) with L = N
     r = run(
         triangle_at([1.0, 1.0, -1.0], [0.0, 0.0, 1.0]),
-        [{"kind": "spot", "position": [1.0, 1.0, -1.0], "direction": [0.0, 0.0, -1.0],
-          "a": [0.25, 0.5, 0.0], "k": [2.0, 5.0, 5.0]}],
+        [
+            {
+                "kind": "spot",
+                "position": [1.0, 1.0, -1.0],
+                "direction": [0.0, 0.0, -1.0],
+                "a": [0.25, 0.5, 0.0],
+                "k": [2.0, 5.0, 5.0],
+            }
+        ],
         {"diffuse": "none", "attenuation": "spot"},
     )
     att, _ = r.channels["color0"].lights[0]
@@ -54,17 +64,36 @@ def test_zero_normal_makes_every_n_dot_term_zero() -> None:
         assert r.normal_eye[0].tolist() == [0.0, 0.0, 0.0]
         assert r.channels["color0"].lights[0][1][0] == expected
     # specular attenuation: N.L > 0 fails, so x = 0 and att = a0 / k0
-    r = run(mesh, [{"kind": "specular", "direction": [0.0, 0.0, -1.0], "a": [0.5, 1.0, 1.0], "k": [2.0, 0.0, 0.0]}],
-            {"diffuse": "none", "attenuation": "specular"})
+    r = run(
+        mesh,
+        [
+            {
+                "kind": "specular",
+                "direction": [0.0, 0.0, -1.0],
+                "a": [0.5, 1.0, 1.0],
+                "k": [2.0, 0.0, 0.0],
+            }
+        ],
+        {"diffuse": "none", "attenuation": "specular"},
+    )
     assert r.channels["color0"].lights[0][0][0] == 0.25
 
 
 def test_all_zero_k_divides_safely() -> None:
     # |den| < 1e-20: att = 1 where the numerator is positive, else 0
-    mesh = {"arrays": {"positions": [[0.0, 0.0, -1.0], [0.0, 5.0, 0.0], [1.0, 0.0, -1.0]],
-                       "normals": [[0.0, 0.0, 1.0]] * 3}}
-    spot = {"kind": "spot", "position": [0.0, 0.0, 0.0], "direction": [0.0, 0.0, -1.0],
-            "spot": {"cutoff": 30.0, "fn": "cos"}, "k": [0.0, 0.0, 0.0]}
+    mesh = {
+        "arrays": {
+            "positions": [[0.0, 0.0, -1.0], [0.0, 5.0, 0.0], [1.0, 0.0, -1.0]],
+            "normals": [[0.0, 0.0, 1.0]] * 3,
+        }
+    }
+    spot = {
+        "kind": "spot",
+        "position": [0.0, 0.0, 0.0],
+        "direction": [0.0, 0.0, -1.0],
+        "spot": {"cutoff": 30.0, "fn": "cos"},
+        "k": [0.0, 0.0, 0.0],
+    }
     r = run(mesh, [spot], {"diffuse": "none", "attenuation": "spot"})
     att = r.channels["color0"].lights[0][0]
     assert att[0] == 1.0  # on the axis: numerator 1 > 0
@@ -74,11 +103,24 @@ def test_all_zero_k_divides_safely() -> None:
 
 def test_denominator_vanishing_at_one_vertex() -> None:
     # k = (1, -1, 0): den = 1 - d vanishes at d = 1 exactly; elsewhere it is used as is
-    mesh = {"arrays": {"positions": [[0.0, 0.0, -1.0], [0.0, 0.0, -2.0], [0.0, 0.0, -0.5]],
-                       "normals": [[0.0, 0.0, 1.0]] * 3}}
-    spot = {"kind": "spot", "position": [0.0, 0.0, 0.0], "direction": [0.0, 0.0, -1.0], "k": [1.0, -1.0, 0.0]}
-    r = run(mesh, [spot], {"diffuse": "none", "attenuation": "spot"},
-            registers={"material0": WHITE, "ambient0": [100, 100, 100, 255]})
+    mesh = {
+        "arrays": {
+            "positions": [[0.0, 0.0, -1.0], [0.0, 0.0, -2.0], [0.0, 0.0, -0.5]],
+            "normals": [[0.0, 0.0, 1.0]] * 3,
+        }
+    }
+    spot = {
+        "kind": "spot",
+        "position": [0.0, 0.0, 0.0],
+        "direction": [0.0, 0.0, -1.0],
+        "k": [1.0, -1.0, 0.0],
+    }
+    r = run(
+        mesh,
+        [spot],
+        {"diffuse": "none", "attenuation": "spot"},
+        registers={"material0": WHITE, "ambient0": [100, 100, 100, 255]},
+    )
     att = r.channels["color0"].lights[0][0]
     assert att.tolist() == [1.0, -1.0, 2.0]
     # att 1 and 2 clamp to S = 1: Lq = 255 passes M = 255; att -1 cancels ambient 100 -> 0
@@ -87,8 +129,12 @@ def test_denominator_vanishing_at_one_vertex() -> None:
 
 def test_shininess_zero_is_zero_over_zero() -> None:
     # K = (0, 0, 1): back-facing x = 0 gives 0/0 -> 0 (numerator not > 0); front-facing x^2/x^2 = 1
-    mesh = {"arrays": {"positions": [[0.0, 0.0, -1.0], [1.0, 0.0, -1.0], [0.0, 1.0, -1.0]],
-                       "normals": [[0.0, 0.0, -1.0], [0.0, 0.6, 0.8], [0.0, 0.6, 0.8]]}}
+    mesh = {
+        "arrays": {
+            "positions": [[0.0, 0.0, -1.0], [1.0, 0.0, -1.0], [0.0, 1.0, -1.0]],
+            "normals": [[0.0, 0.0, -1.0], [0.0, 0.6, 0.8], [0.0, 0.6, 0.8]],
+        }
+    }
     spec = {"kind": "specular", "direction": [0.0, -1.0, -1.0], "shininess": 0.0}
     r = run(mesh, [spec], {"diffuse": "none", "attenuation": "specular"})
     att = r.channels["color0"].lights[0][0]
@@ -98,11 +144,20 @@ def test_shininess_zero_is_zero_over_zero() -> None:
 
 def test_flat_spot_saturates() -> None:
     # flat, cutoff 30: 1000 (1 - cos 30) = 133.97 times the light on the axis; S clamps to 1
-    r = run(triangle_at([0.0, 0.0, -1.0], [0.0, 0.0, 1.0]),
-            [{"kind": "spot", "position": [0.0, 0.0, 0.0], "direction": [0.0, 0.0, -1.0],
-              "color": [64, 64, 64, 255], "spot": {"cutoff": 30.0, "fn": "flat"}}],
-            {"diffuse": "none", "attenuation": "spot"},
-            registers={"material0": [200, 100, 7, 255], "ambient0": [0, 0, 0, 255]})
+    r = run(
+        triangle_at([0.0, 0.0, -1.0], [0.0, 0.0, 1.0]),
+        [
+            {
+                "kind": "spot",
+                "position": [0.0, 0.0, 0.0],
+                "direction": [0.0, 0.0, -1.0],
+                "color": [64, 64, 64, 255],
+                "spot": {"cutoff": 30.0, "fn": "flat"},
+            }
+        ],
+        {"diffuse": "none", "attenuation": "spot"},
+        registers={"material0": [200, 100, 7, 255], "ambient0": [0, 0, 0, 255]},
+    )
     total = r.channels["color0"].sum
     assert total is not None
     assert total[0, 0] == pytest.approx(1000 * (1 - math.cos(math.radians(30))) * 64 / 255)
@@ -111,10 +166,12 @@ def test_flat_spot_saturates() -> None:
 
 def test_signed_diffuse_cancels_ambient() -> None:
     # N.L = -1: S = -128/255, S8 = -128, Lq = 128 - 128 = 0
-    r = run(triangle_at([0.0, 0.0, -1.0], [0.0, 0.0, -1.0]),
-            [{"kind": "point", "position": [0.0, 0.0, 0.0], "color": [128, 128, 128, 255]}],
-            {"diffuse": "signed", "attenuation": "none"},
-            registers={"material0": WHITE, "ambient0": [128, 128, 128, 255]})
+    r = run(
+        triangle_at([0.0, 0.0, -1.0], [0.0, 0.0, -1.0]),
+        [{"kind": "point", "position": [0.0, 0.0, 0.0], "color": [128, 128, 128, 255]}],
+        {"diffuse": "signed", "attenuation": "none"},
+        registers={"material0": WHITE, "ambient0": [128, 128, 128, 255]},
+    )
     assert r.channels["color0"].lights[0][1][0] == pytest.approx(-1.0)
     assert r.channels["color0"].out[0].tolist() == [0, 0, 0]
 
@@ -122,29 +179,52 @@ def test_signed_diffuse_cancels_ambient() -> None:
 def test_signed_back_light_cancels_front_light() -> None:
     # one light in front (+1) and one behind (-1) of equal colour: they cancel before the clamp
     mesh = triangle_at([0.0, 0.0, 0.0], [0.0, 0.0, 1.0])
-    lights = [{"kind": "point", "position": [0.0, 0.0, 3.0], "color": [100, 100, 100, 255]},
-              {"kind": "point", "position": [0.0, 0.0, -3.0], "color": [100, 100, 100, 255]}]
-    r = run(mesh, lights, {"diffuse": "signed", "attenuation": "none"},
-            registers={"material0": WHITE, "ambient0": [50, 50, 50, 255]})
+    lights = [
+        {"kind": "point", "position": [0.0, 0.0, 3.0], "color": [100, 100, 100, 255]},
+        {"kind": "point", "position": [0.0, 0.0, -3.0], "color": [100, 100, 100, 255]},
+    ]
+    r = run(
+        mesh,
+        lights,
+        {"diffuse": "signed", "attenuation": "none"},
+        registers={"material0": WHITE, "ambient0": [50, 50, 50, 255]},
+    )
     assert r.channels["color0"].sum[0].tolist() == pytest.approx([0.0] * 3, abs=1e-12)  # type: ignore[index]
     assert r.channels["color0"].out[0].tolist() == [(255 * 50) >> 8] * 3
 
 
 def test_eight_saturating_lights() -> None:
     lights = [{"kind": "point", "position": [float(i), 0.0, 5.0]} for i in range(8)]
-    r = run(triangle_at([0.0, 0.0, 0.0], [0.0, 0.0, 1.0]), lights, {"diffuse": "none", "attenuation": "none"},
-            registers={"material0": [10, 20, 30, 255], "ambient0": [0, 0, 0, 255]})
+    r = run(
+        triangle_at([0.0, 0.0, 0.0], [0.0, 0.0, 1.0]),
+        lights,
+        {"diffuse": "none", "attenuation": "none"},
+        registers={"material0": [10, 20, 30, 255], "ambient0": [0, 0, 0, 255]},
+    )
     assert r.channels["color0"].sum[0].tolist() == [8.0, 8.0, 8.0]  # type: ignore[index]
     assert r.channels["color0"].out[0].tolist() == [10, 20, 30]
 
 
 def test_far_light_and_huge_k2_stays_finite() -> None:
     # light at |p| = 1e7, mesh at 1e6, k2 = 1e6: den ~ 8.1e19, the light contributes nothing
-    mesh = {"arrays": {"positions": [[1e6, 0.0, 0.0], [1e6, 1.0, 0.0], [1e6, 0.0, 1.0]],
-                       "normals": [[1.0, 0.0, 0.0]] * 3}}
-    spot = {"kind": "spot", "position": [1e7, 0.0, 0.0], "direction": [-1.0, 0.0, 0.0], "k": [1.0, 0.0, 1e6]}
-    r = run(mesh, [spot], {"diffuse": "clamp", "attenuation": "spot"},
-            registers={"material0": WHITE, "ambient0": [77, 77, 77, 255]})
+    mesh = {
+        "arrays": {
+            "positions": [[1e6, 0.0, 0.0], [1e6, 1.0, 0.0], [1e6, 0.0, 1.0]],
+            "normals": [[1.0, 0.0, 0.0]] * 3,
+        }
+    }
+    spot = {
+        "kind": "spot",
+        "position": [1e7, 0.0, 0.0],
+        "direction": [-1.0, 0.0, 0.0],
+        "k": [1.0, 0.0, 1e6],
+    }
+    r = run(
+        mesh,
+        [spot],
+        {"diffuse": "clamp", "attenuation": "spot"},
+        registers={"material0": WHITE, "ambient0": [77, 77, 77, 255]},
+    )
     att = r.channels["color0"].lights[0][0]
     assert att[0] == pytest.approx(1.0 / (1.0 + 1e6 * (9e6) ** 2), rel=1e-9)
     assert r.channels["color0"].out[0].tolist() == [(255 * 77) >> 8] * 3
@@ -153,10 +233,17 @@ def test_far_light_and_huge_k2_stays_finite() -> None:
 
 def test_denormal_inputs() -> None:
     # a normal of denormal size is a zero normal; a light a denormal away is "on the vertex"
-    mesh = {"arrays": {"positions": [[0.0, 0.0, -1.0], [1.0, 0.0, -1.0], [0.0, 1.0, -1.0]],
-                       "normals": [[1e-310, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 1.0]]}}
-    r = run(mesh, [{"kind": "point", "position": [5e-324, 0.0, -1.0], "color": [255, 255, 255, 255]}],
-            {"diffuse": "clamp", "attenuation": "spot"})
+    mesh = {
+        "arrays": {
+            "positions": [[0.0, 0.0, -1.0], [1.0, 0.0, -1.0], [0.0, 1.0, -1.0]],
+            "normals": [[1e-310, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 1.0]],
+        }
+    }
+    r = run(
+        mesh,
+        [{"kind": "point", "position": [5e-324, 0.0, -1.0], "color": [255, 255, 255, 255]}],
+        {"diffuse": "clamp", "attenuation": "spot"},
+    )
     assert r.normal_eye[0].tolist() == [0.0, 0.0, 0.0]
     att, dif = r.channels["color0"].lights[0]
     assert dif[0] == 0.0  # zero normal
@@ -170,18 +257,26 @@ def test_denormal_inputs() -> None:
 def test_colour_255_texgen_under_wraps(wrap: str, texel: int) -> None:
     # full light: c = 255 -> s = 1 exactly -> u = W; clamp and mirror read W-1, repeat texel 0
     ramp = [[[0, 0, 0, 255], [85, 85, 85, 255], [170, 170, 170, 255], [255, 255, 255, 255]]]
-    r = run(triangle_at([0.0, 0.0, -1.0], [0.0, 0.0, 1.0]),
-            [{"kind": "point", "position": [0.0, 0.0, 0.0]}], {"diffuse": "none", "attenuation": "none"},
-            texgens=[{"source": "color0"}], textures=[{"rows": ramp, "wrap": wrap}])
+    r = run(
+        triangle_at([0.0, 0.0, -1.0], [0.0, 0.0, 1.0]),
+        [{"kind": "point", "position": [0.0, 0.0, 0.0]}],
+        {"diffuse": "none", "attenuation": "none"},
+        texgens=[{"source": "color0"}],
+        textures=[{"rows": ramp, "wrap": wrap}],
+    )
     assert r.channels["color0"].out[0].tolist() == [255, 255, 255]
     assert r.texcoords[0][0].tolist() == [1.0, 1.0]
-    assert r.texels[0][0].tolist() == [texel, 0 if wrap == "repeat" else 0]
+    assert r.texels[0][0].tolist() == [texel, 0]
 
 
 def test_lighting_off_passes_the_material_through() -> None:
-    r = vertex0({"mesh": triangle_at([0.0, 0.0, -1.0], [0.0, 0.0, 1.0]),
-                 "channels": {"color0": {"lighting": False}},
-                 "registers": {"material0": [1, 2, 3, 4], "ambient0": [255, 255, 255, 255]}})
+    r = vertex0(
+        {
+            "mesh": triangle_at([0.0, 0.0, -1.0], [0.0, 0.0, 1.0]),
+            "channels": {"color0": {"lighting": False}},
+            "registers": {"material0": [1, 2, 3, 4], "ambient0": [255, 255, 255, 255]},
+        }
+    )
     assert r.channels["color0"].out[0].tolist() == [1, 2, 3]
     assert r.channels["color0"].sum is None
     assert r.channels["alpha0"].out[0].tolist() == [4]

@@ -36,7 +36,9 @@ P = [0.0, 3.0, 4.0]
 TOWARD_ORIGIN = [0.0, -0.6, -0.8]
 
 
-def _one(light: dict, channel: dict, normal: list[float] | None = None, registers: dict | None = None):  # type: ignore[no-untyped-def]
+def _one(
+    light: dict, channel: dict, normal: list[float] | None = None, registers: dict | None = None
+):  # type: ignore[no-untyped-def]
     doc = {
         "mesh": triangle_at([0.0, 0.0, 0.0], normal or [0.0, 0.0, 1.0]),
         "lights": [view_light(**light)],
@@ -82,7 +84,9 @@ POINT = {"kind": "point", "position": P, "color": [200, 100, 50, 255]}
 def test_diffuse_attenuation_pairs(
     diffuse: str, attenuation: str, light: dict, normal: list[float] | None, att: float, dif: float
 ) -> None:
-    got_att, got_dif, out, total = _one(light, {"diffuse": diffuse, "attenuation": attenuation}, normal)
+    got_att, got_dif, out, total = _one(
+        light, {"diffuse": diffuse, "attenuation": attenuation}, normal
+    )
     assert got_att == pytest.approx(att, abs=1e-12)
     assert got_dif == pytest.approx(dif, abs=1e-12)
     c = np.array([200, 100, 50]) / 255.0
@@ -155,7 +159,9 @@ def test_world_lights_move_with_the_view() -> None:
     from schemas.scene import Light as DocLight
 
     view = look_at(np.array([0.0, 0.0, 5.0]), np.zeros(3), np.array([0.0, 1.0, 0.0]))
-    light = make_light(0, DocLight(kind="spot", position=[0.0, 0.0, 1.0], direction=[1.0, 0.0, 0.0]), view)
+    light = make_light(
+        0, DocLight(kind="spot", position=[0.0, 0.0, 1.0], direction=[1.0, 0.0, 0.0]), view
+    )
     assert light.position == pytest.approx((0.0, 0.0, -4.0))
     assert light.direction == pytest.approx((-1.0, 0.0, 0.0))
 
@@ -200,7 +206,9 @@ def test_ring1_peaks_at_mid_angle() -> None:
 @pytest.mark.parametrize(("r", "b"), [(1.0, 0.5), (2.5, 0.25), (10.0, 0.9)])
 def test_distance_presets_exactly_b_at_r(fn: str, r: float, b: float) -> None:
     k = presets.distance_coefficients(fn, r, b)
-    light = Light("spot", (255, 255, 255, 255), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (1.0, 0.0, 0.0), k)
+    light = Light(
+        "spot", (255, 255, 255, 255), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (1.0, 0.0, 0.0), k
+    )
     pos = np.array([[0.0, r, 0.0], [0.0, 2 * r, 0.0]])
     normal = np.zeros((2, 3))
     att = attenuation_factor(light_geometry(pos, normal, light), normal, light, "spot")

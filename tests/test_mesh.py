@@ -15,9 +15,18 @@ from renderer.errors import LimitError, MeshError
 from tests.gltf_builder import TRI, Builder, pack_glb
 
 GLB_MODELS = [
-    "BoxInterleaved.glb", "BoxTextured.glb", "CesiumMilkTruck.glb", "Duck.glb", "boolean.glb",
-    "cubevc.glb", "monkey.glb", "nested.glb", "no_indices_3storybuilding.glb", "pins.glb",
-    "simple_pole.glb", "testplate.glb",
+    "BoxInterleaved.glb",
+    "BoxTextured.glb",
+    "CesiumMilkTruck.glb",
+    "Duck.glb",
+    "boolean.glb",
+    "cubevc.glb",
+    "monkey.glb",
+    "nested.glb",
+    "no_indices_3storybuilding.glb",
+    "pins.glb",
+    "simple_pole.glb",
+    "testplate.glb",
 ]
 EXTERNAL = ["TestScene.gltf", "Mesh_PrimitiveMode_04.gltf"]
 EMBEDDED_JSON = ["rgb_cube_with_primitives.gltf"]
@@ -41,9 +50,13 @@ def _trs(node: dict[str, Any]) -> np.ndarray:
     if "matrix" in node:
         return np.array(node["matrix"], dtype=float).reshape(4, 4, order="F")
     x, y, z, w = node.get("rotation", [0, 0, 0, 1])
-    rot = np.array([[w * w + x * x - y * y - z * z, 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                    [2 * (x * y + w * z), w * w - x * x + y * y - z * z, 2 * (y * z - w * x)],
-                    [2 * (x * z - w * y), 2 * (y * z + w * x), w * w - x * x - y * y + z * z]])
+    rot = np.array(
+        [
+            [w * w + x * x - y * y - z * z, 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), w * w - x * x + y * y - z * z, 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), w * w - x * x - y * y + z * z],
+        ]
+    )
     out = np.eye(4)
     out[:3, :3] = rot @ np.diag(node.get("scale", [1, 1, 1]))
     out[:3, 3] = node.get("translation", [0, 0, 0])
@@ -64,7 +77,9 @@ def _positions_oracle(doc: dict[str, Any], buffers: list[bytes]) -> list[np.ndar
                 stride = view.get("byteStride", 12)
                 base = view.get("byteOffset", 0) + acc.get("byteOffset", 0)
                 buf = buffers[view["buffer"]]
-                pts = np.array([struct.unpack_from("<3f", buf, base + k * stride) for k in range(acc["count"])])
+                pts = np.array(
+                    [struct.unpack_from("<3f", buf, base + k * stride) for k in range(acc["count"])]
+                )
                 out.append(pts @ world[:3, :3].T + world[:3, 3])
         for c in node.get("children", []):
             walk(c, world)
@@ -86,8 +101,11 @@ def _oracle_for(path: Path) -> list[np.ndarray]:
         buffers = []
         for b in doc["buffers"]:
             uri = b["uri"]
-            buffers.append(base64.b64decode(uri.split(",", 1)[1]) if uri.startswith("data:")
-                           else (path.parent / uri).read_bytes())
+            buffers.append(
+                base64.b64decode(uri.split(",", 1)[1])
+                if uri.startswith("data:")
+                else (path.parent / uri).read_bytes()
+            )
     return _positions_oracle(doc, buffers)
 
 
@@ -98,7 +116,9 @@ def _check_order(mesh: meshes.Mesh, path: Path) -> None:
     np.testing.assert_allclose(mesh.positions[-1], prims[-1][-1], rtol=1e-6, atol=1e-6)
     offset = 0
     for p in prims:  # every primitive lies where the traversal puts it
-        np.testing.assert_allclose(mesh.positions[offset : offset + p.shape[0]], p, rtol=1e-6, atol=1e-5)
+        np.testing.assert_allclose(
+            mesh.positions[offset : offset + p.shape[0]], p, rtol=1e-6, atol=1e-5
+        )
         offset += p.shape[0]
 
 
@@ -165,16 +185,31 @@ def test_triangle_strip_and_fan_are_converted() -> None:
     mesh = meshes.from_gltf(b.gltf())
     assert mesh.vertex_count == 10
     # strip (glTF 2.0: v_i, v_{i+1+i%2}, v_{i+2-i%2}): (0,1,2), (1,3,2), (2,3,4); fan: (1,2,0), ...
-    assert mesh.indices.tolist() == [[0, 1, 2], [1, 3, 2], [2, 3, 4], [6, 7, 5], [7, 8, 5], [8, 9, 5]]
+    assert mesh.indices.tolist() == [
+        [0, 1, 2],
+        [1, 3, 2],
+        [2, 3, 4],
+        [6, 7, 5],
+        [7, 8, 5],
+        [8, 9, 5],
+    ]
 
 
 def test_node_transforms_apply_to_positions_and_normals() -> None:
     b = Builder()
     normals = np.array([[0, 0, 1]] * 3, dtype=np.float32)
-    b.mesh([{"attributes": {"POSITION": b.accessor(TRI), "NORMAL": b.accessor(normals)}}],
-           {"translation": [10, 0, 0], "rotation": [0, 0.7071067811865476, 0, 0.7071067811865476], "scale": [2, 2, 2]})
+    b.mesh(
+        [{"attributes": {"POSITION": b.accessor(TRI), "NORMAL": b.accessor(normals)}}],
+        {
+            "translation": [10, 0, 0],
+            "rotation": [0, 0.7071067811865476, 0, 0.7071067811865476],
+            "scale": [2, 2, 2],
+        },
+    )
     mesh = meshes.from_gltf(b.gltf())
-    np.testing.assert_allclose(mesh.positions[1], [10, 0, -2], atol=1e-6)  # x axis rotated onto -z, doubled
+    np.testing.assert_allclose(
+        mesh.positions[1], [10, 0, -2], atol=1e-6
+    )  # x axis rotated onto -z, doubled
     np.testing.assert_allclose(mesh.normals[0], [1, 0, 0], atol=1e-6)
 
 
@@ -183,9 +218,18 @@ def test_normalised_integer_accessors() -> None:
     col = np.array([[255, 0, 128, 255], [0, 255, 0, 64], [10, 20, 30, 40]], dtype=np.uint8)
     uv = np.array([[0, 0], [65535, 32768], [65535, 65535]], dtype=np.uint16)
     nrm = np.array([[0, 0, 127], [0, -128, 0], [127, 0, 0]], dtype=np.int8)
-    b.mesh([{"attributes": {"POSITION": b.accessor(TRI), "COLOR_0": b.accessor(col, normalized=True),
-                            "TEXCOORD_0": b.accessor(uv, normalized=True),
-                            "NORMAL": b.accessor(np.pad(nrm, ((0, 0), (0, 1)))[:, :3], normalized=True)}}])
+    b.mesh(
+        [
+            {
+                "attributes": {
+                    "POSITION": b.accessor(TRI),
+                    "COLOR_0": b.accessor(col, normalized=True),
+                    "TEXCOORD_0": b.accessor(uv, normalized=True),
+                    "NORMAL": b.accessor(np.pad(nrm, ((0, 0), (0, 1)))[:, :3], normalized=True),
+                }
+            }
+        ]
+    )
     mesh = meshes.from_gltf(b.gltf())
     assert mesh.colors0 is not None and mesh.colors0.tolist() == col.tolist()
     assert mesh.uv0 is not None
@@ -198,8 +242,11 @@ def test_sparse_accessor_is_applied() -> None:
     acc = b.accessor(TRI)
     idx = b.view(np.array([2], dtype=np.uint16).tobytes())
     val = b.view(np.array([[5, 5, 5]], dtype=np.float32).tobytes())
-    b.doc["accessors"][acc]["sparse"] = {"count": 1, "indices": {"bufferView": idx, "componentType": 5123},
-                                         "values": {"bufferView": val}}
+    b.doc["accessors"][acc]["sparse"] = {
+        "count": 1,
+        "indices": {"bufferView": idx, "componentType": 5123},
+        "values": {"bufferView": val},
+    }
     b.mesh([{"attributes": {"POSITION": acc}}])
     mesh = meshes.from_gltf(b.gltf())
     assert mesh.positions[2].tolist() == [5, 5, 5]
@@ -209,9 +256,18 @@ def test_sparse_accessor_without_buffer_view_starts_from_zeros() -> None:
     b = Builder()
     idx = b.view(np.array([0, 1, 2], dtype=np.uint8).tobytes())
     val = b.view(TRI.tobytes())
-    b.doc["accessors"].append({"componentType": 5126, "count": 3, "type": "VEC3",
-                               "sparse": {"count": 3, "indices": {"bufferView": idx, "componentType": 5121},
-                                          "values": {"bufferView": val}}})
+    b.doc["accessors"].append(
+        {
+            "componentType": 5126,
+            "count": 3,
+            "type": "VEC3",
+            "sparse": {
+                "count": 3,
+                "indices": {"bufferView": idx, "componentType": 5121},
+                "values": {"bufferView": val},
+            },
+        }
+    )
     b.mesh([{"attributes": {"POSITION": 0}}])
     assert meshes.from_gltf(b.gltf()).positions.tolist() == TRI.tolist()
 
@@ -225,7 +281,10 @@ def test_interleaved_stride(assets: Path) -> None:
 # ---- refusals -----------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("uri", ["model.bin", "file:///etc/passwd", "http://example.com/a.bin", "/etc/passwd", "../x.bin"])
+@pytest.mark.parametrize(
+    "uri",
+    ["model.bin", "file:///etc/passwd", "http://example.com/a.bin", "/etc/passwd", "../x.bin"],
+)
 def test_external_uri_in_gltf_json_is_refused(uri: str) -> None:
     b = Builder()
     b.mesh([{"attributes": {"POSITION": b.accessor(TRI)}}])
@@ -294,7 +353,14 @@ def test_truncated_glb_is_refused() -> None:
 
 def test_index_out_of_range_is_refused() -> None:
     b = Builder()
-    b.mesh([{"attributes": {"POSITION": b.accessor(TRI)}, "indices": b.accessor(np.array([0, 1, 3], dtype=np.uint16))}])
+    b.mesh(
+        [
+            {
+                "attributes": {"POSITION": b.accessor(TRI)},
+                "indices": b.accessor(np.array([0, 1, 3], dtype=np.uint16)),
+            }
+        ]
+    )
     with pytest.raises(MeshError, match="out of range"):
         meshes.from_gltf(b.gltf())
 
@@ -330,8 +396,17 @@ def test_file_form_stays_inside_the_model_folder(tmp_path: Path) -> None:
 # ---- builtins -----------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize(("name", "detail", "count"), [("sphere", 0, 12), ("sphere", 5, 10242), ("sphere", 7, 163842),
-                                                       ("cube", 3, 24), ("torus", 2, 32 * 16), ("knot", 3, 256 * 16)])
+@pytest.mark.parametrize(
+    ("name", "detail", "count"),
+    [
+        ("sphere", 0, 12),
+        ("sphere", 5, 10242),
+        ("sphere", 7, 163842),
+        ("cube", 3, 24),
+        ("torus", 2, 32 * 16),
+        ("knot", 3, 256 * 16),
+    ],
+)
 def test_builtins(name: str, detail: int, count: int) -> None:
     mesh = meshes.builtin(name, detail)
     assert mesh.vertex_count == count

@@ -92,7 +92,9 @@ def test_colour_255_under_clamp_repeat_mirror() -> None:
         assert int(wrap(i, 8, "mirror")[0]) == 7
 
 
-def _ramp(width: int, filt: str = "nearest", wrap_mode: str = "clamp", rule: str = "seed") -> Texture:
+def _ramp(
+    width: int, filt: str = "nearest", wrap_mode: str = "clamp", rule: str = "seed"
+) -> Texture:
     texels = np.zeros((1, width, 4), dtype=np.uint8)
     texels[0, :, 0] = np.arange(width) * (255 // max(width - 1, 1))
     texels[0, :, 3] = 255
@@ -100,7 +102,9 @@ def _ramp(width: int, filt: str = "nearest", wrap_mode: str = "clamp", rule: str
 
 
 def test_sample_linear_rounds_to_8_bits_in_hardware() -> None:
-    tex = Texture(np.array([[[0, 0, 0, 0], [255, 255, 255, 255]]], dtype=np.uint8), "linear", "clamp", "seed")
+    tex = Texture(
+        np.array([[[0, 0, 0, 0], [255, 255, 255, 255]]], dtype=np.uint8), "linear", "clamp", "seed"
+    )
     st = np.array([[0.5, 0.5], [0.625, 0.5]])  # u = 1.0 -> f = 0.5; u = 1.25 -> f = 0.75
     hw = sample(tex, st, fast=False)
     fast = sample(tex, st, fast=True)

@@ -46,7 +46,11 @@ def combine(
         tex = textures[s] if textures[s] is not None else np.zeros((n, 4))
         assert tex is not None
         ras = (
-            pairs[0] if stage.raster == "pair0" else pairs[1] if stage.raster == "pair1" else np.zeros((n, 4))
+            pairs[0]
+            if stage.raster == "pair0"
+            else pairs[1]
+            if stage.raster == "pair1"
+            else np.zeros((n, 4))
         )
         konst = np.broadcast_to(np.asarray(stage.konst, dtype=np.float64) / 255.0, (n, 4))
         colour = _op(stage.color, False, prev, tex, ras, konst, hardware)

@@ -29,7 +29,9 @@ class VertexResult:
 
     def pair(self, p: int) -> F64:
         """Pair p as RGBA (N, 4): 8-bit values, or floats in fast accuracy."""
-        return np.concatenate([self.channels[f"color{p}"].out, self.channels[f"alpha{p}"].out], axis=1)
+        return np.concatenate(
+            [self.channels[f"color{p}"].out, self.channels[f"alpha{p}"].out], axis=1
+        )
 
 
 def eye_space(scene: Scene) -> tuple[F64, F64]:
@@ -62,6 +64,16 @@ def sampled_texgens(scene: Scene) -> dict[int, int]:
     return out
 
 
+def _source(
+    kind: str, vertex: F64, register: tuple[int, int, int, int], comps: slice, n: int
+) -> F64:
+    """A channel's material or ambient: the vertex colour or the register, (N, c)."""
+    if kind == "vertex":
+        return vertex[:, comps]
+    width = comps.stop - comps.start
+    return np.broadcast_to(np.asarray(register[comps], dtype=np.float64), (n, width))
+
+
 def evaluate(scene: Scene, *, detail: bool = False) -> VertexResult:
     fast = scene.accuracy == "fast"
     pos, nor = eye_space(scene)
@@ -74,13 +86,12 @@ def evaluate(scene: Scene, *, detail: bool = False) -> VertexResult:
         comps = slice(3, 4) if is_alpha else slice(0, 3)
         ch = scene.channels[c]
 
-        def source(kind: str, register: tuple[int, int, int, int], pair: int = pair) -> F64:
-            if kind == "vertex":
-                return vcol[pair][:, comps]
-            return np.broadcast_to(np.asarray(register[comps], dtype=np.float64), (n, comps.stop - comps.start))
-
-        material = source(ch.material_source, scene.material[pair])
-        ambient = source(ch.ambient_source, scene.ambient[pair]) if ch.lighting else material
+        material = _source(ch.material_source, vcol[pair], scene.material[pair], comps, n)
+        ambient = (
+            _source(ch.ambient_source, vcol[pair], scene.ambient[pair], comps, n)
+            if ch.lighting
+            else material
+        )
         res = evaluate_channel(ch, comps, np.asarray(material), np.asarray(ambient), cache, fast)
         if not detail:
             res.lights = {}
@@ -125,7 +136,10 @@ def dump(result: VertexResult, *, detail: bool = False) -> dict[str, Any]:
             det[name] = {
                 "sum": np.round(s, 9).tolist(),
                 "lights": {
-                    str(i): {"attenuation": np.round(a, 9).tolist(), "diffuse": np.round(d, 9).tolist()}
+                    str(i): {
+                        "attenuation": np.round(a, 9).tolist(),
+                        "diffuse": np.round(d, 9).tolist(),
+                    }
                     for i, (a, d) in sorted(res.lights.items())
                 },
             }

@@ -98,7 +98,9 @@ class LightCache:
         if kd not in self.diffuse:
             self.diffuse[kd] = diffuse_factor(self.geom(i), diffuse)
         if ka not in self.attenuation:
-            self.attenuation[ka] = attenuation_factor(self.geom(i), self.normal, self.lights[i], attenuation)
+            self.attenuation[ka] = attenuation_factor(
+                self.geom(i), self.normal, self.lights[i], attenuation
+            )
         return self.attenuation[ka], self.diffuse[kd]
 
 

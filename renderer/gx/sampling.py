@@ -59,7 +59,9 @@ def selected_texel(texture: Texture, st: F64, fast: bool) -> I64:
         i, j = nearest_index(u, rule), nearest_index(v, rule)
     else:
         i, j = linear_indices(u)[0], linear_indices(v)[0]
-    return np.stack([wrap(i, texture.width, texture.wrap), wrap(j, texture.height, texture.wrap)], -1)
+    return np.stack(
+        [wrap(i, texture.width, texture.wrap), wrap(j, texture.height, texture.wrap)], -1
+    )
 
 
 def sample(texture: Texture, st: F64, fast: bool) -> F64:

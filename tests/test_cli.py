@@ -1,0 +1,120 @@
+"""`toonlit render` through the real console script on real files."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import EXAMPLES, ROOT
+
+EXAMPLE_FILES = sorted(EXAMPLES.glob("*.json"))
+
+
+def toonlit(*args: str) -> subprocess.CompletedProcess[str]:
+    exe = Path(sys.executable).parent / "toonlit"
+    return subprocess.run(
+        [str(exe), *args],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=300,
+        env={**os.environ, "PYTHONHASHSEED": "0"},
+    )
+
+
+def test_there_are_at_least_six_examples() -> None:
+    assert len(EXAMPLE_FILES) >= 6
+    readme = (EXAMPLES / "README.md").read_text()
+    for f in EXAMPLE_FILES:
+        assert f.name in readme, f"examples/README.md has no note for {f.name}"
+
+
+@pytest.mark.parametrize("path", EXAMPLE_FILES, ids=lambda p: p.stem)
+def test_every_example_renders_its_dump(path: Path, tmp_path: Path) -> None:
+    r = toonlit("render", str(path), "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    dump = json.loads((tmp_path / "vertices.json").read_text())
+    scene = json.loads(path.read_text())
+    n = dump["count"]
+    assert n > 0
+    for key in ("position_eye", "normal_eye", "color0", "alpha0", "color1", "alpha1"):
+        assert len(dump[key]) == n, key
+    assert len(dump["texcoords"]) == len(scene.get("texgens", []))
+    if scene.get("outputs", {}).get("vertex_detail"):
+        assert dump["detail"], "vertex_detail asked for but no detail written"
+    if scene.get("accuracy", "hardware") != "fast":
+        assert all(isinstance(v, int) and 0 <= v <= 255 for v in dump["alpha0"])
+
+
+def test_examples_cover_the_document() -> None:
+    text = "\n".join(p.read_text() for p in EXAMPLE_FILES)
+    docs = [json.loads(p.read_text()) for p in EXAMPLE_FILES]
+    spot_fns = {light.get("spot", {}).get("fn") for d in docs for light in d.get("lights", [])}
+    dist_fns = {light.get("distance", {}).get("fn") for d in docs for light in d.get("lights", [])}
+    assert {"off", "flat", "cos", "cos2", "sharp", "ring1", "ring2"} <= spot_fns
+    assert {"off", "gentle", "medium", "steep"} <= dist_fns
+    assert any(len(d.get("lights", [])) == 8 for d in docs)
+    assert (
+        '"signed"' in text and '"specular"' in text and '"mesh_image"' in text and '"pixel"' in text
+    )
+    assert any(
+        d.get("channels", {}).get("alpha0", {}).get("attenuation") == "specular" for d in docs
+    )
+
+
+def test_invalid_scene_exits_non_zero_naming_the_field(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.json"
+    bad.write_text(
+        json.dumps(
+            {
+                "mesh": {"builtin": "cube"},
+                "lights": [
+                    {
+                        "kind": "spot",
+                        "position": [0, 0, 1],
+                        "direction": [0, 0, -1],
+                        "spot": {"cutoff": 120},
+                    }
+                ],
+            }
+        )
+    )
+    r = toonlit("render", str(bad), "--out", str(tmp_path / "out"))
+    assert r.returncode == 2
+    assert "lights.0.spot.cutoff" in r.stderr
+    assert not (tmp_path / "out" / "vertices.json").exists()
+
+
+def test_unloadable_mesh_exits_non_zero(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"mesh": {"file": "missing.glb"}}))
+    r = toonlit("render", str(bad), "--out", str(tmp_path))
+    assert r.returncode == 2
+    assert "mesh.file" in r.stderr and "missing.glb" in r.stderr
+
+
+def test_file_form_reads_the_models_own_bin(tmp_path: Path, assets: Path) -> None:
+    scene = tmp_path / "s.json"
+    scene.write_text(
+        json.dumps(
+            {"mesh": {"file": str(assets / "TestScene.gltf")}, "outputs": {"vertex_detail": True}}
+        )
+    )
+    r = toonlit("render", str(scene), "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    assert json.loads((tmp_path / "vertices.json").read_text())["count"] == 836
+
+
+def test_bench_reference_prints_numbers() -> None:
+    from service import bench
+
+    report = bench.run("reference", repeat=1)
+    assert report["vertices"] == 163842
+    assert report["vertex_light_evaluations"] == 163842 * 8 * 4
+    assert report["evaluations_per_s"] > 0
+    assert "M evaluations/s" in bench.format_report(report)
