@@ -280,3 +280,13 @@ def test_lighting_off_passes_the_material_through() -> None:
     assert r.channels["color0"].out[0].tolist() == [1, 2, 3]
     assert r.channels["color0"].sum is None
     assert r.channels["alpha0"].out[0].tolist() == [4]
+
+
+def test_denormal_denominator_does_not_overflow() -> None:
+    # k = (5e-324, 0, 0): |den| < 1e-20 takes the guard; no overflow warning (warnings are errors)
+    r = run(
+        triangle_at([0.0, 0.0, -1.0], [0.0, 0.0, 1.0]),
+        [{"kind": "point", "position": [0.0, 0.0, 0.0], "k": [5e-324, 0.0, 0.0]}],
+        {"diffuse": "none", "attenuation": "spot"},
+    )
+    assert r.channels["color0"].lights[0][0][0] == 1.0

@@ -45,10 +45,10 @@ def light_geometry(position: F64, normal: F64, light: Light) -> LightGeometry:
 
 def _safe_divide(num: F64, den: F64) -> F64:
     tiny = np.abs(den) < ZERO_DENOMINATOR
-    with np.errstate(divide="ignore", invalid="ignore"):
-        att = num / den
-    if tiny.any():
-        att[tiny] = np.where(num[tiny] > 0, 1.0, 0.0)
+    # divide only where the denominator is usable: |num| <= 3e6 and |den| >= 1e-20 keep the
+    # quotient finite (semantics.md section 9 bounds)
+    att = np.divide(num, den, out=np.zeros_like(num), where=~tiny)
+    att[tiny] = np.where(num[tiny] > 0, 1.0, 0.0)
     return att
 
 
