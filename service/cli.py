@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from renderer.errors import SceneError
+from renderer.gl.context import GLUnavailable
 from schemas.parse import SceneInvalid, parse_scene, scene_error
 
 
@@ -36,6 +37,9 @@ def cmd_render(args: argparse.Namespace) -> int:
     except SceneError as exc:
         _print_invalid(str(path), scene_error(exc))
         return 2
+    except GLUnavailable as exc:
+        print(f"toonlit: {exc}", file=sys.stderr)
+        return 3
     written = write_outputs(result, Path(args.out))
     for name in written:
         print(Path(args.out) / name)

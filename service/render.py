@@ -1,18 +1,24 @@
-"""In-process rendering shared by the command line, the batch runner and the HTTP worker."""
+"""In-process rendering shared by the command line, the batch runner and the HTTP worker:
+document -> frozen scene -> GL frame -> PNG bytes and the per-vertex dump."""
 
 from __future__ import annotations
 
 import json
+import threading
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from renderer import gx
+from renderer.gl import GLRenderer
 from renderer.gx.evaluate import dump
-from renderer.mesh import MeshLimits
+from renderer.images import encode_png
+from renderer.mesh import Mesh, MeshLimits
 from renderer.scene import Scene as RenderScene
 from schemas import scene as doc
 from schemas.boundary import to_render_scene
+
+STAGES = ("decode", "lighting", "raster", "readback", "encode")
 
 
 @dataclass
@@ -20,17 +26,50 @@ class RenderResult:
     scene: RenderScene
     vertices: dict[str, Any] | None
     images: dict[str, bytes] = field(default_factory=dict)
+    shader_key: str = ""
+    timings_ms: dict[str, float] = field(default_factory=dict)
+
+
+_local = threading.local()
+
+
+def thread_renderer() -> GLRenderer:
+    """This thread's renderer (a GL context is current in one thread only)."""
+    r = getattr(_local, "renderer", None)
+    if r is None:
+        r = _local.renderer = GLRenderer()
+    return r
+
+
+def render_scene(scene: RenderScene, renderer: GLRenderer, decode_ms: float = 0.0) -> RenderResult:
+    frame = renderer.render(scene)
+    t0 = time.perf_counter()
+    images = {name: encode_png(pixels) for name, pixels in frame.images.items()}
+    timings = {"decode": decode_ms, **frame.timings_ms, "encode": (time.perf_counter() - t0) * 1e3}
+    vertices = None
+    if frame.vertices is not None:
+        vertices = dump(frame.vertices, detail=scene.outputs.vertex_detail)
+    return RenderResult(
+        scene,
+        vertices,
+        images,
+        frame.key.canonical(),
+        {k: round(timings.get(k, 0.0), 3) for k in STAGES},
+    )
 
 
 def render_document(
-    document: doc.Scene, *, base_dir: Path | None = None, limits: MeshLimits | None = None
+    document: doc.Scene,
+    *,
+    base_dir: Path | None = None,
+    limits: MeshLimits | None = None,
+    renderer: GLRenderer | None = None,
+    mesh: Mesh | None = None,
 ) -> RenderResult:
-    scene = to_render_scene(document, base_dir=base_dir, limits=limits)
-    vertices = None
-    if scene.outputs.vertices:
-        result = gx.evaluate(scene, detail=scene.outputs.vertex_detail)
-        vertices = dump(result, detail=scene.outputs.vertex_detail)
-    return RenderResult(scene, vertices)
+    t0 = time.perf_counter()
+    scene = to_render_scene(document, base_dir=base_dir, limits=limits, mesh=mesh)
+    decode_ms = (time.perf_counter() - t0) * 1e3
+    return render_scene(scene, renderer or thread_renderer(), decode_ms)
 
 
 def write_outputs(result: RenderResult, out: Path) -> list[str]:

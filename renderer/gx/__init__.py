@@ -3,6 +3,6 @@
 This is the oracle: the GPU shaders and every test are held against it.
 """
 
-from renderer.gx.evaluate import VertexResult, evaluate
+from renderer.gx.evaluate import VertexResult, evaluate, evaluate_points
 
-__all__ = ["VertexResult", "evaluate"]
+__all__ = ["VertexResult", "evaluate", "evaluate_points"]

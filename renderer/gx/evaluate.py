@@ -75,11 +75,26 @@ def _source(
 
 
 def evaluate(scene: Scene, *, detail: bool = False) -> VertexResult:
-    fast = scene.accuracy == "fast"
+    """Sections 2-7 at every vertex of the scene's mesh."""
     pos, nor = eye_space(scene)
+    uv = (scene.mesh.uv0, scene.mesh.uv1)
+    return evaluate_points(scene, pos, nor, vertex_colours(scene), uv, detail=detail)
+
+
+def evaluate_points(
+    scene: Scene,
+    pos: F64,
+    nor: F64,
+    vcol: tuple[F64, F64],
+    uv: tuple[F64 | None, F64 | None],
+    *,
+    detail: bool = False,
+) -> VertexResult:
+    """Sections 3-7 at given eye-space points: mesh vertices, or fragments for the reference
+    tier's pixel lighting rate. Normals must be unit or zero; vertex colours 8-bit values."""
+    fast = scene.accuracy == "fast"
     cache = LightCache(pos, nor, scene.lights)
-    vcol = vertex_colours(scene)
-    n = scene.mesh.vertex_count
+    n = pos.shape[0]
     results: dict[str, ChannelResult] = {}
     for c, name in enumerate(CHANNELS):
         pair, is_alpha = c // 2, c % 2 == 1
@@ -98,7 +113,6 @@ def evaluate(scene: Scene, *, detail: bool = False) -> VertexResult:
         results[name] = res
     result = VertexResult(pos, nor, results, fast=fast)
     pairs = (result.pair(0), result.pair(1))
-    uv = (scene.mesh.uv0, scene.mesh.uv1)
     result.texcoords = [texcoords(tg, pairs, uv, fast) for tg in scene.texgens]
     for tg, tex in sampled_texgens(scene).items():
         result.texels[tg] = selected_texel(scene.textures[tex], result.texcoords[tg], fast)

@@ -1,0 +1,44 @@
+"""EGL context creation, in one place."""
+
+from __future__ import annotations
+
+from typing import Any
+
+
+class GLUnavailable(RuntimeError):
+    """No OpenGL context could be created; the message names the cause and the fix."""
+
+
+def create_context() -> Any:
+    """A headless OpenGL 3.3+ core context over EGL (Mesa llvmpipe without a GPU).
+
+    The runtime names `libGL.so.1` / `libEGL.so.1` are passed explicitly: images without the
+    -dev packages lack the unversioned names glcontext looks for by default
+    (research/peers.md finding 4)."""
+    try:
+        import moderngl  # typed stubs misdescribe create_context's keywords
+    except ImportError as e:  # pragma: no cover - a broken install
+        raise GLUnavailable(f"moderngl is not importable: {e}") from None
+    try:
+        options: dict[str, Any] = {"backend": "egl", "libgl": "libGL.so.1", "libegl": "libEGL.so.1"}
+        ctx = moderngl.create_context(standalone=True, **options)
+    except Exception as e:
+        raise GLUnavailable(
+            f"could not create an EGL OpenGL context ({type(e).__name__}: {e}). toonlit renders "
+            "headless through EGL; install the system libraries with "
+            "`apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri` (or run `make system` as "
+            "root), or expose a GPU's EGL driver."
+        ) from None
+    if ctx.version_code < 330:
+        version = ctx.info.get("GL_VERSION")
+        ctx.release()
+        raise GLUnavailable(f"OpenGL 3.3 core is needed; the context offers {version}")
+    # One GC policy: objects are released explicitly, and whatever escapes is collected by
+    # ctx.gc() on the GL thread after each render (moderngl's context_gc).
+    ctx.gc_mode = "context_gc"
+    return ctx
+
+
+def renderer_name(ctx: Any) -> str:
+    info = ctx.info
+    return f"{info.get('GL_RENDERER', '?')} ({info.get('GL_VERSION', '?')})"

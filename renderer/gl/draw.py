@@ -1,0 +1,564 @@
+"""Drawing a scene: program from the cache, per-render buffers, transform-feedback capture of the
+per-vertex values, the draw into RGBA8 attachments, readback.
+
+Every per-render GL object is released before `render` returns (context_gc: the references are
+dropped and ctx.gc() runs on the GL thread); programs and the context live as long as the
+renderer. One renderer belongs to one thread.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from renderer import gx, shadergen
+from renderer.gl.context import create_context, renderer_name
+from renderer.gx.combine import combine
+from renderer.gx.evaluate import VertexResult, eye_space, sampled_texgens, vertex_colours
+from renderer.gx.lighting import ChannelResult
+from renderer.gx.sampling import sample, selected_texel
+from renderer.mesh import normalize_rows
+from renderer.scene import CHANNELS, Scene
+from renderer.shadergen import ShaderKey
+
+F32 = NDArray[np.float32]
+DIFFUSE = {"none": 0, "signed": 1, "clamp": 2}
+ATTENUATION = {"none": 0, "spot": 1, "specular": 2}
+
+
+@dataclass
+class Frame:
+    images: dict[str, NDArray[np.uint8]]  # name -> (H, W, 4), row 0 at the top
+    vertices: VertexResult | None
+    key: ShaderKey
+    timings_ms: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass
+class CacheStats:
+    hits: int = 0
+    misses: int = 0
+    compile_ms: list[float] = field(default_factory=list)
+
+
+class ProgramCache:
+    """Programs keyed by (shader key, host settings); least recently used evicted."""
+
+    def __init__(self, ctx: Any, capacity: int = 128) -> None:
+        self.ctx = ctx
+        self.capacity = capacity
+        self.programs: OrderedDict[tuple[str, str], Any] = OrderedDict()
+        self.stats = CacheStats()
+
+    def get(self, key: ShaderKey, host: str = "") -> Any:
+        ident = (key.canonical(), host)
+        prog = self.programs.get(ident)
+        if prog is not None:
+            self.stats.hits += 1
+            self.programs.move_to_end(ident)
+            return prog
+        self.stats.misses += 1
+        t0 = time.perf_counter()
+        src = shadergen.generate(key)
+        prog = self.ctx.program(
+            vertex_shader=src.vertex,
+            fragment_shader=src.fragment,
+            varyings=list(src.varyings) if src.varyings else (),
+        )
+        self.stats.compile_ms.append((time.perf_counter() - t0) * 1e3)
+        self.programs[ident] = prog
+        while len(self.programs) > self.capacity:
+            self.programs.popitem(last=False)  # released by the next ctx.gc()
+        return prog
+
+    def clear(self) -> None:
+        self.programs.clear()
+
+
+def _set(prog: Any, name: str, value: Any) -> None:
+    """Set a uniform the compiler kept (unused ones are optimised away)."""
+    u = prog.get(name, None)
+    if u is not None:
+        u.value = value
+
+
+def _write(prog: Any, name: str, data: NDArray[Any]) -> None:
+    u = prog.get(name, None)
+    if u is not None:
+        u.write(np.ascontiguousarray(data, dtype="f4").tobytes())
+
+
+def _light_uniforms(prog: Any, scene: Scene, key: ShaderKey) -> None:
+    if key.uber:
+        n = len(scene.lights)
+        arrays = {
+            "u_LP": np.zeros((8, 3)),
+            "u_LD": np.zeros((8, 3)),
+            "u_LA": np.zeros((8, 3)),
+            "u_LK": np.zeros((8, 3)),
+            "u_LC": np.zeros((8, 4)),
+        }
+        for i, light in enumerate(scene.lights):
+            arrays["u_LP"][i], arrays["u_LD"][i] = light.position, light.direction
+            arrays["u_LA"][i], arrays["u_LK"][i], arrays["u_LC"][i] = light.a, light.k, light.color
+        for name, arr in arrays.items():
+            _write(prog, name, arr)
+        chans = scene.channels
+        _set(prog, "u_lighting", [int(c.lighting) for c in chans])
+        _set(
+            prog,
+            "u_mask",
+            [sum(1 << i for i in c.lights if i < n) if c.lighting else 0 for c in chans],
+        )
+        _set(prog, "u_diffuse", [DIFFUSE[c.diffuse] for c in chans])
+        _set(prog, "u_atten", [ATTENUATION[c.attenuation] for c in chans])
+        _set(prog, "u_matsrc", [int(c.material_source == "vertex") for c in chans])
+        _set(prog, "u_ambsrc", [int(c.ambient_source == "vertex") for c in chans])
+    else:
+        for i in key.lights:
+            light = scene.lights[i]
+            _set(prog, f"u_P{i}", light.position)
+            _set(prog, f"u_D{i}", light.direction)
+            _set(prog, f"u_A{i}", light.a)
+            _set(prog, f"u_K{i}", light.k)
+            _set(prog, f"u_C{i}", tuple(float(c) for c in light.color))
+    for p in (0, 1):
+        _set(prog, f"u_material{p}", tuple(float(c) for c in scene.material[p]))
+        _set(prog, f"u_ambient{p}", tuple(float(c) for c in scene.ambient[p]))
+    for k, tg in enumerate(scene.texgens):
+        _set(prog, f"u_tm{k}_s", tg.matrix[0])
+        _set(prog, f"u_tm{k}_t", tg.matrix[1])
+
+
+def _mat(m: NDArray[np.floating[Any]]) -> NDArray[np.float32]:
+    return np.ascontiguousarray(m.T, dtype=np.float32)  # GL reads matrices column by column
+
+
+class GLRenderer:
+    """Owns one GL context and its program cache. Not thread-safe: use it from one thread."""
+
+    def __init__(self, ctx: Any | None = None, *, ubershader: bool = False) -> None:
+        self.ctx = ctx if ctx is not None else create_context()
+        self.cache = ProgramCache(self.ctx)
+        self.ubershader = ubershader
+        self.renderer = renderer_name(self.ctx)
+        self._gbuffer: Any = None
+        self._trivial_prog: Any = None
+        # A surfaceless EGL context has no default framebuffer, and any draw, transform
+        # feedback with the rasterizer discarded included, needs a complete one bound
+        # (GL_INVALID_FRAMEBUFFER_OPERATION otherwise, seen on Mesa llvmpipe).
+        self._tf_target = self.ctx.renderbuffer((1, 1), 4)
+        self._tf_fbo = self.ctx.framebuffer(color_attachments=[self._tf_target])
+
+    def release(self) -> None:
+        """Drop every GL object, then the context. Safe to call twice."""
+        if self.ctx is None:
+            return
+        self.cache.clear()
+        self._gbuffer = self._trivial_prog = self._tf_fbo = self._tf_target = None
+        self.ctx.gc()
+        self.ctx.release()
+        self.ctx = None
+
+    # -------------------------------------------------------------------------------- public
+
+    def render(
+        self,
+        scene: Scene,
+        *,
+        images: tuple[str, ...] | None = None,
+        capture: bool | None = None,
+        ubershader: bool | None = None,
+    ) -> Frame:
+        """Images (and the per-vertex values, when the scene asks for them) of one scene."""
+        want = scene.outputs.images if images is None else images
+        capture = scene.outputs.vertices if capture is None else capture
+        uber = self.ubershader if ubershader is None else ubershader
+        uber = uber and scene.accuracy != "reference"
+        key = shadergen.make_key(scene, want, uber=uber)
+        timings: dict[str, float] = {}
+        owned: list[Any] = []
+        try:
+            if scene.accuracy == "reference":
+                return self._render_reference(scene, key, capture, timings, owned)
+            return self._render_gpu(scene, key, capture, timings, owned)
+        finally:
+            # one GC policy (context_gc): dropping the last reference queues an object, and
+            # ctx.gc() releases it here, on the GL thread, before render returns
+            owned.clear()
+            self.ctx.gc()
+
+    def draw_floor(self, scene: Scene) -> NDArray[np.uint8]:
+        """The benchmark floor: the same mesh, a trivial shader, one RGBA8 readback."""
+        prog = self._trivial()
+        owned: list[Any] = []
+        try:
+            vbo = self._buffer(owned, scene.mesh.positions)
+            ibo = self._buffer(owned, scene.mesh.indices, np.uint32)
+            vao = self.ctx.vertex_array(
+                prog, [(vbo, "3f", "in_position")], index_buffer=ibo, index_element_size=4
+            )
+            owned.append(vao)
+            _write(prog, "u_mvp", _mat(scene.camera.projection @ scene.camera.view))
+            return self._draw(scene, vao, 1, owned)[0]
+        finally:
+            # one GC policy (context_gc): dropping the last reference queues an object, and
+            # ctx.gc() releases it here, on the GL thread, before render returns
+            owned.clear()
+            self.ctx.gc()
+
+    # ------------------------------------------------------------------------------ internals
+
+    def _trivial(self) -> Any:
+        if self._trivial_prog is None:
+            self._trivial_prog = self.ctx.program(
+                vertex_shader="#version 330 core\nuniform mat4 u_mvp; in vec3 in_position;\n"
+                "void main() { gl_Position = u_mvp * vec4(in_position, 1.0); }\n",
+                fragment_shader="#version 330 core\nout vec4 o; void main() { o = vec4(1.0); }\n",
+            )
+        return self._trivial_prog
+
+    def _buffer(self, owned: list[Any], data: NDArray[Any], dtype: Any = np.float32) -> Any:
+        buf = self.ctx.buffer(np.ascontiguousarray(data, dtype=dtype).tobytes())
+        owned.append(buf)
+        return buf
+
+    def _matrices(self, prog: Any, scene: Scene) -> None:
+        view = scene.camera.view
+        _write(prog, "u_modelview", _mat(view))
+        _write(prog, "u_projection", _mat(scene.camera.projection))
+        _write(prog, "u_normal_matrix", _mat(np.linalg.inv(view[:3, :3]).T))
+
+    def _textures(self, prog: Any, scene: Scene, key: ShaderKey, owned: list[Any]) -> None:
+        import moderngl
+
+        fast = scene.accuracy == "fast"
+        for unit, tk in enumerate(key.textures):
+            tex = scene.textures[tk.index]
+            gl_tex = self.ctx.texture((tex.width, tex.height), 4, tex.texels.tobytes())
+            owned.append(gl_tex)
+            if fast and tk.filter == "linear":
+                gl_tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
+            else:
+                gl_tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            # hardware accuracy fetches texels itself; fast uses the sampler (mirror is folded
+            # into the coordinate by the shader, as moderngl offers no mirrored wrap)
+            gl_tex.repeat_x = gl_tex.repeat_y = fast and tk.wrap == "repeat"
+            gl_tex.use(unit)
+            _set(prog, f"u_tex{tk.index}", unit)
+
+    def _draw(
+        self,
+        scene: Scene,
+        vao: Any,
+        n_images: int,
+        owned: list[Any],
+        timings: dict[str, float] | None = None,
+    ) -> list[NDArray[np.uint8]]:
+        import moderngl
+
+        w, h = scene.image.width, scene.image.height
+        colour = [self.ctx.renderbuffer((w, h), 4) for _ in range(n_images)]
+        depth = self.ctx.depth_renderbuffer((w, h))
+        owned.extend(colour)
+        owned.append(depth)
+        fbo = self.ctx.framebuffer(color_attachments=colour, depth_attachment=depth)
+        owned.append(fbo)
+        fbo.use()
+        self.ctx.viewport = (0, 0, w, h)
+        bg = [c / 255.0 for c in scene.image.background]
+        fbo.clear(*bg, depth=1.0)
+        self.ctx.enable(moderngl.DEPTH_TEST)
+        self.ctx.depth_func = "<"
+        if scene.image.cull == "none":
+            self.ctx.disable(moderngl.CULL_FACE)
+        else:
+            self.ctx.enable(moderngl.CULL_FACE)
+            self.ctx.front_face = "ccw"
+            self.ctx.cull_face = scene.image.cull
+        t0 = time.perf_counter()
+        vao.render(moderngl.TRIANGLES)
+        self.ctx.finish()
+        t1 = time.perf_counter()
+        out = []
+        for k in range(n_images):
+            raw = fbo.read(viewport=(0, 0, w, h), components=4, attachment=k, dtype="f1")
+            out.append(np.frombuffer(raw, dtype=np.uint8).reshape(h, w, 4)[::-1].copy())
+        if timings is not None:
+            timings["raster"] = timings.get("raster", 0.0) + (t1 - t0) * 1e3
+            timings["readback"] = timings.get("readback", 0.0) + (time.perf_counter() - t1) * 1e3
+        return out
+
+    def _vertex_arrays(
+        self, prog: Any, scene: Scene, key: ShaderKey, owned: list[Any], indexed: bool
+    ) -> Any:
+        mesh = scene.mesh
+        vc0, vc1 = vertex_colours(scene)
+        data = {
+            "in_position": (mesh.positions, "3f"),
+            "in_normal": (mesh.normals, "3f"),
+            "in_color0": (vc0, "4f"),
+            "in_color1": (vc1, "4f"),
+            "in_uv0": (mesh.uv0, "2f"),
+            "in_uv1": (mesh.uv1, "2f"),
+        }
+        content = []
+        for name, (arr, fmt) in data.items():
+            if arr is not None and prog.get(name, None) is not None:
+                content.append((self._buffer(owned, arr), fmt, name))
+        ibo = self._buffer(owned, mesh.indices, np.uint32) if indexed else None
+        vao = self.ctx.vertex_array(prog, content, index_buffer=ibo, index_element_size=4)
+        owned.append(vao)
+        return vao
+
+    def _capture(
+        self, scene: Scene, key: ShaderKey, timings: dict[str, float], owned: list[Any]
+    ) -> VertexResult:
+        """Transform feedback of the vertex stage: the GPU's own per-vertex values."""
+        import moderngl
+
+        ckey = shadergen.capture_key(key)
+        prog = self.cache.get(ckey, "capture")
+        _light_uniforms(prog, scene, ckey)
+        self._matrices(prog, scene)
+        vao = self._vertex_arrays(prog, scene, ckey, owned, indexed=False)
+        n = scene.mesh.vertex_count
+        ntg = len(key.texgens)
+        width = 3 + 3 + 4 + 4 + 2 * ntg
+        out = self.ctx.buffer(reserve=n * width * 4)
+        owned.append(out)
+        t0 = time.perf_counter()
+        self._tf_fbo.use()
+        vao.transform(out, mode=moderngl.POINTS, vertices=n)
+        data = np.frombuffer(out.read(), dtype=np.float32).reshape(n, width).astype(np.float64)
+        timings["lighting"] = (time.perf_counter() - t0) * 1e3
+        fast = scene.accuracy == "fast"
+        pair0, pair1 = data[:, 6:10], data[:, 10:14]
+        channels = {
+            "color0": ChannelResult(pair0[:, :3]),
+            "alpha0": ChannelResult(pair0[:, 3:4]),
+            "color1": ChannelResult(pair1[:, :3]),
+            "alpha1": ChannelResult(pair1[:, 3:4]),
+        }
+        result = VertexResult(data[:, 0:3], data[:, 3:6], channels, fast=fast)
+        result.texcoords = [data[:, 14 + 2 * k : 16 + 2 * k] for k in range(ntg)]
+        for tg, tex in sampled_texgens(scene).items():
+            result.texels[tg] = selected_texel(scene.textures[tex], result.texcoords[tg], fast)
+        return result
+
+    def _render_gpu(
+        self,
+        scene: Scene,
+        key: ShaderKey,
+        capture: bool,
+        timings: dict[str, float],
+        owned: list[Any],
+    ) -> Frame:
+        vertices = None
+        if capture:
+            vertices = self._capture(scene, key, timings, owned)
+            if scene.outputs.vertex_detail:
+                _attach_detail(vertices, gx.evaluate(scene, detail=True))
+        images: dict[str, NDArray[np.uint8]] = {}
+        if key.images:
+            prog = self.cache.get(key, "draw")
+            _light_uniforms(prog, scene, key)
+            self._matrices(prog, scene)
+            self._konst(prog, scene)
+            self._textures(prog, scene, key, owned)
+            vao = self._vertex_arrays(prog, scene, key, owned, indexed=True)
+            pixels = self._draw(scene, vao, len(key.images), owned, timings)
+            images = dict(zip(key.images, pixels, strict=True))
+        return Frame(images, vertices, key, timings)
+
+    def _konst(self, prog: Any, scene: Scene) -> None:
+        for s, stage in enumerate(scene.stages):
+            _set(prog, f"u_konst{s}", tuple(c / 255.0 for c in stage.konst))
+
+    def _render_reference(
+        self,
+        scene: Scene,
+        key: ShaderKey,
+        capture: bool,
+        timings: dict[str, float],
+        owned: list[Any],
+    ) -> Frame:
+        t0 = time.perf_counter()
+        result = gx.evaluate(scene, detail=scene.outputs.vertex_detail)
+        timings["lighting"] = (time.perf_counter() - t0) * 1e3
+        images: dict[str, NDArray[np.uint8]] = {}
+        if key.images and scene.lighting_rate == "pixel":
+            images = self._reference_pixel(scene, key, timings, owned)
+        elif key.images:
+            prog = self.cache.get(key, "draw")
+            self._matrices(prog, scene)
+            self._konst(prog, scene)
+            self._textures(prog, scene, key, owned)
+            content = [
+                (self._buffer(owned, scene.mesh.positions), "3f", "in_position"),
+                (self._buffer(owned, result.pair(0)), "4f", "in_pair0"),
+                (self._buffer(owned, result.pair(1)), "4f", "in_pair1"),
+            ]
+            for k, st in enumerate(result.texcoords):
+                content.append((self._buffer(owned, st), "2f", f"in_tc{k}"))
+            content = [c for c in content if prog.get(c[2], None) is not None]
+            ibo = self._buffer(owned, scene.mesh.indices, np.uint32)
+            vao = self.ctx.vertex_array(prog, content, index_buffer=ibo, index_element_size=4)
+            owned.append(vao)
+            pixels = self._draw(scene, vao, len(key.images), owned, timings)
+            images = dict(zip(key.images, pixels, strict=True))
+        return Frame(images, result if capture else None, key, timings)
+
+    def _reference_pixel(
+        self, scene: Scene, key: ShaderKey, timings: dict[str, float], owned: list[Any]
+    ) -> dict[str, NDArray[np.uint8]]:
+        """Reference accuracy at the pixel rate: the GPU rasterises eye-space position, normal,
+        vertex colours and uvs into float32 targets; the CPU reference then evaluates sections
+        3-8 in float64 at every covered pixel."""
+        import moderngl
+
+        prog = self._gbuffer_program()
+        self._matrices(prog, scene)
+        mesh = scene.mesh
+        vc0, vc1 = vertex_colours(scene)
+        zeros2 = np.zeros((mesh.vertex_count, 2))
+        content = [
+            (self._buffer(owned, mesh.positions), "3f", "in_position"),
+            (self._buffer(owned, mesh.normals), "3f", "in_normal"),
+            (self._buffer(owned, vc0), "4f", "in_color0"),
+            (self._buffer(owned, vc1), "4f", "in_color1"),
+            (self._buffer(owned, mesh.uv0 if mesh.uv0 is not None else zeros2), "2f", "in_uv0"),
+            (self._buffer(owned, mesh.uv1 if mesh.uv1 is not None else zeros2), "2f", "in_uv1"),
+        ]
+        content = [c for c in content if prog.get(c[2], None) is not None]
+        ibo = self._buffer(owned, mesh.indices, np.uint32)
+        vao = self.ctx.vertex_array(prog, content, index_buffer=ibo, index_element_size=4)
+        owned.append(vao)
+        w, h = scene.image.width, scene.image.height
+        targets = [self.ctx.renderbuffer((w, h), 4, dtype="f4") for _ in range(5)]
+        depth = self.ctx.depth_renderbuffer((w, h))
+        owned.extend([*targets, depth])
+        fbo = self.ctx.framebuffer(color_attachments=targets, depth_attachment=depth)
+        owned.append(fbo)
+        fbo.use()
+        self.ctx.viewport = (0, 0, w, h)
+        fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        self.ctx.enable(moderngl.DEPTH_TEST)
+        self.ctx.depth_func = "<"
+        if scene.image.cull == "none":
+            self.ctx.disable(moderngl.CULL_FACE)
+        else:
+            self.ctx.enable(moderngl.CULL_FACE)
+            self.ctx.cull_face = scene.image.cull
+        t0 = time.perf_counter()
+        vao.render(moderngl.TRIANGLES)
+        self.ctx.finish()
+        t_read = time.perf_counter()
+        g = [
+            np.frombuffer(
+                fbo.read(viewport=(0, 0, w, h), components=4, attachment=k, dtype="f4"),
+                dtype=np.float32,
+            )
+            .reshape(h, w, 4)[::-1]
+            .astype(np.float64)
+            for k in range(5)
+        ]
+        timings["raster"] = (t_read - t0) * 1e3
+        timings["readback"] = (time.perf_counter() - t_read) * 1e3
+        t1 = time.perf_counter()
+        covered = g[0][:, :, 3] > 0.5
+        pos = g[0][covered][:, :3]
+        nor = normalize_rows(g[1][covered][:, :3])
+        vcols = (np.floor(g[2][covered] + 0.5), np.floor(g[3][covered] + 0.5))
+        uv = (g[4][covered][:, :2], g[4][covered][:, 2:4])
+        res = gx.evaluate_points(scene, pos, nor, vcols, uv)
+        rgba = _shade_points(scene, res)
+        timings["lighting"] = timings.get("lighting", 0.0) + (time.perf_counter() - t1) * 1e3
+        bg = np.asarray(scene.image.background, dtype=np.uint8)
+        out = {}
+        for name in key.images:
+            img = np.empty((h, w, 4), dtype=np.uint8)
+            img[:] = bg
+            img[covered] = rgba[name]
+            out[name] = img
+        return out
+
+    def _gbuffer_program(self) -> Any:
+        if self._gbuffer is None:
+            self._gbuffer = self.ctx.program(vertex_shader=GBUFFER_VS, fragment_shader=GBUFFER_FS)
+        return self._gbuffer
+
+
+GBUFFER_VS = """#version 330 core
+uniform mat4 u_modelview; uniform mat3 u_normal_matrix; uniform mat4 u_projection;
+in vec3 in_position; in vec3 in_normal; in vec4 in_color0; in vec4 in_color1; in vec2 in_uv0; in vec2 in_uv1;
+out vec3 v_position; out vec3 v_normal; out vec4 v_color0; out vec4 v_color1; out vec4 v_uv;
+void main() {
+    vec4 eye = u_modelview * vec4(in_position, 1.0);
+    gl_Position = u_projection * eye;
+    vec3 n = u_normal_matrix * in_normal; float nn = dot(n, n);
+    v_position = eye.xyz; v_normal = nn < 1e-24 ? vec3(0.0) : n * inversesqrt(nn);
+    v_color0 = in_color0; v_color1 = in_color1; v_uv = vec4(in_uv0, in_uv1);
+}
+"""
+
+GBUFFER_FS = """#version 330 core
+in vec3 v_position; in vec3 v_normal; in vec4 v_color0; in vec4 v_color1; in vec4 v_uv;
+layout(location = 0) out vec4 o_position; layout(location = 1) out vec4 o_normal;
+layout(location = 2) out vec4 o_color0; layout(location = 3) out vec4 o_color1;
+layout(location = 4) out vec4 o_uv;
+void main() {
+    o_position = vec4(v_position, 1.0); o_normal = vec4(v_normal, 0.0);
+    o_color0 = v_color0; o_color1 = v_color1; o_uv = v_uv;
+}
+"""
+
+
+def _shade_points(scene: Scene, res: VertexResult) -> dict[str, NDArray[np.uint8]]:
+    """Sections 7-8 on the CPU for evaluated points (reference accuracy, pixel rate)."""
+    n = res.position_eye.shape[0]
+    pairs = (res.pair(0) / 255.0, res.pair(1) / 255.0)
+    sampled: list[NDArray[np.float64] | None] = []
+    for stage in scene.stages:
+        if stage.texture is None or stage.texgen is None:
+            sampled.append(None)
+        else:
+            sampled.append(
+                sample(scene.textures[stage.texture], res.texcoords[stage.texgen], False) / 255.0
+            )
+    final = combine(scene.stages, pairs, sampled, hardware=True)
+
+    def u8(x: NDArray[np.float64]) -> NDArray[np.uint8]:
+        return np.clip(np.floor(x * 255.0 + 0.5), 0, 255).astype(np.uint8)
+
+    one = np.ones((n, 1))
+    tc0 = res.texcoords[0] if res.texcoords else np.zeros((n, 2))
+    texel0 = (
+        sampled[0]
+        if sampled and sampled[0] is not None
+        else np.concatenate([np.zeros((n, 3)), one], 1)
+    )
+    return {
+        "final": u8(final),
+        "color0": u8(np.concatenate([pairs[0][:, :3], one], 1)),
+        "alpha0": u8(np.concatenate([np.repeat(pairs[0][:, 3:4], 3, 1), one], 1)),
+        "color1": u8(np.concatenate([pairs[1][:, :3], one], 1)),
+        "alpha1": u8(np.concatenate([np.repeat(pairs[1][:, 3:4], 3, 1), one], 1)),
+        "texcoord0": u8(np.concatenate([tc0, np.zeros((n, 1)), one], 1)),
+        "texel0": u8(texel0),
+    }
+
+
+def _attach_detail(gpu: VertexResult, cpu: VertexResult) -> None:
+    """Per-light detail comes from the CPU reference (the GPU captures channel outputs only)."""
+    for name in CHANNELS:
+        gpu.channels[name].sum = cpu.channels[name].sum
+        gpu.channels[name].lights = cpu.channels[name].lights
+
+
+__all__ = ["Frame", "GLRenderer", "eye_space"]

@@ -1,0 +1,583 @@
+"""Shader generation: scene state -> canonical key -> GLSL.
+
+The key holds only what changes the generated code (Dolphin's UID pass, design/architecture.md):
+a field that cannot change the code is zeroed, so equal programs share a key, and continuous
+values (colours, registers, coefficients, positions, matrices) are uniforms, so moving a light or
+recolouring a ramp never recompiles. GLSL is generated from the key alone and holds code only for
+the enabled channels, the lights in their masks, the texgens in use and the stages present.
+
+No GL import here.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import asdict, dataclass, replace
+
+from renderer.scene import CHANNELS, Scene
+
+IMAGES = ("final", "color0", "alpha0", "color1", "alpha1", "texcoord0", "texel0")
+
+
+@dataclass(frozen=True)
+class ChannelKey:
+    lighting: bool
+    material_source: str
+    ambient_source: str = ""  # zeroed when lighting is off
+    lights: tuple[int, ...] = ()
+    diffuse: str = ""
+    attenuation: str = ""
+
+
+@dataclass(frozen=True)
+class TextureKey:
+    index: int
+    filter: str
+    wrap: str
+    texel_rule: str  # zeroed in fast accuracy, which uses the GPU sampler
+
+
+@dataclass(frozen=True)
+class StageKey:
+    texgen: int  # -1: samples no texture
+    texture: int
+    raster: str
+    color: tuple[str, str, str, str, float, float]
+    alpha: tuple[str, str, str, str, float, float]
+
+
+@dataclass(frozen=True)
+class ShaderKey:
+    channels: tuple[ChannelKey, ChannelKey, ChannelKey, ChannelKey]
+    texgens: tuple[str, ...]
+    textures: tuple[TextureKey, ...]
+    stages: tuple[StageKey, ...]
+    accuracy: str
+    lighting_rate: str
+    attributes: tuple[str, ...]  # vertex attributes the code reads beyond position and normal
+    images: tuple[str, ...]
+
+    def canonical(self) -> str:
+        return json.dumps(asdict(self), sort_keys=True, separators=(",", ":"))
+
+    def digest(self) -> str:
+        return hashlib.sha256(self.canonical().encode()).hexdigest()[:16]
+
+    @property
+    def lights(self) -> tuple[int, ...]:
+        """Every light some lit channel uses, ascending."""
+        return tuple(sorted({i for c in self.channels if c.lighting for i in c.lights}))
+
+    @property
+    def uber(self) -> bool:
+        return self.channels[0] == UBER
+
+
+UBER = ChannelKey(False, "uber")
+
+
+def make_key(
+    scene: Scene, images: tuple[str, ...] | None = None, *, uber: bool = False
+) -> ShaderKey:
+    """The canonical key of the scene's program. `uber` (a host setting) asks for the
+    ubershader's key instead: every channel field becomes a run-time uniform."""
+    channels = []
+    for ch in scene.channels:
+        if uber:
+            channels.append(UBER)
+        elif ch.lighting:
+            channels.append(
+                ChannelKey(
+                    True,
+                    ch.material_source,
+                    ch.ambient_source,
+                    ch.lights,
+                    ch.diffuse,
+                    ch.attenuation,
+                )
+            )
+        else:
+            channels.append(ChannelKey(False, ch.material_source))
+    fast = scene.accuracy == "fast"
+    sampled = sorted({s.texture for s in scene.stages if s.texture is not None})
+    textures = tuple(
+        TextureKey(
+            t,
+            scene.textures[t].filter,
+            scene.textures[t].wrap,
+            "" if fast else scene.textures[t].texel_rule,
+        )
+        for t in sampled
+    )
+    stages = tuple(
+        StageKey(
+            -1 if s.texgen is None else s.texgen,
+            -1 if s.texture is None else s.texture,
+            s.raster,
+            (s.color.a, s.color.b, s.color.c, s.color.d, s.color.bias, s.color.scale),
+            (s.alpha.a, s.alpha.b, s.alpha.c, s.alpha.d, s.alpha.bias, s.alpha.scale),
+        )
+        for s in scene.stages
+    )
+    texgens = tuple(t.source for t in scene.texgens)
+    mesh = scene.mesh
+    attributes = []
+    vertex_pairs = {
+        c // 2
+        for c, ch in enumerate(channels)
+        if ch.material_source == "vertex" or ch.ambient_source == "vertex"
+    }
+    if uber:
+        vertex_pairs = {0, 1}  # the ubershader reads vertex colours whenever they exist
+    if scene.accuracy != "reference":
+        # pair 0 reads COLOR_0; pair 1 reads COLOR_1 if present, else COLOR_0 (semantics.md 2)
+        if 0 in vertex_pairs and mesh.colors0 is not None:
+            attributes.append("color0")
+        if (
+            1 in vertex_pairs
+            and (mesh.colors1 if mesh.colors1 is not None else mesh.colors0) is not None
+        ):
+            attributes.append("color1")
+        if "uv0" in texgens and mesh.uv0 is not None:
+            attributes.append("uv0")
+        if "uv1" in texgens and mesh.uv1 is not None:
+            attributes.append("uv1")
+    wanted = scene.outputs.images if images is None else images
+    return ShaderKey(
+        channels=(channels[0], channels[1], channels[2], channels[3]),
+        texgens=texgens,
+        textures=textures,
+        stages=stages,
+        accuracy=scene.accuracy,
+        lighting_rate=scene.lighting_rate,
+        attributes=tuple(attributes),
+        images=tuple(i for i in IMAGES if i in wanted),
+    )
+
+
+def capture_key(key: ShaderKey) -> ShaderKey:
+    """The vertex-rate program whose transform feedback fills the dump (pixel rate too)."""
+    return replace(key, lighting_rate="vertex", images=())
+
+
+# ----------------------------------------------------------------------------------- GLSL pieces
+
+HEADER = "#version 330 core\n"
+
+HELPERS = """
+float safe_div(float num, float den) {
+    // semantics.md section 4: |den| < 1e-20 gives 1 where the numerator is positive, else 0
+    return abs(den) < 1e-20 ? (num > 0.0 ? 1.0 : 0.0) : num / den;
+}
+"""
+
+HARDWARE_CHANNEL = """
+vec3 channel3(vec3 M, vec3 A, vec3 total) {
+    // semantics.md section 3: S8 = floor(S*255 + 0.5), Lq = clamp(A + S8), (M*(Lq+(Lq>>7)))>>8
+    vec3 S = clamp(total, -1.0, 1.0);
+    ivec3 Lq = clamp(ivec3(A) + ivec3(floor(S * 255.0 + 0.5)), 0, 255);
+    return vec3((ivec3(M) * (Lq + (Lq >> 7))) >> 8);
+}
+float channel1(float M, float A, float total) {
+    float S = clamp(total, -1.0, 1.0);
+    int Lq = clamp(int(A) + int(floor(S * 255.0 + 0.5)), 0, 255);
+    return float((int(M) * (Lq + (Lq >> 7))) >> 8);
+}
+"""
+
+FAST_CHANNEL = """
+vec3 channel3(vec3 M, vec3 A, vec3 total) {
+    return M / 255.0 * clamp(A / 255.0 + clamp(total, -1.0, 1.0), 0.0, 1.0);
+}
+float channel1(float M, float A, float total) {
+    return M / 255.0 * clamp(A / 255.0 + clamp(total, -1.0, 1.0), 0.0, 1.0);
+}
+"""
+
+TEXEL_HELPERS = """
+int imod(int a, int n) { return a - n * int(floor(float(a) / float(n))); }
+int wrap_clamp(int i, int n) { return clamp(i, 0, n - 1); }
+int wrap_repeat(int i, int n) { return imod(i, n); }
+int wrap_mirror(int i, int n) { int p = imod(i, 2 * n); return p < n ? p : 2 * n - 1 - p; }
+"""
+
+
+def _f(x: float) -> str:
+    s = repr(float(x))
+    return s if ("." in s or "e" in s) else s + ".0"
+
+
+def _light_uniforms(lights: tuple[int, ...]) -> list[str]:
+    out: list[str] = []
+    for i in lights:
+        out.append(
+            f"uniform vec3 u_P{i}; uniform vec3 u_D{i}; uniform vec3 u_A{i}; uniform vec3 u_K{i}; uniform vec4 u_C{i};"
+        )
+    return out
+
+
+def _attenuation(i: int, fn: str) -> tuple[str, str]:
+    """(attenuation, x) expressions for spot or specular attenuation of light i."""
+    if fn == "spot":
+        x = f"max(dot(L{i}, u_D{i}), 0.0)"
+        den = f"u_K{i}.x + u_K{i}.y * d{i} + u_K{i}.z * d{i} * d{i}"
+    else:  # specular: the same quadratic in x above and below; distance unused
+        x = f"(NL{i} > 0.0 ? max(dot(N, u_D{i}), 0.0) : 0.0)"
+        den = f"u_K{i}.x + u_K{i}.y * x + u_K{i}.z * x * x"
+    return f"safe_div(max(u_A{i}.x + u_A{i}.y * x + u_A{i}.z * x * x, 0.0), {den})", x
+
+
+def lighting_function(key: ShaderKey) -> str:
+    """`void lighting(v, N, vc0, vc1, out pair0, out pair1)`: semantics.md sections 3-4 for the
+    enabled channels only. Pairs are 8-bit values (hardware) or floats in [0, 1] (fast)."""
+    hw = key.accuracy != "fast"
+    lines = [
+        "void lighting(vec3 v, vec3 N, vec4 vc0, vec4 vc1, out vec4 pair0, out vec4 pair1) {",
+    ]
+    for i in key.lights:
+        # semantics.md section 4: a vertex on the light uses the normal, with d = 0
+        lines += [
+            f"    vec3 Lr{i} = u_P{i} - v; float sq{i} = dot(Lr{i}, Lr{i}); bool on{i} = sq{i} < 1e-24;",
+            f"    float d{i} = on{i} ? 0.0 : sqrt(sq{i});",
+            f"    vec3 L{i} = on{i} ? N : Lr{i} / d{i};",
+            f"    float NL{i} = dot(N, L{i});",
+        ]
+    for c, ch in enumerate(key.channels):
+        name = CHANNELS[c]
+        pair = c // 2
+        alpha = c % 2 == 1
+        sw = ".a" if alpha else ".rgb"
+        typ = "float" if alpha else "vec3"
+        msrc = f"vc{pair}{sw}" if ch.material_source == "vertex" else f"u_material{pair}{sw}"
+        target = f"pair{pair}{sw}"
+        if not ch.lighting:
+            # the material passes through untouched (seed [0075])
+            lines.append(f"    // {name.upper()}: lighting off")
+            lines.append(f"    {target} = {msrc}{' / 255.0' if not hw else ''};")
+            continue
+        asrc = f"vc{pair}{sw}" if ch.ambient_source == "vertex" else f"u_ambient{pair}{sw}"
+        lines.append(
+            f"    // {name.upper()}: lights {list(ch.lights)}, diffuse {ch.diffuse}, attenuation {ch.attenuation}"
+        )
+        lines.append(f"    {typ} sum_{name} = {typ}(0.0);")
+        for i in ch.lights:
+            dif = {"none": "1.0", "signed": f"NL{i}", "clamp": f"max(NL{i}, 0.0)"}[ch.diffuse]
+            if ch.attenuation == "none":
+                att_lines = ["float att = 1.0;"]
+            else:
+                att, x = _attenuation(i, ch.attenuation)
+                att_lines = [f"float x = {x};", f"float att = {att};"]
+            lines.append(
+                "    { "
+                + " ".join(att_lines)
+                + f" sum_{name} += att * {dif} * u_C{i}{sw} / 255.0; }}"
+            )
+        fn = "channel1" if alpha else "channel3"
+        lines.append(f"    {target} = {fn}({msrc}, {asrc}, sum_{name});")
+    lines.append("}")
+    return "\n".join(lines) + "\n"
+
+
+UBER_LIGHTING = """
+// Ubershader: all 8 lights in all 4 channels, chosen at run time from uniforms.
+uniform int u_lighting[4]; uniform int u_mask[4]; uniform int u_diffuse[4]; uniform int u_atten[4];
+uniform int u_matsrc[4]; uniform int u_ambsrc[4];
+uniform vec3 u_LP[8]; uniform vec3 u_LD[8]; uniform vec3 u_LA[8]; uniform vec3 u_LK[8];
+uniform vec4 u_LC[8];
+vec4 light_sum(int c, vec3 v, vec3 N) {
+    vec4 total = vec4(0.0);
+    for (int i = 0; i < 8; i++) {
+        if (((u_mask[c] >> i) & 1) == 0) continue;
+        vec3 Lr = u_LP[i] - v; float sq = dot(Lr, Lr); bool on = sq < 1e-24;
+        float d = on ? 0.0 : sqrt(sq);
+        vec3 L = on ? N : Lr / d;
+        float NL = dot(N, L);
+        float dif = u_diffuse[c] == 0 ? 1.0 : (u_diffuse[c] == 1 ? NL : max(NL, 0.0));
+        float att = 1.0;
+        if (u_atten[c] == 1) {
+            float x = max(dot(L, u_LD[i]), 0.0);
+            att = safe_div(max(u_LA[i].x + u_LA[i].y * x + u_LA[i].z * x * x, 0.0),
+                           u_LK[i].x + u_LK[i].y * d + u_LK[i].z * d * d);
+        } else if (u_atten[c] == 2) {
+            float x = (NL > 0.0 ? max(dot(N, u_LD[i]), 0.0) : 0.0);
+            att = safe_div(max(u_LA[i].x + u_LA[i].y * x + u_LA[i].z * x * x, 0.0),
+                           u_LK[i].x + u_LK[i].y * x + u_LK[i].z * x * x);
+        }
+        total += att * dif * u_LC[i] / 255.0;
+    }
+    return total;
+}
+void lighting(vec3 v, vec3 N, vec4 vc0, vec4 vc1, out vec4 pair0, out vec4 pair1) {
+    vec4 out_[2];
+    for (int c = 0; c < 4; c++) {
+        int p = c / 2;
+        vec4 vc = p == 0 ? vc0 : vc1;
+        vec4 M = u_matsrc[c] == 1 ? vc : (p == 0 ? u_material0 : u_material1);
+        vec4 A = u_ambsrc[c] == 1 ? vc : (p == 0 ? u_ambient0 : u_ambient1);
+        vec4 res;
+        if (u_lighting[c] == 0) {
+            res = M SCALE;
+        } else {
+            vec4 total = light_sum(c, v, N);
+            res = vec4(channel3(M.rgb, A.rgb, total.rgb), channel1(M.a, A.a, total.a));
+        }
+        if (c % 2 == 0) out_[p].rgb = res.rgb; else out_[p].a = res.a;
+    }
+    pair0 = out_[0]; pair1 = out_[1];
+}
+"""
+
+
+def lighting_source(key: ShaderKey) -> str:
+    if key.uber:
+        return UBER_LIGHTING.replace("SCALE", "" if key.accuracy != "fast" else "/ 255.0")
+    return lighting_function(key)
+
+
+def _texgen_expr(key: ShaderKey, k: int, pairs: tuple[str, str], uv: dict[str, str]) -> str:
+    src = key.texgens[k]
+    if src in ("color0", "color1"):
+        p = pairs[0 if src == "color0" else 1]
+        # semantics.md section 6: s = R/255, t = G/255 of the lit colour; no matrix
+        return f"{p}.rg / 255.0" if key.accuracy != "fast" else f"{p}.rg"
+    base = uv.get(src, "vec2(0.0)")
+    return f"vec2(dot(u_tm{k}_s, vec3({base}, 1.0)), dot(u_tm{k}_t, vec3({base}, 1.0)))"
+
+
+def _uv_uniforms(key: ShaderKey) -> list[str]:
+    return [
+        f"uniform vec3 u_tm{k}_s; uniform vec3 u_tm{k}_t;"
+        for k, src in enumerate(key.texgens)
+        if src in ("uv0", "uv1")
+    ]
+
+
+def _register_uniforms(key: ShaderKey) -> list[str]:
+    pairs = sorted({c // 2 for c in range(4)})
+    out = []
+    for p in pairs:
+        out.append(f"uniform vec4 u_material{p}; uniform vec4 u_ambient{p};")
+    return out
+
+
+def _vertex_colour_exprs(key: ShaderKey, source: str) -> tuple[str, str]:
+    """vc0 / vc1 expressions: the attribute, or opaque white when the mesh has none."""
+    vc0 = f"{source}color0" if "color0" in key.attributes else "vec4(255.0)"
+    vc1 = f"{source}color1" if "color1" in key.attributes else "vec4(255.0)"
+    return vc0, vc1
+
+
+def capture_varyings(key: ShaderKey) -> list[str]:
+    """Outputs that transform feedback captures, in buffer order."""
+    return ["v_position", "v_normal", "v_pair0", "v_pair1"] + [
+        f"v_tc{k}" for k in range(len(key.texgens))
+    ]
+
+
+def vertex_source(key: ShaderKey) -> str:
+    lines = [HEADER]
+    lines.append(
+        "uniform mat4 u_modelview; uniform mat3 u_normal_matrix; uniform mat4 u_projection;"
+    )
+    ntg = len(key.texgens)
+    if key.accuracy == "reference":
+        # the CPU reference's per-vertex values, rasterised as they are
+        lines.append("in vec3 in_position; in vec4 in_pair0; in vec4 in_pair1;")
+        lines += [f"in vec2 in_tc{k};" for k in range(ntg)]
+        lines.append("out vec4 v_pair0; out vec4 v_pair1;")
+        lines += [f"out vec2 v_tc{k};" for k in range(ntg)]
+        lines.append("void main() {")
+        lines.append("    gl_Position = u_projection * (u_modelview * vec4(in_position, 1.0));")
+        lines.append("    v_pair0 = in_pair0; v_pair1 = in_pair1;")
+        lines += [f"    v_tc{k} = in_tc{k};" for k in range(ntg)]
+        lines.append("}")
+        return "\n".join(lines) + "\n"
+    lines.append("in vec3 in_position; in vec3 in_normal;")
+    for a in key.attributes:
+        lines.append(f"in {'vec4' if a.startswith('color') else 'vec2'} in_{a};")
+    lines.append("out vec3 v_position; out vec3 v_normal;")
+    pixel = key.lighting_rate == "pixel"
+    if pixel:
+        for a in key.attributes:
+            lines.append(f"out {'vec4' if a.startswith('color') else 'vec2'} v_{a};")
+    else:
+        lines.append("out vec4 v_pair0; out vec4 v_pair1;")
+        lines += [f"out vec2 v_tc{k};" for k in range(ntg)]
+        lines += _light_uniforms(key.lights)
+        lines += _register_uniforms(key)
+        lines += _uv_uniforms(key)
+        lines.append(HELPERS)
+        lines.append(HARDWARE_CHANNEL if key.accuracy == "hardware" else FAST_CHANNEL)
+        lines.append(lighting_source(key))
+    lines.append("void main() {")
+    lines.append("    vec4 eye = u_modelview * vec4(in_position, 1.0);")
+    lines.append("    gl_Position = u_projection * eye;")
+    lines.append("    vec3 n = u_normal_matrix * in_normal; float nn = dot(n, n);")
+    lines.append("    // semantics.md section 4: a degenerate normal is the zero vector")
+    lines.append("    vec3 N = nn < 1e-24 ? vec3(0.0) : n * inversesqrt(nn);")
+    lines.append("    v_position = eye.xyz; v_normal = N;")
+    if pixel:
+        for a in key.attributes:
+            lines.append(f"    v_{a} = in_{a};")
+    else:
+        vc0, vc1 = _vertex_colour_exprs(key, "in_")
+        lines.append(f"    lighting(eye.xyz, N, {vc0}, {vc1}, v_pair0, v_pair1);")
+        uv = {a: f"in_{a}" for a in key.attributes if a.startswith("uv")}
+        for k in range(ntg):
+            lines.append(f"    v_tc{k} = {_texgen_expr(key, k, ('v_pair0', 'v_pair1'), uv)};")
+    lines.append("}")
+    return "\n".join(lines) + "\n"
+
+
+def _sample_function(key: ShaderKey, t: TextureKey) -> str:
+    name = f"sample{t.index}"
+    if key.accuracy == "fast":
+        # the GPU's own sampler (filter and wrap set on the sampler object)
+        if t.wrap == "mirror":  # moderngl has no mirrored wrap: fold the coordinate instead
+            return f"vec4 {name}(vec2 st) {{ return texture(u_tex{t.index}, 1.0 - abs(mod(st, 2.0) - 1.0)); }}\n"
+        return f"vec4 {name}(vec2 st) {{ return texture(u_tex{t.index}, st); }}\n"
+    wrap = f"wrap_{t.wrap}"
+    lines = [
+        f"vec4 {name}(vec2 st) {{",
+        f"    ivec2 size = textureSize(u_tex{t.index}, 0);",
+        "    vec2 u = st * vec2(size);",
+    ]
+    fetch = f"texelFetch(u_tex{t.index}, ivec2({wrap}(%s, size.x), {wrap}(%s, size.y)), 0) * 255.0"
+    if t.filter == "nearest":
+        # semantics.md section 7: seed i = floor(u + 0.5); gl i = floor(u)
+        idx = "floor(u + 0.5)" if t.texel_rule == "seed" else "floor(u)"
+        lines.append(f"    ivec2 i = ivec2({idx});")
+        lines.append("    return floor(" + fetch % ("i.x", "i.y") + " + 0.5) / 255.0;")
+    else:
+        lines.append(
+            "    vec2 up = u - 0.5; vec2 f0 = floor(up); vec2 f = up - f0; ivec2 i = ivec2(f0);"
+        )
+        lines.append("    vec4 t00 = floor(" + fetch % ("i.x", "i.y") + " + 0.5);")
+        lines.append("    vec4 t10 = floor(" + fetch % ("i.x + 1", "i.y") + " + 0.5);")
+        lines.append("    vec4 t01 = floor(" + fetch % ("i.x", "i.y + 1") + " + 0.5);")
+        lines.append("    vec4 t11 = floor(" + fetch % ("i.x + 1", "i.y + 1") + " + 0.5);")
+        lines.append("    vec4 c = mix(mix(t00, t10, f.x), mix(t01, t11, f.x), f.y);")
+        lines.append("    return floor(c + 0.5) / 255.0;  // rounded to 8 bits")
+    lines.append("}")
+    return "\n".join(lines) + "\n"
+
+
+def _stage_input(name: str, alpha: bool, s: int, tex: str, ras: str) -> str:
+    if name in ("one", "half", "zero"):
+        v = {"one": "1.0", "half": "0.5", "zero": "0.0"}[name]
+        return v if alpha else f"vec3({v})"
+    base, _, suffix = name.partition("_")
+    src = {"prev": "prev", "texture": tex, "raster": ras, "konst": f"u_konst{s}"}[base]
+    if alpha:
+        return f"{src}.a"
+    return f"vec3({src}.a)" if suffix == "alpha" else f"{src}.rgb"
+
+
+def fragment_source(key: ShaderKey) -> str:
+    hw = key.accuracy != "fast"
+    pixel = key.lighting_rate == "pixel"
+    ntg = len(key.texgens)
+    lines = [HEADER]
+    if pixel:
+        lines.append("in vec3 v_position; in vec3 v_normal;")
+        for a in key.attributes:
+            lines.append(f"in {'vec4' if a.startswith('color') else 'vec2'} v_{a};")
+        lines += _light_uniforms(key.lights)
+        lines += _register_uniforms(key)
+        lines += _uv_uniforms(key)
+        lines.append(HELPERS)
+        lines.append(HARDWARE_CHANNEL if key.accuracy == "hardware" else FAST_CHANNEL)
+        lines.append(lighting_source(key))
+    else:
+        lines.append("in vec4 v_pair0; in vec4 v_pair1;")
+        lines += [f"in vec2 v_tc{k};" for k in range(ntg)]
+    for t in key.textures:
+        lines.append(f"uniform sampler2D u_tex{t.index};")
+    for s in range(len(key.stages)):
+        lines.append(f"uniform vec4 u_konst{s};")
+    for loc, img in enumerate(key.images):
+        lines.append(f"layout(location = {loc}) out vec4 o_{img};")
+    if hw and key.textures:
+        lines.append(TEXEL_HELPERS)
+    for t in key.textures:
+        lines.append(_sample_function(key, t))
+    lines.append("void main() {")
+    if pixel:
+        # semantics.md section 10: sections 3-6 per fragment, from the interpolated eye-space
+        # position and the re-normalised normal
+        lines.append("    float nn = dot(v_normal, v_normal);")
+        lines.append("    vec3 N = nn < 1e-24 ? vec3(0.0) : v_normal * inversesqrt(nn);")
+        lines.append("    vec4 pair0; vec4 pair1;")
+        vc0, vc1 = _vertex_colour_exprs(key, "v_")
+        lines.append(f"    lighting(v_position, N, {vc0}, {vc1}, pair0, pair1);")
+        uv = {a: f"v_{a}" for a in key.attributes if a.startswith("uv")}
+        for k in range(ntg):
+            lines.append(f"    vec2 tc{k} = {_texgen_expr(key, k, ('pair0', 'pair1'), uv)};")
+        p0, p1 = "pair0", "pair1"
+    else:
+        for k in range(ntg):
+            lines.append(f"    vec2 tc{k} = v_tc{k};")
+        p0, p1 = "v_pair0", "v_pair1"
+    if hw:
+        # semantics.md section 8: interpolated channel colours are rounded to 8 bits
+        lines.append(
+            f"    vec4 ras0 = floor({p0} + 0.5) / 255.0; vec4 ras1 = floor({p1} + 0.5) / 255.0;"
+        )
+    else:
+        lines.append(f"    vec4 ras0 = {p0}; vec4 ras1 = {p1};")
+    lines.append("    vec4 prev = vec4(0.0);")
+    for s, st in enumerate(key.stages):
+        tex = f"tex{s}"
+        if st.texture >= 0:
+            lines.append(f"    vec4 {tex} = sample{st.texture}(tc{st.texgen});")
+        else:
+            lines.append(f"    vec4 {tex} = vec4(0.0);")
+        ras = {"pair0": "ras0", "pair1": "ras1", "none": "vec4(0.0)"}[st.raster]
+        for alpha, op in ((False, st.color), (True, st.alpha)):
+            a, b, c, d, bias, scale = op
+            ins = [_stage_input(x, alpha, s, tex, ras) for x in (a, b, c, d)]
+            lo, hi = ("0.0", "1.0")
+            expr = f"clamp({_f(scale)} * ({ins[3]} + (1.0 - {ins[2]}) * {ins[0]} + {ins[2]} * {ins[1]} + {_f(bias)}), {lo}, {hi})"
+            var = f"s{s}{'a' if alpha else 'c'}"
+            lines.append(f"    {'float' if alpha else 'vec3'} {var} = {expr};")
+            if hw:
+                lines.append(f"    {var} = floor({var} * 255.0 + 0.5) / 255.0;")
+        lines.append(f"    prev = vec4(s{s}c, s{s}a);")
+    outs = {
+        "final": "prev",
+        "color0": "vec4(ras0.rgb, 1.0)",
+        "alpha0": "vec4(vec3(ras0.a), 1.0)",
+        "color1": "vec4(ras1.rgb, 1.0)",
+        "alpha1": "vec4(vec3(ras1.a), 1.0)",
+        "texcoord0": "vec4(tc0, 0.0, 1.0)" if ntg else "vec4(0.0, 0.0, 0.0, 1.0)",
+        "texel0": "tex0"
+        if key.stages and key.stages[0].texture >= 0
+        else "vec4(0.0, 0.0, 0.0, 1.0)",
+    }
+    for img in key.images:
+        lines.append(f"    o_{img} = {outs[img]};")
+    lines.append("}")
+    return "\n".join(lines) + "\n"
+
+
+def capture_vertex_source(key: ShaderKey) -> str:
+    return vertex_source(capture_key(key))
+
+
+@dataclass(frozen=True)
+class Sources:
+    vertex: str
+    fragment: str | None
+    varyings: tuple[str, ...]
+
+
+def generate(key: ShaderKey) -> Sources:
+    """The draw program (vertex + fragment). In vertex-rate hardware and fast accuracy the same
+    program's vertex outputs are captured by transform feedback."""
+    capture = key.accuracy != "reference" and key.lighting_rate == "vertex"
+    return Sources(
+        vertex_source(key),
+        fragment_source(key) if key.images else None,
+        tuple(capture_varyings(key)) if capture else (),
+    )
