@@ -29,6 +29,12 @@ lint: setup
 test: system setup lint
 	$(BIN)/python -m pytest
 
+goldens: setup
+	$(BIN)/python -m tests.golden
+
+glsl-snapshots: setup
+	$(BIN)/python -m tests.glsl_snapshots
+
 run: system setup
 	$(BIN)/toonlit serve --host 0.0.0.0 --port $(PORT)
 

@@ -447,8 +447,14 @@ def _sample_function(key: ShaderKey, t: TextureKey) -> str:
     if t.filter == "nearest":
         # semantics.md section 7: seed i = floor(u + 0.5); gl i = floor(u)
         idx = "floor(u + 0.5)" if t.texel_rule == "seed" else "floor(u)"
-        lines.append(f"    ivec2 i = ivec2({idx});")
-        lines.append("    return floor(" + fetch % ("i.x", "i.y") + " + 0.5) / 255.0;")
+        if t.wrap in ("clamp", "repeat"):
+            # The texel centre through a NEAREST sampler with the same wrap selects exactly
+            # texel i (clamp-to-edge clamps it, repeat wraps it), and is cheaper than
+            # texelFetch on llvmpipe. An RGBA8 texel reads back as exactly k/255.
+            lines.append(f"    return texture(u_tex{t.index}, ({idx} + 0.5) / vec2(size));")
+        else:
+            lines.append(f"    ivec2 i = ivec2({idx});")
+            lines.append("    return " + fetch.replace(" * 255.0", "") % ("i.x", "i.y") + ";")
     else:
         lines.append(
             "    vec2 up = u - 0.5; vec2 f0 = floor(up); vec2 f = up - f0; ivec2 i = ivec2(f0);"
@@ -573,9 +579,10 @@ class Sources:
 
 
 def generate(key: ShaderKey) -> Sources:
-    """The draw program (vertex + fragment). In vertex-rate hardware and fast accuracy the same
-    program's vertex outputs are captured by transform feedback."""
-    capture = key.accuracy != "reference" and key.lighting_rate == "vertex"
+    """The program of a key: vertex + fragment when it draws images; vertex only, with the
+    transform-feedback varyings, for the capture key (no images). A draw program declares no
+    varyings, so the linker drops vertex outputs its fragment stage does not read."""
+    capture = key.accuracy != "reference" and key.lighting_rate == "vertex" and not key.images
     return Sources(
         vertex_source(key),
         fragment_source(key) if key.images else None,

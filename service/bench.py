@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import platform
 import statistics
 import time
@@ -79,7 +80,234 @@ def reference(repeat: int) -> dict[str, Any]:
     }
 
 
-BENCHMARKS = {"reference": reference}
+def _gl_info(renderer: Any) -> dict[str, Any]:
+    return {"gl_renderer": renderer.renderer}
+
+
+def standard_scene_doc() -> dict[str, Any]:
+    """The standard scene: icosphere detail 5, 512x512, a spot and a specular light, two lit
+    channels, colour texgen into a 2D ramp, hardware accuracy."""
+    ramp = [
+        [[20 + 60 * i, 30 + 40 * i, 90 + 40 * i, 255] for i in range(4)],
+        [[60 + 60 * i, 20 + 30 * i, 20 + 20 * i, 255] for i in range(4)],
+    ]
+    return {
+        "mesh": {"builtin": "sphere", "detail": 5},
+        "image": {"width": 512, "height": 512},
+        "lights": [
+            {
+                "kind": "spot",
+                "position": [1.5, 2.0, 2.5],
+                "direction": [-1.5, -2.0, -2.5],
+                "color": [255, 0, 255, 255],
+                "spot": {"cutoff": 40.0, "fn": "cos2"},
+                "distance": {"ref_distance": 3.0, "ref_brightness": 0.6, "fn": "gentle"},
+            },
+            {"kind": "specular", "direction": [-1.0, -1.0, -1.0], "shininess": 20.0},
+        ],
+        "channels": {
+            "color1": {"lighting": True, "lights": [0], "diffuse": "clamp", "attenuation": "spot"},
+            "alpha0": {
+                "lighting": True,
+                "lights": [1],
+                "diffuse": "none",
+                "attenuation": "specular",
+            },
+            "color0": {"lighting": False},
+        },
+        "registers": {
+            "material1": [255, 192, 255, 255],
+            "ambient1": [30, 255, 0, 255],
+            "ambient0": [0, 0, 0, 0],
+        },
+        "texgens": [{"source": "color1"}],
+        "textures": [{"rows": ramp}],
+        "stages": [
+            {"texgen": 0, "texture": 0, "preset": "replace"},
+            {
+                "raster": "pair0",
+                "color": {"a": "prev", "b": "one", "c": "raster_alpha", "d": "zero"},
+                "alpha": {"d": "one"},
+            },
+        ],
+        "accuracy": "hardware",
+        "outputs": {"images": ["final"], "vertices": False},
+    }
+
+
+def render(repeat: int) -> dict[str, Any]:
+    """The standard scene warm, in-process, to PNG bytes, against the floor: the same mesh drawn
+    with a trivial shader, read back and PNG-encoded, in the same run."""
+    from renderer.gl import GLRenderer
+    from renderer.images import encode_png
+
+    renderer = GLRenderer()
+    scene = to_render_scene(parse_scene(standard_scene_doc()))
+
+    stages: dict[str, list[float]] = {}
+
+    def note(prefix: str, timings: dict[str, float], t_encode: float) -> None:
+        for k, v in {**timings, "encode": t_encode}.items():
+            stages.setdefault(f"{prefix}{k}", []).append(v)
+
+    def full() -> bytes:
+        frame = renderer.render(scene)
+        t0 = time.perf_counter()
+        png = encode_png(frame.images["final"])
+        note("", frame.timings_ms, (time.perf_counter() - t0) * 1e3)
+        return png
+
+    def floor() -> bytes:
+        timings: dict[str, float] = {}
+        pixels = renderer.draw_floor(scene, timings)
+        t0 = time.perf_counter()
+        png = encode_png(pixels)
+        note("floor_", timings, (time.perf_counter() - t0) * 1e3)
+        return png
+
+    # interleave so that drift on a shared machine hits both alike
+    full(), floor()
+    t_full: list[float] = []
+    t_floor: list[float] = []
+    for _ in range(repeat):
+        for fn, acc in ((full, t_full), (floor, t_floor)):
+            t0 = time.perf_counter()
+            fn()
+            acc.append(time.perf_counter() - t0)
+    med_full, med_floor = statistics.median(t_full), statistics.median(t_floor)
+    report = {
+        "benchmark": "render",
+        "vertices": scene.mesh.vertex_count,
+        "image": "512x512",
+        "median_ms": med_full * 1e3,
+        "floor_median_ms": med_floor * 1e3,
+        "ratio": med_full / med_floor,
+        "stages_median_ms": {k: statistics.median(v) for k, v in sorted(stages.items())},
+        "goal_ratio": 1.2,
+        "runs": repeat,
+        **_gl_info(renderer),
+        **machine(),
+    }
+    renderer.release()
+    return report
+
+
+def _specialise_docs() -> dict[str, dict[str, Any]]:
+    mesh = {"builtin": "knot", "detail": 7}  # 1,048,576 vertices
+    one = {
+        "mesh": mesh,
+        "lights": [{"kind": "point", "position": [1.0, 2.0, 3.0]}],
+        "outputs": {"images": [], "vertices": True},
+    }
+    lights = [
+        {
+            "kind": "spot",
+            "position": [float(i) - 4.0, 2.0, 3.0],
+            "direction": [0.0, -1.0, -1.0],
+            "spot": {"cutoff": 45.0, "fn": "cos"},
+            "distance": {"fn": "medium"},
+        }
+        for i in range(8)
+    ]
+    lit = {"lighting": True, "diffuse": "clamp", "attenuation": "spot"}
+    eight = {
+        "mesh": mesh,
+        "lights": lights,
+        "outputs": {"images": [], "vertices": True},
+        "channels": {
+            "color0": lit,
+            "alpha0": {**lit, "diffuse": "signed"},
+            "color1": {**lit, "attenuation": "none"},
+            "alpha1": {**lit, "attenuation": "specular", "diffuse": "none"},
+        },
+    }
+    return {"1 light, 1 channel": one, "8 lights, 4 channels": eight}
+
+
+def specialise(repeat: int) -> dict[str, Any]:
+    """Vertex-stage cost on a 1M-vertex mesh under the specialised program and the ubershader."""
+    from renderer.gl import GLRenderer
+
+    renderer = GLRenderer()
+    rows = []
+    for name, doc in _specialise_docs().items():
+        scene = to_render_scene(parse_scene(doc))
+        spec = statistics.median(renderer.time_vertex_stage(scene, ubershader=False, repeat=repeat))
+        uber = statistics.median(renderer.time_vertex_stage(scene, ubershader=True, repeat=repeat))
+        rows.append(
+            {
+                "scene": name,
+                "vertices": scene.mesh.vertex_count,
+                "specialised_ms": spec * 1e3,
+                "ubershader_ms": uber * 1e3,
+                "ratio": spec / uber,
+            }
+        )
+    report = {
+        "benchmark": "specialise",
+        "rows": rows,
+        "goal_ratio_1_light": 0.5,
+        "runs": repeat,
+        **_gl_info(renderer),
+        **machine(),
+    }
+    renderer.release()
+    return report
+
+
+def compile_(repeat: int) -> dict[str, Any]:
+    """Shader generation plus compile on a cache miss, over distinct keys."""
+    from renderer.gl import GLRenderer
+
+    renderer = GLRenderer()
+    base = standard_scene_doc()
+    base["mesh"] = {"builtin": "sphere", "detail": 0}
+    base["image"] = {"width": 8, "height": 8}
+    times = []
+    n = max(repeat, 5) * 4
+    for k in range(n):
+        doc = json.loads(json.dumps(base))
+        doc["channels"]["color1"]["diffuse"] = ("clamp", "signed", "none")[k % 3]
+        doc["channels"]["alpha1"] = {
+            "lighting": True,
+            "lights": [k % 2],
+            "diffuse": "signed",
+            "attenuation": ("spot", "none", "specular")[(k // 3) % 3],
+        }
+        doc["stages"][1]["color"]["scale"] = (1.0, 2.0, 4.0, 0.5)[(k // 9) % 4]
+        doc["accuracy"] = ("hardware", "fast")[(k // 36) % 2]
+        scene = to_render_scene(parse_scene(doc))
+        misses = renderer.cache.stats.misses
+        t0 = time.perf_counter()
+        renderer.render(scene)
+        first = time.perf_counter() - t0
+        if renderer.cache.stats.misses == misses:
+            continue  # a key seen before: no miss to measure
+        t0 = time.perf_counter()
+        renderer.render(scene)
+        warm = time.perf_counter() - t0
+        # Mesa compiles shader variants at the first draw, so the miss cost is the first
+        # render less a warm one: generation, compile, link and the driver's JIT
+        times.append((first - warm) * 1e3)
+    report = {
+        "benchmark": "compile",
+        "misses": len(times),
+        "median_ms": statistics.median(times),
+        "max_ms": max(times),
+        "goal_ms": 50.0,
+        **_gl_info(renderer),
+        **machine(),
+    }
+    renderer.release()
+    return report
+
+
+BENCHMARKS = {
+    "reference": reference,
+    "render": render,
+    "specialise": specialise,
+    "compile": compile_,
+}
 
 
 def run(which: str, repeat: int = 5) -> dict[str, Any]:
@@ -95,5 +323,33 @@ def format_report(r: dict[str, Any]) -> str:
             f"  median {r['median_s'] * 1e3:.1f} ms over {len(r['times_s'])} runs -> "
             f"{r['evaluations_per_s'] / 1e6:.1f} M evaluations/s (goal >= "
             f"{r['goal_evaluations_per_s'] / 1e6:.0f} M/s)"
+        )
+    if r["benchmark"] == "render":
+        return (
+            f"toonlit bench render ({r['gl_renderer']}; {r['processor']}, {r['cpus']} CPUs)\n"
+            f"  standard scene ({r['vertices']} vertices, {r['image']}, hardware accuracy) to PNG: "
+            f"median {r['median_ms']:.2f} ms over {r['runs']} runs\n"
+            f"  floor (same mesh, trivial shader, readback, PNG): median {r['floor_median_ms']:.2f} ms\n"
+            f"  ratio {r['ratio']:.3f}x the floor (goal <= {r['goal_ratio']}x)\n"
+            "  stage medians (ms): "
+            + ", ".join(f"{k} {v:.2f}" for k, v in r["stages_median_ms"].items())
+        )
+    if r["benchmark"] == "specialise":
+        lines = [
+            f"toonlit bench specialise ({r['gl_renderer']}; {r['processor']}, {r['cpus']} CPUs)"
+        ]
+        lines.append(f"  vertex stage (transform feedback), median over {r['runs']} passes:")
+        for row in r["rows"]:
+            lines.append(
+                f"  {row['scene']:<22} {row['vertices']} vertices: specialised {row['specialised_ms']:.1f} ms, "
+                f"ubershader {row['ubershader_ms']:.1f} ms, ratio {row['ratio']:.3f}"
+            )
+        lines.append(f"  goal: 1-light specialised <= {r['goal_ratio_1_light']}x the ubershader")
+        return "\n".join(lines)
+    if r["benchmark"] == "compile":
+        return (
+            f"toonlit bench compile ({r['gl_renderer']}; {r['processor']}, {r['cpus']} CPUs)\n"
+            f"  generate + compile (+ driver JIT at first draw) on a cache miss: median {r['median_ms']:.1f} ms, max {r['max_ms']:.1f} ms "
+            f"over {r['misses']} misses (goal <= {r['goal_ms']:.0f} ms)"
         )
     return str(r)

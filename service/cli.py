@@ -64,7 +64,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.set_defaults(func=cmd_render)
 
     b = sub.add_parser("bench", help="benchmarks that print numbers")
-    b.add_argument("which", choices=["reference"], help="which benchmark")
+    b.add_argument(
+        "which", choices=["reference", "render", "specialise", "compile"], help="which benchmark"
+    )
     b.add_argument("--repeat", type=int, default=5, help="timed repetitions (median reported)")
     b.add_argument("--json", action="store_true", help="print the report as JSON")
     b.set_defaults(func=cmd_bench)

@@ -25,3 +25,13 @@ def assets() -> Path:
             f"the shared test models are missing: {ASSETS} (CI lays ../shared beside the clone)"
         )
     return ASSETS
+
+
+@pytest.fixture(scope="session")
+def gl():  # type: ignore[no-untyped-def]
+    """The one GL renderer of the test session (contexts are created here only)."""
+    from renderer.gl import GLRenderer
+
+    renderer = GLRenderer()
+    yield renderer
+    renderer.release()

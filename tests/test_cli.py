@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from tests.conftest import EXAMPLES, ROOT
@@ -49,6 +50,14 @@ def test_every_example_renders_its_dump(path: Path, tmp_path: Path) -> None:
         assert dump["detail"], "vertex_detail asked for but no detail written"
     if scene.get("accuracy", "hardware") != "fast":
         assert all(isinstance(v, int) and 0 <= v <= 255 for v in dump["alpha0"])
+    from renderer.images import decode_image
+
+    image = scene.get("image", {})
+    for name in scene.get("outputs", {}).get("images", ["final"]):
+        png = (tmp_path / f"{name}.png").read_bytes()
+        pixels = decode_image(png, (name,), max_size=4096)
+        assert pixels.shape == (image.get("height", 512), image.get("width", 512), 4)
+        assert len(np.unique(pixels.reshape(-1, 4), axis=0)) > 1, f"{name}.png is a single colour"
 
 
 def test_examples_cover_the_document() -> None:
@@ -108,6 +117,14 @@ def test_file_form_reads_the_models_own_bin(tmp_path: Path, assets: Path) -> Non
     r = toonlit("render", str(scene), "--out", str(tmp_path))
     assert r.returncode == 0, r.stderr
     assert json.loads((tmp_path / "vertices.json").read_text())["count"] == 836
+
+
+@pytest.mark.parametrize("which", ["render", "specialise", "compile"])
+def test_gl_benchmarks_print_numbers(which: str) -> None:
+    r = toonlit("bench", which, "--repeat", "1")
+    assert r.returncode == 0, r.stderr
+    assert "llvmpipe" in r.stdout or "NVIDIA" in r.stdout  # the GL renderer is named
+    assert "ms" in r.stdout and "goal" in r.stdout
 
 
 def test_bench_reference_prints_numbers() -> None:

@@ -52,11 +52,11 @@ class ProgramCache:
     def __init__(self, ctx: Any, capacity: int = 128) -> None:
         self.ctx = ctx
         self.capacity = capacity
-        self.programs: OrderedDict[tuple[str, str], Any] = OrderedDict()
+        self.programs: OrderedDict[tuple[ShaderKey, str], Any] = OrderedDict()
         self.stats = CacheStats()
 
     def get(self, key: ShaderKey, host: str = "") -> Any:
-        ident = (key.canonical(), host)
+        ident = (key, host)  # frozen dataclasses: hashing them is cheaper than serialising
         prog = self.programs.get(ident)
         if prog is not None:
             self.stats.hits += 1
@@ -193,7 +193,9 @@ class GLRenderer:
             owned.clear()
             self.ctx.gc()
 
-    def draw_floor(self, scene: Scene) -> NDArray[np.uint8]:
+    def draw_floor(
+        self, scene: Scene, timings: dict[str, float] | None = None
+    ) -> NDArray[np.uint8]:
         """The benchmark floor: the same mesh, a trivial shader, one RGBA8 readback."""
         prog = self._trivial()
         owned: list[Any] = []
@@ -205,10 +207,38 @@ class GLRenderer:
             )
             owned.append(vao)
             _write(prog, "u_mvp", _mat(scene.camera.projection @ scene.camera.view))
-            return self._draw(scene, vao, 1, owned)[0]
+            return self._draw(scene, vao, 1, owned, timings)[0]
         finally:
             # one GC policy (context_gc): dropping the last reference queues an object, and
             # ctx.gc() releases it here, on the GL thread, before render returns
+            owned.clear()
+            self.ctx.gc()
+
+    def time_vertex_stage(self, scene: Scene, *, ubershader: bool, repeat: int) -> list[float]:
+        """Seconds per vertex-stage pass (transform feedback, rasterizer discarded, no
+        readback) over the scene's mesh: the cost that specialisation saves."""
+        import moderngl
+
+        key = shadergen.capture_key(shadergen.make_key(scene, (), uber=ubershader))
+        owned: list[Any] = []
+        try:
+            prog = self.cache.get(key, "capture")
+            _light_uniforms(prog, scene, key)
+            self._matrices(prog, scene)
+            vao = self._vertex_arrays(prog, scene, key, owned, indexed=False)
+            n = scene.mesh.vertex_count
+            out = self.ctx.buffer(reserve=n * (14 + 2 * len(key.texgens)) * 4)
+            owned.append(out)
+            self._tf_fbo.use()
+            times = []
+            for k in range(repeat + 1):
+                t0 = time.perf_counter()
+                vao.transform(out, mode=moderngl.POINTS, vertices=n)
+                self.ctx.finish()
+                if k:  # the first pass warms the driver
+                    times.append(time.perf_counter() - t0)
+            return times
+        finally:
             owned.clear()
             self.ctx.gc()
 
@@ -246,9 +276,10 @@ class GLRenderer:
                 gl_tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
             else:
                 gl_tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
-            # hardware accuracy fetches texels itself; fast uses the sampler (mirror is folded
-            # into the coordinate by the shader, as moderngl offers no mirrored wrap)
-            gl_tex.repeat_x = gl_tex.repeat_y = fast and tk.wrap == "repeat"
+            # hardware accuracy picks texels itself (nearest through a NEAREST sampler at the
+            # texel centre, so its wrap must match); mirror is folded into the coordinate by the
+            # shader, as moderngl offers no mirrored wrap
+            gl_tex.repeat_x = gl_tex.repeat_y = tk.wrap == "repeat"
             gl_tex.use(unit)
             _set(prog, f"u_tex{tk.index}", unit)
 
@@ -298,18 +329,24 @@ class GLRenderer:
         self, prog: Any, scene: Scene, key: ShaderKey, owned: list[Any], indexed: bool
     ) -> Any:
         mesh = scene.mesh
-        vc0, vc1 = vertex_colours(scene)
+        wanted = [
+            n
+            for n in ("in_position", "in_normal", "in_color0", "in_color1", "in_uv0", "in_uv1")
+            if prog.get(n, None) is not None
+        ]
+        vc = vertex_colours(scene) if {"in_color0", "in_color1"} & set(wanted) else (None, None)
         data = {
             "in_position": (mesh.positions, "3f"),
             "in_normal": (mesh.normals, "3f"),
-            "in_color0": (vc0, "4f"),
-            "in_color1": (vc1, "4f"),
+            "in_color0": (vc[0], "4f"),
+            "in_color1": (vc[1], "4f"),
             "in_uv0": (mesh.uv0, "2f"),
             "in_uv1": (mesh.uv1, "2f"),
         }
         content = []
-        for name, (arr, fmt) in data.items():
-            if arr is not None and prog.get(name, None) is not None:
+        for name in wanted:
+            arr, fmt = data[name]
+            if arr is not None:
                 content.append((self._buffer(owned, arr), fmt, name))
         ibo = self._buffer(owned, mesh.indices, np.uint32) if indexed else None
         vao = self.ctx.vertex_array(prog, content, index_buffer=ibo, index_element_size=4)

@@ -1,0 +1,191 @@
+"""The GPU renderer on a real EGL context (Mesa llvmpipe here) against the CPU reference."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from renderer import gx, shadergen
+from renderer.gl import GLRenderer
+from renderer.gx.evaluate import dump
+from renderer.images import encode_png
+from schemas.boundary import to_render_scene
+from schemas.parse import parse_scene
+from tests.conftest import EXAMPLES
+from tests.scenes import HARD_CASES, examples
+
+CHANNEL_NAMES = ("color0", "alpha0", "color1", "alpha1")
+SCENES = {**HARD_CASES, **{f"example_{k}": v for k, v in examples().items()}}
+
+
+def build(doc: dict[str, Any], **override: Any) -> Any:
+    return to_render_scene(parse_scene({**doc, **override}, allow_file=True), base_dir=EXAMPLES)
+
+
+@pytest.mark.parametrize("name", sorted(SCENES))
+def test_hardware_gpu_equals_reference(gl: GLRenderer, name: str) -> None:
+    scene = build(SCENES[name], accuracy="hardware", lighting_rate="vertex")
+    frame = gl.render(scene, images=())
+    cpu = gx.evaluate(scene)
+    assert frame.vertices is not None
+    total = off = 0
+    for ch in CHANNEL_NAMES:
+        diff = np.abs(frame.vertices.channels[ch].out - cpu.channels[ch].out)
+        # semantics.md section 10: at most 1 in an 8-bit value on at most 0.1% of components
+        assert diff.max() <= 1, (ch, diff.max())
+        total += diff.size
+        off += int((diff > 0).sum())
+    assert off <= 0.001 * total
+    for a, b in zip(frame.vertices.texcoords, cpu.texcoords, strict=True):
+        assert np.abs(a - b).max() <= 1.0 / 255.0 + 1e-6
+    np.testing.assert_allclose(frame.vertices.position_eye, cpu.position_eye, rtol=1e-5, atol=1e-3)
+
+
+@pytest.mark.parametrize("name", sorted(SCENES))
+def test_fast_gpu_within_2_of_255(gl: GLRenderer, name: str) -> None:
+    scene = build(SCENES[name], accuracy="fast", lighting_rate="vertex")
+    frame = gl.render(scene, images=())
+    cpu = gx.evaluate(scene)
+    assert frame.vertices is not None
+    for ch in CHANNEL_NAMES:
+        diff = np.abs(frame.vertices.channels[ch].out - cpu.channels[ch].out)
+        assert diff.max() <= 2.0 / 255.0, ch
+
+
+# the ubershader covers the vertex rate; the pixel rate always specialises
+VERTEX_RATE = sorted(k for k, v in SCENES.items() if v.get("lighting_rate", "vertex") == "vertex")
+
+
+@pytest.mark.parametrize("name", VERTEX_RATE)
+@pytest.mark.parametrize("accuracy", ["hardware", "fast"])
+def test_ubershader_equals_specialised(gl: GLRenderer, name: str, accuracy: str) -> None:
+    scene = build(
+        SCENES[name], accuracy=accuracy, outputs={"images": ["final", "color0", "alpha1"]}
+    )
+    spec = gl.render(scene)
+    uber = gl.render(scene, ubershader=True)
+    assert uber.key != spec.key and uber.key.uber
+    assert spec.vertices is not None and uber.vertices is not None
+    for ch in CHANNEL_NAMES:
+        np.testing.assert_array_equal(
+            uber.vertices.channels[ch].out, spec.vertices.channels[ch].out
+        )
+    for img in spec.images:
+        np.testing.assert_array_equal(uber.images[img], spec.images[img])
+
+
+def test_same_scene_same_bytes(gl: GLRenderer) -> None:
+    scene = build(SCENES["example_eight_lights_knot"])
+    a = gl.render(scene)
+    b = gl.render(scene)
+    for name in a.images:
+        assert encode_png(a.images[name]) == encode_png(b.images[name])
+
+
+def test_program_cache_counts_hits_and_misses(gl: GLRenderer) -> None:
+    doc = {
+        "mesh": {"builtin": "sphere", "detail": 1},
+        "lights": [{"kind": "point", "position": [1, 2, 3]}],
+        "image": {"width": 16, "height": 16},
+        "channels": {"alpha1": {"lighting": True, "diffuse": "signed"}},
+    }
+    before_m, before_h = gl.cache.stats.misses, gl.cache.stats.hits
+    gl.render(build(doc))
+    assert gl.cache.stats.misses > before_m
+    misses = gl.cache.stats.misses
+    moved = {**doc, "lights": [{"kind": "point", "position": [-3, 0, 1], "color": [9, 8, 7, 6]}]}
+    gl.render(build(moved))  # moving and recolouring a light never recompiles
+    assert gl.cache.stats.misses == misses
+    assert gl.cache.stats.hits > before_h
+
+
+def test_per_render_objects_are_released(gl: GLRenderer) -> None:
+    scene = build(SCENES["example_textured_duck"])
+    gl.render(scene)
+    count = len(gl.ctx.objects)
+    for _ in range(3):
+        gl.render(scene)
+    assert len(gl.ctx.objects) == count == 0  # nothing waits for collection after a render
+
+
+def test_images_have_requested_names_and_size(gl: GLRenderer) -> None:
+    images = ("final", "color0", "alpha0", "color1", "alpha1", "texcoord0", "texel0")
+    for accuracy in ("hardware", "fast", "reference"):
+        scene = build(
+            SCENES["example_ramp_row_by_register"],
+            accuracy=accuracy,
+            outputs={"images": list(images)},
+            image={"width": 64, "height": 48},
+        )
+        frame = gl.render(scene)
+        assert tuple(frame.images) == images
+        for img in frame.images.values():
+            assert img.shape == (48, 64, 4) and img.dtype == np.uint8
+
+
+def test_debug_images_show_the_channels(gl: GLRenderer) -> None:
+    doc = {
+        "mesh": {"builtin": "cube"},
+        "camera": {"eye": [0, 0, 3]},
+        "image": {"width": 32, "height": 32},
+        "channels": {"color0": {"lighting": False}, "alpha0": {"lighting": False}},
+        "registers": {"material0": [10, 200, 30, 99]},
+        "outputs": {"images": ["final", "color0", "alpha0"]},
+    }
+    frame = gl.render(build(doc))
+    assert frame.images["color0"][16, 16].tolist() == [10, 200, 30, 255]
+    assert frame.images["alpha0"][16, 16].tolist() == [99, 99, 99, 255]
+    assert frame.images["final"][16, 16].tolist() == [10, 200, 30, 99]  # passclr of pair 0
+    assert frame.images["final"][0, 0].tolist() == [0, 0, 0, 0]  # the background
+
+
+def test_texel_rule_on_the_gpu_matches_the_seed_table(gl: GLRenderer) -> None:
+    # a flat-lit quad with colour c feeding s selects texel floor(c*256/255 + 0.5) of a 256 ramp
+    ramp = [[[i, 0, 0, 255] for i in range(256)]]
+    for c, texel in ((64, 64), (127, 127), (128, 129), (192, 193), (254, 255), (255, 255)):
+        doc = {
+            "mesh": {"builtin": "cube"},
+            "camera": {"eye": [0, 0, 3]},
+            "image": {"width": 8, "height": 8},
+            "channels": {"color0": {"lighting": False}},
+            "registers": {"material0": [c, 0, 0, 255]},
+            "texgens": [{"source": "color0"}],
+            "textures": [{"rows": ramp}],
+            "stages": [{"preset": "replace"}],
+        }
+        frame = gl.render(build(doc), capture=False)
+        assert frame.images["final"][4, 4, 0] == texel, c
+        fast = gl.render(build(doc, accuracy="fast"), capture=False)
+        assert fast.images["final"][4, 4, 0] == min(c * 256 // 255, 255), c  # the gl rule
+
+
+def test_reference_pixel_rate_is_close_to_hardware_pixel_rate(gl: GLRenderer) -> None:
+    doc = SCENES["example_pixel_rate_cube"]
+    ref = gl.render(build(doc, accuracy="reference"), capture=False).images["final"]
+    hw = gl.render(build(doc, accuracy="hardware"), capture=False).images["final"]
+    differ = np.any(ref != hw, axis=2)
+    assert differ.mean() < 0.01  # float32 against float64 at band edges only
+
+
+def test_pixel_rate_differs_from_vertex_rate_on_a_coarse_mesh(gl: GLRenderer) -> None:
+    doc = SCENES["example_pixel_rate_cube"]
+    pixel = gl.render(build(doc), capture=False).images["final"]
+    vertex = gl.render(build(doc, lighting_rate="vertex"), capture=False).images["final"]
+    assert np.any(pixel != vertex, axis=2).mean() > 0.005
+
+
+def test_dump_holds_the_gpu_values(gl: GLRenderer, tmp_path: Path) -> None:
+    scene = build(SCENES["sphere_spot_signed"], outputs={"vertex_detail": True})
+    frame = gl.render(scene)
+    assert frame.vertices is not None
+    d = dump(frame.vertices, detail=True)
+    assert d["count"] == scene.mesh.vertex_count and d["detail"]["color0"]["lights"]
+    assert d["color0"] == frame.vertices.channels["color0"].out.astype(int).tolist()
+
+
+def test_key_is_what_the_renderer_used(gl: GLRenderer) -> None:
+    scene = build(SCENES["example_specular_alpha0"])
+    assert gl.render(scene).key == shadergen.make_key(scene)
