@@ -447,14 +447,10 @@ def _sample_function(key: ShaderKey, t: TextureKey) -> str:
     if t.filter == "nearest":
         # semantics.md section 7: seed i = floor(u + 0.5); gl i = floor(u)
         idx = "floor(u + 0.5)" if t.texel_rule == "seed" else "floor(u)"
-        if t.wrap in ("clamp", "repeat"):
-            # The texel centre through a NEAREST sampler with the same wrap selects exactly
-            # texel i (clamp-to-edge clamps it, repeat wraps it), and is cheaper than
-            # texelFetch on llvmpipe. An RGBA8 texel reads back as exactly k/255.
-            lines.append(f"    return texture(u_tex{t.index}, ({idx} + 0.5) / vec2(size));")
-        else:
-            lines.append(f"    ivec2 i = ivec2({idx});")
-            lines.append("    return " + fetch.replace(" * 255.0", "") % ("i.x", "i.y") + ";")
+        # texelFetch under our own texel rule and wrap: no driver sampler convention leaks in.
+        # An RGBA8 texel reads back as exactly k/255, so it needs no rounding.
+        lines.append(f"    ivec2 i = ivec2({idx});")
+        lines.append("    return " + fetch.replace(" * 255.0", "") % ("i.x", "i.y") + ";")
     else:
         lines.append(
             "    vec2 up = u - 0.5; vec2 f0 = floor(up); vec2 f = up - f0; ivec2 i = ivec2(f0);"

@@ -276,10 +276,9 @@ class GLRenderer:
                 gl_tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
             else:
                 gl_tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
-            # hardware accuracy picks texels itself (nearest through a NEAREST sampler at the
-            # texel centre, so its wrap must match); mirror is folded into the coordinate by the
-            # shader, as moderngl offers no mirrored wrap
-            gl_tex.repeat_x = gl_tex.repeat_y = tk.wrap == "repeat"
+            # hardware accuracy fetches texels itself; fast uses the sampler (mirror is folded
+            # into the coordinate by the shader, as moderngl offers no mirrored wrap)
+            gl_tex.repeat_x = gl_tex.repeat_y = fast and tk.wrap == "repeat"
             gl_tex.use(unit)
             _set(prog, f"u_tex{tk.index}", unit)
 

@@ -31,7 +31,8 @@ vec4 sample0(vec2 st) {
 vec4 sample1(vec2 st) {
     ivec2 size = textureSize(u_tex1, 0);
     vec2 u = st * vec2(size);
-    return texture(u_tex1, (floor(u + 0.5) + 0.5) / vec2(size));
+    ivec2 i = ivec2(floor(u + 0.5));
+    return texelFetch(u_tex1, ivec2(wrap_clamp(i.x, size.x), wrap_clamp(i.y, size.y)), 0);
 }
 
 void main() {

@@ -17,7 +17,8 @@ int wrap_mirror(int i, int n) { int p = imod(i, 2 * n); return p < n ? p : 2 * n
 vec4 sample0(vec2 st) {
     ivec2 size = textureSize(u_tex0, 0);
     vec2 u = st * vec2(size);
-    return texture(u_tex0, (floor(u + 0.5) + 0.5) / vec2(size));
+    ivec2 i = ivec2(floor(u + 0.5));
+    return texelFetch(u_tex0, ivec2(wrap_clamp(i.x, size.x), wrap_clamp(i.y, size.y)), 0);
 }
 
 void main() {
