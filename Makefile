@@ -29,6 +29,9 @@ lint: setup
 test: system setup lint
 	$(BIN)/python -m pytest
 
+openapi: setup
+	$(BIN)/python -m service.openapi
+
 goldens: setup
 	$(BIN)/python -m tests.golden
 

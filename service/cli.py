@@ -28,6 +28,10 @@ def cmd_render(args: argparse.Namespace) -> int:
     except OSError as e:
         print(f"toonlit: cannot read {path}: {e.strerror}", file=sys.stderr)
         return 2
+    if args.server:
+        from service.client import render_remote
+
+        return render_remote(args.server, path, Path(args.out))
     try:
         document = parse_scene(text, allow_file=True)
         result = render_document(document, base_dir=path.parent.resolve())
@@ -46,6 +50,15 @@ def cmd_render(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_serve(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    from service.app import create_app
+
+    uvicorn.run(create_app(), host=args.host, port=args.port, log_level=args.log_level)
+    return 0
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from service import bench
 
@@ -61,7 +74,14 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("render", help="render a scene file into a folder")
     r.add_argument("scene", help="scene JSON (spec/api.md)")
     r.add_argument("--out", default=".", help="output folder (default: .)")
+    r.add_argument("--server", help="render through a running service at this URL instead")
     r.set_defaults(func=cmd_render)
+
+    s = sub.add_parser("serve", help="serve the HTTP API and the preview page")
+    s.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
+    s.add_argument("--port", type=int, default=8000, help="port (default 8000)")
+    s.add_argument("--log-level", default="info", help="uvicorn log level")
+    s.set_defaults(func=cmd_serve)
 
     b = sub.add_parser("bench", help="benchmarks that print numbers")
     b.add_argument(

@@ -597,4 +597,31 @@ def _attach_detail(gpu: VertexResult, cpu: VertexResult) -> None:
         gpu.channels[name].lights = cpu.channels[name].lights
 
 
-__all__ = ["Frame", "GLRenderer", "eye_space"]
+def probe_frame(renderer: GLRenderer) -> None:
+    """Draw and read back a 1x1 frame: proof that the context renders (readiness)."""
+    ctx = renderer.ctx
+    prog = renderer._trivial()
+    owned: list[Any] = []
+    try:
+        vbo = ctx.buffer(np.array([[-1, -1, 0], [3, -1, 0], [-1, 3, 0]], dtype="f4").tobytes())
+        rb = ctx.renderbuffer((1, 1), 4)
+        fbo = ctx.framebuffer(color_attachments=[rb])
+        vao = ctx.vertex_array(prog, [(vbo, "3f", "in_position")])
+        owned += [vbo, rb, fbo, vao]
+        _write(prog, "u_mvp", np.eye(4, dtype=np.float32))
+        fbo.use()
+        ctx.viewport = (0, 0, 1, 1)
+        fbo.clear(0.0, 0.0, 0.0, 0.0)
+        import moderngl
+
+        ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+        vao.render(moderngl.TRIANGLES)
+        pixel = fbo.read(viewport=(0, 0, 1, 1), components=4)
+        if pixel != b"\xff\xff\xff\xff":
+            raise RuntimeError(f"the GL test frame came back as {pixel!r}, not white")
+    finally:
+        owned.clear()
+        ctx.gc()
+
+
+__all__ = ["Frame", "GLRenderer", "eye_space", "probe_frame"]

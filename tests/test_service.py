@@ -1,0 +1,658 @@
+"""The HTTP service through the real app (TestClient as a context manager, real GL worker)."""
+
+from __future__ import annotations
+
+import base64
+import io
+import json
+import sys
+import threading
+import zipfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import yaml
+from fastapi.testclient import TestClient
+
+from service.app import create_app
+from service.settings import Settings
+from tests.conftest import ROOT
+from tests.gltf_builder import TRI, Builder
+
+SMALL: dict[str, Any] = {
+    "mesh": {"builtin": "sphere", "detail": 2},
+    "image": {"width": 64, "height": 64},
+    "lights": [{"kind": "point", "position": [1.0, 2.0, 3.0]}],
+    "channels": {"color1": {"lighting": True, "diffuse": "clamp", "attenuation": "none"}},
+    "texgens": [{"source": "color1"}],
+    "textures": [{"rows": [[[20, 30, 90, 255], [90, 130, 200, 255], [240, 240, 255, 255]]]}],
+    "stages": [{"preset": "replace"}],
+}
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def client() -> Iterator[TestClient]:
+    settings = Settings(
+        body_limit=2_000_000,
+        max_vertices=200_000,
+        max_triangles=400_000,
+        max_pixels=1024 * 1024,
+        queue_size=64,
+    )
+    with TestClient(create_app(settings)) as c:
+        yield c
+
+
+def post(client: TestClient, body: Any, accept: str | None = None, **kw: Any) -> Any:
+    headers = {"Content-Type": "application/json", **({"Accept": accept} if accept else {})}
+    data = body if isinstance(body, bytes | str) else json.dumps(body)
+    return client.post(
+        "/v1/render", content=data, headers={**headers, **kw.pop("headers", {})}, **kw
+    )
+
+
+def test_png_is_the_default_answer(client: TestClient) -> None:
+    r = post(client, SMALL)
+    assert r.status_code == 200, r.text
+    assert r.headers["content-type"] == "image/png"
+    assert r.content.startswith(PNG_MAGIC)
+    stages = [s.split(";")[0].strip() for s in r.headers["server-timing"].split(",")]
+    assert stages == ["decode", "lighting", "raster", "readback", "encode"]
+    assert all("dur=" in s for s in r.headers["server-timing"].split(","))
+
+
+def test_json_answer(client: TestClient) -> None:
+    body = {**SMALL, "outputs": {"images": ["final", "color1", "texcoord0"], "vertex_detail": True}}
+    r = post(client, body, "application/json")
+    assert r.status_code == 200
+    data = r.json()
+    assert set(data["images"]) == {"final", "color1", "texcoord0"}
+    assert base64.b64decode(data["images"]["final"]).startswith(PNG_MAGIC)
+    assert data["vertices"]["count"] == 162 and "detail" in data["vertices"]
+    assert json.loads(data["shader_key"])["accuracy"] == "hardware"
+    assert set(data["timings_ms"]) == {"decode", "lighting", "raster", "readback", "encode"}
+    assert "server-timing" in r.headers
+
+
+def test_zip_answer(client: TestClient) -> None:
+    body = {**SMALL, "outputs": {"images": ["final", "color1"]}}
+    r = post(client, body, "application/zip")
+    assert r.status_code == 200 and r.headers["content-type"] == "application/zip"
+    z = zipfile.ZipFile(io.BytesIO(r.content))
+    assert sorted(z.namelist()) == [
+        "color1.png",
+        "final.png",
+        "scene.json",
+        "vertices.json",
+        "vertices.npz",
+    ]
+    scene = json.loads(z.read("scene.json"))
+    assert scene["accuracy"] == "hardware" and scene["image"]["background"] == [
+        0,
+        0,
+        0,
+        0,
+    ]  # defaults filled
+    npz = np.load(io.BytesIO(z.read("vertices.npz")))
+    vertices = json.loads(z.read("vertices.json"))
+    assert npz["color1"].tolist() == vertices["color1"]
+    assert npz["texcoords_0"].shape == (162, 2)
+    again = post(client, body, "application/zip")
+    assert again.content == r.content  # same scene, same bytes
+
+
+@pytest.mark.parametrize(
+    ("accept", "media"),
+    [
+        ("*/*", "image/png"),
+        ("image/*", "image/png"),
+        ("application/json;q=0.5, application/zip", "application/zip"),
+        ("text/html, application/json", "application/json"),
+    ],
+)
+def test_accept_negotiation(client: TestClient, accept: str, media: str) -> None:
+    assert post(client, SMALL, accept).headers["content-type"].startswith(media)
+
+
+def test_multipart_with_a_glb(client: TestClient, assets: Path) -> None:
+    scene = {
+        "image": {"width": 96, "height": 96},
+        "texgens": [{"source": "uv0"}],
+        "textures": [{"mesh_image": 0}],
+    }
+    files = {
+        "scene": (None, json.dumps(scene), "application/json"),
+        "mesh": ("Duck.glb", (assets / "Duck.glb").read_bytes(), "model/gltf-binary"),
+    }
+    r = client.post("/v1/render", files=files, headers={"Accept": "application/json"})
+    assert r.status_code == 200, r.text
+    assert r.json()["vertices"]["count"] == 2399
+
+
+def test_shader_endpoint(client: TestClient) -> None:
+    r = client.post("/v1/shader", json=SMALL)
+    assert r.status_code == 200
+    data = r.json()
+    assert json.loads(data["shader_key"]) == data["key"]
+    assert "#version 330 core" in data["vertex"] and "sample0" in data["fragment"]
+    assert data["varyings"][:2] == ["v_position", "v_normal"]
+
+
+def test_health_readiness_metrics(client: TestClient) -> None:
+    assert client.get("/healthz").json() == {"status": "ok"}
+    ready = client.get("/readyz")
+    assert ready.status_code == 200 and ready.json()["status"] == "ready"
+    post(client, SMALL)
+    text = client.get("/metrics").text
+    assert 'toonlit_requests_total{route="/v1/render",status="200"}' in text
+    assert 'toonlit_stage_seconds_bucket{le="+Inf",stage="raster"}' in text
+    assert "toonlit_program_cache_hits" in text and "toonlit_program_cache_misses" in text
+    assert "toonlit_queue_depth 0" in text
+
+
+# ---- bad input ------------------------------------------------------------------------------
+
+
+def _glb_with_uri(uri: str) -> str:
+    b = Builder()
+    b.mesh([{"attributes": {"POSITION": b.accessor(TRI)}}])
+    return base64.b64encode(b.glb(buffer_uri=uri)).decode()
+
+
+def _gltf_with(**changes: Any) -> dict[str, Any]:
+    b = Builder()
+    b.mesh([{"attributes": {"POSITION": b.accessor(TRI)}, **changes.pop("prim", {})}])
+    doc = b.gltf()
+    for k, v in changes.items():
+        if k == "buffer_uri":
+            doc["buffers"][0]["uri"] = v
+        elif k == "image_uri":
+            doc["images"] = [{"uri": v}]
+        else:
+            doc[k] = v
+    return doc
+
+
+def _short_buffer() -> dict[str, Any]:
+    doc = _gltf_with()
+    doc["accessors"][0]["count"] = 5
+    return doc
+
+
+LIGHT = {"kind": "spot", "position": [0, 0, 1], "direction": [0, 0, -1]}
+M = {"builtin": "cube"}
+BAD: list[tuple[str, Any, str, int, list[Any] | None]] = [
+    # (id, body, content type, status, loc)
+    ("malformed-json", b'{"mesh": {"builtin": ', "application/json", 400, None),
+    ("not-json-at-all", b"\xff\xfe\x00", "application/json", 400, None),
+    ("empty-body", b"", "application/json", 400, None),
+    ("unknown-field", {"mesh": M, "lihgts": []}, "application/json", 422, ["lihgts"]),
+    ("no-mesh", {"image": {}}, "application/json", 422, ["mesh"]),
+    (
+        "width-over-4096",
+        {"mesh": M, "image": {"width": 5000}},
+        "application/json",
+        422,
+        ["image", "width"],
+    ),
+    (
+        "colour-over-255",
+        {"mesh": M, "registers": {"material0": [256, 0, 0, 0]}},
+        "application/json",
+        422,
+        ["registers", "material0", 0],
+    ),
+    (
+        "nine-lights",
+        {"mesh": M, "lights": [{"kind": "point", "position": [0, 0, 1]}] * 9},
+        "application/json",
+        422,
+        ["lights"],
+    ),
+    ("nine-texgens", {"mesh": M, "texgens": [{}] * 9}, "application/json", 422, ["texgens"]),
+    (
+        "nine-stages",
+        {"mesh": M, "stages": [{"preset": "passclr"}] * 9},
+        "application/json",
+        422,
+        ["stages"],
+    ),
+    (
+        "nine-textures",
+        {"mesh": M, "textures": [{"rows": [[[0, 0, 0, 0]]]}] * 9},
+        "application/json",
+        422,
+        ["textures"],
+    ),
+    (
+        "light-too-far",
+        {"mesh": M, "lights": [{**LIGHT, "position": [2e7, 0, 0]}]},
+        "application/json",
+        422,
+        ["lights", 0, "position"],
+    ),
+    (
+        "zero-direction",
+        {"mesh": M, "lights": [{**LIGHT, "direction": [0, 0, 0]}]},
+        "application/json",
+        422,
+        ["lights", 0, "direction"],
+    ),
+    (
+        "cutoff-over-90",
+        {"mesh": M, "lights": [{**LIGHT, "spot": {"cutoff": 91}}]},
+        "application/json",
+        422,
+        ["lights", 0, "spot", "cutoff"],
+    ),
+    (
+        "ref-distance-zero",
+        {"mesh": M, "lights": [{**LIGHT, "distance": {"ref_distance": 0}}]},
+        "application/json",
+        422,
+        ["lights", 0, "distance", "ref_distance"],
+    ),
+    (
+        "ref-brightness-one",
+        {"mesh": M, "lights": [{**LIGHT, "distance": {"ref_brightness": 1}}]},
+        "application/json",
+        422,
+        ["lights", 0, "distance", "ref_brightness"],
+    ),
+    (
+        "coefficient-over-1e6",
+        {"mesh": M, "lights": [{**LIGHT, "a": [0, 2e6, 0]}]},
+        "application/json",
+        422,
+        ["lights", 0, "a", 1],
+    ),
+    (
+        "preset-over-1e6",
+        {"mesh": M, "lights": [{**LIGHT, "spot": {"cutoff": 0.01, "fn": "ring1"}}]},
+        "application/json",
+        422,
+        ["lights", 0, "spot"],
+    ),
+    (
+        "texture-over-1024",
+        {"mesh": M, "texgens": [{}], "textures": [{"rows": [[[0, 0, 0, 0]]] * 1025}]},
+        "application/json",
+        422,
+        ["textures", 0, "rows"],
+    ),
+    (
+        "mesh-coordinate-over-1e6",
+        {"mesh": {"arrays": {"positions": [[0, 0, 0], [1, 0, 0], [0, 2e6, 0]]}}},
+        "application/json",
+        422,
+        ["mesh", "arrays", "positions", 2],
+    ),
+    (
+        "mask-names-absent-light",
+        {"mesh": M, "channels": {"color0": {"lights": [4]}}},
+        "application/json",
+        422,
+        ["channels", "color0", "lights", 0],
+    ),
+    (
+        "stage-names-absent-texture",
+        {"mesh": M, "texgens": [{}], "stages": [{"preset": "replace"}]},
+        "application/json",
+        422,
+        ["stages", 0, "texture"],
+    ),
+    (
+        "stage-names-absent-texgen",
+        {"mesh": M, "textures": [{"rows": [[[0, 0, 0, 0]]]}], "stages": [{}]},
+        "application/json",
+        422,
+        ["stages", 0, "texgen"],
+    ),
+    (
+        "index-out-of-range",
+        {
+            "mesh": {
+                "arrays": {"positions": [[0, 0, 0], [1, 0, 0], [0, 1, 0]], "indices": [0, 1, 7]}
+            }
+        },
+        "application/json",
+        422,
+        ["mesh", "arrays", "indices", 2],
+    ),
+    (
+        "ragged-texture",
+        {"mesh": M, "texgens": [{}], "textures": [{"rows": [[[0, 0, 0, 0]], [[0, 0, 0, 0]] * 2]}]},
+        "application/json",
+        422,
+        ["textures", 0, "rows", 1],
+    ),
+    (
+        "eye-equals-target",
+        {"mesh": M, "camera": {"eye": [1, 1, 1], "target": [1, 1, 1]}},
+        "application/json",
+        422,
+        ["camera", "eye"],
+    ),
+    (
+        "up-parallel",
+        {"mesh": M, "camera": {"eye": [0, 3, 0], "up": [0, 1, 0]}},
+        "application/json",
+        422,
+        ["camera", "up"],
+    ),
+    (
+        "near-over-far",
+        {"mesh": M, "camera": {"near": 5, "far": 1}},
+        "application/json",
+        422,
+        ["camera", "near"],
+    ),
+    (
+        "gltf-relative-uri",
+        {"mesh": {"gltf": _gltf_with(buffer_uri="model.bin")}},
+        "application/json",
+        422,
+        ["mesh", "gltf", "buffers", 0, "uri"],
+    ),
+    (
+        "gltf-file-uri",
+        {"mesh": {"gltf": _gltf_with(buffer_uri="file:///etc/passwd")}},
+        "application/json",
+        422,
+        ["mesh", "gltf", "buffers", 0, "uri"],
+    ),
+    (
+        "gltf-http-uri",
+        {"mesh": {"gltf": _gltf_with(buffer_uri="http://example.com/x.bin")}},
+        "application/json",
+        422,
+        ["mesh", "gltf", "buffers", 0, "uri"],
+    ),
+    (
+        "gltf-absolute-path",
+        {"mesh": {"gltf": _gltf_with(buffer_uri="/etc/passwd")}},
+        "application/json",
+        422,
+        ["mesh", "gltf", "buffers", 0, "uri"],
+    ),
+    (
+        "gltf-image-uri",
+        {"mesh": {"gltf": _gltf_with(image_uri="../../etc/shadow.png")}},
+        "application/json",
+        422,
+        ["mesh", "gltf", "images", 0, "uri"],
+    ),
+    (
+        "glb-file-uri",
+        {"mesh": {"glb": _glb_with_uri("file:///etc/passwd")}},
+        "application/json",
+        422,
+        ["mesh", "glb", "buffers", 0, "uri"],
+    ),
+    (
+        "glb-http-uri",
+        {"mesh": {"glb": _glb_with_uri("https://example.com/a.bin")}},
+        "application/json",
+        422,
+        ["mesh", "glb", "buffers", 0, "uri"],
+    ),
+    (
+        "glb-relative-uri",
+        {"mesh": {"glb": _glb_with_uri("a.bin")}},
+        "application/json",
+        422,
+        ["mesh", "glb", "buffers", 0, "uri"],
+    ),
+    (
+        "mesh-file-form",
+        {"mesh": {"file": "/etc/passwd"}},
+        "application/json",
+        422,
+        ["mesh", "file"],
+    ),
+    (
+        "points-primitive",
+        {"mesh": {"gltf": _gltf_with(prim={"mode": 0})}},
+        "application/json",
+        422,
+        ["mesh", "gltf", "meshes", 0, "primitives", 0],
+    ),
+    (
+        "unknown-extension",
+        {"mesh": {"gltf": _gltf_with(extensionsRequired=["EXT_meshopt_compression"])}},
+        "application/json",
+        422,
+        ["mesh", "gltf", "extensionsRequired"],
+    ),
+    (
+        "buffer-shorter-than-accessor",
+        {"mesh": {"gltf": _short_buffer()}},
+        "application/json",
+        422,
+        ["mesh", "gltf", "accessors"],
+    ),
+    ("bad-base64-glb", {"mesh": {"glb": "***"}}, "application/json", 422, ["mesh", "glb"]),
+    (
+        "too-many-vertices",
+        {"mesh": {"builtin": "sphere", "detail": 8}},
+        "application/json",
+        413,
+        ["mesh"],
+    ),
+    (
+        "too-many-pixels",
+        {"mesh": M, "image": {"width": 2048, "height": 2048}},
+        "application/json",
+        413,
+        ["image"],
+    ),
+    (
+        "oversized-body",
+        b'{"mesh": {"glb": "' + b"A" * 2_100_000 + b'"}}',
+        "application/json",
+        413,
+        None,
+    ),
+    ("wrong-media-type", json.dumps({"mesh": M}), "text/plain", 415, None),
+    ("no-media-type", json.dumps({"mesh": M}), "", 415, None),
+    (
+        "nested-20000-deep",
+        b'{"mesh": {"gltf": ' + b"[" * 20000 + b"]" * 20000 + b"}}",
+        "application/json",
+        400,
+        None,
+    ),
+    (
+        "string-number",
+        {"mesh": M, "image": {"width": "64"}},
+        "application/json",
+        422,
+        ["image", "width"],
+    ),
+]
+
+
+@pytest.mark.parametrize(("name", "body", "ctype", "status", "loc"), BAD, ids=[b[0] for b in BAD])
+def test_bad_input_is_a_problem(
+    client: TestClient, name: str, body: Any, ctype: str, status: int, loc: list[Any] | None
+) -> None:
+    data = body if isinstance(body, bytes | str) else json.dumps(body)
+    r = client.post("/v1/render", content=data, headers={"Content-Type": ctype} if ctype else {})
+    assert r.status_code == status, r.text
+    assert r.headers["content-type"] == "application/problem+json"
+    problem = r.json()
+    assert {"type", "title", "status", "detail"} <= set(problem) and problem["status"] == status
+    assert "Traceback" not in r.text
+    if loc is not None:
+        assert loc in [e["loc"] for e in problem["errors"]], problem
+
+
+def test_bad_input_set_is_large_enough() -> None:
+    assert len(BAD) >= 30
+
+
+def test_service_still_renders_after_bad_input(client: TestClient) -> None:
+    for _, body, ctype, _, _ in BAD[:10]:
+        data = body if isinstance(body, bytes | str) else json.dumps(body)
+        client.post("/v1/render", content=data, headers={"Content-Type": ctype})
+    assert post(client, SMALL).status_code == 200
+
+
+def test_not_acceptable(client: TestClient) -> None:
+    r = post(client, SMALL, "text/html")
+    assert r.status_code == 406 and r.headers["content-type"] == "application/problem+json"
+
+
+def test_unknown_route_is_a_problem(client: TestClient) -> None:
+    r = client.get("/v2/nothing")
+    assert r.status_code == 404 and r.headers["content-type"] == "application/problem+json"
+
+
+def test_multipart_mesh_part_must_be_a_glb(client: TestClient) -> None:
+    files = {"scene": (None, "{}", "application/json"), "mesh": ("x.txt", b"hello", "text/plain")}
+    r = client.post("/v1/render", files=files)
+    assert r.status_code == 415 and r.json()["errors"][0]["loc"] == ["mesh"]
+
+
+def test_a_named_file_is_never_opened(client: TestClient, tmp_path: Path) -> None:
+    secret = tmp_path / "secret.bin"
+    secret.write_bytes(b"\0" * 36)
+    opened: list[str] = []
+    watching = threading.Event()
+
+    def hook(event: str, args: tuple[Any, ...]) -> None:
+        if watching.is_set() and event == "open" and args and str(args[0]).endswith("secret.bin"):
+            opened.append(str(args[0]))
+
+    sys.addaudithook(hook)  # audit hooks cannot be removed; this one only watches this test
+    watching.set()
+    try:
+        for uri in (
+            str(secret),
+            f"file://{secret}",
+            secret.name,
+            f"../{tmp_path.name}/{secret.name}",
+        ):
+            r = post(client, {"mesh": {"gltf": _gltf_with(buffer_uri=uri)}})
+            assert r.status_code == 422
+            r = post(client, {"mesh": {"glb": _glb_with_uri(uri)}})
+            assert r.status_code == 422
+        assert post(client, {"mesh": {"file": str(secret)}}).status_code == 422
+        assert post(client, SMALL).status_code == 200  # the hook sees opens: the render works
+    finally:
+        watching.clear()
+    assert opened == []
+
+
+def test_sixteen_concurrent_requests_equal_their_serial_renders(client: TestClient) -> None:
+    scenes = []
+    for i in range(16):
+        s = json.loads(json.dumps(SMALL))
+        s["lights"][0]["position"] = [float(i % 4) - 1.5, 2.0, 3.0]
+        s["registers"] = {"material1": [255, 255 - 8 * i, 255, 255]}
+        scenes.append(s)
+    serial = [post(client, s).content for s in scenes]
+    results: list[bytes | None] = [None] * 16
+
+    def one(i: int) -> None:
+        r = post(client, scenes[i])
+        assert r.status_code == 200
+        results[i] = r.content
+
+    threads = [threading.Thread(target=one, args=(i,)) for i in range(16)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(120)
+    assert results == serial
+    assert len(set(serial)) > 1
+
+
+def test_openapi_yaml_is_what_the_app_publishes(client: TestClient) -> None:
+    pinned = yaml.safe_load((ROOT / "openapi.yaml").read_text())
+    assert pinned == client.get("/openapi.json").json(), "openapi.yaml is stale: run `make openapi`"
+    render = pinned["paths"]["/v1/render"]["post"]
+    assert set(render["responses"]["200"]["content"]) == {
+        "image/png",
+        "application/json",
+        "application/zip",
+    }
+    assert render["responses"]["200"]["content"]["image/png"]["schema"]["format"] == "binary"
+    assert "Scene" in pinned["components"]["schemas"]
+
+
+# ---- worker behaviour, each with its own app ------------------------------------------------
+
+
+def test_render_past_the_timeout_answers_503_and_the_worker_carries_on() -> None:
+    big = {
+        **SMALL,
+        "mesh": {"builtin": "sphere", "detail": 6},
+        "image": {"width": 1024, "height": 1024},
+    }
+    with TestClient(create_app(Settings(render_timeout=0.001))) as c:
+        r = post(c, big)
+        assert r.status_code == 503 and "timeout" in r.json()["detail"]
+        assert r.headers["retry-after"]
+        c.app.state.settings  # noqa: B018 - the app keeps serving
+    with TestClient(create_app(Settings(render_timeout=0.05))) as c:
+        worker = c.app.state.worker
+        assert post(c, big).status_code == 503
+        done = worker.jobs_done
+        ok = None
+        for _ in range(50):  # the worker finishes the abandoned job, then serves small ones
+            ok = post(c, {**SMALL, "image": {"width": 8, "height": 8}})
+            if ok.status_code == 200:
+                break
+        assert ok is not None and ok.status_code == 200
+        assert worker.jobs_done > done
+
+
+def test_full_queue_answers_503_with_retry_after() -> None:
+    with TestClient(create_app(Settings(queue_size=1))) as c:
+        worker = c.app.state.worker
+        release = threading.Event()
+        worker.submit(lambda r: release.wait(30))  # occupies the worker
+        try:
+            import time
+
+            for _ in range(100):  # wait until the worker took it, then fill the queue's one place
+                if worker.depth == 0:
+                    break
+                time.sleep(0.01)
+            worker.submit(lambda r: None)
+            r = post(c, SMALL)
+            assert r.status_code == 503 and r.headers["retry-after"] == "1"
+            assert r.json()["title"] == "Busy"
+        finally:
+            release.set()
+        assert post(c, SMALL).status_code == 200
+
+
+def test_a_dead_context_is_recreated() -> None:
+    with TestClient(create_app(Settings())) as c:
+        worker = c.app.state.worker
+        assert post(c, SMALL).status_code == 200
+        worker.submit(lambda r: r.ctx.release()).future.result(10)  # the context dies
+        r = post(c, SMALL)
+        assert r.status_code == 200 and r.content.startswith(PNG_MAGIC)
+        assert worker.contexts_created == 2
+        assert c.get("/readyz").status_code == 200
+
+
+def test_internal_errors_hide_the_trace(monkeypatch: pytest.MonkeyPatch) -> None:
+    import service.app as app_module
+
+    def boom(*a: Any, **k: Any) -> Any:
+        raise RuntimeError("secret internals /home/x/y.py line 3")
+
+    monkeypatch.setattr(app_module, "render_scene", boom)
+    with TestClient(create_app(Settings()), raise_server_exceptions=False) as c:
+        r = post(c, SMALL)
+        assert r.status_code == 500
+        assert r.headers["content-type"] == "application/problem+json"
+        assert "secret" not in r.text and "Traceback" not in r.text
