@@ -302,11 +302,150 @@ def compile_(repeat: int) -> dict[str, Any]:
     return report
 
 
+def _rss_kib(pid: int) -> int:
+    with open(f"/proc/{pid}/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1])
+    return 0
+
+
+def http(repeat: int, requests: int = 1000, clients: int = 8) -> dict[str, Any]:
+    """The standard scene end to end over HTTP (a `toonlit serve` process on loopback) against
+    the in-process render in the same run; then `clients` concurrent clients for `requests`
+    requests: throughput, p50/p99, errors, and the server's resident memory."""
+    import http.client
+    import socket
+    import subprocess
+    import sys
+    import threading
+    from pathlib import Path
+
+    from renderer.gl import GLRenderer
+    from service.render import render_document
+
+    body = json.dumps(standard_scene_doc()).encode()
+    headers = {"Content-Type": "application/json", "Accept": "image/png"}
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    exe = str(Path(sys.executable).parent / "toonlit")
+    proc = subprocess.Popen(
+        [exe, "serve", "--host", "127.0.0.1", "--port", str(port), "--log-level", "error"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+
+    def post(conn: http.client.HTTPConnection) -> int:
+        conn.request("POST", "/v1/render", body=body, headers=headers)
+        resp = conn.getresponse()
+        resp.read()
+        return resp.status
+
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                probe = http.client.HTTPConnection("127.0.0.1", port, timeout=5)
+                probe.request("GET", "/readyz")
+                resp = probe.getresponse()
+                ready = resp.status == 200
+                gl_renderer = json.loads(resp.read()).get("gl_renderer", "?") if ready else "?"
+                probe.close()
+                if ready:
+                    break
+            except OSError:
+                pass
+            if proc.poll() is not None or time.monotonic() > deadline:
+                raise RuntimeError("toonlit serve did not become ready")
+            time.sleep(0.2)
+
+        # one client, alternating with the in-process render so that drift hits both
+        renderer = GLRenderer()
+        conn = http.client.HTTPConnection("127.0.0.1", port, timeout=60)
+        for _ in range(5):
+            post(conn)
+            render_document(parse_scene(body), renderer=renderer)
+        t_http: list[float] = []
+        t_local: list[float] = []
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            if post(conn) != 200:
+                raise RuntimeError("the standard scene failed over HTTP")
+            t_http.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            render_document(parse_scene(body), renderer=renderer)
+            t_local.append(time.perf_counter() - t0)
+        renderer.release()
+        conn.close()
+        rss_warm = _rss_kib(proc.pid)
+
+        latencies: list[float] = []
+        errors = 0
+        lock = threading.Lock()
+        tickets = iter(range(requests))
+
+        def client() -> None:
+            nonlocal errors
+            c = http.client.HTTPConnection("127.0.0.1", port, timeout=120)
+            while True:
+                with lock:
+                    if next(tickets, None) is None:
+                        break
+                t0 = time.perf_counter()
+                try:
+                    status = post(c)
+                except OSError:
+                    status = 0
+                    c.close()
+                    c = http.client.HTTPConnection("127.0.0.1", port, timeout=120)
+                dt = time.perf_counter() - t0
+                with lock:
+                    latencies.append(dt)
+                    errors += status != 200
+            c.close()
+
+        t0 = time.perf_counter()
+        threads = [threading.Thread(target=client) for _ in range(clients)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        wall = time.perf_counter() - t0
+        rss_end = _rss_kib(proc.pid)
+    finally:
+        proc.terminate()
+        proc.wait(20)
+    lat = sorted(latencies)
+    med_http, med_local = statistics.median(t_http), statistics.median(t_local)
+    return {
+        "benchmark": "http",
+        "single_http_median_ms": med_http * 1e3,
+        "single_inprocess_median_ms": med_local * 1e3,
+        "overhead_ms": (med_http - med_local) * 1e3,
+        "goal_overhead_ms": 3.0,
+        "clients": clients,
+        "requests": len(lat),
+        "errors": errors,
+        "throughput_rps": len(lat) / wall,
+        "p50_ms": lat[len(lat) // 2] * 1e3,
+        "p99_ms": lat[min(len(lat) - 1, int(len(lat) * 0.99))] * 1e3,
+        "rss_after_warmup_mib": rss_warm / 1024,
+        "rss_end_mib": rss_end / 1024,
+        "rss_growth_mib": (rss_end - rss_warm) / 1024,
+        "goal_rss_growth_mib": 30.0,
+        "runs": repeat,
+        "gl_renderer": gl_renderer,
+        **machine(),
+    }
+
+
 BENCHMARKS = {
     "reference": reference,
     "render": render,
     "specialise": specialise,
     "compile": compile_,
+    "http": http,
 }
 
 
@@ -351,5 +490,17 @@ def format_report(r: dict[str, Any]) -> str:
             f"toonlit bench compile ({r['gl_renderer']}; {r['processor']}, {r['cpus']} CPUs)\n"
             f"  generate + compile (+ driver JIT at first draw) on a cache miss: median {r['median_ms']:.1f} ms, max {r['max_ms']:.1f} ms "
             f"over {r['misses']} misses (goal <= {r['goal_ms']:.0f} ms)"
+        )
+    if r["benchmark"] == "http":
+        return (
+            f"toonlit bench http ({r['gl_renderer']}; {r['processor']}, {r['cpus']} CPUs; "
+            "server and clients on loopback)\n"
+            f"  standard scene, one client: HTTP median {r['single_http_median_ms']:.2f} ms, in-process "
+            f"{r['single_inprocess_median_ms']:.2f} ms -> overhead {r['overhead_ms']:.2f} ms "
+            f"(goal <= {r['goal_overhead_ms']:.0f} ms; {r['runs']} runs)\n"
+            f"  {r['clients']} clients, {r['requests']} requests: {r['throughput_rps']:.1f} req/s, "
+            f"p50 {r['p50_ms']:.1f} ms, p99 {r['p99_ms']:.1f} ms, {r['errors']} errors\n"
+            f"  server RSS after warm-up {r['rss_after_warmup_mib']:.1f} MiB, at the end "
+            f"{r['rss_end_mib']:.1f} MiB: growth {r['rss_growth_mib']:.1f} MiB (goal < {r['goal_rss_growth_mib']:.0f} MiB)"
         )
     return str(r)

@@ -85,7 +85,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     b = sub.add_parser("bench", help="benchmarks that print numbers")
     b.add_argument(
-        "which", choices=["reference", "render", "specialise", "compile"], help="which benchmark"
+        "which",
+        choices=["reference", "render", "specialise", "compile", "http"],
+        help="which benchmark",
     )
     b.add_argument("--repeat", type=int, default=5, help="timed repetitions (median reported)")
     b.add_argument("--json", action="store_true", help="print the report as JSON")

@@ -60,11 +60,11 @@ class Metrics:
                     labels = dict(key)
                     for i, bound in enumerate(BUCKETS):
                         out.append(
-                            f"{name}_bucket{_labels({**labels, 'le': f'{bound:g}'})} {h[i]:g}"
+                            f"{hname}_bucket{_labels({**labels, 'le': f'{bound:g}'})} {h[i]:g}"
                         )
-                    out.append(f"{name}_bucket{_labels({**labels, 'le': '+Inf'})} {h[-2]:g}")
-                    out.append(f"{name}_count{_labels(labels)} {h[-2]:g}")
-                    out.append(f"{name}_sum{_labels(labels)} {h[-1]:.6f}")
+                    out.append(f"{hname}_bucket{_labels({**labels, 'le': '+Inf'})} {h[-2]:g}")
+                    out.append(f"{hname}_count{_labels(labels)} {h[-2]:g}")
+                    out.append(f"{hname}_sum{_labels(labels)} {h[-1]:.6f}")
         for name, fn in sorted(self.gauges.items()):
             out += [f"# HELP {name} {self.help[name]}", f"# TYPE {name} gauge", f"{name} {fn():g}"]
         return "\n".join(out) + "\n"

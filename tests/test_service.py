@@ -7,6 +7,7 @@ import io
 import json
 import sys
 import threading
+import time
 import zipfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -618,18 +619,17 @@ def test_full_queue_answers_503_with_retry_after() -> None:
         release = threading.Event()
         worker.submit(lambda r: release.wait(30))  # occupies the worker
         try:
-            import time
-
             for _ in range(100):  # wait until the worker took it, then fill the queue's one place
                 if worker.depth == 0:
                     break
                 time.sleep(0.01)
-            worker.submit(lambda r: None)
+            last = worker.submit(lambda r: None)
             r = post(c, SMALL)
             assert r.status_code == 503 and r.headers["retry-after"] == "1"
             assert r.json()["title"] == "Busy"
         finally:
             release.set()
+        last.future.result(30)  # the queue drains, and the service renders again
         assert post(c, SMALL).status_code == 200
 
 
@@ -656,3 +656,17 @@ def test_internal_errors_hide_the_trace(monkeypatch: pytest.MonkeyPatch) -> None
         assert r.status_code == 500
         assert r.headers["content-type"] == "application/problem+json"
         assert "secret" not in r.text and "Traceback" not in r.text
+
+
+def test_metrics_text_format() -> None:
+    from service.metrics import Metrics
+
+    m = Metrics()
+    m.inc("toonlit_c", "a counter", route="/r", status="200")
+    m.observe("toonlit_h", "a histogram", 0.003, stage="raster")
+    m.gauge("toonlit_g", "a gauge", lambda: 4.0)
+    text = m.render()
+    assert 'toonlit_c{route="/r",status="200"} 1' in text
+    assert 'toonlit_h_bucket{le="0.0025",stage="raster"} 0' in text
+    assert 'toonlit_h_bucket{le="0.005",stage="raster"} 1' in text
+    assert 'toonlit_h_count{stage="raster"} 1' in text and "toonlit_g 4" in text
