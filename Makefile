@@ -26,7 +26,9 @@ lint: setup
 	$(BIN)/ruff format --check $(SRC) tests
 	$(BIN)/mypy $(SRC)
 
-test: system setup lint
+# the browser tests drive Debian's Chromium; `make test` installs it (root) or names it
+test: setup lint
+	@TOONLIT_OPTIONAL_PACKAGES="chromium fonts-dejavu-core" bash scripts/setup-system.sh
 	$(BIN)/python -m pytest
 
 openapi: setup

@@ -4,62 +4,21 @@ from __future__ import annotations
 
 import json
 import os
-import socket
 import subprocess
-import sys
-import time
 import urllib.request
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
-from tests.conftest import EXAMPLES, ROOT
+from tests.conftest import EXAMPLES, ROOT, TOONLIT
 
-EXE = str(Path(sys.executable).parent / "toonlit")
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port: int = s.getsockname()[1]
-        return port
+EXE = TOONLIT
 
 
-@pytest.fixture(scope="module")
-def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
-    port = free_port()
-    log_path = tmp_path_factory.mktemp("serve") / "serve.log"
-    log = log_path.open("wb")
-    proc = subprocess.Popen(
-        [EXE, "serve", "--host", "127.0.0.1", "--port", str(port), "--log-level", "warning"],
-        cwd=ROOT,
-        stdout=log,
-        stderr=subprocess.STDOUT,
-    )
-    url = f"http://127.0.0.1:{port}"
-    try:
-        deadline = time.monotonic() + 60
-        while True:
-            try:
-                with urllib.request.urlopen(url + "/readyz", timeout=2) as r:
-                    if r.status == 200:
-                        break
-            except OSError:
-                if proc.poll() is not None or time.monotonic() > deadline:
-                    pytest.fail(f"toonlit serve did not become ready: {log_path.read_text()}")
-                time.sleep(0.2)
-        yield url
-    finally:
-        proc.terminate()
-        proc.wait(20)
-        log.close()
-
-
-def test_served_render_answers_png(server: str) -> None:
+def test_served_render_answers_png(live_server: str) -> None:
     scene = json.loads((ROOT / "service" / "demo" / "demo_scene.json").read_text())
     req = urllib.request.Request(
-        server + "/v1/render",
+        live_server + "/v1/render",
         data=json.dumps(scene).encode(),
         headers={"Content-Type": "application/json"},
         method="POST",
@@ -68,9 +27,9 @@ def test_served_render_answers_png(server: str) -> None:
         assert r.headers["Content-Type"] == "image/png"
         assert "raster;dur=" in r.headers["Server-Timing"]
         assert r.read().startswith(b"\x89PNG")
-    with urllib.request.urlopen(server + "/healthz", timeout=5) as r:
+    with urllib.request.urlopen(live_server + "/healthz", timeout=5) as r:
         assert json.loads(r.read()) == {"status": "ok"}
-    with urllib.request.urlopen(server + "/metrics", timeout=5) as r:
+    with urllib.request.urlopen(live_server + "/metrics", timeout=5) as r:
         assert b'toonlit_requests_total{route="/v1/render",status="200"}' in r.read()
 
 
@@ -78,7 +37,7 @@ def test_served_render_answers_png(server: str) -> None:
     "name", ["textured_duck", "ramp_row_by_register", "vertex_colours_png_ramp"]
 )
 def test_render_through_the_server_writes_the_same_files(
-    server: str, name: str, tmp_path: Path
+    live_server: str, name: str, tmp_path: Path
 ) -> None:
     scene = str(EXAMPLES / f"{name}.json")
     env = {**os.environ}
@@ -90,7 +49,7 @@ def test_render_through_the_server_writes_the_same_files(
         timeout=300,
     )
     remote = subprocess.run(
-        [EXE, "render", scene, "--server", server, "--out", str(tmp_path / "remote")],
+        [EXE, "render", scene, "--server", live_server, "--out", str(tmp_path / "remote")],
         capture_output=True,
         text=True,
         env=env,
@@ -105,11 +64,11 @@ def test_render_through_the_server_writes_the_same_files(
         assert (tmp_path / "local" / n).read_bytes() == (tmp_path / "remote" / n).read_bytes(), n
 
 
-def test_render_through_the_server_reports_bad_input(server: str, tmp_path: Path) -> None:
+def test_render_through_the_server_reports_bad_input(live_server: str, tmp_path: Path) -> None:
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"mesh": {"builtin": "cube"}, "image": {"width": 0}}))
     r = subprocess.run(
-        [EXE, "render", str(bad), "--server", server, "--out", str(tmp_path)],
+        [EXE, "render", str(bad), "--server", live_server, "--out", str(tmp_path)],
         capture_output=True,
         text=True,
         timeout=60,

@@ -1,0 +1,617 @@
+// toonlit preview page: edit a scene document (spec/api.md) and watch the service re-render it.
+// Plain JavaScript, no build step. The scene object is the single source of truth: controls
+// write into it by path, and every change schedules one debounced render; older requests are
+// aborted, and only the newest answer is shown.
+"use strict";
+
+const DEBUG_IMAGES = ["color0", "alpha0", "color1", "alpha1", "texcoord0", "texel0"];
+const KINDS = ["point", "spot", "directional", "specular"];
+const SPOT_FNS = ["off", "flat", "cos", "cos2", "sharp", "ring1", "ring2"];
+const DIST_FNS = ["off", "gentle", "medium", "steep"];
+const CHANNELS = ["color0", "alpha0", "color1", "alpha1"];
+const PRESETS = ["modulate", "replace", "passclr", "decal", "blend"];
+const CLASSIC_RAMPS = {
+  "2 bands": [[60, 60, 90], [255, 250, 240]],
+  "3 bands, warm": [[70, 30, 50], [200, 100, 80], [255, 225, 190]],
+  "4 bands, cool": [[20, 30, 60], [60, 90, 160], [140, 180, 240], [235, 245, 255]],
+  "4 bands, dusk": [[38, 28, 70], [98, 62, 140], [214, 120, 150], [255, 214, 170]],
+  "grey, 8 steps": [0, 1, 2, 3, 4, 5, 6, 7].map((i) => [36 * i + 3, 36 * i + 3, 36 * i + 3]),
+};
+const DEBOUNCE_MS = 200;
+
+const state = {
+  scene: null,
+  orbit: { az: 0, el: 0, dist: 3, target: [0, 0, 0] },
+  seq: 0,
+  controller: null,
+  timer: null,
+  lastImages: {},
+  lastVertices: null,
+};
+
+// ------------------------------------------------------------------------------- paths
+
+function getAt(obj, path) {
+  let o = obj;
+  for (const p of path) {
+    if (o === undefined || o === null) return undefined;
+    o = o[p];
+  }
+  return o;
+}
+
+function setAt(obj, path, value) {
+  let o = obj;
+  for (let i = 0; i < path.length - 1; i++) {
+    const p = path[i];
+    if (o[p] === undefined || o[p] === null) o[p] = typeof path[i + 1] === "number" ? [] : {};
+    o = o[p];
+  }
+  o[path[path.length - 1]] = value;
+}
+
+function deleteAt(obj, path) {
+  const parent = getAt(obj, path.slice(0, -1));
+  if (parent !== undefined) delete parent[path[path.length - 1]];
+}
+
+const locKey = (path) => (path.length ? path.join(".") : "(document)");
+
+// ---------------------------------------------------------------------------- elements
+
+let uid = 0;
+const nextId = () => `f${++uid}`;
+
+function el(tag, attrs = {}, ...children) {
+  const e = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs)) {
+    if (k === "on") for (const [ev, fn] of Object.entries(v)) e.addEventListener(ev, fn);
+    else if (k === "text") e.textContent = v;
+    else if (v !== undefined && v !== null && v !== false) e.setAttribute(k, v === true ? "" : v);
+  }
+  for (const c of children) if (c !== null && c !== undefined) e.append(c);
+  return e;
+}
+
+/** A labelled row: the label names the control, the error span shows what the API says of it. */
+function row(label, control, path) {
+  const id = control.id || nextId();
+  control.id = id;
+  return el("div", { class: "row" },
+    el("label", { for: id, text: label }), control,
+    el("span", { class: "error", "data-error-for": locKey(path), role: "note" }));
+}
+
+function changed(rebuild = false) {
+  if (rebuild) buildControls();
+  schedule();
+}
+
+function numberInput(path, fallback, opts = {}) {
+  const v = getAt(state.scene, path);
+  return el("input", {
+    type: "number", step: opts.step ?? "any", value: v ?? fallback, "data-loc": locKey(path),
+    on: { input: (e) => {
+      const x = e.target.value === "" ? undefined : (opts.int ? parseInt(e.target.value, 10) : parseFloat(e.target.value));
+      if (x === undefined || Number.isNaN(x)) deleteAt(state.scene, path); else setAt(state.scene, path, x);
+      changed(opts.rebuild);
+    } },
+  });
+}
+
+function selectInput(path, options, fallback, rebuild = false) {
+  const v = getAt(state.scene, path) ?? fallback;
+  const s = el("select", { "data-loc": locKey(path), on: { change: (e) => { setAt(state.scene, path, e.target.value); changed(rebuild); } } },
+    ...options.map((o) => el("option", { value: o, text: o, selected: o === v })));
+  return s;
+}
+
+function checkbox(path, fallback, rebuild = false) {
+  const v = getAt(state.scene, path) ?? fallback;
+  return el("input", { type: "checkbox", checked: !!v, "data-loc": locKey(path),
+    on: { change: (e) => { setAt(state.scene, path, e.target.checked); changed(rebuild); } } });
+}
+
+const hex2 = (n) => Math.max(0, Math.min(255, n | 0)).toString(16).padStart(2, "0");
+const toHex = (c) => `#${hex2(c[0])}${hex2(c[1])}${hex2(c[2])}`;
+const fromHex = (h) => [1, 3, 5].map((i) => parseInt(h.slice(i, i + 2), 16));
+
+/** An RGBA8 colour: a colour picker for RGB and a number for A. */
+function colourInput(path, fallback, label) {
+  const c = getAt(state.scene, path) ?? fallback;
+  const pick = el("input", { type: "color", value: toHex(c), "data-loc": locKey(path), "aria-label": `${label} colour`,
+    on: { input: (e) => { const cur = getAt(state.scene, path) ?? [...fallback]; setAt(state.scene, path, [...fromHex(e.target.value), cur[3]]); changed(); } } });
+  const alpha = el("input", { type: "number", min: 0, max: 255, step: 1, value: c[3], class: "alpha", "aria-label": `${label} alpha`,
+    on: { input: (e) => { const cur = getAt(state.scene, path) ?? [...fallback]; setAt(state.scene, path, [cur[0], cur[1], cur[2], parseInt(e.target.value || "0", 10)]); changed(); } } });
+  const wrap = el("span", { class: "colour" }, pick, alpha);
+  wrap.id = pick.id = nextId();
+  return row(label, wrap, path);
+}
+
+function vec3Input(path, fallback, label) {
+  const v = getAt(state.scene, path) ?? fallback;
+  const inputs = [0, 1, 2].map((i) => el("input", { type: "number", step: "any", value: v[i], "aria-label": `${label} ${"xyz"[i]}`, "data-loc": locKey([...path, i]),
+    on: { input: (e) => { const cur = [...(getAt(state.scene, path) ?? fallback)]; cur[i] = parseFloat(e.target.value || "0"); setAt(state.scene, path, cur); changed(); } } }));
+  const group = el("span", { class: "vec3" }, ...inputs);
+  group.id = inputs[0].id = nextId();
+  return row(label, group, path);
+}
+
+function button(text, onClick, attrs = {}) {
+  return el("button", { type: "button", text, ...attrs, on: { click: onClick } });
+}
+
+// ---------------------------------------------------------------------------- panels
+
+function buildMesh() {
+  const panel = document.getElementById("mesh-panel");
+  panel.replaceChildren();
+  const mesh = state.scene.mesh || {};
+  const kind = mesh.builtin ? mesh.builtin : mesh.glb ? "uploaded .glb" : mesh.gltf ? "glTF JSON" : mesh.arrays ? "arrays" : "sphere";
+  const options = ["sphere", "torus", "knot", "cube"];
+  if (!options.includes(kind)) options.push(kind);
+  const sel = el("select", { "data-loc": "mesh", on: { change: (e) => {
+    if (["sphere", "torus", "knot", "cube"].includes(e.target.value)) state.scene.mesh = { builtin: e.target.value, detail: 3 };
+    changed(true);
+  } } }, ...options.map((o) => el("option", { value: o, text: o, selected: o === kind })));
+  panel.append(row("Mesh", sel, ["mesh"]));
+  if (mesh.builtin) panel.append(row("Detail", numberInput(["mesh", "detail"], 3, { int: true, step: 1 }), ["mesh", "detail"]));
+  const file = el("input", { type: "file", accept: ".glb,model/gltf-binary", on: { change: uploadGlb } });
+  panel.append(row("Upload .glb", file, ["mesh", "glb"]));
+  const cam = state.scene.camera || {};
+  panel.append(row("Projection", selectInput(["camera", "projection"], ["perspective", "orthographic"], cam.projection || "perspective"), ["camera", "projection"]));
+  panel.append(row("Field of view (°)", numberInput(["camera", "fov_y"], 45), ["camera", "fov_y"]));
+  panel.append(row("Ortho height", numberInput(["camera", "ortho_height"], 2), ["camera", "ortho_height"]));
+  panel.append(vec3Input(["camera", "target"], state.orbit.target, "Camera target"));
+  panel.append(el("p", { class: "hint", text: "Orbit the camera by dragging the image." }));
+  panel.append(el("span", { class: "error", "data-error-for": "camera" }));
+}
+
+function uploadGlb(e) {
+  const f = e.target.files[0];
+  if (!f) return;
+  const reader = new FileReader();
+  reader.onload = () => {
+    const b64 = reader.result.split(",", 2)[1];
+    state.scene.mesh = { glb: b64 };
+    delete state.scene.camera; // let the service frame the new model
+    state.orbit.target = [0, 0, 0];
+    setStatus(`loaded ${f.name} (${f.size} bytes)`);
+    changed(true);
+  };
+  reader.readAsDataURL(f);
+}
+
+function defaultLight() {
+  return { kind: "point", color: [255, 255, 255, 255], position: [1.5, 1.5, 2] };
+}
+
+function buildLights() {
+  const panel = document.getElementById("lights-panel");
+  panel.replaceChildren();
+  if (!state.scene.lights) state.scene.lights = [{ kind: "directional", direction: [-1, -1, -1] }];
+  const lights = state.scene.lights;
+  lights.forEach((light, i) => {
+    const p = ["lights", i];
+    const fs = el("fieldset", { class: "light" }, el("legend", { text: `Light ${i}` }));
+    fs.append(row("Kind", selectInput([...p, "kind"], KINDS, "point", true), [...p, "kind"]));
+    fs.append(row("Space", selectInput([...p, "space"], ["world", "view"], "world"), [...p, "space"]));
+    fs.append(colourInput([...p, "color"], [255, 255, 255, 255], "Colour"));
+    const kind = light.kind || "point";
+    if (kind === "point" || kind === "spot") {
+      if (!light.position) light.position = [1.5, 1.5, 2];
+      fs.append(vec3Input([...p, "position"], [1.5, 1.5, 2], "Position"));
+    }
+    if (kind !== "point") {
+      if (!light.direction) light.direction = [-1, -1, -1];
+      fs.append(vec3Input([...p, "direction"], [-1, -1, -1], "Direction"));
+    }
+    if (kind === "spot") {
+      fs.append(row("Spot cutoff (°)", numberInput([...p, "spot", "cutoff"], 30), [...p, "spot", "cutoff"]));
+      fs.append(row("Spot function", selectInput([...p, "spot", "fn"], SPOT_FNS, "off"), [...p, "spot", "fn"]));
+    }
+    if (kind === "spot" || kind === "point") {
+      fs.append(row("Reference distance", numberInput([...p, "distance", "ref_distance"], 1), [...p, "distance", "ref_distance"]));
+      fs.append(row("Reference brightness", numberInput([...p, "distance", "ref_brightness"], 0.5), [...p, "distance", "ref_brightness"]));
+      fs.append(row("Distance function", selectInput([...p, "distance", "fn"], DIST_FNS, "off"), [...p, "distance", "fn"]));
+    }
+    if (kind === "specular") fs.append(row("Shininess", numberInput([...p, "shininess"], 16), [...p, "shininess"]));
+    fs.append(el("span", { class: "error", "data-error-for": locKey(p) }));
+    fs.append(button(`Remove light ${i}`, () => { removeLight(i); }));
+    panel.append(fs);
+  });
+  panel.append(button("Add light", () => { lights.push(defaultLight()); changed(true); }, { disabled: lights.length >= 8 }));
+  panel.append(el("span", { class: "error", "data-error-for": "lights" }));
+}
+
+function removeLight(i) {
+  state.scene.lights.splice(i, 1);
+  for (const name of CHANNELS) {
+    const ch = state.scene.channels?.[name];
+    if (ch && Array.isArray(ch.lights)) ch.lights = ch.lights.filter((k) => k !== i).map((k) => (k > i ? k - 1 : k));
+  }
+  changed(true);
+}
+
+function buildChannels() {
+  const panel = document.getElementById("channels-panel");
+  panel.replaceChildren();
+  state.scene.channels = state.scene.channels || {};
+  const n = (state.scene.lights || []).length;
+  for (const name of CHANNELS) {
+    const p = ["channels", name];
+    const ch = getAt(state.scene, p) || {};
+    const fs = el("fieldset", { class: "channel" }, el("legend", { text: name.toUpperCase() }));
+    fs.append(row("Lighting", checkbox([...p, "lighting"], name === "color0", true), [...p, "lighting"]));
+    fs.append(row("Material source", selectInput([...p, "material_source"], ["register", "vertex"], "register"), [...p, "material_source"]));
+    if ((ch.lighting ?? name === "color0")) {
+      fs.append(row("Ambient source", selectInput([...p, "ambient_source"], ["register", "vertex"], "register"), [...p, "ambient_source"]));
+      fs.append(row("Diffuse", selectInput([...p, "diffuse"], ["clamp", "signed", "none"], "clamp"), [...p, "diffuse"]));
+      fs.append(row("Attenuation", selectInput([...p, "attenuation"], ["spot", "specular", "none"], "spot"), [...p, "attenuation"]));
+      const all = !Array.isArray(ch.lights);
+      const mask = el("span", { class: "mask" });
+      mask.append(el("label", {}, el("input", { type: "checkbox", checked: all, on: { change: (e) => {
+        if (e.target.checked) deleteAt(state.scene, [...p, "lights"]); else setAt(state.scene, [...p, "lights"], [...Array(n).keys()]);
+        changed(true);
+      } } }), " all"));
+      for (let i = 0; i < n; i++) {
+        const on = all || ch.lights.includes(i);
+        mask.append(el("label", {}, el("input", { type: "checkbox", checked: on, disabled: all, "aria-label": `${name} uses light ${i}`, on: { change: (e) => {
+          const cur = new Set(getAt(state.scene, [...p, "lights"]) || []);
+          if (e.target.checked) cur.add(i); else cur.delete(i);
+          setAt(state.scene, [...p, "lights"], [...cur].sort((a, b) => a - b));
+          changed();
+        } } }), ` ${i}`));
+      }
+      mask.id = nextId();
+      fs.append(row("Lights", mask, [...p, "lights"]));
+    }
+    panel.append(fs);
+  }
+}
+
+function buildRegisters() {
+  const panel = document.getElementById("registers-panel");
+  panel.replaceChildren();
+  const defaults = { material0: [255, 255, 255, 255], ambient0: [0, 0, 0, 255], material1: [255, 255, 255, 255], ambient1: [0, 0, 0, 255] };
+  for (const [name, d] of Object.entries(defaults)) panel.append(colourInput(["registers", name], d, name));
+}
+
+function buildTextures() {
+  const panel = document.getElementById("textures-panel");
+  panel.replaceChildren();
+  state.scene.texgens = state.scene.texgens || [];
+  state.scene.textures = state.scene.textures || [];
+  state.scene.texgens.forEach((tg, k) => {
+    const fs = el("fieldset", {}, el("legend", { text: `Texgen ${k}` }));
+    fs.append(row("Source", selectInput(["texgens", k, "source"], ["color0", "color1", "uv0", "uv1"], "color0"), ["texgens", k, "source"]));
+    fs.append(button(`Remove texgen ${k}`, () => { state.scene.texgens.splice(k, 1); changed(true); }));
+    panel.append(fs);
+  });
+  panel.append(button("Add texgen", () => { state.scene.texgens.push({ source: "color0" }); changed(true); }, { disabled: state.scene.texgens.length >= 8 }));
+  panel.append(el("span", { class: "error", "data-error-for": "texgens" }));
+  state.scene.textures.forEach((tex, t) => panel.append(textureEditor(tex, t)));
+  panel.append(button("Add ramp", () => {
+    state.scene.textures.push({ rows: [CLASSIC_RAMPS["3 bands, warm"].map((c) => [...c, 255])] });
+    if (!state.scene.texgens.length) state.scene.texgens.push({ source: "color0" });
+    changed(true);
+  }, { disabled: state.scene.textures.length >= 8 }));
+  panel.append(el("span", { class: "error", "data-error-for": "textures" }));
+}
+
+function textureEditor(tex, t) {
+  const p = ["textures", t];
+  const fs = el("fieldset", { class: "texture" }, el("legend", { text: `Texture ${t}` }));
+  if (tex.rows) {
+    const classic = el("select", { "aria-label": `classic ramps for texture ${t}`, on: { change: (e) => {
+      if (!e.target.value) return;
+      tex.rows = [CLASSIC_RAMPS[e.target.value].map((c) => [...c, 255])];
+      changed(true);
+    } } }, el("option", { value: "", text: "start from a classic ramp…" }), ...Object.keys(CLASSIC_RAMPS).map((k) => el("option", { value: k, text: k })));
+    classic.id = nextId();
+    fs.append(row("Classic ramps", classic, [...p, "classic"]));
+    tex.rows.forEach((r, j) => {
+      const stops = el("span", { class: "stops" });
+      r.forEach((c, i) => {
+        stops.append(el("input", { type: "color", value: toHex(c), "aria-label": `texture ${t} row ${j} stop ${i}`, "data-loc": locKey([...p, "rows", j, i]),
+          on: { input: (e) => { tex.rows[j][i] = [...fromHex(e.target.value), tex.rows[j][i][3]]; changed(); } } }));
+      });
+      stops.append(button("+", () => { r.push([...r[r.length - 1]]); changed(true); }, { "aria-label": `add a stop to row ${j}` }));
+      stops.append(button("−", () => { if (r.length > 1) { r.pop(); changed(true); } }, { "aria-label": `remove the last stop of row ${j}` }));
+      stops.id = nextId();
+      fs.append(row(`Row ${j} (t = ${j})`, stops, [...p, "rows", j]));
+    });
+    fs.append(button("Add row", () => { tex.rows.push(tex.rows[tex.rows.length - 1].map((c) => [...c])); changed(true); }));
+    if (tex.rows.length > 1) fs.append(button("Remove last row", () => { tex.rows.pop(); changed(true); }));
+  } else if (tex.png !== undefined) {
+    fs.append(el("p", { class: "hint", text: "A PNG texture (kept as given)." }));
+  } else {
+    fs.append(row("Mesh image", numberInput([...p, "mesh_image"], 0, { int: true, step: 1 }), [...p, "mesh_image"]));
+  }
+  fs.append(row("Filter", selectInput([...p, "filter"], ["nearest", "linear"], "nearest"), [...p, "filter"]));
+  fs.append(row("Wrap", selectInput([...p, "wrap"], ["clamp", "repeat", "mirror"], "clamp"), [...p, "wrap"]));
+  fs.append(row("Texel rule", selectInput([...p, "texel_rule"], ["seed", "gl"], "seed"), [...p, "texel_rule"]));
+  fs.append(el("span", { class: "error", "data-error-for": locKey([...p, "rows"]) }));
+  fs.append(el("span", { class: "error", "data-error-for": locKey(p) }));
+  fs.append(button(`Remove texture ${t}`, () => { state.scene.textures.splice(t, 1); changed(true); }));
+  return fs;
+}
+
+function buildStages() {
+  const panel = document.getElementById("stages-panel");
+  panel.replaceChildren();
+  state.scene.stages = state.scene.stages || [];
+  state.scene.stages.forEach((st, s) => {
+    const p = ["stages", s];
+    const fs = el("fieldset", {}, el("legend", { text: `Stage ${s}` }));
+    fs.append(row("Preset", selectInput([...p, "preset"], PRESETS, "modulate"), [...p, "preset"]));
+    fs.append(row("Texgen", numberInput([...p, "texgen"], 0, { int: true, step: 1 }), [...p, "texgen"]));
+    fs.append(row("Texture", numberInput([...p, "texture"], 0, { int: true, step: 1 }), [...p, "texture"]));
+    fs.append(row("Raster", selectInput([...p, "raster"], ["pair0", "pair1", "none"], "pair0"), [...p, "raster"]));
+    if (st.color || st.alpha) fs.append(el("p", { class: "hint", text: "Explicit colour/alpha ops are kept as given." }));
+    fs.append(colourInput([...p, "konst"], [255, 255, 255, 255], "Konst"));
+    fs.append(el("span", { class: "error", "data-error-for": locKey(p) }));
+    fs.append(button(`Remove stage ${s}`, () => { state.scene.stages.splice(s, 1); changed(true); }));
+    panel.append(fs);
+  });
+  panel.append(button("Add stage", () => { state.scene.stages.push({ preset: "modulate" }); changed(true); }, { disabled: state.scene.stages.length >= 8 }));
+  panel.append(el("span", { class: "error", "data-error-for": "stages" }));
+}
+
+function buildImage() {
+  const panel = document.getElementById("image-panel");
+  panel.replaceChildren();
+  panel.append(row("Width", numberInput(["image", "width"], 512, { int: true, step: 1 }), ["image", "width"]));
+  panel.append(row("Height", numberInput(["image", "height"], 512, { int: true, step: 1 }), ["image", "height"]));
+  panel.append(colourInput(["image", "background"], [0, 0, 0, 0], "Background"));
+  panel.append(row("Cull", selectInput(["image", "cull"], ["none", "back", "front"], "none"), ["image", "cull"]));
+  panel.append(row("Accuracy", selectInput(["accuracy"], ["hardware", "reference", "fast"], "hardware"), ["accuracy"]));
+  panel.append(row("Lighting rate", selectInput(["lighting_rate"], ["vertex", "pixel"], "vertex"), ["lighting_rate"]));
+  panel.append(el("span", { class: "error", "data-error-for": "image" }));
+}
+
+function buildControls() {
+  buildMesh();
+  buildLights();
+  buildChannels();
+  buildRegisters();
+  buildTextures();
+  buildStages();
+  buildImage();
+}
+
+// ---------------------------------------------------------------------------- camera
+
+function orbitFromScene() {
+  const cam = state.scene.camera;
+  if (!cam || !cam.eye) { state.orbit = { az: 0, el: 0, dist: 3, target: [0, 0, 0] }; return; }
+  const t = cam.target || [0, 0, 0];
+  const d = [cam.eye[0] - t[0], cam.eye[1] - t[1], cam.eye[2] - t[2]];
+  const dist = Math.hypot(...d) || 3;
+  state.orbit = { az: Math.atan2(d[0], d[2]), el: Math.asin(Math.max(-1, Math.min(1, d[1] / dist))), dist, target: t };
+}
+
+function applyOrbit() {
+  const o = state.orbit;
+  o.el = Math.max(-1.45, Math.min(1.45, o.el));
+  const t = getAt(state.scene, ["camera", "target"]) || o.target;
+  const eye = [t[0] + o.dist * Math.cos(o.el) * Math.sin(o.az), t[1] + o.dist * Math.sin(o.el), t[2] + o.dist * Math.cos(o.el) * Math.cos(o.az)];
+  state.scene.camera = { ...(state.scene.camera || {}), eye: eye.map((x) => Math.round(x * 1e4) / 1e4), target: t, up: [0, 1, 0] };
+  schedule();
+}
+
+function installOrbit() {
+  const img = document.getElementById("final");
+  let drag = null;
+  img.addEventListener("pointerdown", (e) => { drag = { x: e.clientX, y: e.clientY }; img.setPointerCapture(e.pointerId); });
+  img.addEventListener("pointermove", (e) => {
+    if (!drag) return;
+    state.orbit.az -= (e.clientX - drag.x) * 0.01;
+    state.orbit.el += (e.clientY - drag.y) * 0.01;
+    drag = { x: e.clientX, y: e.clientY };
+    applyOrbit();
+  });
+  img.addEventListener("pointerup", () => { drag = null; });
+  img.addEventListener("wheel", (e) => { e.preventDefault(); state.orbit.dist *= e.deltaY > 0 ? 1.1 : 1 / 1.1; applyOrbit(); }, { passive: false });
+  img.addEventListener("keydown", (e) => {
+    const step = { ArrowLeft: [0.1, 0], ArrowRight: [-0.1, 0], ArrowUp: [0, 0.1], ArrowDown: [0, -0.1] }[e.key];
+    if (step) { state.orbit.az += step[0]; state.orbit.el += step[1]; applyOrbit(); e.preventDefault(); }
+    if (e.key === "+" || e.key === "=") { state.orbit.dist /= 1.1; applyOrbit(); }
+    if (e.key === "-") { state.orbit.dist *= 1.1; applyOrbit(); }
+  });
+}
+
+// ---------------------------------------------------------------------------- render
+
+function setStatus(text) { document.getElementById("status").textContent = text; }
+
+function schedule() {
+  clearTimeout(state.timer);
+  state.timer = setTimeout(render, DEBOUNCE_MS);
+}
+
+function requestScene() {
+  const scene = JSON.parse(JSON.stringify(state.scene));
+  scene.outputs = { images: ["final", ...DEBUG_IMAGES], vertices: true, vertex_detail: false };
+  return scene;
+}
+
+async function render() {
+  const seq = ++state.seq;
+  if (state.controller) state.controller.abort(); // only the latest request counts
+  const controller = new AbortController();
+  state.controller = controller;
+  setStatus("rendering…");
+  document.body.dataset.rendering = "1";
+  try {
+    const resp = await fetch("/v1/render", {
+      method: "POST",
+      headers: { "Content-Type": "application/json", Accept: "application/json" },
+      body: JSON.stringify(requestScene()),
+      signal: controller.signal,
+    });
+    const timing = resp.headers.get("Server-Timing");
+    const body = await resp.json();
+    if (seq !== state.seq) return;
+    if (!resp.ok) { showProblem(body); setStatus(`${resp.status} ${body.title}`); return; }
+    clearErrors();
+    showImages(body.images);
+    state.lastVertices = body.vertices;
+    drawHistogram(body.vertices);
+    document.getElementById("shader-key").textContent = JSON.stringify(JSON.parse(body.shader_key), null, 1);
+    showTimings(timing);
+    const text = JSON.stringify(state.scene, null, 1);
+    if (text.length < 200000) document.getElementById("scene-json").value = text;
+    setStatus(`rendered ${body.vertices ? body.vertices.count + " vertices" : ""}`);
+    document.body.dataset.rendered = String(seq);
+  } catch (err) {
+    if (err.name === "AbortError") return;
+    if (seq === state.seq) setStatus(`request failed: ${err.message}`);
+  } finally {
+    if (seq === state.seq) delete document.body.dataset.rendering;
+  }
+}
+
+function showImages(images) {
+  state.lastImages = images;
+  document.getElementById("final").src = `data:image/png;base64,${images.final}`;
+  const box = document.getElementById("debug-images");
+  box.replaceChildren(...DEBUG_IMAGES.filter((n) => images[n]).map((n) =>
+    el("figure", {}, el("img", { src: `data:image/png;base64,${images[n]}`, alt: `${n} debug image`, "data-image": n }), el("figcaption", { text: n }))));
+}
+
+function clearErrors() {
+  document.getElementById("errors").replaceChildren();
+  for (const e of document.querySelectorAll(".error")) e.textContent = "";
+  for (const e of document.querySelectorAll("[aria-invalid]")) e.removeAttribute("aria-invalid");
+}
+
+/** Each API error appears next to the control of the field it names (the longest known prefix). */
+function showProblem(problem) {
+  clearErrors();
+  document.getElementById("errors").append(el("p", { text: `${problem.title}: ${problem.detail}` }));
+  for (const err of problem.errors || []) {
+    const loc = err.loc || [];
+    for (let k = loc.length; k >= 0; k--) {
+      const key = locKey(loc.slice(0, k));
+      const target = document.querySelector(`[data-error-for="${CSS.escape(key)}"]`);
+      if (target) {
+        target.textContent = target.textContent ? `${target.textContent}; ${err.msg}` : err.msg;
+        const control = target.parentElement && target.parentElement.querySelector("input, select, textarea, span[id]");
+        if (control) control.setAttribute("aria-invalid", "true");
+        break;
+      }
+    }
+  }
+}
+
+function showTimings(header) {
+  const box = document.getElementById("timings");
+  box.replaceChildren();
+  if (!header) return;
+  const stages = header.split(",").map((s) => {
+    const [name, ...params] = s.trim().split(";");
+    const dur = params.find((x) => x.trim().startsWith("dur="));
+    return [name, dur ? parseFloat(dur.split("=")[1]) : 0];
+  });
+  const max = Math.max(1, ...stages.map((s) => s[1]));
+  for (const [name, ms] of stages) {
+    box.append(el("div", { class: "bar" }, el("span", { class: "name", text: name }),
+      el("span", { class: "fill", style: `width:${(100 * ms) / max}%` }), el("span", { class: "ms", text: ms.toFixed(2) })));
+  }
+}
+
+function drawHistogram(vertices) {
+  const canvas = document.getElementById("histogram");
+  const g = canvas.getContext("2d");
+  g.clearRect(0, 0, canvas.width, canvas.height);
+  g.fillStyle = "#666";
+  g.font = "12px sans-serif";
+  if (!vertices || !vertices.texcoords.length) { g.fillText("no texgen: nothing to plot", 10, 20); return; }
+  const s = vertices.texcoords[0].map((st) => st[0]);
+  const stage = (state.scene.stages || []).find((st) => (st.texgen ?? 0) === 0);
+  const tex = state.scene.textures?.[stage ? stage.texture ?? 0 : 0];
+  const texels = vertices.texels[0];
+  const bins = 64;
+  const counts = new Array(bins).fill(0);
+  const colour = new Array(bins).fill(null);
+  s.forEach((v, k) => {
+    const b = Math.min(bins - 1, Math.max(0, Math.floor(v * bins)));
+    counts[b]++;
+    if (tex && tex.rows && texels) {
+      const [i, j] = texels[k];
+      const c = tex.rows[j]?.[i];
+      if (c) colour[b] = toHex(c);
+    }
+  });
+  const max = Math.max(1, ...counts);
+  const w = canvas.width / bins;
+  counts.forEach((c, b) => {
+    const h = ((canvas.height - 20) * c) / max;
+    g.fillStyle = colour[b] || "#8899aa";
+    g.fillRect(b * w, canvas.height - 14 - h, w - 1, h);
+  });
+  g.fillStyle = "#333";
+  g.fillText("s = 0", 2, canvas.height - 2);
+  g.fillText("s = 1", canvas.width - 32, canvas.height - 2);
+}
+
+// ---------------------------------------------------------------------------- actions
+
+function shellQuote(text) { return `'${text.replace(/'/g, "'\\''")}'`; }
+
+function curlCommand() {
+  const scene = state.scene;
+  const url = `${location.origin}/v1/render`;
+  return `curl -s -X POST ${url} -H 'Content-Type: application/json' -H 'Accept: image/png' -d ${shellQuote(JSON.stringify(scene))} -o final.png`;
+}
+
+async function copyCurl() {
+  const text = curlCommand();
+  document.body.dataset.curl = text;
+  try {
+    await navigator.clipboard.writeText(text);
+    setStatus("curl command copied");
+  } catch {
+    window.prompt("Copy the curl command:", text);
+  }
+}
+
+function downloadJson() {
+  const blob = new Blob([JSON.stringify(state.scene, null, 1)], { type: "application/json" });
+  const a = el("a", { href: URL.createObjectURL(blob), download: "scene.json" });
+  document.body.append(a);
+  a.click();
+  a.remove();
+}
+
+function applyJson() {
+  const box = document.querySelector('[data-error-for="(document)"]');
+  box.textContent = "";
+  try {
+    const scene = JSON.parse(document.getElementById("scene-json").value);
+    if (typeof scene !== "object" || scene === null || Array.isArray(scene)) throw new Error("a scene is a JSON object");
+    state.scene = scene;
+  } catch (err) {
+    box.textContent = `not a scene: ${err.message}`;
+    return;
+  }
+  orbitFromScene();
+  buildControls();
+  render();
+}
+
+async function init() {
+  document.getElementById("copy-curl").addEventListener("click", copyCurl);
+  document.getElementById("download-json").addEventListener("click", downloadJson);
+  document.getElementById("apply-json").addEventListener("click", applyJson);
+  installOrbit();
+  const resp = await fetch("/v1/demo-scene");
+  state.scene = await resp.json();
+  orbitFromScene();
+  buildControls();
+  render();
+}
+
+window.toonlit = { state, render, curlCommand };
+init();

@@ -1,0 +1,209 @@
+"""The preview page in Debian's Chromium (Playwright) against a real `toonlit serve`."""
+
+from __future__ import annotations
+
+import base64
+import json
+import shutil
+import urllib.request
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from renderer.images import decode_image
+from tests.conftest import ROOT
+
+CHROMIUM = "/usr/bin/chromium"
+ARTIFACTS = ROOT / "tests" / "artifacts"
+
+
+def _missing() -> str | None:
+    try:
+        import playwright.sync_api  # noqa: F401
+    except ImportError:
+        return "the playwright Python package (pip install playwright)"
+    if not Path(CHROMIUM).exists() and not shutil.which("chromium"):
+        return f"Debian's Chromium at {CHROMIUM} (apt-get install chromium; `make test` does it as root)"
+    return None
+
+
+MISSING = _missing()
+pytestmark = pytest.mark.skipif(MISSING is not None, reason=f"browser tests need {MISSING}")
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator[Any]:
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        b = p.chromium.launch(
+            executable_path=CHROMIUM,
+            args=["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking"],
+        )
+        yield b
+        b.close()
+
+
+@pytest.fixture
+def page(browser: Any, live_server: str) -> Iterator[Any]:
+    pg = browser.new_page(viewport={"width": 1400, "height": 1000})
+    errors: list[str] = []
+    pg.on("pageerror", lambda e: errors.append(str(e)))
+    pg.goto(live_server + "/")
+    wait_rendered(pg, 0)
+    yield pg
+    pg.close()
+    assert errors == [], errors
+
+
+def wait_rendered(pg: Any, after: int) -> int:
+    """Wait until a render newer than `after` has been shown; return its sequence number."""
+    pg.wait_for_function(
+        f"Number(document.body.dataset.rendered || 0) > {after} && !document.body.dataset.rendering",
+        timeout=60_000,
+    )
+    seq: int = pg.evaluate("Number(document.body.dataset.rendered)")
+    return seq
+
+
+def final_pixels(pg: Any) -> np.ndarray:
+    b64 = pg.evaluate("window.toonlit.state.lastImages.final")
+    return decode_image(base64.b64decode(b64), ("final",), max_size=4096)
+
+
+def test_page_loads_with_the_demo_scene_rendered(page: Any, live_server: str) -> None:
+    img = page.locator("#final")
+    assert page.evaluate("document.getElementById('final').naturalWidth") == 512
+    assert img.get_attribute("src").startswith("data:image/png;base64,")
+    assert len(page.locator("#debug-images img").all()) == 6
+    assert "rendered" in page.inner_text("#status")
+    assert '"lighting_rate"' in (page.text_content("#shader-key") or "")
+    assert page.locator("#timings .bar").count() == 5
+    pixels = final_pixels(page)
+    assert len(np.unique(pixels.reshape(-1, 4), axis=0)) > 4  # bands, not a blank image
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    page.screenshot(path=str(ARTIFACTS / "preview.png"))
+
+
+def test_every_control_has_a_label(page: Any) -> None:
+    unlabelled = page.evaluate("""() => [...document.querySelectorAll('#controls input, #controls select, #controls textarea')]
+        .filter(e => !e.getAttribute('aria-label') && !(e.id && document.querySelector(`label[for="${e.id}"]`))
+                     && !e.closest('label') && !(e.parentElement.id && document.querySelector(`label[for="${e.parentElement.id}"]`)))
+        .map(e => e.outerHTML.slice(0, 80))""")
+    assert unlabelled == []
+
+
+def test_changing_a_light_colour_changes_the_pixels(page: Any) -> None:
+    before = final_pixels(page)
+    seq = page.evaluate("Number(document.body.dataset.rendered)")
+    picker = page.get_by_label("Colour colour").first  # light 0's colour picker
+    picker.evaluate(
+        "(e) => { e.value = '#00ff40'; e.dispatchEvent(new Event('input', {bubbles: true})); }"
+    )
+    wait_rendered(page, seq)
+    after = final_pixels(page)
+    assert page.evaluate("window.toonlit.state.scene.lights[0].color") == [0, 255, 64, 255]
+    assert np.any(before != after, axis=2).mean() > 0.01
+
+
+def test_uploading_the_duck_renders_the_duck(page: Any, assets: Path) -> None:
+    seq = page.evaluate("Number(document.body.dataset.rendered)")
+    page.set_input_files("input[type=file]", str(assets / "Duck.glb"))
+    seq = wait_rendered(page, seq)
+    vertices = page.evaluate("window.toonlit.state.lastVertices.count")
+    assert vertices == 2399
+    pixels = final_pixels(page)
+    background = pixels[0, 0]
+    assert np.any(pixels != background, axis=2).mean() > 0.05  # the duck covers the frame
+    assert page.evaluate("window.toonlit.state.scene.mesh.glb.length") > 1000
+
+
+def test_an_invalid_value_shows_the_api_message_at_its_field(page: Any) -> None:
+    seq = page.evaluate("Number(document.body.dataset.rendered)")
+    kind = page.locator("#lights-panel fieldset").first.get_by_label("Kind")
+    kind.select_option("spot")
+    wait_rendered(page, seq)
+    cutoff = page.get_by_label("Spot cutoff (°)").first
+    cutoff.fill("120")
+    page.wait_for_function(
+        "document.querySelector('[data-error-for=\"lights.0.spot.cutoff\"]').textContent.length > 0",
+        timeout=60_000,
+    )
+    message = page.locator('[data-error-for="lights.0.spot.cutoff"]').inner_text()
+    assert "less than or equal to 90" in message
+    assert cutoff.get_attribute("aria-invalid") == "true"
+    assert "Invalid scene" in page.inner_text("#errors")
+    cutoff.fill("40")  # fixing it clears the message
+    page.wait_for_function(
+        "document.querySelector('[data-error-for=\"lights.0.spot.cutoff\"]').textContent === ''",
+        timeout=60_000,
+    )
+
+
+def test_a_pasted_scene_reproduces_the_direct_api_image(page: Any, live_server: str) -> None:
+    scene = {
+        "mesh": {"builtin": "torus", "detail": 3},
+        "camera": {"eye": [0.0, -2.0, 1.8], "up": [0.0, 0.0, 1.0]},
+        "image": {"width": 256, "height": 256, "background": [250, 250, 250, 255]},
+        "lights": [{"kind": "point", "position": [1.0, -1.0, 2.0], "color": [255, 0, 255, 255]}],
+        "channels": {
+            "color0": {"lighting": False},
+            "color1": {"lighting": True, "diffuse": "clamp", "attenuation": "none"},
+        },
+        "registers": {"material1": [255, 192, 255, 255], "ambient1": [30, 255, 0, 255]},
+        "texgens": [{"source": "color1"}],
+        "textures": [{"rows": [[[10, 20, 60, 255], [40, 90, 170, 255], [200, 220, 250, 255]]] * 4}],
+        "stages": [{"preset": "replace"}],
+    }
+    seq = page.evaluate("Number(document.body.dataset.rendered)")
+    page.locator("details", has_text="Scene JSON").locator("summary").click()
+    page.fill("#scene-json", json.dumps(scene))
+    page.click("#apply-json")
+    wait_rendered(page, seq)
+    # the controls now show the pasted scene
+    assert page.locator("#mesh-panel select").first.input_value() == "torus"
+    assert page.evaluate("window.toonlit.state.scene.lights.length") == 1
+    req = urllib.request.Request(
+        live_server + "/v1/render",
+        data=json.dumps(scene).encode(),
+        headers={"Content-Type": "application/json"},
+        method="POST",
+    )
+    with urllib.request.urlopen(req, timeout=60) as r:
+        direct = decode_image(r.read(), ("direct",), max_size=4096)
+    assert np.array_equal(final_pixels(page), direct)
+
+
+def test_copy_as_curl_and_download(page: Any, live_server: str, tmp_path: Path) -> None:
+    page.click("#copy-curl")
+    curl = page.evaluate("document.body.dataset.curl")
+    assert curl.startswith(f"curl -s -X POST {live_server}/v1/render") and "-d '" in curl
+    with page.expect_download() as info:
+        page.click("#download-json")
+    path = tmp_path / "scene.json"
+    info.value.save_as(path)
+    downloaded = json.loads(path.read_text())
+    assert downloaded == page.evaluate("window.toonlit.state.scene")
+    assert downloaded["mesh"] == {"builtin": "knot", "detail": 3}
+
+
+def test_orbit_by_dragging_moves_the_camera(page: Any) -> None:
+    seq = page.evaluate("Number(document.body.dataset.rendered)")
+    before = page.evaluate("window.toonlit.state.scene.camera.eye")
+    box = page.locator("#final").bounding_box()
+    page.mouse.move(box["x"] + 100, box["y"] + 100)
+    page.mouse.down()
+    page.mouse.move(box["x"] + 180, box["y"] + 130, steps=5)
+    page.mouse.up()
+    wait_rendered(page, seq)
+    after = page.evaluate("window.toonlit.state.scene.camera.eye")
+    assert after != before
+    # keyboard: the image is focusable and arrow keys orbit too
+    page.focus("#final")
+    page.keyboard.press("ArrowLeft")
+    page.wait_for_function(
+        f"JSON.stringify(window.toonlit.state.scene.camera.eye) !== '{json.dumps(after, separators=(',', ':'))}'"
+    )
