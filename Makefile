@@ -1,19 +1,14 @@
 # toonlit: `make run` serves on $(PORT); `make test` runs lint, types and the suite.
 PORT ?= 8000
-PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 SRC := renderer schemas service
 
-.PHONY: setup system test lint run openapi goldens clean
+.PHONY: setup system test lint run openapi goldens glsl-snapshots container-smoke clean
 
-$(STAMP): pyproject.toml scripts/setup-system.sh
-	@bash scripts/setup-system.sh
-	@$(PYTHON) -c 'import sys; assert sys.version_info >= (3, 11), "toonlit needs Python 3.11 or newer"'
-	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q -e '.[test]'
+$(STAMP): pyproject.toml scripts/setup.sh scripts/setup-system.sh
+	VENV=$(VENV) bash scripts/setup.sh --dev
 	@touch $(STAMP)
 
 setup: $(STAMP)
@@ -42,6 +37,11 @@ glsl-snapshots: setup
 
 run: system setup
 	$(BIN)/toonlit serve --host 0.0.0.0 --port $(PORT)
+
+# Proves docker/Dockerfile's recipe without a Docker engine: a debootstrapped Debian root, the
+# Dockerfile's install steps in a chroot, then one render through `toonlit serve` there.
+container-smoke:
+	python3 scripts/container_smoke.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache .hypothesis

@@ -59,6 +59,38 @@ def cmd_serve(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_batch(args: argparse.Namespace) -> int:
+    from service import batch
+
+    if args.merge:
+        try:
+            manifest = batch.merge(Path(args.merge))
+        except ValueError as e:
+            print(f"toonlit batch --merge: {e}", file=sys.stderr)
+            return 2
+        s = manifest["summary"]
+        print(f"merged {s['scenes']} scenes: {s['done']} done, {s['failed']} failed")
+        return 1 if s["failed"] else 0
+    if not args.source or not args.out:
+        print("toonlit batch: give SOURCE and --out DIR (or --merge DIR)", file=sys.stderr)
+        return 2
+    try:
+        shard = batch.parse_shard(args.shard)
+        report = batch.run(Path(args.source), Path(args.out), jobs=args.jobs, shard=shard)
+    except (ValueError, OSError) as e:
+        print(f"toonlit batch: {e}", file=sys.stderr)
+        return 2
+    s = report["manifest"]["summary"]
+    print(
+        f"{s['scenes']} scenes (shard {shard[0]}/{shard[1]}): rendered {report['rendered']}, skipped "
+        f"{report['skipped']}, failed {s['failed']}"
+    )
+    for scene in report["manifest"]["scenes"]:
+        if scene["status"] == "failed":
+            print(f"  failed {scene['id']}: {scene['message']}", file=sys.stderr)
+    return 1 if s["failed"] else 0
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from service import bench
 
@@ -82,6 +114,19 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--port", type=int, default=8000, help="port (default 8000)")
     s.add_argument("--log-level", default="info", help="uvicorn log level")
     s.set_defaults(func=cmd_serve)
+
+    bt = sub.add_parser("batch", help="render many scenes (resumable, sharded)")
+    bt.add_argument("source", nargs="?", help="a folder of scene files or a JSON-lines manifest")
+    bt.add_argument("--out", help="output folder")
+    bt.add_argument("--jobs", type=int, default=1, help="render in N processes (default 1)")
+    bt.add_argument(
+        "--shard",
+        help="I/N: render shard I of N (default from JOB_COMPLETION_INDEX/JOB_COMPLETIONS)",
+    )
+    bt.add_argument(
+        "--merge", metavar="DIR", help="join DIR's manifest parts into DIR/manifest.json"
+    )
+    bt.set_defaults(func=cmd_batch)
 
     b = sub.add_parser("bench", help="benchmarks that print numbers")
     b.add_argument(

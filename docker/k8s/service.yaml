@@ -1,0 +1,48 @@
+# The toonlit service: kubectl apply -f docker/k8s/service.yaml
+apiVersion: apps/v1
+kind: Deployment
+metadata:
+  name: toonlit
+  labels: {app: toonlit}
+spec:
+  replicas: 2
+  selector:
+    matchLabels: {app: toonlit}
+  template:
+    metadata:
+      labels: {app: toonlit}
+    spec:
+      securityContext:
+        runAsNonRoot: true
+        runAsUser: 10001
+      containers:
+        - name: toonlit
+          image: toonlit:0.1.0
+          command: ["toonlit"]
+          args: ["serve", "--host", "0.0.0.0", "--port", "8000"]
+          ports:
+            - {name: http, containerPort: 8000}
+          env:
+            - {name: TOONLIT_QUEUE_SIZE, value: "32"}
+            - {name: TOONLIT_RENDER_TIMEOUT, value: "60"}
+          readinessProbe:
+            httpGet: {path: /readyz, port: http}
+            initialDelaySeconds: 2
+            periodSeconds: 5
+          livenessProbe:
+            httpGet: {path: /healthz, port: http}
+            initialDelaySeconds: 10
+            periodSeconds: 15
+          resources:
+            # one GL worker renders at a time: one core renders, one serves HTTP and encodes
+            requests: {cpu: "2", memory: 1Gi}
+            limits: {cpu: "2", memory: 2Gi}
+---
+apiVersion: v1
+kind: Service
+metadata:
+  name: toonlit
+spec:
+  selector: {app: toonlit}
+  ports:
+    - {name: http, port: 80, targetPort: http}

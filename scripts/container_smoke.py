@@ -1,0 +1,238 @@
+#!/usr/bin/env python3
+"""Prove docker/Dockerfile's recipe without a Docker engine (`make container-smoke`, as root).
+
+1. debootstrap a Debian root file system of the Dockerfile's base (bookworm, minbase);
+2. replay the Dockerfile in a chroot: ENV, WORKDIR and COPY as Docker would, every RUN in order,
+   USER for what follows;
+3. start the image's ENTRYPOINT + CMD there (the port moved to a free one) as the image's user,
+   wait for /readyz and render the demo scene through POST /v1/render.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shlex
+import shutil
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+DOCKERFILE = ROOT / "docker" / "Dockerfile"
+ROOTFS = Path(os.environ.get("ROOTFS", "/var/tmp/toonlit-rootfs"))
+MIRROR = os.environ.get("DEBIAN_MIRROR", "http://deb.debian.org/debian")
+
+
+def say(msg: str) -> None:
+    print(f"container-smoke: {msg}", flush=True)
+
+
+def instructions() -> list[tuple[str, str]]:
+    """(INSTRUCTION, arguments) with continuation lines joined and comments dropped."""
+    out: list[tuple[str, str]] = []
+    pending = ""
+    for raw in DOCKERFILE.read_text().splitlines():
+        line = raw.strip()
+        if not pending and (not line or line.startswith("#")):
+            continue
+        if line.endswith("\\"):
+            pending += line[:-1] + " "
+            continue
+        full = (pending + line).strip()
+        pending = ""
+        word, _, rest = full.partition(" ")
+        out.append((word.upper(), rest.strip()))
+    return out
+
+
+def parse_env(args: str, current: dict[str, str]) -> dict[str, str]:
+    """ENV k=v ...: values may name earlier variables ($PATH), as in Docker."""
+    env: dict[str, str] = {}
+    for token in shlex.split(args):
+        key, _, value = token.partition("=")
+        for name, old in {**current, **env}.items():
+            value = value.replace(f"${{{name}}}", old).replace(f"${name}", old)
+        env[key] = value
+    return env
+
+
+def run(cmd: list[str], **kw: object) -> None:
+    subprocess.run(cmd, check=True, **kw)  # type: ignore[call-overload]
+
+
+def mounts(on: bool) -> None:
+    for sub in ("proc", "dev", "sys"):
+        target = ROOTFS / sub
+        if on:
+            target.mkdir(exist_ok=True)
+            kind = ["-t", "proc", "proc"] if sub == "proc" else ["--rbind", f"/{sub}"]
+            run(["mount", *kind, str(target)])
+        else:
+            subprocess.run(["umount", "-R", "-l", str(target)], check=False)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port: int = s.getsockname()[1]
+        return port
+
+
+def main() -> int:
+    if os.geteuid() != 0:
+        say("needs root (debootstrap, mount, chroot)")
+        return 1
+    steps = instructions()
+    base = next(a for w, a in steps if w == "FROM")
+    suite = base.split(":")[1].split("-")[0]
+    t0 = time.monotonic()
+    if not (ROOTFS / "usr" / "bin").is_dir():
+        say(f"debootstrap {suite} ({base}) into {ROOTFS}")
+        run(
+            ["debootstrap", "--variant=minbase", suite, str(ROOTFS), MIRROR],
+            stdout=subprocess.DEVNULL,
+        )
+    else:
+        say(f"reusing the root file system in {ROOTFS}")
+    # the host's CA bundle lets pip reach the registry through this workplace's TLS proxy
+    extra_env: dict[str, str] = {}
+    host_ca = os.environ.get("PIP_CERT") or os.environ.get("SSL_CERT_FILE")
+    if host_ca and Path(host_ca).is_file():
+        shutil.copy(host_ca, ROOTFS / "opt" / "host-ca.crt")
+        extra_env = {"PIP_CERT": "/opt/host-ca.crt", "SSL_CERT_FILE": "/opt/host-ca.crt"}
+    for key in (
+        "PIP_INDEX_URL",
+        "PIP_DEFAULT_TIMEOUT",
+        "http_proxy",
+        "https_proxy",
+        "HTTP_PROXY",
+        "HTTPS_PROXY",
+    ):
+        if key in os.environ:
+            extra_env[key] = os.environ[key]
+    env: dict[str, str] = {
+        "PATH": "/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin",
+        "HOME": "/root",
+    }
+    workdir = "/"
+    user = "root"
+    entrypoint: list[str] = []
+    cmd: list[str] = []
+    mounts(True)
+    proc = None
+    try:
+        for word, args in steps:
+            if word == "ENV":
+                env.update(parse_env(args, env))
+            elif word == "WORKDIR":
+                workdir = args
+                (ROOTFS / workdir.lstrip("/")).mkdir(parents=True, exist_ok=True)
+            elif word == "COPY":
+                # Docker's rules: a directory's contents go into dest; files go into dest when
+                # it ends with / (or several are copied), else become dest
+                *sources, dest = shlex.split(args)
+                target = ROOTFS / (dest if dest.startswith("/") else f"{workdir}/{dest}").lstrip(
+                    "/"
+                )
+                into = dest.endswith("/") or len(sources) > 1
+                for src in sources:
+                    path = ROOT / src
+                    if path.is_dir():
+                        shutil.copytree(
+                            path,
+                            target,
+                            dirs_exist_ok=True,
+                            ignore=shutil.ignore_patterns("__pycache__", "*.pyc"),
+                        )
+                    else:
+                        (target if into else target.parent).mkdir(parents=True, exist_ok=True)
+                        shutil.copy(path, target / path.name if into else target)
+                say(f"COPY {args}")
+            elif word == "RUN":
+                say(f"RUN {args[:90]}{'...' if len(args) > 90 else ''}")
+                full_env = {**env, **extra_env}
+                script = f"cd {shlex.quote(workdir)} && {args}"
+                run(
+                    [
+                        "chroot",
+                        f"--userspec={user}",
+                        str(ROOTFS),
+                        "/usr/bin/env",
+                        "-i",
+                        *[f"{k}={v}" for k, v in full_env.items()],
+                        "/bin/bash",
+                        "-c",
+                        script,
+                    ]
+                )
+            elif word == "USER":
+                user = args
+            elif word == "ENTRYPOINT":
+                entrypoint = json.loads(args)
+            elif word == "CMD":
+                cmd = json.loads(args)
+        port = free_port()
+        argv = [*entrypoint, *[str(port) if a == "8000" else a for a in cmd]]
+        argv = [("127.0.0.1" if a == "0.0.0.0" else a) for a in argv]
+        say(f"start, as {user}: {' '.join(argv)}")
+        proc = subprocess.Popen(
+            [
+                "chroot",
+                f"--userspec={user}",
+                str(ROOTFS),
+                "/usr/bin/env",
+                "-i",
+                *[f"{k}={v}" for k, v in env.items()],
+                "/bin/bash",
+                "-c",
+                f"cd {shlex.quote(workdir)} && exec {shlex.join(argv)}",
+            ]
+        )
+        url = f"http://127.0.0.1:{port}"
+        deadline = time.monotonic() + 90
+        while True:
+            try:
+                with urllib.request.urlopen(url + "/readyz", timeout=2) as r:
+                    ready = json.loads(r.read())
+                    break
+            except OSError:
+                if proc.poll() is not None or time.monotonic() > deadline:
+                    say("the service did not become ready")
+                    return 1
+                time.sleep(0.5)
+        say(f"ready: {ready}")
+        scene = json.loads((ROOT / "service" / "demo" / "demo_scene.json").read_text())
+        req = urllib.request.Request(
+            url + "/v1/render",
+            data=json.dumps(scene).encode(),
+            headers={"Content-Type": "application/json"},
+            method="POST",
+        )
+        with urllib.request.urlopen(req, timeout=120) as r:
+            png = r.read()
+            timing = r.headers.get("Server-Timing")
+        ok = png.startswith(b"\x89PNG\r\n\x1a\n")
+        out = ROOT / "tests" / "artifacts" / "container-smoke.png"
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_bytes(png)
+        say(
+            f"render: {len(png)} bytes of {'PNG' if ok else 'something else'}, Server-Timing: {timing}"
+        )
+        say(f"wrote {out.relative_to(ROOT)}; {time.monotonic() - t0:.0f} s in all")
+        return 0 if ok else 1
+    finally:
+        if proc is not None:
+            proc.terminate()
+            try:
+                proc.wait(20)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+        mounts(False)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
