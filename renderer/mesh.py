@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import base64
 import binascii
+import functools
 import json
 import math
 import struct
@@ -159,6 +160,48 @@ def _tube(center: F64, normal: F64, binormal: F64, radius: float, nv: int) -> tu
 
 
 def builtin(name: str, detail: int, limits: MeshLimits | None = None) -> Mesh:
+    """A builtin shape. Shapes are deterministic, so each (name, detail) is built once and
+    shared, read-only (the icosphere of detail 5 takes about 5 ms to subdivide). The limits are
+    checked on the vertex count before anything is built."""
+    count = builtin_vertex_count(name, detail)
+    if limits is not None and count > limits.max_vertices:
+        raise LimitError(
+            ("mesh",),
+            f"builtin {name} of detail {detail} has {count} vertices; the limit is {limits.max_vertices}",
+        )
+    mesh = (
+        _builtin(name, detail) if count <= CACHED_BUILTIN_VERTICES else _make_builtin(name, detail)
+    )
+    if limits is not None:
+        check_mesh(mesh, limits)
+    return mesh
+
+
+CACHED_BUILTIN_VERTICES = 200_000
+
+
+def builtin_vertex_count(name: str, detail: int) -> int:
+    counts: dict[str, int] = {
+        "sphere": 10 * 4**detail + 2,
+        "torus": (8 << detail) * (4 << detail),
+        "knot": (32 << detail) * (2 << detail),
+        "cube": 24,
+    }
+    if name not in counts:
+        raise MeshError(f"unknown builtin {name!r}", ("mesh", "builtin"))
+    return counts[name]
+
+
+@functools.lru_cache(maxsize=16)
+def _builtin(name: str, detail: int) -> Mesh:
+    mesh = _make_builtin(name, detail)
+    for arr in (mesh.positions, mesh.normals, mesh.indices, mesh.uv0):
+        if arr is not None:
+            arr.flags.writeable = False
+    return mesh
+
+
+def _make_builtin(name: str, detail: int) -> Mesh:
     if name == "sphere":
         import trimesh  # deferred: trimesh is only needed for this shape
 
@@ -173,7 +216,7 @@ def builtin(name: str, detail: int, limits: MeshLimits | None = None) -> Mesh:
             ],
             -1,
         )
-        return check_mesh(Mesh(pos, nor, idx, uv0=uv), limits)
+        return Mesh(pos, nor, idx, uv0=uv)
     if name == "torus":
         nu, nv = 8 << detail, 4 << detail
         phi = np.arange(nu) * (2 * np.pi / nu)
@@ -181,7 +224,7 @@ def builtin(name: str, detail: int, limits: MeshLimits | None = None) -> Mesh:
         normal = np.stack([np.cos(phi), np.sin(phi), np.zeros(nu)], -1)
         binormal = np.tile([0.0, 0.0, 1.0], (nu, 1))
         pos, nor, uv = _tube(center, normal, binormal, 0.3, nv)
-        return check_mesh(Mesh(pos, nor, _grid_indices(nu, nv), uv0=uv), limits)
+        return Mesh(pos, nor, _grid_indices(nu, nv), uv0=uv)
     if name == "knot":
         # A (2, 3) torus knot tube; the Frenet frame of a closed curve is periodic, so no seam.
         nu, nv = 32 << detail, 2 << detail
@@ -201,7 +244,7 @@ def builtin(name: str, detail: int, limits: MeshLimits | None = None) -> Mesh:
         normal = np.cross(binormal, tangent)
         # (normal, -binormal, tangent) is the torus's handedness, so triangles face outwards
         pos, nor, uv = _tube(c, normal, -binormal, 0.12, nv)
-        return check_mesh(Mesh(pos, nor, _grid_indices(nu, nv), uv0=uv), limits)
+        return Mesh(pos, nor, _grid_indices(nu, nv), uv0=uv)
     if name == "cube":
         # 24 vertices: each face its own four, so every face keeps its flat normal.
         pos_l: list[F64] = []
@@ -219,14 +262,11 @@ def builtin(name: str, detail: int, limits: MeshLimits | None = None) -> Mesh:
                     nor_l.append(n)
                     uv_l.append(((du + 1) / 2, (dv + 1) / 2))
                 idx_l += [(base, base + 1, base + 2), (base, base + 2, base + 3)]
-        return check_mesh(
-            Mesh(
-                0.5 * np.array(pos_l),
-                np.array(nor_l),
-                np.array(idx_l, dtype=np.uint32),
-                uv0=np.array(uv_l, dtype=np.float64),
-            ),
-            limits,
+        return Mesh(
+            0.5 * np.array(pos_l),
+            np.array(nor_l),
+            np.array(idx_l, dtype=np.uint32),
+            uv0=np.array(uv_l, dtype=np.float64),
         )
     raise MeshError(f"unknown builtin {name!r}", ("mesh", "builtin"))
 

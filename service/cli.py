@@ -94,6 +94,14 @@ def cmd_batch(args: argparse.Namespace) -> int:
 def cmd_bench(args: argparse.Namespace) -> int:
     from service import bench
 
+    if args.which == "accuracy":
+        from service import bench_accuracy
+
+        out = Path(args.out)
+        report = bench_accuracy.run(repeat=args.repeat, tiny=args.tiny, out=out)
+        print(bench_accuracy.format_report(report))
+        print(f"wrote {out / 'accuracy.md'}, {out / 'accuracy.png'}, {out / 'accuracy.json'}")
+        return 0
     report = bench.run(args.which, repeat=args.repeat)
     print(json.dumps(report, indent=2) if args.json else bench.format_report(report))
     return 0
@@ -131,11 +139,15 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="benchmarks that print numbers")
     b.add_argument(
         "which",
-        choices=["reference", "render", "specialise", "compile", "http"],
+        choices=["reference", "render", "specialise", "compile", "http", "accuracy"],
         help="which benchmark",
     )
     b.add_argument("--repeat", type=int, default=5, help="timed repetitions (median reported)")
     b.add_argument("--json", action="store_true", help="print the report as JSON")
+    b.add_argument(
+        "--out", default="out/bench-accuracy", help="accuracy: where the table, plot and JSON go"
+    )
+    b.add_argument("--tiny", action="store_true", help="accuracy: one small scene (a quick check)")
     b.set_defaults(func=cmd_bench)
     return p
 

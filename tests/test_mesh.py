@@ -423,3 +423,21 @@ def test_glb_with_padding_bytes() -> None:
     doc = json.loads(json.dumps(b.doc))
     doc["buffers"] = [{"byteLength": len(b.blob)}]
     assert meshes.from_glb(pack_glb(doc, bytes(b.blob))).vertex_count == 3
+
+
+@pytest.mark.parametrize("name", ["sphere", "torus", "knot", "cube"])
+@pytest.mark.parametrize("detail", [0, 2, 4])
+def test_builtin_vertex_count_is_known_before_building(name: str, detail: int) -> None:
+    assert meshes.builtin_vertex_count(name, detail) == meshes.builtin(name, detail).vertex_count
+
+
+def test_builtins_are_shared_read_only() -> None:
+    a = meshes.builtin("torus", 2)
+    assert a is meshes.builtin("torus", 2)
+    with pytest.raises(ValueError):
+        a.positions[0, 0] = 5.0
+
+
+def test_a_huge_builtin_is_refused_without_building_it() -> None:
+    with pytest.raises(LimitError, match="4194304 vertices"):
+        meshes.builtin("knot", 8, meshes.MeshLimits(max_vertices=2_000_000))
