@@ -335,6 +335,19 @@ def lighting_source(key: ShaderKey) -> str:
     return lighting_function(key)
 
 
+def lighting_declarations(key: ShaderKey) -> list[str]:
+    """Uniforms, helpers and the lighting function: what the stage that lights needs (the
+    vertex stage at the vertex rate, the fragment stage at the pixel rate)."""
+    return [
+        *_light_uniforms(key.lights),
+        *_register_uniforms(key),
+        *_uv_uniforms(key),
+        HELPERS,
+        HARDWARE_CHANNEL if key.accuracy == "hardware" else FAST_CHANNEL,
+        lighting_source(key),
+    ]
+
+
 def _texgen_expr(key: ShaderKey, k: int, pairs: tuple[str, str], uv: dict[str, str]) -> str:
     src = key.texgens[k]
     if src in ("color0", "color1"):
@@ -404,12 +417,7 @@ def vertex_source(key: ShaderKey) -> str:
     else:
         lines.append("out vec4 v_pair0; out vec4 v_pair1;")
         lines += [f"out vec2 v_tc{k};" for k in range(ntg)]
-        lines += _light_uniforms(key.lights)
-        lines += _register_uniforms(key)
-        lines += _uv_uniforms(key)
-        lines.append(HELPERS)
-        lines.append(HARDWARE_CHANNEL if key.accuracy == "hardware" else FAST_CHANNEL)
-        lines.append(lighting_source(key))
+        lines += lighting_declarations(key)
     lines.append("void main() {")
     lines.append("    vec4 eye = u_modelview * vec4(in_position, 1.0);")
     lines.append("    gl_Position = u_projection * eye;")
@@ -485,12 +493,7 @@ def fragment_source(key: ShaderKey) -> str:
         lines.append("in vec3 v_position; in vec3 v_normal;")
         for a in key.attributes:
             lines.append(f"in {'vec4' if a.startswith('color') else 'vec2'} v_{a};")
-        lines += _light_uniforms(key.lights)
-        lines += _register_uniforms(key)
-        lines += _uv_uniforms(key)
-        lines.append(HELPERS)
-        lines.append(HARDWARE_CHANNEL if key.accuracy == "hardware" else FAST_CHANNEL)
-        lines.append(lighting_source(key))
+        lines += lighting_declarations(key)
     else:
         lines.append("in vec4 v_pair0; in vec4 v_pair1;")
         lines += [f"in vec2 v_tc{k};" for k in range(ntg)]

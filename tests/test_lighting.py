@@ -218,3 +218,26 @@ def test_distance_presets_exactly_b_at_r(fn: str, r: float, b: float) -> None:
 
 def test_distance_off_is_one() -> None:
     assert presets.distance_coefficients("off", 3.0, 0.2) == (1.0, 0.0, 0.0)
+
+
+def test_only_masked_lights_and_lit_channels_cost_work(monkeypatch: pytest.MonkeyPatch) -> None:
+    # demand 3: a disabled light or channel costs nothing; geometry is computed once per light
+    import renderer.gx.lighting as lighting
+
+    calls: list[tuple[float, float, float]] = []
+    real = lighting.light_geometry
+
+    def counting(position, normal, light):  # type: ignore[no-untyped-def]
+        calls.append(light.position)
+        return real(position, normal, light)
+
+    monkeypatch.setattr(lighting, "light_geometry", counting)
+    lights = [view_light(kind="point", position=[float(i), 0.0, 5.0]) for i in range(8)]
+    doc = {
+        "mesh": triangle_at([0.0, 0.0, 0.0], [0.0, 0.0, 1.0]),
+        "lights": lights,
+        "channels": {"color0": {"lights": [3]}, "alpha0": {"lighting": True, "lights": [3], "diffuse": "signed"},
+                     "color1": {"lighting": False, "lights": [0, 1, 2]}},
+    }
+    vertex0(doc)
+    assert calls == [(3.0, 0.0, 5.0)]  # light 3 once, shared by two channels; no other light

@@ -207,3 +207,15 @@ def test_orbit_by_dragging_moves_the_camera(page: Any) -> None:
     page.wait_for_function(
         f"JSON.stringify(window.toonlit.state.scene.camera.eye) !== '{json.dumps(after, separators=(',', ':'))}'"
     )
+
+
+def test_uv_texgen_matrix_is_editable(page: Any) -> None:
+    seq = page.evaluate("Number(document.body.dataset.rendered)")
+    source = page.locator("#textures-panel fieldset").first.get_by_label("Source")
+    source.select_option("uv0")
+    seq = wait_rendered(page, seq)
+    scale = page.get_by_label("Matrix row s x")
+    scale.fill("4")
+    wait_rendered(page, seq)
+    assert page.evaluate("window.toonlit.state.scene.texgens[0].matrix") == [[4, 0, 0], [0, 1, 0]]
+    assert page.inner_text("#errors") == ""

@@ -293,24 +293,8 @@ class GLRenderer:
         import moderngl
 
         w, h = scene.image.width, scene.image.height
-        colour = [self.ctx.renderbuffer((w, h), 4) for _ in range(n_images)]
-        depth = self.ctx.depth_renderbuffer((w, h))
-        owned.extend(colour)
-        owned.append(depth)
-        fbo = self.ctx.framebuffer(color_attachments=colour, depth_attachment=depth)
-        owned.append(fbo)
-        fbo.use()
-        self.ctx.viewport = (0, 0, w, h)
-        bg = [c / 255.0 for c in scene.image.background]
-        fbo.clear(*bg, depth=1.0)
-        self.ctx.enable(moderngl.DEPTH_TEST)
-        self.ctx.depth_func = "<"
-        if scene.image.cull == "none":
-            self.ctx.disable(moderngl.CULL_FACE)
-        else:
-            self.ctx.enable(moderngl.CULL_FACE)
-            self.ctx.front_face = "ccw"
-            self.ctx.cull_face = scene.image.cull
+        bg = tuple(c / 255.0 for c in scene.image.background)
+        fbo = self._begin_pass(scene, n_images, "f1", bg, owned)
         t0 = time.perf_counter()
         vao.render(moderngl.TRIANGLES)
         self.ctx.finish()
@@ -323,6 +307,31 @@ class GLRenderer:
             timings["raster"] = timings.get("raster", 0.0) + (t1 - t0) * 1e3
             timings["readback"] = timings.get("readback", 0.0) + (time.perf_counter() - t1) * 1e3
         return out
+
+    def _begin_pass(
+        self, scene: Scene, targets: int, dtype: str, clear: tuple[float, ...], owned: list[Any]
+    ) -> Any:
+        """A framebuffer of `targets` colour attachments and depth, bound and cleared, with the
+        scene's depth test (less) and culling (counter-clockwise front faces)."""
+        import moderngl
+
+        w, h = scene.image.width, scene.image.height
+        colour = [self.ctx.renderbuffer((w, h), 4, dtype=dtype) for _ in range(targets)]
+        depth = self.ctx.depth_renderbuffer((w, h))
+        fbo = self.ctx.framebuffer(color_attachments=colour, depth_attachment=depth)
+        owned.extend([*colour, depth, fbo])
+        fbo.use()
+        self.ctx.viewport = (0, 0, w, h)
+        fbo.clear(*clear, depth=1.0)
+        self.ctx.enable(moderngl.DEPTH_TEST)
+        self.ctx.depth_func = "<"
+        if scene.image.cull == "none":
+            self.ctx.disable(moderngl.CULL_FACE)
+        else:
+            self.ctx.enable(moderngl.CULL_FACE)
+            self.ctx.front_face = "ccw"
+            self.ctx.cull_face = scene.image.cull
+        return fbo
 
     def _vertex_arrays(
         self, prog: Any, scene: Scene, key: ShaderKey, owned: list[Any], indexed: bool
@@ -476,21 +485,7 @@ class GLRenderer:
         vao = self.ctx.vertex_array(prog, content, index_buffer=ibo, index_element_size=4)
         owned.append(vao)
         w, h = scene.image.width, scene.image.height
-        targets = [self.ctx.renderbuffer((w, h), 4, dtype="f4") for _ in range(5)]
-        depth = self.ctx.depth_renderbuffer((w, h))
-        owned.extend([*targets, depth])
-        fbo = self.ctx.framebuffer(color_attachments=targets, depth_attachment=depth)
-        owned.append(fbo)
-        fbo.use()
-        self.ctx.viewport = (0, 0, w, h)
-        fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-        self.ctx.enable(moderngl.DEPTH_TEST)
-        self.ctx.depth_func = "<"
-        if scene.image.cull == "none":
-            self.ctx.disable(moderngl.CULL_FACE)
-        else:
-            self.ctx.enable(moderngl.CULL_FACE)
-            self.ctx.cull_face = scene.image.cull
+        fbo = self._begin_pass(scene, 5, "f4", (0.0, 0.0, 0.0, 0.0), owned)
         t0 = time.perf_counter()
         vao.render(moderngl.TRIANGLES)
         self.ctx.finish()

@@ -284,7 +284,13 @@ function buildTextures() {
   state.scene.textures = state.scene.textures || [];
   state.scene.texgens.forEach((tg, k) => {
     const fs = el("fieldset", {}, el("legend", { text: `Texgen ${k}` }));
-    fs.append(row("Source", selectInput(["texgens", k, "source"], ["color0", "color1", "uv0", "uv1"], "color0"), ["texgens", k, "source"]));
+    fs.append(row("Source", selectInput(["texgens", k, "source"], ["color0", "color1", "uv0", "uv1"], "color0", true), ["texgens", k, "source"]));
+    if ((tg.source || "color0").startsWith("uv")) {
+      // the 2x3 matrix applies to uv sources only (semantics.md section 6)
+      if (!Array.isArray(tg.matrix)) tg.matrix = [[1, 0, 0], [0, 1, 0]];
+      fs.append(vec3Input(["texgens", k, "matrix", 0], [1, 0, 0], "Matrix row s"));
+      fs.append(vec3Input(["texgens", k, "matrix", 1], [0, 1, 0], "Matrix row t"));
+    }
     fs.append(button(`Remove texgen ${k}`, () => { state.scene.texgens.splice(k, 1); changed(true); }));
     panel.append(fs);
   });
