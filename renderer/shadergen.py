@@ -532,10 +532,16 @@ def fragment_source(key: ShaderKey) -> str:
     else:
         lines.append(f"    vec4 ras0 = {p0}; vec4 ras1 = {p1};")
     lines.append("    vec4 prev = vec4(0.0);")
+    sampled: dict[
+        tuple[int, int], str
+    ] = {}  # stages sampling the same texture and texgen share one fetch
     for s, st in enumerate(key.stages):
         tex = f"tex{s}"
-        if st.texture >= 0:
+        if st.texture >= 0 and (st.texture, st.texgen) in sampled:
+            lines.append(f"    vec4 {tex} = {sampled[(st.texture, st.texgen)]};")
+        elif st.texture >= 0:
             lines.append(f"    vec4 {tex} = sample{st.texture}(tc{st.texgen});")
+            sampled[(st.texture, st.texgen)] = tex
         else:
             lines.append(f"    vec4 {tex} = vec4(0.0);")
         ras = {"pair0": "ras0", "pair1": "ras1", "none": "vec4(0.0)"}[st.raster]

@@ -127,7 +127,7 @@ def standard_scene_doc() -> dict[str, Any]:
             {
                 "raster": "pair0",
                 "color": {"a": "prev", "b": "one", "c": "raster_alpha", "d": "zero"},
-                "alpha": {"d": "one"},
+                "alpha": {"a": "zero", "b": "zero", "c": "zero", "d": "one"},
             },
         ],
         "accuracy": "hardware",

@@ -30,7 +30,7 @@ void main() {
     vec3 s1c = clamp(1.0 * (vec3(0.0) + (1.0 - vec3(0.5)) * prev.rgb + vec3(0.5) * tex1.rgb + 0.0), 0.0, 1.0);
     float s1a = clamp(1.0 * (0.0 + (1.0 - ras0.a) * 0.0 + ras0.a * tex1.a + 0.0), 0.0, 1.0);
     prev = vec4(s1c, s1a);
-    vec4 tex2 = sample0(tc0);
+    vec4 tex2 = tex0;
     vec3 s2c = clamp(1.0 * (vec3(0.0) + (1.0 - vec3(ras0.a)) * prev.rgb + vec3(ras0.a) * u_konst2.rgb + 0.0), 0.0, 1.0);
     float s2a = clamp(1.0 * (1.0 + (1.0 - ras0.a) * 0.0 + ras0.a * tex2.a + 0.0), 0.0, 1.0);
     prev = vec4(s2c, s2a);
