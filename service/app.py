@@ -114,7 +114,9 @@ async def parse_request(request: Request, settings: Settings) -> tuple[doc.Scene
         )
     body = await read_body(request, settings.body_limit)
     if media == "application/json":
-        return parse_scene(body), None
+        # validation of a large document takes a while: keep it off the event loop (it touches
+        # no GL, so any thread will do)
+        return await asyncio.to_thread(parse_scene, body), None
 
     async def stream() -> AsyncGenerator[bytes, None]:
         yield body
@@ -184,7 +186,7 @@ async def parse_request(request: Request, settings: Settings) -> tuple[doc.Scene
                 ]
             )
         data = {**data, "mesh": {"glb": ""}}  # a placeholder: the uploaded part replaces it
-    return parse_scene(data), glb
+    return await asyncio.to_thread(parse_scene, data), glb
 
 
 def check_limits(document: doc.Scene, settings: Settings) -> None:
@@ -210,7 +212,7 @@ def _npz(vertices: dict[str, Any]) -> bytes:
         arrays[key] = np.asarray(vertices[key])
     for k, st in enumerate(vertices["texcoords"]):
         arrays[f"texcoords_{k}"] = np.asarray(st, dtype=np.float64).reshape(-1, 2)
-    for k, tx in enumerate(vertices["texels"]):
+    for k, tx in zip(vertices["texel_texgens"], vertices["texels"], strict=True):
         arrays[f"texels_{k}"] = np.asarray(tx, dtype=np.int64).reshape(-1, 2)
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:

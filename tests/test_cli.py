@@ -135,3 +135,19 @@ def test_bench_reference_prints_numbers() -> None:
     assert report["vertex_light_evaluations"] == 163842 * 8 * 4
     assert report["evaluations_per_s"] > 0
     assert "M evaluations/s" in bench.format_report(report)
+
+
+def test_dump_names_the_texgen_of_each_texel_list(tmp_path: Path) -> None:
+    scene = {
+        "mesh": {"builtin": "cube"},
+        "image": {"width": 16, "height": 16},
+        "texgens": [{"source": "color0"}, {"source": "color1"}],
+        "textures": [{"rows": [[[0, 0, 0, 255], [255, 255, 255, 255]]]}],
+        "stages": [{"texgen": 1, "texture": 0, "preset": "replace"}],
+    }
+    path = tmp_path / "s.json"
+    path.write_text(json.dumps(scene))
+    assert toonlit("render", str(path), "--out", str(tmp_path)).returncode == 0
+    dump = json.loads((tmp_path / "vertices.json").read_text())
+    assert dump["texel_texgens"] == [1] and len(dump["texels"]) == 1
+    assert len(dump["texcoords"]) == 2

@@ -236,8 +236,11 @@ def test_only_masked_lights_and_lit_channels_cost_work(monkeypatch: pytest.Monke
     doc = {
         "mesh": triangle_at([0.0, 0.0, 0.0], [0.0, 0.0, 1.0]),
         "lights": lights,
-        "channels": {"color0": {"lights": [3]}, "alpha0": {"lighting": True, "lights": [3], "diffuse": "signed"},
-                     "color1": {"lighting": False, "lights": [0, 1, 2]}},
+        "channels": {
+            "color0": {"lights": [3]},
+            "alpha0": {"lighting": True, "lights": [3], "diffuse": "signed"},
+            "color1": {"lighting": False, "lights": [0, 1, 2]},
+        },
     }
     vertex0(doc)
     assert calls == [(3.0, 0.0, 5.0)]  # light 3 once, shared by two channels; no other light

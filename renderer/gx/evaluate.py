@@ -140,6 +140,8 @@ def dump(result: VertexResult, *, detail: bool = False) -> dict[str, Any]:
         "alpha1": _values(ch["alpha1"].out, fast, True),
         "texcoords": [np.round(st, 9).tolist() for st in result.texcoords],
         "texels": [result.texels[k].tolist() for k in sorted(result.texels)],
+        # which texgen each list of `texels` belongs to (an addition to the api.md contract)
+        "texel_texgens": sorted(result.texels),
     }
     if detail:
         det: dict[str, Any] = {}

@@ -537,7 +537,8 @@ function drawHistogram(vertices) {
   const s = vertices.texcoords[0].map((st) => st[0]);
   const stage = (state.scene.stages || []).find((st) => (st.texgen ?? 0) === 0);
   const tex = state.scene.textures?.[stage ? stage.texture ?? 0 : 0];
-  const texels = vertices.texels[0];
+  const at = (vertices.texel_texgens || []).indexOf(0);
+  const texels = at >= 0 ? vertices.texels[at] : null;
   const bins = 64;
   const counts = new Array(bins).fill(0);
   const colour = new Array(bins).fill(null);
