@@ -195,12 +195,19 @@ float channel1(float M, float A, float total) {
 }
 """
 
-TEXEL_HELPERS = """
-int imod(int a, int n) { return a - n * int(floor(float(a) / float(n))); }
-int wrap_clamp(int i, int n) { return clamp(i, 0, n - 1); }
-int wrap_repeat(int i, int n) { return imod(i, n); }
-int wrap_mirror(int i, int n) { int p = imod(i, 2 * n); return p < n ? p : 2 * n - 1 - p; }
-"""
+WRAP_HELPERS = {
+    "imod": "int imod(int a, int n) { return a - n * int(floor(float(a) / float(n))); }",
+    "clamp": "int wrap_clamp(int i, int n) { return clamp(i, 0, n - 1); }",
+    "repeat": "int wrap_repeat(int i, int n) { return imod(i, n); }",
+    "mirror": "int wrap_mirror(int i, int n) { int p = imod(i, 2 * n); return p < n ? p : 2 * n - 1 - p; }",
+}
+
+
+def _wrap_helpers(key: ShaderKey) -> list[str]:
+    """Only the wrap functions the key's textures use (semantics.md section 7)."""
+    wraps = {t.wrap for t in key.textures}
+    names = (["imod"] if wraps & {"repeat", "mirror"} else []) + [w for w in ("clamp", "repeat", "mirror") if w in wraps]
+    return [WRAP_HELPERS[n] for n in names]
 
 
 def _f(x: float) -> str:
@@ -504,7 +511,7 @@ def fragment_source(key: ShaderKey) -> str:
     for loc, img in enumerate(key.images):
         lines.append(f"layout(location = {loc}) out vec4 o_{img};")
     if hw and key.textures:
-        lines.append(TEXEL_HELPERS)
+        lines += _wrap_helpers(key)
     for t in key.textures:
         lines.append(_sample_function(key, t))
     lines.append("void main() {")

@@ -256,7 +256,42 @@ def specialise(repeat: int) -> dict[str, Any]:
 
 
 def compile_(repeat: int) -> dict[str, Any]:
-    """Shader generation plus compile on a cache miss, over distinct keys."""
+    """Shader generation plus compile on a cache miss, over distinct keys: cold (Mesa's own
+    on-disk shader cache disabled, as on a fresh machine, measured in a child process since the
+    driver reads the switch when it loads) and with the driver's cache as it is."""
+    import os
+    import subprocess
+    import sys
+
+    if os.environ.get("TOONLIT_BENCH_CHILD"):
+        return _compile_misses(repeat)
+    env = {**os.environ, "MESA_SHADER_CACHE_DISABLE": "true", "TOONLIT_BENCH_CHILD": "1"}
+    child = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "service.cli",
+            "bench",
+            "compile",
+            "--json",
+            "--repeat",
+            str(repeat),
+        ],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    cold = json.loads(child.stdout)
+    warm = _compile_misses(repeat)
+    return {
+        **cold,
+        "driver_cache_median_ms": warm["median_ms"],
+        "driver_cache_max_ms": warm["max_ms"],
+    }
+
+
+def _compile_misses(repeat: int) -> dict[str, Any]:
     from renderer.gl import GLRenderer
 
     renderer = GLRenderer()
@@ -488,8 +523,11 @@ def format_report(r: dict[str, Any]) -> str:
     if r["benchmark"] == "compile":
         return (
             f"toonlit bench compile ({r['gl_renderer']}; {r['processor']}, {r['cpus']} CPUs)\n"
-            f"  generate + compile (+ driver JIT at first draw) on a cache miss: median {r['median_ms']:.1f} ms, max {r['max_ms']:.1f} ms "
-            f"over {r['misses']} misses (goal <= {r['goal_ms']:.0f} ms)"
+            f"  generate + compile (+ driver JIT at first draw) on a cache miss, cold (Mesa's shader "
+            f"cache off): median {r['median_ms']:.1f} ms, max {r['max_ms']:.1f} ms over {r['misses']} "
+            f"misses (goal <= {r['goal_ms']:.0f} ms)\n"
+            f"  the same misses with Mesa's on-disk shader cache as it is: median "
+            f"{r['driver_cache_median_ms']:.1f} ms, max {r['driver_cache_max_ms']:.1f} ms"
         )
     if r["benchmark"] == "http":
         return (

@@ -8,12 +8,7 @@ uniform vec4 u_konst1;
 layout(location = 0) out vec4 o_final;
 layout(location = 1) out vec4 o_color0;
 layout(location = 2) out vec4 o_alpha0;
-
-int imod(int a, int n) { return a - n * int(floor(float(a) / float(n))); }
 int wrap_clamp(int i, int n) { return clamp(i, 0, n - 1); }
-int wrap_repeat(int i, int n) { return imod(i, n); }
-int wrap_mirror(int i, int n) { int p = imod(i, 2 * n); return p < n ? p : 2 * n - 1 - p; }
-
 vec4 sample0(vec2 st) {
     ivec2 size = textureSize(u_tex0, 0);
     vec2 u = st * vec2(size);
