@@ -234,7 +234,7 @@ def zip_answer(result: RenderResult, document: doc.Scene) -> bytes:
                 json.dumps(result.vertices, separators=(",", ":")),
             )
             z.writestr(zipfile.ZipInfo("vertices.npz", ZIP_DATE), _npz(result.vertices))
-        filled = document.model_dump(mode="json")
+        filled = document.model_dump(mode="json", exclude_none=True)
         z.writestr(zipfile.ZipInfo("scene.json", ZIP_DATE), json.dumps(filled, indent=1))
     return buf.getvalue()
 

@@ -219,3 +219,19 @@ def test_uv_texgen_matrix_is_editable(page: Any) -> None:
     wait_rendered(page, seq)
     assert page.evaluate("window.toonlit.state.scene.texgens[0].matrix") == [[4, 0, 0], [0, 1, 0]]
     assert page.inner_text("#errors") == ""
+
+
+def test_rapid_changes_are_debounced_into_one_render(page: Any) -> None:
+    seen: list[str] = []
+    page.on("request", lambda r: seen.append(r.url) if r.url.endswith("/v1/render") else None)
+    seq = page.evaluate("Number(document.body.dataset.rendered)")
+    page.evaluate("""() => {
+        const pick = document.querySelector('#lights-panel input[type=color]');
+        for (let i = 0; i < 10; i++) {
+            pick.value = '#' + (i * 20).toString(16).padStart(2, '0') + '8040';
+            pick.dispatchEvent(new Event('input', {bubbles: true}));
+        }
+    }""")
+    wait_rendered(page, seq)
+    assert len(seen) == 1  # ten edits within the debounce window: one request
+    assert page.evaluate("window.toonlit.state.scene.lights[0].color.slice(0, 3)") == [180, 128, 64]

@@ -670,3 +670,12 @@ def test_metrics_text_format() -> None:
     assert 'toonlit_h_bucket{le="0.0025",stage="raster"} 0' in text
     assert 'toonlit_h_bucket{le="0.005",stage="raster"} 1' in text
     assert 'toonlit_h_count{stage="raster"} 1' in text and "toonlit_g 4" in text
+
+
+def test_zip_scene_json_round_trips(client: TestClient) -> None:
+    body = {**SMALL, "outputs": {"images": ["final"], "vertices": False}}
+    first = zipfile.ZipFile(io.BytesIO(post(client, body, "application/zip").content))
+    filled = json.loads(first.read("scene.json"))
+    assert filled["lights"][0]["spot"] == {"cutoff": 30.0, "fn": "off"}  # defaults are spelled out
+    again = post(client, filled)  # the filled-in scene is itself a valid scene: same image
+    assert again.status_code == 200 and again.content == first.read("final.png")
