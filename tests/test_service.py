@@ -679,3 +679,26 @@ def test_zip_scene_json_round_trips(client: TestClient) -> None:
     assert filled["lights"][0]["spot"] == {"cutoff": 30.0, "fn": "off"}  # defaults are spelled out
     again = post(client, filled)  # the filled-in scene is itself a valid scene: same image
     assert again.status_code == 200 and again.content == first.read("final.png")
+
+
+def test_no_temporary_file_is_left_behind(client: TestClient) -> None:
+    import tempfile
+
+    from renderer.images import _TMP_ROOT
+
+    roots = [Path(_TMP_ROOT or tempfile.gettempdir()), Path(tempfile.gettempdir())]
+
+    def ours() -> set[Path]:
+        return {p for r in roots for p in r.glob("toonlit-*")}
+
+    before = ours()
+    png = base64.b64encode(b"\x89PNG\r\n\x1a\n" + b"\0" * 40).decode()  # a PNG header, then garbage
+    bad = {**SMALL, "textures": [{"png": png}]}
+    assert post(client, bad).status_code == 422
+    assert post(client, SMALL, "application/zip").status_code == 200
+    files = {
+        "scene": (None, "{}", "application/json"),
+        "mesh": ("m.glb", b"glTF" + b"\0" * 1_500_000, "model/gltf-binary"),
+    }
+    assert client.post("/v1/render", files=files).status_code == 422
+    assert ours() == before
