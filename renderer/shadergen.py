@@ -206,7 +206,9 @@ WRAP_HELPERS = {
 def _wrap_helpers(key: ShaderKey) -> list[str]:
     """Only the wrap functions the key's textures use (semantics.md section 7)."""
     wraps = {t.wrap for t in key.textures}
-    names = (["imod"] if wraps & {"repeat", "mirror"} else []) + [w for w in ("clamp", "repeat", "mirror") if w in wraps]
+    names = (["imod"] if wraps & {"repeat", "mirror"} else []) + [
+        w for w in ("clamp", "repeat", "mirror") if w in wraps
+    ]
     return [WRAP_HELPERS[n] for n in names]
 
 
