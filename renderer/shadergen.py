@@ -173,16 +173,16 @@ float safe_div(float num, float den) {
 """
 
 HARDWARE_CHANNEL = """
+// semantics.md section 3: S8 = floor(S*255 + 0.5), Lq = clamp(A + S8), (M*(Lq+(Lq>>7)))>>8.
+// In float, exactly: M, A and Lq are whole numbers, M*(Lq+1) <= 65280 < 2^24, Lq >> 7 is
+// step(128, Lq) and >> 8 is floor(x / 256) (a power of two). Float keeps the compile short.
 vec3 channel3(vec3 M, vec3 A, vec3 total) {
-    // semantics.md section 3: S8 = floor(S*255 + 0.5), Lq = clamp(A + S8), (M*(Lq+(Lq>>7)))>>8
-    vec3 S = clamp(total, -1.0, 1.0);
-    ivec3 Lq = clamp(ivec3(A) + ivec3(floor(S * 255.0 + 0.5)), 0, 255);
-    return vec3((ivec3(M) * (Lq + (Lq >> 7))) >> 8);
+    vec3 Lq = clamp(A + floor(clamp(total, -1.0, 1.0) * 255.0 + 0.5), 0.0, 255.0);
+    return floor(M * (Lq + step(128.0, Lq)) / 256.0);
 }
 float channel1(float M, float A, float total) {
-    float S = clamp(total, -1.0, 1.0);
-    int Lq = clamp(int(A) + int(floor(S * 255.0 + 0.5)), 0, 255);
-    return float((int(M) * (Lq + (Lq >> 7))) >> 8);
+    float Lq = clamp(A + floor(clamp(total, -1.0, 1.0) * 255.0 + 0.5), 0.0, 255.0);
+    return floor(M * (Lq + step(128.0, Lq)) / 256.0);
 }
 """
 
@@ -482,6 +482,24 @@ def _sample_function(key: ShaderKey, t: TextureKey) -> str:
     return "\n".join(lines) + "\n"
 
 
+# stage inputs whose values are 8-bit levels k/255 in every accuracy that rounds (the raster
+# colours are rounded, texels and konst are RGBA8, prev was rounded); `half` is not (127.5)
+EXACT_INPUTS = frozenset(
+    {
+        "prev",
+        "texture",
+        "raster",
+        "konst",
+        "one",
+        "zero",
+        "prev_alpha",
+        "texture_alpha",
+        "raster_alpha",
+        "konst_alpha",
+    }
+)
+
+
 def _stage_input(name: str, alpha: bool, s: int, tex: str, ras: str) -> str:
     if name in ("one", "half", "zero"):
         v = {"one": "1.0", "half": "0.5", "zero": "0.0"}[name]
@@ -557,10 +575,15 @@ def fragment_source(key: ShaderKey) -> str:
         for alpha, op in ((False, st.color), (True, st.alpha)):
             a, b, c, d, bias, scale = op
             ins = [_stage_input(x, alpha, s, tex, ras) for x in (a, b, c, d)]
-            lo, hi = ("0.0", "1.0")
-            expr = f"clamp({_f(scale)} * ({ins[3]} + (1.0 - {ins[2]}) * {ins[0]} + {ins[2]} * {ins[1]} + {_f(bias)}), {lo}, {hi})"
             var = f"s{s}{'a' if alpha else 'c'}"
-            lines.append(f"    {'float' if alpha else 'vec3'} {var} = {expr};")
+            typ = "float" if alpha else "vec3"
+            if (a, b, c, bias, scale) == ("zero", "zero", "zero", 0.0, 1.0) and d in EXACT_INPUTS:
+                # out = d: already in [0, 1] and on the 8-bit grid, so clamping and rounding
+                # are the identity (replace, passclr)
+                lines.append(f"    {typ} {var} = {ins[3]};")
+                continue
+            expr = f"clamp({_f(scale)} * ({ins[3]} + (1.0 - {ins[2]}) * {ins[0]} + {ins[2]} * {ins[1]} + {_f(bias)}), 0.0, 1.0)"
+            lines.append(f"    {typ} {var} = {expr};")
             if hw:
                 lines.append(f"    {var} = floor({var} * 255.0 + 0.5) / 255.0;")
         lines.append(f"    prev = vec4(s{s}c, s{s}a);")

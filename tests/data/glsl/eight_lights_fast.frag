@@ -23,8 +23,8 @@ void main() {
     vec4 ras0 = v_pair0; vec4 ras1 = v_pair1;
     vec4 prev = vec4(0.0);
     vec4 tex0 = sample0(tc0);
-    vec3 s0c = clamp(1.0 * (tex0.rgb + (1.0 - vec3(0.0)) * vec3(0.0) + vec3(0.0) * vec3(0.0) + 0.0), 0.0, 1.0);
-    float s0a = clamp(1.0 * (tex0.a + (1.0 - 0.0) * 0.0 + 0.0 * 0.0 + 0.0), 0.0, 1.0);
+    vec3 s0c = tex0.rgb;
+    float s0a = tex0.a;
     prev = vec4(s0c, s0a);
     vec4 tex1 = sample1(tc1);
     vec3 s1c = clamp(1.0 * (vec3(0.0) + (1.0 - vec3(0.5)) * prev.rgb + vec3(0.5) * tex1.rgb + 0.0), 0.0, 1.0);

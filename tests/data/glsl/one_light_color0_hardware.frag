@@ -7,10 +7,8 @@ void main() {
     vec4 ras0 = floor(v_pair0 + 0.5) / 255.0; vec4 ras1 = floor(v_pair1 + 0.5) / 255.0;
     vec4 prev = vec4(0.0);
     vec4 tex0 = vec4(0.0);
-    vec3 s0c = clamp(1.0 * (ras0.rgb + (1.0 - vec3(0.0)) * vec3(0.0) + vec3(0.0) * vec3(0.0) + 0.0), 0.0, 1.0);
-    s0c = floor(s0c * 255.0 + 0.5) / 255.0;
-    float s0a = clamp(1.0 * (ras0.a + (1.0 - 0.0) * 0.0 + 0.0 * 0.0 + 0.0), 0.0, 1.0);
-    s0a = floor(s0a * 255.0 + 0.5) / 255.0;
+    vec3 s0c = ras0.rgb;
+    float s0a = ras0.a;
     prev = vec4(s0c, s0a);
     o_final = prev;
 }

@@ -14,16 +14,16 @@ float safe_div(float num, float den) {
 }
 
 
+// semantics.md section 3: S8 = floor(S*255 + 0.5), Lq = clamp(A + S8), (M*(Lq+(Lq>>7)))>>8.
+// In float, exactly: M, A and Lq are whole numbers, M*(Lq+1) <= 65280 < 2^24, Lq >> 7 is
+// step(128, Lq) and >> 8 is floor(x / 256) (a power of two). Float keeps the compile short.
 vec3 channel3(vec3 M, vec3 A, vec3 total) {
-    // semantics.md section 3: S8 = floor(S*255 + 0.5), Lq = clamp(A + S8), (M*(Lq+(Lq>>7)))>>8
-    vec3 S = clamp(total, -1.0, 1.0);
-    ivec3 Lq = clamp(ivec3(A) + ivec3(floor(S * 255.0 + 0.5)), 0, 255);
-    return vec3((ivec3(M) * (Lq + (Lq >> 7))) >> 8);
+    vec3 Lq = clamp(A + floor(clamp(total, -1.0, 1.0) * 255.0 + 0.5), 0.0, 255.0);
+    return floor(M * (Lq + step(128.0, Lq)) / 256.0);
 }
 float channel1(float M, float A, float total) {
-    float S = clamp(total, -1.0, 1.0);
-    int Lq = clamp(int(A) + int(floor(S * 255.0 + 0.5)), 0, 255);
-    return float((int(M) * (Lq + (Lq >> 7))) >> 8);
+    float Lq = clamp(A + floor(clamp(total, -1.0, 1.0) * 255.0 + 0.5), 0.0, 255.0);
+    return floor(M * (Lq + step(128.0, Lq)) / 256.0);
 }
 
 void lighting(vec3 v, vec3 N, vec4 vc0, vec4 vc1, out vec4 pair0, out vec4 pair1) {
