@@ -384,10 +384,18 @@ def _register_uniforms(key: ShaderKey) -> list[str]:
 
 
 def _vertex_colour_exprs(key: ShaderKey, source: str) -> tuple[str, str]:
-    """vc0 / vc1 expressions: the attribute, or opaque white when the mesh has none."""
-    vc0 = f"{source}color0" if "color0" in key.attributes else "vec4(255.0)"
-    vc1 = f"{source}color1" if "color1" in key.attributes else "vec4(255.0)"
-    return vc0, vc1
+    """vc0 / vc1 expressions: the attribute, or opaque white when the mesh has none. At the
+    pixel rate (`v_` inputs) the interpolated colours are rounded back to 8-bit values first in
+    the rounding tiers, as the integer rules need (and as the reference's pixel path does)."""
+
+    def expr(name: str) -> str:
+        if name not in key.attributes:
+            return "vec4(255.0)"
+        if source == "v_" and key.accuracy != "fast":
+            return f"floor({source}{name} + 0.5)"
+        return f"{source}{name}"
+
+    return expr("color0"), expr("color1")
 
 
 def capture_varyings(key: ShaderKey) -> list[str]:

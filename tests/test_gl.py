@@ -189,3 +189,28 @@ def test_dump_holds_the_gpu_values(gl: GLRenderer, tmp_path: Path) -> None:
 def test_key_is_what_the_renderer_used(gl: GLRenderer) -> None:
     scene = build(SCENES["example_specular_alpha0"])
     assert gl.render(scene).key == shadergen.make_key(scene)
+
+
+def test_pixel_rate_with_vertex_colours_matches_the_reference(gl: GLRenderer) -> None:
+    # interpolated vertex colours are rounded to 8 bits before the integer rules, on the GPU as
+    # in the reference's per-pixel path
+    doc = {
+        "mesh": {
+            "arrays": {
+                "positions": [[-1, -1, 0], [1, -1, 0], [0, 1, 0]],
+                "normals": [[0, 0, 1]] * 3,
+                "colors": [[255, 10, 0, 255], [0, 255, 40, 128], [30, 0, 255, 7]],
+            }
+        },
+        "camera": {"eye": [0, 0, 2.5]},
+        "image": {"width": 128, "height": 128},
+        "lights": [{"kind": "point", "position": [0.3, 0.2, 1.0], "color": [180, 200, 220, 150]}],
+        "channels": {
+            "color0": {"material_source": "vertex", "ambient_source": "vertex", "diffuse": "clamp"},
+            "alpha0": {"lighting": True, "material_source": "vertex"},
+        },
+        "lighting_rate": "pixel",
+    }
+    hw = gl.render(build(doc, accuracy="hardware"), capture=False).images["final"]
+    ref = gl.render(build(doc, accuracy="reference"), capture=False).images["final"]
+    assert np.any(hw != ref, axis=2).mean() < 0.01
