@@ -11,6 +11,7 @@ No GL import here.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 from dataclasses import asdict, dataclass, replace
@@ -58,6 +59,7 @@ class ShaderKey:
     attributes: tuple[str, ...]  # vertex attributes the code reads beyond position and normal
     images: tuple[str, ...]
 
+    @functools.lru_cache(maxsize=256)  # noqa: B019 - keys are small, frozen and few
     def canonical(self) -> str:
         return json.dumps(asdict(self), sort_keys=True, separators=(",", ":"))
 

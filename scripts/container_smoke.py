@@ -75,6 +75,21 @@ def mounts(on: bool) -> None:
             subprocess.run(["umount", "-R", "-l", str(target)], check=False)
 
 
+def in_chroot(user: str, env: dict[str, str], script: str) -> list[str]:
+    """A command running `script` in the root file system as `user`, with exactly `env`."""
+    return [
+        "chroot",
+        f"--userspec={user}",
+        str(ROOTFS),
+        "/usr/bin/env",
+        "-i",
+        *[f"{k}={v}" for k, v in env.items()],
+        "/bin/bash",
+        "-c",
+        script,
+    ]
+
+
 def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -155,20 +170,7 @@ def main() -> int:
             elif word == "RUN":
                 say(f"RUN {args[:90]}{'...' if len(args) > 90 else ''}")
                 full_env = {**env, **extra_env}
-                script = f"cd {shlex.quote(workdir)} && {args}"
-                run(
-                    [
-                        "chroot",
-                        f"--userspec={user}",
-                        str(ROOTFS),
-                        "/usr/bin/env",
-                        "-i",
-                        *[f"{k}={v}" for k, v in full_env.items()],
-                        "/bin/bash",
-                        "-c",
-                        script,
-                    ]
-                )
+                run(in_chroot(user, full_env, f"cd {shlex.quote(workdir)} && {args}"))
             elif word == "USER":
                 user = args
             elif word == "ENTRYPOINT":
@@ -180,17 +182,7 @@ def main() -> int:
         argv = [("127.0.0.1" if a == "0.0.0.0" else a) for a in argv]
         say(f"start, as {user}: {' '.join(argv)}")
         proc = subprocess.Popen(
-            [
-                "chroot",
-                f"--userspec={user}",
-                str(ROOTFS),
-                "/usr/bin/env",
-                "-i",
-                *[f"{k}={v}" for k, v in env.items()],
-                "/bin/bash",
-                "-c",
-                f"cd {shlex.quote(workdir)} && exec {shlex.join(argv)}",
-            ]
+            in_chroot(user, env, f"cd {shlex.quote(workdir)} && exec {shlex.join(argv)}")
         )
         url = f"http://127.0.0.1:{port}"
         deadline = time.monotonic() + 90
