@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import json
 import os
 import socket
 import subprocess
@@ -8,6 +9,7 @@ import time
 import urllib.request
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 from hypothesis import settings
@@ -42,6 +44,18 @@ def gl():  # type: ignore[no-untyped-def]
     renderer = GLRenderer()
     yield renderer
     renderer.release()
+
+
+def post_scene(url: str, scene: dict[str, Any], timeout: float = 60) -> tuple[bytes, Any]:
+    """POST a scene to a live service's /v1/render: the body and the headers."""
+    req = urllib.request.Request(
+        url + "/v1/render",
+        data=json.dumps(scene).encode(),
+        headers={"Content-Type": "application/json"},
+        method="POST",
+    )
+    with urllib.request.urlopen(req, timeout=timeout) as r:
+        return r.read(), r.headers
 
 
 def free_port() -> int:

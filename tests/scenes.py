@@ -141,7 +141,8 @@ HARD_CASES: dict[str, dict[str, Any]] = {
                 "normals": [[1e-310, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 1.0]],
             }
         },
-        [{"kind": "point", "position": [0.0, 0.0, -1.0]}],
+        # a light a denormal away from vertex 0: "on the vertex" (and 0 in float32)
+        [{"kind": "point", "position": [5e-324, 0.0, -1.0]}],
         {"diffuse": "clamp", "attenuation": "spot"},
     ),
     "colour_255_repeat": _doc(

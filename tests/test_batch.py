@@ -17,6 +17,7 @@ import pytest
 import yaml
 
 from service.batch import parse_shard, shard_of
+from service.render import STAGES
 from tests.conftest import EXAMPLES, ROOT, TOONLIT
 
 VARIATIONS = 14
@@ -96,14 +97,7 @@ def test_batch_over_22_scenes_writes_a_manifest_whose_hashes_match(reference_run
     assert manifest["summary"] == {"scenes": 22, "done": 22, "failed": 0}
     for scene in manifest["scenes"]:
         assert scene["status"] == "done" and "final.png" in {o["file"] for o in scene["outputs"]}
-        assert set(scene["timings_ms"]) >= {
-            "decode",
-            "lighting",
-            "raster",
-            "readback",
-            "encode",
-            "total",
-        }
+        assert set(scene["timings_ms"]) >= {*STAGES, "total"}
         for item in scene["outputs"]:
             data = (reference_run / scene["id"] / item["file"]).read_bytes()
             assert hashlib.sha256(data).hexdigest() == item["sha256"]

@@ -7,6 +7,7 @@ import math
 from pathlib import Path
 
 from service import bench_accuracy
+from service.render import STAGES
 
 
 def test_tiny_accuracy_bench(tmp_path: Path) -> None:
@@ -21,14 +22,7 @@ def test_tiny_accuracy_bench(tmp_path: Path) -> None:
     fast = rows[("fast", "vertex")]["vertex_error"]
     assert 0 < fast["max"] < 2.0  # float maths, within the quantisation
     for r in report["rows"]:
-        assert set(r["median_ms"]) == {
-            "decode",
-            "lighting",
-            "raster",
-            "readback",
-            "encode",
-            "total",
-        }
+        assert set(r["median_ms"]) == {*STAGES, "total"}
         assert r["median_ms"]["total"] > 0
     assert report["gl_renderer"] and report["versions"]["numpy"]
     table = (tmp_path / "accuracy.md").read_text()

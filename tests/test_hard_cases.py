@@ -1,4 +1,6 @@
-"""Hard cases: each asserts its documented value (semantics.md section 4), not only 'finite'."""
+"""Hard cases: each asserts its documented value (semantics.md section 4), not only 'finite'.
+
+The scenes are tests/scenes.HARD_CASES, which the GPU parity tests render too."""
 
 from __future__ import annotations
 
@@ -8,6 +10,7 @@ import numpy as np
 import pytest
 
 from tests.helpers import lit, triangle_at, vertex0, view_light
+from tests.scenes import HARD_CASES
 
 WHITE = [255, 255, 255, 255]
 BLACK_AMBIENT = {"material0": WHITE, "ambient0": [0, 0, 0, 255]}
@@ -26,11 +29,7 @@ def run(mesh: dict, lights: list[dict], channel: dict, registers: dict | None = 
 
 def test_vertex_exactly_at_a_light_uses_the_normal() -> None:
     # L falls back to N and d to 0: clamp diffuse N.N = 1, spot attenuation a0 / k0 = 1
-    r = run(
-        triangle_at([0.0, 0.0, -2.0], [0.0, 0.0, 1.0]),
-        [{"kind": "point", "position": [0.0, 0.0, -2.0]}],
-        {"diffuse": "clamp", "attenuation": "spot"},
-    )
+    r = vertex0(HARD_CASES["vertex_at_light"])
     att, dif = r.channels["color0"].lights[0]
     assert (att[0], dif[0]) == (1.0, 1.0)
     assert r.channels["color0"].out[0].tolist() == [255, 255, 255]
@@ -81,20 +80,7 @@ def test_zero_normal_makes_every_n_dot_term_zero() -> None:
 
 def test_all_zero_k_divides_safely() -> None:
     # |den| < 1e-20: att = 1 where the numerator is positive, else 0
-    mesh = {
-        "arrays": {
-            "positions": [[0.0, 0.0, -1.0], [0.0, 5.0, 0.0], [1.0, 0.0, -1.0]],
-            "normals": [[0.0, 0.0, 1.0]] * 3,
-        }
-    }
-    spot = {
-        "kind": "spot",
-        "position": [0.0, 0.0, 0.0],
-        "direction": [0.0, 0.0, -1.0],
-        "spot": {"cutoff": 30.0, "fn": "cos"},
-        "k": [0.0, 0.0, 0.0],
-    }
-    r = run(mesh, [spot], {"diffuse": "none", "attenuation": "spot"})
+    r = vertex0(HARD_CASES["all_zero_k"])
     att = r.channels["color0"].lights[0][0]
     assert att[0] == 1.0  # on the axis: numerator 1 > 0
     assert att[1] == 0.0  # behind the cone: numerator 0
@@ -103,24 +89,7 @@ def test_all_zero_k_divides_safely() -> None:
 
 def test_denominator_vanishing_at_one_vertex() -> None:
     # k = (1, -1, 0): den = 1 - d vanishes at d = 1 exactly; elsewhere it is used as is
-    mesh = {
-        "arrays": {
-            "positions": [[0.0, 0.0, -1.0], [0.0, 0.0, -2.0], [0.0, 0.0, -0.5]],
-            "normals": [[0.0, 0.0, 1.0]] * 3,
-        }
-    }
-    spot = {
-        "kind": "spot",
-        "position": [0.0, 0.0, 0.0],
-        "direction": [0.0, 0.0, -1.0],
-        "k": [1.0, -1.0, 0.0],
-    }
-    r = run(
-        mesh,
-        [spot],
-        {"diffuse": "none", "attenuation": "spot"},
-        registers={"material0": WHITE, "ambient0": [100, 100, 100, 255]},
-    )
+    r = vertex0(HARD_CASES["vanishing_denominator"])
     att = r.channels["color0"].lights[0][0]
     assert att.tolist() == [1.0, -1.0, 2.0]
     # att 1 and 2 clamp to S = 1: Lq = 255 passes M = 255; att -1 cancels ambient 100 -> 0
@@ -129,14 +98,7 @@ def test_denominator_vanishing_at_one_vertex() -> None:
 
 def test_shininess_zero_is_zero_over_zero() -> None:
     # K = (0, 0, 1): back-facing x = 0 gives 0/0 -> 0 (numerator not > 0); front-facing x^2/x^2 = 1
-    mesh = {
-        "arrays": {
-            "positions": [[0.0, 0.0, -1.0], [1.0, 0.0, -1.0], [0.0, 1.0, -1.0]],
-            "normals": [[0.0, 0.0, -1.0], [0.0, 0.6, 0.8], [0.0, 0.6, 0.8]],
-        }
-    }
-    spec = {"kind": "specular", "direction": [0.0, -1.0, -1.0], "shininess": 0.0}
-    r = run(mesh, [spec], {"diffuse": "none", "attenuation": "specular"})
+    r = vertex0(HARD_CASES["shininess_zero"])
     att = r.channels["color0"].lights[0][0]
     assert att[0] == 0.0
     assert att[1] == pytest.approx(1.0)
@@ -144,20 +106,7 @@ def test_shininess_zero_is_zero_over_zero() -> None:
 
 def test_flat_spot_saturates() -> None:
     # flat, cutoff 30: 1000 (1 - cos 30) = 133.97 times the light on the axis; S clamps to 1
-    r = run(
-        triangle_at([0.0, 0.0, -1.0], [0.0, 0.0, 1.0]),
-        [
-            {
-                "kind": "spot",
-                "position": [0.0, 0.0, 0.0],
-                "direction": [0.0, 0.0, -1.0],
-                "color": [64, 64, 64, 255],
-                "spot": {"cutoff": 30.0, "fn": "flat"},
-            }
-        ],
-        {"diffuse": "none", "attenuation": "spot"},
-        registers={"material0": [200, 100, 7, 255], "ambient0": [0, 0, 0, 255]},
-    )
+    r = vertex0(HARD_CASES["flat_spot_saturating"])
     total = r.channels["color0"].sum
     assert total is not None
     assert total[0, 0] == pytest.approx(1000 * (1 - math.cos(math.radians(30))) * 64 / 255)
@@ -166,12 +115,7 @@ def test_flat_spot_saturates() -> None:
 
 def test_signed_diffuse_cancels_ambient() -> None:
     # N.L = -1: S = -128/255, S8 = -128, Lq = 128 - 128 = 0
-    r = run(
-        triangle_at([0.0, 0.0, -1.0], [0.0, 0.0, -1.0]),
-        [{"kind": "point", "position": [0.0, 0.0, 0.0], "color": [128, 128, 128, 255]}],
-        {"diffuse": "signed", "attenuation": "none"},
-        registers={"material0": WHITE, "ambient0": [128, 128, 128, 255]},
-    )
+    r = vertex0(HARD_CASES["signed_cancels_ambient"])
     assert r.channels["color0"].lights[0][1][0] == pytest.approx(-1.0)
     assert r.channels["color0"].out[0].tolist() == [0, 0, 0]
 
@@ -194,37 +138,14 @@ def test_signed_back_light_cancels_front_light() -> None:
 
 
 def test_eight_saturating_lights() -> None:
-    lights = [{"kind": "point", "position": [float(i), 0.0, 5.0]} for i in range(8)]
-    r = run(
-        triangle_at([0.0, 0.0, 0.0], [0.0, 0.0, 1.0]),
-        lights,
-        {"diffuse": "none", "attenuation": "none"},
-        registers={"material0": [10, 20, 30, 255], "ambient0": [0, 0, 0, 255]},
-    )
+    r = vertex0(HARD_CASES["eight_saturating"])
     assert r.channels["color0"].sum[0].tolist() == [8.0, 8.0, 8.0]  # type: ignore[index]
     assert r.channels["color0"].out[0].tolist() == [10, 20, 30]
 
 
 def test_far_light_and_huge_k2_stays_finite() -> None:
     # light at |p| = 1e7, mesh at 1e6, k2 = 1e6: den ~ 8.1e19, the light contributes nothing
-    mesh = {
-        "arrays": {
-            "positions": [[1e6, 0.0, 0.0], [1e6, 1.0, 0.0], [1e6, 0.0, 1.0]],
-            "normals": [[1.0, 0.0, 0.0]] * 3,
-        }
-    }
-    spot = {
-        "kind": "spot",
-        "position": [1e7, 0.0, 0.0],
-        "direction": [-1.0, 0.0, 0.0],
-        "k": [1.0, 0.0, 1e6],
-    }
-    r = run(
-        mesh,
-        [spot],
-        {"diffuse": "clamp", "attenuation": "spot"},
-        registers={"material0": WHITE, "ambient0": [77, 77, 77, 255]},
-    )
+    r = vertex0(HARD_CASES["far_light_huge_k2"])
     att = r.channels["color0"].lights[0][0]
     assert att[0] == pytest.approx(1.0 / (1.0 + 1e6 * (9e6) ** 2), rel=1e-9)
     assert r.channels["color0"].out[0].tolist() == [(255 * 77) >> 8] * 3
@@ -233,17 +154,7 @@ def test_far_light_and_huge_k2_stays_finite() -> None:
 
 def test_denormal_inputs() -> None:
     # a normal of denormal size is a zero normal; a light a denormal away is "on the vertex"
-    mesh = {
-        "arrays": {
-            "positions": [[0.0, 0.0, -1.0], [1.0, 0.0, -1.0], [0.0, 1.0, -1.0]],
-            "normals": [[1e-310, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 1.0]],
-        }
-    }
-    r = run(
-        mesh,
-        [{"kind": "point", "position": [5e-324, 0.0, -1.0], "color": [255, 255, 255, 255]}],
-        {"diffuse": "clamp", "attenuation": "spot"},
-    )
+    r = vertex0(HARD_CASES["denormal"])
     assert r.normal_eye[0].tolist() == [0.0, 0.0, 0.0]
     att, dif = r.channels["color0"].lights[0]
     assert dif[0] == 0.0  # zero normal

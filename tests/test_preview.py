@@ -5,7 +5,6 @@ from __future__ import annotations
 import base64
 import json
 import shutil
-import urllib.request
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -14,7 +13,7 @@ import numpy as np
 import pytest
 
 from renderer.images import decode_image
-from tests.conftest import ROOT
+from tests.conftest import ROOT, post_scene
 
 CHROMIUM = "/usr/bin/chromium"
 ARTIFACTS = ROOT / "tests" / "artifacts"
@@ -166,14 +165,7 @@ def test_a_pasted_scene_reproduces_the_direct_api_image(page: Any, live_server: 
     # the controls now show the pasted scene
     assert page.locator("#mesh-panel select").first.input_value() == "torus"
     assert page.evaluate("window.toonlit.state.scene.lights.length") == 1
-    req = urllib.request.Request(
-        live_server + "/v1/render",
-        data=json.dumps(scene).encode(),
-        headers={"Content-Type": "application/json"},
-        method="POST",
-    )
-    with urllib.request.urlopen(req, timeout=60) as r:
-        direct = decode_image(r.read(), ("direct",), max_size=4096)
+    direct = decode_image(post_scene(live_server, scene)[0], ("direct",), max_size=4096)
     assert np.array_equal(final_pixels(page), direct)
 
 

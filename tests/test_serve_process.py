@@ -10,23 +10,17 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import EXAMPLES, ROOT, TOONLIT
+from tests.conftest import EXAMPLES, ROOT, TOONLIT, post_scene
 
 EXE = TOONLIT
 
 
 def test_served_render_answers_png(live_server: str) -> None:
     scene = json.loads((ROOT / "service" / "demo" / "demo_scene.json").read_text())
-    req = urllib.request.Request(
-        live_server + "/v1/render",
-        data=json.dumps(scene).encode(),
-        headers={"Content-Type": "application/json"},
-        method="POST",
-    )
-    with urllib.request.urlopen(req, timeout=60) as r:
-        assert r.headers["Content-Type"] == "image/png"
-        assert "raster;dur=" in r.headers["Server-Timing"]
-        assert r.read().startswith(b"\x89PNG")
+    body, headers = post_scene(live_server, scene)
+    assert headers["Content-Type"] == "image/png"
+    assert "raster;dur=" in headers["Server-Timing"]
+    assert body.startswith(b"\x89PNG")
     with urllib.request.urlopen(live_server + "/healthz", timeout=5) as r:
         assert json.loads(r.read()) == {"status": "ok"}
     with urllib.request.urlopen(live_server + "/metrics", timeout=5) as r:
