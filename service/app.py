@@ -23,6 +23,7 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from renderer import shadergen
 from renderer.gl import GLRenderer
+from renderer.gl.context import jit_mode
 from renderer.mesh import Mesh, MeshLimits, from_glb
 from schemas import scene as doc
 from schemas.boundary import to_render_scene
@@ -506,7 +507,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def readyz(request: Request) -> JSONResponse:
         w = worker_of(request)
         if w.ready.is_set() and w.renderer is not None:
-            return JSONResponse({"status": "ready", "gl_renderer": w.renderer.renderer})
+            return JSONResponse(
+                {
+                    "status": "ready",
+                    "gl_renderer": w.renderer.renderer,
+                    "jit": jit_mode(w.renderer.renderer),
+                }
+            )
         raise Problem(
             503,
             "Not ready",

@@ -81,7 +81,14 @@ def reference(repeat: int) -> dict[str, Any]:
 
 
 def _gl_info(renderer: Any) -> dict[str, Any]:
-    return {"gl_renderer": renderer.renderer}
+    from renderer.gl.context import jit_mode
+
+    return {"gl_renderer": renderer.renderer, "jit": jit_mode(renderer.renderer)}
+
+
+def _where(r: dict[str, Any]) -> str:
+    """The GL renderer, its JIT mode (llvmpipe) and the machine, for every report's first line."""
+    return f"{r['gl_renderer']}, JIT {r.get('jit', '?')}; {r['processor']}, {r['cpus']} CPUs"
 
 
 def standard_scene_doc() -> dict[str, Any]:
@@ -258,34 +265,38 @@ def specialise(repeat: int) -> dict[str, Any]:
 def compile_(repeat: int) -> dict[str, Any]:
     """Shader generation plus compile on a cache miss, over distinct keys: cold (Mesa's own
     on-disk shader cache disabled, as on a fresh machine, measured in a child process since the
-    driver reads the switch when it loads) and with the driver's cache as it is."""
+    driver reads the switch when it loads), the same cold misses under llvmpipe's optimising JIT
+    (TOONLIT_JIT_OPTIMISE=1, the trade-off beside the default), and with the driver's cache as
+    it is."""
     import os
     import subprocess
     import sys
 
     if os.environ.get("TOONLIT_BENCH_CHILD"):
         return _compile_misses(repeat)
-    env = {**os.environ, "MESA_SHADER_CACHE_DISABLE": "true", "TOONLIT_BENCH_CHILD": "1"}
-    child = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "service.cli",
-            "bench",
-            "compile",
-            "--json",
-            "--repeat",
-            str(repeat),
-        ],
-        env=env,
-        capture_output=True,
-        text=True,
-        check=True,
-    )
-    cold = json.loads(child.stdout)
+
+    def child(**extra: str) -> dict[str, Any]:
+        env = {**os.environ, "MESA_SHADER_CACHE_DISABLE": "true", "TOONLIT_BENCH_CHILD": "1"}
+        if extra:
+            env.pop("GALLIVM_PERF", None)
+        argv = [sys.executable, "-m", "service.cli", "bench", "compile", "--json"]
+        out = subprocess.run(
+            [*argv, "--repeat", str(repeat)],
+            env={**env, **extra},
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        result: dict[str, Any] = json.loads(out.stdout)
+        return result
+
+    cold = child()
+    optimised = child(TOONLIT_JIT_OPTIMISE="1")
     warm = _compile_misses(repeat)
     return {
         **cold,
+        "optimising_jit_median_ms": optimised["median_ms"],
+        "optimising_jit_max_ms": optimised["max_ms"],
         "driver_cache_median_ms": warm["median_ms"],
         "driver_cache_max_ms": warm["max_ms"],
     }
@@ -385,7 +396,8 @@ def http(repeat: int, requests: int = 1000, clients: int = 8) -> dict[str, Any]:
                 probe.request("GET", "/readyz")
                 resp = probe.getresponse()
                 ready = resp.status == 200
-                gl_renderer = json.loads(resp.read()).get("gl_renderer", "?") if ready else "?"
+                info = json.loads(resp.read()) if ready else {}
+                gl_renderer, jit = info.get("gl_renderer", "?"), info.get("jit", "?")
                 probe.close()
                 if ready:
                     break
@@ -471,6 +483,7 @@ def http(repeat: int, requests: int = 1000, clients: int = 8) -> dict[str, Any]:
         "goal_rss_growth_mib": 30.0,
         "runs": repeat,
         "gl_renderer": gl_renderer,
+        "jit": jit,
         **machine(),
     }
 
@@ -500,7 +513,7 @@ def format_report(r: dict[str, Any]) -> str:
         )
     if r["benchmark"] == "render":
         return (
-            f"toonlit bench render ({r['gl_renderer']}; {r['processor']}, {r['cpus']} CPUs)\n"
+            f"toonlit bench render ({_where(r)})\n"
             f"  standard scene ({r['vertices']} vertices, {r['image']}, hardware accuracy) to PNG: "
             f"median {r['median_ms']:.2f} ms over {r['runs']} runs\n"
             f"  floor (same mesh, trivial shader, readback, PNG): median {r['floor_median_ms']:.2f} ms\n"
@@ -509,9 +522,7 @@ def format_report(r: dict[str, Any]) -> str:
             + ", ".join(f"{k} {v:.2f}" for k, v in r["stages_median_ms"].items())
         )
     if r["benchmark"] == "specialise":
-        lines = [
-            f"toonlit bench specialise ({r['gl_renderer']}; {r['processor']}, {r['cpus']} CPUs)"
-        ]
+        lines = [f"toonlit bench specialise ({_where(r)})"]
         lines.append(f"  vertex stage (transform feedback), median over {r['runs']} passes:")
         for row in r["rows"]:
             lines.append(
@@ -522,16 +533,18 @@ def format_report(r: dict[str, Any]) -> str:
         return "\n".join(lines)
     if r["benchmark"] == "compile":
         return (
-            f"toonlit bench compile ({r['gl_renderer']}; {r['processor']}, {r['cpus']} CPUs)\n"
+            f"toonlit bench compile ({_where(r)})\n"
             f"  generate + compile (+ driver JIT at first draw) on a cache miss, cold (Mesa's shader "
             f"cache off): median {r['median_ms']:.1f} ms, max {r['max_ms']:.1f} ms over {r['misses']} "
             f"misses (goal <= {r['goal_ms']:.0f} ms)\n"
+            f"  the same cold misses under llvmpipe's optimising JIT (TOONLIT_JIT_OPTIMISE=1): "
+            f"median {r['optimising_jit_median_ms']:.1f} ms, max {r['optimising_jit_max_ms']:.1f} ms\n"
             f"  the same misses with Mesa's on-disk shader cache as it is: median "
             f"{r['driver_cache_median_ms']:.1f} ms, max {r['driver_cache_max_ms']:.1f} ms"
         )
     if r["benchmark"] == "http":
         return (
-            f"toonlit bench http ({r['gl_renderer']}; {r['processor']}, {r['cpus']} CPUs; "
+            f"toonlit bench http ({_where(r)}; "
             "server and clients on loopback)\n"
             f"  standard scene, one client: HTTP median {r['single_http_median_ms']:.2f} ms, in-process "
             f"{r['single_inprocess_median_ms']:.2f} ms -> overhead {r['overhead_ms']:.2f} ms "

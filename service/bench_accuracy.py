@@ -142,10 +142,13 @@ def run(repeat: int = 7, tiny: bool = False, out: Path | None = None) -> dict[st
     import moderngl
     import OpenImageIO
 
+    from renderer.gl.context import jit_mode
+
     report: dict[str, Any] = {
         "benchmark": "accuracy",
         "runs": repeat,
         "gl_renderer": renderer.renderer,
+        "jit": jit_mode(renderer.renderer),
         "versions": {
             "python": platform.python_version(),
             "numpy": np.__version__,
@@ -196,7 +199,8 @@ def _psnr(x: float) -> str:
 
 def markdown(report: dict[str, Any]) -> str:
     lines = [
-        f"Machine: {report['processor']}, {report['cpus']} CPUs; GL renderer: {report['gl_renderer']}; "
+        f"Machine: {report['processor']}, {report['cpus']} CPUs; GL renderer: {report['gl_renderer']}, "
+        f"JIT {report.get('jit', '?')}; "
         + ", ".join(f"{k} {v}" for k, v in report["versions"].items())
         + f". Medians of {report['runs']} warm runs, ms.",
         "",

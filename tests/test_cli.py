@@ -125,6 +125,9 @@ def test_gl_benchmarks_print_numbers(which: str) -> None:
     assert r.returncode == 0, r.stderr
     assert "llvmpipe" in r.stdout or "NVIDIA" in r.stdout  # the GL renderer is named
     assert "ms" in r.stdout and "goal" in r.stdout
+    assert "JIT nopt" in r.stdout  # the JIT mode is named beside the figures
+    if which == "compile":  # the optimising JIT's figure sits beside the default's
+        assert "optimising JIT (TOONLIT_JIT_OPTIMISE=1): median" in r.stdout
 
 
 def test_bench_reference_prints_numbers() -> None:

@@ -214,3 +214,47 @@ def test_pixel_rate_with_vertex_colours_matches_the_reference(gl: GLRenderer) ->
     hw = gl.render(build(doc, accuracy="hardware"), capture=False).images["final"]
     ref = gl.render(build(doc, accuracy="reference"), capture=False).images["final"]
     assert np.any(hw != ref, axis=2).mean() < 0.01
+
+
+def test_configure_driver_defaults_to_nopt_and_yields_to_the_user() -> None:
+    from renderer.gl.context import configure_driver
+
+    env: dict[str, str] = {}
+    configure_driver(env)
+    assert env == {"GALLIVM_PERF": "nopt"}
+    env = {"GALLIVM_PERF": "no_filter_hacks"}
+    configure_driver(env)
+    assert env == {"GALLIVM_PERF": "no_filter_hacks"}  # an explicit choice wins
+    env = {"TOONLIT_JIT_OPTIMISE": "1"}
+    configure_driver(env)
+    assert "GALLIVM_PERF" not in env  # the driver's optimising default
+
+
+@pytest.mark.parametrize(
+    ("extra", "expected"),
+    [({}, "nopt"), ({"TOONLIT_JIT_OPTIMISE": "true"}, "driver default")],
+)
+def test_a_fresh_process_renders_in_the_configured_jit_mode(
+    extra: dict[str, str], expected: str
+) -> None:
+    """The switch reaches the driver: a new process sets it before its first context, renders,
+    and reports the mode the benchmarks print."""
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "from renderer.gl.draw import GLRenderer, probe_frame\n"
+        "from renderer.gl.context import jit_mode\n"
+        "r = GLRenderer(); probe_frame(r); print(jit_mode(r.renderer)); r.release()\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k not in ("GALLIVM_PERF", "TOONLIT_JIT_OPTIMISE")}
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        env={**env, **extra},
+        capture_output=True,
+        text=True,
+        check=True,
+        cwd=Path(__file__).resolve().parents[1],
+    )
+    assert out.stdout.strip() == expected

@@ -147,6 +147,7 @@ def test_health_readiness_metrics(client: TestClient) -> None:
     assert client.get("/healthz").json() == {"status": "ok"}
     ready = client.get("/readyz")
     assert ready.status_code == 200 and ready.json()["status"] == "ready"
+    assert ready.json()["jit"] == "nopt"  # llvmpipe's fast-compile JIT mode, the default
     post(client, SMALL)
     text = client.get("/metrics").text
     assert 'toonlit_requests_total{route="/v1/render",status="200"}' in text

@@ -2,7 +2,36 @@
 
 from __future__ import annotations
 
+import os
 from typing import Any
+
+JIT_OPTIMISE_ENV = "TOONLIT_JIT_OPTIMISE"
+
+
+def configure_driver(environ: Any = None) -> None:
+    """Set llvmpipe's JIT mode before the driver loads (it reads the variable once per process).
+
+    By default toonlit asks gallivm to skip LLVM's IR optimisation passes (`GALLIVM_PERF=nopt`,
+    Mesa's documented switch for faster shader compilation); machine-code generation still
+    optimises. Measured on llvmpipe (LLVM 15, Mesa 22.3, 2 cores): a cache miss drops from about
+    50 ms to 24 ms, the standard scene's 512x512 render is unchanged, and only the vertex stage
+    on a million vertices slows (42 to 50 ms with one light, 64 to 86 ms with eight).
+    `TOONLIT_JIT_OPTIMISE=1` keeps the driver's optimising default, as does an explicit
+    GALLIVM_PERF. Other drivers (a GPU's EGL) ignore the variable."""
+    env = os.environ if environ is None else environ
+    if "GALLIVM_PERF" in env:
+        return
+    if env.get(JIT_OPTIMISE_ENV, "").strip().lower() in ("1", "true", "yes", "on"):
+        return
+    env["GALLIVM_PERF"] = "nopt"
+
+
+def jit_mode(gl_renderer: str) -> str:
+    """llvmpipe's JIT mode, which the benchmarks print beside their figures; other drivers
+    ignore the switch."""
+    if "llvmpipe" not in gl_renderer:
+        return "n/a"
+    return os.environ.get("GALLIVM_PERF") or "driver default"
 
 
 class GLUnavailable(RuntimeError):
@@ -19,6 +48,7 @@ def create_context() -> Any:
         import moderngl  # typed stubs misdescribe create_context's keywords
     except ImportError as e:  # pragma: no cover - a broken install
         raise GLUnavailable(f"moderngl is not importable: {e}") from None
+    configure_driver()
     try:
         options: dict[str, Any] = {"backend": "egl", "libgl": "libGL.so.1", "libegl": "libEGL.so.1"}
         ctx = moderngl.create_context(standalone=True, **options)
