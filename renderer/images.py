@@ -93,7 +93,10 @@ def encode_png(pixels: NDArray[np.uint8], compression: int = 3) -> bytes:
         if out is None or not out.open(str(path), spec):
             raise RuntimeError(f"PNG encode failed: {oiio.geterror()}")
         try:
-            ok = out.write_image(np.ascontiguousarray(pixels))
+            # OpenImageIO takes any row stride (the GL readback is a bottom-up view); pixels
+            # within a row must be packed
+            packed = pixels.strides[1:] == (c, 1)
+            ok = out.write_image(pixels if packed else np.ascontiguousarray(pixels))
         finally:
             out.close()
         if not ok:

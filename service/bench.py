@@ -182,6 +182,7 @@ def render(repeat: int) -> dict[str, Any]:
             fn()
             acc.append(time.perf_counter() - t0)
     med_full, med_floor = statistics.median(t_full), statistics.median(t_floor)
+    pairs = sorted(a / b for a, b in zip(t_full, t_floor, strict=True))
     report = {
         "benchmark": "render",
         "vertices": scene.mesh.vertex_count,
@@ -189,6 +190,8 @@ def render(repeat: int) -> dict[str, Any]:
         "median_ms": med_full * 1e3,
         "floor_median_ms": med_floor * 1e3,
         "ratio": med_full / med_floor,
+        # the spread of the interleaved pairs' own ratios: what one more run may show
+        "pair_ratio_quartiles": [pairs[len(pairs) // 4], pairs[(3 * len(pairs)) // 4]],
         "stages_median_ms": {k: statistics.median(v) for k, v in sorted(stages.items())},
         "goal_ratio": 1.2,
         "runs": repeat,
@@ -497,8 +500,13 @@ BENCHMARKS = {
 }
 
 
-def run(which: str, repeat: int = 5) -> dict[str, Any]:
-    return BENCHMARKS[which](repeat)
+# Timed repetitions when --repeat is not given: the render ratio moves by 10% between runs of 5
+# on a shared 2-core machine, so it takes more.
+DEFAULT_REPEAT = {"reference": 5, "render": 40, "specialise": 5, "compile": 10, "http": 5}
+
+
+def run(which: str, repeat: int | None = None) -> dict[str, Any]:
+    return BENCHMARKS[which](DEFAULT_REPEAT[which] if repeat is None else repeat)
 
 
 def format_report(r: dict[str, Any]) -> str:
@@ -517,7 +525,8 @@ def format_report(r: dict[str, Any]) -> str:
             f"  standard scene ({r['vertices']} vertices, {r['image']}, hardware accuracy) to PNG: "
             f"median {r['median_ms']:.2f} ms over {r['runs']} runs\n"
             f"  floor (same mesh, trivial shader, readback, PNG): median {r['floor_median_ms']:.2f} ms\n"
-            f"  ratio {r['ratio']:.3f}x the floor (goal <= {r['goal_ratio']}x)\n"
+            f"  ratio {r['ratio']:.3f}x the floor (goal <= {r['goal_ratio']}x); interleaved pairs' "
+            f"ratios, quartiles {r['pair_ratio_quartiles'][0]:.3f}-{r['pair_ratio_quartiles'][1]:.3f}\n"
             "  stage medians (ms): "
             + ", ".join(f"{k} {v:.2f}" for k, v in r["stages_median_ms"].items())
         )

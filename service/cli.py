@@ -98,7 +98,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
         from service import bench_accuracy
 
         out = Path(args.out)
-        report = bench_accuracy.run(repeat=args.repeat, tiny=args.tiny, out=out)
+        repeat = 5 if args.repeat is None else args.repeat
+        report = bench_accuracy.run(repeat=repeat, tiny=args.tiny, out=out)
         print(bench_accuracy.format_report(report))
         print(f"wrote {out / 'accuracy.md'}, {out / 'accuracy.png'}, {out / 'accuracy.json'}")
         return 0
@@ -142,7 +143,12 @@ def build_parser() -> argparse.ArgumentParser:
         choices=["reference", "render", "specialise", "compile", "http", "accuracy"],
         help="which benchmark",
     )
-    b.add_argument("--repeat", type=int, default=5, help="timed repetitions (median reported)")
+    b.add_argument(
+        "--repeat",
+        type=int,
+        default=None,
+        help="timed repetitions, median reported (default: 40 for render, 10 for compile, else 5)",
+    )
     b.add_argument("--json", action="store_true", help="print the report as JSON")
     b.add_argument(
         "--out", default="out/bench-accuracy", help="accuracy: where the table, plot and JSON go"

@@ -258,3 +258,33 @@ def test_a_fresh_process_renders_in_the_configured_jit_mode(
         cwd=Path(__file__).resolve().parents[1],
     )
     assert out.stdout.strip() == expected
+
+
+def test_png_of_a_row_reversed_view_equals_the_png_of_its_copy() -> None:
+    """The GL readback reaches the encoder as a bottom-up view: OpenImageIO must write it row
+    for row as a contiguous copy would be, and views it cannot take are packed first."""
+    from renderer.images import decode_image
+
+    rng = np.random.default_rng(7)
+    pixels = rng.integers(0, 256, size=(33, 17, 4), dtype=np.uint8)
+    flipped = pixels[::-1]
+    assert not flipped.flags.c_contiguous
+    png = encode_png(flipped)
+    assert png == encode_png(np.ascontiguousarray(flipped))
+    np.testing.assert_array_equal(decode_image(png, ("t",)), flipped)
+    every_other = pixels[:, ::2]  # pixels not packed within a row
+    np.testing.assert_array_equal(decode_image(encode_png(every_other), ("t",)), every_other)
+
+
+def test_frame_images_are_top_down(gl: GLRenderer) -> None:
+    doc = {
+        "mesh": {"builtin": "cube"},
+        "image": {"width": 16, "height": 16},
+        "camera": {"eye": [0.0, 0.0, 3.0], "target": [0.0, -1.5, 0.0]},
+        "outputs": {"images": ["final"], "vertices": False},
+    }
+    img = gl.render(build(doc)).images["final"]
+    covered = img[:, :, 3] > 0
+    # looking down past the cube, it sits in the upper part of the frame: row 0 is the top
+    assert covered[:8].sum() > covered[8:].sum()
+    assert not img.flags.writeable  # a view of the readback, not a copy

@@ -33,7 +33,7 @@ ATTENUATION = {"none": 0, "spot": 1, "specular": 2}
 
 @dataclass
 class Frame:
-    images: dict[str, NDArray[np.uint8]]  # name -> (H, W, 4), row 0 at the top
+    images: dict[str, NDArray[np.uint8]]  # name -> (H, W, 4), row 0 at the top; read-only
     vertices: VertexResult | None
     key: ShaderKey
     timings_ms: dict[str, float] = field(default_factory=dict)
@@ -302,7 +302,10 @@ class GLRenderer:
         out = []
         for k in range(n_images):
             raw = fbo.read(viewport=(0, 0, w, h), components=4, attachment=k, dtype="f1")
-            out.append(np.frombuffer(raw, dtype=np.uint8).reshape(h, w, 4)[::-1].copy())
+            # GL rows run bottom-up: a reversed, read-only view instead of a copy (a fresh 1 MiB
+            # copy page-faults: 0.4 against 0.1 ms at 512x512 in bench render); OpenImageIO
+            # writes the view as it is
+            out.append(np.frombuffer(raw, dtype=np.uint8).reshape(h, w, 4)[::-1])
         if timings is not None:
             timings["raster"] = timings.get("raster", 0.0) + (t1 - t0) * 1e3
             timings["readback"] = timings.get("readback", 0.0) + (time.perf_counter() - t1) * 1e3
