@@ -147,7 +147,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--repeat",
         type=int,
         default=None,
-        help="timed repetitions, median reported (default: 40 for render, 10 for compile, else 5)",
+        help="timed repetitions, median reported (default: 40 for render and http, 10 for compile, else 5)",
     )
     b.add_argument("--json", action="store_true", help="print the report as JSON")
     b.add_argument(

@@ -11,13 +11,13 @@ JIT_OPTIMISE_ENV = "TOONLIT_JIT_OPTIMISE"
 def configure_driver(environ: Any = None) -> None:
     """Set llvmpipe's JIT mode before the driver loads (it reads the variable once per process).
 
-    By default toonlit asks gallivm to skip LLVM's IR optimisation passes (`GALLIVM_PERF=nopt`,
-    Mesa's documented switch for faster shader compilation); machine-code generation still
-    optimises. Measured on llvmpipe (LLVM 15, Mesa 22.3, 2 cores): a cache miss drops from about
-    50 ms to 24 ms, the standard scene's 512x512 render is unchanged, and only the vertex stage
-    on a million vertices slows (42 to 50 ms with one light, 64 to 86 ms with eight).
-    `TOONLIT_JIT_OPTIMISE=1` keeps the driver's optimising default, as does an explicit
-    GALLIVM_PERF. Other drivers (a GPU's EGL) ignore the variable."""
+    By default toonlit asks gallivm for `GALLIVM_PERF=nopt`, Mesa's switch "to speed up shader
+    compilation" (gallivm/lp_bld_init.c): LLVM runs only mem2reg and generates code at -O0, while
+    the GLSL compiler's NIR passes, which do most of the optimising, still run. Measured on llvmpipe (LLVM 15, Mesa 22.3, 2 cores): a
+    cache miss drops from about 51 to 24 ms, while renders take about 4% longer (0.86x-1.19x over
+    the accuracy benchmark's GPU rows) and a million-vertex vertex stage 15-35% longer (README,
+    Benchmarks). `TOONLIT_JIT_OPTIMISE=1` keeps the driver's optimising default, as does an
+    explicit GALLIVM_PERF. Other drivers (a GPU's EGL) ignore the variable."""
     env = os.environ if environ is None else environ
     if "GALLIVM_PERF" in env:
         return
