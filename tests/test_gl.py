@@ -111,6 +111,18 @@ def test_per_render_objects_are_released(gl: GLRenderer) -> None:
     assert len(gl.ctx.objects) == count == 0  # nothing waits for collection after a render
 
 
+def test_floor_timing_and_probe_release_their_objects(gl: GLRenderer) -> None:
+    from renderer.gl.draw import probe_frame
+
+    scene = build(SCENES["example_textured_duck"])
+    gl.draw_floor(scene)
+    assert len(gl.ctx.objects) == 0
+    gl.time_vertex_stage(scene, ubershader=False, repeat=1)
+    assert len(gl.ctx.objects) == 0
+    probe_frame(gl)
+    assert len(gl.ctx.objects) == 0
+
+
 def test_images_have_requested_names_and_size(gl: GLRenderer) -> None:
     images = ("final", "color0", "alpha0", "color1", "alpha1", "texcoord0", "texel0")
     for accuracy in ("hardware", "fast", "reference"):

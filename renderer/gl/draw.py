@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import time
 from collections import OrderedDict
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -182,67 +184,75 @@ class GLRenderer:
         uber = uber and scene.accuracy != "reference"
         key = shadergen.make_key(scene, want, uber=uber)
         timings: dict[str, float] = {}
-        owned: list[Any] = []
-        try:
+        with self._per_render() as owned:
             if scene.accuracy == "reference":
                 return self._render_reference(scene, key, capture, timings, owned)
             return self._render_gpu(scene, key, capture, timings, owned)
-        finally:
-            # one GC policy (context_gc): dropping the last reference queues an object, and
-            # ctx.gc() releases it here, on the GL thread, before render returns
-            owned.clear()
-            self.ctx.gc()
 
     def draw_floor(
         self, scene: Scene, timings: dict[str, float] | None = None
     ) -> NDArray[np.uint8]:
         """The benchmark floor: the same mesh, a trivial shader, one RGBA8 readback."""
-        prog = self._trivial()
-        owned: list[Any] = []
-        try:
-            vbo = self._buffer(owned, scene.mesh.positions)
-            ibo = self._buffer(owned, scene.mesh.indices, np.uint32)
-            vao = self.ctx.vertex_array(
-                prog, [(vbo, "3f", "in_position")], index_buffer=ibo, index_element_size=4
-            )
-            owned.append(vao)
-            _write(prog, "u_mvp", _mat(scene.camera.projection @ scene.camera.view))
-            return self._draw(scene, vao, 1, owned, timings)[0]
-        finally:
-            # one GC policy (context_gc): dropping the last reference queues an object, and
-            # ctx.gc() releases it here, on the GL thread, before render returns
-            owned.clear()
-            self.ctx.gc()
+        with self._per_render() as owned:
+            return self._draw_floor(scene, owned, timings)
 
     def time_vertex_stage(self, scene: Scene, *, ubershader: bool, repeat: int) -> list[float]:
         """Seconds per vertex-stage pass (transform feedback, rasterizer discarded, no
         readback) over the scene's mesh: the cost that specialisation saves."""
-        import moderngl
 
-        key = shadergen.capture_key(shadergen.make_key(scene, (), uber=ubershader))
+        with self._per_render() as owned:
+            return self._time_vertex_stage(scene, ubershader, repeat, owned)
+
+    # ------------------------------------------------------------------------------ internals
+
+    @contextmanager
+    def _per_render(self) -> Iterator[list[Any]]:
+        """The one GC policy (context_gc) for per-render GL objects: they go in the yielded list
+        and are built by a function called inside the block, so that when the block ends the
+        list is the last reference; dropping it queues each object, and ctx.gc() releases them
+        on the GL thread before the caller returns."""
         owned: list[Any] = []
         try:
-            prog = self.cache.get(key, "capture")
-            _light_uniforms(prog, scene, key)
-            self._matrices(prog, scene)
-            vao = self._vertex_arrays(prog, scene, key, owned, indexed=False)
-            n = scene.mesh.vertex_count
-            out = self.ctx.buffer(reserve=n * (14 + 2 * len(key.texgens)) * 4)
-            owned.append(out)
-            self._tf_fbo.use()
-            times = []
-            for k in range(repeat + 1):
-                t0 = time.perf_counter()
-                vao.transform(out, mode=moderngl.POINTS, vertices=n)
-                self.ctx.finish()
-                if k:  # the first pass warms the driver
-                    times.append(time.perf_counter() - t0)
-            return times
+            yield owned
         finally:
             owned.clear()
             self.ctx.gc()
 
-    # ------------------------------------------------------------------------------ internals
+    def _draw_floor(
+        self, scene: Scene, owned: list[Any], timings: dict[str, float] | None
+    ) -> NDArray[np.uint8]:
+        prog = self._trivial()
+        vbo = self._buffer(owned, scene.mesh.positions)
+        ibo = self._buffer(owned, scene.mesh.indices, np.uint32)
+        vao = self.ctx.vertex_array(
+            prog, [(vbo, "3f", "in_position")], index_buffer=ibo, index_element_size=4
+        )
+        owned.append(vao)
+        _write(prog, "u_mvp", _mat(scene.camera.projection @ scene.camera.view))
+        return self._draw(scene, vao, 1, owned, timings)[0]
+
+    def _time_vertex_stage(
+        self, scene: Scene, ubershader: bool, repeat: int, owned: list[Any]
+    ) -> list[float]:
+        import moderngl
+
+        key = shadergen.capture_key(shadergen.make_key(scene, (), uber=ubershader))
+        prog = self.cache.get(key, "capture")
+        _light_uniforms(prog, scene, key)
+        self._matrices(prog, scene)
+        vao = self._vertex_arrays(prog, scene, key, owned, indexed=False)
+        n = scene.mesh.vertex_count
+        out = self.ctx.buffer(reserve=n * (14 + 2 * len(key.texgens)) * 4)
+        owned.append(out)
+        self._tf_fbo.use()
+        times = []
+        for k in range(repeat + 1):
+            t0 = time.perf_counter()
+            vao.transform(out, mode=moderngl.POINTS, vertices=n)
+            self.ctx.finish()
+            if k:  # the first pass warms the driver
+                times.append(time.perf_counter() - t0)
+        return times
 
     def _trivial(self) -> Any:
         if self._trivial_prog is None:
@@ -597,29 +607,29 @@ def _attach_detail(gpu: VertexResult, cpu: VertexResult) -> None:
 
 def probe_frame(renderer: GLRenderer) -> None:
     """Draw and read back a 1x1 frame: proof that the context renders (readiness)."""
+    with renderer._per_render() as owned:
+        _probe(renderer, owned)
+
+
+def _probe(renderer: GLRenderer, owned: list[Any]) -> None:
+    import moderngl
+
     ctx = renderer.ctx
     prog = renderer._trivial()
-    owned: list[Any] = []
-    try:
-        vbo = ctx.buffer(np.array([[-1, -1, 0], [3, -1, 0], [-1, 3, 0]], dtype="f4").tobytes())
-        rb = ctx.renderbuffer((1, 1), 4)
-        fbo = ctx.framebuffer(color_attachments=[rb])
-        vao = ctx.vertex_array(prog, [(vbo, "3f", "in_position")])
-        owned += [vbo, rb, fbo, vao]
-        _write(prog, "u_mvp", np.eye(4, dtype=np.float32))
-        fbo.use()
-        ctx.viewport = (0, 0, 1, 1)
-        fbo.clear(0.0, 0.0, 0.0, 0.0)
-        import moderngl
-
-        ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
-        vao.render(moderngl.TRIANGLES)
-        pixel = fbo.read(viewport=(0, 0, 1, 1), components=4)
-        if pixel != b"\xff\xff\xff\xff":
-            raise RuntimeError(f"the GL test frame came back as {pixel!r}, not white")
-    finally:
-        owned.clear()
-        ctx.gc()
+    vbo = ctx.buffer(np.array([[-1, -1, 0], [3, -1, 0], [-1, 3, 0]], dtype="f4").tobytes())
+    rb = ctx.renderbuffer((1, 1), 4)
+    fbo = ctx.framebuffer(color_attachments=[rb])
+    vao = ctx.vertex_array(prog, [(vbo, "3f", "in_position")])
+    owned += [vbo, rb, fbo, vao]
+    _write(prog, "u_mvp", np.eye(4, dtype=np.float32))
+    fbo.use()
+    ctx.viewport = (0, 0, 1, 1)
+    fbo.clear(0.0, 0.0, 0.0, 0.0)
+    ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+    vao.render(moderngl.TRIANGLES)
+    pixel = fbo.read(viewport=(0, 0, 1, 1), components=4)
+    if pixel != b"\xff\xff\xff\xff":
+        raise RuntimeError(f"the GL test frame came back as {pixel!r}, not white")
 
 
 __all__ = ["Frame", "GLRenderer", "eye_space", "probe_frame"]
