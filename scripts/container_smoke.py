@@ -22,8 +22,12 @@ import urllib.request
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+from service.readiness import wait_ready  # noqa: E402 - stdlib only, beside this script
+
 DOCKERFILE = ROOT / "docker" / "Dockerfile"
 ROOTFS = Path(os.environ.get("ROOTFS", "/var/tmp/toonlit-rootfs"))
+BASE = ROOTFS.with_name(ROOTFS.name + "-base")  # debootstrap's output, never modified
 MIRROR = os.environ.get("DEBIAN_MIRROR", "http://deb.debian.org/debian")
 
 
@@ -75,6 +79,13 @@ def mounts(on: bool) -> None:
             subprocess.run(["umount", "-R", "-l", str(target)], check=False)
 
 
+def mounted_under(path: Path) -> list[str]:
+    """Mount points at or below `path` (none may remain before it is deleted: /dev is bound)."""
+    prefix = str(path)
+    points = [line.split()[1] for line in Path("/proc/mounts").read_text().splitlines()]
+    return [m for m in points if m == prefix or m.startswith(prefix + "/")]
+
+
 def in_chroot(user: str, env: dict[str, str], script: str) -> list[str]:
     """A command running `script` in the root file system as `user`, with exactly `env`."""
     return [
@@ -105,14 +116,24 @@ def main() -> int:
     base = next(a for w, a in steps if w == "FROM")
     suite = base.split(":")[1].split("-")[0]
     t0 = time.monotonic()
-    if not (ROOTFS / "usr" / "bin").is_dir():
-        say(f"debootstrap {suite} ({base}) into {ROOTFS}")
+    # Like `docker build`, every run starts from the untouched base image: debootstrap once into
+    # BASE, then copy it afresh (replaying the RUN steps onto an earlier run's result fails,
+    # useradd first).
+    if not (BASE / "usr" / "bin").is_dir():
+        say(f"debootstrap {suite} ({base}) into {BASE}")
         run(
-            ["debootstrap", "--variant=minbase", suite, str(ROOTFS), MIRROR],
+            ["debootstrap", "--variant=minbase", suite, str(BASE), MIRROR],
             stdout=subprocess.DEVNULL,
         )
     else:
-        say(f"reusing the root file system in {ROOTFS}")
+        say(f"reusing the debootstrapped base in {BASE}")
+    mounts(False)
+    if busy := mounted_under(ROOTFS):
+        say(f"refusing to replace {ROOTFS}: still mounted there: {', '.join(busy)}")
+        return 1
+    if ROOTFS.exists():
+        shutil.rmtree(ROOTFS)
+    run(["cp", "-a", str(BASE), str(ROOTFS)])
     # the host's CA bundle lets pip reach the registry through this workplace's TLS proxy
     extra_env: dict[str, str] = {}
     host_ca = os.environ.get("PIP_CERT") or os.environ.get("SSL_CERT_FILE")
@@ -185,17 +206,10 @@ def main() -> int:
             in_chroot(user, env, f"cd {shlex.quote(workdir)} && exec {shlex.join(argv)}")
         )
         url = f"http://127.0.0.1:{port}"
-        deadline = time.monotonic() + 90
-        while True:
-            try:
-                with urllib.request.urlopen(url + "/readyz", timeout=2) as r:
-                    ready = json.loads(r.read())
-                    break
-            except OSError:
-                if proc.poll() is not None or time.monotonic() > deadline:
-                    say("the service did not become ready")
-                    return 1
-                time.sleep(0.5)
+        ready = wait_ready(url, proc, timeout=90, interval=0.5)
+        if ready is None:
+            say("the service did not become ready")
+            return 1
         say(f"ready: {ready}")
         scene = json.loads((ROOT / "service" / "demo" / "demo_scene.json").read_text())
         req = urllib.request.Request(

@@ -371,6 +371,7 @@ def http(repeat: int, requests: int = 1000, clients: int = 8) -> dict[str, Any]:
     from pathlib import Path
 
     from renderer.gl import GLRenderer
+    from service.readiness import wait_ready
     from service.render import render_document
 
     body = json.dumps(standard_scene_doc()).encode()
@@ -392,23 +393,10 @@ def http(repeat: int, requests: int = 1000, clients: int = 8) -> dict[str, Any]:
         return resp.status
 
     try:
-        deadline = time.monotonic() + 60
-        while True:
-            try:
-                probe = http.client.HTTPConnection("127.0.0.1", port, timeout=5)
-                probe.request("GET", "/readyz")
-                resp = probe.getresponse()
-                ready = resp.status == 200
-                info = json.loads(resp.read()) if ready else {}
-                gl_renderer, jit = info.get("gl_renderer", "?"), info.get("jit", "?")
-                probe.close()
-                if ready:
-                    break
-            except OSError:
-                pass
-            if proc.poll() is not None or time.monotonic() > deadline:
-                raise RuntimeError("toonlit serve did not become ready")
-            time.sleep(0.2)
+        info = wait_ready(f"http://127.0.0.1:{port}", proc, timeout=60)
+        if info is None:
+            raise RuntimeError("toonlit serve did not become ready")
+        gl_renderer, jit = info.get("gl_renderer", "?"), info.get("jit", "?")
 
         # one client, alternating with the in-process render so that drift hits both
         renderer = GLRenderer()

@@ -5,7 +5,6 @@ import os
 import socket
 import subprocess
 import sys
-import time
 import urllib.request
 from collections.abc import Iterator
 from pathlib import Path
@@ -13,6 +12,8 @@ from typing import Any
 
 import pytest
 from hypothesis import settings
+
+from service.readiness import wait_ready
 
 # CI runs the same examples every time (a red run must be reproducible); a developer's run
 # explores new ones.
@@ -78,16 +79,8 @@ def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
     )
     url = f"http://127.0.0.1:{port}"
     try:
-        deadline = time.monotonic() + 60
-        while True:
-            try:
-                with urllib.request.urlopen(url + "/readyz", timeout=2) as r:
-                    if r.status == 200:
-                        break
-            except OSError:
-                if proc.poll() is not None or time.monotonic() > deadline:
-                    pytest.fail(f"toonlit serve did not become ready: {log_path.read_text()}")
-                time.sleep(0.2)
+        if wait_ready(url, proc, timeout=60) is None:
+            pytest.fail(f"toonlit serve did not become ready: {log_path.read_text()}")
         yield url
     finally:
         proc.terminate()

@@ -69,3 +69,29 @@ def test_render_through_the_server_reports_bad_input(live_server: str, tmp_path:
     )
     assert r.returncode == 2
     assert "422" in r.stderr and "image.width" in r.stderr
+
+
+def test_readiness_wait_gives_up_when_the_server_exits() -> None:
+    """A server that dies while starting is reported at once, not after the whole timeout."""
+    import sys
+    import time
+
+    from service.readiness import wait_ready
+    from tests.conftest import free_port
+
+    proc = subprocess.Popen([sys.executable, "-c", "raise SystemExit(3)"])
+    t0 = time.monotonic()
+    assert wait_ready(f"http://127.0.0.1:{free_port()}", proc, timeout=30) is None
+    assert proc.returncode == 3 and time.monotonic() - t0 < 10
+
+
+def test_readiness_wait_returns_the_readyz_body(live_server: str) -> None:
+    from service.readiness import wait_ready
+
+    running = subprocess.Popen(["sleep", "30"])
+    try:
+        body = wait_ready(live_server, running, timeout=10)
+    finally:
+        running.kill()
+        running.wait()
+    assert body is not None and body["status"] == "ready" and body["gl_renderer"] and "jit" in body
