@@ -6,9 +6,11 @@ import asyncio
 import base64
 import io
 import json
+import os
 import time
 import zipfile
 from collections.abc import AsyncGenerator, AsyncIterator
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import asynccontextmanager
 from pathlib import Path
 from typing import Any
@@ -24,14 +26,16 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 from renderer import shadergen
 from renderer.gl import GLRenderer
 from renderer.gl.context import jit_mode
+from renderer.gl.draw import Frame
 from renderer.mesh import Mesh, MeshLimits, from_glb
+from renderer.scene import Scene as RenderScene
 from schemas import scene as doc
 from schemas.boundary import to_render_scene
 from schemas.parse import SceneInvalid, parse_scene
 from service import errors
 from service.errors import Problem
 from service.metrics import Metrics
-from service.render import STAGES, RenderResult, render_scene
+from service.render import STAGES, RenderResult, finish_render
 from service.settings import Settings, get_settings
 from service.worker import RenderWorker
 
@@ -293,12 +297,18 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         worker = RenderWorker(settings.queue_size, ubershader=settings.ubershader)
         app.state.worker = worker
+        # Decoding and encoding beside the GL thread: one thread a core is enough to overlap
+        # the draws, and fewer threads keep fewer malloc arenas resident.
+        app.state.cpu_pool = ThreadPoolExecutor(
+            max_workers=max(2, os.cpu_count() or 2), thread_name_prefix="toonlit-cpu"
+        )
         worker.start()
         await asyncio.get_running_loop().run_in_executor(None, worker.ready.wait, 30.0)
         try:
             yield
         finally:
             await asyncio.get_running_loop().run_in_executor(None, worker.stop)
+            app.state.cpu_pool.shutdown(wait=False, cancel_futures=True)
 
     app = FastAPI(
         title="toonlit",
@@ -341,15 +351,34 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         lambda: float(app.state.worker.contexts_created) if hasattr(app.state, "worker") else 0.0,
     )
 
-    async def run_job(request: Request, fn: Any) -> Any:
+    def timed_out() -> TimeoutError:
+        return TimeoutError(
+            f"the render took longer than the {settings.render_timeout:g} s timeout"
+        )
+
+    async def run_job(request: Request, fn: Any, deadline: float | None = None) -> Any:
+        """`fn(renderer)` on the GL thread, answered by `deadline` (perf_counter seconds;
+        default: render_timeout from now). Past it the job is abandoned if it has not started,
+        and finishes unseen if it has."""
+        if deadline is None:
+            deadline = time.perf_counter() + settings.render_timeout
         job = worker_of(request).submit(fn)
         try:
-            return await asyncio.wait_for(asyncio.wrap_future(job.future), settings.render_timeout)
+            remaining = max(deadline - time.perf_counter(), 0.0)
+            return await asyncio.wait_for(asyncio.wrap_future(job.future), remaining)
         except TimeoutError:
             job.abandoned = True
-            raise TimeoutError(
-                f"the render took longer than the {settings.render_timeout:g} s timeout"
-            ) from None
+            raise timed_out() from None
+
+    async def off_loop(request: Request, deadline: float, fn: Any, *args: Any) -> Any:
+        """`fn(*args)` in the CPU pool, answered by `deadline` (the thread finishes unseen)."""
+        remaining = max(deadline - time.perf_counter(), 0.0)
+        pool = request.app.state.cpu_pool
+        try:
+            future = asyncio.get_running_loop().run_in_executor(pool, fn, *args)
+            return await asyncio.wait_for(future, remaining)
+        except TimeoutError:
+            raise timed_out() from None
 
     @app.post(
         "/v1/render",
@@ -426,15 +455,21 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         check_limits(document, settings)
         parse_ms = (time.perf_counter() - t0) * 1e3
 
-        def job(renderer: GLRenderer) -> RenderResult:
-            t1 = time.perf_counter()
+        def decode() -> RenderScene:
             mesh: Mesh | None = (
                 from_glb(glb, limits=limits, source="mesh") if glb is not None else None
             )
-            scene = to_render_scene(document, limits=limits, mesh=mesh)
-            return render_scene(scene, renderer, parse_ms + (time.perf_counter() - t1) * 1e3)
+            return to_render_scene(document, limits=limits, mesh=mesh)
 
-        result: RenderResult = await run_job(request, job)
+        # Only the draw runs on the GL thread: mesh decoding before it and PNG encoding after
+        # it run in the thread pool, so they overlap other requests' draws. One timeout covers
+        # all three.
+        t1 = time.perf_counter()
+        deadline = t1 + settings.render_timeout
+        scene = await off_loop(request, deadline, decode)
+        decode_ms = parse_ms + (time.perf_counter() - t1) * 1e3
+        frame: Frame = await run_job(request, lambda renderer: renderer.render(scene), deadline)
+        result = await off_loop(request, deadline, finish_render, scene, frame, decode_ms)
         for stage, ms in result.timings_ms.items():
             metrics.observe(
                 "toonlit_stage_seconds", "render latency by stage", ms / 1e3, stage=stage

@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from renderer.gl import GLRenderer
+from renderer.gl.draw import Frame
 from renderer.gx.evaluate import dump
 from renderer.images import encode_png
 from renderer.mesh import Mesh, MeshLimits
@@ -42,7 +43,12 @@ def thread_renderer() -> GLRenderer:
 
 
 def render_scene(scene: RenderScene, renderer: GLRenderer, decode_ms: float = 0.0) -> RenderResult:
-    frame = renderer.render(scene)
+    return finish_render(scene, renderer.render(scene), decode_ms)
+
+
+def finish_render(scene: RenderScene, frame: Frame, decode_ms: float = 0.0) -> RenderResult:
+    """PNG encoding and the dump: no GL, so the service runs them off the GL thread, where
+    they overlap the next request's draw."""
     t0 = time.perf_counter()
     images = {name: encode_png(pixels) for name, pixels in frame.images.items()}
     timings = {"decode": decode_ms, **frame.timings_ms, "encode": (time.perf_counter() - t0) * 1e3}

@@ -601,9 +601,11 @@ def test_render_past_the_timeout_answers_503_and_the_worker_carries_on() -> None
         assert r.status_code == 503 and "timeout" in r.json()["detail"]
         assert r.headers["retry-after"]
         c.app.state.settings  # noqa: B018 - the app keeps serving
+    # the CPU shades every pixel of this one: hundreds of ms, far past 50 ms on any machine
+    slow = {**big, "accuracy": "reference", "lighting_rate": "pixel"}
     with TestClient(create_app(Settings(render_timeout=0.05))) as c:
         worker = c.app.state.worker
-        assert post(c, big).status_code == 503
+        assert post(c, slow).status_code == 503
         done = worker.jobs_done
         ok = None
         for _ in range(50):  # the worker finishes the abandoned job, then serves small ones
@@ -651,12 +653,40 @@ def test_internal_errors_hide_the_trace(monkeypatch: pytest.MonkeyPatch) -> None
     def boom(*a: Any, **k: Any) -> Any:
         raise RuntimeError("secret internals /home/x/y.py line 3")
 
-    monkeypatch.setattr(app_module, "render_scene", boom)
+    monkeypatch.setattr(app_module, "finish_render", boom)
     with TestClient(create_app(Settings()), raise_server_exceptions=False) as c:
         r = post(c, SMALL)
         assert r.status_code == 500
         assert r.headers["content-type"] == "application/problem+json"
         assert "secret" not in r.text and "Traceback" not in r.text
+
+
+def test_only_the_draw_runs_on_the_gl_thread(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Decoding and encoding run in the thread pool, so they overlap other requests' draws."""
+    import service.app as app_module
+
+    threads: dict[str, list[str]] = {"decode": [], "encode": []}
+
+    def spy(stage: str, real: Any) -> Any:
+        def wrapped(*a: Any, **k: Any) -> Any:
+            threads[stage].append(threading.current_thread().name)
+            return real(*a, **k)
+
+        return wrapped
+
+    monkeypatch.setattr(app_module, "to_render_scene", spy("decode", app_module.to_render_scene))
+    monkeypatch.setattr(app_module, "finish_render", spy("encode", app_module.finish_render))
+    with TestClient(create_app(Settings())) as c:
+        r = post(c, SMALL)
+        assert r.status_code == 200 and r.content.startswith(b"\x89PNG")
+        jobs = c.app.state.worker.jobs_done  # type: ignore[attr-defined]
+        # not a PNG: refused while decoding, before any GL work is queued
+        bad = {**SMALL, "textures": [{"png": base64.b64encode(b"GIF89a....").decode()}]}
+        r = post(c, bad)
+        assert r.status_code == 422 and "textures" in r.text, r.text
+        assert c.app.state.worker.jobs_done == jobs  # type: ignore[attr-defined]
+    assert threads["decode"] and threads["encode"]
+    assert all(t.startswith("toonlit-cpu") for t in threads["decode"] + threads["encode"])
 
 
 def test_metrics_text_format() -> None:
