@@ -24,7 +24,6 @@ from starlette.formparsers import MultiPartParser
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from renderer import shadergen
-from renderer.gl import GLRenderer
 from renderer.gl.context import jit_mode
 from renderer.gl.draw import Frame
 from renderer.mesh import Mesh, MeshLimits, from_glb
@@ -512,10 +511,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def shader(request: Request) -> JSONResponse:
         document, glb = await parse_request(request, settings)
 
-        def job(renderer: GLRenderer) -> dict[str, Any]:
+        def job() -> dict[str, Any]:  # generation touches no GL: the GL thread is not needed
             mesh = from_glb(glb, limits=limits, source="mesh") if glb is not None else None
             scene = to_render_scene(document, limits=limits, mesh=mesh)
-            key = shadergen.make_key(scene, uber=renderer.ubershader)
+            key = shadergen.make_key(scene, uber=settings.ubershader)
             src = shadergen.generate(key)
             capture = shadergen.generate(shadergen.capture_key(key))
             return {
@@ -528,7 +527,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 "varyings": list(capture.varyings),
             }
 
-        return JSONResponse(await run_job(request, job))
+        deadline = time.perf_counter() + settings.render_timeout
+        return JSONResponse(await off_loop(request, deadline, job))
 
     @app.get("/healthz", summary="The process is alive (touches no GL)")
     async def healthz() -> dict[str, str]:

@@ -143,6 +143,15 @@ def test_shader_endpoint(client: TestClient) -> None:
     assert data["varyings"][:2] == ["v_position", "v_normal"]
 
 
+def test_shader_endpoint_follows_the_ubershader_setting() -> None:
+    with TestClient(create_app(Settings(ubershader=True))) as c:
+        jobs = c.app.state.worker.jobs_done  # type: ignore[attr-defined]
+        data = c.post("/v1/shader", json=SMALL).json()
+        assert c.app.state.worker.jobs_done == jobs  # type: ignore[attr-defined]  # no GL work
+    assert data["key"]["channels"][0]["material_source"] == "uber"
+    assert "u_mask" in data["vertex"]
+
+
 def test_health_readiness_metrics(client: TestClient) -> None:
     assert client.get("/healthz").json() == {"status": "ok"}
     ready = client.get("/readyz")
