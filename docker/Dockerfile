@@ -25,8 +25,10 @@ RUN apt-get update -qq && apt-get install -y -qq --no-install-recommends ca-cert
     && VENV=/opt/toonlit/venv bash scripts/setup.sh \
     && rm -rf /var/lib/apt/lists/* /root/.cache
 
+# ~/.cache holds Mesa's compiled shaders; compose and k8s mount a volume there, so a shader
+# the driver compiled in an earlier container costs about 1 ms instead of a fresh compile
 RUN useradd --create-home --uid 10001 --shell /usr/sbin/nologin toonlit \
-    && mkdir -p /data && chown toonlit /data
+    && mkdir -p /data /home/toonlit/.cache && chown toonlit /data /home/toonlit/.cache
 ENV PATH=/opt/toonlit/venv/bin:$PATH
 USER toonlit
 WORKDIR /data

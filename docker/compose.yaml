@@ -11,6 +11,9 @@ services:
     environment:
       TOONLIT_QUEUE_SIZE: "32"
       TOONLIT_RENDER_TIMEOUT: "60"
+    volumes:
+      # Mesa's on-disk shader cache outlives the container: a key compiled before costs ~1 ms
+      - mesa-shader-cache:/home/toonlit/.cache
     healthcheck:
       test: ["CMD", "curl", "-fsS", "http://127.0.0.1:8000/readyz"]
       interval: 15s
@@ -21,3 +24,5 @@ services:
     #   resources:
     #     reservations:
     #       devices: [{driver: nvidia, count: 1, capabilities: [gpu, graphics]}]
+volumes:
+  mesa-shader-cache: {}

@@ -26,6 +26,7 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 from renderer import shadergen
 from renderer.gl.context import jit_mode
 from renderer.gl.draw import Frame
+from renderer.images import decode_image, encode_png
 from renderer.mesh import Mesh, MeshLimits, from_glb
 from renderer.scene import Scene as RenderScene
 from schemas import scene as doc
@@ -287,6 +288,10 @@ class MetricsMiddleware:
 # ------------------------------------------------------------------------------------ app
 
 
+def warm_codecs() -> None:
+    decode_image(encode_png(np.zeros((1, 1, 4), np.uint8)), ("warm-up",))
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or get_settings()
     metrics = Metrics()
@@ -302,7 +307,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             max_workers=max(2, os.cpu_count() or 2), thread_name_prefix="toonlit-cpu"
         )
         worker.start()
-        await asyncio.get_running_loop().run_in_executor(None, worker.ready.wait, 30.0)
+        loop = asyncio.get_running_loop()
+        # OpenImageIO loads its PNG plugin on first use (about 30 ms): pay it at start-up,
+        # beside the GL context's creation, rather than in the first request
+        await loop.run_in_executor(app.state.cpu_pool, warm_codecs)
+        await loop.run_in_executor(None, worker.ready.wait, 30.0)
         try:
             yield
         finally:

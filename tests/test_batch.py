@@ -283,6 +283,14 @@ def test_kubernetes_manifests_match_the_image() -> None:
     assert c["resources"]["requests"]["cpu"] and c["resources"]["requests"]["memory"]
     compose = yaml.safe_load((ROOT / "docker" / "compose.yaml").read_text())
     assert compose["services"]["toonlit"]["image"] == image
+    # Mesa's shader cache: both mount a volume on the directory the image makes for its user
+    cache = "/home/toonlit/.cache"
+    assert re.search(rf"mkdir -p [^\n]*{cache}[^\n]*&& chown toonlit [^\n]*{cache}", d["text"])
+    assert f"mesa-shader-cache:{cache}" in compose["services"]["toonlit"]["volumes"]
+    assert "mesa-shader-cache" in compose["volumes"]
+    (mount,) = c["volumeMounts"]
+    (volume,) = deployment["spec"]["template"]["spec"]["volumes"]
+    assert mount["mountPath"] == cache and mount["name"] == volume["name"] and "emptyDir" in volume
 
 
 def test_the_indexed_job_passes_its_shards_to_batch() -> None:

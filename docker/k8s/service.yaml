@@ -25,6 +25,9 @@ spec:
           env:
             - {name: TOONLIT_QUEUE_SIZE, value: "32"}
             - {name: TOONLIT_RENDER_TIMEOUT, value: "60"}
+          volumeMounts:
+            # Mesa's on-disk shader cache, kept across container restarts within the pod
+            - {name: mesa-shader-cache, mountPath: /home/toonlit/.cache}
           readinessProbe:
             httpGet: {path: /readyz, port: http}
             initialDelaySeconds: 2
@@ -37,6 +40,8 @@ spec:
             # one GL worker renders at a time: one core renders, one serves HTTP and encodes
             requests: {cpu: "2", memory: 1Gi}
             limits: {cpu: "2", memory: 2Gi}
+      volumes:
+        - {name: mesa-shader-cache, emptyDir: {}}
 ---
 apiVersion: v1
 kind: Service
