@@ -154,3 +154,31 @@ def test_dump_names_the_texgen_of_each_texel_list(tmp_path: Path) -> None:
     dump = json.loads((tmp_path / "vertices.json").read_text())
     assert dump["texel_texgens"] == [1] and len(dump["texels"]) == 1
     assert len(dump["texcoords"]) == 2
+
+
+@pytest.mark.parametrize("accuracy", ["hardware", "fast"])
+def test_the_jit_mode_changes_speed_not_output(tmp_path: Path, accuracy: str) -> None:
+    """llvmpipe's two JIT modes (a process-wide switch) give the same bytes: images and dump."""
+    doc = json.loads((EXAMPLES / "eight_lights_knot.json").read_text())
+    doc["accuracy"] = accuracy
+    scene = tmp_path / "scene.json"
+    scene.write_text(json.dumps(doc))
+    exe = Path(sys.executable).parent / "toonlit"
+    base = {
+        k: v for k, v in os.environ.items() if k not in ("GALLIVM_PERF", "TOONLIT_JIT_OPTIMISE")
+    }
+    outs = {}
+    for mode, extra in (("nopt", {}), ("optimising", {"TOONLIT_JIT_OPTIMISE": "1"})):
+        out = tmp_path / mode
+        r = subprocess.run(
+            [str(exe), "render", str(scene), "--out", str(out)],
+            capture_output=True,
+            text=True,
+            cwd=ROOT,
+            timeout=300,
+            env={**base, **extra},
+        )
+        assert r.returncode == 0, r.stderr
+        outs[mode] = {p.name: p.read_bytes() for p in sorted(out.iterdir())}
+    assert "final.png" in outs["nopt"] and "vertices.json" in outs["nopt"]
+    assert outs["nopt"] == outs["optimising"]
