@@ -95,3 +95,23 @@ def test_readiness_wait_returns_the_readyz_body(live_server: str) -> None:
         running.kill()
         running.wait()
     assert body is not None and body["status"] == "ready" and body["gl_renderer"] and "jit" in body
+
+
+def test_concurrent_requests_get_the_same_bytes_as_one_at_a_time(live_server: str) -> None:
+    """Frames overlap in flight (draw on the GL thread, encode in the pool): each answer must
+    still be exactly its own scene's image."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    scenes = [
+        json.loads((ROOT / "service" / "demo" / "demo_scene.json").read_text()),
+        json.loads((EXAMPLES / "spot_presets.json").read_text()),
+        json.loads((EXAMPLES / "eight_lights_knot.json").read_text()),
+    ]
+    for s in scenes:
+        s["image"] = {**s.get("image", {}), "width": 128, "height": 128}
+    alone = [post_scene(live_server, s)[0] for s in scenes]
+    assert len(set(alone)) == len(scenes)  # three different images
+    order = [k % len(scenes) for k in range(24)]
+    with ThreadPoolExecutor(max_workers=8) as pool:
+        answers = list(pool.map(lambda k: post_scene(live_server, scenes[k])[0], order))
+    assert answers == [alone[k] for k in order]
