@@ -117,7 +117,36 @@ def test_uploading_the_duck_renders_the_duck(page: Any, assets: Path) -> None:
     pixels = final_pixels(page)
     background = pixels[0, 0]
     assert np.any(pixels != background, axis=2).mean() > 0.05  # the duck covers the frame
-    assert page.evaluate("window.toonlit.state.scene.mesh.glb.length") > 1000
+    # the model travels as a multipart part, not as base64 inside the scene
+    assert page.evaluate("window.toonlit.state.scene.mesh") is None
+    assert page.evaluate("window.toonlit.state.meshFile.name") == "Duck.glb"
+    curl = page.evaluate("window.toonlit.curlCommand()")
+    assert "-F 'mesh=@Duck.glb;type=model/gltf-binary'" in curl and len(curl) < 10_000
+    assert "--form-string 'scene={" in curl
+    assert page.locator("#mesh-panel select").first.input_value() == "uploaded Duck.glb"
+
+
+def test_the_copied_multipart_curl_command_renders_the_same_duck(
+    page: Any, assets: Path, tmp_path: Path
+) -> None:
+    """Run the page's own curl command beside the .glb: it answers the image the page shows."""
+
+    import subprocess
+
+    seq = page.evaluate("Number(document.body.dataset.rendered)")
+    page.set_input_files("input[type=file]", str(assets / "Duck.glb"))
+    wait_rendered(page, seq)
+    shutil.copy(assets / "Duck.glb", tmp_path / "Duck.glb")
+    curl = page.evaluate("window.toonlit.curlCommand()")
+    subprocess.run(["bash", "-c", curl], cwd=tmp_path, check=True, timeout=120)
+    png = (tmp_path / "final.png").read_bytes()
+    assert np.array_equal(decode_image(png, ("curl",), max_size=4096), final_pixels(page))
+    # the downloaded scene stands on its own: the model is embedded in it
+    with page.expect_download() as info:
+        page.click("#download-json")
+    path = tmp_path / "scene.json"
+    info.value.save_as(path)
+    assert len(json.loads(path.read_text())["mesh"]["glb"]) > 1000
 
 
 def test_an_invalid_value_shows_the_api_message_at_its_field(page: Any) -> None:

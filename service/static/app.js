@@ -27,6 +27,10 @@ const state = {
   timer: null,
   lastImages: {},
   lastVertices: null,
+  // An uploaded .glb travels as its own multipart part, not as base64 in the scene: requests
+  // stay a third smaller and "Copy as curl" names the file instead of inlining it.
+  meshFile: null, // File
+  meshBase64: null, // for "Download scene JSON" only, so that the file stands on its own
 };
 
 // ------------------------------------------------------------------------------- paths
@@ -147,15 +151,18 @@ function buildMesh() {
   const panel = document.getElementById("mesh-panel");
   panel.replaceChildren();
   const mesh = state.scene.mesh || {};
-  const kind = mesh.builtin ? mesh.builtin : mesh.glb ? "uploaded .glb" : mesh.gltf ? "glTF JSON" : mesh.arrays ? "arrays" : "sphere";
+  const kind = state.meshFile ? `uploaded ${state.meshFile.name}` : mesh.builtin ? mesh.builtin : mesh.glb ? "uploaded .glb" : mesh.gltf ? "glTF JSON" : mesh.arrays ? "arrays" : "sphere";
   const options = ["sphere", "torus", "knot", "cube"];
   if (!options.includes(kind)) options.push(kind);
   const sel = el("select", { "data-loc": "mesh", on: { change: (e) => {
-    if (["sphere", "torus", "knot", "cube"].includes(e.target.value)) state.scene.mesh = { builtin: e.target.value, detail: 3 };
+    if (["sphere", "torus", "knot", "cube"].includes(e.target.value)) {
+      state.scene.mesh = { builtin: e.target.value, detail: 3 };
+      state.meshFile = state.meshBase64 = null;
+    }
     changed(true);
   } } }, ...options.map((o) => el("option", { value: o, text: o, selected: o === kind })));
   panel.append(row("Mesh", sel, ["mesh"]));
-  if (mesh.builtin) panel.append(row("Detail", numberInput(["mesh", "detail"], 3, { int: true, step: 1 }), ["mesh", "detail"]));
+  if (mesh.builtin && !state.meshFile) panel.append(row("Detail", numberInput(["mesh", "detail"], 3, { int: true, step: 1 }), ["mesh", "detail"]));
   const file = el("input", { type: "file", accept: ".glb,model/gltf-binary", on: { change: uploadGlb } });
   panel.append(row("Upload .glb", file, ["mesh", "glb"]));
   const cam = state.scene.camera || {};
@@ -172,8 +179,9 @@ function uploadGlb(e) {
   if (!f) return;
   const reader = new FileReader();
   reader.onload = () => {
-    const b64 = reader.result.split(",", 2)[1];
-    state.scene.mesh = { glb: b64 };
+    state.meshFile = f;
+    state.meshBase64 = reader.result.split(",", 2)[1];
+    delete state.scene.mesh; // the multipart mesh part carries it
     delete state.scene.camera; // let the service frame the new model
     state.orbit.target = [0, 0, 0];
     setStatus(`loaded ${f.name} (${f.size} bytes)`);
@@ -450,25 +458,30 @@ async function render() {
   setStatus("rendering…");
   document.body.dataset.rendering = "1";
   try {
-    const resp = await fetch("/v1/render", {
-      method: "POST",
-      headers: { "Content-Type": "application/json", Accept: "application/json" },
-      body: JSON.stringify(requestScene()),
-      signal: controller.signal,
-    });
+    let body = JSON.stringify(requestScene());
+    const headers = { Accept: "application/json" };
+    if (state.meshFile) {
+      const form = new FormData();
+      form.append("scene", body);
+      form.append("mesh", new Blob([state.meshFile], { type: "model/gltf-binary" }), state.meshFile.name);
+      body = form; // the browser sets the multipart Content-Type with its boundary
+    } else {
+      headers["Content-Type"] = "application/json";
+    }
+    const resp = await fetch("/v1/render", { method: "POST", headers, body, signal: controller.signal });
     const timing = resp.headers.get("Server-Timing");
-    const body = await resp.json();
+    const answer = await resp.json();
     if (seq !== state.seq) return;
-    if (!resp.ok) { showProblem(body); setStatus(`${resp.status} ${body.title}`); return; }
+    if (!resp.ok) { showProblem(answer); setStatus(`${resp.status} ${answer.title}`); return; }
     clearErrors();
-    showImages(body.images);
-    state.lastVertices = body.vertices;
-    drawHistogram(body.vertices);
-    document.getElementById("shader-key").textContent = JSON.stringify(JSON.parse(body.shader_key), null, 1);
+    showImages(answer.images);
+    state.lastVertices = answer.vertices;
+    drawHistogram(answer.vertices);
+    document.getElementById("shader-key").textContent = JSON.stringify(JSON.parse(answer.shader_key), null, 1);
     showTimings(timing);
     const text = JSON.stringify(state.scene, null, 1);
     if (text.length < 200000) document.getElementById("scene-json").value = text;
-    setStatus(`rendered ${body.vertices ? body.vertices.count + " vertices" : ""}`);
+    setStatus(`rendered ${answer.vertices ? answer.vertices.count + " vertices" : ""}`);
     document.body.dataset.rendered = String(seq);
   } catch (err) {
     if (err.name === "AbortError") return;
@@ -568,9 +581,20 @@ function drawHistogram(vertices) {
 function shellQuote(text) { return `'${text.replace(/'/g, "'\\''")}'`; }
 
 function curlCommand() {
-  const scene = state.scene;
+  const scene = JSON.stringify(state.scene);
   const url = `${location.origin}/v1/render`;
-  return `curl -s -X POST ${url} -H 'Content-Type: application/json' -H 'Accept: image/png' -d ${shellQuote(JSON.stringify(scene))} -o final.png`;
+  if (state.meshFile) {
+    // run it beside the .glb; --form-string passes the JSON literally (no @ or ; parsing)
+    const mesh = shellQuote(`mesh=@${state.meshFile.name};type=model/gltf-binary`);
+    return `curl -s -X POST ${url} -H 'Accept: image/png' --form-string ${shellQuote(`scene=${scene}`)} -F ${mesh} -o final.png`;
+  }
+  return `curl -s -X POST ${url} -H 'Content-Type: application/json' -H 'Accept: image/png' -d ${shellQuote(scene)} -o final.png`;
+}
+
+function sceneForDownload() {
+  const scene = JSON.parse(JSON.stringify(state.scene));
+  if (state.meshFile) scene.mesh = { glb: state.meshBase64 }; // a scene file stands on its own
+  return scene;
 }
 
 async function copyCurl() {
@@ -585,7 +609,7 @@ async function copyCurl() {
 }
 
 function downloadJson() {
-  const blob = new Blob([JSON.stringify(state.scene, null, 1)], { type: "application/json" });
+  const blob = new Blob([JSON.stringify(sceneForDownload(), null, 1)], { type: "application/json" });
   const a = el("a", { href: URL.createObjectURL(blob), download: "scene.json" });
   document.body.append(a);
   a.click();
@@ -599,6 +623,7 @@ function applyJson() {
     const scene = JSON.parse(document.getElementById("scene-json").value);
     if (typeof scene !== "object" || scene === null || Array.isArray(scene)) throw new Error("a scene is a JSON object");
     state.scene = scene;
+    if (scene.mesh) state.meshFile = state.meshBase64 = null; // the pasted scene names its mesh
   } catch (err) {
     box.textContent = `not a scene: ${err.message}`;
     return;
