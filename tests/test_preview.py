@@ -256,3 +256,43 @@ def test_rapid_changes_are_debounced_into_one_render(page: Any) -> None:
     wait_rendered(page, seq)
     assert len(seen) == 1  # ten edits within the debounce window: one request
     assert page.evaluate("window.toonlit.state.scene.lights[0].color.slice(0, 3)") == [180, 128, 64]
+
+
+def test_explicit_stage_ops_are_edited_field_by_field(page: Any, live_server: str) -> None:
+    """The demo's stage 1 has explicit colour and alpha ops: each field can be changed or handed
+    back to the preset, and the page's image is what the API renders for the edited scene."""
+    page.click("summary:has-text('Stages')")
+    stage1 = page.locator("#stages-panel fieldset").nth(1)
+    colour_c = stage1.get_by_label("Colour c")
+    assert colour_c.input_value() == "raster_alpha"  # shown as given
+    before = final_pixels(page)
+    seq = page.evaluate("Number(document.body.dataset.rendered)")
+    colour_c.select_option("zero")  # no highlight: out = a = the ramp colour
+    seq = wait_rendered(page, seq)
+    scene = page.evaluate("window.toonlit.state.scene")
+    assert scene["stages"][1]["color"] == {"a": "prev", "b": "konst", "c": "zero", "d": "zero"}
+    after = final_pixels(page)
+    assert np.any(before != after, axis=2).mean() > 0.001
+    direct = decode_image(post_scene(live_server, scene)[0], ("direct",), max_size=4096)
+    assert np.array_equal(after, direct)
+    # back to the preset: the field is dropped, the rest of the op kept
+    page.locator("#stages-panel fieldset").nth(1).get_by_label("Colour c").select_option("(preset)")
+    seq = wait_rendered(page, seq)
+    assert page.evaluate("window.toonlit.state.scene.stages[1].color") == {
+        "a": "prev",
+        "b": "konst",
+        "d": "zero",
+    }
+    # stage 0 has no explicit op: one field makes one, and handing it back removes the op
+    stage0 = page.locator("#stages-panel fieldset").nth(0)
+    stage0.locator("summary:has-text('Alpha op')").click()
+    alpha_d = stage0.get_by_label("Alpha d")
+    options = alpha_d.locator("option").all_inner_texts()
+    assert "one" in options and "prev_alpha" not in options  # colour-op inputs are not offered
+    alpha_d.select_option("one")
+    seq = wait_rendered(page, seq)
+    assert page.evaluate("window.toonlit.state.scene.stages[0].alpha") == {"d": "one"}
+    stage0 = page.locator("#stages-panel fieldset").nth(0)
+    stage0.get_by_label("Alpha d").select_option("(preset)")
+    wait_rendered(page, seq)
+    assert page.evaluate("'alpha' in window.toonlit.state.scene.stages[0]") is False

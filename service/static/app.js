@@ -10,6 +10,10 @@ const SPOT_FNS = ["off", "flat", "cos", "cos2", "sharp", "ring1", "ring2"];
 const DIST_FNS = ["off", "gentle", "medium", "steep"];
 const CHANNELS = ["color0", "alpha0", "color1", "alpha1"];
 const PRESETS = ["modulate", "replace", "passclr", "decal", "blend"];
+// A stage op's inputs (semantics.md section 8); the *_alpha ones are colour-op only.
+const STAGE_INPUTS = ["prev", "texture", "raster", "konst", "one", "half", "zero"];
+const COLOUR_ONLY_INPUTS = ["prev_alpha", "texture_alpha", "raster_alpha", "konst_alpha"];
+const FROM_PRESET = "(preset)";
 const CLASSIC_RAMPS = {
   "2 bands": [[60, 60, 90], [255, 250, 240]],
   "3 bands, warm": [[70, 30, 50], [200, 100, 80], [255, 225, 190]],
@@ -362,14 +366,47 @@ function buildStages() {
     fs.append(row("Texgen", numberInput([...p, "texgen"], 0, { int: true, step: 1 }), [...p, "texgen"]));
     fs.append(row("Texture", numberInput([...p, "texture"], 0, { int: true, step: 1 }), [...p, "texture"]));
     fs.append(row("Raster", selectInput([...p, "raster"], ["pair0", "pair1", "none"], "pair0"), [...p, "raster"]));
-    if (st.color || st.alpha) fs.append(el("p", { class: "hint", text: "Explicit colour/alpha ops are kept as given." }));
+    fs.append(opEditor(p, "color"), opEditor(p, "alpha"));
     fs.append(colourInput([...p, "konst"], [255, 255, 255, 255], "Konst"));
     fs.append(el("span", { class: "error", "data-error-for": locKey(p) }));
     fs.append(button(`Remove stage ${s}`, () => { state.scene.stages.splice(s, 1); changed(true); }));
     panel.append(fs);
   });
+  panel.append(el("p", { class: "hint", text: "Each op: out = clamp(scale × (d + (1−c)·a + c·b + bias), 0, 1). A field at (preset) takes the preset's value." }));
   panel.append(button("Add stage", () => { state.scene.stages.push({ preset: "modulate" }); changed(true); }, { disabled: state.scene.stages.length >= 8 }));
   panel.append(el("span", { class: "error", "data-error-for": "stages" }));
+}
+
+/** One field of a stage op: "(preset)" leaves it to the preset (an explicit op overrides the
+ * preset field by field), and an op with no field left is dropped. */
+function opField(path, options, label) {
+  const v = getAt(state.scene, path);
+  const shown = v === undefined || v === null ? FROM_PRESET : String(v);
+  const numeric = typeof options[0] === "number";
+  const sel = el("select", { "data-loc": locKey(path), on: { change: (e) => {
+    if (e.target.value === FROM_PRESET) {
+      deleteAt(state.scene, path);
+      const op = getAt(state.scene, path.slice(0, -1));
+      if (op && Object.keys(op).length === 0) deleteAt(state.scene, path.slice(0, -1));
+    } else {
+      setAt(state.scene, path, numeric ? Number(e.target.value) : e.target.value);
+    }
+    changed(true);
+  } } }, ...[FROM_PRESET, ...options].map((o) => el("option", { value: String(o), text: String(o), selected: String(o) === shown })));
+  return row(label, sel, path);
+}
+
+function opEditor(p, which) {
+  const name = which === "color" ? "Colour" : "Alpha";
+  const op = getAt(state.scene, [...p, which]);
+  const box = el("details", { class: "op", open: op ? true : undefined },
+    el("summary", { text: `${name} op${op ? "" : " (the preset's)"}` }));
+  const inputs = which === "color" ? [...STAGE_INPUTS, ...COLOUR_ONLY_INPUTS] : STAGE_INPUTS;
+  for (const f of ["a", "b", "c", "d"]) box.append(opField([...p, which, f], inputs, `${name} ${f}`));
+  box.append(opField([...p, which, "bias"], [0, 0.5, -0.5], `${name} bias`));
+  box.append(opField([...p, which, "scale"], [0.5, 1, 2, 4], `${name} scale`));
+  box.append(el("span", { class: "error", "data-error-for": locKey([...p, which]) }));
+  return box;
 }
 
 function buildImage() {
