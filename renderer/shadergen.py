@@ -461,7 +461,10 @@ def _sample_function(key: ShaderKey, t: TextureKey) -> str:
     name = f"sample{t.index}"
     if key.accuracy == "fast":
         # the GPU's own sampler (filter and wrap set on the sampler object)
-        if t.wrap == "mirror":  # moderngl has no mirrored wrap: fold the coordinate instead
+        # moderngl has no mirrored wrap: fold the coordinate and clamp. Without mipmaps that is
+        # GL's mirrored repeat exactly, linear filtering included, as both repeat the edge
+        # texel at a fold (tests/test_gl.py::test_fast_mirror_wrap_is_gls_mirrored_repeat)
+        if t.wrap == "mirror":
             return f"vec4 {name}(vec2 st) {{ return texture(u_tex{t.index}, 1.0 - abs(mod(st, 2.0) - 1.0)); }}\n"
         return f"vec4 {name}(vec2 st) {{ return texture(u_tex{t.index}, st); }}\n"
     wrap = f"wrap_{t.wrap}"

@@ -300,3 +300,29 @@ def test_frame_images_are_top_down(gl: GLRenderer) -> None:
     # looking down past the cube, it sits in the upper part of the frame: row 0 is the top
     assert covered[:8].sum() > covered[8:].sum()
     assert not img.flags.writeable  # a view of the readback, not a copy
+
+
+def test_fast_mirror_wrap_is_gls_mirrored_repeat(gl: GLRenderer) -> None:
+    """Fast accuracy samples with GL's own mirrored repeat, linear filtering included: mirroring
+    a ramp T over s is exactly repeating [T, reversed T] over s / 2 (the texel indices and the
+    blend weights agree, and halving s is exact in binary)."""
+    ramp = [[30, 60, 200, 255], [220, 40, 40, 255], [40, 200, 60, 255], [250, 250, 90, 255]]
+
+    def scene(wrap: str, row: list[list[int]], scale: float) -> Any:
+        return build(
+            {
+                "mesh": {"builtin": "torus", "detail": 4},
+                "image": {"width": 96, "height": 96},
+                "accuracy": "fast",
+                "texgens": [{"source": "uv0", "matrix": [[3 * scale, 0, -scale], [0, 0, 0.5]]}],
+                "textures": [{"rows": [row], "filter": "linear", "wrap": wrap}],
+                "stages": [{"preset": "replace", "raster": "none"}],
+                "outputs": {"images": ["final"], "vertices": False},
+            }
+        )
+
+    mirrored = gl.render(scene("mirror", ramp, 1.0)).images["final"]
+    doubled = gl.render(scene("repeat", ramp + ramp[::-1], 0.5)).images["final"]
+    covered = mirrored[:, :, 3] > 0
+    assert covered.mean() > 0.2
+    np.testing.assert_array_equal(mirrored, doubled)

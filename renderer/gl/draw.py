@@ -286,8 +286,8 @@ class GLRenderer:
                 gl_tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
             else:
                 gl_tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
-            # hardware accuracy fetches texels itself; fast uses the sampler (mirror is folded
-            # into the coordinate by the shader, as moderngl offers no mirrored wrap)
+            # hardware accuracy fetches texels itself; fast uses the sampler (mirror: the shader
+            # folds the coordinate onto a clamped sampler, see shadergen._sample_function)
             gl_tex.repeat_x = gl_tex.repeat_y = fast and tk.wrap == "repeat"
             gl_tex.use(unit)
             _set(prog, f"u_tex{tk.index}", unit)
