@@ -199,7 +199,6 @@ class GLRenderer:
     def time_vertex_stage(self, scene: Scene, *, ubershader: bool, repeat: int) -> list[float]:
         """Seconds per vertex-stage pass (transform feedback, rasterizer discarded, no
         readback) over the scene's mesh: the cost that specialisation saves."""
-
         with self._per_render() as owned:
             return self._time_vertex_stage(scene, ubershader, repeat, owned)
 
