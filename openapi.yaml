@@ -148,6 +148,23 @@ paths:
           content:
             application/json:
               schema: {}
+  /v1/stage-presets:
+    get:
+      summary: Each stage preset's colour and alpha op (a, b, c, d, bias, scale)
+      operationId: stage_presets_v1_stage_presets_get
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                additionalProperties:
+                  additionalProperties:
+                    additionalProperties: true
+                    type: object
+                  type: object
+                type: object
+                title: Response Stage Presets V1 Stage Presets Get
 components:
   schemas:
     Camera:

@@ -574,6 +574,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def demo_scene() -> JSONResponse:
         return JSONResponse(json.loads(DEMO_SCENE.read_text()))
 
+    @app.get(
+        "/v1/stage-presets",
+        summary="Each stage preset's colour and alpha op (a, b, c, d, bias, scale)",
+    )
+    async def stage_presets() -> dict[str, dict[str, dict[str, Any]]]:
+        ops = {n: doc.stage_ops(doc.Stage.model_validate({"preset": n})) for n in doc.PRESET_OPS}
+        return {name: {"color": c, "alpha": a} for name, (c, a) in ops.items()}
+
     @app.get("/", include_in_schema=False)
     async def index() -> FileResponse:
         return FileResponse(STATIC / "index.html", media_type="text/html")

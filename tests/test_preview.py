@@ -289,6 +289,10 @@ def test_explicit_stage_ops_are_edited_field_by_field(page: Any, live_server: st
     alpha_d = stage0.get_by_label("Alpha d")
     options = alpha_d.locator("option").all_inner_texts()
     assert "one" in options and "prev_alpha" not in options  # colour-op inputs are not offered
+    assert options[0] == "(preset: texture)"  # stage 0 is `replace`: d = texture
+    assert stage0.get_by_label("Alpha scale").locator("option").first.inner_text() == (
+        "(preset: 1)"
+    )
     alpha_d.select_option("one")
     seq = wait_rendered(page, seq)
     assert page.evaluate("window.toonlit.state.scene.stages[0].alpha") == {"d": "one"}

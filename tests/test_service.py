@@ -143,6 +143,21 @@ def test_shader_endpoint(client: TestClient) -> None:
     assert data["varyings"][:2] == ["v_position", "v_normal"]
 
 
+def test_stage_presets_endpoint_gives_each_presets_ops(client: TestClient) -> None:
+    presets = client.get("/v1/stage-presets").json()
+    assert set(presets) == {"modulate", "replace", "passclr", "decal", "blend"}
+    assert presets["modulate"]["color"] == {
+        "a": "zero",
+        "b": "texture",
+        "c": "raster",
+        "d": "zero",
+        "bias": 0.0,
+        "scale": 1.0,
+    }
+    assert presets["decal"]["color"]["c"] == "texture_alpha"  # lerp by the texture's alpha
+    assert presets["decal"]["alpha"]["d"] == "raster"
+
+
 def test_shader_endpoint_follows_the_ubershader_setting() -> None:
     with TestClient(create_app(Settings(ubershader=True))) as c:
         jobs = c.app.state.worker.jobs_done  # type: ignore[attr-defined]

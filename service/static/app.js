@@ -35,6 +35,7 @@ const state = {
   // stay a third smaller and "Copy as curl" names the file instead of inlining it.
   meshFile: null, // File
   meshBase64: null, // for "Download scene JSON" only, so that the file stands on its own
+  presets: {}, // each stage preset's ops, from GET /v1/stage-presets
 };
 
 // ------------------------------------------------------------------------------- paths
@@ -362,7 +363,7 @@ function buildStages() {
   state.scene.stages.forEach((st, s) => {
     const p = ["stages", s];
     const fs = el("fieldset", {}, el("legend", { text: `Stage ${s}` }));
-    fs.append(row("Preset", selectInput([...p, "preset"], PRESETS, "modulate"), [...p, "preset"]));
+    fs.append(row("Preset", selectInput([...p, "preset"], PRESETS, "modulate", true), [...p, "preset"]));
     fs.append(row("Texgen", numberInput([...p, "texgen"], 0, { int: true, step: 1 }), [...p, "texgen"]));
     fs.append(row("Texture", numberInput([...p, "texture"], 0, { int: true, step: 1 }), [...p, "texture"]));
     fs.append(row("Raster", selectInput([...p, "raster"], ["pair0", "pair1", "none"], "pair0"), [...p, "raster"]));
@@ -383,6 +384,10 @@ function opField(path, options, label) {
   const v = getAt(state.scene, path);
   const shown = v === undefined || v === null ? FROM_PRESET : String(v);
   const numeric = typeof options[0] === "number";
+  // name the preset's value beside "(preset)": ["stages", s, "color", field]
+  const stage = getAt(state.scene, path.slice(0, 2)) || {};
+  const given = getAt(state.presets, [stage.preset || "modulate", path[2], path[3]]);
+  const fromPreset = given === undefined ? FROM_PRESET : `(preset: ${given})`;
   const sel = el("select", { "data-loc": locKey(path), on: { change: (e) => {
     if (e.target.value === FROM_PRESET) {
       deleteAt(state.scene, path);
@@ -392,7 +397,8 @@ function opField(path, options, label) {
       setAt(state.scene, path, numeric ? Number(e.target.value) : e.target.value);
     }
     changed(true);
-  } } }, ...[FROM_PRESET, ...options].map((o) => el("option", { value: String(o), text: String(o), selected: String(o) === shown })));
+  } } }, el("option", { value: FROM_PRESET, text: fromPreset, selected: shown === FROM_PRESET }),
+  ...options.map((o) => el("option", { value: String(o), text: String(o), selected: String(o) === shown })));
   return row(label, sel, path);
 }
 
@@ -675,8 +681,12 @@ async function init() {
   document.getElementById("download-json").addEventListener("click", downloadJson);
   document.getElementById("apply-json").addEventListener("click", applyJson);
   installOrbit();
-  const resp = await fetch("/v1/demo-scene");
-  state.scene = await resp.json();
+  const [scene, presets] = await Promise.all([
+    fetch("/v1/demo-scene").then((r) => r.json()),
+    fetch("/v1/stage-presets").then((r) => r.json()),
+  ]);
+  state.scene = scene;
+  state.presets = presets;
   orbitFromScene();
   buildControls();
   render();
