@@ -108,6 +108,17 @@ async def read_body(request: Request, limit: int) -> bytes:
 
 async def parse_request(request: Request, settings: Settings) -> tuple[doc.Scene, bytes | None]:
     """The scene document and, for multipart requests, the uploaded .glb bytes."""
+    data, glb = await read_request(request, settings)
+    # validation of a large document takes a while: keep it off the event loop (it touches
+    # no GL, so any thread will do)
+    return await asyncio.to_thread(parse_scene, data), glb
+
+
+async def read_request(
+    request: Request, settings: Settings
+) -> tuple[bytes | dict[str, Any], bytes | None]:
+    """The scene as sent (JSON bytes, or the multipart scene part's object) and, for multipart
+    requests, the uploaded .glb bytes; validation is the caller's (parse_scene)."""
     ctype = request.headers.get("content-type", "")
     media = ctype.split(";")[0].strip().lower()
     if media not in ("application/json", "multipart/form-data"):
@@ -119,9 +130,7 @@ async def parse_request(request: Request, settings: Settings) -> tuple[doc.Scene
         )
     body = await read_body(request, settings.body_limit)
     if media == "application/json":
-        # validation of a large document takes a while: keep it off the event loop (it touches
-        # no GL, so any thread will do)
-        return await asyncio.to_thread(parse_scene, body), None
+        return body, None
 
     async def stream() -> AsyncGenerator[bytes, None]:
         yield body
@@ -191,7 +200,7 @@ async def parse_request(request: Request, settings: Settings) -> tuple[doc.Scene
                 ]
             )
         data = {**data, "mesh": {"glb": ""}}  # a placeholder: the uploaded part replaces it
-    return await asyncio.to_thread(parse_scene, data), glb
+    return data, glb
 
 
 def check_limits(document: doc.Scene, settings: Settings) -> None:
@@ -454,28 +463,28 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def render(request: Request) -> Response:
         answer = choose_answer(request.headers.get("accept"))
         t0 = time.perf_counter()
-        document, glb = await parse_request(request, settings)
-        if answer == "image/png" and "final" not in document.outputs.images:
-            outputs = document.outputs.model_copy(
-                update={"images": ["final", *document.outputs.images]}
-            )
-            document = document.model_copy(update={"outputs": outputs})
-        check_limits(document, settings)
-        parse_ms = (time.perf_counter() - t0) * 1e3
+        data, glb = await read_request(request, settings)
 
-        def decode() -> RenderScene:
+        def decode() -> tuple[doc.Scene, RenderScene]:
+            """Validation, limits and mesh decoding, in one trip to the CPU pool."""
+            document = parse_scene(data)
+            if answer == "image/png" and "final" not in document.outputs.images:
+                outputs = document.outputs.model_copy(
+                    update={"images": ["final", *document.outputs.images]}
+                )
+                document = document.model_copy(update={"outputs": outputs})
+            check_limits(document, settings)
             mesh: Mesh | None = (
                 from_glb(glb, limits=limits, source="mesh") if glb is not None else None
             )
-            return to_render_scene(document, limits=limits, mesh=mesh)
+            return document, to_render_scene(document, limits=limits, mesh=mesh)
 
-        # Only the draw runs on the GL thread: mesh decoding before it and PNG encoding after
-        # it run in the thread pool, so they overlap other requests' draws. One timeout covers
-        # all three.
-        t1 = time.perf_counter()
-        deadline = t1 + settings.render_timeout
-        scene = await off_loop(request, deadline, decode)
-        decode_ms = parse_ms + (time.perf_counter() - t1) * 1e3
+        # Only the draw runs on the GL thread: validation and mesh decoding before it and PNG
+        # encoding after it run in the CPU pool, so they overlap other requests' draws. One
+        # timeout covers all three.
+        deadline = time.perf_counter() + settings.render_timeout  # from the body's arrival
+        document, scene = await off_loop(request, deadline, decode)
+        decode_ms = (time.perf_counter() - t0) * 1e3
         frame: Frame = await run_job(request, lambda renderer: renderer.render(scene), deadline)
         result = await off_loop(request, deadline, finish_render, scene, frame, decode_ms)
         for stage, ms in result.timings_ms.items():
