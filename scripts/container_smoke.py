@@ -14,7 +14,6 @@ import json
 import os
 import shlex
 import shutil
-import socket
 import subprocess
 import sys
 import time
@@ -23,7 +22,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-from service.readiness import wait_ready  # noqa: E402 - stdlib only, beside this script
+from service.readiness import free_port, wait_ready  # noqa: E402 - stdlib only, beside this script
 
 DOCKERFILE = ROOT / "docker" / "Dockerfile"
 ROOTFS = Path(os.environ.get("ROOTFS", "/var/tmp/toonlit-rootfs"))
@@ -99,13 +98,6 @@ def in_chroot(user: str, env: dict[str, str], script: str) -> list[str]:
         "-c",
         script,
     ]
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port: int = s.getsockname()[1]
-        return port
 
 
 def main() -> int:

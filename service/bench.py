@@ -364,21 +364,18 @@ def http(repeat: int, requests: int = 1000, clients: int = 8) -> dict[str, Any]:
     the in-process render in the same run; then `clients` concurrent clients for `requests`
     requests: throughput, p50/p99, errors, and the server's resident memory."""
     import http.client
-    import socket
     import subprocess
     import sys
     import threading
     from pathlib import Path
 
     from renderer.gl import GLRenderer
-    from service.readiness import wait_ready
+    from service.readiness import free_port, wait_ready
     from service.render import render_document
 
     body = json.dumps(standard_scene_doc()).encode()
     headers = {"Content-Type": "application/json", "Accept": "image/png"}
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        port = sock.getsockname()[1]
+    port = free_port()
     exe = str(Path(sys.executable).parent / "toonlit")
     proc = subprocess.Popen(
         [exe, "serve", "--host", "127.0.0.1", "--port", str(port), "--log-level", "error"],

@@ -1,4 +1,4 @@
-"""Waiting for a starting `toonlit serve` to answer /readyz.
+"""Starting `toonlit serve` on a free port and waiting for it to answer /readyz.
 
 Standard library only: the container smoke test imports it on the host, where the project's
 dependencies need not be installed.
@@ -7,10 +7,19 @@ dependencies need not be installed.
 from __future__ import annotations
 
 import json
+import socket
 import subprocess
 import time
 import urllib.request
 from typing import Any
+
+
+def free_port() -> int:
+    """A loopback port nothing listens on at the moment of asking."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port: int = s.getsockname()[1]
+        return port
 
 
 def wait_ready(

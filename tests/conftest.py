@@ -2,7 +2,6 @@ from __future__ import annotations
 
 import json
 import os
-import socket
 import subprocess
 import sys
 import urllib.request
@@ -13,7 +12,7 @@ from typing import Any
 import pytest
 from hypothesis import settings
 
-from service.readiness import wait_ready
+from service.readiness import free_port, wait_ready
 
 # CI runs the same examples every time (a red run must be reproducible); a developer's run
 # explores new ones.
@@ -57,13 +56,6 @@ def post_scene(url: str, scene: dict[str, Any], timeout: float = 60) -> tuple[by
     )
     with urllib.request.urlopen(req, timeout=timeout) as r:
         return r.read(), r.headers
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port: int = s.getsockname()[1]
-        return port
 
 
 @pytest.fixture(scope="session")

@@ -76,8 +76,7 @@ def test_readiness_wait_gives_up_when_the_server_exits() -> None:
     import sys
     import time
 
-    from service.readiness import wait_ready
-    from tests.conftest import free_port
+    from service.readiness import free_port, wait_ready
 
     proc = subprocess.Popen([sys.executable, "-c", "raise SystemExit(3)"])
     t0 = time.monotonic()
