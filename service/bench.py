@@ -278,14 +278,14 @@ def compile_(repeat: int) -> dict[str, Any]:
     if os.environ.get("TOONLIT_BENCH_CHILD"):
         return _compile_misses(repeat)
 
-    def child(**extra: str) -> dict[str, Any]:
-        env = {**os.environ, "MESA_SHADER_CACHE_DISABLE": "true", "TOONLIT_BENCH_CHILD": "1"}
-        if extra:
-            env.pop("GALLIVM_PERF", None)
+    from renderer.gl.context import jit_environ
+
+    def child(base: dict[str, str]) -> dict[str, Any]:
+        env = {**base, "MESA_SHADER_CACHE_DISABLE": "true", "TOONLIT_BENCH_CHILD": "1"}
         argv = [sys.executable, "-m", "service.cli", "bench", "compile", "--json"]
         out = subprocess.run(
             [*argv, "--repeat", str(repeat)],
-            env={**env, **extra},
+            env=env,
             capture_output=True,
             text=True,
             check=True,
@@ -293,8 +293,8 @@ def compile_(repeat: int) -> dict[str, Any]:
         result: dict[str, Any] = json.loads(out.stdout)
         return result
 
-    cold = child()
-    optimised = child(TOONLIT_JIT_OPTIMISE="1")
+    cold = child(dict(os.environ))  # this process's mode, as configured
+    optimised = child(jit_environ(optimise=True))
     warm = _compile_misses(repeat)
     return {
         **cold,

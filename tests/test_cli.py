@@ -164,11 +164,10 @@ def test_the_jit_mode_changes_speed_not_output(tmp_path: Path, accuracy: str) ->
     scene = tmp_path / "scene.json"
     scene.write_text(json.dumps(doc))
     exe = Path(sys.executable).parent / "toonlit"
-    base = {
-        k: v for k, v in os.environ.items() if k not in ("GALLIVM_PERF", "TOONLIT_JIT_OPTIMISE")
-    }
+    from renderer.gl.context import jit_environ
+
     outs = {}
-    for mode, extra in (("nopt", {}), ("optimising", {"TOONLIT_JIT_OPTIMISE": "1"})):
+    for mode, optimise in (("nopt", False), ("optimising", True)):
         out = tmp_path / mode
         r = subprocess.run(
             [str(exe), "render", str(scene), "--out", str(out)],
@@ -176,7 +175,7 @@ def test_the_jit_mode_changes_speed_not_output(tmp_path: Path, accuracy: str) ->
             text=True,
             cwd=ROOT,
             timeout=300,
-            env={**base, **extra},
+            env=jit_environ(optimise),
         )
         assert r.returncode == 0, r.stderr
         outs[mode] = {p.name: p.read_bytes() for p in sorted(out.iterdir())}

@@ -237,21 +237,16 @@ def test_configure_driver_defaults_to_nopt_and_yields_to_the_user() -> None:
     env = {"GALLIVM_PERF": "no_filter_hacks"}
     configure_driver(env)
     assert env == {"GALLIVM_PERF": "no_filter_hacks"}  # an explicit choice wins
-    env = {"TOONLIT_JIT_OPTIMISE": "1"}
-    configure_driver(env)
-    assert "GALLIVM_PERF" not in env  # the driver's optimising default
+    for value in ("1", "true"):
+        env = {"TOONLIT_JIT_OPTIMISE": value}
+        configure_driver(env)
+        assert "GALLIVM_PERF" not in env  # the driver's optimising default
 
 
-@pytest.mark.parametrize(
-    ("extra", "expected"),
-    [({}, "nopt"), ({"TOONLIT_JIT_OPTIMISE": "true"}, "driver default")],
-)
-def test_a_fresh_process_renders_in_the_configured_jit_mode(
-    extra: dict[str, str], expected: str
-) -> None:
+@pytest.mark.parametrize(("optimise", "expected"), [(False, "nopt"), (True, "driver default")])
+def test_a_fresh_process_renders_in_the_configured_jit_mode(optimise: bool, expected: str) -> None:
     """The switch reaches the driver: a new process sets it before its first context, renders,
     and reports the mode the benchmarks print."""
-    import os
     import subprocess
     import sys
 
@@ -260,10 +255,11 @@ def test_a_fresh_process_renders_in_the_configured_jit_mode(
         "from renderer.gl.context import jit_mode\n"
         "r = GLRenderer(); probe_frame(r); print(jit_mode(r.renderer)); r.release()\n"
     )
-    env = {k: v for k, v in os.environ.items() if k not in ("GALLIVM_PERF", "TOONLIT_JIT_OPTIMISE")}
+    from renderer.gl.context import jit_environ
+
     out = subprocess.run(
         [sys.executable, "-c", code],
-        env={**env, **extra},
+        env=jit_environ(optimise),
         capture_output=True,
         text=True,
         check=True,

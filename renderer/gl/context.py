@@ -26,6 +26,16 @@ def configure_driver(environ: Any = None) -> None:
     env["GALLIVM_PERF"] = "nopt"
 
 
+def jit_environ(optimise: bool, environ: Any = None) -> dict[str, str]:
+    """A copy of the environment for a child process that picks llvmpipe's JIT mode itself,
+    whichever mode this process runs in: the default (nopt) or the optimising one."""
+    env = os.environ if environ is None else environ
+    out = {k: v for k, v in env.items() if k not in ("GALLIVM_PERF", JIT_OPTIMISE_ENV)}
+    if optimise:
+        out[JIT_OPTIMISE_ENV] = "1"
+    return out
+
+
 def jit_mode(gl_renderer: str) -> str:
     """llvmpipe's JIT mode, which the benchmarks print beside their figures; other drivers
     ignore the switch."""
