@@ -324,7 +324,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         try:
             yield
         finally:
-            await asyncio.get_running_loop().run_in_executor(None, worker.stop)
+            await loop.run_in_executor(None, worker.stop)
             app.state.cpu_pool.shutdown(wait=False, cancel_futures=True)
 
     app = FastAPI(
@@ -368,34 +368,33 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         lambda: float(app.state.worker.contexts_created) if hasattr(app.state, "worker") else 0.0,
     )
 
-    def timed_out() -> TimeoutError:
-        return TimeoutError(
-            f"the render took longer than the {settings.render_timeout:g} s timeout"
-        )
+    async def by_deadline(deadline: float, awaitable: Any) -> Any:
+        """`awaitable`'s result if it comes by `deadline` (perf_counter seconds), else the
+        render timeout's error."""
+        remaining = max(deadline - time.perf_counter(), 0.0)
+        try:
+            return await asyncio.wait_for(awaitable, remaining)
+        except TimeoutError:
+            raise TimeoutError(
+                f"the render took longer than the {settings.render_timeout:g} s timeout"
+            ) from None
 
-    async def run_job(request: Request, fn: Any, deadline: float | None = None) -> Any:
-        """`fn(renderer)` on the GL thread, answered by `deadline` (perf_counter seconds;
-        default: render_timeout from now). Past it the job is abandoned if it has not started,
-        and finishes unseen if it has."""
-        if deadline is None:
-            deadline = time.perf_counter() + settings.render_timeout
+    async def run_job(request: Request, fn: Any, deadline: float) -> Any:
+        """`fn(renderer)` on the GL thread by `deadline`. Past it the job is abandoned if it
+        has not started, and finishes unseen if it has."""
         job = worker_of(request).submit(fn)
         try:
-            remaining = max(deadline - time.perf_counter(), 0.0)
-            return await asyncio.wait_for(asyncio.wrap_future(job.future), remaining)
+            return await by_deadline(deadline, asyncio.wrap_future(job.future))
         except TimeoutError:
             job.abandoned = True
-            raise timed_out() from None
+            raise
 
     async def off_loop(request: Request, deadline: float, fn: Any, *args: Any) -> Any:
-        """`fn(*args)` in the CPU pool, answered by `deadline` (the thread finishes unseen)."""
-        remaining = max(deadline - time.perf_counter(), 0.0)
+        """`fn(*args)` in the CPU pool by `deadline` (past it the thread finishes unseen)."""
         pool = request.app.state.cpu_pool
-        try:
-            future = asyncio.get_running_loop().run_in_executor(pool, fn, *args)
-            return await asyncio.wait_for(future, remaining)
-        except TimeoutError:
-            raise timed_out() from None
+        return await by_deadline(
+            deadline, asyncio.get_running_loop().run_in_executor(pool, fn, *args)
+        )
 
     @app.post(
         "/v1/render",
