@@ -485,13 +485,8 @@ BENCHMARKS = {
 }
 
 
-# Timed repetitions when --repeat is not given: the render ratio moves by 10% between runs of 5
-# on a shared 2-core machine, so it takes more.
-DEFAULT_REPEAT = {"reference": 5, "render": 40, "specialise": 5, "compile": 10, "http": 40}
-
-
-def run(which: str, repeat: int | None = None) -> dict[str, Any]:
-    return BENCHMARKS[which](DEFAULT_REPEAT[which] if repeat is None else repeat)
+def run(which: str, repeat: int) -> dict[str, Any]:
+    return BENCHMARKS[which](repeat)
 
 
 def format_report(r: dict[str, Any]) -> str:

@@ -91,19 +91,31 @@ def cmd_batch(args: argparse.Namespace) -> int:
     return 1 if s["failed"] else 0
 
 
+# Timed repetitions when --repeat is not given: the render ratio moves by 10% between runs of 5
+# on a shared 2-core machine, so it and the HTTP overhead take more.
+BENCH_REPEAT = {
+    "reference": 5,
+    "render": 40,
+    "specialise": 5,
+    "compile": 10,
+    "http": 40,
+    "accuracy": 5,
+}
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from service import bench
 
+    repeat = BENCH_REPEAT[args.which] if args.repeat is None else args.repeat
     if args.which == "accuracy":
         from service import bench_accuracy
 
         out = Path(args.out)
-        repeat = 5 if args.repeat is None else args.repeat
         report = bench_accuracy.run(repeat=repeat, tiny=args.tiny, out=out)
         print(bench_accuracy.format_report(report))
         print(f"wrote {out / 'accuracy.md'}, {out / 'accuracy.png'}, {out / 'accuracy.json'}")
         return 0
-    report = bench.run(args.which, repeat=args.repeat)
+    report = bench.run(args.which, repeat)
     print(json.dumps(report, indent=2) if args.json else bench.format_report(report))
     return 0
 
@@ -140,14 +152,16 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="benchmarks that print numbers")
     b.add_argument(
         "which",
-        choices=["reference", "render", "specialise", "compile", "http", "accuracy"],
+        choices=list(BENCH_REPEAT),
         help="which benchmark",
     )
     b.add_argument(
         "--repeat",
         type=int,
         default=None,
-        help="timed repetitions, median reported (default: 40 for render and http, 10 for compile, else 5)",
+        help="timed repetitions, median reported (default: "
+        + ", ".join(f"{n} {k}" for k, n in BENCH_REPEAT.items())
+        + ")",
     )
     b.add_argument("--json", action="store_true", help="print the report as JSON")
     b.add_argument(
