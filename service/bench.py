@@ -80,7 +80,7 @@ def reference(repeat: int) -> dict[str, Any]:
     }
 
 
-def _gl_info(renderer: Any) -> dict[str, Any]:
+def gl_info(renderer: Any) -> dict[str, Any]:
     from renderer.gl.context import jit_mode
 
     return {"gl_renderer": renderer.renderer, "jit": jit_mode(renderer.renderer)}
@@ -195,7 +195,7 @@ def render(repeat: int) -> dict[str, Any]:
         "stages_median_ms": {k: statistics.median(v) for k, v in sorted(stages.items())},
         "goal_ratio": 1.2,
         "runs": repeat,
-        **_gl_info(renderer),
+        **gl_info(renderer),
         **machine(),
     }
     renderer.release()
@@ -258,7 +258,7 @@ def specialise(repeat: int) -> dict[str, Any]:
         "rows": rows,
         "goal_ratio_1_light": 0.5,
         "runs": repeat,
-        **_gl_info(renderer),
+        **gl_info(renderer),
         **machine(),
     }
     renderer.release()
@@ -344,7 +344,7 @@ def _compile_misses(repeat: int) -> dict[str, Any]:
         "median_ms": statistics.median(times),
         "max_ms": max(times),
         "goal_ms": 50.0,
-        **_gl_info(renderer),
+        **gl_info(renderer),
         **machine(),
     }
     renderer.release()

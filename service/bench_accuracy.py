@@ -24,7 +24,7 @@ from renderer.gl import GLRenderer
 from renderer.scene import CHANNELS
 from schemas.boundary import to_render_scene
 from schemas.parse import parse_scene
-from service.bench import machine, standard_scene_doc
+from service.bench import gl_info, machine, standard_scene_doc
 from service.render import STAGES, render_scene
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
@@ -142,13 +142,10 @@ def run(repeat: int = 7, tiny: bool = False, out: Path | None = None) -> dict[st
     import moderngl
     import OpenImageIO
 
-    from renderer.gl.context import jit_mode
-
     report: dict[str, Any] = {
         "benchmark": "accuracy",
         "runs": repeat,
-        "gl_renderer": renderer.renderer,
-        "jit": jit_mode(renderer.renderer),
+        **gl_info(renderer),
         "versions": {
             "python": platform.python_version(),
             "numpy": np.__version__,
