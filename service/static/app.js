@@ -10,6 +10,7 @@ const SPOT_FNS = ["off", "flat", "cos", "cos2", "sharp", "ring1", "ring2"];
 const DIST_FNS = ["off", "gentle", "medium", "steep"];
 const CHANNELS = ["color0", "alpha0", "color1", "alpha1"];
 const PRESETS = ["modulate", "replace", "passclr", "decal", "blend"];
+const BUILTINS = ["sphere", "torus", "knot", "cube"];
 // A stage op's inputs (semantics.md section 8); the *_alpha ones are colour-op only.
 const STAGE_INPUTS = ["prev", "texture", "raster", "konst", "one", "half", "zero"];
 const COLOUR_ONLY_INPUTS = ["prev_alpha", "texture_alpha", "raster_alpha", "konst_alpha"];
@@ -157,10 +158,10 @@ function buildMesh() {
   panel.replaceChildren();
   const mesh = state.scene.mesh || {};
   const kind = state.meshFile ? `uploaded ${state.meshFile.name}` : mesh.builtin ? mesh.builtin : mesh.glb ? "uploaded .glb" : mesh.gltf ? "glTF JSON" : mesh.arrays ? "arrays" : "sphere";
-  const options = ["sphere", "torus", "knot", "cube"];
+  const options = [...BUILTINS];
   if (!options.includes(kind)) options.push(kind);
   const sel = el("select", { "data-loc": "mesh", on: { change: (e) => {
-    if (["sphere", "torus", "knot", "cube"].includes(e.target.value)) {
+    if (BUILTINS.includes(e.target.value)) {
       state.scene.mesh = { builtin: e.target.value, detail: 3 };
       state.meshFile = state.meshBase64 = null;
     }
