@@ -27,7 +27,7 @@ from renderer import shadergen
 from renderer.gl.context import jit_mode
 from renderer.gl.draw import Frame
 from renderer.images import decode_image, encode_png
-from renderer.mesh import Mesh, MeshLimits, from_glb
+from renderer.mesh import MeshLimits, from_glb
 from renderer.scene import Scene as RenderScene
 from schemas import scene as doc
 from schemas.boundary import to_render_scene
@@ -368,6 +368,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         lambda: float(app.state.worker.contexts_created) if hasattr(app.state, "worker") else 0.0,
     )
 
+    def decode_scene(document: doc.Scene, glb: bytes | None) -> RenderScene:
+        """The renderer's scene, with the uploaded .glb (a multipart part) as its mesh."""
+        mesh = from_glb(glb, limits=limits, source="mesh") if glb is not None else None
+        return to_render_scene(document, limits=limits, mesh=mesh)
+
     async def by_deadline(deadline: float, awaitable: Any) -> Any:
         """`awaitable`'s result if it comes by `deadline` (perf_counter seconds), else the
         render timeout's error."""
@@ -473,10 +478,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 )
                 document = document.model_copy(update={"outputs": outputs})
             check_limits(document, settings)
-            mesh: Mesh | None = (
-                from_glb(glb, limits=limits, source="mesh") if glb is not None else None
-            )
-            return document, to_render_scene(document, limits=limits, mesh=mesh)
+            return document, decode_scene(document, glb)
 
         # Only the draw runs on the GL thread: validation and mesh decoding before it and PNG
         # encoding after it run in the CPU pool, so they overlap other requests' draws. One
@@ -529,8 +531,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         document, glb = await parse_request(request, settings)
 
         def job() -> dict[str, Any]:  # generation touches no GL: the GL thread is not needed
-            mesh = from_glb(glb, limits=limits, source="mesh") if glb is not None else None
-            scene = to_render_scene(document, limits=limits, mesh=mesh)
+            scene = decode_scene(document, glb)
             key = shadergen.make_key(scene, uber=settings.ubershader)
             src = shadergen.generate(key)
             capture = shadergen.generate(shadergen.capture_key(key))
