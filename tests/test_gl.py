@@ -25,33 +25,35 @@ def build(doc: dict[str, Any], **override: Any) -> Any:
     return to_render_scene(parse_scene({**doc, **override}, allow_file=True), base_dir=EXAMPLES)
 
 
+def gpu_and_cpu(gl: GLRenderer, name: str, accuracy: str) -> tuple[Any, Any]:
+    """The GPU's captured per-vertex values and the CPU reference's, for one test scene."""
+    scene = build(SCENES[name], accuracy=accuracy, lighting_rate="vertex")
+    frame = gl.render(scene, images=())
+    assert frame.vertices is not None
+    return frame.vertices, gx.evaluate(scene)
+
+
 @pytest.mark.parametrize("name", sorted(SCENES))
 def test_hardware_gpu_equals_reference(gl: GLRenderer, name: str) -> None:
-    scene = build(SCENES[name], accuracy="hardware", lighting_rate="vertex")
-    frame = gl.render(scene, images=())
-    cpu = gx.evaluate(scene)
-    assert frame.vertices is not None
+    gpu, cpu = gpu_and_cpu(gl, name, "hardware")
     total = off = 0
     for ch in CHANNEL_NAMES:
-        diff = np.abs(frame.vertices.channels[ch].out - cpu.channels[ch].out)
+        diff = np.abs(gpu.channels[ch].out - cpu.channels[ch].out)
         # semantics.md section 10: at most 1 in an 8-bit value on at most 0.1% of components
         assert diff.max() <= 1, (ch, diff.max())
         total += diff.size
         off += int((diff > 0).sum())
     assert off <= 0.001 * total
-    for a, b in zip(frame.vertices.texcoords, cpu.texcoords, strict=True):
+    for a, b in zip(gpu.texcoords, cpu.texcoords, strict=True):
         assert np.abs(a - b).max() <= 1.0 / 255.0 + 1e-6
-    np.testing.assert_allclose(frame.vertices.position_eye, cpu.position_eye, rtol=1e-5, atol=1e-3)
+    np.testing.assert_allclose(gpu.position_eye, cpu.position_eye, rtol=1e-5, atol=1e-3)
 
 
 @pytest.mark.parametrize("name", sorted(SCENES))
 def test_fast_gpu_within_2_of_255(gl: GLRenderer, name: str) -> None:
-    scene = build(SCENES[name], accuracy="fast", lighting_rate="vertex")
-    frame = gl.render(scene, images=())
-    cpu = gx.evaluate(scene)
-    assert frame.vertices is not None
+    gpu, cpu = gpu_and_cpu(gl, name, "fast")
     for ch in CHANNEL_NAMES:
-        diff = np.abs(frame.vertices.channels[ch].out - cpu.channels[ch].out)
+        diff = np.abs(gpu.channels[ch].out - cpu.channels[ch].out)
         assert diff.max() <= 2.0 / 255.0, ch
 
 
