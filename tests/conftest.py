@@ -21,7 +21,28 @@ settings.register_profile("dev")
 settings.load_profile("ci" if os.environ.get("CI") else "dev")
 
 ROOT = Path(__file__).resolve().parent.parent
-SHARED = ROOT.parent / "shared"
+
+
+def _find_shared() -> Path:
+    """The project's shared folder (spec, assets): TOONLIT_SHARED if set, else ../shared beside
+    this checkout (as CI lays it out), else beside the local repository this checkout was
+    cloned from (a clone in a temporary folder has no ../shared of its own)."""
+    if os.environ.get("TOONLIT_SHARED"):
+        return Path(os.environ["TOONLIT_SHARED"])
+    beside = ROOT.parent / "shared"
+    if beside.is_dir():
+        return beside
+    origin = subprocess.run(
+        ["git", "-C", str(ROOT), "remote", "get-url", "origin"], capture_output=True, text=True
+    ).stdout.strip()
+    if origin and Path(origin).is_absolute():
+        cloned_from = Path(origin).resolve().parent / "shared"
+        if cloned_from.is_dir():
+            return cloned_from
+    return beside
+
+
+SHARED = _find_shared()
 ASSETS = SHARED / "assets"
 EXAMPLES = ROOT / "examples"
 TOONLIT = str(Path(sys.executable).parent / "toonlit")
@@ -31,7 +52,8 @@ TOONLIT = str(Path(sys.executable).parent / "toonlit")
 def assets() -> Path:
     if not ASSETS.is_dir():
         pytest.fail(
-            f"the shared test models are missing: {ASSETS} (CI lays ../shared beside the clone)"
+            f"the shared test models are missing: {ASSETS} (CI lays ../shared beside the clone; "
+            "TOONLIT_SHARED names another place)"
         )
     return ASSETS
 
