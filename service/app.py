@@ -6,6 +6,7 @@ import asyncio
 import base64
 import io
 import json
+import logging
 import os
 import time
 import zipfile
@@ -36,10 +37,11 @@ from service import errors
 from service.errors import Problem
 from service.metrics import Metrics
 from service.render import STAGES, RenderResult, finish_render
-from service.settings import Settings, get_settings
+from service.settings import Settings, get_settings, unknown_names
 from service.worker import RenderWorker
 
 STATIC = Path(__file__).parent / "static"
+log = logging.getLogger("toonlit.app")
 DEMO_SCENE = Path(__file__).parent / "demo" / "demo_scene.json"
 ANSWERS = ("image/png", "application/json", "application/zip")
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)  # fixed member dates: same scene, same bytes
@@ -303,6 +305,8 @@ def warm_codecs() -> None:
 
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or get_settings()
+    for name in unknown_names():
+        log.warning("ignoring %s: no setting has that name (see README, Settings)", name)
     metrics = Metrics()
     limits = MeshLimits(settings.max_vertices, settings.max_triangles)
 

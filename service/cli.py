@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
+from renderer.envflags import EnvError, env_flag
 from renderer.errors import SceneError
-from renderer.gl.context import GLUnavailable
+from renderer.gl.context import JIT_OPTIMISE_ENV, GLUnavailable
 from schemas.parse import SceneInvalid, parse_scene, scene_error
 
 
@@ -174,7 +176,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    code: int = args.func(args)
+    try:
+        # every command may create a GL context, whose driver set-up reads this variable:
+        # refuse a bad value before any work starts
+        env_flag(JIT_OPTIMISE_ENV, os.environ)
+        code: int = args.func(args)
+    except EnvError as e:
+        print(f"toonlit {args.command}: {e}", file=sys.stderr)
+        return 2
     return code
 
 

@@ -4,11 +4,23 @@ override by passing their own Settings to the app factory."""
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 from functools import lru_cache
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from renderer.envflags import EnvError, env_flag, parse_flag
+from renderer.gl.context import JIT_OPTIMISE_ENV
 
 PREFIX = "TOONLIT_"
+# TOONLIT_ variables that are not Settings fields: read by the driver set-up (every command),
+# the tests, the benchmark's child processes and the system set-up script
+OTHER_NAMES = (
+    JIT_OPTIMISE_ENV,
+    "TOONLIT_SHARED",
+    "TOONLIT_BENCH_CHILD",
+    "TOONLIT_OPTIONAL_PACKAGES",
+)
 
 
 class Settings(BaseModel):
@@ -27,25 +39,58 @@ class Settings(BaseModel):
     )
 
     @classmethod
-    def from_env(cls, environ: dict[str, str] | None = None) -> Settings:
+    def from_env(cls, environ: Mapping[str, str] | None = None) -> Settings:
+        """The settings the TOONLIT_ variables give. Every bad value is refused at once, each
+        named with its variable (EnvError), rather than a traceback or a silent default."""
         env = os.environ if environ is None else environ
-        values: dict[str, str] = {}
+        values: dict[str, object] = {}
+        problems: list[str] = []
+        try:
+            env_flag(JIT_OPTIMISE_ENV, env)  # the driver reads it later, on the GL thread
+        except EnvError as e:
+            problems.append(str(e))
         for name in cls.model_fields:
-            key = PREFIX + name.upper()
+            key = env_name(name)
             if key in env:
-                values[name] = env[key]
-        # the environment holds strings: validate them in lax mode
-        return cls.model_validate({k: _coerce(cls, k, v) for k, v in values.items()})
+                try:
+                    values[name] = _coerce(cls, name, env[key])
+                except EnvError as e:
+                    problems.append(str(e))
+        try:
+            settings = cls.model_validate(values)
+        except ValidationError as e:
+            for err in e.errors():
+                name = str(err["loc"][0]) if err["loc"] else ""
+                problems.append(f"{env_name(name)}={env.get(env_name(name))!r}: {err['msg']}")
+        if problems:
+            raise EnvError("; ".join(problems))
+        return settings
+
+
+def env_name(field: str) -> str:
+    return PREFIX + field.upper()
+
+
+def unknown_names(environ: Mapping[str, str] | None = None) -> list[str]:
+    """TOONLIT_ variables that nothing reads: most likely misspelt settings."""
+    env = os.environ if environ is None else environ
+    known = {env_name(f) for f in Settings.model_fields} | set(OTHER_NAMES)
+    return sorted(k for k in env if k.startswith(PREFIX) and k not in known)
 
 
 def _coerce(cls: type[Settings], name: str, value: str) -> object:
     kind = cls.model_fields[name].annotation
+    key = env_name(name)
     if kind is bool:
-        return value.strip().lower() in ("1", "true", "yes", "on")
-    if kind is int:
-        return int(value)
-    if kind is float:
-        return float(value)
+        return parse_flag(key, value)
+    try:
+        if kind is int:
+            return int(value)
+        if kind is float:
+            return float(value)
+    except ValueError:
+        number = "a whole number" if kind is int else "a number"
+        raise EnvError(f"{key}={value!r} is not {number}") from None
     return value
 
 

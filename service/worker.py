@@ -18,6 +18,7 @@ from concurrent.futures import Future
 from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
+from renderer.envflags import EnvError
 from renderer.errors import SceneError
 from renderer.gl import GLRenderer
 from renderer.gl.context import GLUnavailable
@@ -106,7 +107,7 @@ class RenderWorker:
         try:
             self._context()
             self.ready.set()
-        except GLUnavailable as e:
+        except (GLUnavailable, EnvError) as e:
             self.error = str(e)
             log.error("no GL context: %s", e)
         while True:

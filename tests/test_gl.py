@@ -243,6 +243,18 @@ def test_configure_driver_defaults_to_nopt_and_yields_to_the_user() -> None:
         env = {"TOONLIT_JIT_OPTIMISE": value}
         configure_driver(env)
         assert "GALLIVM_PERF" not in env  # the driver's optimising default
+    for value in ("0", "off", ""):
+        env = {"TOONLIT_JIT_OPTIMISE": value}
+        configure_driver(env)
+        assert env["GALLIVM_PERF"] == "nopt"
+    from renderer.envflags import EnvError
+
+    for env in (
+        {"TOONLIT_JIT_OPTIMISE": "fast"},
+        {"TOONLIT_JIT_OPTIMISE": "fast", "GALLIVM_PERF": "nopt"},
+    ):
+        with pytest.raises(EnvError, match="TOONLIT_JIT_OPTIMISE='fast' is not a yes/no value"):
+            configure_driver(env)
 
 
 @pytest.mark.parametrize(("optimise", "expected"), [(False, "nopt"), (True, "driver default")])

@@ -114,3 +114,40 @@ def test_concurrent_requests_get_the_same_bytes_as_one_at_a_time(live_server: st
     with ThreadPoolExecutor(max_workers=8) as pool:
         answers = list(pool.map(lambda k: post_scene(live_server, scenes[k])[0], order))
     assert answers == [alone[k] for k in order]
+
+
+@pytest.mark.parametrize(
+    ("variable", "value", "says"),
+    [
+        ("TOONLIT_QUEUE_SIZE", "abc", "TOONLIT_QUEUE_SIZE='abc' is not a whole number"),
+        ("TOONLIT_QUEUE_SIZE", "0", "TOONLIT_QUEUE_SIZE='0': Input should be greater than 0"),
+        ("TOONLIT_UBERSHADER", "maybe", "TOONLIT_UBERSHADER='maybe' is not a yes/no value"),
+        ("TOONLIT_JIT_OPTIMISE", "ture", "TOONLIT_JIT_OPTIMISE='ture' is not a yes/no value"),
+    ],
+)
+def test_serve_refuses_a_bad_setting_naming_the_variable(
+    variable: str, value: str, says: str
+) -> None:
+    proc = subprocess.run(
+        [EXE, "serve", "--port", "0"],
+        env={**os.environ, variable: value},
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert proc.returncode == 2
+    assert says in proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_render_refuses_a_bad_jit_switch_before_any_work(tmp_path: Path) -> None:
+    proc = subprocess.run(
+        [EXE, "render", str(EXAMPLES / "textured_duck.json"), "--out", str(tmp_path)],
+        env={**os.environ, "TOONLIT_JIT_OPTIMISE": "enabled"},
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert proc.returncode == 2
+    assert "toonlit render: TOONLIT_JIT_OPTIMISE='enabled' is not a yes/no value" in proc.stderr
+    assert list(tmp_path.iterdir()) == []

@@ -757,3 +757,37 @@ def test_no_temporary_file_is_left_behind(client: TestClient) -> None:
     }
     assert client.post("/v1/render", files=files).status_code == 422
     assert ours() == before
+
+
+def test_settings_from_the_environment_name_every_bad_variable() -> None:
+    from renderer.envflags import EnvError
+
+    s = Settings.from_env({"TOONLIT_RENDER_TIMEOUT": "1.5", "TOONLIT_UBERSHADER": " Yes "})
+    assert s.render_timeout == 1.5 and s.ubershader is True
+    assert Settings.from_env({"TOONLIT_UBERSHADER": "off"}).ubershader is False
+    with pytest.raises(EnvError) as e:
+        Settings.from_env(
+            {
+                "TOONLIT_MAX_PIXELS": "-4",
+                "TOONLIT_RENDER_TIMEOUT": "soon",
+                "TOONLIT_UBERSHADER": "2",
+            }
+        )
+    message = str(e.value)
+    assert "TOONLIT_MAX_PIXELS='-4': Input should be greater than 0" in message
+    assert "TOONLIT_RENDER_TIMEOUT='soon' is not a number" in message
+    assert "TOONLIT_UBERSHADER='2' is not a yes/no value" in message
+
+
+def test_a_misspelt_setting_is_reported_at_start_up(
+    monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    from service.settings import unknown_names
+
+    assert unknown_names({"TOONLIT_QUEUESIZE": "4", "TOONLIT_SHARED": "/x", "HOME": "/"}) == [
+        "TOONLIT_QUEUESIZE"
+    ]
+    monkeypatch.setenv("TOONLIT_QUEUESIZE", "4")
+    with caplog.at_level("WARNING", logger="toonlit.app"):
+        create_app(Settings())
+    assert "ignoring TOONLIT_QUEUESIZE: no setting has that name" in caplog.text

@@ -5,6 +5,8 @@ from __future__ import annotations
 import os
 from typing import Any
 
+from renderer.envflags import env_flag
+
 JIT_OPTIMISE_ENV = "TOONLIT_JIT_OPTIMISE"
 
 
@@ -16,12 +18,12 @@ def configure_driver(environ: Any = None) -> None:
     the GLSL compiler's NIR passes, which do most of the optimising, still run. Measured on
     llvmpipe (LLVM 15, Mesa 22.3, 2 cores): a cache miss drops from about 51 to 24 ms, while
     renders take about 4% longer (0.86x-1.19x over the accuracy benchmark's GPU rows) and a
-    million-vertex vertex stage 15-35% longer (README, Benchmarks). `TOONLIT_JIT_OPTIMISE=1` keeps the driver's optimising default, as does an
-    explicit GALLIVM_PERF. Other drivers (a GPU's EGL) ignore the variable."""
+    million-vertex vertex stage 15-35% longer (README, Benchmarks). `TOONLIT_JIT_OPTIMISE=1`
+    keeps the driver's optimising default, as does an explicit GALLIVM_PERF. Other drivers (a
+    GPU's EGL) ignore the variable. A value that is not yes or no raises EnvError."""
     env = os.environ if environ is None else environ
-    if "GALLIVM_PERF" in env:
-        return
-    if env.get(JIT_OPTIMISE_ENV, "").strip().lower() in ("1", "true", "yes", "on"):
+    optimise = env_flag(JIT_OPTIMISE_ENV, env)  # checked even where GALLIVM_PERF decides
+    if optimise or "GALLIVM_PERF" in env:
         return
     env["GALLIVM_PERF"] = "nopt"
 
