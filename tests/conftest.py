@@ -60,7 +60,7 @@ def assets() -> Path:
 
 @pytest.fixture(scope="session")
 def gl():  # type: ignore[no-untyped-def]
-    """The one GL renderer of the test session (contexts are created here only)."""
+    """The GL renderer of the test session (one context serves almost every test)."""
     from renderer.gl import GLRenderer
 
     renderer = GLRenderer()

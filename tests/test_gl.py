@@ -113,6 +113,26 @@ def test_per_render_objects_are_released(gl: GLRenderer) -> None:
     assert len(gl.ctx.objects) == count == 0  # nothing waits for collection after a render
 
 
+def test_two_renderers_in_one_thread_each_draw_in_their_own_context(gl: GLRenderer) -> None:
+    """Creating, using and releasing a second context in the thread changes which context is
+    current; each renderer must still draw with its own programs and objects."""
+    duck = build(SCENES["example_textured_duck"])
+    knot = build(SCENES["example_eight_lights_knot"])
+    duck_alone = gl.render(duck).images["final"].copy()
+    other = GLRenderer()
+    try:
+        knot_alone = other.render(knot).images["final"].copy()
+        assert not np.array_equal(duck_alone, knot_alone)
+        for _ in range(2):  # interleaved: every call enters its own context
+            assert np.array_equal(gl.render(duck).images["final"], duck_alone)
+            assert np.array_equal(other.render(knot).images["final"], knot_alone)
+        assert np.array_equal(gl.draw_floor(duck), gl.draw_floor(duck))
+    finally:
+        other.release()
+    # the released context was the current one: the session's renderer still draws
+    assert np.array_equal(gl.render(duck).images["final"], duck_alone)
+
+
 def test_floor_timing_and_probe_release_their_objects(gl: GLRenderer) -> None:
     from renderer.gl.draw import probe_frame
 

@@ -67,6 +67,7 @@ class ProgramCache:
         self.stats.misses += 1
         t0 = time.perf_counter()
         src = shadergen.generate(key)
+        make_current(self.ctx)
         prog = self.ctx.program(
             vertex_shader=src.vertex,
             fragment_shader=src.fragment,
@@ -80,6 +81,15 @@ class ProgramCache:
 
     def clear(self) -> None:
         self.programs.clear()
+
+
+def make_current(ctx: Any) -> None:
+    """Make `ctx` the thread's current context. GL calls go to whichever context is current,
+    and creating or releasing another context in the thread changes that; moderngl does not
+    switch back by itself, so a renderer's draws would reach the other context's objects (or
+    fail). Entering without leaving: moderngl's exit leaves no context current, even when
+    nested. About 1 us where `ctx` is current already."""
+    ctx.__enter__()
 
 
 def _set(prog: Any, name: str, value: Any) -> None:
@@ -151,6 +161,7 @@ class GLRenderer:
         self.renderer = renderer_name(self.ctx)
         self._gbuffer: Any = None
         self._trivial_prog: Any = None
+        make_current(self.ctx)
         # A surfaceless EGL context has no default framebuffer, and any draw, transform
         # feedback with the rasterizer discarded included, needs a complete one bound
         # (GL_INVALID_FRAMEBUFFER_OPERATION otherwise, seen on Mesa llvmpipe).
@@ -161,6 +172,7 @@ class GLRenderer:
         """Drop every GL object, then the context. Safe to call twice."""
         if self.ctx is None:
             return
+        make_current(self.ctx)
         self.cache.clear()
         self._gbuffer = self._trivial_prog = self._tf_fbo = self._tf_target = None
         self.ctx.gc()
@@ -206,11 +218,13 @@ class GLRenderer:
 
     @contextmanager
     def _per_render(self) -> Iterator[list[Any]]:
-        """The one GC policy (context_gc) for per-render GL objects: they go in the yielded list
-        and are built by a function called inside the block, so that when the block ends the
-        list is the last reference; dropping it queues each object, and ctx.gc() releases them
-        on the GL thread before the caller returns."""
+        """This renderer's context made current, and the one GC policy (context_gc) for
+        per-render GL objects: they go in the yielded list and are built by a function called
+        inside the block, so that when the block ends the list is the last reference; dropping
+        it queues each object, and ctx.gc() releases them on the GL thread before the caller
+        returns."""
         owned: list[Any] = []
+        make_current(self.ctx)
         try:
             yield owned
         finally:
