@@ -14,7 +14,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 
 from renderer.scene import CHANNELS, Scene
 
@@ -80,10 +80,20 @@ UBER = ChannelKey(False, "uber")
 
 
 def make_key(
-    scene: Scene, images: tuple[str, ...] | None = None, *, uber: bool = False
+    scene: Scene,
+    images: tuple[str, ...] | None = None,
+    *,
+    uber: bool = False,
+    capture: bool = False,
 ) -> ShaderKey:
     """The canonical key of the scene's program. `uber` (a host setting) asks for the
-    ubershader's key instead: every channel field becomes a run-time uniform."""
+    ubershader's key instead: every channel field becomes a run-time uniform. `capture` asks
+    for the vertex-rate program whose transform feedback fills the dump (pixel rate too): no
+    images, and every texgen, since the dump holds all their coordinates."""
+    if capture:
+        images, rate = (), "vertex"
+    else:
+        rate = scene.lighting_rate
     channels = []
     for ch in scene.channels:
         if uber:
@@ -122,7 +132,17 @@ def make_key(
         )
         for s in scene.stages
     )
-    texgens = tuple(t.source for t in scene.texgens)
+    wanted = scene.outputs.images if images is None else images
+    wanted = tuple(i for i in IMAGES if i in wanted)
+    # a texgen no stage samples through, and no image shows, cannot change the image: its
+    # source is zeroed, so it costs no code and no recompile (the capture program keeps all)
+    in_use = {s.texgen for s in scene.stages if s.texgen is not None and s.texture is not None}
+    if "texcoord0" in wanted:
+        in_use.add(0)
+    sources = [t.source if capture or k in in_use else "" for k, t in enumerate(scene.texgens)]
+    while sources and not sources[-1]:
+        sources.pop()  # trailing unused texgens: no index to keep
+    texgens = tuple(sources)
     mesh = scene.mesh
     attributes = []
     vertex_pairs = {
@@ -145,22 +165,21 @@ def make_key(
             attributes.append("uv0")
         if "uv1" in texgens and mesh.uv1 is not None:
             attributes.append("uv1")
-    wanted = scene.outputs.images if images is None else images
     return ShaderKey(
         channels=(channels[0], channels[1], channels[2], channels[3]),
         texgens=texgens,
         textures=textures,
         stages=stages,
         accuracy=scene.accuracy,
-        lighting_rate=scene.lighting_rate,
+        lighting_rate=rate,
         attributes=tuple(attributes),
-        images=tuple(i for i in IMAGES if i in wanted),
+        images=wanted,
     )
 
 
-def capture_key(key: ShaderKey) -> ShaderKey:
-    """The vertex-rate program whose transform feedback fills the dump (pixel rate too)."""
-    return replace(key, lighting_rate="vertex", images=())
+def used_texgens(key: ShaderKey) -> list[int]:
+    """The texgens the key's program computes (the others were zeroed by make_key)."""
+    return [k for k, src in enumerate(key.texgens) if src]
 
 
 # ----------------------------------------------------------------------------------- GLSL pieces
@@ -403,7 +422,7 @@ def _vertex_colour_exprs(key: ShaderKey, source: str) -> tuple[str, str]:
 def capture_varyings(key: ShaderKey) -> list[str]:
     """Outputs that transform feedback captures, in buffer order."""
     return ["v_position", "v_normal", "v_pair0", "v_pair1"] + [
-        f"v_tc{k}" for k in range(len(key.texgens))
+        f"v_tc{k}" for k in used_texgens(key)
     ]
 
 
@@ -412,17 +431,17 @@ def vertex_source(key: ShaderKey) -> str:
     lines.append(
         "uniform mat4 u_modelview; uniform mat3 u_normal_matrix; uniform mat4 u_projection;"
     )
-    ntg = len(key.texgens)
+    tgs = used_texgens(key)
     if key.accuracy == "reference":
         # the CPU reference's per-vertex values, rasterised as they are
         lines.append("in vec3 in_position; in vec4 in_pair0; in vec4 in_pair1;")
-        lines += [f"in vec2 in_tc{k};" for k in range(ntg)]
+        lines += [f"in vec2 in_tc{k};" for k in tgs]
         lines.append("out vec4 v_pair0; out vec4 v_pair1;")
-        lines += [f"out vec2 v_tc{k};" for k in range(ntg)]
+        lines += [f"out vec2 v_tc{k};" for k in tgs]
         lines.append("void main() {")
         lines.append("    gl_Position = u_projection * (u_modelview * vec4(in_position, 1.0));")
         lines.append("    v_pair0 = in_pair0; v_pair1 = in_pair1;")
-        lines += [f"    v_tc{k} = in_tc{k};" for k in range(ntg)]
+        lines += [f"    v_tc{k} = in_tc{k};" for k in tgs]
         lines.append("}")
         return "\n".join(lines) + "\n"
     lines.append("in vec3 in_position; in vec3 in_normal;")
@@ -435,7 +454,7 @@ def vertex_source(key: ShaderKey) -> str:
             lines.append(f"out {'vec4' if a.startswith('color') else 'vec2'} v_{a};")
     else:
         lines.append("out vec4 v_pair0; out vec4 v_pair1;")
-        lines += [f"out vec2 v_tc{k};" for k in range(ntg)]
+        lines += [f"out vec2 v_tc{k};" for k in tgs]
         lines += lighting_declarations(key)
     lines.append("void main() {")
     lines.append("    vec4 eye = u_modelview * vec4(in_position, 1.0);")
@@ -451,7 +470,7 @@ def vertex_source(key: ShaderKey) -> str:
         vc0, vc1 = _vertex_colour_exprs(key, "in_")
         lines.append(f"    lighting(eye.xyz, N, {vc0}, {vc1}, v_pair0, v_pair1);")
         uv = {a: f"in_{a}" for a in key.attributes if a.startswith("uv")}
-        for k in range(ntg):
+        for k in tgs:
             lines.append(f"    v_tc{k} = {_texgen_expr(key, k, ('v_pair0', 'v_pair1'), uv)};")
     lines.append("}")
     return "\n".join(lines) + "\n"
@@ -527,7 +546,7 @@ def _stage_input(name: str, alpha: bool, s: int, tex: str, ras: str) -> str:
 def fragment_source(key: ShaderKey) -> str:
     hw = key.accuracy != "fast"
     pixel = key.lighting_rate == "pixel"
-    ntg = len(key.texgens)
+    tgs = used_texgens(key)
     lines = [HEADER]
     if pixel:
         lines.append("in vec3 v_position; in vec3 v_normal;")
@@ -536,7 +555,7 @@ def fragment_source(key: ShaderKey) -> str:
         lines += lighting_declarations(key)
     else:
         lines.append("in vec4 v_pair0; in vec4 v_pair1;")
-        lines += [f"in vec2 v_tc{k};" for k in range(ntg)]
+        lines += [f"in vec2 v_tc{k};" for k in tgs]
     for t in key.textures:
         lines.append(f"uniform sampler2D u_tex{t.index};")
     for s in range(len(key.stages)):
@@ -557,11 +576,11 @@ def fragment_source(key: ShaderKey) -> str:
         vc0, vc1 = _vertex_colour_exprs(key, "v_")
         lines.append(f"    lighting(v_position, N, {vc0}, {vc1}, pair0, pair1);")
         uv = {a: f"v_{a}" for a in key.attributes if a.startswith("uv")}
-        for k in range(ntg):
+        for k in tgs:
             lines.append(f"    vec2 tc{k} = {_texgen_expr(key, k, ('pair0', 'pair1'), uv)};")
         p0, p1 = "pair0", "pair1"
     else:
-        for k in range(ntg):
+        for k in tgs:
             lines.append(f"    vec2 tc{k} = v_tc{k};")
         p0, p1 = "v_pair0", "v_pair1"
     if hw:
@@ -606,7 +625,7 @@ def fragment_source(key: ShaderKey) -> str:
         "alpha0": "vec4(vec3(ras0.a), 1.0)",
         "color1": "vec4(ras1.rgb, 1.0)",
         "alpha1": "vec4(vec3(ras1.a), 1.0)",
-        "texcoord0": "vec4(tc0, 0.0, 1.0)" if ntg else "vec4(0.0, 0.0, 0.0, 1.0)",
+        "texcoord0": "vec4(tc0, 0.0, 1.0)" if 0 in tgs else "vec4(0.0, 0.0, 0.0, 1.0)",
         "texel0": "tex0"
         if key.stages and key.stages[0].texture >= 0
         else "vec4(0.0, 0.0, 0.0, 1.0)",
@@ -615,10 +634,6 @@ def fragment_source(key: ShaderKey) -> str:
         lines.append(f"    o_{img} = {outs[img]};")
     lines.append("}")
     return "\n".join(lines) + "\n"
-
-
-def capture_vertex_source(key: ShaderKey) -> str:
-    return vertex_source(capture_key(key))
 
 
 @dataclass(frozen=True)

@@ -538,7 +538,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             scene = decode_scene(document, glb)
             key = shadergen.make_key(scene, uber=settings.ubershader)
             src = shadergen.generate(key)
-            capture = shadergen.generate(shadergen.capture_key(key))
+            capture = shadergen.generate(
+                shadergen.make_key(scene, uber=settings.ubershader, capture=True)
+            )
             return {
                 "shader_key": key.canonical(),
                 "digest": key.digest(),

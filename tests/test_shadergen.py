@@ -169,7 +169,30 @@ def test_unused_attributes_are_zeroed() -> None:
     assert key(duck_like, channels={"color0": {"material_source": "vertex"}}).attributes == (
         "color0",
     )
-    assert key(duck_like, texgens=[{"source": "uv0"}]).attributes == ("uv0",)
+    ramp = [{"rows": [[[0, 0, 0, 255]]]}]
+    assert key(duck_like, texgens=[{"source": "uv0"}], textures=ramp).attributes == ("uv0",)
+    # sampled by no stage: the texgen, and so the uv attribute, cannot change the image
+    assert key(duck_like, texgens=[{"source": "uv0"}]).attributes == ()
+
+
+def test_unused_texgens_cost_no_code_and_no_recompile() -> None:
+    used = {**BASE, "stages": [{"texgen": 1, "texture": 0}]}
+    texgens = [{"source": "uv0"}, {"source": "color1"}, {"source": "uv1"}]
+    k = key(used, texgens=texgens)
+    assert k.texgens == ("", "color1")  # texgen 0 zeroed, trailing texgen 2 dropped
+    other = [{"source": "color0"}, {"source": "color1"}]
+    assert key(used, texgens=other) == k  # changing an unused texgen never recompiles
+    src = shadergen.generate(k)
+    assert "v_tc1" in src.vertex and "v_tc0" not in src.vertex + src.fragment
+    assert "v_tc2" not in src.vertex and "u_tm0_s" not in src.vertex
+    # the texcoord0 image shows texgen 0, so asking for it keeps it
+    assert key(used, texgens=texgens, outputs={"images": ["texcoord0"]}).texgens[0] == "uv0"
+    # the capture program, which fills the dump, computes every texgen
+    scene = to_render_scene(parse_scene({**used, "texgens": texgens}))
+    capture = shadergen.make_key(scene, capture=True)
+    assert capture.texgens == ("uv0", "color1", "uv1")
+    assert capture.images == () and capture.lighting_rate == "vertex"
+    assert shadergen.generate(capture).varyings[-3:] == ("v_tc0", "v_tc1", "v_tc2")
 
 
 def test_one_light_one_channel_glsl_has_no_other_code() -> None:

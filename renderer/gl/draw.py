@@ -249,7 +249,7 @@ class GLRenderer:
     ) -> list[float]:
         import moderngl
 
-        key = shadergen.capture_key(shadergen.make_key(scene, (), uber=ubershader))
+        key = shadergen.make_key(scene, uber=ubershader, capture=True)
         prog = self.cache.get(key, "capture")
         _light_uniforms(prog, scene, key)
         self._matrices(prog, scene)
@@ -393,13 +393,13 @@ class GLRenderer:
         """Transform feedback of the vertex stage: the GPU's own per-vertex values."""
         import moderngl
 
-        ckey = shadergen.capture_key(key)
+        ckey = shadergen.make_key(scene, uber=key.uber, capture=True)
         prog = self.cache.get(ckey, "capture")
         _light_uniforms(prog, scene, ckey)
         self._matrices(prog, scene)
         vao = self._vertex_arrays(prog, scene, ckey, owned, indexed=False)
         n = scene.mesh.vertex_count
-        ntg = len(key.texgens)
+        ntg = len(ckey.texgens)
         width = 3 + 3 + 4 + 4 + 2 * ntg
         out = self.ctx.buffer(reserve=n * width * 4)
         owned.append(out)
