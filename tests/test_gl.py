@@ -204,6 +204,30 @@ def test_reference_pixel_rate_is_close_to_hardware_pixel_rate(gl: GLRenderer) ->
     assert differ.mean() < 0.01  # float32 against float64 at band edges only
 
 
+# g-buffer layouts: uvs; uvs and colours; neither (position and normal only)
+@pytest.mark.parametrize(
+    "name", ["example_pixel_rate_cube", "example_vertex_colours_png_ramp", "example_spot_presets"]
+)
+def test_reference_pixel_rate_bands_are_invisible(
+    gl: GLRenderer, name: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The reference pixel path reads back and evaluates bands of rows to bound its memory;
+    the images must not depend on the band height (uneven last band included)."""
+    import renderer.gl.draw as draw
+
+    images = ("final", "color0", "alpha1", "texcoord0", "texel0")
+    doc = {**SCENES[name], "image": {"width": 96, "height": 80, "background": [9, 8, 7, 6]}}
+    scene = build(doc, accuracy="reference", lighting_rate="pixel")
+    whole = gl.render(scene, images=images, capture=False).images
+    # a real image: several colours, over rows that many bands share
+    assert len(np.unique(whole["final"].reshape(-1, 4), axis=0)) >= 4
+    assert np.any(whole["final"] != (9, 8, 7, 6), axis=2).any(axis=1).sum() > 3 * 7
+    monkeypatch.setattr(draw, "REFERENCE_BAND_PIXELS", 96 * 7)  # 7-row bands, 3 rows last
+    banded = gl.render(scene, images=images, capture=False).images
+    for img in images:
+        assert np.array_equal(banded[img], whole[img]), img
+
+
 def test_pixel_rate_differs_from_vertex_rate_on_a_coarse_mesh(gl: GLRenderer) -> None:
     doc = SCENES["example_pixel_rate_cube"]
     pixel = gl.render(build(doc), capture=False).images["final"]

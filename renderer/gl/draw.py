@@ -29,6 +29,9 @@ from renderer.scene import CHANNELS, Scene
 from renderer.shadergen import ShaderKey
 
 F32 = NDArray[np.float32]
+# pixels a band of the reference pixel-rate path evaluates at once (about 150 MB of float64
+# working set); a test lowers it to prove the bands invisible
+REFERENCE_BAND_PIXELS = 1 << 18
 DIFFUSE = {"none": 0, "signed": 1, "clamp": 2}
 ATTENUATION = {"none": 0, "spot": 1, "specular": 2}
 
@@ -159,7 +162,7 @@ class GLRenderer:
         self.cache = ProgramCache(self.ctx)
         self.ubershader = ubershader
         self.renderer = renderer_name(self.ctx)
-        self._gbuffer: Any = None
+        self._gbuffer: dict[tuple[str, ...], Any] = {}
         self._trivial_prog: Any = None
         make_current(self.ctx)
         # A surfaceless EGL context has no default framebuffer, and any draw, transform
@@ -174,7 +177,8 @@ class GLRenderer:
             return
         make_current(self.ctx)
         self.cache.clear()
-        self._gbuffer = self._trivial_prog = self._tf_fbo = self._tf_target = None
+        self._gbuffer = {}
+        self._trivial_prog = self._tf_fbo = self._tf_target = None
         self.ctx.gc()
         self.ctx.release()
         self.ctx = None
@@ -493,62 +497,92 @@ class GLRenderer:
         3-8 in float64 at every covered pixel."""
         import moderngl
 
-        prog = self._gbuffer_program()
-        self._matrices(prog, scene)
         mesh = scene.mesh
+        # only the targets this mesh fills: a mesh without colours or uvs needs 2 of the 5
+        # float32 targets (at 4096x4096 each is 256 MiB)
+        layout: tuple[str, ...] = ("position", "normal")
+        if mesh.colors0 is not None or mesh.colors1 is not None:
+            layout += ("color0", "color1")
+        if mesh.uv0 is not None or mesh.uv1 is not None:
+            layout += ("uv",)
+        prog = self._gbuffer_program(layout)
+        self._matrices(prog, scene)
         vc0, vc1 = vertex_colours(scene)
         zeros2 = np.zeros((mesh.vertex_count, 2))
-        content = [
-            (self._buffer(owned, mesh.positions), "3f", "in_position"),
-            (self._buffer(owned, mesh.normals), "3f", "in_normal"),
-            (self._buffer(owned, vc0), "4f", "in_color0"),
-            (self._buffer(owned, vc1), "4f", "in_color1"),
-            (self._buffer(owned, mesh.uv0 if mesh.uv0 is not None else zeros2), "2f", "in_uv0"),
-            (self._buffer(owned, mesh.uv1 if mesh.uv1 is not None else zeros2), "2f", "in_uv1"),
+        arrays = {
+            "in_position": (mesh.positions, "3f"),
+            "in_normal": (mesh.normals, "3f"),
+            "in_color0": (vc0, "4f"),
+            "in_color1": (vc1, "4f"),
+            "in_uv0": (mesh.uv0 if mesh.uv0 is not None else zeros2, "2f"),
+            "in_uv1": (mesh.uv1 if mesh.uv1 is not None else zeros2, "2f"),
+        }
+        content = [  # the attributes the layout's program reads
+            (self._buffer(owned, arr), fmt, name)
+            for name, (arr, fmt) in arrays.items()
+            if prog.get(name, None) is not None
         ]
-        content = [c for c in content if prog.get(c[2], None) is not None]
         ibo = self._buffer(owned, mesh.indices, np.uint32)
         vao = self.ctx.vertex_array(prog, content, index_buffer=ibo, index_element_size=4)
         owned.append(vao)
         w, h = scene.image.width, scene.image.height
-        fbo = self._begin_pass(scene, 5, "f4", (0.0, 0.0, 0.0, 0.0), owned)
+        fbo = self._begin_pass(scene, len(layout), "f4", (0.0, 0.0, 0.0, 0.0), owned)
         t0 = time.perf_counter()
         vao.render(moderngl.TRIANGLES)
         self.ctx.finish()
-        t_read = time.perf_counter()
-        g = [
-            np.frombuffer(
-                fbo.read(viewport=(0, 0, w, h), components=4, attachment=k, dtype="f4"),
-                dtype=np.float32,
-            )
-            .reshape(h, w, 4)[::-1]
-            .astype(np.float64)
-            for k in range(5)
-        ]
-        timings["raster"] = (t_read - t0) * 1e3
-        timings["readback"] = (time.perf_counter() - t_read) * 1e3
-        t1 = time.perf_counter()
-        covered = g[0][:, :, 3] > 0.5
-        pos = g[0][covered][:, :3]
-        nor = normalize_rows(g[1][covered][:, :3])
-        vcols = (np.floor(g[2][covered] + 0.5), np.floor(g[3][covered] + 0.5))
-        uv = (g[4][covered][:, :2], g[4][covered][:, 2:4])
-        res = gx.evaluate_points(scene, pos, nor, vcols, uv)
-        rgba = _shade_points(scene, res)
-        timings["lighting"] = timings.get("lighting", 0.0) + (time.perf_counter() - t1) * 1e3
+        timings["raster"] = (time.perf_counter() - t0) * 1e3
+        timings["readback"] = 0.0
         bg = np.asarray(scene.image.background, dtype=np.uint8)
-        out = {}
-        for name in key.images:
-            img = np.empty((h, w, 4), dtype=np.uint8)
+        out = {name: np.empty((h, w, 4), dtype=np.uint8) for name in key.images}
+        for img in out.values():
             img[:] = bg
-            img[covered] = rgba[name]
-            out[name] = img
+        # Bands of rows, read back and evaluated one at a time: every pixel is evaluated on
+        # its own, so the images are the same for any band height, while the float64 working
+        # set stays near REFERENCE_BAND_PIXELS whatever the image size (a 4096x4096 frame
+        # peaked at 6.3 GB evaluated whole).
+        band = max(1, REFERENCE_BAND_PIXELS // w)
+        for y0 in range(0, h, band):  # GL rows run bottom-up
+            rows = min(band, h - y0)
+            t_read = time.perf_counter()
+            g = {
+                name: np.frombuffer(
+                    fbo.read(viewport=(0, y0, w, rows), components=4, attachment=k, dtype="f4"),
+                    dtype=np.float32,
+                )
+                .reshape(rows, w, 4)[::-1]
+                .astype(np.float64)
+                for k, name in enumerate(layout)
+            }
+            t1 = time.perf_counter()
+            timings["readback"] += (t1 - t_read) * 1e3
+            covered = g["position"][:, :, 3] > 0.5
+            if covered.any():
+                n = int(covered.sum())
+                pos = g["position"][covered][:, :3]
+                nor = normalize_rows(g["normal"][covered][:, :3])
+                white = np.full((n, 4), 255.0)  # semantics.md section 2: no colours, white
+                vcols = (
+                    (np.floor(g["color0"][covered] + 0.5), np.floor(g["color1"][covered] + 0.5))
+                    if "color0" in g
+                    else (white, white)
+                )
+                uvs = g["uv"][covered] if "uv" in g else np.zeros((n, 4))
+                uv = (uvs[:, :2], uvs[:, 2:4])
+                res = gx.evaluate_points(scene, pos, nor, vcols, uv)
+                rgba = _shade_points(scene, res)
+                top = h - y0 - rows  # the band's first row, counted from the image's top
+                for name, img in out.items():
+                    img[top : top + rows][covered] = rgba[name]
+            timings["lighting"] = timings.get("lighting", 0.0) + (time.perf_counter() - t1) * 1e3
         return out
 
-    def _gbuffer_program(self) -> Any:
-        if self._gbuffer is None:
-            self._gbuffer = self.ctx.program(vertex_shader=GBUFFER_VS, fragment_shader=GBUFFER_FS)
-        return self._gbuffer
+    def _gbuffer_program(self, layout: tuple[str, ...]) -> Any:
+        prog = self._gbuffer.get(layout)
+        if prog is None:
+            prog = self._gbuffer[layout] = self.ctx.program(
+                vertex_shader=GBUFFER_VS, fragment_shader=gbuffer_fs(layout)
+            )
+        return prog
 
 
 GBUFFER_VS = """#version 330 core
@@ -564,16 +598,26 @@ void main() {
 }
 """
 
-GBUFFER_FS = """#version 330 core
-in vec3 v_position; in vec3 v_normal; in vec4 v_color0; in vec4 v_color1; in vec4 v_uv;
-layout(location = 0) out vec4 o_position; layout(location = 1) out vec4 o_normal;
-layout(location = 2) out vec4 o_color0; layout(location = 3) out vec4 o_color1;
-layout(location = 4) out vec4 o_uv;
-void main() {
-    o_position = vec4(v_position, 1.0); o_normal = vec4(v_normal, 0.0);
-    o_color0 = v_color0; o_color1 = v_color1; o_uv = v_uv;
+GBUFFER_OUTPUTS = {
+    "position": "vec4(v_position, 1.0)",  # w: coverage
+    "normal": "vec4(v_normal, 0.0)",
+    "color0": "v_color0",
+    "color1": "v_color1",
+    "uv": "v_uv",
 }
-"""
+
+
+def gbuffer_fs(layout: tuple[str, ...]) -> str:
+    """The reference pixel path's fragment shader: one float32 target per name in `layout`."""
+    lines = [
+        "#version 330 core",
+        "in vec3 v_position; in vec3 v_normal; in vec4 v_color0; in vec4 v_color1; in vec4 v_uv;",
+    ]
+    lines += [f"layout(location = {k}) out vec4 o_{n};" for k, n in enumerate(layout)]
+    lines.append("void main() {")
+    lines += [f"    o_{n} = {GBUFFER_OUTPUTS[n]};" for n in layout]
+    lines.append("}")
+    return "\n".join(lines) + "\n"
 
 
 def _shade_points(scene: Scene, res: VertexResult) -> dict[str, NDArray[np.uint8]]:
