@@ -476,9 +476,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         def decode() -> tuple[doc.Scene, RenderScene]:
             """Validation, limits and mesh decoding, in one trip to the CPU pool."""
             document = parse_scene(data)
-            if answer == "image/png" and "final" not in document.outputs.images:
+            if answer == "image/png":
+                # the answer holds the final image alone: neither the other images nor the
+                # per-vertex dump are drawn, captured or encoded (the dump cost the README's
+                # knot about 5 of 20 ms)
                 outputs = document.outputs.model_copy(
-                    update={"images": ["final", *document.outputs.images]}
+                    update={"images": ["final"], "vertices": False, "vertex_detail": False}
                 )
                 document = document.model_copy(update={"outputs": outputs})
             check_limits(document, settings)

@@ -66,6 +66,34 @@ def test_png_is_the_default_answer(client: TestClient) -> None:
     assert all("dur=" in s for s in r.headers["server-timing"].split(","))
 
 
+def test_png_answer_draws_only_the_final_image(client: TestClient) -> None:
+    """The PNG answer holds the final image alone, so the other images and the dump are
+    neither drawn nor captured; the image is the JSON answer's final, byte for byte."""
+    scene = {
+        **SMALL,
+        "outputs": {"images": ["color1", "texcoord0"], "vertices": True, "vertex_detail": True},
+    }
+    cache = client.app.state.worker.renderer.cache  # type: ignore[attr-defined]
+
+    def programs_used(accept: str | None) -> tuple[Any, list[Any]]:
+        n = cache.stats.hits + cache.stats.misses
+        r = post(client, scene, accept)
+        assert r.status_code == 200, r.text
+        used = cache.stats.hits + cache.stats.misses - n
+        return r, list(cache.programs)[-used:]  # the programs it used, most recent last
+
+    png, used = programs_used(None)
+    assert [key.images for key, _ in used] == [("final",)]  # one draw, no capture
+    answer, used = programs_used("application/json")
+    assert [(key.images, host) for key, host in used] == [
+        ((), "capture"),
+        (("color1", "texcoord0"), "draw"),
+    ]
+    assert set(answer.json()["images"]) == {"color1", "texcoord0"} and answer.json()["vertices"]
+    full = post(client, {**scene, "outputs": {"images": ["final", "color1"]}}, "application/json")
+    assert base64.b64decode(full.json()["images"]["final"]) == png.content
+
+
 def test_json_answer(client: TestClient) -> None:
     body = {**SMALL, "outputs": {"images": ["final", "color1", "texcoord0"], "vertex_detail": True}}
     r = post(client, body, "application/json")
