@@ -51,10 +51,11 @@ def finish_render(scene: RenderScene, frame: Frame, decode_ms: float = 0.0) -> R
     they overlap the next request's draw."""
     t0 = time.perf_counter()
     images = {name: encode_png(pixels) for name, pixels in frame.images.items()}
-    timings = {"decode": decode_ms, **frame.timings_ms, "encode": (time.perf_counter() - t0) * 1e3}
     vertices = None
     if frame.vertices is not None:
         vertices = dump(frame.vertices, detail=scene.outputs.vertex_detail)
+    # encode: the answer's payload, PNGs and the dump alike (a 10k-vertex dump costs ~5 ms)
+    timings = {"decode": decode_ms, **frame.timings_ms, "encode": (time.perf_counter() - t0) * 1e3}
     return RenderResult(
         scene,
         vertices,
