@@ -133,6 +133,37 @@ def test_two_renderers_in_one_thread_each_draw_in_their_own_context(gl: GLRender
     assert np.array_equal(gl.render(duck).images["final"], duck_alone)
 
 
+def test_render_targets_are_kept_cleared_and_bounded(
+    gl: GLRenderer, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import renderer.gl.draw as draw
+
+    doc = SCENES["example_textured_duck"]
+
+    def render(w: int, h: int, background: list[int]) -> Any:
+        scene = build(doc, image={"width": w, "height": h, "background": background})
+        return gl.render(scene, images=("final",), capture=False).images["final"]
+
+    gl._targets.clear()
+    red = render(64, 48, [255, 0, 0, 255])
+    kept = gl._targets[(64, 48, 1, "f1")][0]
+    clear = render(64, 48, [0, 0, 0, 0])
+    assert gl._targets[(64, 48, 1, "f1")][0] is kept  # the same targets, reused
+    covered = np.any(clear != 0, axis=2)
+    assert 0.05 < covered.mean() < 0.95
+    assert np.array_equal(red[covered], clear[covered])  # the model, drawn alike
+    assert (red[~covered] == (255, 0, 0, 255)).all()  # each render clears to its own colour
+    assert len(gl.ctx.objects) == 0
+
+    one_set = 64 * 48 * (4 + 4)
+    monkeypatch.setattr(draw, "TARGET_CACHE_BYTES", one_set)
+    render(48, 64, [0, 0, 0, 0])  # fits alone: the older set goes
+    assert list(gl._targets) == [(48, 64, 1, "f1")]
+    render(128, 96, [0, 0, 0, 0])  # larger than the budget: released with the render
+    assert list(gl._targets) == [(48, 64, 1, "f1")]
+    assert len(gl.ctx.objects) == 0
+
+
 def test_floor_timing_and_probe_release_their_objects(gl: GLRenderer) -> None:
     from renderer.gl.draw import probe_frame
 

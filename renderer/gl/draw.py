@@ -29,6 +29,9 @@ from renderer.scene import CHANNELS, Scene
 from renderer.shadergen import ShaderKey
 
 F32 = NDArray[np.float32]
+# render targets kept between renders, in bytes (colour and depth): a 2048x2048 frame of one
+# image, or a few 512x512 sets, fit; larger frames are allocated per render
+TARGET_CACHE_BYTES = 32 << 20
 # pixels a band of the reference pixel-rate path evaluates at once (about 150 MB of float64
 # working set); a test lowers it to prove the bands invisible
 REFERENCE_BAND_PIXELS = 1 << 18
@@ -163,6 +166,8 @@ class GLRenderer:
         self.ubershader = ubershader
         self.renderer = renderer_name(self.ctx)
         self._gbuffer: dict[tuple[str, ...], Any] = {}
+        self._targets: OrderedDict[tuple[int, int, int, str], tuple[Any, list[Any], Any, int]]
+        self._targets = OrderedDict()
         self._trivial_prog: Any = None
         make_current(self.ctx)
         # A surfaceless EGL context has no default framebuffer, and any draw, transform
@@ -178,6 +183,7 @@ class GLRenderer:
         make_current(self.ctx)
         self.cache.clear()
         self._gbuffer = {}
+        self._targets.clear()
         self._trivial_prog = self._tf_fbo = self._tf_target = None
         self.ctx.gc()
         self.ctx.release()
@@ -338,6 +344,29 @@ class GLRenderer:
             timings["readback"] = timings.get("readback", 0.0) + (time.perf_counter() - t1) * 1e3
         return out
 
+    def _framebuffer(self, w: int, h: int, targets: int, dtype: str, owned: list[Any]) -> Any:
+        """Render targets kept between renders while they fit TARGET_CACHE_BYTES (least
+        recently used dropped first): allocating and first touching them cost about 0.25 ms
+        of a 10-12 ms standard render at 512x512 and 6 ms of 116 ms at 2048x2048 (bench
+        render's machine, alternating runs). Larger sets are per-render objects, released
+        with the render."""
+        ident = (w, h, targets, dtype)
+        kept = self._targets.get(ident)
+        if kept is not None:
+            self._targets.move_to_end(ident)
+            return kept[0]
+        colour = [self.ctx.renderbuffer((w, h), 4, dtype=dtype) for _ in range(targets)]
+        depth = self.ctx.depth_renderbuffer((w, h))
+        fbo = self.ctx.framebuffer(color_attachments=colour, depth_attachment=depth)
+        size = w * h * (targets * (4 if dtype == "f1" else 16) + 4)
+        if size > TARGET_CACHE_BYTES:
+            owned.extend([*colour, depth, fbo])
+            return fbo
+        self._targets[ident] = (fbo, colour, depth, size)
+        while sum(k[3] for k in self._targets.values()) > TARGET_CACHE_BYTES:
+            self._targets.popitem(last=False)  # released by this render's ctx.gc()
+        return fbo
+
     def _begin_pass(
         self, scene: Scene, targets: int, dtype: str, clear: tuple[float, ...], owned: list[Any]
     ) -> Any:
@@ -346,10 +375,7 @@ class GLRenderer:
         import moderngl
 
         w, h = scene.image.width, scene.image.height
-        colour = [self.ctx.renderbuffer((w, h), 4, dtype=dtype) for _ in range(targets)]
-        depth = self.ctx.depth_renderbuffer((w, h))
-        fbo = self.ctx.framebuffer(color_attachments=colour, depth_attachment=depth)
-        owned.extend([*colour, depth, fbo])
+        fbo = self._framebuffer(w, h, targets, dtype, owned)
         fbo.use()
         self.ctx.viewport = (0, 0, w, h)
         fbo.clear(*clear, depth=1.0)
