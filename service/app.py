@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import orjson
 from fastapi import FastAPI, Request
 from fastapi.openapi.utils import get_openapi
 from fastapi.responses import FileResponse, JSONResponse, PlainTextResponse, Response
@@ -36,7 +37,7 @@ from schemas.parse import SceneInvalid, parse_scene
 from service import errors
 from service.errors import Problem
 from service.metrics import Metrics
-from service.render import STAGES, RenderResult, finish_render
+from service.render import STAGES, RenderResult, dump_json, finish_render
 from service.settings import Settings, get_settings, unknown_names
 from service.worker import RenderWorker
 
@@ -247,7 +248,7 @@ def zip_answer(result: RenderResult, document: doc.Scene) -> bytes:
         if result.vertices is not None:
             z.writestr(
                 zipfile.ZipInfo("vertices.json", ZIP_DATE),
-                json.dumps(result.vertices, separators=(",", ":")),
+                dump_json(result.vertices),
             )
             z.writestr(zipfile.ZipInfo("vertices.npz", ZIP_DATE), _npz(result.vertices))
         filled = document.model_dump(mode="json", exclude_none=True)
@@ -514,7 +515,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             "shader_key": result.shader_key,
             "timings_ms": result.timings_ms,
         }
-        return JSONResponse(body, headers=headers)
+        # orjson: the dump's float lists serialise about 10x faster than through JSONResponse
+        return Response(orjson.dumps(body), media_type="application/json", headers=headers)
 
     @app.post(
         "/v1/shader",

@@ -3,17 +3,18 @@ document -> frozen scene -> GL frame -> PNG bytes and the per-vertex dump."""
 
 from __future__ import annotations
 
-import json
 import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import orjson
+
 from renderer.gl import GLRenderer
 from renderer.gl.draw import Frame
 from renderer.gx.evaluate import dump
-from renderer.images import encode_png
+from renderer.images import encode_pngs
 from renderer.mesh import Mesh, MeshLimits
 from renderer.scene import Scene as RenderScene
 from schemas import scene as doc
@@ -50,7 +51,7 @@ def finish_render(scene: RenderScene, frame: Frame, decode_ms: float = 0.0) -> R
     """PNG encoding and the dump: no GL, so the service runs them off the GL thread, where
     they overlap the next request's draw."""
     t0 = time.perf_counter()
-    images = {name: encode_png(pixels) for name, pixels in frame.images.items()}
+    images = encode_pngs(frame.images)
     vertices = None
     if frame.vertices is not None:
         vertices = dump(frame.vertices, detail=scene.outputs.vertex_detail)
@@ -79,6 +80,12 @@ def render_document(
     return render_scene(scene, renderer or thread_renderer(), decode_ms)
 
 
+def dump_json(vertices: dict[str, Any]) -> bytes:
+    """The per-vertex dump as compact JSON (orjson: about 10x the standard library's speed on
+    these nested float lists; the same values, deterministic bytes)."""
+    return orjson.dumps(vertices)
+
+
 def write_outputs(result: RenderResult, out: Path) -> list[str]:
     out.mkdir(parents=True, exist_ok=True)
     written = []
@@ -86,6 +93,6 @@ def write_outputs(result: RenderResult, out: Path) -> list[str]:
         (out / f"{name}.png").write_bytes(png)
         written.append(f"{name}.png")
     if result.vertices is not None:
-        (out / "vertices.json").write_text(json.dumps(result.vertices, separators=(",", ":")))
+        (out / "vertices.json").write_bytes(dump_json(result.vertices))
         written.append("vertices.json")
     return written

@@ -373,6 +373,27 @@ def test_png_of_a_row_reversed_view_equals_the_png_of_its_copy() -> None:
     np.testing.assert_array_equal(decode_image(encode_png(every_other), ("t",)), every_other)
 
 
+def test_parallel_encoding_gives_each_image_its_own_bytes() -> None:
+    """encode_pngs spreads images over threads; every PNG must be encode_png's alone, in the
+    caller's order, and a caller that is itself the only thread of a busy pool must finish."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from renderer.images import encode_pngs
+
+    rng = np.random.default_rng(3)
+    images = {
+        f"img{k}": rng.integers(0, 256, size=(20 + k, 9 + 2 * k, 4), dtype=np.uint8)
+        for k in range(7)
+    }
+    alone = {name: encode_png(pixels) for name, pixels in images.items()}
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        together = pool.submit(encode_pngs, images).result(timeout=60)
+    assert list(together) == list(images)
+    assert together == alone
+    assert encode_pngs({"one": images["img0"]}) == {"one": alone["img0"]}
+    assert encode_pngs({}) == {}
+
+
 def test_frame_images_are_top_down(gl: GLRenderer) -> None:
     doc = {
         "mesh": {"builtin": "cube"},
