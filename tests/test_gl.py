@@ -390,6 +390,9 @@ def test_parallel_encoding_gives_each_image_its_own_bytes() -> None:
         together = pool.submit(encode_pngs, images).result(timeout=60)
     assert list(together) == list(images)
     assert together == alone
+    with ThreadPoolExecutor(max_workers=4) as pool:  # callers contending for the helpers
+        runs = [pool.submit(encode_pngs, images) for _ in range(6)]
+        assert all(run.result(timeout=60) == alone for run in runs)
     assert encode_pngs({"one": images["img0"]}) == {"one": alone["img0"]}
     assert encode_pngs({}) == {}
 
