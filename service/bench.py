@@ -8,7 +8,7 @@ import statistics
 import time
 from typing import Any
 
-from renderer import gx
+from renderer import gx, shadergen
 from schemas.boundary import to_render_scene
 from schemas.parse import parse_scene
 
@@ -366,7 +366,6 @@ def http(repeat: int, requests: int = 1000, clients: int = 8) -> dict[str, Any]:
     import http.client
     import subprocess
     import sys
-    import threading
     from pathlib import Path
 
     from renderer.gl import GLRenderer
@@ -415,43 +414,23 @@ def http(repeat: int, requests: int = 1000, clients: int = 8) -> dict[str, Any]:
         conn.close()
         rss_warm = _rss_kib(proc.pid)
 
-        latencies: list[float] = []
-        errors = 0
-        lock = threading.Lock()
-        tickets = iter(range(requests))
-
-        def client() -> None:
-            nonlocal errors
-            c = http.client.HTTPConnection("127.0.0.1", port, timeout=120)
-            while True:
-                with lock:
-                    if next(tickets, None) is None:
-                        break
-                t0 = time.perf_counter()
-                try:
-                    status = post(c)
-                except OSError:
-                    status = 0
-                    c.close()
-                    c = http.client.HTTPConnection("127.0.0.1", port, timeout=120)
-                dt = time.perf_counter() - t0
-                with lock:
-                    latencies.append(dt)
-                    errors += status != 200
-            c.close()
-
-        t0 = time.perf_counter()
-        threads = [threading.Thread(target=client) for _ in range(clients)]
-        for t in threads:
-            t.start()
-        for t in threads:
-            t.join()
-        wall = time.perf_counter() - t0
+        lat, errors, wall = _load(port, body, headers, clients, requests)
         rss_end = _rss_kib(proc.pid)
+
+        # the preview page's request: the demo knot with every debug image and the dump, as
+        # JSON (after the RSS reading, which is about the standard scene's plateau)
+        preview_body = json.dumps(preview_scene_doc()).encode()
+        preview_headers = {"Content-Type": "application/json", "Accept": "application/json"}
+        _load(port, preview_body, preview_headers, 1, 3)  # warm: the first requests compile
+        single, failed, _ = _load(port, preview_body, preview_headers, 1, 10)
+        if failed:
+            raise RuntimeError("the preview scene failed over HTTP")
+        preview_lat, preview_errors, preview_wall = _load(
+            port, preview_body, preview_headers, clients, 15 * clients
+        )
     finally:
         proc.terminate()
         proc.wait(20)
-    lat = sorted(latencies)
     med_http, med_local = statistics.median(t_http), statistics.median(t_local)
     return {
         "benchmark": "http",
@@ -469,11 +448,70 @@ def http(repeat: int, requests: int = 1000, clients: int = 8) -> dict[str, Any]:
         "rss_end_mib": rss_end / 1024,
         "rss_growth_mib": (rss_end - rss_warm) / 1024,
         "goal_rss_growth_mib": 30.0,
+        "preview_single_median_ms": statistics.median(single) * 1e3,
+        "preview_requests": len(preview_lat),
+        "preview_errors": preview_errors,
+        "preview_throughput_rps": len(preview_lat) / preview_wall,
+        "preview_p50_ms": preview_lat[len(preview_lat) // 2] * 1e3,
         "runs": repeat,
         "gl_renderer": gl_renderer,
         "jit": jit,
         **machine(),
     }
+
+
+def _load(
+    port: int, body: bytes, headers: dict[str, str], clients: int, requests: int
+) -> tuple[list[float], int, float]:
+    """`clients` keep-alive connections sharing `requests` POSTs to /v1/render: the sorted
+    latencies (s), the number of errors and the wall time (s)."""
+    import http.client
+    import threading
+
+    latencies: list[float] = []
+    errors = 0
+    lock = threading.Lock()
+    tickets = iter(range(requests))
+
+    def client() -> None:
+        nonlocal errors
+        c = http.client.HTTPConnection("127.0.0.1", port, timeout=120)
+        while True:
+            with lock:
+                if next(tickets, None) is None:
+                    break
+            t0 = time.perf_counter()
+            try:
+                c.request("POST", "/v1/render", body=body, headers=headers)
+                resp = c.getresponse()
+                resp.read()
+                status = resp.status
+            except OSError:
+                status = 0
+                c.close()
+                c = http.client.HTTPConnection("127.0.0.1", port, timeout=120)
+            dt = time.perf_counter() - t0
+            with lock:
+                latencies.append(dt)
+                errors += status != 200
+        c.close()
+
+    t0 = time.perf_counter()
+    threads = [threading.Thread(target=client) for _ in range(clients)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    return sorted(latencies), errors, time.perf_counter() - t0
+
+
+def preview_scene_doc() -> dict[str, Any]:
+    """The preview page's first request: the demo scene with every image and the dump."""
+    from service.app import DEMO_SCENE
+
+    doc: dict[str, Any] = json.loads(DEMO_SCENE.read_text())
+    doc["outputs"] = {"images": list(shadergen.IMAGES), "vertices": True}
+    return doc
 
 
 BENCHMARKS = {
@@ -541,6 +579,10 @@ def format_report(r: dict[str, Any]) -> str:
             f"  {r['clients']} clients, {r['requests']} requests: {r['throughput_rps']:.1f} req/s, "
             f"p50 {r['p50_ms']:.1f} ms, p99 {r['p99_ms']:.1f} ms, {r['errors']} errors\n"
             f"  server RSS after warm-up {r['rss_after_warmup_mib']:.1f} MiB, at the end "
-            f"{r['rss_end_mib']:.1f} MiB: growth {r['rss_growth_mib']:.1f} MiB (goal < {r['goal_rss_growth_mib']:.0f} MiB)"
+            f"{r['rss_end_mib']:.1f} MiB: growth {r['rss_growth_mib']:.1f} MiB (goal < {r['goal_rss_growth_mib']:.0f} MiB)\n"
+            f"  preview request (demo knot, all 7 images and the dump, JSON): one client median "
+            f"{r['preview_single_median_ms']:.1f} ms; {r['clients']} clients, "
+            f"{r['preview_requests']} requests: {r['preview_throughput_rps']:.1f} req/s, p50 "
+            f"{r['preview_p50_ms']:.1f} ms, {r['preview_errors']} errors"
         )
     return str(r)

@@ -140,6 +140,21 @@ def test_bench_reference_prints_numbers() -> None:
     assert "M evaluations/s" in bench.format_report(report)
 
 
+def test_bench_http_measures_a_real_server() -> None:
+    """A shortened `bench http`: a `toonlit serve` process, the standard scene and the
+    preview request, every request answered."""
+    from service import bench
+
+    report = bench.http(repeat=2, requests=16, clients=2)
+    assert report["requests"] == 16 and report["errors"] == 0
+    assert report["preview_requests"] == 30 and report["preview_errors"] == 0
+    assert report["single_http_median_ms"] > 0 and report["preview_single_median_ms"] > 0
+    assert report["throughput_rps"] > 0 and report["preview_throughput_rps"] > 0
+    text = bench.format_report(report)
+    assert "llvmpipe" in text or "NVIDIA" in text
+    assert "preview request (demo knot, all 7 images and the dump, JSON)" in text
+
+
 def test_dump_names_the_texgen_of_each_texel_list(tmp_path: Path) -> None:
     scene = {
         "mesh": {"builtin": "cube"},
