@@ -1,7 +1,7 @@
 """`toonlit bench accuracy`: what accuracy costs in time, per tier and lighting rate, side by side.
 
 For each scene of the suite and each (accuracy, lighting_rate): the median time per stage over
-warm runs, the per-vertex error against the CPU reference (8-bit units), and the image's PSNR and
+warm runs (the tiers of a scene take turns run by run), the per-vertex error against the CPU reference (8-bit units), and the image's PSNR and
 share of differing pixels against the reference-accuracy, vertex-rate image. Writes a Markdown
 table, a plot (time against error) and the raw figures as JSON.
 """
@@ -112,18 +112,24 @@ def run(repeat: int = 7, tiny: bool = False, out: Path | None = None) -> dict[st
         ref_scene = _scene(s, "reference", "vertex", True)
         cpu = gx.evaluate(ref_scene)
         reference_image = renderer.render(ref_scene).images["final"]
+        runs: dict[tuple[str, str], dict[str, list[float]]] = {}
         for accuracy, rate in TIERS:
-            timed = _scene(s, accuracy, rate, False)
-            render_scene(timed, renderer)  # warm: compile, caches
-            stage_runs: dict[str, list[float]] = {k: [] for k in (*STAGES, "total")}
-            for _ in range(repeat):
+            render_scene(_scene(s, accuracy, rate, False), renderer)  # warm: compile, caches
+            runs[(accuracy, rate)] = {k: [] for k in (*STAGES, "total")}
+        # the tiers take turns, run by run, so that drift on a shared machine hits them alike
+        # and the ratios between them hold within one run
+        for _ in range(repeat):
+            for accuracy, rate in TIERS:
                 t0 = time.perf_counter()
                 scene = _scene(s, accuracy, rate, False)  # decode: validation, mesh, registers
                 t = render_scene(scene, renderer, (time.perf_counter() - t0) * 1e3).timings_ms
+                stage_runs = runs[(accuracy, rate)]
                 for k in STAGES:
                     stage_runs[k].append(t[k])
                 stage_runs["total"].append(sum(t[k] for k in STAGES))
-            frame = renderer.render(_scene(s, accuracy, rate, True))
+        for accuracy, rate in TIERS:
+            timed = _scene(s, accuracy, rate, True)
+            frame = renderer.render(timed)
             assert frame.vertices is not None
             verr = vertex_error(frame.vertices, cpu, accuracy == "fast")
             ierr = image_error(frame.images["final"], reference_image)
@@ -134,7 +140,9 @@ def run(repeat: int = 7, tiny: bool = False, out: Path | None = None) -> dict[st
                     "lighting_rate": rate,
                     "vertices": timed.mesh.vertex_count,
                     "image": f"{timed.image.width}x{timed.image.height}",
-                    "median_ms": {k: statistics.median(v) for k, v in stage_runs.items()},
+                    "median_ms": {
+                        k: statistics.median(v) for k, v in runs[(accuracy, rate)].items()
+                    },
                     "vertex_error": verr,
                     "image_error": ierr,
                 }
@@ -199,7 +207,7 @@ def markdown(report: dict[str, Any]) -> str:
         f"Machine: {report['processor']}, {report['cpus']} CPUs; GL renderer: {report['gl_renderer']}, "
         f"JIT {report.get('jit', '?')}; "
         + ", ".join(f"{k} {v}" for k, v in report["versions"].items())
-        + f". Medians of {report['runs']} warm runs, ms.",
+        + f". Medians of {report['runs']} warm runs, the tiers of a scene taking turns, ms.",
         "",
         "| scene | accuracy | rate | decode | lighting | raster | readback | encode | total "
         "| vertex err max / mean | vertex comps differing | image PSNR dB | pixels differing |",
