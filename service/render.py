@@ -55,7 +55,8 @@ def finish_render(scene: RenderScene, frame: Frame, decode_ms: float = 0.0) -> R
     vertices = None
     if frame.vertices is not None:
         vertices = dump(frame.vertices, detail=scene.outputs.vertex_detail)
-    # encode: the answer's payload, PNGs and the dump alike (the demo knot's 4,096-vertex dump: ~3 ms)
+    # encode: the answer's payload, PNGs and the dump alike (the demo knot's 4,096-vertex
+    # dump: about 3 ms)
     timings = {"decode": decode_ms, **frame.timings_ms, "encode": (time.perf_counter() - t0) * 1e3}
     return RenderResult(
         scene,
