@@ -490,22 +490,20 @@ class Scene(Model):
         for s, stage in enumerate(self.stages):
             uses_texture = stage_uses_texture(stage)
             explicit = stage.model_fields_set
-            if (uses_texture or "texgen" in explicit) and stage.texgen >= len(self.texgens):
-                errors.append(
-                    _error(
-                        ("stages", s, "texgen"),
-                        f"texgen {stage.texgen} is not in texgens (which has {len(self.texgens)})",
-                        stage.texgen,
+            for field, index, given in (
+                ("texgen", stage.texgen, len(self.texgens)),
+                ("texture", stage.texture, len(self.textures)),
+            ):
+                if not (uses_texture or field in explicit) or index < given:
+                    continue
+                msg = f"{field} {index} is not in {field}s (which has {given})"
+                if field not in explicit:
+                    # the user never wrote the index: say where the need comes from
+                    msg += (
+                        f"; {field} {index} is the default, needed because the stage reads "
+                        f"its texture ({_texture_reader(stage)})"
                     )
-                )
-            if (uses_texture or "texture" in explicit) and stage.texture >= len(self.textures):
-                errors.append(
-                    _error(
-                        ("stages", s, "texture"),
-                        f"texture {stage.texture} is not in textures (which has {len(self.textures)})",
-                        stage.texture,
-                    )
-                )
+                errors.append(_error(("stages", s, field), msg, index))
         if not self.stages and self.textures and not self.texgens:
             errors.append(
                 _error(
@@ -564,6 +562,18 @@ def stage_ops(stage: Stage) -> tuple[dict[str, Any], dict[str, Any]]:
     every field given in the stage's explicit `color` / `alpha` taking its place."""
     colour, alpha = PRESET_OPS[stage.preset]
     return _merge(colour, stage.color), _merge(alpha, stage.alpha)
+
+
+def _texture_reader(stage: Stage) -> str:
+    """Which part of a stage reads its texture, for an error message."""
+    colour, alpha = stage_ops(stage)
+    for kind, op, given in (("colour", colour, stage.color), ("alpha", alpha, stage.alpha)):
+        for n in ("a", "b", "c", "d"):
+            if op[n] in ("texture", "texture_alpha"):
+                if given is not None and getattr(given, n) is not None:
+                    return f"{'color' if kind == 'colour' else 'alpha'}.{n} is '{op[n]}'"
+                return f"preset '{stage.preset}' reads it in its {kind} op"
+    return "?"
 
 
 def stage_uses_texture(stage: Stage) -> bool:

@@ -203,7 +203,14 @@ def test_strings_are_not_numbers() -> None:
         (
             {"mesh": MESH, "stages": [{"preset": "replace"}], "texgens": [{}]},
             ["stages", 0, "texture"],
-            "texture 0 is not in textures",
+            "texture 0 is not in textures (which has 0); texture 0 is the default, needed "
+            "because the stage reads its texture (preset 'replace' reads it in its colour op)",
+        ),
+        (
+            {"mesh": MESH, "stages": [{"preset": "passclr", "alpha": {"d": "texture"}}]},
+            ["stages", 0, "texgen"],
+            "texgen 0 is the default, needed because the stage reads its texture (alpha.d is "
+            "'texture')",
         ),
         (
             {"mesh": MESH, "textures": [{"rows": [[[0, 0, 0, 0]]]}]},
