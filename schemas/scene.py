@@ -370,7 +370,7 @@ class Texture(Model):
                         [
                             _error(
                                 ("rows", j),
-                                f"ragged rows: row {j} has {len(row)} texels, row 0 has {width}",
+                                f"ragged rows: row {j} has {_texels(len(row))}, row 0 has {width}",
                             )
                         ],
                     )
@@ -574,6 +574,10 @@ def _texture_reader(stage: Stage) -> str:
                     return f"{'color' if kind == 'colour' else 'alpha'}.{n} is '{op[n]}'"
                 return f"preset '{stage.preset}' reads it in its {kind} op"
     return "?"
+
+
+def _texels(n: int) -> str:
+    return f"{n} texel" if n == 1 else f"{n} texels"
 
 
 def stage_uses_texture(stage: Stage) -> bool:

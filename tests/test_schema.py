@@ -219,6 +219,15 @@ def test_strings_are_not_numbers() -> None:
         ),
         (
             {
+                "mesh": MESH,
+                "texgens": [{}],
+                "textures": [{"rows": [[[0, 0, 0, 0], [1, 1, 1, 1]], [[2, 2, 2, 2]]]}],
+            },
+            ["textures", 0, "rows", 1],
+            "ragged rows: row 1 has 1 texel, row 0 has 2",
+        ),
+        (
+            {
                 "mesh": {
                     "arrays": {"positions": [[0, 0, 0], [1, 0, 0], [0, 1, 0]], "indices": [0, 1, 3]}
                 }
