@@ -28,6 +28,7 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 from renderer import shadergen
 from renderer.gl.context import jit_mode
 from renderer.gl.draw import Frame
+from renderer.gx.evaluate import dump_values
 from renderer.images import decode_image, encode_png
 from renderer.mesh import MeshLimits, from_glb
 from renderer.scene import Scene as RenderScene
@@ -216,6 +217,40 @@ def check_limits(document: doc.Scene, settings: Settings) -> None:
             [{"loc": ["image"], "msg": f"more than {settings.max_pixels} pixels"}],
             slug="image-too-large",
         )
+
+
+def check_dump(scene: RenderScene, settings: Settings) -> None:
+    """Refuse a dump too large to build within the service's memory (the per-vertex lists
+    peaked at about 65 bytes a number: 3.8 GB for a 655k-vertex knot's detail), before any
+    work is done for it."""
+    if not scene.outputs.vertices:
+        return
+    detail = scene.outputs.vertex_detail
+    values = dump_values(scene, detail=detail)
+    limit = settings.max_dump_values
+    if values <= limit:
+        return
+    n = scene.mesh.vertex_count
+    plain = dump_values(scene, detail=False)
+    field = "vertex_detail" if detail and plain <= limit else "vertices"
+    hint = (
+        f"set outputs.vertex_detail to false ({plain:,} numbers)"
+        if field == "vertex_detail"
+        else "set outputs.vertices to false, or ask for image/png, which carries no dump"
+    )
+    raise Problem(
+        413,
+        "Dump too large",
+        f"the per-vertex dump would hold {values:,} numbers ({n:,} vertices x {values // n}); "
+        f"this service's limit is {limit:,} (TOONLIT_MAX_DUMP_VALUES): {hint}",
+        [
+            {
+                "loc": ["outputs", field],
+                "msg": f"a dump of {values:,} numbers; the limit is {limit:,}",
+            }
+        ],
+        slug="dump-too-large",
+    )
 
 
 def server_timing(timings: dict[str, float]) -> str:
@@ -486,7 +521,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 )
                 document = document.model_copy(update={"outputs": outputs})
             check_limits(document, settings)
-            return document, decode_scene(document, glb)
+            scene = decode_scene(document, glb)
+            check_dump(scene, settings)
+            return document, scene
 
         # Only the draw runs on the GL thread: validation and mesh decoding before it and PNG
         # encoding after it run in the CPU pool, so they overlap other requests' draws. One

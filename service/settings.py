@@ -32,6 +32,12 @@ class Settings(BaseModel):
     max_pixels: int = Field(
         4096 * 4096, gt=0, description="most pixels in an image (width x height)"
     )
+    max_dump_values: int = Field(
+        10_000_000,
+        gt=0,
+        description="most numbers in a per-vertex dump (JSON and zip answers): about 70 bytes "
+        "each while it is built, so the default stays near 0.7 GB",
+    )
     render_timeout: float = Field(60.0, gt=0, description="seconds a render may take before 503")
     queue_size: int = Field(32, gt=0, description="renders waiting for the worker before 503")
     ubershader: bool = Field(

@@ -819,3 +819,35 @@ def test_a_misspelt_setting_is_reported_at_start_up(
     with caplog.at_level("WARNING", logger="toonlit.app"):
         create_app(Settings())
     assert "ignoring TOONLIT_QUEUESIZE: no setting has that name" in caplog.text
+
+
+def test_a_dump_too_large_for_the_service_is_refused_naming_the_field() -> None:
+    from renderer.gx.evaluate import dump_values
+    from schemas.boundary import to_render_scene
+    from schemas.parse import parse_scene
+
+    scene = {**SMALL, "outputs": {"vertices": True, "vertex_detail": True}}
+    # sphere detail 2: 162 vertices x (14 + 2 for the texgen + 2 for its texel) without detail
+    render_scene = to_render_scene(parse_scene(scene))
+    plain = dump_values(render_scene, detail=False)
+    full = dump_values(render_scene, detail=True)
+    assert plain == 162 * 18 and full > plain
+    with TestClient(create_app(Settings(max_dump_values=plain))) as c:
+        r = post(c, scene, "application/json")
+        assert r.status_code == 413, r.text
+        assert r.headers["content-type"] == "application/problem+json"
+        problem = r.json()
+        assert problem["errors"][0]["loc"] == ["outputs", "vertex_detail"]
+        assert f"the per-vertex dump would hold {full:,} numbers" in problem["detail"]
+        assert "TOONLIT_MAX_DUMP_VALUES" in problem["detail"]
+        assert f"set outputs.vertex_detail to false ({plain:,} numbers)" in problem["detail"]
+        plain_scene = {**scene, "outputs": {"vertices": True}}
+        assert post(c, plain_scene, "application/json").status_code == 200  # at the limit
+        assert post(c, scene, "image/png").status_code == 200  # a PNG carries no dump
+    with TestClient(create_app(Settings(max_dump_values=plain - 1))) as c:
+        r = post(c, {**scene, "outputs": {"vertices": True}}, "application/zip")
+        assert r.status_code == 413
+        assert r.json()["errors"][0]["loc"] == ["outputs", "vertices"]
+        assert "ask for image/png" in r.json()["detail"]
+        no_dump = {**scene, "outputs": {"vertices": False}}
+        assert post(c, no_dump, "application/zip").status_code == 200

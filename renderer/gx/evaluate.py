@@ -126,6 +126,18 @@ def _values(arr: F64, fast: bool, flat: bool) -> Any:
     return data.astype(np.int64).tolist()
 
 
+def dump_values(scene: Scene, *, detail: bool = False) -> int:
+    """How many numbers `dump` writes for the scene, without evaluating it: per vertex 14 for
+    position, normal and the four channels, 2 per texgen's coordinate and 2 per sampled texel,
+    and with `detail`, per lit channel its sum (3 or 1) and 2 per light in its mask."""
+    per_vertex = 14 + 2 * len(scene.texgens) + 2 * len(sampled_texgens(scene))
+    if detail:
+        for c, ch in enumerate(scene.channels):
+            if ch.lighting:
+                per_vertex += (1 if c % 2 else 3) + 2 * len(ch.lights)
+    return scene.mesh.vertex_count * per_vertex
+
+
 def dump(result: VertexResult, *, detail: bool = False) -> dict[str, Any]:
     """The per-vertex dump of `spec/api.md`, in glTF vertex order."""
     fast = result.fast
