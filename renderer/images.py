@@ -96,10 +96,11 @@ def encode_png(pixels: NDArray[np.uint8], compression: int = 3) -> bytes:
         if out is None or not out.open(str(path), spec):
             raise RuntimeError(f"PNG encode failed: {oiio.geterror()}")
         try:
-            # OpenImageIO takes any row stride (the GL readback is a bottom-up view); pixels
-            # within a row must be packed
-            packed = pixels.strides[1:] == (c, 1)
-            ok = out.write_image(pixels if packed else np.ascontiguousarray(pixels))
+            # Packed first: OpenImageIO writes a strided array (the GL readback is a bottom-up
+            # view) slower and with more memory than it takes us to copy it. A 512x512 render
+            # to PNG took 8.1-8.7 ms against 8.3-9.2 through the view; a 4096x4096 image 441
+            # against 598 ms, peaking at +64 against +384 MiB. A packed array is not copied.
+            ok = out.write_image(np.ascontiguousarray(pixels))
         finally:
             out.close()
         if not ok:

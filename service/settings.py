@@ -36,7 +36,7 @@ class Settings(BaseModel):
         10_000_000,
         gt=0,
         description="most numbers in a per-vertex dump (JSON and zip answers): about 70 bytes "
-        "each while it is built, so the default stays near 0.7 GB",
+        "each while it is built (the default peaked at 0.8 GiB with the service)",
     )
     render_timeout: float = Field(60.0, gt=0, description="seconds a render may take before 503")
     queue_size: int = Field(32, gt=0, description="renders waiting for the worker before 503")

@@ -335,9 +335,9 @@ class GLRenderer:
         out = []
         for k in range(n_images):
             raw = fbo.read(viewport=(0, 0, w, h), components=4, attachment=k, dtype="f1")
-            # GL rows run bottom-up: a reversed, read-only view instead of a copy (a fresh 1 MiB
-            # copy page-faults: 0.4 against 0.1 ms at 512x512 in bench render); OpenImageIO
-            # writes the view as it is
+            # GL rows run bottom-up: a reversed, read-only view, so that the GL thread copies
+            # nothing; encode_png packs it off that thread, where it also costs less than
+            # OpenImageIO's own handling of the view
             out.append(np.frombuffer(raw, dtype=np.uint8).reshape(h, w, 4)[::-1])
         if timings is not None:
             timings["raster"] = timings.get("raster", 0.0) + (t1 - t0) * 1e3
