@@ -130,3 +130,26 @@ def test_evaluation_is_deterministic(doc: dict[str, Any]) -> None:
     assert dump(gx.evaluate(scene, detail=True), detail=True) == dump(
         gx.evaluate(scene, detail=True), detail=True
     )
+
+
+def _numbers(value: Any) -> int:
+    if isinstance(value, list):
+        return sum(_numbers(v) for v in value)
+    if isinstance(value, dict):
+        return sum(_numbers(v) for v in value.values())
+    return 1
+
+
+@settings(max_examples=60, deadline=None)
+@given(scenes(), st.booleans(), st.integers(0, 2))
+def test_dump_values_counts_every_number_of_the_dump(
+    doc: dict[str, Any], detail: bool, extra_texgens: int
+) -> None:
+    """The service refuses a dump by this count before building it, so it must be exact."""
+    from renderer.gx.evaluate import dump, dump_values
+
+    doc = {**doc, "texgens": doc["texgens"] + [{"source": "uv0"}] * extra_texgens}
+    scene = to_render_scene(parse_scene(doc))
+    out = dump(gx.evaluate(scene, detail=detail), detail=detail)
+    counted = _numbers({k: v for k, v in out.items() if k not in ("count", "texel_texgens")})
+    assert dump_values(scene, detail=detail) == counted
