@@ -300,3 +300,21 @@ def test_explicit_stage_ops_are_edited_field_by_field(page: Any, live_server: st
     stage0.get_by_label("Alpha d").select_option("(preset)")
     wait_rendered(page, seq)
     assert page.evaluate("'alpha' in window.toonlit.state.scene.stages[0]") is False
+
+
+def test_a_mesh_too_large_for_the_dump_still_previews_without_it(page: Any) -> None:
+    """A sphere of detail 8 (655,362 vertices) passes the mesh limits but its dump is over the
+    service's TOONLIT_MAX_DUMP_VALUES: the page shows the images and says why there is no dump."""
+    seq = page.evaluate("Number(document.body.dataset.rendered)")
+    page.locator("#mesh-panel select").first.select_option("sphere")
+    seq = wait_rendered(page, seq)
+    assert page.evaluate("window.toonlit.state.lastVertices.count") == 642  # detail 3
+    page.get_by_label("Detail").fill("8")
+    wait_rendered(page, seq)
+    assert page.evaluate("window.toonlit.state.lastVertices") is None
+    notice = page.locator("#errors p.notice").inner_text()
+    assert notice.startswith("Shown without the per-vertex dump: the per-vertex dump would hold")
+    assert "TOONLIT_MAX_DUMP_VALUES" in notice
+    pixels = final_pixels(page)
+    assert np.any(pixels != pixels[0, 0], axis=2).mean() > 0.05  # the sphere is drawn
+    assert page.locator("#debug-images img").count() == 6

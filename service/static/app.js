@@ -502,22 +502,36 @@ async function render() {
   setStatus("rendering…");
   document.body.dataset.rendering = "1";
   try {
-    let body = JSON.stringify(requestScene());
-    const headers = { Accept: "application/json" };
-    if (state.meshFile) {
-      const form = new FormData();
-      form.append("scene", body);
-      form.append("mesh", new Blob([state.meshFile], { type: "model/gltf-binary" }), state.meshFile.name);
-      body = form; // the browser sets the multipart Content-Type with its boundary
-    } else {
-      headers["Content-Type"] = "application/json";
+    const send = (scene) => {
+      let body = JSON.stringify(scene);
+      const headers = { Accept: "application/json" };
+      if (state.meshFile) {
+        const form = new FormData();
+        form.append("scene", body);
+        form.append("mesh", new Blob([state.meshFile], { type: "model/gltf-binary" }), state.meshFile.name);
+        body = form; // the browser sets the multipart Content-Type with its boundary
+      } else {
+        headers["Content-Type"] = "application/json";
+      }
+      return fetch("/v1/render", { method: "POST", headers, body, signal: controller.signal });
+    };
+    const scene = requestScene();
+    let resp = await send(scene);
+    let answer = await resp.json();
+    let notice = null;
+    if (resp.status === 413 && String(answer.type).endsWith("/dump-too-large")) {
+      // a mesh too large for the service's dump limit still previews: images without the
+      // per-vertex dump (and so without the histogram), saying why
+      notice = `Shown without the per-vertex dump: ${answer.detail}`;
+      scene.outputs.vertices = false;
+      resp = await send(scene);
+      answer = await resp.json();
     }
-    const resp = await fetch("/v1/render", { method: "POST", headers, body, signal: controller.signal });
     const timing = resp.headers.get("Server-Timing");
-    const answer = await resp.json();
     if (seq !== state.seq) return;
     if (!resp.ok) { showProblem(answer); setStatus(`${resp.status} ${answer.title}`); return; }
     clearErrors();
+    if (notice) document.getElementById("errors").append(el("p", { class: "notice", text: notice }));
     showImages(answer.images);
     state.lastVertices = answer.vertices;
     drawHistogram(answer.vertices);
