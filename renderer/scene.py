@@ -120,3 +120,12 @@ class Scene:
     accuracy: Accuracy = "hardware"
     lighting_rate: Literal["vertex", "pixel"] = "vertex"
     outputs: Outputs = field(default_factory=Outputs)
+
+
+def sampled_texgens(scene: Scene) -> dict[int, int]:
+    """texgen -> the texture the first stage sampling it uses."""
+    out: dict[int, int] = {}
+    for stage in scene.stages:
+        if stage.texgen is not None and stage.texture is not None:
+            out.setdefault(stage.texgen, stage.texture)
+    return out

@@ -16,7 +16,7 @@ import hashlib
 import json
 from dataclasses import asdict, dataclass
 
-from renderer.scene import CHANNELS, Scene
+from renderer.scene import CHANNELS, Scene, sampled_texgens
 
 IMAGES = ("final", "color0", "alpha0", "color1", "alpha1", "texcoord0", "texel0")
 
@@ -136,7 +136,7 @@ def make_key(
     wanted = tuple(i for i in IMAGES if i in wanted)
     # a texgen no stage samples through, and no image shows, cannot change the image: its
     # source is zeroed, so it costs no code and no recompile (the capture program keeps all)
-    in_use = {s.texgen for s in scene.stages if s.texgen is not None and s.texture is not None}
+    in_use = set(sampled_texgens(scene))
     if "texcoord0" in wanted:
         in_use.add(0)
     sources = [t.source if capture or k in in_use else "" for k, t in enumerate(scene.texgens)]

@@ -21,11 +21,11 @@ from numpy.typing import NDArray
 from renderer import gx, shadergen
 from renderer.gl.context import create_context, renderer_name
 from renderer.gx.combine import combine
-from renderer.gx.evaluate import VertexResult, eye_space, sampled_texgens, vertex_colours
+from renderer.gx.evaluate import VertexResult, eye_space, vertex_colours
 from renderer.gx.lighting import ChannelResult
 from renderer.gx.sampling import sample, selected_texel
 from renderer.mesh import normalize_rows
-from renderer.scene import CHANNELS, Scene
+from renderer.scene import CHANNELS, Scene, sampled_texgens
 from renderer.shadergen import ShaderKey
 
 F32 = NDArray[np.float32]

@@ -12,7 +12,7 @@ from numpy.typing import NDArray
 from renderer.gx.lighting import ChannelResult, LightCache, evaluate_channel
 from renderer.gx.sampling import selected_texel, texcoords
 from renderer.mesh import normalize_rows
-from renderer.scene import CHANNELS, Scene
+from renderer.scene import CHANNELS, Scene, sampled_texgens
 
 F64 = NDArray[np.float64]
 WHITE = np.array([255, 255, 255, 255], dtype=np.uint8)
@@ -53,15 +53,6 @@ def vertex_colours(scene: Scene) -> tuple[F64, F64]:
         (c0 if c0 is not None else white).astype(np.float64),
         (c1 if c1 is not None else white).astype(np.float64),
     )
-
-
-def sampled_texgens(scene: Scene) -> dict[int, int]:
-    """texgen -> the texture the first stage sampling it uses."""
-    out: dict[int, int] = {}
-    for stage in scene.stages:
-        if stage.texgen is not None and stage.texture is not None:
-            out.setdefault(stage.texgen, stage.texture)
-    return out
 
 
 def _source(
