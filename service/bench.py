@@ -382,12 +382,6 @@ def http(repeat: int, requests: int = 1000, clients: int = 8) -> dict[str, Any]:
         stderr=subprocess.DEVNULL,
     )
 
-    def post(conn: http.client.HTTPConnection) -> int:
-        conn.request("POST", "/v1/render", body=body, headers=headers)
-        resp = conn.getresponse()
-        resp.read()
-        return resp.status
-
     try:
         info = wait_ready(f"http://127.0.0.1:{port}", proc, timeout=60)
         if info is None:
@@ -398,13 +392,13 @@ def http(repeat: int, requests: int = 1000, clients: int = 8) -> dict[str, Any]:
         renderer = GLRenderer()
         conn = http.client.HTTPConnection("127.0.0.1", port, timeout=60)
         for _ in range(5):
-            post(conn)
+            _post(conn, body, headers)
             render_document(parse_scene(body), renderer=renderer)
         t_http: list[float] = []
         t_local: list[float] = []
         for _ in range(repeat):
             t0 = time.perf_counter()
-            if post(conn) != 200:
+            if _post(conn, body, headers) != 200:
                 raise RuntimeError("the standard scene failed over HTTP")
             t_http.append(time.perf_counter() - t0)
             t0 = time.perf_counter()
@@ -460,6 +454,15 @@ def http(repeat: int, requests: int = 1000, clients: int = 8) -> dict[str, Any]:
     }
 
 
+def _post(conn: Any, body: bytes, headers: dict[str, str]) -> int:
+    """One POST to /v1/render on a keep-alive connection, its answer read whole: the status."""
+    conn.request("POST", "/v1/render", body=body, headers=headers)
+    resp = conn.getresponse()
+    resp.read()
+    status: int = resp.status
+    return status
+
+
 def _load(
     port: int, body: bytes, headers: dict[str, str], clients: int, requests: int
 ) -> tuple[list[float], int, float]:
@@ -482,10 +485,7 @@ def _load(
                     break
             t0 = time.perf_counter()
             try:
-                c.request("POST", "/v1/render", body=body, headers=headers)
-                resp = c.getresponse()
-                resp.read()
-                status = resp.status
+                status = _post(c, body, headers)
             except OSError:
                 status = 0
                 c.close()
