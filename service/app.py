@@ -221,7 +221,7 @@ def check_limits(document: doc.Scene, settings: Settings) -> None:
 
 def check_dump(scene: RenderScene, settings: Settings) -> None:
     """Refuse a dump too large to build within the service's memory (the per-vertex lists
-    peaked at about 65 bytes a number: 3.8 GB for a 655k-vertex knot's detail), before any
+    peaked at about 65 bytes a number: 3.8 GB for a 655k-vertex sphere's detail), before any
     work is done for it."""
     if not scene.outputs.vertices:
         return

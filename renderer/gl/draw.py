@@ -55,7 +55,8 @@ class CacheStats:
 
 
 class ProgramCache:
-    """Programs keyed by (shader key, host settings); least recently used evicted."""
+    """Programs keyed by (shader key, host settings); least recently used evicted. Called
+    inside GLRenderer._per_render, which has made the context current."""
 
     def __init__(self, ctx: Any, capacity: int = 128) -> None:
         self.ctx = ctx
@@ -73,7 +74,6 @@ class ProgramCache:
         self.stats.misses += 1
         t0 = time.perf_counter()
         src = shadergen.generate(key)
-        make_current(self.ctx)
         prog = self.ctx.program(
             vertex_shader=src.vertex,
             fragment_shader=src.fragment,
