@@ -291,6 +291,22 @@ def zip_answer(result: RenderResult, document: doc.Scene) -> bytes:
     return buf.getvalue()
 
 
+def answer_bytes(result: RenderResult, document: doc.Scene, answer: str) -> bytes:
+    """The body of a render's answer in the media type the client accepted."""
+    if answer == "image/png":
+        return result.images["final"]
+    if answer == "application/zip":
+        return zip_answer(result, document)
+    body = {
+        "images": {k: base64.b64encode(v).decode() for k, v in result.images.items()},
+        "vertices": result.vertices,
+        "shader_key": result.shader_key,
+        "timings_ms": result.timings_ms,
+    }
+    # orjson: the dump's float lists serialise about 10x faster than through JSONResponse
+    return orjson.dumps(body)
+
+
 # ------------------------------------------------------------------------------ middleware
 
 
@@ -532,28 +548,22 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         document, scene = await off_loop(request, deadline, decode)
         decode_ms = (time.perf_counter() - t0) * 1e3
         frame: Frame = await run_job(request, lambda renderer: renderer.render(scene), deadline)
-        result = await off_loop(request, deadline, finish_render, scene, frame, decode_ms)
+
+        def finish() -> tuple[RenderResult, bytes]:
+            """Encoding and the answer's bytes, in one trip to the CPU pool: a zip of a large
+            dump deflates for a second, which the event loop must not wait out."""
+            result = finish_render(scene, frame, decode_ms)
+            return result, answer_bytes(result, document, answer)
+
+        result, content = await off_loop(request, deadline, finish)
         for stage, ms in result.timings_ms.items():
             metrics.observe(
                 "toonlit_stage_seconds", "render latency by stage", ms / 1e3, stage=stage
             )
         headers = {"Server-Timing": server_timing(result.timings_ms)}
-        if answer == "image/png":
-            return Response(result.images["final"], media_type="image/png", headers=headers)
         if answer == "application/zip":
-            return Response(
-                zip_answer(result, document),
-                media_type="application/zip",
-                headers={**headers, "Content-Disposition": 'attachment; filename="render.zip"'},
-            )
-        body = {
-            "images": {k: base64.b64encode(v).decode() for k, v in result.images.items()},
-            "vertices": result.vertices,
-            "shader_key": result.shader_key,
-            "timings_ms": result.timings_ms,
-        }
-        # orjson: the dump's float lists serialise about 10x faster than through JSONResponse
-        return Response(orjson.dumps(body), media_type="application/json", headers=headers)
+            headers["Content-Disposition"] = 'attachment; filename="render.zip"'
+        return Response(content, media_type=answer, headers=headers)
 
     @app.post(
         "/v1/shader",
