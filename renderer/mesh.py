@@ -97,14 +97,20 @@ def check_mesh(mesh: Mesh, limits: MeshLimits | None) -> Mesh:
             )
     if mesh.vertex_count == 0 or mesh.triangle_count == 0:
         raise MeshError("has no triangles")
-    big = np.abs(mesh.positions).max(axis=1) > MAX_COORD
+    check_coordinates(mesh.positions)
+    return mesh
+
+
+def check_coordinates(positions: F64, first: int = 0) -> None:
+    """Every coordinate within MAX_COORD; not finite counts as beyond it (a glTF node matrix
+    can carry NaN, which Python's JSON reader accepts). `first` numbers the vertices."""
+    big = ~(np.abs(positions).max(axis=1) <= MAX_COORD)
     if big.any():
         k = int(np.argmax(big))
         raise MeshError(
-            f"vertex {k} lies at {mesh.positions[k].tolist()} after transforms, beyond the "
+            f"vertex {first + k} lies at {positions[k].tolist()} after transforms, beyond the "
             f"bound {MAX_COORD:g}"
         )
-    return mesh
 
 
 # --------------------------------------------------------------------------------------- arrays
@@ -285,6 +291,59 @@ _TYPE_SIZE = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9
 _GLB_MAGIC = b"glTF"
 _CHUNK_JSON = 0x4E4F534A
 _CHUNK_BIN = 0x004E4942
+# the accessor types each attribute may have (glTF 2.0 section 3.7.2.1); TEXCOORD takes VEC2 only
+_ATTRIBUTE_TYPES = {
+    "POSITION": ("VEC3",),
+    "NORMAL": ("VEC3",),
+    "COLOR_0": ("VEC3", "VEC4"),
+    "COLOR_1": ("VEC3", "VEC4"),
+    "TEXCOORD_0": ("VEC2",),
+    "TEXCOORD_1": ("VEC2",),
+}
+_INDEX_COMPONENTS = (5121, 5123, 5125)  # unsigned byte, short, int
+MAX_STRIDE = 252  # glTF 2.0 bufferView.byteStride maximum
+
+Loc = tuple[str | int, ...]
+
+
+def _whole(value: Any, loc: Loc, lo: int = 0, hi: int | None = None) -> int:
+    """A JSON whole number in [lo, hi]. Every count, offset, length and stride of the model
+    goes through here before numpy sees it: a negative byteStride passed the bounds check and
+    made the strided read run outside the buffer (a segfault, found by fuzzing)."""
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, int)
+        or value < lo
+        or (hi is not None and value > hi)
+    ):
+        bound = f"from {lo} to {hi}" if hi is not None else f"of at least {lo}"
+        shown = repr(value) if len(repr(value)) <= 40 else repr(value)[:37] + "..."
+        raise MeshError(f"must be a whole number {bound}, not {shown}", loc)
+    return value
+
+
+def _object(value: Any, loc: Loc) -> dict[str, Any]:
+    if not isinstance(value, dict):
+        raise MeshError(f"must be a JSON object, not {type(value).__name__}", loc)
+    return value
+
+
+def _array(value: Any, loc: Loc) -> list[Any]:
+    if not isinstance(value, list):
+        raise MeshError(f"must be a list, not {type(value).__name__}", loc)
+    return value
+
+
+def _numbers(value: Any, n: int, loc: Loc) -> F64:
+    """A list of n finite JSON numbers."""
+    if (
+        not isinstance(value, list)
+        or len(value) != n
+        or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+        or not all(math.isfinite(v) for v in value)
+    ):
+        raise MeshError(f"must be a list of {n} finite numbers", loc)
+    return np.asarray(value, dtype=np.float64)
 
 
 def parse_glb(data: bytes) -> tuple[dict[str, Any], bytes | None]:
@@ -363,20 +422,32 @@ def _check_uris(doc: dict[str, Any], resolver: Resolver | None, source: str) -> 
 
 
 class _Gltf:
+    """One glTF document's buffers, views and accessors, read with every index, count and
+    offset checked first: a malformed model gets a MeshError naming its field, never a numpy
+    error, an unbounded allocation or a read outside a buffer."""
+
     def __init__(
-        self, doc: dict[str, Any], binary: bytes | None, resolver: Resolver | None, source: str
+        self,
+        doc: dict[str, Any],
+        binary: bytes | None,
+        resolver: Resolver | None,
+        source: str,
+        max_count: int,
     ):
         self.doc = doc
         self.source = source
+        self.max_count = max_count
         asset = doc.get("asset")
         if not isinstance(asset, dict) or not str(asset.get("version", "")).startswith("2"):
             raise MeshError(
                 "not a glTF 2.0 document (asset.version must be 2.x)", ("mesh", source, "asset")
             )
         required = doc.get("extensionsRequired", [])
-        unsupported = (
-            sorted(set(required) - SUPPORTED_EXTENSIONS) if isinstance(required, list) else ["?"]
-        )
+        if not isinstance(required, list) or not all(isinstance(e, str) for e in required):
+            raise MeshError(
+                "must be a list of extension names", ("mesh", source, "extensionsRequired")
+            )
+        unsupported = sorted(set(required) - SUPPORTED_EXTENSIONS)
         if unsupported:
             raise MeshError(
                 f"requires unsupported extensions {unsupported}; supported: {sorted(SUPPORTED_EXTENSIONS)}",
@@ -384,80 +455,93 @@ class _Gltf:
             )
         _check_uris(doc, resolver, source)
         self.buffers: list[bytes] = []
-        for i, buf in enumerate(doc.get("buffers", [])):
+        for i, buf in enumerate(self._list("buffers")):
+            loc = self._loc("buffers", i)
+            buf = _object(buf, loc)
             uri = buf.get("uri")
             if uri is None:
                 if binary is None:
-                    raise MeshError(
-                        "buffer has no uri and there is no GLB binary chunk",
-                        ("mesh", source, "buffers", i),
-                    )
+                    raise MeshError("buffer has no uri and there is no GLB binary chunk", loc)
                 data = binary
             elif uri.startswith("data:"):
                 data = _decode_data_uri(uri, f"buffers[{i}]")
             else:
                 assert resolver is not None  # _check_uris refused it otherwise
                 data = resolver(uri)
-            length = int(buf.get("byteLength", len(data)))
+            length = _whole(buf.get("byteLength", len(data)), (*loc, "byteLength"))
             if len(data) < length:
                 raise MeshError(
-                    f"buffer has {len(data)} bytes, fewer than its byteLength {length}",
-                    ("mesh", source, "buffers", i),
+                    f"buffer has {len(data)} bytes, fewer than its byteLength {length}", loc
                 )
             self.buffers.append(data)
         self.resolver = resolver
 
+    def _loc(self, *parts: str | int) -> Loc:
+        return ("mesh", self.source, *parts)
+
     def _list(self, key: str) -> list[Any]:
-        v = self.doc.get(key, [])
-        if not isinstance(v, list):
-            raise MeshError(f"{key} must be a list", ("mesh", self.source, key))
-        return v
+        return _array(self.doc.get(key, []), self._loc(key))
 
     def _get(self, key: str, i: Any) -> dict[str, Any]:
         items = self._list(key)
-        if not isinstance(i, int) or not 0 <= i < len(items) or not isinstance(items[i], dict):
-            raise MeshError(f"{key}[{i}] does not exist", ("mesh", self.source, key))
+        if (
+            isinstance(i, bool)
+            or not isinstance(i, int)
+            or not 0 <= i < len(items)
+            or not isinstance(items[i], dict)
+        ):
+            shown = repr(i) if len(repr(i)) <= 40 else repr(i)[:37] + "..."
+            raise MeshError(f"{key}[{shown}] does not exist", self._loc(key))
         item: dict[str, Any] = items[i]
         return item
 
-    def buffer_view(self, i: int) -> tuple[memoryview, int | None]:
+    def buffer_view(self, i: Any) -> tuple[memoryview, int | None]:
         view = self._get("bufferViews", i)
+        loc = self._loc("bufferViews", i)
         b = view.get("buffer")
-        if not isinstance(b, int) or not 0 <= b < len(self.buffers):
-            raise MeshError(
-                f"bufferViews[{i}] names a missing buffer", ("mesh", self.source, "bufferViews", i)
-            )
-        start = int(view.get("byteOffset", 0))
-        length = int(view["byteLength"])
+        if isinstance(b, bool) or not isinstance(b, int) or not 0 <= b < len(self.buffers):
+            raise MeshError(f"bufferViews[{i}] names a missing buffer", loc)
+        start = _whole(view.get("byteOffset", 0), (*loc, "byteOffset"))
+        length = _whole(view.get("byteLength"), (*loc, "byteLength"), lo=1)
         data = self.buffers[b]
-        if start < 0 or start + length > len(data):
+        if start + length > len(data):
             raise MeshError(
                 f"bufferViews[{i}] spans bytes {start}..{start + length} of a {len(data)}-byte buffer",
-                ("mesh", self.source, "bufferViews", i),
+                loc,
             )
         stride = view.get("byteStride")
-        return memoryview(data)[start : start + length], (int(stride) if stride else None)
+        if stride is not None:
+            stride = _whole(stride, (*loc, "byteStride"), lo=4, hi=MAX_STRIDE)
+        return memoryview(data)[start : start + length], stride
 
     def _read(
-        self, view_index: int, offset: int, ctype: int, ncomp: int, count: int, where: str
+        self, view_index: Any, offset: int, ctype: int, ncomp: int, count: int, where: Loc
     ) -> NDArray[Any]:
         dtype, _ = _COMPONENTS[ctype]
         itemsize = np.dtype(dtype).itemsize
         elem = itemsize * ncomp
         view, stride = self.buffer_view(view_index)
         stride = stride or elem
-        need = offset + stride * (count - 1) + elem if count else 0
-        if offset < 0 or need > len(view):
+        if stride < elem:
+            # rows would overlap: glTF requires byteStride >= the element size
             raise MeshError(
-                f"{where} needs {need} bytes but its buffer view has {len(view)} "
+                f"byteStride {stride} of bufferViews[{view_index}] is less than the "
+                f"{elem}-byte element it holds",
+                where,
+            )
+        need = offset + stride * (count - 1) + elem if count else 0
+        if need > len(view):
+            raise MeshError(
+                f"needs {need} bytes but its buffer view has {len(view)} "
                 "(buffer shorter than its accessor)",
-                ("mesh", self.source, "accessors"),
+                where,
             )
         if count == 0:
             return np.zeros((0, ncomp), dtype=dtype)
         if stride == elem:
             raw = np.frombuffer(view, dtype=dtype, count=count * ncomp, offset=offset)
             return raw.reshape(count, ncomp)
+        # in bounds: offset >= 0, stride >= elem and the last row ends by len(view) (checked)
         rows = np.lib.stride_tricks.as_strided(
             np.frombuffer(view, dtype=np.uint8, offset=offset),
             shape=(count, elem),
@@ -465,78 +549,92 @@ class _Gltf:
         )
         return np.ascontiguousarray(rows).view(dtype).reshape(count, ncomp)
 
-    def accessor(self, i: int, *, as_float: bool = True) -> NDArray[Any]:
+    def accessor(
+        self,
+        i: Any,
+        *,
+        as_float: bool = True,
+        types: tuple[str, ...] | None = None,
+        components: tuple[int, ...] | None = None,
+        use: str = "",
+    ) -> NDArray[Any]:
         acc = self._get("accessors", i)
-        where = f"accessors[{i}]"
+        loc = self._loc("accessors", i)
         ctype = acc.get("componentType")
-        if ctype not in _COMPONENTS:
+        if isinstance(ctype, bool) or not isinstance(ctype, int) or ctype not in _COMPONENTS:
             raise MeshError(
-                f"{where} has unknown componentType {ctype}", ("mesh", self.source, "accessors", i)
+                f"accessors[{i}] has unknown componentType {ctype!r}", (*loc, "componentType")
             )
-        ncomp = _TYPE_SIZE.get(acc.get("type", ""), 0)
+        if components is not None and ctype not in components:
+            raise MeshError(
+                f"accessors[{i}] has componentType {ctype}; {use} needs one of {list(components)}",
+                (*loc, "componentType"),
+            )
+        kind = acc.get("type", "")
+        ncomp = _TYPE_SIZE.get(kind, 0) if isinstance(kind, str) else 0
         if not ncomp:
+            raise MeshError(f"accessors[{i}] has unknown type {kind!r}", (*loc, "type"))
+        if types is not None and kind not in types:
             raise MeshError(
-                f"{where} has unknown type {acc.get('type')!r}",
-                ("mesh", self.source, "accessors", i),
+                f"accessors[{i}] is {kind}; {use} must be {' or '.join(types)}", (*loc, "type")
             )
-        count = int(acc.get("count", 0))
+        # bounded before anything is allocated: an accessor without a bufferView is zeros
+        count = _whole(acc.get("count", 0), (*loc, "count"), hi=self.max_count)
         if "bufferView" in acc:
-            data = self._read(
-                acc["bufferView"], int(acc.get("byteOffset", 0)), ctype, ncomp, count, where
-            ).copy()
+            offset = _whole(acc.get("byteOffset", 0), (*loc, "byteOffset"))
+            data = self._read(acc["bufferView"], offset, ctype, ncomp, count, loc).copy()
         else:
             data = np.zeros((count, ncomp), dtype=_COMPONENTS[ctype][0])
-        sparse = acc.get("sparse")
-        if sparse is not None:
-            n = int(sparse["count"])
-            ind = sparse["indices"]
-            ictype = ind.get("componentType")
-            if ictype not in (5121, 5123, 5125):
-                raise MeshError(
-                    f"{where}: sparse indices must be unsigned",
-                    ("mesh", self.source, "accessors", i),
-                )
-            idx = self._read(
-                ind["bufferView"],
-                int(ind.get("byteOffset", 0)),
-                ictype,
-                1,
-                n,
-                where + ".sparse.indices",
-            )
-            vals = sparse["values"]
-            values = self._read(
-                vals["bufferView"],
-                int(vals.get("byteOffset", 0)),
-                ctype,
-                ncomp,
-                n,
-                where + ".sparse.values",
-            )
-            idx = idx.reshape(-1).astype(np.int64)
-            if n and (idx.max() >= count):
-                raise MeshError(
-                    f"{where}: sparse index beyond count {count}",
-                    ("mesh", self.source, "accessors", i),
-                )
-            data[idx] = values
+        if "sparse" in acc:
+            self._apply_sparse(data, _object(acc["sparse"], (*loc, "sparse")), ctype, ncomp, loc)
         if not as_float:
             return data
-        out = data.astype(np.float64)
+        with np.errstate(invalid="ignore"):  # a signalling NaN warns; refused just below
+            out = data.astype(np.float64)
         scale = _COMPONENTS[ctype][1]
         if acc.get("normalized") and scale is not None:
             out = out / scale
             if ctype in (5120, 5122):
                 out = np.maximum(out, -1.0)  # glTF: signed normalised values clamp at -1
         if not np.isfinite(out).all():
-            raise MeshError(
-                f"{where} holds a NaN or infinite value", ("mesh", self.source, "accessors", i)
-            )
+            raise MeshError(f"accessors[{i}] holds a NaN or infinite value", loc)
         return out
+
+    def _apply_sparse(
+        self, data: NDArray[Any], sparse: dict[str, Any], ctype: int, ncomp: int, loc: Loc
+    ) -> None:
+        count = data.shape[0]
+        n = _whole(sparse.get("count"), (*loc, "sparse", "count"), lo=1, hi=max(count, 1))
+        ind = _object(sparse.get("indices"), (*loc, "sparse", "indices"))
+        ictype = ind.get("componentType")
+        if isinstance(ictype, bool) or ictype not in _INDEX_COMPONENTS:
+            raise MeshError("sparse indices must be unsigned", (*loc, "sparse", "indices"))
+        idx = self._read(
+            ind.get("bufferView"),
+            _whole(ind.get("byteOffset", 0), (*loc, "sparse", "indices", "byteOffset")),
+            ictype,
+            1,
+            n,
+            (*loc, "sparse", "indices"),
+        )
+        vals = _object(sparse.get("values"), (*loc, "sparse", "values"))
+        values = self._read(
+            vals.get("bufferView"),
+            _whole(vals.get("byteOffset", 0), (*loc, "sparse", "values", "byteOffset")),
+            ctype,
+            ncomp,
+            n,
+            (*loc, "sparse", "values"),
+        )
+        idx = idx.reshape(-1).astype(np.int64)
+        if idx.max() >= count:
+            raise MeshError(f"sparse index beyond count {count}", (*loc, "sparse", "indices"))
+        data[idx] = values
 
     def images(self) -> tuple[bytes, ...]:
         out = []
         for i, img in enumerate(self._list("images")):
+            img = _object(img, self._loc("images", i))
             if "bufferView" in img:
                 view, _ = self.buffer_view(img["bufferView"])
                 out.append(bytes(view))
@@ -549,35 +647,48 @@ class _Gltf:
         return tuple(out)
 
     def node_order(self) -> Iterator[tuple[dict[str, Any], F64]]:
-        """Nodes with their world matrices, depth first in the order the scene lists them."""
+        """Nodes with their world matrices, depth first in the order the scene lists them.
+        glTF nodes form trees (section 3.5.1): a node reached twice, through a cycle or two
+        parents, is refused, which also bounds the walk by the node count."""
         nodes = self._list("nodes")
         scenes = self._list("scenes")
         if scenes:
             s = self.doc.get("scene", 0)
-            roots = self._get("scenes", s).get("nodes", [])
+            roots = _array(self._get("scenes", s).get("nodes", []), self._loc("scenes", s, "nodes"))
         else:
-            children = {c for n in nodes for c in n.get("children", [])}
+            children: set[Any] = set()
+            for i, n in enumerate(nodes):
+                kids = _object(n, self._loc("nodes", i)).get("children", [])
+                children.update(
+                    c for c in _array(kids, self._loc("nodes", i, "children")) if isinstance(c, int)
+                )
             roots = [i for i in range(len(nodes)) if i not in children]
+        seen: set[int] = set()
         stack = [(r, np.eye(4), 0) for r in reversed(roots)]
         while stack:
             i, parent, depth = stack.pop()
             if depth > 64:
-                raise MeshError(
-                    "node hierarchy deeper than 64 (or cyclic)", ("mesh", self.source, "nodes")
-                )
+                raise MeshError("node hierarchy deeper than 64", self._loc("nodes"))
             node = self._get("nodes", i)
-            world = parent @ _local_matrix(node)
+            if i in seen:
+                raise MeshError(
+                    f"nodes[{i}] is reached twice (a cycle, or two parents): glTF nodes form trees",
+                    self._loc("nodes", i),
+                )
+            seen.add(i)
+            world = parent @ _local_matrix(node, self._loc("nodes", i))
             yield node, world
-            for c in reversed(node.get("children", [])):
+            kids = _array(node.get("children", []), self._loc("nodes", i, "children"))
+            for c in reversed(kids):
                 stack.append((c, world, depth + 1))
 
 
-def _local_matrix(node: dict[str, Any]) -> F64:
+def _local_matrix(node: dict[str, Any], loc: Loc) -> F64:
     if "matrix" in node:
-        return np.asarray(node["matrix"], dtype=np.float64).reshape(4, 4).T  # column-major
-    t = np.asarray(node.get("translation", [0, 0, 0]), dtype=np.float64)
-    x, y, z, w = (float(v) for v in node.get("rotation", [0, 0, 0, 1]))
-    s = np.asarray(node.get("scale", [1, 1, 1]), dtype=np.float64)
+        return _numbers(node["matrix"], 16, (*loc, "matrix")).reshape(4, 4).T  # column-major
+    t = _numbers(node.get("translation", [0, 0, 0]), 3, (*loc, "translation"))
+    x, y, z, w = _numbers(node.get("rotation", [0, 0, 0, 1]), 4, (*loc, "rotation"))
+    s = _numbers(node.get("scale", [1, 1, 1]), 3, (*loc, "scale"))
     r = np.array(
         [
             [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
@@ -634,64 +745,91 @@ def from_gltf(
 ) -> Mesh:
     if not isinstance(doc, dict):
         raise MeshError("glTF must be a JSON object", ("mesh", source))
-    g = _Gltf(doc, binary, resolver, source)
+    # no accessor can be longer than a mesh within the limits needs (its indices); without
+    # limits (the command line's own files), the 32-bit index range
+    max_count = (
+        max(limits.max_vertices, 3 * limits.max_triangles) if limits is not None else 2**32 - 1
+    )
+    g = _Gltf(doc, binary, resolver, source, max_count)
     pos_l: list[F64] = []
     nor_l: list[F64] = []
     idx_l: list[NDArray[np.int64]] = []
-    col0: list[NDArray[np.uint8] | None] = []
-    col1: list[NDArray[np.uint8] | None] = []
-    uv0: list[F64 | None] = []
-    uv1: list[F64 | None] = []
+    extra: dict[str, list[Any]] = {
+        k: [] for k in ("COLOR_0", "COLOR_1", "TEXCOORD_0", "TEXCOORD_1")
+    }
     base = 0
     for node, world in g.node_order():
         if "mesh" not in node:
             continue
         mesh = g._get("meshes", node["mesh"])
-        normal_m = (
-            np.linalg.inv(world[:3, :3]).T
-            if abs(np.linalg.det(world[:3, :3])) > 1e-300
-            else np.zeros((3, 3))
-        )
-        for p, prim in enumerate(mesh.get("primitives", [])):
-            where: tuple[str | int, ...] = (
-                "mesh",
-                source,
-                "meshes",
-                int(node["mesh"]),
-                "primitives",
-                p,
+        with np.errstate(over="ignore", invalid="ignore"):
+            # a huge scale overflows the determinant; check_mesh then refuses the vertices
+            det = np.linalg.det(world[:3, :3])
+            normal_m = (
+                np.linalg.inv(world[:3, :3]).T
+                if math.isfinite(det) and abs(det) > 1e-300
+                else np.zeros((3, 3))
             )
-            mode = int(prim.get("mode", 4))
+        mesh_loc = g._loc("meshes", node["mesh"])
+        for p, prim in enumerate(_array(mesh.get("primitives", []), (*mesh_loc, "primitives"))):
+            where = (*mesh_loc, "primitives", p)
+            prim = _object(prim, where)
+            mode = _whole(prim.get("mode", 4), (*where, "mode"), hi=6)
             if mode not in (4, 5, 6):
                 _triangles(mode, np.zeros(0, dtype=np.int64), where)
-            attrs = prim.get("attributes", {})
+            attrs = _object(prim.get("attributes", {}), (*where, "attributes"))
             if "POSITION" not in attrs:
                 raise MeshError("primitive has no POSITION", where)
-            pos = g.accessor(attrs["POSITION"])[:, :3]
+
+            def attribute(name: str, attrs: dict[str, Any] = attrs) -> F64:
+                return g.accessor(attrs[name], types=_ATTRIBUTE_TYPES[name], use=name)
+
+            pos = attribute("POSITION")
             n = pos.shape[0]
             if limits is not None and base + n > limits.max_vertices:
                 raise LimitError(
                     ("mesh",), f"has more than {limits.max_vertices} vertices (the limit)"
                 )
+            for name in ("NORMAL", *extra):
+                if name in attrs:
+                    # counted before it is read: every attribute has POSITION's count
+                    count = g._get("accessors", attrs[name]).get("count")
+                    if count != n:
+                        raise MeshError(
+                            f"{name} has {count!r} elements but POSITION has {n}",
+                            (*where, "attributes", name),
+                        )
             if "indices" in prim:
-                raw = g.accessor(prim["indices"], as_float=False).reshape(-1).astype(np.int64)
-                if raw.size and (raw.min() < 0 or raw.max() >= n):
+                raw = g.accessor(
+                    prim["indices"],
+                    as_float=False,
+                    types=("SCALAR",),
+                    components=_INDEX_COMPONENTS,
+                    use="indices",
+                )
+                raw = raw.reshape(-1).astype(np.int64)
+                if raw.size and raw.max() >= n:
                     raise MeshError(f"index {int(raw.max())} out of range for {n} vertices", where)
             else:
                 raw = np.arange(n, dtype=np.int64)
             tris = _triangles(mode, raw, where)
-            world_pos = pos @ world[:3, :3].T + world[:3, 3]
+            with np.errstate(over="ignore", invalid="ignore"):
+                world_pos = pos @ world[:3, :3].T + world[:3, 3]
+            check_coordinates(world_pos, base)  # before smooth normals square them
             if "NORMAL" in attrs:
-                nor = normalize_rows(g.accessor(attrs["NORMAL"])[:, :3] @ normal_m.T)
+                nor = normalize_rows(attribute("NORMAL") @ normal_m.T)
             else:
                 nor = smooth_normals(world_pos, tris.astype(np.uint32))
             pos_l.append(world_pos)
             nor_l.append(nor)
             idx_l.append(tris + base)
-            col0.append(_colors(g.accessor(attrs["COLOR_0"])) if "COLOR_0" in attrs else None)
-            col1.append(_colors(g.accessor(attrs["COLOR_1"])) if "COLOR_1" in attrs else None)
-            uv0.append(g.accessor(attrs["TEXCOORD_0"])[:, :2] if "TEXCOORD_0" in attrs else None)
-            uv1.append(g.accessor(attrs["TEXCOORD_1"])[:, :2] if "TEXCOORD_1" in attrs else None)
+            for name, parts in extra.items():
+                if name not in attrs:
+                    parts.append(None)
+                elif name.startswith("COLOR"):
+                    parts.append(_colors(attribute(name)))
+                else:
+                    parts.append(attribute(name))
             base += n
     if not pos_l:
         raise MeshError("contains no triangle primitives in its scene", ("mesh", source))
@@ -712,10 +850,11 @@ def from_gltf(
             positions=np.concatenate(pos_l),
             normals=np.concatenate(nor_l),
             indices=np.concatenate(idx_l).astype(np.uint32),
-            colors0=join(col0, 4, 255, np.uint8),  # absent: opaque white (semantics.md section 2)
-            colors1=join(col1, 4, 255, np.uint8),
-            uv0=join(uv0, 2, 0.0, np.float64),
-            uv1=join(uv1, 2, 0.0, np.float64),
+            # absent colours: opaque white (semantics.md section 2)
+            colors0=join(extra["COLOR_0"], 4, 255, np.uint8),
+            colors1=join(extra["COLOR_1"], 4, 255, np.uint8),
+            uv0=join(extra["TEXCOORD_0"], 2, 0.0, np.float64),
+            uv1=join(extra["TEXCOORD_1"], 2, 0.0, np.float64),
             images=g.images(),
         ),
         limits,

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+import random
 import struct
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -441,3 +443,218 @@ def test_builtins_are_shared_read_only() -> None:
 def test_a_huge_builtin_is_refused_without_building_it() -> None:
     with pytest.raises(LimitError, match="4194304 vertices"):
         meshes.builtin("knot", 8, meshes.MeshLimits(max_vertices=2_000_000))
+
+
+# ------------------------------------------------------------------ malformed models, field by field
+
+
+def _textured_doc() -> dict[str, Any]:
+    """A valid indexed, normalled, coloured, textured quad, interleaved (strided) positions
+    and normals, and two nodes: every field the table below breaks is present."""
+    b = Builder()
+    quad = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], dtype=np.float32)
+    normals = np.tile(np.array([0, 0, 1], dtype=np.float32), (4, 1))
+    interleaved = np.concatenate([quad, normals], axis=1)
+    view = b.view(interleaved.tobytes())
+    b.doc["bufferViews"][view]["byteStride"] = 24
+    b.doc["accessors"] += [
+        {"bufferView": view, "componentType": 5126, "count": 4, "type": "VEC3"},
+        {"bufferView": view, "byteOffset": 12, "componentType": 5126, "count": 4, "type": "VEC3"},
+    ]
+    attrs = {
+        "POSITION": 0,
+        "NORMAL": 1,
+        "COLOR_0": b.accessor(np.full((4, 4), 255, dtype=np.uint8), normalized=True),
+        "TEXCOORD_0": b.accessor(quad[:, :2].copy()),
+    }
+    indices = b.accessor(np.array([0, 1, 2, 0, 2, 3], dtype=np.uint16))
+    b.mesh([{"attributes": attrs, "indices": indices}], {"translation": [0, 0, 1]})
+    b.doc["nodes"].append({"children": [0]})
+    b.doc["scenes"][0]["nodes"] = [1]
+    return b.gltf()
+
+
+def _set(path: tuple[str | int, ...], value: Any) -> Any:
+    def mutate(doc: dict[str, Any]) -> None:
+        target: Any = doc
+        for k in path[:-1]:
+            target = target[k]
+        target[path[-1]] = value
+
+    return mutate
+
+
+def _delete(path: tuple[str | int, ...]) -> Any:
+    def mutate(doc: dict[str, Any]) -> None:
+        target: Any = doc
+        for k in path[:-1]:
+            target = target[k]
+        del target[path[-1]]
+
+    return mutate
+
+
+PRIM = ("meshes", 0, "primitives", 0)
+MALFORMED = {
+    # a negative stride passed the bounds check and read outside the buffer: a segfault
+    "negative stride": (_set(("bufferViews", 0, "byteStride"), -24), "byteStride", "from 4 to 252"),
+    "stride below the element": (
+        _set(("bufferViews", 0, "byteStride"), 8),
+        0,
+        "less than",
+    ),
+    "stride over 252": (_set(("bufferViews", 0, "byteStride"), 256), "byteStride", "from 4 to 252"),
+    "fractional stride": (_set(("bufferViews", 0, "byteStride"), 24.5), "byteStride", "whole"),
+    "no byteLength": (_delete(("bufferViews", 0, "byteLength")), "byteLength", "whole number"),
+    "negative view offset": (
+        _set(("bufferViews", 0, "byteOffset"), -8),
+        "byteOffset",
+        "at least 0",
+    ),
+    "negative accessor offset": (
+        _set(("accessors", 1, "byteOffset"), -4),
+        "byteOffset",
+        "at least 0",
+    ),
+    "count as text": (_set(("accessors", 0, "count"), "4"), "count", "'4'"),
+    "negative count": (_set(("accessors", 0, "count"), -1), "count", "from 0 to 12000000"),
+    # without a bufferView an accessor is zeros: its count is bounded before any allocation
+    "huge count": (_delete(("accessors", 0, "bufferView")), "count", "from 0 to 12000000"),
+    "unhashable componentType": (
+        _set(("accessors", 0, "componentType"), {}),
+        "componentType",
+        "componentType",
+    ),
+    "POSITION as VEC2": (
+        _set(("accessors", 0, "type"), "VEC2"),
+        "type",
+        "POSITION must be VEC3",
+    ),
+    "float indices": (
+        _set(("accessors", 4, "componentType"), 5126),
+        "componentType",
+        "indices needs",
+    ),
+    "NORMAL count differs": (_set(("accessors", 1, "count"), 3), "NORMAL", "POSITION has 4"),
+    "mode as text": (_set((*PRIM, "mode"), "triangles"), "mode", "whole number"),
+    "primitives not a list": (
+        _set(("meshes", 0, "primitives"), {}),
+        "primitives",
+        "must be a list",
+    ),
+    "primitive not an object": (_set(("meshes", 0, "primitives"), [7]), 0, "JSON object"),
+    "attributes not an object": (_set((*PRIM, "attributes"), [0]), "attributes", "JSON object"),
+    "node cycle": (_set(("nodes", 0, "children"), [1]), 1, "reached twice"),
+    "two parents": (_set(("scenes", 0, "nodes"), [1, 0]), 0, "reached twice"),
+    "children not a list": (_set(("nodes", 1, "children"), 0), "children", "must be a list"),
+    "short matrix": (_set(("nodes", 0, "matrix"), [1, 0, 0, 1]), "matrix", "16 finite numbers"),
+    "NaN translation": (
+        _set(("nodes", 0, "translation"), [0, float("nan"), 0]),
+        "translation",
+        "finite",
+    ),
+    "boolean mesh index": (_set(("nodes", 0, "mesh"), True), "meshes", "does not exist"),
+    "extension name not text": (
+        _set(("extensionsRequired",), [["x"]]),
+        "extensionsRequired",
+        "names",
+    ),
+    "buffer not an object": (_set(("buffers",), ["data:,"]), 0, "JSON object"),
+    "image not an object": (_set(("images",), [3]), 0, "JSON object"),
+}
+
+
+@pytest.mark.parametrize("case", list(MALFORMED))
+def test_a_malformed_field_is_named(case: str) -> None:
+    """Each break gives a MeshError whose location ends at the broken field, never a numpy or
+    Python error (the service would answer 500) or a crash."""
+    mutate, last, fragment = MALFORMED[case]
+    doc = _textured_doc()
+    meshes.from_gltf(doc, limits=meshes.MeshLimits())  # the unbroken model loads
+    mutate(doc)
+    if case == "huge count":
+        doc["accessors"][0]["count"] = 10**12
+    with pytest.raises(MeshError) as exc:
+        meshes.from_gltf(doc, limits=meshes.MeshLimits())
+    assert exc.value.loc[0] == "mesh"
+    assert exc.value.loc[-1] == last, exc.value.loc
+    assert fragment in exc.value.msg, exc.value.msg
+
+
+def test_sparse_count_over_the_accessor_is_refused() -> None:
+    b = Builder()
+    acc = b.accessor(TRI)
+    b.doc["accessors"][acc]["sparse"] = {
+        "count": 5,
+        "indices": {
+            "bufferView": b.view(np.arange(5, dtype=np.uint8).tobytes()),
+            "componentType": 5121,
+        },
+        "values": {"bufferView": b.view(np.zeros((5, 3), np.float32).tobytes())},
+    }
+    b.mesh([{"attributes": {"POSITION": acc}}])
+    with pytest.raises(MeshError, match="from 1 to 3") as exc:
+        meshes.from_gltf(b.gltf())
+    assert exc.value.loc[-2:] == ("sparse", "count")
+
+
+def test_a_transform_that_overflows_is_refused_as_beyond_the_bound() -> None:
+    """A scale of 1e300 makes infinite vertices: refused before smooth normals square them
+    (under warnings as errors, numpy's overflow warning would fail this test)."""
+    b = Builder()
+    b.mesh([{"attributes": {"POSITION": b.accessor(TRI)}}], {"scale": [1e300, 1e300, 1e300]})
+    with pytest.raises(MeshError, match="beyond the bound"):
+        meshes.from_gltf(b.gltf())
+
+
+_ODD_VALUES: list[Any] = [None, "x", -1, 0, 1, 2**40, 1.5, float("nan"), [], {}, [1, 2], True]
+
+
+def _json_paths(value: Any, prefix: tuple[Any, ...] = ()) -> Iterator[tuple[Any, ...]]:
+    if prefix:
+        yield prefix
+    if isinstance(value, dict):
+        for k, v in value.items():
+            yield from _json_paths(v, (*prefix, k))
+    elif isinstance(value, list):
+        for i, v in enumerate(value[:4]):
+            yield from _json_paths(v, (*prefix, i))
+
+
+@pytest.mark.parametrize(
+    "name", ["BoxInterleaved.glb", "BoxTextured.glb", "nested.glb", "pins.glb"]
+)
+def test_random_breaks_give_a_mesh_or_a_mesh_error(assets: Path, name: str) -> None:
+    """A seeded fuzz (it found the negative-stride segfault): 150 models with one to three fields
+    replaced by odd values or removed, and their binary chunk sometimes scribbled on. Each loads
+    or raises MeshError; any other exception here would be a 500 from the service."""
+    doc0, binary0 = meshes.parse_glb((assets / name).read_bytes())
+    assert binary0 is not None
+    rng = random.Random(name)
+    outcomes = {"loaded": 0, "refused": 0}
+    for _ in range(150):
+        doc = json.loads(json.dumps(doc0))
+        paths = list(_json_paths(doc))
+        for _ in range(rng.randint(1, 3)):
+            path = rng.choice(paths)
+            target: Any = doc
+            try:
+                for k in path[:-1]:
+                    target = target[k]
+                if rng.random() < 0.2:
+                    del target[path[-1]]
+                else:
+                    target[path[-1]] = rng.choice(_ODD_VALUES)
+            except (KeyError, IndexError, TypeError):
+                pass  # an earlier break removed or replaced this path's parent
+        binary = bytearray(binary0)
+        if rng.random() < 0.2:
+            for _ in range(5):
+                binary[rng.randrange(len(binary))] = rng.randrange(256)
+        try:
+            meshes.from_gltf(doc, bytes(binary), limits=meshes.MeshLimits(), source="glb")
+            outcomes["loaded"] += 1
+        except MeshError as e:
+            assert e.loc[0] == "mesh" and e.msg, e
+            outcomes["refused"] += 1
+    assert outcomes["refused"] > 30 and outcomes["loaded"] > 10, outcomes  # both paths ran

@@ -487,7 +487,7 @@ BAD: list[tuple[str, Any, str, int, list[Any] | None]] = [
         {"mesh": {"gltf": _short_buffer()}},
         "application/json",
         422,
-        ["mesh", "gltf", "accessors"],
+        ["mesh", "gltf", "accessors", 0],
     ),
     ("bad-base64-glb", {"mesh": {"glb": "***"}}, "application/json", 422, ["mesh", "glb"]),
     (
@@ -851,3 +851,31 @@ def test_a_dump_too_large_for_the_service_is_refused_naming_the_field() -> None:
         assert "ask for image/png" in r.json()["detail"]
         no_dump = {**scene, "outputs": {"vertices": False}}
         assert post(c, no_dump, "application/zip").status_code == 200
+
+
+def test_a_glb_with_a_negative_stride_is_a_422_and_the_worker_lives(client: TestClient) -> None:
+    """A negative byteStride used to pass the bounds check and crash the whole process in a
+    strided read outside the buffer. Now: a problem naming the field, and the next render works."""
+    b = Builder()
+    quad = np.array([[0, 0, 0, 0, 0, 1], [1, 0, 0, 0, 0, 1], [0, 1, 0, 0, 0, 1]], np.float32)
+    view = b.view(quad.tobytes())
+    b.doc["bufferViews"][view]["byteStride"] = -24
+    b.doc["accessors"].append(
+        {"bufferView": view, "byteOffset": 48, "componentType": 5126, "count": 3, "type": "VEC3"}
+    )
+    b.mesh([{"attributes": {"POSITION": 0}}])
+    files = {
+        "scene": (
+            None,
+            json.dumps({k: v for k, v in SMALL.items() if k != "mesh"}),
+            "application/json",
+        ),
+        "mesh": ("bad.glb", b.glb(), "model/gltf-binary"),
+    }
+    r = client.post("/v1/render", files=files, headers={"Accept": "application/json"})
+    assert r.status_code == 422, r.text
+    assert r.headers["content-type"] == "application/problem+json"
+    error = r.json()["errors"][0]
+    assert error["loc"] == ["mesh", "mesh", "bufferViews", 0, "byteStride"]
+    assert "from 4 to 252" in error["msg"] and "-24" in error["msg"]
+    assert post(client, SMALL).status_code == 200
