@@ -303,8 +303,9 @@ def answer_bytes(result: RenderResult, document: doc.Scene, answer: str) -> byte
         "shader_key": result.shader_key,
         "timings_ms": result.timings_ms,
     }
-    # orjson: the dump's float lists serialise about 10x faster than through JSONResponse
-    return orjson.dumps(body)
+    # orjson: the dump's float lists serialise about 10x faster than through JSONResponse,
+    # and its arrays with the bytes of their lists
+    return orjson.dumps(body, option=orjson.OPT_SERIALIZE_NUMPY)
 
 
 # ------------------------------------------------------------------------------ middleware

@@ -13,7 +13,7 @@ import orjson
 
 from renderer.gl import GLRenderer
 from renderer.gl.draw import Frame
-from renderer.gx.evaluate import dump
+from renderer.gx.evaluate import dump_arrays
 from renderer.images import encode_pngs
 from renderer.mesh import Mesh, MeshLimits
 from renderer.scene import Scene as RenderScene
@@ -26,7 +26,7 @@ STAGES = ("decode", "lighting", "raster", "readback", "encode")
 @dataclass
 class RenderResult:
     scene: RenderScene
-    vertices: dict[str, Any] | None
+    vertices: dict[str, Any] | None  # the dump, as dump_arrays gives it (arrays for lists)
     images: dict[str, bytes] = field(default_factory=dict)
     shader_key: str = ""
     timings_ms: dict[str, float] = field(default_factory=dict)
@@ -54,9 +54,8 @@ def finish_render(scene: RenderScene, frame: Frame, decode_ms: float = 0.0) -> R
     images = encode_pngs(frame.images)
     vertices = None
     if frame.vertices is not None:
-        vertices = dump(frame.vertices, detail=scene.outputs.vertex_detail)
-    # encode: the answer's payload, PNGs and the dump alike (the demo knot's 4,096-vertex
-    # dump: about 3 ms)
+        vertices = dump_arrays(frame.vertices, detail=scene.outputs.vertex_detail)
+    # encode: the answer's payload, PNGs and the dump alike
     timings = {"decode": decode_ms, **frame.timings_ms, "encode": (time.perf_counter() - t0) * 1e3}
     return RenderResult(
         scene,
@@ -82,9 +81,10 @@ def render_document(
 
 
 def dump_json(vertices: dict[str, Any]) -> bytes:
-    """The per-vertex dump as compact JSON (orjson: about 10x the standard library's speed on
-    these nested float lists; the same values, deterministic bytes)."""
-    return orjson.dumps(vertices)
+    """The per-vertex dump (lists or `dump_arrays`'s arrays) as compact JSON: orjson, about
+    10x the standard library's speed on these nested float lists, writes the arrays with the
+    same bytes as their lists (a test holds it to that)."""
+    return orjson.dumps(vertices, option=orjson.OPT_SERIALIZE_NUMPY)
 
 
 def write_outputs(result: RenderResult, out: Path) -> list[str]:

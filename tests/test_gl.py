@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -435,3 +436,50 @@ def test_fast_mirror_wrap_is_gls_mirrored_repeat(gl: GLRenderer) -> None:
     covered = mirrored[:, :, 3] > 0
     assert covered.mean() > 0.2
     np.testing.assert_array_equal(mirrored, doubled)
+
+
+@pytest.mark.parametrize("accuracy", ["hardware", "fast", "reference"])
+def test_the_array_dump_writes_the_bytes_of_the_list_dump(gl: GLRenderer, accuracy: str) -> None:
+    """The service serialises dump_arrays with orjson's numpy support; it must give the bytes
+    (and the npz) that the lists give, for the GPU's captured values and the CPU's."""
+    import orjson
+
+    from renderer.gx.evaluate import dump_arrays
+    from service.app import _npz
+    from service.render import dump_json
+
+    doc = SCENES["example_specular_alpha0"]
+    scene = build(doc, accuracy=accuracy, outputs={"vertex_detail": True})
+    frame = gl.render(scene)
+    assert frame.vertices is not None
+    arrays = dump_arrays(frame.vertices, detail=True)
+    lists = dump(frame.vertices, detail=True)
+    assert isinstance(arrays["position_eye"], np.ndarray) and isinstance(lists["alpha0"], list)
+    assert arrays["detail"] and arrays["texels"]
+    assert dump_json(arrays) == orjson.dumps(lists)
+    assert json.loads(dump_json(arrays)) == lists
+    assert _npz(arrays) == _npz(lists)
+
+
+def test_the_array_dump_takes_any_dtype_and_layout() -> None:
+    """orjson writes a float32 array in float32's shortest form (0.1, where the list of the
+    same values has 0.10000000149011612) and refuses a view that is not C-contiguous:
+    dump_arrays makes every array float64 or int64 and contiguous first."""
+    import dataclasses
+
+    import orjson
+
+    from renderer.gx.evaluate import dump_arrays
+    from service.render import dump_json
+
+    result = gx.evaluate(build(SCENES["example_specular_alpha0"]), detail=True)
+    odd = dataclasses.replace(
+        result,
+        position_eye=result.position_eye.astype(np.float32),
+        normal_eye=np.asfortranarray(result.normal_eye),
+        texcoords=[np.asfortranarray(st.astype(np.float32)) for st in result.texcoords],
+    )
+    assert orjson.dumps(odd.position_eye[:1], option=orjson.OPT_SERIALIZE_NUMPY) != orjson.dumps(
+        odd.position_eye[:1].tolist()
+    )
+    assert dump_json(dump_arrays(odd, detail=True)) == orjson.dumps(dump(odd, detail=True))

@@ -110,11 +110,17 @@ def evaluate_points(
     return result
 
 
-def _values(arr: F64, fast: bool, flat: bool) -> Any:
+def _rounded(arr: F64, digits: int = 9) -> F64:
+    """Rounded, as float64 (orjson writes a float32 array's shortest float32 form, not the
+    float64 one its list has) and C-contiguous (orjson writes no other)."""
+    return np.ascontiguousarray(np.round(np.asarray(arr, dtype=np.float64), digits))
+
+
+def _values(arr: F64, fast: bool, flat: bool) -> NDArray[Any]:
     data = arr[:, 0] if flat else arr
     if fast:
-        return np.round(data, 7).tolist()
-    return data.astype(np.int64).tolist()
+        return _rounded(data, 7)
+    return np.ascontiguousarray(data, dtype=np.int64)
 
 
 def dump_values(scene: Scene, *, detail: bool = False) -> int:
@@ -129,20 +135,25 @@ def dump_values(scene: Scene, *, detail: bool = False) -> int:
     return scene.mesh.vertex_count * per_vertex
 
 
-def dump(result: VertexResult, *, detail: bool = False) -> dict[str, Any]:
-    """The per-vertex dump of `spec/api.md`, in glTF vertex order."""
+def dump_arrays(result: VertexResult, *, detail: bool = False) -> dict[str, Any]:
+    """The per-vertex dump of `spec/api.md`, in glTF vertex order, with a C-contiguous numpy
+    array where the JSON has a list of numbers: the service writes it with orjson's numpy
+    support, the same bytes as from `dump`'s lists. A 164k-vertex dump took 0.56 s to make as
+    lists and 16 ms as arrays."""
     fast = result.fast
     ch = result.channels
     out: dict[str, Any] = {
         "count": int(result.position_eye.shape[0]),
-        "position_eye": np.round(result.position_eye, 9).tolist(),
-        "normal_eye": np.round(result.normal_eye, 9).tolist(),
+        "position_eye": _rounded(result.position_eye),
+        "normal_eye": _rounded(result.normal_eye),
         "color0": _values(ch["color0"].out, fast, False),
         "alpha0": _values(ch["alpha0"].out, fast, True),
         "color1": _values(ch["color1"].out, fast, False),
         "alpha1": _values(ch["alpha1"].out, fast, True),
-        "texcoords": [np.round(st, 9).tolist() for st in result.texcoords],
-        "texels": [result.texels[k].tolist() for k in sorted(result.texels)],
+        "texcoords": [_rounded(st) for st in result.texcoords],
+        "texels": [
+            np.ascontiguousarray(result.texels[k], dtype=np.int64) for k in sorted(result.texels)
+        ],
         # which texgen each list of `texels` belongs to (an addition to the api.md contract)
         "texel_texgens": sorted(result.texels),
     }
@@ -153,14 +164,31 @@ def dump(result: VertexResult, *, detail: bool = False) -> dict[str, Any]:
                 continue
             s = res.sum[:, 0] if name.startswith("alpha") else res.sum
             det[name] = {
-                "sum": np.round(s, 9).tolist(),
+                "sum": _rounded(s),
                 "lights": {
                     str(i): {
-                        "attenuation": np.round(a, 9).tolist(),
-                        "diffuse": np.round(d, 9).tolist(),
+                        "attenuation": _rounded(a),
+                        "diffuse": _rounded(d),
                     }
                     for i, (a, d) in sorted(res.lights.items())
                 },
             }
         out["detail"] = det
     return out
+
+
+def dump(result: VertexResult, *, detail: bool = False) -> dict[str, Any]:
+    """The per-vertex dump of `spec/api.md` in plain Python lists (what its JSON reads as)."""
+    out: dict[str, Any] = as_lists(dump_arrays(result, detail=detail))
+    return out
+
+
+def as_lists(value: Any) -> Any:
+    """`value` with every numpy array in it made a (nested) list."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, dict):
+        return {k: as_lists(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [as_lists(v) for v in value]
+    return value
