@@ -35,8 +35,8 @@ class Settings(BaseModel):
     max_dump_values: int = Field(
         10_000_000,
         gt=0,
-        description="most numbers in a per-vertex dump (JSON and zip answers): about 70 bytes "
-        "each while it is built (the default peaked at 0.8 GiB with the service)",
+        description="most numbers in a per-vertex dump (JSON and zip answers): about 35 "
+        "(JSON) to 45 (zip) bytes each while the answer is built",
     )
     render_timeout: float = Field(60.0, gt=0, description="seconds a render may take before 503")
     queue_size: int = Field(32, gt=0, description="renders waiting for the worker before 503")

@@ -40,8 +40,9 @@ spec:
             # one GL worker renders at a time: one core renders, one serves HTTP and encodes.
             # Memory: idle about 180 MiB; the largest requests the default limits allow peaked
             # at 1.6 GiB (4096x4096, reference accuracy at the pixel rate, all 7 images) and
-            # 1.3 GiB (the same in hardware accuracy), a dump at TOONLIT_MAX_DUMP_VALUES at
-            # 0.8 GiB; the next request draws while the previous one encodes, hence 3 GiB
+            # 1.3 GiB (the same in hardware accuracy), a dump over TOONLIT_MAX_DUMP_VALUES
+            # (11.8M numbers) at +0.5 GiB; the next request draws while the previous one
+            # encodes, hence 3 GiB
             requests: {cpu: "2", memory: 1Gi}
             limits: {cpu: "2", memory: 3Gi}
       volumes:
