@@ -21,6 +21,7 @@ import orjson
 from fastapi import FastAPI, Request
 from fastapi.openapi.utils import get_openapi
 from fastapi.responses import FileResponse, JSONResponse, PlainTextResponse, Response
+from starlette.background import BackgroundTask
 from starlette.datastructures import UploadFile
 from starlette.formparsers import MultiPartParser
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
@@ -35,7 +36,7 @@ from renderer.scene import Scene as RenderScene
 from schemas import scene as doc
 from schemas.boundary import to_render_scene
 from schemas.parse import SceneInvalid, parse_scene
-from service import errors
+from service import errors, memory
 from service.errors import Problem
 from service.metrics import Metrics
 from service.render import STAGES, RenderResult, dump_json, finish_render
@@ -564,7 +565,15 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         headers = {"Server-Timing": server_timing(result.timings_ms)}
         if answer == "application/zip":
             headers["Content-Disposition"] = 'attachment; filename="render.zip"'
-        return Response(content, media_type=answer, headers=headers)
+        # after a large render, once the answer is sent, its freed heap goes back to the system
+        pixels = scene.image.width * scene.image.height
+        trim = memory.is_large(pixels, scene.mesh.vertex_count, len(content))
+        return Response(
+            content,
+            media_type=answer,
+            headers=headers,
+            background=BackgroundTask(memory.release_free_memory) if trim else None,
+        )
 
     @app.post(
         "/v1/shader",

@@ -122,6 +122,11 @@ class RenderWorker:
                 job.future.set_exception(e)
             else:
                 job.future.set_result(result)
+                # Drop this frame's hold before waiting for the next job: the job's future
+                # and `result` keep the render alive (a 4096x4096 frame's 7 readbacks are
+                # 448 MiB), which stayed resident until another request came.
+                del result
+            del job
             self.jobs_done += 1
         self._drop_context()
 

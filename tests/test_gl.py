@@ -483,3 +483,58 @@ def test_the_array_dump_takes_any_dtype_and_layout() -> None:
         odd.position_eye[:1].tolist()
     )
     assert dump_json(dump_arrays(odd, detail=True)) == orjson.dumps(dump(odd, detail=True))
+
+
+def test_a_per_render_framebuffer_goes_with_its_render(
+    gl: GLRenderer, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Targets over the keeping budget belong to their render. moderngl's ctx.fbo held the
+    last framebuffer used, so they lived on (unqueued, which ctx.objects cannot show) until
+    the next render."""
+    import weakref
+
+    import renderer.gl.draw as draw
+
+    made: list[Any] = []
+    for factory in ("framebuffer", "renderbuffer", "depth_renderbuffer"):
+        original = getattr(gl.ctx, factory)
+
+        def record(*args: Any, _original: Any = original, **kwargs: Any) -> Any:
+            obj = _original(*args, **kwargs)
+            made.append(weakref.ref(obj))
+            return obj
+
+        monkeypatch.setattr(gl.ctx, factory, record)
+    monkeypatch.setattr(draw, "TARGET_CACHE_BYTES", 0)  # every target set is per-render
+    scene = build(SCENES["example_textured_duck"], image={"width": 64, "height": 64})
+    frame = gl.render(scene, images=("final", "color0"), capture=False)
+    assert frame.images["final"].shape == (64, 64, 4)
+    assert len(made) == 4  # 2 colour targets, depth, the framebuffer
+    assert [ref() for ref in made] == [None] * 4
+    assert len(gl.ctx.objects) == 0
+
+
+def _rss_mib() -> float:
+    with open("/proc/self/status") as status:
+        for line in status:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+    raise AssertionError("no VmRSS")
+
+
+def test_a_large_render_gives_its_memory_back(gl: GLRenderer) -> None:
+    """A 4096x4096 render with all 7 images draws into 512 MiB of targets. Deleted, llvmpipe
+    frees them only when a later scene is flushed; the renderer flushes one itself, so the
+    memory goes with the render and not with the next request (it stayed 480 MiB up)."""
+    small = build(SCENES["example_textured_duck"], image={"width": 64, "height": 64})
+    gl.render(small, capture=False)  # frees whatever an earlier test left to llvmpipe
+    before = _rss_mib()
+    big = build(
+        SCENES["example_textured_duck"],
+        image={"width": 4096, "height": 4096},
+        outputs={"images": list(shadergen.IMAGES), "vertices": False},
+    )
+    frame = gl.render(big)
+    assert len(frame.images) == 7
+    del frame
+    assert _rss_mib() - before < 150

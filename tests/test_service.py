@@ -879,3 +879,45 @@ def test_a_glb_with_a_negative_stride_is_a_422_and_the_worker_lives(client: Test
     assert error["loc"] == ["mesh", "mesh", "bufferViews", 0, "byteStride"]
     assert "from 4 to 252" in error["msg"] and "-24" in error["msg"]
     assert post(client, SMALL).status_code == 200
+
+
+def test_the_worker_keeps_no_finished_render_alive() -> None:
+    """The worker's loop held its last job and result while it waited for the next: a
+    4096x4096 answer's 448 MiB of readbacks stayed resident until another request came."""
+    import gc
+    import weakref
+
+    from service.worker import RenderWorker
+
+    worker = RenderWorker(2)
+    worker.start()
+    try:
+        job = worker.submit(lambda renderer: np.zeros(1 << 20, np.uint8))
+        result = job.future.result(timeout=30)
+        ref = weakref.ref(result)
+        del job, result
+        deadline = time.monotonic() + 10
+        while worker.jobs_done < 1 and time.monotonic() < deadline:  # counted after the drop
+            time.sleep(0.01)
+        gc.collect()
+        assert ref() is None
+        assert worker.jobs_done == 1 and worker.queue.empty()  # no later job freed it
+    finally:
+        worker.stop()
+
+
+def test_a_large_render_trims_the_heap_after_its_answer(
+    client: TestClient, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from service import memory
+
+    assert memory.release_free_memory() is True  # glibc, as on every machine this runs
+    calls: list[int] = []
+    monkeypatch.setattr(memory, "release_free_memory", lambda: calls.append(1))
+    assert post(client, SMALL).status_code == 200
+    assert calls == []  # a small render skips it
+    large = {**SMALL, "image": {"width": 1024, "height": 1024}}
+    monkeypatch.setattr(memory, "LARGE_PIXELS", 1024 * 1024)
+    r = post(client, large)
+    assert r.status_code == 200 and r.content.startswith(b"\x89PNG")
+    assert calls == [1]  # once, after the answer
