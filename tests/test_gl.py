@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
 
 from renderer import gx, shadergen
 from renderer.gl import GLRenderer
@@ -17,6 +18,7 @@ from schemas.boundary import to_render_scene
 from schemas.parse import parse_scene
 from tests.conftest import EXAMPLES
 from tests.scenes import HARD_CASES, examples
+from tests.test_properties import scenes as random_scenes
 
 CHANNEL_NAMES = ("color0", "alpha0", "color1", "alpha1")
 SCENES = {**HARD_CASES, **{f"example_{k}": v for k, v in examples().items()}}
@@ -538,3 +540,38 @@ def test_a_large_render_gives_its_memory_back(gl: GLRenderer) -> None:
     assert len(frame.images) == 7
     del frame
     assert _rss_mib() - before < 150
+
+
+@settings(
+    max_examples=60,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow],
+)
+@given(random_scenes())
+def test_gpu_equals_cpu_on_random_scenes(gl: GLRenderer, doc: dict[str, Any]) -> None:
+    """The property tests' random scenes (1-8 lights of every kind, every channel setting,
+    zero normals, random registers and ramps), captured from the GPU against the CPU:
+    hardware accuracy within the issue's bound (an ad-hoc run of 300 found no difference at
+    all), fast within 2/255, and the same texture coordinates."""
+    for accuracy in ("hardware", "fast"):
+        scene = to_render_scene(
+            parse_scene(
+                {
+                    **doc,
+                    "accuracy": accuracy,
+                    "image": {"width": 16, "height": 16},
+                    "outputs": {"images": ["final"], "vertices": True},
+                }
+            )
+        )
+        frame = gl.render(scene)
+        assert frame.vertices is not None
+        cpu = gx.evaluate(scene)
+        for name in ("color0", "alpha0", "color1", "alpha1"):
+            diff = np.abs(frame.vertices.channels[name].out - cpu.channels[name].out)
+            if accuracy == "hardware":
+                assert diff.max() <= 1 and (diff == 1).mean() <= 0.001, name
+            else:
+                assert diff.max() <= 2 / 255 + 1e-6, name
+        for gpu_st, cpu_st in zip(frame.vertices.texcoords, cpu.texcoords, strict=True):
+            assert np.abs(gpu_st - cpu_st).max() <= (1e-6 if accuracy == "hardware" else 2 / 255)
