@@ -25,7 +25,7 @@ def _libc() -> Any:
 def release_free_memory() -> bool:
     """Hand the C heap's free pages back to the system (glibc's malloc_trim). The arrays of
     a large render are freed into glibc's heap, which keeps them: after a 655k-vertex JSON
-    answer the service stayed at 626 MiB; trimmed, 339 MiB (idle: 177). False where there is
+    answer the service stayed at 626 MiB; trimmed, 339-395 MiB (idle: 177). False where there is
     no glibc."""
     libc = _libc()
     if libc is None:
