@@ -183,6 +183,10 @@ def render(repeat: int) -> dict[str, Any]:
             acc.append(time.perf_counter() - t0)
     med_full, med_floor = statistics.median(t_full), statistics.median(t_floor)
     pairs = sorted(a / b for a, b in zip(t_full, t_floor, strict=True))
+    medians = {k: statistics.median(v) for k, v in sorted(stages.items())}
+    # where the time over the floor goes, stage by stage; "the rest" is Python and GL set-up
+    over = {k: medians[k] - medians[f"floor_{k}"] for k in ("raster", "readback", "encode")}
+    over["the rest"] = (med_full - med_floor) * 1e3 - sum(over.values())
     report = {
         "benchmark": "render",
         "vertices": scene.mesh.vertex_count,
@@ -192,7 +196,8 @@ def render(repeat: int) -> dict[str, Any]:
         "ratio": med_full / med_floor,
         # the spread of the interleaved pairs' own ratios: what one more run may show
         "pair_ratio_quartiles": [pairs[len(pairs) // 4], pairs[(3 * len(pairs)) // 4]],
-        "stages_median_ms": {k: statistics.median(v) for k, v in sorted(stages.items())},
+        "stages_median_ms": medians,
+        "over_floor_ms": over,
         "goal_ratio": 1.2,
         "runs": repeat,
         **gl_info(renderer),
@@ -547,6 +552,9 @@ def format_report(r: dict[str, Any]) -> str:
             f"ratios, quartiles {r['pair_ratio_quartiles'][0]:.3f}-{r['pair_ratio_quartiles'][1]:.3f}\n"
             "  stage medians (ms): "
             + ", ".join(f"{k} {v:.2f}" for k, v in r["stages_median_ms"].items())
+            + "\n  over the floor (ms): "
+            + ", ".join(f"{k} {v:+.2f}" for k, v in r["over_floor_ms"].items())
+            + f"; the goal allows {(r['goal_ratio'] - 1) * r['floor_median_ms']:+.2f} in all"
         )
     if r["benchmark"] == "specialise":
         lines = [f"toonlit bench specialise ({_where(r)})"]

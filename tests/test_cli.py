@@ -126,6 +126,8 @@ def test_gl_benchmarks_print_numbers(which: str) -> None:
     assert "llvmpipe" in r.stdout or "NVIDIA" in r.stdout  # the GL renderer is named
     assert "ms" in r.stdout and "goal" in r.stdout
     assert "JIT nopt" in r.stdout  # the JIT mode is named beside the figures
+    if which == "render":  # where the time over the floor goes, against what the goal allows
+        assert "over the floor (ms): raster " in r.stdout and "the goal allows +" in r.stdout
     if which == "compile":  # the optimising JIT's figure sits beside the default's
         assert "optimising JIT (TOONLIT_JIT_OPTIMISE=1): median" in r.stdout
 
