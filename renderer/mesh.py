@@ -763,7 +763,7 @@ def from_gltf(
             continue
         mesh = g._get("meshes", node["mesh"])
         with np.errstate(over="ignore", invalid="ignore"):
-            # a huge scale overflows the determinant; check_mesh then refuses the vertices
+            # a huge scale overflows the determinant; check_coordinates refuses its vertices
             det = np.linalg.det(world[:3, :3])
             normal_m = (
                 np.linalg.inv(world[:3, :3]).T
