@@ -56,6 +56,22 @@ def test_continuous_values_share_a_key() -> None:
     assert key(moved).digest() == key({**BASE, "stages": [{}]}).digest()
 
 
+def test_lights_in_no_mask_cost_nothing() -> None:
+    """Six more lights that no channel's mask names: the same key, so the same program (no
+    code, no recompile) as the scene without them."""
+    more = json.loads(json.dumps(BASE))
+    more["lights"] += [
+        {"kind": "spot", "position": [1, 2, 3], "direction": [0, 0, -1]},
+        {"kind": "point", "position": [0, 4, 0], "distance": {"fn": "steep"}},
+        {"kind": "specular", "direction": [0, 0, -1], "shininess": 50},
+    ] * 2
+    assert key(more) == key(BASE)
+    assert len(to_render_scene(parse_scene(more)).lights) == 8
+    src = shadergen.generate(key(more))
+    for text in (src.vertex, src.fragment or ""):
+        assert set(re.findall(r"u_[PDAKC](\d)\b", text)) <= {"0", "1"}
+
+
 @pytest.mark.parametrize(
     "change",
     [
