@@ -575,3 +575,39 @@ def test_gpu_equals_cpu_on_random_scenes(gl: GLRenderer, doc: dict[str, Any]) ->
                 assert diff.max() <= 2 / 255 + 1e-6, name
         for gpu_st, cpu_st in zip(frame.vertices.texcoords, cpu.texcoords, strict=True):
             assert np.abs(gpu_st - cpu_st).max() <= (1e-6 if accuracy == "hardware" else 2 / 255)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(random_scenes())
+def test_hardware_images_equal_the_reference_images_on_random_scenes(
+    gl: GLRenderer, doc: dict[str, Any]
+) -> None:
+    """The same random scenes as images, hardware against reference accuracy, at both lighting
+    rates: channel images within 1 in an 8-bit value. At the vertex rate the per-vertex values
+    agree, so the images do (an ad-hoc run of 150 scenes: identical); at the pixel rate the GPU
+    lights each pixel in float32 and the CPU in float64 (ad hoc: 1 component in 1.7 million
+    off by 1)."""
+    names = ["final", "color0", "alpha0", "color1", "alpha1"]
+    for rate in ("vertex", "pixel"):
+        images = {}
+        for accuracy in ("hardware", "reference"):
+            scene = to_render_scene(
+                parse_scene(
+                    {
+                        **doc,
+                        "accuracy": accuracy,
+                        "lighting_rate": rate,
+                        "image": {"width": 32, "height": 32},
+                        "outputs": {"images": names, "vertices": False},
+                    }
+                )
+            )
+            images[accuracy] = gl.render(scene).images
+        for name in names:
+            a = images["hardware"][name].astype(int)
+            b = images["reference"][name].astype(int)
+            diff = np.abs(a - b)
+            if name == "final":  # a texel boundary may fall either side of a 1-step difference
+                assert (diff.max(axis=2) > 0).mean() <= 0.01, (rate, name)
+            else:
+                assert diff.max() <= 1, (rate, name)  # the issue's bound (ad hoc: 0 at vertex rate)
