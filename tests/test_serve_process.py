@@ -151,3 +151,20 @@ def test_render_refuses_a_bad_jit_switch_before_any_work(tmp_path: Path) -> None
     assert proc.returncode == 2
     assert "toonlit render: TOONLIT_JIT_OPTIMISE='enabled' is not a yes/no value" in proc.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+def test_render_names_the_egl_device_switch_when_it_picks_no_device(tmp_path: Path) -> None:
+    """glcontext picks the EGL device by GLCONTEXT_DEVICE_INDEX (how a GPU that EGL does not
+    list first is chosen): an index past the devices gets that fix, not the install advice."""
+    proc = subprocess.run(
+        [EXE, "render", str(EXAMPLES / "textured_duck.json"), "--out", str(tmp_path)],
+        env={**os.environ, "GLCONTEXT_DEVICE_INDEX": "99"},
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert proc.returncode == 3, proc.stderr
+    assert "device index 99" in proc.stderr
+    assert "GLCONTEXT_DEVICE_INDEX='99' picks the EGL device" in proc.stderr
+    assert "apt-get" not in proc.stderr and "Traceback" not in proc.stderr
+    assert list(tmp_path.iterdir()) == []

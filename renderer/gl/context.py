@@ -8,6 +8,7 @@ from typing import Any
 from renderer.envflags import env_flag
 
 JIT_OPTIMISE_ENV = "TOONLIT_JIT_OPTIMISE"
+DEVICE_INDEX_ENV = "GLCONTEXT_DEVICE_INDEX"  # glcontext's own: which EGL device (default 0)
 
 
 def configure_driver(environ: Any = None) -> None:
@@ -65,11 +66,21 @@ def create_context() -> Any:
         options: dict[str, Any] = {"backend": "egl", "libgl": "libGL.so.1", "libegl": "libEGL.so.1"}
         ctx = moderngl.create_context(standalone=True, **options)
     except Exception as e:
+        device = os.environ.get(DEVICE_INDEX_ENV)
+        if device is not None:
+            # glcontext picks the EGL device by this variable (first device otherwise)
+            fix = (
+                f"{DEVICE_INDEX_ENV}={device!r} picks the EGL device: unset it for the first, "
+                "or give an index the error's device count allows (from 0)."
+            )
+        else:
+            fix = (
+                "toonlit renders headless through EGL; install the system libraries with "
+                "`apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri` (or run `make system` "
+                "as root), or expose a GPU's EGL driver."
+            )
         raise GLUnavailable(
-            f"could not create an EGL OpenGL context ({type(e).__name__}: {e}). toonlit renders "
-            "headless through EGL; install the system libraries with "
-            "`apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri` (or run `make system` as "
-            "root), or expose a GPU's EGL driver."
+            f"could not create an EGL OpenGL context ({type(e).__name__}: {e}). {fix}"
         ) from None
     if ctx.version_code < 330:
         version = ctx.info.get("GL_VERSION")
