@@ -359,6 +359,9 @@ def warm_codecs() -> None:
 
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or get_settings()
+    # python-multipart logs a warning for every malformed body before raising; the client gets
+    # that message in its 400 problem, and a stream of bad bodies should not flood the log
+    logging.getLogger("python_multipart").setLevel(logging.ERROR)
     for name in unknown_names():
         log.warning("ignoring %s: no setting has that name (see README, Settings)", name)
     metrics = Metrics()

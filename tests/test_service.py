@@ -921,3 +921,18 @@ def test_a_large_render_trims_the_heap_after_its_answer(
     r = post(client, large)
     assert r.status_code == 200 and r.content.startswith(b"\x89PNG")
     assert calls == [1]  # once, after the answer
+
+
+def test_a_malformed_multipart_body_is_a_400_without_log_noise(
+    client: TestClient, caplog: pytest.LogCaptureFixture
+) -> None:
+    body = b"--xyz\r\nContent-Disposition: form-data; name=scene\r\n\r\n{}\r\n--xy"
+    with caplog.at_level("WARNING"):
+        r = client.post(
+            "/v1/render",
+            content=b"-" + body,
+            headers={"Content-Type": "multipart/form-data; boundary=xyz"},
+        )
+    assert r.status_code == 400 and r.headers["content-type"] == "application/problem+json"
+    assert "cannot be parsed" in r.json()["detail"]
+    assert [rec.getMessage() for rec in caplog.records if "multipart" in rec.name] == []
