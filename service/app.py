@@ -147,7 +147,9 @@ async def read_request(
         raise Problem(
             400,
             "Malformed multipart",
-            f"the multipart body cannot be parsed: {e}",
+            f"the multipart body cannot be parsed ({e}): each part must open with '--' and "
+            "the boundary that the Content-Type names, and the body end with that boundary "
+            "and '--'",
             slug="malformed-multipart",
         ) from None
     try:

@@ -934,5 +934,5 @@ def test_a_malformed_multipart_body_is_a_400_without_log_noise(
             headers={"Content-Type": "multipart/form-data; boundary=xyz"},
         )
     assert r.status_code == 400 and r.headers["content-type"] == "application/problem+json"
-    assert "cannot be parsed" in r.json()["detail"]
+    assert "cannot be parsed" in r.json()["detail"] and "boundary" in r.json()["detail"]
     assert [rec.getMessage() for rec in caplog.records if "multipart" in rec.name] == []
