@@ -85,23 +85,40 @@ def test_mask_is_ascending() -> None:
 
 
 @pytest.mark.parametrize(
-    ("doc", "loc"),
+    ("doc", "loc", "msg"),
     [
-        ({"mesh": MESH, "camra": {}}, ["camra"]),
-        ({"mesh": {"builtin": "cube", "detial": 2}}, ["mesh", "detial"]),
+        ({"mesh": MESH, "camra": {}}, ["camra"], "unknown field 'camra': did you mean 'camera'?"),
+        (
+            {"mesh": {"builtin": "cube", "detial": 2}},
+            ["mesh", "detial"],
+            "unknown field 'detial': did you mean 'detail'?",
+        ),
         (
             {
                 "mesh": MESH,
                 "lights": [{"kind": "point", "position": [0, 0, 1], "colour": [1, 2, 3, 4]}],
             },
             ["lights", 0, "colour"],
+            "unknown field 'colour': did you mean 'color'?",
+        ),
+        (
+            {"mesh": MESH, "channels": {"color0": {"lighting": True, "difuse": "clamp"}}},
+            ["channels", "color0", "difuse"],
+            "unknown field 'difuse': did you mean 'diffuse'?",
+        ),
+        (
+            {"mesh": MESH, "stages": [{"color": {"a": "prev", "zz": "one"}}]},
+            ["stages", 0, "color", "zz"],
+            "unknown field 'zz'; the fields here are a, b, bias, c, d, scale",
         ),
     ],
 )
-def test_unknown_fields_are_refused(doc: dict[str, Any], loc: list[Any]) -> None:
+def test_unknown_fields_are_refused(doc: dict[str, Any], loc: list[Any], msg: str) -> None:
+    """Named at their place, with the field meant when one is close (a typo), else the fields
+    that exist there."""
     errs = errors(doc)
     assert errs[0]["loc"] == loc
-    assert "Extra inputs" in errs[0]["msg"]
+    assert errs[0]["msg"] == msg
 
 
 def _light(**kw: Any) -> dict[str, Any]:
