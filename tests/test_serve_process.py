@@ -140,14 +140,19 @@ def test_serve_refuses_a_bad_setting_naming_the_variable(
     assert "Traceback" not in proc.stderr
 
 
-def test_render_refuses_a_bad_jit_switch_before_any_work(tmp_path: Path) -> None:
-    proc = subprocess.run(
-        [EXE, "render", str(EXAMPLES / "textured_duck.json"), "--out", str(tmp_path)],
-        env={**os.environ, "TOONLIT_JIT_OPTIMISE": "enabled"},
+def _render_with(out: Path, **env: str) -> subprocess.CompletedProcess[str]:
+    """`toonlit render` of the textured duck into `out`, with `env` added to the environment."""
+    return subprocess.run(
+        [EXE, "render", str(EXAMPLES / "textured_duck.json"), "--out", str(out)],
+        env={**os.environ, **env},
         capture_output=True,
         text=True,
         timeout=60,
     )
+
+
+def test_render_refuses_a_bad_jit_switch_before_any_work(tmp_path: Path) -> None:
+    proc = _render_with(tmp_path, TOONLIT_JIT_OPTIMISE="enabled")
     assert proc.returncode == 2
     assert "toonlit render: TOONLIT_JIT_OPTIMISE='enabled' is not a yes/no value" in proc.stderr
     assert list(tmp_path.iterdir()) == []
@@ -156,13 +161,7 @@ def test_render_refuses_a_bad_jit_switch_before_any_work(tmp_path: Path) -> None
 def test_render_names_the_egl_device_switch_when_it_picks_no_device(tmp_path: Path) -> None:
     """glcontext picks the EGL device by GLCONTEXT_DEVICE_INDEX (how a GPU that EGL does not
     list first is chosen): an index past the devices gets that fix, not the install advice."""
-    proc = subprocess.run(
-        [EXE, "render", str(EXAMPLES / "textured_duck.json"), "--out", str(tmp_path)],
-        env={**os.environ, "GLCONTEXT_DEVICE_INDEX": "99"},
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
+    proc = _render_with(tmp_path, GLCONTEXT_DEVICE_INDEX="99")
     assert proc.returncode == 3, proc.stderr
     assert "device index 99" in proc.stderr
     assert "GLCONTEXT_DEVICE_INDEX='99' picks the EGL device" in proc.stderr
