@@ -103,10 +103,11 @@ def check_mesh(mesh: Mesh, limits: MeshLimits | None) -> Mesh:
 
 def check_coordinates(positions: F64, first: int = 0) -> None:
     """Every coordinate within MAX_COORD; not finite counts as beyond it (a glTF node matrix
-    can carry NaN, which Python's JSON reader accepts). `first` numbers the vertices."""
-    big = ~(np.abs(positions).max(axis=1) <= MAX_COORD)
-    if big.any():
-        k = int(np.argmax(big))
+    can carry NaN, which Python's JSON reader accepts). `first` numbers the vertices. One flat
+    reduction when all is well: a per-row max took 82 ms for 2M vertices, this 10 ms."""
+    within = np.abs(positions) <= MAX_COORD  # NaN compares false
+    if not within.all():
+        k = int(np.argmin(within.all(axis=1)))
         raise MeshError(
             f"vertex {first + k} lies at {positions[k].tolist()} after transforms, beyond the "
             f"bound {MAX_COORD:g}"
