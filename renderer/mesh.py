@@ -16,7 +16,7 @@ import math
 import struct
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeGuard
 
 import numpy as np
 from numpy.typing import NDArray
@@ -318,9 +318,19 @@ def _whole(value: Any, loc: Loc, lo: int = 0, hi: int | None = None) -> int:
         or (hi is not None and value > hi)
     ):
         bound = f"from {lo} to {hi}" if hi is not None else f"of at least {lo}"
-        shown = repr(value) if len(repr(value)) <= 40 else repr(value)[:37] + "..."
-        raise MeshError(f"must be a whole number {bound}, not {shown}", loc)
+        raise MeshError(f"must be a whole number {bound}, not {_shown(value)}", loc)
     return value
+
+
+def _is_index(value: Any, n: int) -> TypeGuard[int]:
+    """A JSON whole number that indexes a list of n (true and false are not numbers)."""
+    return isinstance(value, int) and not isinstance(value, bool) and 0 <= value < n
+
+
+def _shown(value: Any) -> str:
+    """A value as an error message quotes it: its repr, cut to 40 characters."""
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
 
 
 def _object(value: Any, loc: Loc) -> dict[str, Any]:
@@ -485,14 +495,8 @@ class _Gltf:
 
     def _get(self, key: str, i: Any) -> dict[str, Any]:
         items = self._list(key)
-        if (
-            isinstance(i, bool)
-            or not isinstance(i, int)
-            or not 0 <= i < len(items)
-            or not isinstance(items[i], dict)
-        ):
-            shown = repr(i) if len(repr(i)) <= 40 else repr(i)[:37] + "..."
-            raise MeshError(f"{key}[{shown}] does not exist", self._loc(key))
+        if not _is_index(i, len(items)) or not isinstance(items[i], dict):
+            raise MeshError(f"{key}[{_shown(i)}] does not exist", self._loc(key))
         item: dict[str, Any] = items[i]
         return item
 
@@ -500,7 +504,7 @@ class _Gltf:
         view = self._get("bufferViews", i)
         loc = self._loc("bufferViews", i)
         b = view.get("buffer")
-        if isinstance(b, bool) or not isinstance(b, int) or not 0 <= b < len(self.buffers):
+        if not _is_index(b, len(self.buffers)):
             raise MeshError(f"bufferViews[{i}] names a missing buffer", loc)
         start = _whole(view.get("byteOffset", 0), (*loc, "byteOffset"))
         length = _whole(view.get("byteLength"), (*loc, "byteLength"), lo=1)
@@ -600,6 +604,10 @@ class _Gltf:
         if not np.isfinite(out).all():
             raise MeshError(f"accessors[{i}] holds a NaN or infinite value", loc)
         return out
+
+    def attribute(self, attrs: dict[str, Any], name: str) -> F64:
+        """A primitive's attribute `name` as floats, of the accessor type glTF allows it."""
+        return self.accessor(attrs[name], types=_ATTRIBUTE_TYPES[name], use=name)
 
     def _apply_sparse(
         self, data: NDArray[Any], sparse: dict[str, Any], ctype: int, ncomp: int, loc: Loc
@@ -781,11 +789,7 @@ def from_gltf(
             attrs = _object(prim.get("attributes", {}), (*where, "attributes"))
             if "POSITION" not in attrs:
                 raise MeshError("primitive has no POSITION", where)
-
-            def attribute(name: str, attrs: dict[str, Any] = attrs) -> F64:
-                return g.accessor(attrs[name], types=_ATTRIBUTE_TYPES[name], use=name)
-
-            pos = attribute("POSITION")
+            pos = g.attribute(attrs, "POSITION")
             n = pos.shape[0]
             if limits is not None and base + n > limits.max_vertices:
                 raise LimitError(
@@ -818,7 +822,7 @@ def from_gltf(
                 world_pos = pos @ world[:3, :3].T + world[:3, 3]
             check_coordinates(world_pos, base)  # before smooth normals square them
             if "NORMAL" in attrs:
-                nor = normalize_rows(attribute("NORMAL") @ normal_m.T)
+                nor = normalize_rows(g.attribute(attrs, "NORMAL") @ normal_m.T)
             else:
                 nor = smooth_normals(world_pos, tris.astype(np.uint32))
             pos_l.append(world_pos)
@@ -828,9 +832,9 @@ def from_gltf(
                 if name not in attrs:
                     parts.append(None)
                 elif name.startswith("COLOR"):
-                    parts.append(_colors(attribute(name)))
+                    parts.append(_colors(g.attribute(attrs, name)))
                 else:
-                    parts.append(attribute(name))
+                    parts.append(g.attribute(attrs, name))
             base += n
     if not pos_l:
         raise MeshError("contains no triangle primitives in its scene", ("mesh", source))
