@@ -168,7 +168,6 @@ class GLRenderer:
         self._gbuffer: dict[tuple[str, ...], Any] = {}
         self._targets: OrderedDict[tuple[int, int, int, str], tuple[Any, list[Any], Any, int]]
         self._targets = OrderedDict()
-        self._scratch_targets = False  # a per-render framebuffer was made (see _per_render)
         self._trivial_prog: Any = None
         make_current(self.ctx)
         # A surfaceless EGL context has no default framebuffer, and any draw, transform
@@ -234,21 +233,23 @@ class GLRenderer:
         inside the block, so that when the block ends the list is the last reference; dropping
         it queues each object, and ctx.gc() releases them on the GL thread before the caller
         returns."""
+        import moderngl
+
         owned: list[Any] = []
         make_current(self.ctx)
         try:
             yield owned
         finally:
+            scratch_targets = any(isinstance(obj, moderngl.Framebuffer) for obj in owned)
             # moderngl's ctx.fbo holds the framebuffer last used: bind a kept one, or a
             # per-render framebuffer (the large ones) and its targets outlived the render
             # until the next render's gc. A 4096x4096 render's 7 targets and depth are 512 MiB.
             self._tf_fbo.use()
             owned.clear()
             self.ctx.gc()
-            if self._scratch_targets:
+            if scratch_targets:
                 # llvmpipe frees a deleted target's memory only when a later scene is
                 # flushed: a 1x1 clear now, rather than the next request's draw
-                self._scratch_targets = False
                 self._tf_fbo.clear()
                 self.ctx.finish()
 
@@ -372,7 +373,6 @@ class GLRenderer:
         size = w * h * (targets * (4 if dtype == "f1" else 16) + 4)
         if size > TARGET_CACHE_BYTES:
             owned.extend([*colour, depth, fbo])
-            self._scratch_targets = True
             return fbo
         self._targets[ident] = (fbo, colour, depth, size)
         while sum(k[3] for k in self._targets.values()) > TARGET_CACHE_BYTES:
