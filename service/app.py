@@ -17,7 +17,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import orjson
 from fastapi import FastAPI, Request
 from fastapi.openapi.utils import get_openapi
 from fastapi.responses import FileResponse, JSONResponse, PlainTextResponse, Response
@@ -39,7 +38,7 @@ from schemas.parse import SceneInvalid, parse_scene
 from service import errors, memory
 from service.errors import Problem
 from service.metrics import Metrics
-from service.render import STAGES, RenderResult, dump_json, finish_render
+from service.render import STAGES, RenderResult, finish_render, json_bytes
 from service.settings import Settings, get_settings, unknown_names
 from service.worker import RenderWorker
 
@@ -286,7 +285,7 @@ def zip_answer(result: RenderResult, document: doc.Scene) -> bytes:
         if result.vertices is not None:
             z.writestr(
                 zipfile.ZipInfo("vertices.json", ZIP_DATE),
-                dump_json(result.vertices),
+                json_bytes(result.vertices),
             )
             z.writestr(zipfile.ZipInfo("vertices.npz", ZIP_DATE), _npz(result.vertices))
         filled = document.model_dump(mode="json", exclude_none=True)
@@ -306,9 +305,7 @@ def answer_bytes(result: RenderResult, document: doc.Scene, answer: str) -> byte
         "shader_key": result.shader_key,
         "timings_ms": result.timings_ms,
     }
-    # orjson: the dump's float lists serialise about 10x faster than through JSONResponse,
-    # and its arrays with the bytes of their lists
-    return orjson.dumps(body, option=orjson.OPT_SERIALIZE_NUMPY)
+    return json_bytes(body)
 
 
 # ------------------------------------------------------------------------------ middleware

@@ -80,11 +80,11 @@ def render_document(
     return render_scene(scene, renderer or thread_renderer(), decode_ms)
 
 
-def dump_json(vertices: dict[str, Any]) -> bytes:
-    """The per-vertex dump (lists or `dump_arrays`'s arrays) as compact JSON: orjson, about
-    10x the standard library's speed on these nested float lists, writes the arrays with the
-    same bytes as their lists (a test holds it to that)."""
-    return orjson.dumps(vertices, option=orjson.OPT_SERIALIZE_NUMPY)
+def json_bytes(value: Any) -> bytes:
+    """Compact JSON of a value that may hold the dump (lists or `dump_arrays`'s arrays):
+    orjson, about 10x the standard library's speed on these nested float lists, writes the
+    arrays with the same bytes as their lists (a test holds it to that)."""
+    return orjson.dumps(value, option=orjson.OPT_SERIALIZE_NUMPY)
 
 
 def write_outputs(result: RenderResult, out: Path) -> list[str]:
@@ -94,6 +94,6 @@ def write_outputs(result: RenderResult, out: Path) -> list[str]:
         (out / f"{name}.png").write_bytes(png)
         written.append(f"{name}.png")
     if result.vertices is not None:
-        (out / "vertices.json").write_bytes(dump_json(result.vertices))
+        (out / "vertices.json").write_bytes(json_bytes(result.vertices))
         written.append("vertices.json")
     return written

@@ -448,7 +448,7 @@ def test_the_array_dump_writes_the_bytes_of_the_list_dump(gl: GLRenderer, accura
 
     from renderer.gx.evaluate import dump_arrays
     from service.app import _npz
-    from service.render import dump_json
+    from service.render import json_bytes
 
     doc = SCENES["example_specular_alpha0"]
     scene = build(doc, accuracy=accuracy, outputs={"vertex_detail": True})
@@ -458,8 +458,8 @@ def test_the_array_dump_writes_the_bytes_of_the_list_dump(gl: GLRenderer, accura
     lists = dump(frame.vertices, detail=True)
     assert isinstance(arrays["position_eye"], np.ndarray) and isinstance(lists["alpha0"], list)
     assert arrays["detail"] and arrays["texels"]
-    assert dump_json(arrays) == orjson.dumps(lists)
-    assert json.loads(dump_json(arrays)) == lists
+    assert json_bytes(arrays) == orjson.dumps(lists)
+    assert json.loads(json_bytes(arrays)) == lists
     assert _npz(arrays) == _npz(lists)
 
 
@@ -472,7 +472,7 @@ def test_the_array_dump_takes_any_dtype_and_layout() -> None:
     import orjson
 
     from renderer.gx.evaluate import dump_arrays
-    from service.render import dump_json
+    from service.render import json_bytes
 
     result = gx.evaluate(build(SCENES["example_specular_alpha0"]), detail=True)
     odd = dataclasses.replace(
@@ -484,7 +484,7 @@ def test_the_array_dump_takes_any_dtype_and_layout() -> None:
     assert orjson.dumps(odd.position_eye[:1], option=orjson.OPT_SERIALIZE_NUMPY) != orjson.dumps(
         odd.position_eye[:1].tolist()
     )
-    assert dump_json(dump_arrays(odd, detail=True)) == orjson.dumps(dump(odd, detail=True))
+    assert json_bytes(dump_arrays(odd, detail=True)) == orjson.dumps(dump(odd, detail=True))
 
 
 def test_a_per_render_framebuffer_goes_with_its_render(
@@ -516,21 +516,18 @@ def test_a_per_render_framebuffer_goes_with_its_render(
     assert len(gl.ctx.objects) == 0
 
 
-def _rss_mib() -> float:
-    with open("/proc/self/status") as status:
-        for line in status:
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024
-    raise AssertionError("no VmRSS")
-
-
 def test_a_large_render_gives_its_memory_back(gl: GLRenderer) -> None:
     """A 4096x4096 render with all 7 images draws into 512 MiB of targets. Deleted, llvmpipe
     frees them only when a later scene is flushed; the renderer flushes one itself, so the
     memory goes with the render and not with the next request (it stayed 480 MiB up)."""
     small = build(SCENES["example_textured_duck"], image={"width": 64, "height": 64})
+    import os
+
+    from service.bench import _rss_kib
+
     gl.render(small, capture=False)  # frees whatever an earlier test left to llvmpipe
-    before = _rss_mib()
+    before = _rss_kib(os.getpid()) / 1024
+    assert before > 0  # the RSS could be read
     big = build(
         SCENES["example_textured_duck"],
         image={"width": 4096, "height": 4096},
@@ -539,7 +536,7 @@ def test_a_large_render_gives_its_memory_back(gl: GLRenderer) -> None:
     frame = gl.render(big)
     assert len(frame.images) == 7
     del frame
-    assert _rss_mib() - before < 150
+    assert _rss_kib(os.getpid()) / 1024 - before < 150
 
 
 @settings(
