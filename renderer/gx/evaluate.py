@@ -179,16 +179,16 @@ def dump_arrays(result: VertexResult, *, detail: bool = False) -> dict[str, Any]
 
 def dump(result: VertexResult, *, detail: bool = False) -> dict[str, Any]:
     """The per-vertex dump of `spec/api.md` in plain Python lists (what its JSON reads as)."""
-    out: dict[str, Any] = as_lists(dump_arrays(result, detail=detail))
+    out: dict[str, Any] = _as_lists(dump_arrays(result, detail=detail))
     return out
 
 
-def as_lists(value: Any) -> Any:
+def _as_lists(value: Any) -> Any:
     """`value` with every numpy array in it made a (nested) list."""
     if isinstance(value, np.ndarray):
         return value.tolist()
     if isinstance(value, dict):
-        return {k: as_lists(v) for k, v in value.items()}
+        return {k: _as_lists(v) for k, v in value.items()}
     if isinstance(value, list):
-        return [as_lists(v) for v in value]
+        return [_as_lists(v) for v in value]
     return value
