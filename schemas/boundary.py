@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from renderer import builtins, gltf, load
 from renderer import mesh as meshes
 from renderer.errors import SceneError
 from renderer.gx import presets
@@ -39,19 +40,19 @@ def load_mesh(
     m: doc.Mesh, *, base_dir: Path | None = None, limits: meshes.MeshLimits | None = None
 ) -> meshes.Mesh:
     if m.builtin is not None:
-        return meshes.builtin(m.builtin, m.detail, limits)
+        return builtins.builtin(m.builtin, m.detail, limits)
     if m.arrays is not None:
         a = m.arrays
         return meshes.from_arrays(a.positions, a.normals, a.colors, a.uvs, a.indices, limits)
     if m.glb is not None:
-        return meshes.from_glb(meshes.decode_base64(m.glb, ("mesh", "glb")), limits=limits)
+        return gltf.from_glb(load.decode_base64(m.glb, ("mesh", "glb")), limits=limits)
     if m.gltf is not None:
-        return meshes.from_gltf(m.gltf, limits=limits)
+        return gltf.from_gltf(m.gltf, limits=limits)
     assert m.file is not None
     path = Path(m.file)
     if base_dir is not None and not path.is_absolute():
         path = base_dir / path
-    return meshes.load_file(str(path), limits=limits)
+    return load.load_file(str(path), limits=limits)
 
 
 def look_at(eye: F64, target: F64, up: F64) -> F64:
@@ -91,7 +92,7 @@ def make_camera(c: doc.Camera | None, mesh: meshes.Mesh, width: int, height: int
         # api.md: target the bounding box centre, eye on +z at the distance that fits the
         # bounding sphere in fov_y; near and far hug the sphere.
         c0 = doc.Camera()
-        eye, target, radius = meshes.frame(mesh, c0.fov_y)
+        eye, target, radius = load.frame(mesh, c0.fov_y)
         dist = float(np.linalg.norm(eye - target))
         near, far = max(dist - 2.0 * radius, dist * 1e-3), dist + 2.0 * radius
         view = look_at(eye, target, np.array([0.0, 1.0, 0.0]))
@@ -189,7 +190,7 @@ def make_texture(t: int, tex: doc.Texture, mesh: meshes.Mesh) -> Texture:
         texels = np.array(tex.rows, dtype=np.uint8)
     elif tex.png is not None:
         texels = decode_image(
-            meshes.decode_base64(tex.png, ("textures", t, "png")), ("textures", t, "png")
+            load.decode_base64(tex.png, ("textures", t, "png")), ("textures", t, "png")
         )
     else:
         assert tex.mesh_image is not None

@@ -28,9 +28,10 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 from renderer import shadergen
 from renderer.gl.context import jit_mode
 from renderer.gl.draw import Frame
+from renderer.gltf import from_glb
 from renderer.gx.evaluate import dump_values
 from renderer.images import decode_image, encode_png
-from renderer.mesh import MeshLimits, from_glb
+from renderer.mesh import MeshLimits
 from renderer.scene import Scene as RenderScene
 from schemas import scene as doc
 from schemas.boundary import to_render_scene

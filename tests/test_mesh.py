@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from renderer import builtins, gltf, load
 from renderer import mesh as meshes
 from renderer.errors import LimitError, MeshError
 from tests.gltf_builder import TRI, Builder, pack_glb
@@ -126,7 +127,7 @@ def _check_order(mesh: meshes.Mesh, path: Path) -> None:
 
 @pytest.mark.parametrize("name", GLB_MODELS)
 def test_every_glb_model_loads_in_gltf_order(assets: Path, name: str) -> None:
-    mesh = meshes.from_glb((assets / name).read_bytes())
+    mesh = gltf.from_glb((assets / name).read_bytes())
     assert mesh.triangle_count > 0
     assert np.isfinite(mesh.normals).all()
     assert mesh.indices.max() < mesh.vertex_count
@@ -135,7 +136,7 @@ def test_every_glb_model_loads_in_gltf_order(assets: Path, name: str) -> None:
 
 @pytest.mark.parametrize("name", EMBEDDED_JSON)
 def test_embedded_gltf_json_loads(assets: Path, name: str) -> None:
-    mesh = meshes.from_gltf(json.loads((assets / name).read_text()))
+    mesh = gltf.from_gltf(json.loads((assets / name).read_text()))
     _check_order(mesh, assets / name)
 
 
@@ -143,27 +144,27 @@ def test_embedded_gltf_json_loads(assets: Path, name: str) -> None:
 def test_external_bin_loads_through_the_file_form_only(assets: Path, name: str) -> None:
     doc = json.loads((assets / name).read_text())
     with pytest.raises(MeshError) as exc:
-        meshes.from_gltf(doc)
+        gltf.from_gltf(doc)
     assert exc.value.loc == ("mesh", "gltf", "buffers", 0, "uri")
     assert "external URI" in exc.value.msg
-    mesh = meshes.load_file(str(assets / name))
+    mesh = load.load_file(str(assets / name))
     _check_order(mesh, assets / name)
 
 
 def test_known_counts(assets: Path) -> None:
-    assert meshes.from_glb((assets / "Duck.glb").read_bytes()).vertex_count == 2399
-    assert meshes.from_glb((assets / "CesiumMilkTruck.glb").read_bytes()).vertex_count == 3564
-    assert meshes.from_glb((assets / "monkey.glb").read_bytes()).vertex_count == 1966
+    assert gltf.from_glb((assets / "Duck.glb").read_bytes()).vertex_count == 2399
+    assert gltf.from_glb((assets / "CesiumMilkTruck.glb").read_bytes()).vertex_count == 3564
+    assert gltf.from_glb((assets / "monkey.glb").read_bytes()).vertex_count == 1966
 
 
 def test_vertex_colours_become_8_bit(assets: Path) -> None:
-    mesh = meshes.from_glb((assets / "cubevc.glb").read_bytes())
+    mesh = gltf.from_glb((assets / "cubevc.glb").read_bytes())
     assert mesh.colors0 is not None and mesh.colors0.dtype == np.uint8
     assert mesh.colors0.shape == (mesh.vertex_count, 4)
 
 
 def test_missing_normals_are_computed_smooth(assets: Path) -> None:
-    mesh = meshes.from_glb((assets / "pins.glb").read_bytes())  # no NORMAL
+    mesh = gltf.from_glb((assets / "pins.glb").read_bytes())  # no NORMAL
     lengths = np.linalg.norm(mesh.normals, axis=1)
     assert np.allclose(lengths[lengths > 0], 1.0)
     # vertices at the same position share one normal
@@ -172,7 +173,7 @@ def test_missing_normals_are_computed_smooth(assets: Path) -> None:
 
 
 def test_embedded_images_are_kept(assets: Path) -> None:
-    mesh = meshes.from_glb((assets / "Duck.glb").read_bytes())
+    mesh = gltf.from_glb((assets / "Duck.glb").read_bytes())
     assert len(mesh.images) == 1 and mesh.images[0][:4] == b"\x89PNG"
 
 
@@ -184,7 +185,7 @@ def test_triangle_strip_and_fan_are_converted() -> None:
     quad = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0], [0, 2, 0]], dtype=np.float32)
     b.mesh([{"attributes": {"POSITION": b.accessor(quad)}, "mode": 5}])
     b.mesh([{"attributes": {"POSITION": b.accessor(quad)}, "mode": 6}])
-    mesh = meshes.from_gltf(b.gltf())
+    mesh = gltf.from_gltf(b.gltf())
     assert mesh.vertex_count == 10
     # strip (glTF 2.0: v_i, v_{i+1+i%2}, v_{i+2-i%2}): (0,1,2), (1,3,2), (2,3,4); fan: (1,2,0), ...
     assert mesh.indices.tolist() == [
@@ -208,7 +209,7 @@ def test_node_transforms_apply_to_positions_and_normals() -> None:
             "scale": [2, 2, 2],
         },
     )
-    mesh = meshes.from_gltf(b.gltf())
+    mesh = gltf.from_gltf(b.gltf())
     np.testing.assert_allclose(
         mesh.positions[1], [10, 0, -2], atol=1e-6
     )  # x axis rotated onto -z, doubled
@@ -232,7 +233,7 @@ def test_normalised_integer_accessors() -> None:
             }
         ]
     )
-    mesh = meshes.from_gltf(b.gltf())
+    mesh = gltf.from_gltf(b.gltf())
     assert mesh.colors0 is not None and mesh.colors0.tolist() == col.tolist()
     assert mesh.uv0 is not None
     np.testing.assert_allclose(mesh.uv0[1], [1.0, 32768 / 65535])
@@ -250,7 +251,7 @@ def test_sparse_accessor_is_applied() -> None:
         "values": {"bufferView": val},
     }
     b.mesh([{"attributes": {"POSITION": acc}}])
-    mesh = meshes.from_gltf(b.gltf())
+    mesh = gltf.from_gltf(b.gltf())
     assert mesh.positions[2].tolist() == [5, 5, 5]
 
 
@@ -271,11 +272,11 @@ def test_sparse_accessor_without_buffer_view_starts_from_zeros() -> None:
         }
     )
     b.mesh([{"attributes": {"POSITION": 0}}])
-    assert meshes.from_gltf(b.gltf()).positions.tolist() == TRI.tolist()
+    assert gltf.from_gltf(b.gltf()).positions.tolist() == TRI.tolist()
 
 
 def test_interleaved_stride(assets: Path) -> None:
-    mesh = meshes.from_glb((assets / "BoxInterleaved.glb").read_bytes())
+    mesh = gltf.from_glb((assets / "BoxInterleaved.glb").read_bytes())
     assert mesh.vertex_count == 24
     np.testing.assert_allclose(np.linalg.norm(mesh.normals, axis=1), 1.0, atol=1e-6)
 
@@ -293,7 +294,7 @@ def test_external_uri_in_gltf_json_is_refused(uri: str) -> None:
     doc = b.gltf()
     doc["buffers"][0]["uri"] = uri
     with pytest.raises(MeshError, match="external URI") as exc:
-        meshes.from_gltf(doc)
+        gltf.from_gltf(doc)
     assert exc.value.loc[-1] == "uri"
 
 
@@ -301,7 +302,7 @@ def test_external_uri_in_glb_is_refused() -> None:
     b = Builder()
     b.mesh([{"attributes": {"POSITION": b.accessor(TRI)}}])
     with pytest.raises(MeshError, match="external URI"):
-        meshes.from_glb(b.glb(buffer_uri="file:///etc/passwd"), source="glb")
+        gltf.from_glb(b.glb(buffer_uri="file:///etc/passwd"), source="glb")
 
 
 def test_external_image_uri_is_refused_before_any_decoding() -> None:
@@ -312,7 +313,7 @@ def test_external_image_uri_is_refused_before_any_decoding() -> None:
     doc["buffers"][0]["uri"] = "data:application/octet-stream;base64,!!!not base64"
     # the URI check comes first: the bad base64 is never reached
     with pytest.raises(MeshError, match="external URI") as exc:
-        meshes.from_gltf(doc)
+        gltf.from_gltf(doc)
     assert exc.value.loc == ("mesh", "gltf", "images", 0, "uri")
 
 
@@ -321,7 +322,7 @@ def test_points_and_lines_are_refused(mode: int) -> None:
     b = Builder()
     b.mesh([{"attributes": {"POSITION": b.accessor(TRI)}, "mode": mode}])
     with pytest.raises(MeshError, match="triangles only"):
-        meshes.from_gltf(b.gltf())
+        gltf.from_gltf(b.gltf())
 
 
 def test_unknown_required_extension_is_refused() -> None:
@@ -330,7 +331,7 @@ def test_unknown_required_extension_is_refused() -> None:
     doc = b.gltf()
     doc["extensionsRequired"] = ["KHR_draco_mesh_compression"]
     with pytest.raises(MeshError, match="KHR_draco_mesh_compression") as exc:
-        meshes.from_gltf(doc)
+        gltf.from_gltf(doc)
     assert exc.value.loc[-1] == "extensionsRequired"
 
 
@@ -340,7 +341,7 @@ def test_buffer_shorter_than_its_accessor_is_refused() -> None:
     b.doc["accessors"][acc]["count"] = 4  # one more vertex than the view holds
     b.mesh([{"attributes": {"POSITION": acc}}])
     with pytest.raises(MeshError, match="buffer shorter than its accessor"):
-        meshes.from_gltf(b.gltf())
+        gltf.from_gltf(b.gltf())
 
 
 def test_truncated_glb_is_refused() -> None:
@@ -348,9 +349,9 @@ def test_truncated_glb_is_refused() -> None:
     b.mesh([{"attributes": {"POSITION": b.accessor(TRI)}}])
     data = b.glb()
     with pytest.raises(MeshError):
-        meshes.from_glb(data[:-20])
+        gltf.from_glb(data[:-20])
     with pytest.raises(MeshError, match="magic"):
-        meshes.from_glb(b"not a glb at all, clearly")
+        gltf.from_glb(b"not a glb at all, clearly")
 
 
 def test_index_out_of_range_is_refused() -> None:
@@ -364,19 +365,19 @@ def test_index_out_of_range_is_refused() -> None:
         ]
     )
     with pytest.raises(MeshError, match="out of range"):
-        meshes.from_gltf(b.gltf())
+        gltf.from_gltf(b.gltf())
 
 
 def test_coordinates_beyond_the_bound_after_transforms() -> None:
     b = Builder()
     b.mesh([{"attributes": {"POSITION": b.accessor(TRI)}}], {"scale": [2e6, 2e6, 2e6]})
     with pytest.raises(MeshError, match="beyond the bound"):
-        meshes.from_gltf(b.gltf())
+        gltf.from_gltf(b.gltf())
 
 
 def test_vertex_limit() -> None:
     with pytest.raises(LimitError, match="limit"):
-        meshes.builtin("sphere", 5, meshes.MeshLimits(max_vertices=1000))
+        builtins.builtin("sphere", 5, meshes.MeshLimits(max_vertices=1000))
 
 
 def test_file_form_stays_inside_the_model_folder(tmp_path: Path) -> None:
@@ -388,11 +389,11 @@ def test_file_form_stays_inside_the_model_folder(tmp_path: Path) -> None:
     doc["buffers"][0]["uri"] = "../secret.bin"
     (tmp_path / "sub" / "m.gltf").write_text(json.dumps(doc))
     with pytest.raises(MeshError, match="outside"):
-        meshes.load_file(str(tmp_path / "sub" / "m.gltf"))
+        load.load_file(str(tmp_path / "sub" / "m.gltf"))
     doc["buffers"][0]["uri"] = "ok.bin"
     (tmp_path / "sub" / "ok.bin").write_bytes(bytes(b.blob))
     (tmp_path / "sub" / "m.gltf").write_text(json.dumps(doc))
-    assert meshes.load_file(str(tmp_path / "sub" / "m.gltf")).vertex_count == 3
+    assert load.load_file(str(tmp_path / "sub" / "m.gltf")).vertex_count == 3
 
 
 # ---- builtins -----------------------------------------------------------------------------------
@@ -410,7 +411,7 @@ def test_file_form_stays_inside_the_model_folder(tmp_path: Path) -> None:
     ],
 )
 def test_builtins(name: str, detail: int, count: int) -> None:
-    mesh = meshes.builtin(name, detail)
+    mesh = builtins.builtin(name, detail)
     assert mesh.vertex_count == count
     np.testing.assert_allclose(np.linalg.norm(mesh.normals, axis=1), 1.0, atol=1e-9)
     # outward normals: the triangles wind counter-clockwise seen from outside
@@ -424,25 +425,27 @@ def test_glb_with_padding_bytes() -> None:
     b.mesh([{"attributes": {"POSITION": b.accessor(TRI)}}])
     doc = json.loads(json.dumps(b.doc))
     doc["buffers"] = [{"byteLength": len(b.blob)}]
-    assert meshes.from_glb(pack_glb(doc, bytes(b.blob))).vertex_count == 3
+    assert gltf.from_glb(pack_glb(doc, bytes(b.blob))).vertex_count == 3
 
 
 @pytest.mark.parametrize("name", ["sphere", "torus", "knot", "cube"])
 @pytest.mark.parametrize("detail", [0, 2, 4])
 def test_builtin_vertex_count_is_known_before_building(name: str, detail: int) -> None:
-    assert meshes.builtin_vertex_count(name, detail) == meshes.builtin(name, detail).vertex_count
+    assert (
+        builtins.builtin_vertex_count(name, detail) == builtins.builtin(name, detail).vertex_count
+    )
 
 
 def test_builtins_are_shared_read_only() -> None:
-    a = meshes.builtin("torus", 2)
-    assert a is meshes.builtin("torus", 2)
+    a = builtins.builtin("torus", 2)
+    assert a is builtins.builtin("torus", 2)
     with pytest.raises(ValueError):
         a.positions[0, 0] = 5.0
 
 
 def test_a_huge_builtin_is_refused_without_building_it() -> None:
     with pytest.raises(LimitError, match="4194304 vertices"):
-        meshes.builtin("knot", 8, meshes.MeshLimits(max_vertices=2_000_000))
+        builtins.builtin("knot", 8, meshes.MeshLimits(max_vertices=2_000_000))
 
 
 # ------------------------------------------------------------------ malformed models, field by field
@@ -570,12 +573,12 @@ def test_a_malformed_field_is_named(case: str) -> None:
     Python error (the service would answer 500) or a crash."""
     mutate, last, fragment = MALFORMED[case]
     doc = _textured_doc()
-    meshes.from_gltf(doc, limits=meshes.MeshLimits())  # the unbroken model loads
+    gltf.from_gltf(doc, limits=meshes.MeshLimits())  # the unbroken model loads
     mutate(doc)
     if case == "huge count":
         doc["accessors"][0]["count"] = 10**12
     with pytest.raises(MeshError) as exc:
-        meshes.from_gltf(doc, limits=meshes.MeshLimits())
+        gltf.from_gltf(doc, limits=meshes.MeshLimits())
     assert exc.value.loc[0] == "mesh"
     assert exc.value.loc[-1] == last, exc.value.loc
     assert fragment in exc.value.msg, exc.value.msg
@@ -594,7 +597,7 @@ def test_sparse_count_over_the_accessor_is_refused() -> None:
     }
     b.mesh([{"attributes": {"POSITION": acc}}])
     with pytest.raises(MeshError, match="from 1 to 3") as exc:
-        meshes.from_gltf(b.gltf())
+        gltf.from_gltf(b.gltf())
     assert exc.value.loc[-2:] == ("sparse", "count")
 
 
@@ -604,7 +607,7 @@ def test_a_transform_that_overflows_is_refused_as_beyond_the_bound() -> None:
     b = Builder()
     b.mesh([{"attributes": {"POSITION": b.accessor(TRI)}}], {"scale": [1e300, 1e300, 1e300]})
     with pytest.raises(MeshError, match="beyond the bound"):
-        meshes.from_gltf(b.gltf())
+        gltf.from_gltf(b.gltf())
 
 
 _ODD_VALUES: list[Any] = [None, "x", -1, 0, 1, 2**40, 1.5, float("nan"), [], {}, [1, 2], True]
@@ -628,7 +631,7 @@ def test_random_breaks_give_a_mesh_or_a_mesh_error(assets: Path, name: str) -> N
     """A seeded fuzz (it found the negative-stride segfault): 150 models with one to three fields
     replaced by odd values or removed, and their binary chunk sometimes scribbled on. Each loads
     or raises MeshError; any other exception here would be a 500 from the service."""
-    doc0, binary0 = meshes.parse_glb((assets / name).read_bytes())
+    doc0, binary0 = gltf.parse_glb((assets / name).read_bytes())
     assert binary0 is not None
     rng = random.Random(name)
     outcomes = {"loaded": 0, "refused": 0}
@@ -652,7 +655,7 @@ def test_random_breaks_give_a_mesh_or_a_mesh_error(assets: Path, name: str) -> N
             for _ in range(5):
                 binary[rng.randrange(len(binary))] = rng.randrange(256)
         try:
-            meshes.from_gltf(doc, bytes(binary), limits=meshes.MeshLimits(), source="glb")
+            gltf.from_gltf(doc, bytes(binary), limits=meshes.MeshLimits(), source="glb")
             outcomes["loaded"] += 1
         except MeshError as e:
             assert e.loc[0] == "mesh" and e.msg, e

@@ -1,0 +1,69 @@
+"""Where meshes come from outside a request: the command line's files, base64 text, and the
+automatic framing of a loaded mesh."""
+
+from __future__ import annotations
+
+import base64
+import binascii
+import json
+import math
+
+import numpy as np
+
+from renderer.errors import MeshError
+from renderer.gltf import GLB_MAGIC, from_glb, from_gltf
+from renderer.mesh import F64, Mesh, MeshLimits
+
+
+def decode_base64(text: str, loc: tuple[str | int, ...]) -> bytes:
+    try:
+        return base64.b64decode(text, validate=True)
+    except (binascii.Error, ValueError):
+        raise MeshError("is not valid base64", loc) from None
+
+
+def load_file(path: str, *, limits: MeshLimits | None = None) -> Mesh:
+    """The command line's `mesh.file`: a .glb or .gltf on disk, whose own relative files
+    (buffers, images) are read from beside it."""
+    from pathlib import Path
+
+    p = Path(path)
+    try:
+        data = p.read_bytes()
+    except OSError as e:
+        raise MeshError(f"cannot read {path}: {e.strerror}", ("mesh", "file")) from None
+    root = p.parent.resolve()
+
+    def resolver(uri: str) -> bytes:
+        from urllib.parse import unquote, urlparse
+
+        if urlparse(uri).scheme:
+            raise MeshError(
+                f"URI {uri!r} refused: only relative file names and data: URIs", ("mesh", "file")
+            )
+        target = (root / unquote(uri)).resolve()
+        if not target.is_relative_to(root):
+            raise MeshError(f"URI {uri!r} points outside the model's folder", ("mesh", "file"))
+        try:
+            return target.read_bytes()
+        except OSError as e:
+            raise MeshError(
+                f"cannot read {uri!r} next to the model: {e.strerror}", ("mesh", "file")
+            ) from None
+
+    if data[:4] == GLB_MAGIC:
+        return from_glb(data, resolver=resolver, limits=limits, source="file")
+    try:
+        doc = json.loads(data.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as e:
+        raise MeshError(f"{path} is neither GLB nor glTF JSON: {e}", ("mesh", "file")) from None
+    return from_gltf(doc, resolver=resolver, limits=limits, source="file")
+
+
+def frame(mesh: Mesh, fov_y_deg: float) -> tuple[F64, F64, float]:
+    """Eye and target that fit the mesh's bounding sphere in fov_y (api.md: camera absent)."""
+    lo, hi = mesh.bounds()
+    center = (lo + hi) / 2
+    radius = float(np.linalg.norm(hi - lo) / 2) or 1.0
+    dist = radius / math.sin(math.radians(fov_y_deg) / 2)
+    return center + np.array([0.0, 0.0, dist]), center, radius
