@@ -167,8 +167,32 @@ paths:
                 title: Response Stage Presets V1 Stage Presets Get
 components:
   schemas:
+    Animation:
+      additionalProperties: false
+      properties:
+        index:
+          default: 0
+          minimum: 0
+          title: Index
+          type: integer
+        time:
+          default: 0.0
+          description: seconds; clamped to the animation's range (a warning)
+          maximum: 1000000.0
+          minimum: -1000000.0
+          title: Time
+          type: number
+      title: Animation
+      type: object
     Camera:
       additionalProperties: false
+      description: 'A placed camera (eye, target, up), the model''s own (`gltf`), or the automatic camera:
+
+        without eye, target, up and gltf the view frames the mesh, from `view` / `azimuth` /
+
+        `elevation` when given, with the lens fields (projection, fov_y, ortho_height, near, far)
+
+        as given.'
       properties:
         eye:
           items:
@@ -221,6 +245,47 @@ components:
           maximum: 100000000.0
           title: Far
           type: number
+        gltf:
+          anyOf:
+          - minimum: 0
+            type: integer
+          - type: 'null'
+          default: null
+          description: the glTF model's camera of this index, at its node
+          title: Gltf
+        view:
+          anyOf:
+          - enum:
+            - front
+            - back
+            - left
+            - right
+            - top
+            - bottom
+            - three_quarter
+            type: string
+          - type: 'null'
+          default: null
+          description: 'automatic camera: the side it looks from'
+          title: View
+        azimuth:
+          anyOf:
+          - maximum: 360.0
+            minimum: -360.0
+            type: number
+          - type: 'null'
+          default: null
+          description: 'automatic camera: degrees about +y from +z towards +x'
+          title: Azimuth
+        elevation:
+          anyOf:
+          - maximum: 90.0
+            minimum: -90.0
+            type: number
+          - type: 'null'
+          default: null
+          description: 'automatic camera: degrees above the horizon'
+          title: Elevation
       title: Camera
       type: object
     Channel:
@@ -232,9 +297,12 @@ components:
           type: boolean
         material_source:
           default: register
+          description: 'gltf: each primitive''s glTF baseColorFactor (x COLOR_0), sRGB-encoded to 8 bits;
+            replaces the pair''s vertex colour'
           enum:
           - register
           - vertex
+          - gltf
           title: Material Source
           type: string
         ambient_source:
@@ -440,9 +508,12 @@ components:
           type: boolean
         material_source:
           default: register
+          description: 'gltf: each primitive''s glTF baseColorFactor (x COLOR_0), sRGB-encoded to 8 bits;
+            replaces the pair''s vertex colour'
           enum:
           - register
           - vertex
+          - gltf
           title: Material Source
           type: string
         ambient_source:
@@ -530,6 +601,22 @@ components:
           default: null
           description: 'command line only: a .glb/.gltf path next to the scene file'
           title: File
+        morph_weights:
+          anyOf:
+          - patternProperties:
+              ^(0|[1-9][0-9]{0,5})$:
+                items:
+                  maximum: 1000.0
+                  minimum: -1000.0
+                  type: number
+                maxItems: 1024
+                type: array
+            type: object
+          - type: 'null'
+          default: null
+          description: 'glTF meshes: morph weights by mesh index (a string key), overriding the file''s
+            default weights of that mesh'
+          title: Morph Weights
       title: Mesh
       type: object
     MeshArrays:
@@ -978,6 +1065,12 @@ components:
           type: string
         outputs:
           $ref: '#/components/schemas/Outputs'
+        animation:
+          anyOf:
+          - $ref: '#/components/schemas/Animation'
+          - type: 'null'
+          default: null
+          description: 'glTF meshes: pose the model at one sample of an animation'
       required:
       - mesh
       title: Scene

@@ -35,16 +35,18 @@ def _sniff(data: bytes) -> str | None:
         return ".png"
     if data[:3] == b"\xff\xd8\xff":
         return ".jpg"
+    if data[:4] == b"RIFF" and data[8:12] == b"WEBP":  # EXT_texture_webp
+        return ".webp"
     return None
 
 
 def decode_image(
-    data: bytes, loc: tuple[str | int, ...], max_size: int = 1024
+    data: bytes, loc: tuple[str | int, ...], max_size: int = 4096
 ) -> NDArray[np.uint8]:
-    """A PNG or JPEG as (H, W, 4) uint8, row 0 first; grey and RGB gain opaque alpha."""
+    """A PNG, JPEG or WebP as (H, W, 4) uint8, row 0 first; grey and RGB gain opaque alpha."""
     suffix = _sniff(data)
     if suffix is None:
-        raise SceneError(loc, "is not a PNG or JPEG image")
+        raise SceneError(loc, "is not a PNG, JPEG or WebP image")
     oiio = _oiio()
     with tempfile.TemporaryDirectory(prefix="toonlit-", dir=_TMP_ROOT) as tmp:
         path = Path(tmp) / f"in{suffix}"

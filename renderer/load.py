@@ -11,7 +11,7 @@ import math
 import numpy as np
 
 from renderer.errors import MeshError
-from renderer.gltf import GLB_MAGIC, from_glb, from_gltf
+from renderer.gltf import GLB_MAGIC, GltfOptions, from_glb, from_gltf
 from renderer.mesh import F64, Mesh, MeshLimits
 
 
@@ -22,7 +22,9 @@ def decode_base64(text: str, loc: tuple[str | int, ...]) -> bytes:
         raise MeshError("is not valid base64", loc) from None
 
 
-def load_file(path: str, *, limits: MeshLimits | None = None) -> Mesh:
+def load_file(
+    path: str, *, limits: MeshLimits | None = None, options: GltfOptions | None = None
+) -> Mesh:
     """The command line's `mesh.file`: a .glb or .gltf on disk, whose own relative files
     (buffers, images) are read from beside it."""
     from pathlib import Path
@@ -52,12 +54,12 @@ def load_file(path: str, *, limits: MeshLimits | None = None) -> Mesh:
             ) from None
 
     if data[:4] == GLB_MAGIC:
-        return from_glb(data, resolver=resolver, limits=limits, source="file")
+        return from_glb(data, resolver=resolver, limits=limits, source="file", options=options)
     try:
         doc = json.loads(data.decode("utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as e:
         raise MeshError(f"{path} is neither GLB nor glTF JSON: {e}", ("mesh", "file")) from None
-    return from_gltf(doc, resolver=resolver, limits=limits, source="file")
+    return from_gltf(doc, resolver=resolver, limits=limits, source="file", options=options)
 
 
 def frame(mesh: Mesh, fov_y_deg: float) -> tuple[F64, F64, float]:

@@ -20,6 +20,20 @@ MAX_COORD = 1e6  # semantics.md section 9
 
 
 @dataclass(frozen=True, eq=False)
+class FileCamera:
+    """A camera the model's file places (glTF `cameras` at a node): what `camera.gltf` uses."""
+
+    world: F64  # 4x4, camera -> world (the node's world matrix)
+    projection: str  # "perspective" or "orthographic"
+    yfov: float = 0.8  # radians
+    aspect: float | None = None
+    znear: float = 0.01
+    zfar: float | None = None
+    ymag: float = 1.0
+    name: str | None = None
+
+
+@dataclass(frozen=True, eq=False)
 class Mesh:
     positions: F64  # (N, 3), world space (node transforms applied)
     normals: F64  # (N, 3), world space, unit length or zero
@@ -29,6 +43,11 @@ class Mesh:
     uv0: F64 | None = None  # (N, 2)
     uv1: F64 | None = None
     images: tuple[bytes, ...] = ()  # embedded glTF images, in glTF order
+    # each vertex's glTF material colour: baseColorFactor x COLOR_0, sRGB-encoded to 8 bits
+    # (material_source "gltf"); None for meshes without materials (builtins, arrays)
+    material_colors: NDArray[np.uint8] | None = None
+    cameras: tuple[FileCamera | None, ...] = ()  # by glTF camera index; None: no node places it
+    warnings: tuple[str, ...] = ()  # what the loader ignored or decided
 
     @property
     def vertex_count(self) -> int:

@@ -120,6 +120,7 @@ class Scene:
     accuracy: Accuracy = "hardware"
     lighting_rate: Literal["vertex", "pixel"] = "vertex"
     outputs: Outputs = field(default_factory=Outputs)
+    warnings: tuple[str, ...] = ()  # what loading and resolving ignored or decided
 
 
 def sampled_texgens(scene: Scene) -> dict[int, int]:

@@ -8,6 +8,7 @@ checks the bounds that need resolved values (coefficients from presets, mesh ext
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -34,10 +35,28 @@ from schemas import scene as doc
 from schemas.scene import CHANNEL_NAMES, MAX_COEFFICIENT, stage_ops, stage_uses_texture
 
 F64 = NDArray[np.float64]
+DEFAULT_TEXTURE_SIZE = 4096  # TOONLIT_MAX_TEXTURE_SIZE: the Milk Truck and Damaged Helmet use 2048
+
+
+def gltf_options(document: doc.Scene) -> gltf.GltfOptions:
+    """What the scene asks of the glTF loader."""
+    weights = document.mesh.morph_weights or {}
+    anim = document.animation
+    return gltf.GltfOptions(
+        morph_weights={int(k): tuple(v) for k, v in weights.items()},
+        animation=(anim.index, anim.time) if anim is not None else None,
+        material_colors=any(
+            getattr(document.channels, name).material_source == "gltf" for name in CHANNEL_NAMES
+        ),
+    )
 
 
 def load_mesh(
-    m: doc.Mesh, *, base_dir: Path | None = None, limits: meshes.MeshLimits | None = None
+    m: doc.Mesh,
+    *,
+    base_dir: Path | None = None,
+    limits: meshes.MeshLimits | None = None,
+    options: gltf.GltfOptions | None = None,
 ) -> meshes.Mesh:
     if m.builtin is not None:
         return builtins.builtin(m.builtin, m.detail, limits)
@@ -45,14 +64,15 @@ def load_mesh(
         a = m.arrays
         return meshes.from_arrays(a.positions, a.normals, a.colors, a.uvs, a.indices, limits)
     if m.glb is not None:
-        return gltf.from_glb(load.decode_base64(m.glb, ("mesh", "glb")), limits=limits)
+        data = load.decode_base64(m.glb, ("mesh", "glb"))
+        return gltf.from_glb(data, limits=limits, options=options)
     if m.gltf is not None:
-        return gltf.from_gltf(m.gltf, limits=limits)
+        return gltf.from_gltf(m.gltf, limits=limits, options=options)
     assert m.file is not None
     path = Path(m.file)
     if base_dir is not None and not path.is_absolute():
         path = base_dir / path
-    return load.load_file(str(path), limits=limits)
+    return load.load_file(str(path), limits=limits, options=options)
 
 
 def look_at(eye: F64, target: F64, up: F64) -> F64:
@@ -86,7 +106,9 @@ def orthographic(height: float, aspect: float, near: float, far: float) -> F64:
     return m
 
 
-def make_camera(c: doc.Camera | None, mesh: meshes.Mesh, width: int, height: int) -> Camera:
+def make_camera(
+    c: doc.Camera | None, mesh: meshes.Mesh, width: int, height: int, warnings: list[str]
+) -> Camera:
     aspect = width / height
     if c is None:
         # api.md: target the bounding box centre, eye on +z at the distance that fits the
@@ -97,12 +119,93 @@ def make_camera(c: doc.Camera | None, mesh: meshes.Mesh, width: int, height: int
         near, far = max(dist - 2.0 * radius, dist * 1e-3), dist + 2.0 * radius
         view = look_at(eye, target, np.array([0.0, 1.0, 0.0]))
         return Camera(view, perspective(c0.fov_y, aspect, near, far))
+    if c.gltf is not None:
+        return _file_camera(c.gltf, mesh, aspect, warnings)
+    if c.framed:
+        return _framed_camera(c, mesh, aspect)
     view = look_at(np.array(c.eye), np.array(c.target), np.array(c.up))
     if c.projection == "perspective":
         proj = perspective(c.fov_y, aspect, c.near, c.far)
     else:
         proj = orthographic(c.ortho_height, aspect, c.near, c.far)
     return Camera(view, proj)
+
+
+def _framed_camera(c: doc.Camera, mesh: meshes.Mesh, aspect: float) -> Camera:
+    """The automatic camera from (azimuth, elevation), fitted to the bounding box's corners
+    (tighter than the bounding sphere of the camera-less default); lens fields as given."""
+    az, el = (math.radians(a) for a in c.direction())
+    back = np.array([math.sin(az) * math.cos(el), math.sin(el), math.cos(az) * math.cos(el)])
+    if abs(el) > math.radians(89.9):
+        # looking straight down or up: the screen's top is the far side (-z for top)
+        s = 1.0 if el > 0 else -1.0
+        up = np.array([-math.sin(az) * s, 0.0, -math.cos(az) * s])
+    else:
+        up = np.array([0.0, 1.0, 0.0])
+    lo, hi = mesh.bounds()
+    center = (lo + hi) / 2
+    radius = float(np.linalg.norm(hi - lo) / 2) or 1.0
+    basis = look_at(center + back, center, up)[:3, :3]  # rows: right, up, back
+    corners = np.array(
+        [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+    )
+    local = (corners - center) @ basis.T  # x right, y up, z towards the eye
+    margin = 1.05
+    given = c.model_fields_set
+    if c.projection == "perspective":
+        ty = math.tan(math.radians(c.fov_y) / 2)
+        tx = ty * aspect
+        need = local[:, 2] + np.maximum(np.abs(local[:, 0]) / tx, np.abs(local[:, 1]) / ty) * margin
+        dist = max(float(need.max()), 1e-6)
+        if dist <= radius * 1e-3:
+            dist = radius / math.sin(math.radians(c.fov_y) / 2)
+    else:
+        dist = 2.0 * radius + 1.0
+    near = c.near if "near" in given else max(dist - 2.0 * radius, dist * 1e-3)
+    far = c.far if "far" in given else dist + 2.0 * radius
+    if near >= far:
+        raise SceneError(("camera", "near"), f"near {near:g} must be less than far {far:g}")
+    view = look_at(center + dist * back, center, up)
+    if c.projection == "perspective":
+        return Camera(view, perspective(c.fov_y, aspect, near, far))
+    height = c.ortho_height
+    if "ortho_height" not in given:
+        extent = max(float(np.abs(local[:, 1]).max()), float(np.abs(local[:, 0]).max()) / aspect)
+        height = 2.0 * extent * margin or 2.0
+    return Camera(view, orthographic(height, aspect, near, far))
+
+
+def _file_camera(index: int, mesh: meshes.Mesh, aspect: float, warnings: list[str]) -> Camera:
+    """The glTF model's camera `index` at its node: it looks down its local -z with +y up
+    (glTF 2.0 section 3.10); the image's own aspect wins over the file's aspectRatio."""
+    if index >= len(mesh.cameras):
+        raise SceneError(
+            ("camera", "gltf"),
+            f"the model has {len(mesh.cameras)} camera(s); there is no camera {index}",
+        )
+    cam = mesh.cameras[index]
+    if cam is None:
+        raise SceneError(("camera", "gltf"), f"no node of the model's scene places camera {index}")
+    world = cam.world
+    eye = world[:3, 3]
+    forward = -world[:3, 2]
+    up = world[:3, 1]
+    if np.linalg.norm(forward) < 1e-12 or np.linalg.norm(np.cross(forward, up)) < 1e-12:
+        raise SceneError(("camera", "gltf"), f"camera {index}'s node transform is degenerate")
+    view = look_at(eye, eye + forward / np.linalg.norm(forward), up / np.linalg.norm(up))
+    lo, hi = mesh.bounds()
+    reach = float(np.linalg.norm((lo + hi) / 2 - eye) + np.linalg.norm(hi - lo))
+    near = cam.znear if cam.znear > 0 else 1e-3 * max(reach, 1e-3)
+    far = cam.zfar if cam.zfar is not None else max(reach * 2.0, near * 2.0)
+    if far <= near:
+        raise SceneError(("camera", "gltf"), f"camera {index} has zfar {far:g} <= znear {near:g}")
+    if cam.projection == "perspective":
+        if cam.aspect is not None and abs(cam.aspect - aspect) > 0.01 * aspect:
+            warnings.append(
+                f"camera {index} has aspectRatio {cam.aspect:g}; the image's {aspect:g} is used"
+            )
+        return Camera(view, perspective(math.degrees(cam.yfov), aspect, near, far))
+    return Camera(view, orthographic(2.0 * cam.ymag, aspect, near, far))
 
 
 def _vec(v: F64 | list[float]) -> tuple[float, float, float]:
@@ -185,7 +288,9 @@ def default_stages(document: doc.Scene) -> list[doc.Stage]:
     return [doc.Stage(preset="passclr", raster="pair0")]
 
 
-def make_texture(t: int, tex: doc.Texture, mesh: meshes.Mesh) -> Texture:
+def make_texture(
+    t: int, tex: doc.Texture, mesh: meshes.Mesh, max_size: int = DEFAULT_TEXTURE_SIZE
+) -> Texture:
     if tex.rows is not None:
         texels = np.array(tex.rows, dtype=np.uint8)
     elif tex.png is not None:
@@ -199,8 +304,52 @@ def make_texture(t: int, tex: doc.Texture, mesh: meshes.Mesh) -> Texture:
                 ("textures", t, "mesh_image"),
                 f"the mesh has no embedded image {tex.mesh_image} (it has {len(mesh.images)})",
             )
-        texels = decode_image(mesh.images[tex.mesh_image], ("textures", t, "mesh_image"))
+        texels = decode_image(mesh.images[tex.mesh_image], ("textures", t, "mesh_image"), max_size)
     return Texture(np.ascontiguousarray(texels), tex.filter, tex.wrap, tex.texel_rule)
+
+
+def material_mesh(document: doc.Scene, mesh: meshes.Mesh) -> tuple[meshes.Mesh, list[Channel]]:
+    """material_source "gltf": the pair's vertex colour input becomes the primitives' glTF
+    material colours, and the channel reads it as a vertex colour, so the shader, the CPU
+    reference and the dump all see one per-vertex value. A pair that also reads its vertex
+    colour (COLOR_0 / COLOR_1) in another field cannot have both: that is refused by name."""
+    n_lights = len(document.lights)
+    channels: list[Channel] = []
+    gltf_pairs: set[int] = set()
+    for c, name in enumerate(CHANNEL_NAMES):
+        ch: doc.Channel = getattr(document.channels, name)
+        mask = tuple(sorted(ch.lights)) if ch.lights is not None else tuple(range(n_lights))
+        source = ch.material_source
+        if source == "gltf":
+            gltf_pairs.add(c // 2)
+            source = "vertex"
+        channels.append(
+            Channel(ch.lighting, source, ch.ambient_source, mask, ch.diffuse, ch.attenuation)
+        )
+    if not gltf_pairs:
+        return mesh, channels
+    for c, name in enumerate(CHANNEL_NAMES):
+        ch = getattr(document.channels, name)
+        if c // 2 not in gltf_pairs:
+            continue
+        for field in ("material_source", "ambient_source"):
+            if getattr(ch, field) == "vertex" and (field == "material_source" or ch.lighting):
+                raise SceneError(
+                    ("channels", name, field),
+                    f"reads pair {c // 2}'s vertex colour, which material_source gltf replaces "
+                    "with the glTF material colour in this pair",
+                )
+    n = mesh.vertex_count
+    white = np.full((n, 4), 255, np.uint8)
+    # no glTF materials (a builtin, arrays): glTF's default material, white, times the colours
+    matcol = mesh.material_colors
+    if matcol is None:
+        matcol = mesh.colors0 if mesh.colors0 is not None else white
+    original1 = mesh.colors1 if mesh.colors1 is not None else mesh.colors0
+    colors0 = matcol if 0 in gltf_pairs else mesh.colors0
+    # pair 1 falls back to COLOR_0 (semantics.md section 2): keep what it read before
+    colors1 = matcol if 1 in gltf_pairs else original1
+    return replace(mesh, colors0=colors0, colors1=colors1), channels
 
 
 def to_render_scene(
@@ -209,23 +358,27 @@ def to_render_scene(
     base_dir: Path | None = None,
     limits: meshes.MeshLimits | None = None,
     mesh: meshes.Mesh | None = None,
+    max_texture_size: int = DEFAULT_TEXTURE_SIZE,
 ) -> RenderScene:
     """The frozen renderer scene. `mesh` may be passed when the caller loaded it already (a
-    multipart upload); `base_dir` resolves the command line's `mesh.file`."""
+    multipart upload, with `gltf_options(document)`); `base_dir` resolves the command line's
+    `mesh.file`."""
     if mesh is None:
-        mesh = load_mesh(document.mesh, base_dir=base_dir, limits=limits)
-    img = document.image
-    camera = make_camera(document.camera, mesh, img.width, img.height)
-    lights = tuple(make_light(i, light, camera.view) for i, light in enumerate(document.lights))
-    channels = []
-    for name in CHANNEL_NAMES:
-        ch: doc.Channel = getattr(document.channels, name)
-        mask = tuple(sorted(ch.lights)) if ch.lights is not None else tuple(range(len(lights)))
-        channels.append(
-            Channel(
-                ch.lighting, ch.material_source, ch.ambient_source, mask, ch.diffuse, ch.attenuation
-            )
+        mesh = load_mesh(
+            document.mesh, base_dir=base_dir, limits=limits, options=gltf_options(document)
         )
+    warnings = list(mesh.warnings)
+    img = document.image
+    camera = make_camera(document.camera, mesh, img.width, img.height, warnings)
+    if mesh.cameras and (document.camera is None or document.camera.gltf is None):
+        warnings.append(
+            f'the model has {len(mesh.cameras)} camera(s), not used; camera: {{"gltf": N}} uses one'
+        )
+    lights = tuple(make_light(i, light, camera.view) for i, light in enumerate(document.lights))
+    textures = tuple(
+        make_texture(t, tex, mesh, max_texture_size) for t, tex in enumerate(document.textures)
+    )
+    mesh, channels = material_mesh(document, mesh)
     r = document.registers
 
     def rgba(v: list[int]) -> tuple[int, int, int, int]:
@@ -234,7 +387,6 @@ def to_render_scene(
     texgens = tuple(
         Texgen(t.source, (_vec(t.matrix[0]), _vec(t.matrix[1]))) for t in document.texgens
     )
-    textures = tuple(make_texture(t, tex, mesh) for t, tex in enumerate(document.textures))
     out = document.outputs
     return RenderScene(
         mesh=mesh,
@@ -250,4 +402,5 @@ def to_render_scene(
         accuracy=document.accuracy,
         lighting_rate=document.lighting_rate,
         outputs=Outputs(tuple(out.images), out.vertices, out.vertex_detail),
+        warnings=tuple(warnings),
     )

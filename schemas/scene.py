@@ -31,6 +31,9 @@ MAX_LIGHT_POSITION = 1e7
 MAX_COEFFICIENT = 1e6
 MAX_BUILTIN_DETAIL = 8
 MAX_CAMERA_COORD = 1e7
+MAX_MORPH_TARGETS = 1024
+MAX_MORPH_WEIGHT = 1e3
+MAX_ANIMATION_TIME = 1e6
 
 Byte = Annotated[int, Field(ge=0, le=255)]
 Finite = Annotated[float, Field(allow_inf_nan=False)]
@@ -147,6 +150,24 @@ class Mesh(Model):
     file: str | None = Field(
         default=None, description="command line only: a .glb/.gltf path next to the scene file"
     )
+    morph_weights: (
+        dict[
+            Annotated[str, Field(pattern=r"^(0|[1-9][0-9]{0,5})$")],
+            Annotated[
+                list[
+                    Annotated[
+                        float, Field(ge=-MAX_MORPH_WEIGHT, le=MAX_MORPH_WEIGHT, allow_inf_nan=False)
+                    ]
+                ],
+                Field(max_length=MAX_MORPH_TARGETS),
+            ],
+        ]
+        | None
+    ) = Field(
+        default=None,
+        description="glTF meshes: morph weights by mesh index (a string key), overriding the "
+        "file's default weights of that mesh",
+    )
 
     @model_validator(mode="after")
     def _one_source(self, info: ValidationInfo) -> Mesh:
@@ -158,6 +179,11 @@ class Mesh(Model):
                 "value_error",
                 "give exactly one of glb, gltf, arrays, builtin; got {given}",
                 {"given": ", ".join(given) or "none"},
+            )
+        if self.morph_weights is not None and (self.builtin is not None or self.arrays is not None):
+            raise ValidationError.from_exception_data(
+                "Mesh",
+                [_error(("morph_weights",), "only applies to a glTF mesh", self.morph_weights)],
             )
         if "detail" in self.model_fields_set and self.builtin is None:
             raise ValidationError.from_exception_data(
@@ -181,7 +207,27 @@ class Mesh(Model):
 # --------------------------------------------------------------------------------------- camera
 
 
+ViewName = Literal["front", "back", "left", "right", "top", "bottom", "three_quarter"]
+# (azimuth, elevation) in degrees of each named view: azimuth turns about +y from +z towards +x
+VIEWS: dict[str, tuple[float, float]] = {
+    "front": (0.0, 0.0),
+    "back": (180.0, 0.0),
+    "right": (90.0, 0.0),
+    "left": (-90.0, 0.0),
+    "top": (0.0, 90.0),
+    "bottom": (0.0, -90.0),
+    "three_quarter": (45.0, 30.0),
+}
+PLACEMENT_FIELDS = ("eye", "target", "up")
+DIRECTION_FIELDS = ("view", "azimuth", "elevation")
+
+
 class Camera(Model):
+    """A placed camera (eye, target, up), the model's own (`gltf`), or the automatic camera:
+    without eye, target, up and gltf the view frames the mesh, from `view` / `azimuth` /
+    `elevation` when given, with the lens fields (projection, fov_y, ortho_height, near, far)
+    as given."""
+
     eye: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 3.0])
     target: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
     up: Vec3 = Field(default_factory=lambda: [0.0, 1.0, 0.0])
@@ -190,10 +236,57 @@ class Camera(Model):
     ortho_height: Annotated[float, Field(gt=0.0, le=MAX_CAMERA_COORD, allow_inf_nan=False)] = 2.0
     near: Annotated[float, Field(gt=0.0, allow_inf_nan=False)] = 0.1
     far: Annotated[float, Field(gt=0.0, le=MAX_CAMERA_COORD * 10, allow_inf_nan=False)] = 100.0
+    gltf: Annotated[int, Field(ge=0)] | None = Field(
+        default=None, description="the glTF model's camera of this index, at its node"
+    )
+    view: ViewName | None = Field(
+        default=None, description="automatic camera: the side it looks from"
+    )
+    azimuth: Annotated[float, Field(ge=-360.0, le=360.0, allow_inf_nan=False)] | None = Field(
+        default=None, description="automatic camera: degrees about +y from +z towards +x"
+    )
+    elevation: Annotated[float, Field(ge=-90.0, le=90.0, allow_inf_nan=False)] | None = Field(
+        default=None, description="automatic camera: degrees above the horizon"
+    )
+
+    @property
+    def framed(self) -> bool:
+        """Automatic framing: no placement field and no glTF camera given."""
+        given = self.model_fields_set
+        return self.gltf is None and not any(f in given for f in PLACEMENT_FIELDS)
+
+    def direction(self) -> tuple[float, float]:
+        """The automatic camera's (azimuth, elevation) in degrees."""
+        az, el = VIEWS[self.view or "front"]
+        return (
+            self.azimuth if self.azimuth is not None else az,
+            self.elevation if self.elevation is not None else el,
+        )
 
     @model_validator(mode="after")
     def _geometry(self) -> Camera:
         errors: list[InitErrorDetails] = []
+        given = self.model_fields_set
+        placed = [f for f in PLACEMENT_FIELDS if f in given]
+        if self.gltf is not None:
+            others = [f for f in given if f != "gltf"]
+            if others:
+                errors.append(
+                    _error(
+                        ("gltf",),
+                        f"the model's camera brings its own placement and lens; leave out {', '.join(sorted(others))}",
+                        self.gltf,
+                    )
+                )
+        elif placed:
+            direction = [f for f in DIRECTION_FIELDS if f in given]
+            if direction:
+                errors.append(
+                    _error(
+                        (direction[0],),
+                        f"applies to the automatic camera only; this camera gives {', '.join(placed)}",
+                    )
+                )
         for name in ("eye", "target"):
             v = getattr(self, name)
             if max(abs(x) for x in v) > MAX_CAMERA_COORD:
@@ -291,7 +384,11 @@ def _default_light() -> list[Light]:
 
 class Channel(Model):
     lighting: bool = False
-    material_source: Literal["register", "vertex"] = "register"
+    material_source: Literal["register", "vertex", "gltf"] = Field(
+        default="register",
+        description="gltf: each primitive's glTF baseColorFactor (x COLOR_0), sRGB-encoded to "
+        "8 bits; replaces the pair's vertex colour",
+    )
     ambient_source: Literal["register", "vertex"] = "register"
     lights: Annotated[list[LightIndex], Field(max_length=MAX_LIGHTS)] | None = Field(
         default=None, description="light indices; default every light given"
@@ -456,6 +553,13 @@ class Outputs(Model):
 # ------------------------------------------------------------------------------------------ scene
 
 
+class Animation(Model):
+    index: Annotated[int, Field(ge=0)] = 0
+    time: Annotated[
+        float, Field(ge=-MAX_ANIMATION_TIME, le=MAX_ANIMATION_TIME, allow_inf_nan=False)
+    ] = Field(default=0.0, description="seconds; clamped to the animation's range (a warning)")
+
+
 class Scene(Model):
     mesh: Mesh
     camera: Camera | None = Field(default=None, description="absent: the view frames the mesh")
@@ -471,10 +575,17 @@ class Scene(Model):
     accuracy: Literal["hardware", "reference", "fast"] = "hardware"
     lighting_rate: Literal["vertex", "pixel"] = "vertex"
     outputs: Outputs = Field(default_factory=Outputs)
+    animation: Animation | None = Field(
+        default=None, description="glTF meshes: pose the model at one sample of an animation"
+    )
 
     @model_validator(mode="after")
     def _references(self) -> Scene:
         errors: list[InitErrorDetails] = []
+        if self.animation is not None and (
+            self.mesh.builtin is not None or self.mesh.arrays is not None
+        ):
+            errors.append(_error(("animation",), "only applies to a glTF mesh"))
         n_lights = len(self.lights)
         for name in CHANNEL_NAMES:
             ch: Channel = getattr(self.channels, name)

@@ -34,7 +34,7 @@ from renderer.images import decode_image, encode_png
 from renderer.mesh import MeshLimits
 from renderer.scene import Scene as RenderScene
 from schemas import scene as doc
-from schemas.boundary import to_render_scene
+from schemas.boundary import gltf_options, to_render_scene
 from schemas.parse import SceneInvalid, parse_scene
 from service import errors, memory
 from service.errors import Problem
@@ -197,6 +197,11 @@ async def read_request(
     if not isinstance(data, dict):
         raise SceneInvalid([{"loc": ["scene"], "msg": "the scene must be a JSON object"}])
     if glb is not None:
+        options = data.get("mesh", {})
+        # the scene's mesh may still carry the loader's options for the uploaded model
+        if isinstance(options, dict) and set(options) <= {"morph_weights"}:
+            data = {**data, "mesh": {**options, "glb": ""}}  # the uploaded part replaces glb
+            return data, glb
         if "mesh" in data:
             raise SceneInvalid(
                 [
@@ -206,7 +211,6 @@ async def read_request(
                     }
                 ]
             )
-        data = {**data, "mesh": {"glb": ""}}  # a placeholder: the uploaded part replaces it
     return data, glb
 
 
@@ -291,6 +295,11 @@ def zip_answer(result: RenderResult, document: doc.Scene) -> bytes:
             z.writestr(zipfile.ZipInfo("vertices.npz", ZIP_DATE), _npz(result.vertices))
         filled = document.model_dump(mode="json", exclude_none=True)
         z.writestr(zipfile.ZipInfo("scene.json", ZIP_DATE), json.dumps(filled, indent=1))
+        if result.scene.warnings:
+            z.writestr(
+                zipfile.ZipInfo("warnings.json", ZIP_DATE),
+                json.dumps(list(result.scene.warnings), indent=1),
+            )
     return buf.getvalue()
 
 
@@ -305,6 +314,7 @@ def answer_bytes(result: RenderResult, document: doc.Scene, answer: str) -> byte
         "vertices": result.vertices,
         "shader_key": result.shader_key,
         "timings_ms": result.timings_ms,
+        "warnings": list(result.scene.warnings),
     }
     return json_bytes(body)
 
@@ -431,8 +441,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     def decode_scene(document: doc.Scene, glb: bytes | None) -> RenderScene:
         """The renderer's scene, with the uploaded .glb (a multipart part) as its mesh."""
-        mesh = from_glb(glb, limits=limits, source="mesh") if glb is not None else None
-        return to_render_scene(document, limits=limits, mesh=mesh)
+        mesh = (
+            from_glb(glb, limits=limits, source="mesh", options=gltf_options(document))
+            if glb is not None
+            else None
+        )
+        return to_render_scene(
+            document, limits=limits, mesh=mesh, max_texture_size=settings.max_texture_size
+        )
 
     async def by_deadline(deadline: float, awaitable: Any) -> Any:
         """`awaitable`'s result if it comes by `deadline` (perf_counter seconds), else the
@@ -565,7 +581,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             metrics.observe(
                 "toonlit_stage_seconds", "render latency by stage", ms / 1e3, stage=stage
             )
-        headers = {"Server-Timing": server_timing(result.timings_ms)}
+        headers = {
+            "Server-Timing": server_timing(result.timings_ms),
+            # what was ignored or decided: listed in JSON and zip answers, counted here
+            "Toonlit-Warnings": str(len(scene.warnings)),
+        }
         if answer == "application/zip":
             headers["Content-Disposition"] = 'attachment; filename="render.zip"'
         # after a large render, once the answer is sent, its freed heap goes back to the system

@@ -181,6 +181,7 @@ def render_task(task: Task, out: str) -> dict[str, Any]:
         "status": "done",
         "outputs": [{"file": f, "sha256": _sha256(target / f)} for f in sorted(files)],
         "timings_ms": {**result.timings_ms, "total": round((time.perf_counter() - t0) * 1e3, 3)},
+        "warnings": list(result.scene.warnings),
     }
     _write_atomic(target / "record.json", json.dumps(record, indent=1))
     return record

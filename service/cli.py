@@ -46,6 +46,8 @@ def cmd_render(args: argparse.Namespace) -> int:
     except GLUnavailable as exc:
         print(f"toonlit: {exc}", file=sys.stderr)
         return 3
+    for warning in result.scene.warnings:
+        print(f"toonlit: warning: {warning}", file=sys.stderr)
     written = write_outputs(result, Path(args.out))
     for name in written:
         print(Path(args.out) / name)

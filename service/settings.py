@@ -38,6 +38,13 @@ class Settings(BaseModel):
         description="most numbers in a per-vertex dump (JSON and zip answers): about 35 "
         "(JSON) to 45 (zip) bytes each while the answer is built",
     )
+    max_texture_size: int = Field(
+        4096,
+        gt=0,
+        le=16384,
+        description="largest texture image side, pixels (PNG, JPEG, WebP; a mesh's own images "
+        "too): one 4096x4096 image holds 64 MiB decoded",
+    )
     render_timeout: float = Field(60.0, gt=0, description="seconds a render may take before 503")
     queue_size: int = Field(32, gt=0, description="renders waiting for the worker before 503")
     ubershader: bool = Field(

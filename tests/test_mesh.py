@@ -318,10 +318,10 @@ def test_external_image_uri_is_refused_before_any_decoding() -> None:
 
 
 @pytest.mark.parametrize("mode", [0, 1, 2, 3])
-def test_points_and_lines_are_refused(mode: int) -> None:
+def test_a_model_of_points_and_lines_only_is_refused(mode: int) -> None:
     b = Builder()
     b.mesh([{"attributes": {"POSITION": b.accessor(TRI)}, "mode": mode}])
-    with pytest.raises(MeshError, match="triangles only"):
+    with pytest.raises(MeshError, match="only points and lines"):
         gltf.from_gltf(b.gltf())
 
 
@@ -329,8 +329,8 @@ def test_unknown_required_extension_is_refused() -> None:
     b = Builder()
     b.mesh([{"attributes": {"POSITION": b.accessor(TRI)}}])
     doc = b.gltf()
-    doc["extensionsRequired"] = ["KHR_draco_mesh_compression"]
-    with pytest.raises(MeshError, match="KHR_draco_mesh_compression") as exc:
+    doc["extensionsRequired"] = ["KHR_texture_basisu"]
+    with pytest.raises(MeshError, match="KHR_texture_basisu") as exc:
         gltf.from_gltf(doc)
     assert exc.value.loc[-1] == "extensionsRequired"
 

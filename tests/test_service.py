@@ -477,7 +477,7 @@ BAD: list[tuple[str, Any, str, int, list[Any] | None]] = [
     ),
     (
         "unknown-extension",
-        {"mesh": {"gltf": _gltf_with(extensionsRequired=["EXT_meshopt_compression"])}},
+        {"mesh": {"gltf": _gltf_with(extensionsRequired=["KHR_texture_basisu"])}},
         "application/json",
         422,
         ["mesh", "gltf", "extensionsRequired"],

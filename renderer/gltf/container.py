@@ -17,7 +17,19 @@ from numpy.typing import NDArray
 from renderer.errors import MeshError
 from renderer.mesh import F64
 
-SUPPORTED_EXTENSIONS = frozenset({"KHR_mesh_quantization", "KHR_materials_unlit"})
+# the extensions toonlit honours (a model may require these and still load)
+SUPPORTED_EXTENSIONS = frozenset(
+    {
+        "KHR_mesh_quantization",
+        "KHR_materials_unlit",
+        "KHR_draco_mesh_compression",
+        "EXT_meshopt_compression",
+        "KHR_meshopt_compression",
+        "EXT_mesh_gpu_instancing",
+        "KHR_texture_transform",
+        "EXT_texture_webp",
+    }
+)
 Resolver = Callable[[str], bytes]
 
 COMPONENTS = {
@@ -188,6 +200,9 @@ class Gltf:
         self.doc = doc
         self.source = source
         self.max_count = max_count
+        # bytes that compressed data may decode to in all: what the largest mesh within the
+        # limits holds uncompressed (48 bytes a vertex, 4 an index)
+        self.decode_budget = 48 * max_count
         asset = doc.get("asset")
         if not isinstance(asset, dict) or not str(asset.get("version", "")).startswith("2"):
             raise MeshError(
@@ -210,6 +225,10 @@ class Gltf:
             loc = self.loc("buffers", i)
             buf = as_object(buf, loc)
             uri = buf.get("uri")
+            if uri is None and self._meshopt_fallback(buf):
+                # a placeholder: every view into it is decoded from EXT_meshopt_compression
+                self.buffers.append(b"")
+                continue
             if uri is None:
                 if binary is None:
                     raise MeshError("buffer has no uri and there is no GLB binary chunk", loc)
@@ -226,6 +245,38 @@ class Gltf:
                 )
             self.buffers.append(data)
         self.resolver = resolver
+        self._decoded: dict[int, bytes] = {}
+
+    @staticmethod
+    def _meshopt_fallback(buf: dict[str, Any]) -> bool:
+        from renderer.gltf.compression import MESHOPT_NAMES
+
+        ext = buf.get("extensions")
+        return isinstance(ext, dict) and any(
+            isinstance(ext.get(n), dict) and ext[n].get("fallback") is True for n in MESHOPT_NAMES
+        )
+
+    def extension(self, item: dict[str, Any], name: str, loc: Loc) -> dict[str, Any] | None:
+        """`item.extensions[name]` as an object, or None when absent."""
+        ext = item.get("extensions")
+        if ext is None:
+            return None
+        ext = as_object(ext, (*loc, "extensions"))
+        if name not in ext:
+            return None
+        return as_object(ext[name], (*loc, "extensions", name))
+
+    def charge(self, count: Any, size: Any, loc: Loc) -> None:
+        """Takes count x size bytes of compressed data's output from the decode budget, before
+        the decoder runs."""
+        if isinstance(count, int) and isinstance(size, int) and count > 0 and size > 0:
+            self.decode_budget -= count * size
+            if self.decode_budget < 0:
+                raise MeshError(
+                    "compressed data would decode to more than the mesh limits allow "
+                    f"({48 * self.max_count} bytes in all)",
+                    loc,
+                )
 
     def loc(self, *parts: str | int) -> Loc:
         return ("mesh", self.source, *parts)
@@ -243,6 +294,12 @@ class Gltf:
     def buffer_view(self, i: Any) -> tuple[memoryview, int | None]:
         view = self.item("bufferViews", i)
         loc = self.loc("bufferViews", i)
+        from renderer.gltf.compression import MESHOPT_NAMES
+
+        for name in MESHOPT_NAMES:
+            ext = self.extension(view, name, loc)
+            if ext is not None:
+                return self._meshopt_view(i, view, ext, (*loc, "extensions", name))
         b = view.get("buffer")
         if not is_index(b, len(self.buffers)):
             raise MeshError(f"bufferViews[{i}] names a missing buffer", loc)
@@ -258,6 +315,36 @@ class Gltf:
         if stride is not None:
             stride = whole(stride, (*loc, "byteStride"), lo=4, hi=MAX_STRIDE)
         return memoryview(data)[start : start + length], stride
+
+    def _meshopt_view(
+        self, i: int, view: dict[str, Any], ext: dict[str, Any], loc: Loc
+    ) -> tuple[memoryview, int | None]:
+        """A buffer view stored EXT_meshopt_compression-encoded: decoded once, after its
+        size is checked (compression.decode_meshopt)."""
+        from renderer.gltf.compression import decode_meshopt
+
+        if i not in self._decoded:
+            b = ext.get("buffer")
+            if not is_index(b, len(self.buffers)):
+                raise MeshError(f"names a missing buffer {shown(b)}", (*loc, "buffer"))
+            start = whole(ext.get("byteOffset", 0), (*loc, "byteOffset"))
+            length = whole(ext.get("byteLength"), (*loc, "byteLength"), lo=1)
+            data = self.buffers[b]
+            if start + length > len(data):
+                raise MeshError(
+                    f"spans bytes {start}..{start + length} of a {len(data)}-byte buffer", loc
+                )
+            whole(ext.get("count"), (*loc, "count"), lo=1, hi=self.max_count)
+            self.charge(ext.get("count"), ext.get("byteStride"), loc)
+            self._decoded[i] = decode_meshopt(
+                ext, data[start : start + length], max_count=self.max_count, loc=loc
+            )
+        data = self._decoded[i]
+        stride = view.get("byteStride")
+        if stride is not None:
+            stride = whole(stride, (*self.loc("bufferViews", i), "byteStride"), lo=4, hi=MAX_STRIDE)
+        length = whole(view.get("byteLength"), (*self.loc("bufferViews", i), "byteLength"), lo=1)
+        return memoryview(data)[:length], stride
 
     def _read(
         self, view_index: Any, offset: int, ctype: int, ncomp: int, count: int, where: Loc

@@ -1,0 +1,174 @@
+"""One sample of a glTF animation (glTF 2.0 section 3.11): node translation, rotation, scale
+and morph weights at a given time, interpolated as the sampler says (STEP, LINEAR with slerp for
+rotations, CUBICSPLINE), the time clamped to the animation's range with a warning."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from renderer.errors import MeshError, SceneError
+from renderer.gltf.container import Gltf, as_array, as_object, is_index
+from renderer.mesh import F64
+
+PATHS = {"translation": 3, "rotation": 4, "scale": 3}
+
+
+@dataclass
+class Pose:
+    """Animated node properties, overriding the file's: TRS parts by node, weights by node."""
+
+    trs: dict[int, dict[str, F64]] = field(default_factory=dict)
+    weights: dict[int, F64] = field(default_factory=dict)
+
+
+def _slerp(q0: F64, q1: F64, s: float) -> F64:
+    d = float(np.dot(q0, q1))
+    if d < 0.0:  # the shorter way round
+        q1, d = -q1, -d
+    if d > 0.9995:  # nearly parallel: lerp, normalised below
+        out = q0 + s * (q1 - q0)
+    else:
+        theta = math.acos(min(d, 1.0))
+        out = (math.sin((1 - s) * theta) * q0 + math.sin(s * theta) * q1) / math.sin(theta)
+    n = float(np.linalg.norm(out))
+    return out / n if n > 0 else out
+
+
+def _interpolate(times: F64, values: F64, interpolation: str, t: float, path: str) -> F64:
+    """values: (keys, width), or (keys, 3, width) for CUBICSPLINE (in-tangent, value,
+    out-tangent)."""
+    cubic = interpolation == "CUBICSPLINE"
+    key_values: F64 = values[:, 1] if cubic else values
+    if t <= times[0] or len(times) == 1:
+        first: F64 = key_values[0].copy()
+        return first
+    if t >= times[-1]:
+        last: F64 = key_values[-1].copy()
+        return last
+    k = int(np.searchsorted(times, t, side="right")) - 1
+    t0, t1 = float(times[k]), float(times[k + 1])
+    dt = t1 - t0
+    s = (t - t0) / dt
+    if interpolation == "STEP":
+        step: F64 = key_values[k].copy()
+        return step
+    if interpolation == "LINEAR":
+        if path == "rotation":
+            return _slerp(key_values[k], key_values[k + 1], s)
+        out: F64 = (1 - s) * key_values[k] + s * key_values[k + 1]
+        return out
+    # CUBICSPLINE (glTF 2.0 Appendix C): Hermite with tangents scaled by the key interval
+    v0, b0 = values[k, 1], values[k, 2]
+    v1, a1 = values[k + 1, 1], values[k + 1, 0]
+    s2, s3 = s * s, s * s * s
+    out = (
+        (2 * s3 - 3 * s2 + 1) * v0
+        + (s3 - 2 * s2 + s) * dt * b0
+        + (-2 * s3 + 3 * s2) * v1
+        + (s3 - s2) * dt * a1
+    )
+    if path == "rotation":
+        n = float(np.linalg.norm(out))
+        out = out / n if n > 0 else out
+    return out
+
+
+def sample(g: Gltf, index: int, time: float, warnings: list[str]) -> Pose:
+    animations = g.items("animations")
+    if not is_index(index, len(animations)):
+        raise SceneError(
+            ("animation", "index"),
+            f"the model has {len(animations)} animation(s); there is no animation {index}",
+        )
+    loc = g.loc("animations", index)
+    anim = as_object(animations[index], loc)
+    samplers = as_array(anim.get("samplers", []), (*loc, "samplers"))
+    channels = as_array(anim.get("channels", []), (*loc, "channels"))
+    # the range of every input the channels use: the animation's range
+    inputs: dict[int, F64] = {}
+    for s_i, smp in enumerate(samplers):
+        smp = as_object(smp, (*loc, "samplers", s_i))
+        times = g.accessor(smp.get("input"), types=("SCALAR",), use="animation input").reshape(-1)
+        if times.size == 0:
+            raise MeshError("animation input has no keys", (*loc, "samplers", s_i, "input"))
+        if np.any(np.diff(times) <= 0):
+            raise MeshError(
+                "animation input times must increase strictly", (*loc, "samplers", s_i, "input")
+            )
+        inputs[s_i] = times
+    if not inputs:
+        raise MeshError("animation has no samplers", (*loc, "samplers"))
+    start = min(float(t[0]) for t in inputs.values())
+    end = max(float(t[-1]) for t in inputs.values())
+    if time < start or time > end:
+        clamped = min(max(time, start), end)
+        warnings.append(
+            f"animation {index} runs from {start:g} to {end:g} s; time {time:g} was clamped to "
+            f"{clamped:g}"
+        )
+        time = clamped
+    pose = Pose()
+    for c_i, ch in enumerate(channels):
+        cloc = (*loc, "channels", c_i)
+        ch = as_object(ch, cloc)
+        target = as_object(ch.get("target"), (*cloc, "target"))
+        path = target.get("path")
+        node = target.get("node")
+        if node is None:
+            continue  # glTF: a channel without a node is ignored (an extension may target it)
+        if not is_index(node, len(g.items("nodes"))):
+            raise MeshError(f"names a missing node {node!r}", (*cloc, "target", "node"))
+        which = ch.get("sampler")
+        if not is_index(which, len(samplers)):
+            raise MeshError(f"names a missing sampler {which!r}", (*cloc, "sampler"))
+        s_i = which
+        smp = samplers[s_i]
+        interpolation = smp.get("interpolation", "LINEAR")
+        if interpolation not in ("STEP", "LINEAR", "CUBICSPLINE"):
+            raise MeshError(
+                f"unknown interpolation {interpolation!r}",
+                (*loc, "samplers", s_i, "interpolation"),
+            )
+        times = inputs[s_i]
+        if path == "weights":
+            out = g.accessor(smp.get("output"), types=("SCALAR",), use="weights output")
+            width = 0
+        elif path in PATHS:
+            width = PATHS[path]
+            kind = "VEC4" if path == "rotation" else "VEC3"
+            out = g.accessor(smp.get("output"), types=(kind,), use=f"{path} output")
+        else:
+            warnings.append(f"animation {index} channel {c_i}: path {path!r} is not applied")
+            continue
+        per_key = 3 if interpolation == "CUBICSPLINE" else 1
+        flat = out.reshape(-1)
+        if path == "weights":
+            if flat.size % (times.size * per_key):
+                raise MeshError(
+                    f"weights output of {flat.size} values does not divide into {times.size} keys",
+                    (*loc, "samplers", s_i, "output"),
+                )
+            width = flat.size // (times.size * per_key)
+        if flat.size != times.size * per_key * width:
+            raise MeshError(
+                f"output has {flat.size // max(width, 1)} elements for {times.size} keys "
+                f"({interpolation} needs {times.size * per_key})",
+                (*loc, "samplers", s_i, "output"),
+            )
+        values = flat.reshape(times.size, 3, width) if per_key == 3 else flat.reshape(-1, width)
+        value = _interpolate(times, values, interpolation, time, path)
+        if path == "weights":
+            pose.weights[node] = value
+        else:
+            nd = g.item("nodes", node)
+            if "matrix" in nd:
+                warnings.append(
+                    f"animation {index} targets nodes[{node}].{path}, but that node has a matrix "
+                    "(glTF forbids animating it): not applied"
+                )
+                continue
+            pose.trs.setdefault(node, {})[path] = value
+    return pose

@@ -1,0 +1,863 @@
+"""glTF as artists ship it: materials, morph targets, skins, animation, instancing, compression,
+mirrored nodes, mixed primitive modes, cameras. Every model is byte-built here, and every expected
+value is computed in the test from the glTF 2.0 rules, not read back from the loader."""
+
+from __future__ import annotations
+
+import math
+import tracemalloc
+from typing import Any
+
+import numpy as np
+import pytest
+
+from renderer import gltf
+from renderer import mesh as meshes
+from renderer.errors import LimitError, MeshError, SceneError
+from schemas.boundary import to_render_scene
+from schemas.parse import parse_scene
+from tests.gltf_builder import TRI, Builder
+
+SQUARE = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], dtype=np.float32)
+SQUARE_IDX = np.array([0, 1, 2, 0, 2, 3], dtype=np.uint16)
+
+
+def srgb(x: float) -> float:
+    return 12.92 * x if x <= 0.0031308 else 1.055 * x ** (1 / 2.4) - 0.055
+
+
+def byte(x: float) -> int:
+    return math.floor(min(max(x, 0.0), 1.0) * 255 + 0.5)
+
+
+def _quat(axis: tuple[float, float, float], degrees: float) -> list[float]:
+    h = math.radians(degrees) / 2
+    a = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+    return [*(a * math.sin(h)).tolist(), math.cos(h)]
+
+
+# ----------------------------------------------------------------------------------- materials
+
+
+def _two_materials() -> Builder:
+    b = Builder()
+    b.doc["materials"] = [
+        {"pbrMetallicRoughness": {"baseColorFactor": [1.0, 0.2, 0.0, 1.0]}},
+        {"pbrMetallicRoughness": {"baseColorFactor": [0.0, 0.5, 1.0, 0.5]}},
+    ]
+    left = b.accessor(SQUARE - np.float32([1.2, 0.5, 0]))
+    right = b.accessor(SQUARE + np.float32([0.2, -0.5, 0]))
+    idx = b.accessor(SQUARE_IDX)
+    b.mesh(
+        [
+            {"attributes": {"POSITION": left}, "indices": idx, "material": 0},
+            {"attributes": {"POSITION": right}, "indices": idx, "material": 1},
+        ]
+    )
+    return b
+
+
+def _material_scene(mesh: dict[str, Any], **extra: Any) -> dict[str, Any]:
+    return {
+        "mesh": mesh,
+        "image": {"width": 64, "height": 32},
+        "channels": {
+            "color0": {"lighting": False, "material_source": "gltf"},
+            "alpha0": {"material_source": "gltf"},
+        },
+        **extra,
+    }
+
+
+def test_each_primitive_gets_its_material_colour_srgb_encoded() -> None:
+    b = _two_materials()
+    scene = to_render_scene(parse_scene(_material_scene({"gltf": b.gltf()})))
+    colours = scene.mesh.colors0
+    assert colours is not None
+    want0 = [byte(srgb(1.0)), byte(srgb(0.2)), byte(srgb(0.0)), 255]
+    want1 = [byte(srgb(0.0)), byte(srgb(0.5)), byte(srgb(1.0)), byte(0.5)]
+    assert colours[:4].tolist() == [want0] * 4
+    assert colours[4:].tolist() == [want1] * 4
+    assert want0 != want1
+
+
+def test_material_colours_times_color0() -> None:
+    b = Builder()
+    b.doc["materials"] = [{"pbrMetallicRoughness": {"baseColorFactor": [0.5, 1.0, 1.0, 1.0]}}]
+    col = np.array([[0.5, 0.25, 1.0, 0.5]] * 3, dtype=np.float32)
+    b.mesh(
+        [{"attributes": {"POSITION": b.accessor(TRI), "COLOR_0": b.accessor(col)}, "material": 0}]
+    )
+    scene = to_render_scene(parse_scene(_material_scene({"gltf": b.gltf()})))
+    expected = [byte(srgb(0.25)), byte(srgb(0.25)), byte(srgb(1.0)), byte(0.5)]
+    assert scene.mesh.colors0 is not None
+    assert scene.mesh.colors0.tolist() == [expected] * 3
+
+
+def test_material_colours_render_per_primitive(gl: Any) -> None:
+    b = _two_materials()
+    scene = to_render_scene(
+        parse_scene(
+            _material_scene(
+                {"gltf": b.gltf()},
+                camera={"eye": [0, 0, 3], "projection": "orthographic", "ortho_height": 1.2},
+                image={"width": 64, "height": 32, "background": [0, 0, 0, 255]},
+            )
+        )
+    )
+    img = np.asarray(gl.render(scene).images["final"])
+    left, right = img[16, 12], img[16, 52]
+    assert left[:3].tolist() == [255, byte(srgb(0.2)), 0]
+    assert right[:3].tolist() == [0, byte(srgb(0.5)), 255]
+
+
+def test_gltf_material_source_and_the_same_pairs_vertex_colour_is_refused() -> None:
+    doc = _material_scene({"gltf": _two_materials().gltf()})
+    doc["channels"]["alpha0"] = {"material_source": "vertex"}
+    with pytest.raises(SceneError) as exc:
+        to_render_scene(parse_scene(doc))
+    assert exc.value.loc == ("channels", "alpha0", "material_source")
+
+
+def test_a_scene_without_gltf_materials_keeps_its_mesh() -> None:
+    doc = {"mesh": {"gltf": _two_materials().gltf()}}
+    scene = to_render_scene(parse_scene(doc))
+    assert scene.mesh.colors0 is None and scene.mesh.material_colors is None
+
+
+def test_the_milk_truck_parts_get_their_own_colours(assets: Any) -> None:
+    data = (assets / "CesiumMilkTruck.glb").read_bytes()
+    m = gltf.from_glb(data, options=gltf.GltfOptions(material_colors=True))
+    assert m.material_colors is not None
+    distinct = {tuple(c) for c in m.material_colors.tolist()}
+    # truck and wheels: white factor (their colour is in their textures); glass; window trim
+    glass = (0, byte(srgb(0.04050629958510399)), byte(srgb(0.021240700036287308)), 255)
+    trim = (byte(srgb(0.064)),) * 3 + (255,)
+    assert {(255, 255, 255, 255), glass, trim} <= distinct
+
+
+# ------------------------------------------------------------------------------------ morphing
+
+
+def _morph_model(mesh_weights: list[float] | None, node_weights: list[float] | None) -> Builder:
+    b = Builder()
+    d0 = np.array([[0, 0, 1]] * 3, dtype=np.float32)
+    d1 = np.array([[1, 0, 0]] * 3, dtype=np.float32)
+    prim = {
+        "attributes": {"POSITION": b.accessor(TRI)},
+        "targets": [{"POSITION": b.accessor(d0)}, {"POSITION": b.accessor(d1)}],
+    }
+    b.mesh([prim], node={"weights": node_weights} if node_weights else None)
+    if mesh_weights is not None:
+        b.doc["meshes"][0]["weights"] = mesh_weights
+    return b
+
+
+def test_morph_targets_use_the_mesh_default_weights() -> None:
+    m = gltf.from_gltf(_morph_model([0.5, 0.25], None).gltf())
+    np.testing.assert_allclose(m.positions, TRI + np.array([0.25, 0.0, 0.5]))
+
+
+def test_node_weights_win_over_the_mesh_weights() -> None:
+    m = gltf.from_gltf(_morph_model([0.5, 0.25], [1.0, 0.0]).gltf())
+    np.testing.assert_allclose(m.positions, TRI + np.array([0.0, 0.0, 1.0]))
+
+
+def test_the_scene_overrides_morph_weights() -> None:
+    doc = {"mesh": {"gltf": _morph_model([0.5, 0.25], None).gltf(), "morph_weights": {"0": [0, 2]}}}
+    scene = to_render_scene(parse_scene(doc))
+    np.testing.assert_allclose(scene.mesh.positions, TRI + np.array([2.0, 0.0, 0.0]))
+
+
+def test_morph_weights_of_the_wrong_length_or_mesh_are_named() -> None:
+    g = _morph_model(None, None).gltf()
+    with pytest.raises(MeshError) as exc:
+        gltf.from_gltf(g, options=gltf.GltfOptions(morph_weights={0: (1.0,)}))
+    assert exc.value.loc == ("mesh", "morph_weights", "0")
+    with pytest.raises(MeshError) as exc:
+        gltf.from_gltf(g, options=gltf.GltfOptions(morph_weights={3: (1.0, 0.0)}))
+    assert exc.value.loc == ("mesh", "morph_weights", "3")
+
+
+def test_morph_normals_are_renormalised() -> None:
+    b = Builder()
+    n = np.array([[0, 0, 1]] * 3, dtype=np.float32)
+    dn = np.array([[1, 0, -1]] * 3, dtype=np.float32)
+    prim = {
+        "attributes": {"POSITION": b.accessor(TRI), "NORMAL": b.accessor(n)},
+        "targets": [{"NORMAL": b.accessor(dn)}],
+    }
+    b.mesh([prim])
+    b.doc["meshes"][0]["weights"] = [1.0]
+    m = gltf.from_gltf(b.gltf())
+    np.testing.assert_allclose(m.normals, [[1.0, 0.0, 0.0]] * 3, atol=1e-12)
+
+
+# -------------------------------------------------------------------------------------- skins
+
+
+def _bent_arm(angle: float = 90.0) -> Builder:
+    """A column of vertices along +y, from 0 to 2; joint 0 at the origin, joint 1 at y = 1
+    turned `angle` degrees about +z. Vertices above y = 1 follow joint 1."""
+    b = Builder()
+    ys = np.array([0.0, 0.5, 1.0, 1.5, 2.0])
+    pos = np.stack([np.zeros(5), ys, np.zeros(5)], -1).astype(np.float32)
+    pos = np.concatenate([pos, pos + np.float32([0.1, 0, 0])])
+    n = pos.shape[0]
+    joints = np.zeros((n, 4), dtype=np.uint8)
+    weights = np.zeros((n, 4), dtype=np.float32)
+    above = pos[:, 1] > 1.0
+    joints[above, 0] = 1
+    weights[:, 0] = 1.0
+    tri = np.array([0, 1, 6, 1, 2, 7, 2, 3, 8, 3, 4, 9], dtype=np.uint16)
+    ibm = np.stack([np.eye(4), np.eye(4)]).astype(np.float32)
+    ibm[1, 1, 3] = -1.0  # translate(0, -1, 0), row-major ...
+    ibm_col = np.ascontiguousarray(ibm.transpose(0, 2, 1)).reshape(2, 16)  # ... column-major
+    prim = {
+        "attributes": {
+            "POSITION": b.accessor(pos),
+            "JOINTS_0": b.accessor(joints),
+            "WEIGHTS_0": b.accessor(weights),
+        },
+        "indices": b.accessor(tri),
+    }
+    b.mesh([prim], node={"skin": 0, "translation": [50.0, 0.0, 0.0]})  # ignored: skinned
+    b.doc["nodes"].append({"children": [2]})  # joint 0 (node 1)
+    b.doc["nodes"].append({"translation": [0.0, 1.0, 0.0], "rotation": _quat((0, 0, 1), angle)})
+    b.doc["scenes"][0]["nodes"].append(1)
+    ibm_acc = b.accessor(ibm_col.reshape(-1).astype(np.float32))
+    b.doc["accessors"][ibm_acc].update({"count": 2, "type": "MAT4"})
+    b.doc["skins"] = [{"joints": [1, 2], "inverseBindMatrices": ibm_acc}]
+    return b
+
+
+def test_a_two_joint_skin_bends_90_degrees() -> None:
+    m = gltf.from_gltf(_bent_arm().gltf())
+    ys = [0.0, 0.5, 1.0, 1.5, 2.0]
+    rest = [(0.0, y) for y in ys] + [(0.1, y) for y in ys]
+    # independently: a point above the elbow turns 90 degrees about (0, 1, 0):
+    # (x, y - 1) -> (-(y - 1), x), then back up by 1; the node's own translation is ignored
+    want = [(-(y - 1.0), 1.0 + x, 0.0) if y > 1.0 else (x, y, 0.0) for x, y in rest]
+    np.testing.assert_allclose(m.positions, want, atol=1e-6)
+
+
+def test_skinned_normals_follow_the_joint() -> None:
+    b = _bent_arm()
+    n = np.tile(np.float32([1, 0, 0]), (10, 1))
+    b.doc["meshes"][0]["primitives"][0]["attributes"]["NORMAL"] = b.accessor(n)
+    m = gltf.from_gltf(b.gltf())
+    ys = np.tile([0, 0.5, 1, 1.5, 2], 2)
+    np.testing.assert_allclose(m.normals[ys > 1], [[0, 1, 0]] * int((ys > 1).sum()), atol=1e-6)
+    np.testing.assert_allclose(m.normals[ys <= 1], [[1, 0, 0]] * int((ys <= 1).sum()), atol=1e-6)
+
+
+def test_a_skin_joint_index_beyond_the_skin_is_named() -> None:
+    b = _bent_arm()
+    b.doc["skins"][0]["joints"] = [1]
+    b.doc["skins"][0].pop("inverseBindMatrices")
+    with pytest.raises(MeshError) as exc:
+        gltf.from_gltf(b.gltf())
+    assert exc.value.loc[-1] == "JOINTS_0"
+
+
+# ---------------------------------------------------------------------------------- animation
+
+
+def _animated(interpolation: str, path: str = "translation") -> Builder:
+    b = Builder()
+    b.mesh([{"attributes": {"POSITION": b.accessor(TRI)}}])
+    times = np.array([0.0, 1.0, 3.0], dtype=np.float32)
+    if path == "translation":
+        keys = np.array([[0, 0, 0], [2, 0, 0], [2, 4, 0]], dtype=np.float32)
+        if interpolation == "CUBICSPLINE":
+            tangents = np.array([[1, 0, 0], [0, 2, 0], [0, 0, 0]], dtype=np.float32)
+            keys = np.stack([-tangents, keys, tangents], 1).reshape(-1, 3)
+    else:
+        keys = np.array(
+            [_quat((0, 1, 0), 0), _quat((0, 1, 0), 90), _quat((0, 1, 0), 90)], dtype=np.float32
+        )
+    b.doc["animations"] = [
+        {
+            "samplers": [
+                {
+                    "input": b.accessor(times),
+                    "output": b.accessor(keys),
+                    "interpolation": interpolation,
+                }
+            ],
+            "channels": [{"sampler": 0, "target": {"node": 0, "path": path}}],
+        }
+    ]
+    return b
+
+
+def _offset(b: Builder, time: float) -> np.ndarray:
+    m = gltf.from_gltf(b.gltf(), options=gltf.GltfOptions(animation=(0, time)))
+    return m.positions[0] - TRI[0]
+
+
+def test_animation_step_holds_the_last_key() -> None:
+    np.testing.assert_allclose(_offset(_animated("STEP"), 0.5), [0, 0, 0])
+    np.testing.assert_allclose(_offset(_animated("STEP"), 2.0), [2, 0, 0])
+
+
+def test_animation_linear_interpolates_between_keys() -> None:
+    np.testing.assert_allclose(_offset(_animated("LINEAR"), 0.25), [0.5, 0, 0], atol=1e-9)
+    np.testing.assert_allclose(_offset(_animated("LINEAR"), 2.0), [2, 2, 0], atol=1e-9)
+
+
+def test_animation_cubic_spline_follows_hermite() -> None:
+    # keys 1 -> 3 s (dt 2): v0 (2,0,0) out-tangent b0 (0,2,0); v1 (2,4,0) in-tangent a1 -(0,0,0)
+    s = 0.5
+    h00, h10, h01, h11 = (
+        2 * s**3 - 3 * s**2 + 1,
+        s**3 - 2 * s**2 + s,
+        -2 * s**3 + 3 * s**2,
+        s**3 - s**2,
+    )
+    want = h00 * np.array([2, 0, 0]) + h10 * 2 * np.array([0, 2, 0]) + h01 * np.array([2, 4, 0])
+    want = want + h11 * 2 * np.array([0, 0, 0])
+    np.testing.assert_allclose(_offset(_animated("CUBICSPLINE"), 2.0), want, atol=1e-6)
+
+
+def test_animation_rotation_slerps() -> None:
+    m = gltf.from_gltf(
+        _animated("LINEAR", "rotation").gltf(), options=gltf.GltfOptions(animation=(0, 0.5))
+    )
+    # 45 degrees about +y takes (1, 0, 0) to (cos 45, 0, -sin 45)
+    np.testing.assert_allclose(m.positions[1], [math.sqrt(0.5), 0, -math.sqrt(0.5)], atol=1e-6)
+
+
+def test_animation_time_is_clamped_with_a_warning() -> None:
+    m = gltf.from_gltf(_animated("LINEAR").gltf(), options=gltf.GltfOptions(animation=(0, 9.0)))
+    np.testing.assert_allclose(m.positions[0] - TRI[0], [2, 4, 0], atol=1e-9)
+    assert any("clamped to 3" in w for w in m.warnings)
+
+
+def test_a_missing_animation_is_named() -> None:
+    doc = {"mesh": {"gltf": _animated("LINEAR").gltf()}, "animation": {"index": 4, "time": 0}}
+    with pytest.raises(SceneError) as exc:
+        to_render_scene(parse_scene(doc))
+    assert exc.value.loc == ("animation", "index")
+
+
+def test_an_unsampled_animation_is_a_warning() -> None:
+    m = gltf.from_gltf(_animated("LINEAR").gltf())
+    assert any("animation" in w for w in m.warnings)
+
+
+# --------------------------------------------------------------------------- geometry features
+
+
+def _cube_doc(node: dict[str, Any] | None = None) -> dict[str, Any]:
+    from renderer import builtins
+
+    cube = builtins.builtin("cube", 0)
+    b = Builder()
+    b.mesh(
+        [
+            {
+                "attributes": {"POSITION": b.accessor(cube.positions.astype(np.float32))},
+                "indices": b.accessor(cube.indices.reshape(-1).astype(np.uint16)),
+            }
+        ],
+        node=node,
+    )
+    return b.gltf()
+
+
+def test_a_mirrored_node_keeps_faces_outward() -> None:
+    m = gltf.from_gltf(_cube_doc({"scale": [-1.0, 1.0, 1.0]}))
+    tri = m.positions[m.indices]
+    face = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    centre = tri.mean(axis=1)
+    # on a cube centred at the origin every outward face normal points away from the centre
+    assert (np.einsum("ij,ij->i", face, centre) > 0).all()
+    assert (np.einsum("ij,ij->i", m.normals, m.positions) > 0).all()
+
+
+def test_a_mirrored_node_under_cull_back_draws_its_visible_side(gl: Any) -> None:
+    def coverage(node: dict[str, Any] | None) -> int:
+        doc = {
+            "mesh": {"gltf": _cube_doc(node)},
+            "camera": {"eye": [2.0, 1.5, 3.0]},
+            "image": {"width": 48, "height": 48, "cull": "back"},
+        }
+        img = np.asarray(gl.render(to_render_scene(parse_scene(doc))).images["final"])
+        return int((img[..., 3] > 0).sum())
+
+    plain, mirrored = coverage(None), coverage({"scale": [-1.0, 1.0, 1.0]})
+    assert plain > 200
+    assert mirrored == plain  # a cube mirrored in x covers the same pixels
+
+
+def test_instancing_places_every_instance() -> None:
+    b = Builder()
+    t = np.array([[0, 0, 0], [5, 0, 0], [0, 5, 0]], dtype=np.float32)
+    s = np.array([[1, 1, 1], [2, 2, 2], [1, 1, 1]], dtype=np.float32)
+    b.mesh(
+        [{"attributes": {"POSITION": b.accessor(TRI)}}],
+        node={
+            "translation": [0.0, 0.0, 1.0],
+            "extensions": {
+                "EXT_mesh_gpu_instancing": {
+                    "attributes": {"TRANSLATION": b.accessor(t), "SCALE": b.accessor(s)}
+                }
+            },
+        },
+    )
+    m = gltf.from_gltf(b.gltf())
+    assert m.vertex_count == 9 and m.triangle_count == 3
+    for k in range(3):
+        np.testing.assert_allclose(m.positions[3 * k : 3 * k + 3], TRI * s[k] + t[k] + [0, 0, 1])
+
+
+def test_instancing_beyond_the_limits_is_refused_before_it_is_built() -> None:
+    b = Builder()
+    b.mesh(
+        [{"attributes": {"POSITION": b.accessor(TRI)}}],
+        node={
+            "extensions": {
+                "EXT_mesh_gpu_instancing": {
+                    "attributes": {"TRANSLATION": b.accessor(np.zeros((50, 3), np.float32))}
+                }
+            }
+        },
+    )
+    with pytest.raises(LimitError):
+        gltf.from_gltf(b.gltf(), limits=meshes.MeshLimits(max_vertices=100))
+
+
+def test_triangles_lines_and_points_load_the_triangles_with_a_warning() -> None:
+    b = Builder()
+    b.mesh(
+        [
+            {"attributes": {"POSITION": b.accessor(TRI)}, "mode": 1},
+            {"attributes": {"POSITION": b.accessor(TRI + 1)}},
+            {"attributes": {"POSITION": b.accessor(TRI + 2)}, "mode": 0},
+        ]
+    )
+    m = gltf.from_gltf(b.gltf())
+    np.testing.assert_allclose(m.positions, TRI + 1)
+    assert any("points and lines are not drawn" in w for w in m.warnings)
+
+
+def test_a_position_accessor_without_data_is_named() -> None:
+    b = Builder()
+    b.mesh([{"attributes": {"POSITION": b.accessor(TRI)}}])
+    doc = b.gltf()
+    del doc["accessors"][0]["bufferView"]
+    with pytest.raises(MeshError, match="has no data") as exc:
+        gltf.from_gltf(doc)
+    assert exc.value.loc[-2:] == ("attributes", "POSITION")
+
+
+def test_an_unhonoured_extension_is_a_warning() -> None:
+    b = Builder()
+    b.mesh([{"attributes": {"POSITION": b.accessor(TRI)}}])
+    b.doc["extensionsUsed"] = ["KHR_materials_sheen"]
+    m = gltf.from_gltf(b.gltf())
+    assert any("KHR_materials_sheen" in w for w in m.warnings)
+
+
+# -------------------------------------------------------------------------------- compression
+
+
+def _twin_source() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    from renderer import builtins
+
+    sphere = builtins.builtin("sphere", 2)
+    return (
+        sphere.positions.astype(np.float32),
+        sphere.normals.astype(np.float32),
+        sphere.indices.reshape(-1).astype(np.uint32),
+    )
+
+
+def _plain_twin(pos: np.ndarray, nor: np.ndarray, idx: np.ndarray) -> dict[str, Any]:
+    b = Builder()
+    b.mesh(
+        [
+            {
+                "attributes": {"POSITION": b.accessor(pos), "NORMAL": b.accessor(nor)},
+                "indices": b.accessor(idx),
+            }
+        ]
+    )
+    return b.gltf()
+
+
+def _draco_doc(stream: bytes, n: int, n_idx: int, required: bool = True) -> dict[str, Any]:
+    b = Builder()
+    view = b.view(stream)
+    b.doc["accessors"] = [
+        {"componentType": 5126, "count": n, "type": "VEC3"},
+        {"componentType": 5126, "count": n, "type": "VEC3"},
+        {"componentType": 5125, "count": n_idx, "type": "SCALAR"},
+    ]
+    prim = {
+        "attributes": {"POSITION": 0, "NORMAL": 1},
+        "indices": 2,
+        "extensions": {
+            "KHR_draco_mesh_compression": {
+                "bufferView": view,
+                "attributes": {"POSITION": 0, "NORMAL": 1},
+            }
+        },
+    }
+    b.mesh([prim])
+    b.doc["extensionsUsed"] = ["KHR_draco_mesh_compression"]
+    if required:
+        b.doc["extensionsRequired"] = ["KHR_draco_mesh_compression"]
+    return b.gltf()
+
+
+def _draco_stream(pos: np.ndarray, nor: np.ndarray, idx: np.ndarray) -> bytes:
+    import DracoPy
+
+    # unique ids follow the order DracoPy adds attributes: positions first, then normals
+    return bytes(
+        DracoPy.encode(
+            pos,
+            idx.reshape(-1, 3),
+            normals=nor.astype(np.float64),
+            quantization_bits=0,  # lossless, so the twin's dump is identical
+            preserve_order=True,
+        )
+    )
+
+
+def _draco_ids(stream: bytes) -> dict[str, int]:
+    import DracoPy
+
+    decoded = DracoPy.decode(stream)
+    kinds = {0: "POSITION", 1: "NORMAL"}
+    return {
+        kinds[a["attribute_type"]]: a["unique_id"]
+        for a in decoded.attributes
+        if a["attribute_type"] in kinds
+    }
+
+
+def test_a_draco_model_equals_its_uncompressed_twin(gl: Any) -> None:
+    pos, nor, idx = _twin_source()
+    stream = _draco_stream(pos, nor, idx)
+    doc = _draco_doc(stream, pos.shape[0], idx.size)
+    ext = doc["meshes"][0]["primitives"][0]["extensions"]["KHR_draco_mesh_compression"]
+    ext["attributes"] = _draco_ids(stream)
+    from service.render import json_bytes, render_document
+
+    def dump(mesh: dict[str, Any]) -> bytes:
+        r = render_document(
+            parse_scene({"mesh": mesh, "image": {"width": 32, "height": 32}}), renderer=gl
+        )
+        return json_bytes(r.vertices) + r.images["final"]
+
+    assert dump({"gltf": doc}) == dump({"gltf": _plain_twin(pos, nor, idx)})
+
+
+def test_draco_claiming_more_vertices_than_the_limits_is_refused_before_decoding() -> None:
+    pos, nor, idx = _twin_source()
+    stream = _draco_stream(pos, nor, idx)
+    doc = _draco_doc(stream, 10**9, 3 * 10**9)
+    tracemalloc.start()
+    try:
+        with pytest.raises((LimitError, MeshError)):
+            gltf.from_gltf(doc, limits=meshes.MeshLimits())
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 8 * 2**20
+
+
+def test_a_draco_stream_that_disagrees_with_its_accessors_is_named() -> None:
+    pos, nor, idx = _twin_source()
+    stream = _draco_stream(pos, nor, idx)
+    doc = _draco_doc(stream, pos.shape[0] + 7, idx.size)
+    with pytest.raises(MeshError, match="decodes to") as exc:
+        gltf.from_gltf(doc, limits=meshes.MeshLimits())
+    assert exc.value.loc[-1] == "KHR_draco_mesh_compression"
+
+
+def test_a_truncated_draco_stream_is_named() -> None:
+    pos, nor, idx = _twin_source()
+    stream = _draco_stream(pos, nor, idx)
+    doc = _draco_doc(stream[: len(stream) // 2], pos.shape[0], idx.size)
+    with pytest.raises(MeshError, match="cannot be decoded") as exc:
+        gltf.from_gltf(doc, limits=meshes.MeshLimits())
+    assert exc.value.loc[-1] == "KHR_draco_mesh_compression"
+
+
+def _meshopt_doc(
+    pos: np.ndarray, nor: np.ndarray, idx: np.ndarray, **override: Any
+) -> dict[str, Any]:
+    import meshoptimizer
+
+    b = Builder()
+    packed = [
+        (meshoptimizer.encode_vertex_buffer(pos, pos.shape[0], 12), "ATTRIBUTES", 12, pos.shape[0]),
+        (meshoptimizer.encode_vertex_buffer(nor, nor.shape[0], 12), "ATTRIBUTES", 12, nor.shape[0]),
+        (meshoptimizer.encode_index_sequence(idx, idx.size, pos.shape[0]), "INDICES", 4, idx.size),
+    ]
+    fallback_views = []
+    for blob, mode, stride, count in packed:
+        view = b.view(bytes(blob))
+        fallback_views.append(
+            {
+                "buffer": 1,
+                "byteLength": count * stride,
+                "extensions": {
+                    "EXT_meshopt_compression": {
+                        "buffer": 0,
+                        "byteOffset": b.doc["bufferViews"][view]["byteOffset"],
+                        "byteLength": len(blob),
+                        "byteStride": stride,
+                        "count": count,
+                        "mode": mode,
+                        **override,
+                    }
+                },
+            }
+        )
+    b.doc["bufferViews"] = b.doc["bufferViews"] + fallback_views
+    first = len(b.doc["bufferViews"]) - 3
+    b.doc["accessors"] = [
+        {"bufferView": first, "componentType": 5126, "count": pos.shape[0], "type": "VEC3"},
+        {"bufferView": first + 1, "componentType": 5126, "count": nor.shape[0], "type": "VEC3"},
+        {"bufferView": first + 2, "componentType": 5125, "count": idx.size, "type": "SCALAR"},
+    ]
+    b.mesh([{"attributes": {"POSITION": 0, "NORMAL": 1}, "indices": 2}])
+    b.doc["extensionsUsed"] = b.doc["extensionsRequired"] = ["EXT_meshopt_compression"]
+    doc = b.gltf()
+    doc["buffers"].append(
+        {"byteLength": 10**6, "extensions": {"EXT_meshopt_compression": {"fallback": True}}}
+    )
+    return doc
+
+
+def test_a_meshopt_model_equals_its_uncompressed_twin() -> None:
+    pos, nor, idx = _twin_source()
+    packed = gltf.from_gltf(_meshopt_doc(pos, nor, idx))
+    plain = gltf.from_gltf(_plain_twin(pos, nor, idx))
+    for name in ("positions", "normals", "indices"):
+        np.testing.assert_array_equal(getattr(packed, name), getattr(plain, name))
+
+
+def test_meshopt_claiming_more_than_the_limits_is_refused() -> None:
+    pos, nor, idx = _twin_source()
+    doc = _meshopt_doc(pos, nor, idx, count=10**8)
+    with pytest.raises(MeshError) as exc:
+        gltf.from_gltf(doc, limits=meshes.MeshLimits())
+    assert exc.value.loc[-1] == "count"
+
+
+def test_truncated_meshopt_data_is_named() -> None:
+    pos, nor, idx = _twin_source()
+    doc = _meshopt_doc(pos, nor, idx)
+    doc["bufferViews"][3]["extensions"]["EXT_meshopt_compression"]["byteLength"] = 20
+    with pytest.raises(MeshError, match="cannot be decoded") as exc:
+        gltf.from_gltf(doc, limits=meshes.MeshLimits())
+    assert exc.value.loc[-1] == "EXT_meshopt_compression"
+
+
+# ------------------------------------------------------------------------------------ cameras
+
+
+def _with_camera(node: dict[str, Any], camera: dict[str, Any]) -> dict[str, Any]:
+    b = Builder()
+    b.mesh([{"attributes": {"POSITION": b.accessor(TRI)}}])
+    b.doc["cameras"] = [camera]
+    b.doc["nodes"].append({"camera": 0, **node})
+    b.doc["scenes"][0]["nodes"].append(1)
+    return b.gltf()
+
+
+def test_camera_gltf_uses_the_files_camera_at_its_node() -> None:
+    cam = {"type": "perspective", "perspective": {"yfov": 0.5, "znear": 0.1, "zfar": 50.0}}
+    # the node turns the camera 90 degrees about +y: it looks along -x from (4, 0, 0)
+    g = _with_camera({"translation": [4.0, 0.0, 0.0], "rotation": _quat((0, 1, 0), 90)}, cam)
+    scene = to_render_scene(parse_scene({"mesh": {"gltf": g}, "camera": {"gltf": 0}}))
+    view = scene.camera.view
+    eye_of_origin = view @ np.array([0.0, 0.0, 0.0, 1.0])
+    np.testing.assert_allclose(eye_of_origin[:3], [0, 0, -4], atol=1e-9)
+    f = 1 / math.tan(0.25)
+    assert scene.camera.projection[1, 1] == pytest.approx(f)
+    assert not any("camera(s), not used" in w for w in scene.warnings)
+
+
+def test_an_unused_file_camera_is_a_warning_and_a_missing_one_is_named() -> None:
+    cam = {"type": "orthographic", "orthographic": {"xmag": 1, "ymag": 1, "znear": 0, "zfar": 9}}
+    g = _with_camera({"translation": [0.0, 0.0, 5.0]}, cam)
+    scene = to_render_scene(parse_scene({"mesh": {"gltf": g}}))
+    assert any("camera(s), not used" in w for w in scene.warnings)
+    with pytest.raises(SceneError) as exc:
+        to_render_scene(parse_scene({"mesh": {"gltf": g}, "camera": {"gltf": 1}}))
+    assert exc.value.loc == ("camera", "gltf")
+
+
+def _centre_of(scene: Any) -> np.ndarray:
+    lo, hi = scene.mesh.bounds()
+    c = scene.camera.projection @ scene.camera.view @ np.array([*((lo + hi) / 2), 1.0])
+    return c[:2] / c[3]
+
+
+def test_lens_fields_alone_keep_automatic_framing() -> None:
+    doc = {"mesh": {"builtin": "cube"}, "camera": {"fov_y": 30.0, "azimuth": 30.0}}
+    scene = to_render_scene(parse_scene(doc))
+    np.testing.assert_allclose(_centre_of(scene), [0, 0], atol=1e-9)
+    # the cube's vertices are its bounding box's corners: all inside the frame, one near an edge
+    n = scene.mesh.vertex_count
+    p = scene.camera.projection @ scene.camera.view @ np.c_[scene.mesh.positions, np.ones(n)].T
+    ndc = np.abs(p[:2] / p[3])
+    assert ndc.max() <= 1.0 and ndc.max() > 0.9
+
+
+@pytest.mark.parametrize(
+    ("view", "looking"),
+    [
+        ("front", [0, 0, -1]),
+        ("back", [0, 0, 1]),
+        ("right", [-1, 0, 0]),
+        ("left", [1, 0, 0]),
+        ("top", [0, -1, 0]),
+        ("bottom", [0, 1, 0]),
+    ],
+)
+def test_the_automatic_camera_looks_from_the_named_side(view: str, looking: list[int]) -> None:
+    scene = to_render_scene(parse_scene({"mesh": {"builtin": "cube"}, "camera": {"view": view}}))
+    forward = -scene.camera.view[2, :3]  # eye space looks down -z
+    np.testing.assert_allclose(forward, looking, atol=1e-9)
+    np.testing.assert_allclose(_centre_of(scene), [0, 0], atol=1e-9)
+
+
+def test_azimuth_and_elevation_place_the_automatic_camera() -> None:
+    doc = {"mesh": {"builtin": "cube"}, "camera": {"azimuth": 90.0, "elevation": 45.0}}
+    scene = to_render_scene(parse_scene(doc))
+    back = scene.camera.view[2, :3]
+    np.testing.assert_allclose(back, [math.sqrt(0.5), math.sqrt(0.5), 0.0], atol=1e-9)
+
+
+def test_direction_fields_with_an_eye_are_refused() -> None:
+    from schemas.parse import SceneInvalid
+
+    with pytest.raises(SceneInvalid) as exc:
+        parse_scene({"mesh": {"builtin": "cube"}, "camera": {"eye": [0, 0, 4], "view": "top"}})
+    assert any(e["loc"][:2] == ["camera", "view"] for e in exc.value.errors)
+
+
+# ------------------------------------------------------------------------------------- images
+
+
+def test_webp_textures_decode(tmp_path: Any) -> None:
+    from renderer.images import _oiio, decode_image
+
+    oiio = _oiio()
+    pixels = np.zeros((4, 6, 4), dtype=np.uint8)
+    pixels[..., 0] = np.arange(6) * 40
+    pixels[..., 1] = np.arange(4)[:, None] * 60
+    pixels[..., 3] = 255
+    path = tmp_path / "t.webp"
+    out = oiio.ImageOutput.create(str(path))
+    spec = oiio.ImageSpec(6, 4, 4, "uint8")
+    assert out.open(str(path), spec)
+    out.write_image(pixels)
+    out.close()
+    got = decode_image(path.read_bytes(), ("textures", 0, "png"))
+    assert got.shape == (4, 6, 4)
+    # OpenImageIO's WebP writer is lossy: close to what was written, and exactly what a direct
+    # read of the file gives
+    assert np.abs(got.astype(int) - pixels).max() <= 48
+    inp = oiio.ImageInput.open(str(path))
+    direct = np.asarray(inp.read_image(0, 0, 0, 3, "uint8")).reshape(4, 6, 3)
+    inp.close()
+    np.testing.assert_array_equal(got[..., :3], direct)
+
+
+def test_textures_up_to_the_setting_are_accepted() -> None:
+    from renderer.images import decode_image, encode_png
+
+    big = encode_png(np.zeros((2048, 2048, 4), dtype=np.uint8))
+    assert decode_image(big, ("t",)).shape == (2048, 2048, 4)
+    with pytest.raises(SceneError, match="at most 1024x1024"):
+        decode_image(big, ("t",), max_size=1024)
+
+
+# --------------------------------------------------------------------------- through the service
+
+
+@pytest.fixture(scope="module")
+def client() -> Any:
+    from fastapi.testclient import TestClient
+
+    from service.app import create_app
+    from service.settings import Settings
+
+    with TestClient(create_app(Settings(max_vertices=200_000, max_triangles=400_000))) as c:
+        yield c
+
+
+def test_warnings_are_listed_in_json_and_counted_for_png(client: Any) -> None:
+    doc = {"mesh": {"gltf": _animated("LINEAR").gltf()}, "image": {"width": 16, "height": 16}}
+    r = client.post("/v1/render", json=doc, headers={"Accept": "application/json"})
+    assert r.status_code == 200, r.text
+    warnings = r.json()["warnings"]
+    assert any("animation" in w for w in warnings)
+    r = client.post("/v1/render", json=doc)
+    assert r.headers["content-type"] == "image/png"
+    assert r.headers["toonlit-warnings"] == str(len(warnings))
+    r = client.post("/v1/render", json={"mesh": {"builtin": "cube"}})
+    assert r.headers["toonlit-warnings"] == "0"
+
+
+def test_warnings_travel_in_the_zip(client: Any) -> None:
+    import io
+    import json
+    import zipfile
+
+    doc = {"mesh": {"gltf": _animated("LINEAR").gltf()}, "image": {"width": 16, "height": 16}}
+    r = client.post("/v1/render", json=doc, headers={"Accept": "application/zip"})
+    z = zipfile.ZipFile(io.BytesIO(r.content))
+    assert any("animation" in w for w in json.loads(z.read("warnings.json")))
+
+
+def test_a_multipart_upload_gets_the_scenes_morph_weights_and_animation(client: Any) -> None:
+    import json
+
+    b = _morph_model(None, None)
+    fixed = {"image": {"width": 8, "height": 8}, "camera": {"eye": [0.0, 0.0, 5.0]}}
+    scene = {"mesh": {"morph_weights": {"0": [1.0, 0.0]}}, **fixed}
+    files = {
+        "scene": (None, json.dumps(scene), "application/json"),
+        "mesh": ("m.glb", b.glb(), "model/gltf-binary"),
+    }
+    r = client.post("/v1/render", files=files, headers={"Accept": "application/json"})
+    assert r.status_code == 200, r.text
+    with_weights = r.json()["vertices"]["position_eye"]
+    files["scene"] = (None, json.dumps(fixed), "application/json")
+    r = client.post("/v1/render", files=files, headers={"Accept": "application/json"})
+    assert r.json()["vertices"]["position_eye"] != with_weights
+
+
+def test_a_hostile_compressed_model_is_a_422_naming_the_field(client: Any) -> None:
+    pos, nor, idx = _twin_source()
+    doc = _meshopt_doc(pos, nor, idx, count=10**8)
+    r = client.post("/v1/render", json={"mesh": {"gltf": doc}})
+    assert r.status_code == 422
+    assert r.json()["errors"][0]["loc"][-1] == "count"
+    pos, nor, idx = _twin_source()
+    stream = _draco_stream(pos, nor, idx)
+    doc = _draco_doc(stream[:40], pos.shape[0], idx.size)
+    r = client.post("/v1/render", json={"mesh": {"gltf": doc}})
+    assert r.status_code == 422
+    assert r.json()["errors"][0]["loc"][-1] == "KHR_draco_mesh_compression"
+    assert client.post("/v1/render", json={"mesh": {"builtin": "cube"}}).status_code == 200
+
+
+def test_without_the_meshopt_package_the_refusal_names_it(monkeypatch: pytest.MonkeyPatch) -> None:
+    import sys
+
+    pos, nor, idx = _twin_source()
+    doc = _meshopt_doc(pos, nor, idx)
+    monkeypatch.setitem(sys.modules, "meshoptimizer", None)  # import fails as if absent
+    with pytest.raises(MeshError, match="needs the meshoptimizer package"):
+        gltf.from_gltf(doc)
