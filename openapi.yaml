@@ -407,10 +407,12 @@ components:
           type: array
         cull:
           default: none
+          description: 'material: each glTF primitive as its material says (doubleSided: none, else back)'
           enum:
           - none
           - back
           - front
+          - material
           title: Cull
           type: string
       title: Image
@@ -983,6 +985,18 @@ components:
           default: null
           description: an image embedded in the glTF mesh, by index
           title: Mesh Image
+        material:
+          anyOf:
+          - enum:
+            - baseColor
+            - emissive
+            type: string
+          - type: 'null'
+          default: null
+          description: each glTF primitive's own texture in this material slot, with its texCoord, sampler
+            (filter, wrap) and KHR_texture_transform; white where a primitive has none. filter and wrap
+            here apply where the glTF sampler does not say
+          title: Material
         filter:
           default: nearest
           enum:

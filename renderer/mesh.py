@@ -8,7 +8,7 @@ order (semantics.md section 2): primitives in node-traversal order, concatenated
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -33,6 +33,42 @@ class FileCamera:
     name: str | None = None
 
 
+@dataclass(frozen=True)
+class MaterialTexture:
+    """A glTF material's texture: its image, its sampler as toonlit's filter and wrap, and the
+    texture coordinate set it reads (KHR_texture_transform is baked into material_uv)."""
+
+    image: int  # index into Mesh.images
+    tex_coord: int
+    filter: Literal["nearest", "linear", ""]  # "": the sampler does not say
+    wrap: Literal["clamp", "repeat", "mirror"]
+
+
+@dataclass(frozen=True)
+class Material:
+    textures: tuple[tuple[str, MaterialTexture], ...] = ()  # by slot: baseColor, emissive
+    alpha_mode: str = "OPAQUE"  # OPAQUE, MASK, BLEND
+    alpha_cutoff: float = 0.5
+    double_sided: bool = False
+
+    def texture(self, slot: str) -> MaterialTexture | None:
+        return dict(self.textures).get(slot)
+
+
+DEFAULT_MATERIAL = Material()
+
+
+@dataclass(frozen=True)
+class Primitive:
+    """One placed glTF primitive: a contiguous range of vertices and triangles."""
+
+    first_vertex: int
+    vertex_count: int
+    first_triangle: int
+    triangle_count: int
+    material: int | None  # index into Mesh.materials; None: glTF's default material
+
+
 @dataclass(frozen=True, eq=False)
 class Mesh:
     positions: F64  # (N, 3), world space (node transforms applied)
@@ -46,6 +82,11 @@ class Mesh:
     # each vertex's glTF material colour: baseColorFactor x COLOR_0, sRGB-encoded to 8 bits
     # (material_source "gltf"); None for meshes without materials (builtins, arrays)
     material_colors: NDArray[np.uint8] | None = None
+    materials: tuple[Material, ...] = ()  # the glTF materials, by index
+    primitives: tuple[Primitive, ...] = ()  # glTF meshes: each placed primitive, in order
+    # per material texture slot asked for: each vertex's texture coordinate for its primitive's
+    # texture in that slot (TEXCOORD_n with KHR_texture_transform applied; 0 where none)
+    material_uv: tuple[tuple[str, F64], ...] = ()
     cameras: tuple[FileCamera | None, ...] = ()  # by glTF camera index; None: no node places it
     warnings: tuple[str, ...] = ()  # what the loader ignored or decided
 

@@ -6,7 +6,7 @@ eye space, so the GX reference and the shaders read the same state.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
@@ -106,6 +106,23 @@ class Outputs:
 
 
 @dataclass(frozen=True, eq=False)
+class Batch:
+    """A contiguous range of the mesh drawn with its own material inputs under the scene's one
+    lighting and stage set-up, as the console drew each material as its own batch under one TEV
+    program shape: its textures (the scene's, with material slots filled from this range's glTF
+    material), its culling and its alpha mode."""
+
+    first_triangle: int
+    triangle_count: int
+    first_vertex: int
+    vertex_count: int
+    textures: tuple[Texture, ...]
+    cull: Literal["none", "back", "front"]
+    alpha: Literal["opaque", "mask", "blend"] = "opaque"
+    cutoff: float = 0.5
+
+
+@dataclass(frozen=True, eq=False)
 class Scene:
     mesh: Mesh
     camera: Camera
@@ -121,6 +138,21 @@ class Scene:
     lighting_rate: Literal["vertex", "pixel"] = "vertex"
     outputs: Outputs = field(default_factory=Outputs)
     warnings: tuple[str, ...] = ()  # what loading and resolving ignored or decided
+    # per-material batches, in draw order; empty: one draw of the whole mesh with the scene's
+    # own textures and culling (every scene without glTF material inputs)
+    batches: tuple[Batch, ...] = ()
+    alpha_cutoff: float | None = None  # alpha mode MASK: discard below it (a batch's view)
+
+
+def batch_scene(scene: Scene, batch: Batch) -> Scene:
+    """The scene as one batch draws it: its textures, culling and alpha test."""
+    return replace(
+        scene,
+        textures=batch.textures,
+        image=replace(scene.image, cull=batch.cull),
+        batches=(),
+        alpha_cutoff=batch.cutoff if batch.alpha == "mask" else None,
+    )
 
 
 def sampled_texgens(scene: Scene) -> dict[int, int]:
@@ -130,3 +162,21 @@ def sampled_texgens(scene: Scene) -> dict[int, int]:
         if stage.texgen is not None and stage.texture is not None:
             out.setdefault(stage.texgen, stage.texture)
     return out
+
+
+def draw_order(scene: Scene) -> list[Batch]:
+    """Opaque and MASK batches in glTF order, then BLEND batches back to front by the eye depth
+    of their vertices' centroid (glTF 2.0 section 3.9.4 leaves the order to the renderer; back
+    to front is what blending needs)."""
+    solid = [b for b in scene.batches if b.alpha != "blend"]
+    blend = [b for b in scene.batches if b.alpha == "blend"]
+    if blend:
+        pos = scene.mesh.positions
+        view = scene.camera.view
+
+        def depth(b: Batch) -> float:
+            c = pos[b.first_vertex : b.first_vertex + b.vertex_count].mean(axis=0)
+            return float(view[2, :3] @ c + view[2, 3])
+
+        blend.sort(key=depth)  # the farthest (most negative z) first; stable for ties
+    return solid + blend

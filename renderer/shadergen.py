@@ -58,10 +58,14 @@ class ShaderKey:
     lighting_rate: str
     attributes: tuple[str, ...]  # vertex attributes the code reads beyond position and normal
     images: tuple[str, ...]
+    alpha_test: bool = False  # glTF alphaMode MASK: discard below u_alpha_cutoff
 
     @functools.lru_cache(maxsize=256)  # noqa: B019 - keys are small, frozen and few
     def canonical(self) -> str:
-        return json.dumps(asdict(self), sort_keys=True, separators=(",", ":"))
+        fields = asdict(self)
+        if not self.alpha_test:
+            del fields["alpha_test"]  # keys without it read as they always have
+        return json.dumps(fields, sort_keys=True, separators=(",", ":"))
 
     def digest(self) -> str:
         return hashlib.sha256(self.canonical().encode()).hexdigest()[:16]
@@ -174,6 +178,7 @@ def make_key(
         lighting_rate=rate,
         attributes=tuple(attributes),
         images=wanted,
+        alpha_test=scene.alpha_cutoff is not None and bool(wanted),
     )
 
 
@@ -560,6 +565,8 @@ def fragment_source(key: ShaderKey) -> str:
         lines.append(f"uniform sampler2D u_tex{t.index};")
     for s in range(len(key.stages)):
         lines.append(f"uniform vec4 u_konst{s};")
+    if key.alpha_test:
+        lines.append("uniform float u_alpha_cutoff;")
     for loc, img in enumerate(key.images):
         lines.append(f"layout(location = {loc}) out vec4 o_{img};")
     if hw and key.textures:
@@ -630,6 +637,9 @@ def fragment_source(key: ShaderKey) -> str:
         if key.stages and key.stages[0].texture >= 0
         else "vec4(0.0, 0.0, 0.0, 1.0)",
     }
+    if key.alpha_test:
+        # glTF alphaMode MASK (the console's alpha compare): below the cutoff, no fragment
+        lines.append("    if (prev.a < u_alpha_cutoff) discard;")
     for img in key.images:
         lines.append(f"    o_{img} = {outs[img]};")
     lines.append("}")

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -20,6 +21,7 @@ from renderer.errors import SceneError
 from renderer.gx import presets
 from renderer.images import decode_image
 from renderer.scene import (
+    Batch,
     Camera,
     Channel,
     ImageSettings,
@@ -35,6 +37,7 @@ from schemas import scene as doc
 from schemas.scene import CHANNEL_NAMES, MAX_COEFFICIENT, stage_ops, stage_uses_texture
 
 F64 = NDArray[np.float64]
+WHITE_TEXEL = np.full((1, 1, 4), 255, dtype=np.uint8)
 DEFAULT_TEXTURE_SIZE = 4096  # TOONLIT_MAX_TEXTURE_SIZE: the Milk Truck and Damaged Helmet use 2048
 
 
@@ -48,6 +51,7 @@ def gltf_options(document: doc.Scene) -> gltf.GltfOptions:
         material_colors=any(
             getattr(document.channels, name).material_source == "gltf" for name in CHANNEL_NAMES
         ),
+        material_slots=frozenset(t.material for t in document.textures if t.material),
     )
 
 
@@ -291,6 +295,9 @@ def default_stages(document: doc.Scene) -> list[doc.Stage]:
 def make_texture(
     t: int, tex: doc.Texture, mesh: meshes.Mesh, max_size: int = DEFAULT_TEXTURE_SIZE
 ) -> Texture:
+    if tex.material is not None:
+        # each batch brings its own image for this slot (make_batches); white where none
+        return Texture(WHITE_TEXEL, tex.filter, tex.wrap, tex.texel_rule)
     if tex.rows is not None:
         texels = np.array(tex.rows, dtype=np.uint8)
     elif tex.png is not None:
@@ -352,6 +359,113 @@ def material_mesh(document: doc.Scene, mesh: meshes.Mesh) -> tuple[meshes.Mesh, 
     return replace(mesh, colors0=colors0, colors1=colors1), channels
 
 
+def _sampled_pairs(document: doc.Scene) -> list[tuple[int, int]]:
+    """(texgen, texture) of every stage that samples a texture."""
+    return [(s.texgen, s.texture) for s in default_stages(document) if stage_uses_texture(s)]
+
+
+def material_uvs(document: doc.Scene, mesh: meshes.Mesh) -> meshes.Mesh:
+    """A texgen reading uv0 / uv1 for a material texture reads, instead, each primitive's own
+    coordinates for that slot's texture (TEXCOORD_n and KHR_texture_transform, from the
+    loader). uv0 or uv1 can serve one slot, or plain coordinates, in one scene: two demands on
+    one set are refused by name."""
+    slots = {t: tex.material for t, tex in enumerate(document.textures) if tex.material}
+    if not slots:
+        return mesh
+    demands: dict[str, dict[str | None, int]] = {}
+    for tg, t in _sampled_pairs(document):
+        source = document.texgens[tg].source
+        if source in ("uv0", "uv1"):
+            demands.setdefault(source, {}).setdefault(slots.get(t), tg)
+    changes: dict[str, Any] = {}
+    for src, wanted in demands.items():
+        if len(wanted) > 1:
+            tg = max(wanted.values())
+            names = ", ".join(f"{k or 'plain'} coordinates" for k in wanted)
+            raise SceneError(
+                ("texgens", tg, "source"),
+                f"{src} would serve {names}; give each material slot a texgen of its own set",
+            )
+        (slot,) = wanted
+        if slot is None:
+            continue
+        uv = dict(mesh.material_uv).get(slot)
+        changes[src] = uv if uv is not None else np.zeros((mesh.vertex_count, 2))
+    return replace(mesh, **changes) if changes else mesh
+
+
+def make_batches(
+    document: doc.Scene,
+    mesh: meshes.Mesh,
+    textures: tuple[Texture, ...],
+    max_size: int,
+    warnings: list[str],
+) -> tuple[Batch, ...]:
+    """Consecutive primitives of one material become one batch with that material's textures
+    in the scene's material slots, its culling (image.cull "material") and its alpha mode.
+    Nothing to batch (no glTF primitives, or nothing that differs by material): ()."""
+    if not mesh.primitives:
+        return ()
+    slots = {t: tex.material for t, tex in enumerate(document.textures) if tex.material}
+    cull = document.image.cull
+    materials = mesh.materials
+
+    def material(i: int | None) -> meshes.Material:
+        return materials[i] if i is not None else meshes.DEFAULT_MATERIAL
+
+    used = {p.material for p in mesh.primitives}
+    alpha = any(material(i).alpha_mode != "OPAQUE" for i in used)
+    if not slots and cull != "material" and not alpha:
+        return ()
+    if alpha and document.accuracy == "reference" and document.lighting_rate == "pixel":
+        warnings.append(
+            "reference accuracy at the pixel rate shades the nearest surface only: BLEND "
+            "materials are drawn opaque, and MASK pixels below the cutoff show the background"
+        )
+    decoded: dict[tuple[int, str, str, int], Texture] = {}
+
+    def slot_texture(t: int, mat: meshes.Material) -> Texture:
+        ref = mat.texture(slots[t])
+        if ref is None:
+            return textures[t]  # white
+        tex = document.textures[t]
+        ident = (ref.image, ref.filter, ref.wrap, t)
+        if ident not in decoded:
+            loc = ("textures", t, "material")
+            if ref.image >= len(mesh.images) or not mesh.images[ref.image]:
+                raise SceneError(loc, f"the model's image {ref.image} is not embedded")
+            texels = decode_image(mesh.images[ref.image], loc, max_size)
+            decoded[ident] = Texture(
+                np.ascontiguousarray(texels), ref.filter or tex.filter, ref.wrap, tex.texel_rule
+            )
+        return decoded[ident]
+
+    batches: list[Batch] = []
+    groups: list[list[meshes.Primitive]] = []
+    for prim in mesh.primitives:
+        if groups and groups[-1][-1].material == prim.material:
+            groups[-1].append(prim)
+        else:
+            groups.append([prim])
+    for group in groups:
+        mat = material(group[0].material)
+        first, last = group[0], group[-1]
+        own = tuple(slot_texture(t, mat) if t in slots else tex for t, tex in enumerate(textures))
+        batches.append(
+            Batch(
+                first_triangle=first.first_triangle,
+                triangle_count=last.first_triangle + last.triangle_count - first.first_triangle,
+                first_vertex=first.first_vertex,
+                vertex_count=last.first_vertex + last.vertex_count - first.first_vertex,
+                textures=own,
+                cull=("none" if mat.double_sided else "back") if cull == "material" else cull,
+                alpha=mat.alpha_mode.lower(),  # type: ignore[arg-type]
+                cutoff=mat.alpha_cutoff,
+            )
+        )
+    return tuple(batches)
+
+
 def to_render_scene(
     document: doc.Scene,
     *,
@@ -379,6 +493,8 @@ def to_render_scene(
         make_texture(t, tex, mesh, max_texture_size) for t, tex in enumerate(document.textures)
     )
     mesh, channels = material_mesh(document, mesh)
+    mesh = material_uvs(document, mesh)
+    batches = make_batches(document, mesh, textures, max_texture_size, warnings)
     r = document.registers
 
     def rgba(v: list[int]) -> tuple[int, int, int, int]:
@@ -391,7 +507,13 @@ def to_render_scene(
     return RenderScene(
         mesh=mesh,
         camera=camera,
-        image=ImageSettings(img.width, img.height, rgba(img.background), img.cull),
+        # "material" culls per batch; a mesh without materials has glTF's default (one-sided)
+        image=ImageSettings(
+            img.width,
+            img.height,
+            rgba(img.background),
+            "back" if img.cull == "material" else img.cull,
+        ),
         lights=lights,
         channels=(channels[0], channels[1], channels[2], channels[3]),
         material=(rgba(r.material0), rgba(r.material1)),
@@ -403,4 +525,5 @@ def to_render_scene(
         lighting_rate=document.lighting_rate,
         outputs=Outputs(tuple(out.images), out.vertices, out.vertex_detail),
         warnings=tuple(warnings),
+        batches=batches,
     )

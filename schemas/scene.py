@@ -321,7 +321,11 @@ class Image(Model):
     width: Annotated[int, Field(ge=1, le=MAX_IMAGE_SIZE)] = 512
     height: Annotated[int, Field(ge=1, le=MAX_IMAGE_SIZE)] = 512
     background: RGBA8 = Field(default_factory=lambda: [0, 0, 0, 0])
-    cull: Literal["none", "back", "front"] = "none"
+    cull: Literal["none", "back", "front", "material"] = Field(
+        default="none",
+        description="material: each glTF primitive as its material says (doubleSided: none, "
+        "else back)",
+    )
 
 
 # --------------------------------------------------------------------------------------- lights
@@ -445,17 +449,25 @@ class Texture(Model):
     mesh_image: Annotated[int, Field(ge=0)] | None = Field(
         default=None, description="an image embedded in the glTF mesh, by index"
     )
+    material: Literal["baseColor", "emissive"] | None = Field(
+        default=None,
+        description="each glTF primitive's own texture in this material slot, with its "
+        "texCoord, sampler (filter, wrap) and KHR_texture_transform; white where a primitive "
+        "has none. filter and wrap here apply where the glTF sampler does not say",
+    )
     filter: Literal["nearest", "linear"] = "nearest"
     wrap: Literal["clamp", "repeat", "mirror"] = "clamp"
     texel_rule: Literal["seed", "gl"] = "seed"
 
     @model_validator(mode="after")
     def _one_source(self) -> Texture:
-        given = [k for k in ("rows", "png", "mesh_image") if getattr(self, k) is not None]
+        given = [
+            k for k in ("rows", "png", "mesh_image", "material") if getattr(self, k) is not None
+        ]
         if len(given) != 1:
             raise PydanticCustomError(
                 "value_error",
-                "give exactly one of rows, png, mesh_image; got {given}",
+                "give exactly one of rows, png, mesh_image, material; got {given}",
                 {"given": ", ".join(given) or "none"},
             )
         if self.rows is not None:

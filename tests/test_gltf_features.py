@@ -861,3 +861,211 @@ def test_without_the_meshopt_package_the_refusal_names_it(monkeypatch: pytest.Mo
     monkeypatch.setitem(sys.modules, "meshoptimizer", None)  # import fails as if absent
     with pytest.raises(MeshError, match="needs the meshoptimizer package"):
         gltf.from_gltf(doc)
+
+
+# ------------------------------------------------------------------ per-material textures, batches
+
+
+def _png(rgba: list[int], size: int = 2) -> bytes:
+    from renderer.images import encode_png
+
+    return encode_png(np.tile(np.array(rgba, dtype=np.uint8), (size, size, 1)))
+
+
+def _textured_quads(
+    alpha: tuple[str, str] = ("OPAQUE", "OPAQUE"), double_sided: tuple[bool, bool] = (False, False)
+) -> Builder:
+    """Two quads side by side, each with a material of its own image (red 2x2, blue 4x4)."""
+    b = Builder()
+    uv = np.array([[0, 1], [1, 1], [1, 0], [0, 0]], dtype=np.float32)
+    images = []
+    for k, (rgba, size) in enumerate((([255, 0, 0, 255], 2), ([0, 0, 255, 255], 4))):
+        data = _png(rgba, size)
+        images.append({"bufferView": b.view(data), "mimeType": "image/png"})
+        del k
+    b.doc["images"] = images
+    b.doc["samplers"] = [{"magFilter": 9728, "wrapS": 33071, "wrapT": 33071}]
+    b.doc["textures"] = [{"source": 0, "sampler": 0}, {"source": 1, "sampler": 0}]
+    b.doc["materials"] = [
+        {
+            "pbrMetallicRoughness": {"baseColorTexture": {"index": k}},
+            "alphaMode": alpha[k],
+            "doubleSided": double_sided[k],
+        }
+        for k in range(2)
+    ]
+    idx = b.accessor(SQUARE_IDX)
+    b.mesh(
+        [
+            {
+                "attributes": {
+                    "POSITION": b.accessor(SQUARE - np.float32([1.2, 0.5, 0])),
+                    "TEXCOORD_0": b.accessor(uv),
+                },
+                "indices": idx,
+                "material": 0,
+            },
+            {
+                "attributes": {
+                    "POSITION": b.accessor(SQUARE + np.float32([0.2, -0.5, 0])),
+                    "TEXCOORD_0": b.accessor(uv),
+                },
+                "indices": idx,
+                "material": 1,
+            },
+        ]
+    )
+    return b
+
+
+def _slot_scene(mesh: dict[str, Any], **extra: Any) -> dict[str, Any]:
+    return {
+        "mesh": mesh,
+        "camera": {"eye": [0, 0, 3], "projection": "orthographic", "ortho_height": 1.2},
+        "image": {"width": 64, "height": 32, "background": [0, 255, 0, 255]},
+        "texgens": [{"source": "uv0"}],
+        "textures": [{"material": "baseColor"}],
+        "stages": [{"preset": "replace", "texgen": 0, "texture": 0}],
+        **extra,
+    }
+
+
+@pytest.mark.parametrize(
+    ("accuracy", "rate"),
+    [("hardware", "vertex"), ("fast", "vertex"), ("reference", "vertex"), ("reference", "pixel")],
+)
+def test_each_primitive_samples_its_own_material_texture(gl: Any, accuracy: str, rate: str) -> None:
+    doc = _slot_scene({"gltf": _textured_quads().gltf()}, accuracy=accuracy, lighting_rate=rate)
+    frame = gl.render(to_render_scene(parse_scene(doc)))
+    img = np.asarray(frame.images["final"])
+    assert img[16, 12].tolist() == [255, 0, 0, 255]
+    assert img[16, 52].tolist() == [0, 0, 255, 255]
+    assert img[2, 32].tolist() == [0, 255, 0, 255]  # between them: the background
+    if frame.vertices is not None:
+        # texel indices from each primitive's own texture: 2x2 on the left, 4x4 on the right
+        texels = frame.vertices.texels[0]
+        assert texels[:4].max() == 1 and texels[4:].max() == 3
+
+
+def test_the_batch_path_equals_the_mesh_image_path_on_the_duck(gl: Any, assets: Any) -> None:
+    from service.render import json_bytes, render_document
+
+    base = {
+        "mesh": {"file": str(assets / "Duck.glb")},
+        "image": {"width": 96, "height": 96},
+        "texgens": [{"source": "uv0"}],
+        "stages": [{"preset": "modulate", "texgen": 0, "texture": 0, "raster": "pair0"}],
+    }
+    for accuracy in ("hardware", "reference"):
+        for rate in ("vertex", "pixel"):
+            docs = [
+                {**base, "textures": [t], "accuracy": accuracy, "lighting_rate": rate}
+                for t in (
+                    {"mesh_image": 0, "filter": "linear", "wrap": "repeat"},  # the file's sampler
+                    {"material": "baseColor"},
+                )
+            ]
+            plain, batched = (
+                render_document(parse_scene(d, allow_file=True), renderer=gl) for d in docs
+            )
+            assert batched.scene.batches and not plain.scene.batches
+            assert batched.images["final"] == plain.images["final"], (accuracy, rate)
+            assert json_bytes(batched.vertices) == json_bytes(plain.vertices)
+
+
+def test_a_primitive_without_the_slots_texture_samples_white(gl: Any) -> None:
+    b = _textured_quads()
+    del b.doc["materials"][1]["pbrMetallicRoughness"]["baseColorTexture"]
+    img = np.asarray(
+        gl.render(to_render_scene(parse_scene(_slot_scene({"gltf": b.gltf()})))).images["final"]
+    )
+    assert img[16, 12].tolist() == [255, 0, 0, 255]
+    assert img[16, 52].tolist() == [255, 255, 255, 255]
+
+
+def test_texture_transform_and_tex_coord_feed_the_material_uvs() -> None:
+    b = _textured_quads()
+    uv1 = np.array([[0.5, 0.5]] * 4, dtype=np.float32)
+    b.doc["meshes"][0]["primitives"][1]["attributes"]["TEXCOORD_1"] = b.accessor(uv1)
+    b.doc["materials"][1]["pbrMetallicRoughness"]["baseColorTexture"] = {
+        "index": 1,
+        "texCoord": 1,
+        "extensions": {
+            "KHR_texture_transform": {
+                "offset": [0.25, 0.0],
+                "scale": [2.0, 2.0],
+                "rotation": math.pi / 2,
+            }
+        },
+    }
+    scene = to_render_scene(parse_scene(_slot_scene({"gltf": b.gltf()})))
+    uv = scene.mesh.uv0
+    assert uv is not None
+    np.testing.assert_allclose(uv[:4], [[0, 1], [1, 1], [1, 0], [0, 0]])
+    # T R S (0.5, 0.5): scale (1, 1), rotate 90 degrees by the extension's matrix
+    # [[cos, -sin], [sin, cos]] -> (-1, 1), then offset (0.25, 0) -> (-0.75, 1)
+    np.testing.assert_allclose(uv[4:], [[-0.75, 1.0]] * 4, atol=1e-12)
+
+
+def test_cull_material_follows_double_sided(gl: Any) -> None:
+    b = _textured_quads(double_sided=(True, False))
+    doc = _slot_scene({"gltf": b.gltf()}, image={"width": 64, "height": 32, "cull": "material"})
+    doc["camera"] = {"eye": [0, 0, -3], "projection": "orthographic", "ortho_height": 1.2}
+    img = np.asarray(gl.render(to_render_scene(parse_scene(doc))).images["final"])
+    # seen from behind (x is mirrored): the double-sided red quad stays, the blue one is culled
+    assert img[16, 52].tolist() == [255, 0, 0, 255]
+    assert img[16, 12].tolist() == [0, 0, 0, 0]
+
+
+def test_alpha_mask_discards_below_the_cutoff(gl: Any) -> None:
+    b = _textured_quads(alpha=("MASK", "MASK"))
+    b.doc["materials"][0]["pbrMetallicRoughness"]["baseColorFactor"] = [1, 1, 1, 0.3]
+    b.doc["materials"][1]["pbrMetallicRoughness"]["baseColorFactor"] = [1, 1, 1, 0.7]
+    doc = _slot_scene(
+        {"gltf": b.gltf()},
+        channels={"alpha0": {"material_source": "gltf"}},
+        stages=[
+            {
+                "texgen": 0,
+                "texture": 0,
+                "raster": "pair0",
+                "color": {"a": "zero", "b": "zero", "c": "zero", "d": "texture"},
+                "alpha": {"a": "zero", "b": "zero", "c": "zero", "d": "raster"},
+            }
+        ],
+    )
+    for accuracy in ("hardware", "reference"):
+        img = np.asarray(
+            gl.render(to_render_scene(parse_scene({**doc, "accuracy": accuracy}))).images["final"]
+        )
+        assert img[16, 12].tolist() == [0, 255, 0, 255]  # 0.3 < 0.5: the background shows
+        assert img[16, 52].tolist() == [0, 0, 255, byte(0.7)]
+
+
+def test_alpha_blend_is_drawn_last_and_blended(gl: Any) -> None:
+    b = _textured_quads(alpha=("BLEND", "OPAQUE"))
+    b.doc["materials"][0]["pbrMetallicRoughness"]["baseColorFactor"] = [1, 1, 1, 0.5]
+    g = b.gltf()
+    doc = _slot_scene(
+        {"gltf": g},
+        channels={"alpha0": {"material_source": "gltf"}},
+        stages=[
+            {
+                "texgen": 0,
+                "texture": 0,
+                "raster": "pair0",
+                "color": {"a": "zero", "b": "zero", "c": "zero", "d": "texture"},
+                "alpha": {"a": "zero", "b": "zero", "c": "zero", "d": "raster"},
+            }
+        ],
+    )
+    scene = to_render_scene(parse_scene(doc))
+    assert [bt.alpha for bt in scene.batches] == ["blend", "opaque"]
+    from renderer.scene import draw_order
+
+    assert [bt.alpha for bt in draw_order(scene)] == ["opaque", "blend"]
+    img = np.asarray(gl.render(scene).images["final"])
+    # over the green background: red at alpha 128/255 blended
+    a = 128 / 255
+    want = [round(255 * a), round(255 * (1 - a)), 0]
+    assert np.abs(img[16, 12][:3].astype(int) - want).max() <= 1

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import time
 from collections import OrderedDict
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
@@ -21,11 +21,11 @@ from numpy.typing import NDArray
 from renderer import gx, shadergen
 from renderer.gl.context import create_context, renderer_name
 from renderer.gx.combine import combine
-from renderer.gx.evaluate import VertexResult, eye_space, vertex_colours
+from renderer.gx.evaluate import VertexResult, eye_space, sampled_texels, vertex_colours
 from renderer.gx.lighting import ChannelResult
-from renderer.gx.sampling import sample, selected_texel
+from renderer.gx.sampling import sample
 from renderer.mesh import normalize_rows
-from renderer.scene import CHANNELS, Scene, sampled_texgens
+from renderer.scene import CHANNELS, Scene, batch_scene, draw_order
 from renderer.shadergen import ShaderKey
 
 F32 = NDArray[np.float32]
@@ -309,14 +309,25 @@ class GLRenderer:
         _write(prog, "u_projection", _mat(scene.camera.projection))
         _write(prog, "u_normal_matrix", _mat(np.linalg.inv(view[:3, :3]).T))
 
-    def _textures(self, prog: Any, scene: Scene, key: ShaderKey, owned: list[Any]) -> None:
+    def _textures(
+        self,
+        prog: Any,
+        scene: Scene,
+        key: ShaderKey,
+        owned: list[Any],
+        uploaded: dict[int, Any] | None = None,
+    ) -> None:
         import moderngl
 
         fast = scene.accuracy == "fast"
         for unit, tk in enumerate(key.textures):
             tex = scene.textures[tk.index]
-            gl_tex = self.ctx.texture((tex.width, tex.height), 4, tex.texels.tobytes())
-            owned.append(gl_tex)
+            gl_tex = uploaded.get(id(tex)) if uploaded is not None else None
+            if gl_tex is None:
+                gl_tex = self.ctx.texture((tex.width, tex.height), 4, tex.texels.tobytes())
+                owned.append(gl_tex)
+                if uploaded is not None:
+                    uploaded[id(tex)] = gl_tex
             if fast and tk.filter == "linear":
                 gl_tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
             else:
@@ -334,14 +345,20 @@ class GLRenderer:
         n_images: int,
         owned: list[Any],
         timings: dict[str, float] | None = None,
+        render: Callable[[], None] | None = None,
     ) -> list[NDArray[np.uint8]]:
+        """One pass into `n_images` RGBA8 targets: the whole index buffer of `vao`, or what
+        `render` draws (the batches of a scene with glTF material inputs), then readback."""
         import moderngl
 
         w, h = scene.image.width, scene.image.height
         bg = tuple(c / 255.0 for c in scene.image.background)
         fbo = self._begin_pass(scene, n_images, "f1", bg, owned)
         t0 = time.perf_counter()
-        vao.render(moderngl.TRIANGLES)
+        if render is None:
+            vao.render(moderngl.TRIANGLES)
+        else:
+            render()
         self.ctx.finish()
         t1 = time.perf_counter()
         out = []
@@ -393,41 +410,115 @@ class GLRenderer:
         fbo.clear(*clear, depth=1.0)
         self.ctx.enable(moderngl.DEPTH_TEST)
         self.ctx.depth_func = "<"
-        if scene.image.cull == "none":
+        self._cull(scene.image.cull)
+        return fbo
+
+    def _cull(self, mode: str) -> None:
+        import moderngl
+
+        if mode == "none":
             self.ctx.disable(moderngl.CULL_FACE)
         else:
             self.ctx.enable(moderngl.CULL_FACE)
             self.ctx.front_face = "ccw"
-            self.ctx.cull_face = scene.image.cull
-        return fbo
+            self.ctx.cull_face = mode
+
+    def _batched(
+        self,
+        scene: Scene,
+        key: ShaderKey,
+        setup: Callable[[Any, Scene, ShaderKey], None],
+        content: Callable[[Any], list[tuple[Any, str, str]]],
+        owned: list[Any],
+    ) -> Callable[[], None]:
+        """What draws the scene batch by batch (Scene.batches): each batch with the program of
+        its own key (the same shape; its textures' sizes and samplers, its alpha test), its
+        culling, and BLEND batches last, back to front, blended. `setup` sets a program's
+        uniforms and textures for a batch's scene, `content` gives a program's attributes."""
+        import moderngl
+
+        ibo = self._buffer(owned, scene.mesh.indices, np.uint32)
+        plans = []
+        for batch in draw_order(scene):
+            view = batch_scene(scene, batch)
+            bkey = shadergen.make_key(view, key.images, uber=key.uber)
+            plans.append((batch, view, bkey, self.cache.get(bkey, "draw")))
+        vaos: dict[int, Any] = {}
+
+        def render() -> None:
+            for batch, view, bkey, prog in plans:
+                setup(prog, view, bkey)
+                if batch.alpha == "mask":
+                    _set(prog, "u_alpha_cutoff", batch.cutoff)
+                vao = vaos.get(id(prog))
+                if vao is None:
+                    vao = vaos[id(prog)] = self.ctx.vertex_array(
+                        prog, content(prog), index_buffer=ibo, index_element_size=4
+                    )
+                    owned.append(vao)
+                self._cull(batch.cull)
+                if batch.alpha == "blend":
+                    self.ctx.enable(moderngl.BLEND)
+                    self.ctx.blend_func = (
+                        moderngl.SRC_ALPHA,
+                        moderngl.ONE_MINUS_SRC_ALPHA,
+                        moderngl.ONE,
+                        moderngl.ONE_MINUS_SRC_ALPHA,
+                    )
+                vao.render(
+                    moderngl.TRIANGLES,
+                    vertices=3 * batch.triangle_count,
+                    first=3 * batch.first_triangle,
+                )
+                self.ctx.disable(moderngl.BLEND)
+
+        return render
 
     def _vertex_arrays(
         self, prog: Any, scene: Scene, key: ShaderKey, owned: list[Any], indexed: bool
     ) -> Any:
-        mesh = scene.mesh
-        wanted = [
-            n
-            for n in ("in_position", "in_normal", "in_color0", "in_color1", "in_uv0", "in_uv1")
-            if prog.get(n, None) is not None
-        ]
-        vc = vertex_colours(scene) if {"in_color0", "in_color1"} & set(wanted) else (None, None)
-        data = {
-            "in_position": (mesh.positions, "3f"),
-            "in_normal": (mesh.normals, "3f"),
-            "in_color0": (vc[0], "4f"),
-            "in_color1": (vc[1], "4f"),
-            "in_uv0": (mesh.uv0, "2f"),
-            "in_uv1": (mesh.uv1, "2f"),
-        }
-        content = []
-        for name in wanted:
-            arr, fmt = data[name]
-            if arr is not None:
-                content.append((self._buffer(owned, arr), fmt, name))
-        ibo = self._buffer(owned, mesh.indices, np.uint32) if indexed else None
+        content = self._attributes(scene, owned)(prog)
+        ibo = self._buffer(owned, scene.mesh.indices, np.uint32) if indexed else None
         vao = self.ctx.vertex_array(prog, content, index_buffer=ibo, index_element_size=4)
         owned.append(vao)
         return vao
+
+    def _attributes(
+        self, scene: Scene, owned: list[Any]
+    ) -> Callable[[Any], list[tuple[Any, str, str]]]:
+        """A program's vertex attributes from the mesh, each buffer made once however many
+        programs read it (a scene's batches)."""
+        mesh = scene.mesh
+        made: dict[str, Any] = {}
+
+        def content(prog: Any) -> list[tuple[Any, str, str]]:
+            wanted = [
+                n
+                for n in ("in_position", "in_normal", "in_color0", "in_color1", "in_uv0", "in_uv1")
+                if prog.get(n, None) is not None
+            ]
+            out = []
+            for name in wanted:
+                if name not in made:
+                    if name in ("in_color0", "in_color1"):
+                        vc = vertex_colours(scene)
+                        made["in_color0"] = (self._buffer(owned, vc[0]), "4f")
+                        made["in_color1"] = (self._buffer(owned, vc[1]), "4f")
+                    else:
+                        arr = {
+                            "in_position": mesh.positions,
+                            "in_normal": mesh.normals,
+                            "in_uv0": mesh.uv0,
+                            "in_uv1": mesh.uv1,
+                        }[name]
+                        fmt = "2f" if name.startswith("in_uv") else "3f"
+                        made[name] = None if arr is None else (self._buffer(owned, arr), fmt)
+                if made[name] is not None:
+                    buf, fmt = made[name]
+                    out.append((buf, fmt, name))
+            return out
+
+        return content
 
     def _capture(
         self, scene: Scene, key: ShaderKey, timings: dict[str, float], owned: list[Any]
@@ -460,8 +551,7 @@ class GLRenderer:
         }
         result = VertexResult(data[:, 0:3], data[:, 3:6], channels, fast=fast)
         result.texcoords = [data[:, 14 + 2 * k : 16 + 2 * k] for k in range(ntg)]
-        for tg, tex in sampled_texgens(scene).items():
-            result.texels[tg] = selected_texel(scene.textures[tex], result.texcoords[tg], fast)
+        result.texels = sampled_texels(scene, result.texcoords, fast)
         return result
 
     def _render_gpu(
@@ -478,7 +568,19 @@ class GLRenderer:
             if scene.outputs.vertex_detail:
                 _attach_detail(vertices, gx.evaluate(scene, detail=True))
         images: dict[str, NDArray[np.uint8]] = {}
-        if key.images:
+        if key.images and scene.batches:
+            uploaded: dict[int, Any] = {}
+
+            def setup(prog: Any, view: Scene, bkey: ShaderKey) -> None:
+                _light_uniforms(prog, view, bkey)
+                self._matrices(prog, view)
+                self._konst(prog, view)
+                self._textures(prog, view, bkey, owned, uploaded)
+
+            render = self._batched(scene, key, setup, self._attributes(scene, owned), owned)
+            pixels = self._draw(scene, None, len(key.images), owned, timings, render)
+            images = dict(zip(key.images, pixels, strict=True))
+        elif key.images:
             prog = self.cache.get(key, "draw")
             _light_uniforms(prog, scene, key)
             self._matrices(prog, scene)
@@ -507,6 +609,28 @@ class GLRenderer:
         images: dict[str, NDArray[np.uint8]] = {}
         if key.images and scene.lighting_rate == "pixel":
             images = self._reference_pixel(scene, key, timings, owned)
+        elif key.images and scene.batches:
+            uploaded: dict[int, Any] = {}
+            made = [
+                (self._buffer(owned, scene.mesh.positions), "3f", "in_position"),
+                (self._buffer(owned, result.pair(0)), "4f", "in_pair0"),
+                (self._buffer(owned, result.pair(1)), "4f", "in_pair1"),
+            ] + [
+                (self._buffer(owned, st), "2f", f"in_tc{k}")
+                for k, st in enumerate(result.texcoords)
+            ]
+
+            def setup(prog: Any, view: Scene, bkey: ShaderKey) -> None:
+                self._matrices(prog, view)
+                self._konst(prog, view)
+                self._textures(prog, view, bkey, owned, uploaded)
+
+            def reads(prog: Any) -> list[tuple[Any, str, str]]:
+                return [c for c in made if prog.get(c[2], None) is not None]
+
+            render = self._batched(scene, key, setup, reads, owned)
+            pixels = self._draw(scene, None, len(key.images), owned, timings, render)
+            images = dict(zip(key.images, pixels, strict=True))
         elif key.images:
             prog = self.cache.get(key, "draw")
             self._matrices(prog, scene)
@@ -543,10 +667,15 @@ class GLRenderer:
             layout += ("color0", "color1")
         if mesh.uv0 is not None or mesh.uv1 is not None:
             layout += ("uv",)
+        if scene.batches:
+            layout += ("batch",)  # which batch's textures and alpha mode shade the pixel
         prog = self._gbuffer_program(layout)
         self._matrices(prog, scene)
         vc0, vc1 = vertex_colours(scene)
         zeros2 = np.zeros((mesh.vertex_count, 2))
+        batch_of = np.zeros(mesh.vertex_count)
+        for b, batch in enumerate(scene.batches):
+            batch_of[batch.first_vertex : batch.first_vertex + batch.vertex_count] = b
         arrays = {
             "in_position": (mesh.positions, "3f"),
             "in_normal": (mesh.normals, "3f"),
@@ -554,6 +683,7 @@ class GLRenderer:
             "in_color1": (vc1, "4f"),
             "in_uv0": (mesh.uv0 if mesh.uv0 is not None else zeros2, "2f"),
             "in_uv1": (mesh.uv1 if mesh.uv1 is not None else zeros2, "2f"),
+            "in_batch": (batch_of, "1f"),
         }
         content = [  # the attributes the layout's program reads
             (self._buffer(owned, arr), fmt, name)
@@ -566,7 +696,18 @@ class GLRenderer:
         w, h = scene.image.width, scene.image.height
         fbo = self._begin_pass(scene, len(layout), "f4", (0.0, 0.0, 0.0, 0.0), owned)
         t0 = time.perf_counter()
-        vao.render(moderngl.TRIANGLES)
+        if scene.batches:
+            # the nearest surface of every batch, each culled as its material says; a BLEND
+            # batch is shaded opaque here (the g-buffer keeps one surface a pixel)
+            for batch in draw_order(scene):
+                self._cull(batch.cull)
+                vao.render(
+                    moderngl.TRIANGLES,
+                    vertices=3 * batch.triangle_count,
+                    first=3 * batch.first_triangle,
+                )
+        else:
+            vao.render(moderngl.TRIANGLES)
         self.ctx.finish()
         timings["raster"] = (time.perf_counter() - t0) * 1e3
         timings["readback"] = 0.0
@@ -606,11 +747,36 @@ class GLRenderer:
                 )
                 uvs = g["uv"][covered] if "uv" in g else np.zeros((n, 4))
                 uv = (uvs[:, :2], uvs[:, 2:4])
-                res = gx.evaluate_points(scene, pos, nor, vcols, uv)
-                rgba = _shade_points(scene, res)
                 top = h - y0 - rows  # the band's first row, counted from the image's top
-                for name, img in out.items():
-                    img[top : top + rows][covered] = rgba[name]
+                if not scene.batches:
+                    res = gx.evaluate_points(scene, pos, nor, vcols, uv)
+                    rgba = _shade_points(scene, res)
+                    for name, img in out.items():
+                        img[top : top + rows][covered] = rgba[name]
+                    continue
+                ids = np.floor(g["batch"][covered][:, 0] + 0.5).astype(np.int64)
+                for b in np.unique(ids):
+                    batch = scene.batches[int(b)]
+                    view = batch_scene(scene, batch)
+                    sel = ids == b
+                    res = gx.evaluate_points(
+                        view,
+                        pos[sel],
+                        nor[sel],
+                        (vcols[0][sel], vcols[1][sel]),
+                        (uv[0][sel], uv[1][sel]),
+                    )
+                    rgba = _shade_points(view, res)
+                    keep = np.ones(int(sel.sum()), dtype=bool)
+                    if batch.alpha == "mask":
+                        # MASK: below the cutoff the pixel shows the background (the g-buffer
+                        # holds the nearest surface only, not what lies behind it)
+                        keep = rgba["final"][:, 3] / 255.0 >= batch.cutoff
+                    where = np.zeros_like(covered)
+                    idx = np.flatnonzero(covered)[sel][keep]
+                    where.reshape(-1)[idx] = True
+                    for name, img in out.items():
+                        img[top : top + rows][where] = rgba[name][keep]
             timings["lighting"] = timings.get("lighting", 0.0) + (time.perf_counter() - t1) * 1e3
         return out
 
@@ -626,13 +792,15 @@ class GLRenderer:
 GBUFFER_VS = """#version 330 core
 uniform mat4 u_modelview; uniform mat3 u_normal_matrix; uniform mat4 u_projection;
 in vec3 in_position; in vec3 in_normal; in vec4 in_color0; in vec4 in_color1; in vec2 in_uv0; in vec2 in_uv1;
+in float in_batch;
 out vec3 v_position; out vec3 v_normal; out vec4 v_color0; out vec4 v_color1; out vec4 v_uv;
+flat out float v_batch;
 void main() {
     vec4 eye = u_modelview * vec4(in_position, 1.0);
     gl_Position = u_projection * eye;
     vec3 n = u_normal_matrix * in_normal; float nn = dot(n, n);
     v_position = eye.xyz; v_normal = nn < 1e-24 ? vec3(0.0) : n * inversesqrt(nn);
-    v_color0 = in_color0; v_color1 = in_color1; v_uv = vec4(in_uv0, in_uv1);
+    v_color0 = in_color0; v_color1 = in_color1; v_uv = vec4(in_uv0, in_uv1); v_batch = in_batch;
 }
 """
 
@@ -642,6 +810,7 @@ GBUFFER_OUTPUTS = {
     "color0": "v_color0",
     "color1": "v_color1",
     "uv": "v_uv",
+    "batch": "vec4(v_batch, 0.0, 0.0, 1.0)",
 }
 
 
@@ -650,6 +819,7 @@ def gbuffer_fs(layout: tuple[str, ...]) -> str:
     lines = [
         "#version 330 core",
         "in vec3 v_position; in vec3 v_normal; in vec4 v_color0; in vec4 v_color1; in vec4 v_uv;",
+        "flat in float v_batch;",
     ]
     lines += [f"layout(location = {k}) out vec4 o_{n};" for k, n in enumerate(layout)]
     lines.append("void main() {")

@@ -9,14 +9,29 @@ console's were. So the factor (times COLOR_0, also linear) is sRGB-encoded befor
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
 from renderer.errors import MeshError
-from renderer.gltf.container import Gltf, Loc, as_object, numbers
-from renderer.mesh import F64
+from renderer.gltf.container import Gltf, Loc, as_object, is_index, numbers
+from renderer.mesh import F64, Material, MaterialTexture
+
+SLOTS = {
+    "baseColor": ("pbrMetallicRoughness", "baseColorTexture"),
+    "emissive": (None, "emissiveTexture"),
+}
+TRANSFORM = "KHR_texture_transform"
+WEBP = "EXT_texture_webp"
+# glTF sampler enums (glTF 2.0 section 5.26)
+_NEAREST = {9728, 9984, 9986}  # NEAREST, NEAREST_MIPMAP_NEAREST, NEAREST_MIPMAP_LINEAR
+_LINEAR = {9729, 9985, 9987}
+_WRAP: dict[int, Literal["clamp", "repeat", "mirror"]] = {
+    33071: "clamp",
+    33648: "mirror",
+    10497: "repeat",
+}
 
 WHITE = np.ones(4)
 
@@ -59,3 +74,104 @@ def material_colors(factor: F64, color0: F64 | None, n: int) -> NDArray[np.uint8
             lin[:, 3] *= color0[:, 3]
     lin[:, :3] = srgb_encode(lin[:, :3])
     return to_byte(lin)
+
+
+def read_materials(g: Gltf, warnings: list[str]) -> tuple[Material, ...]:
+    out = []
+    for m in range(len(g.items("materials"))):
+        mat = g.item("materials", m)
+        loc = g.loc("materials", m)
+        textures = []
+        for slot, (parent, name) in SLOTS.items():
+            holder = mat
+            if parent is not None:
+                holder = as_object(mat.get(parent, {}), (*loc, parent))
+            if name in holder:
+                tloc = (*loc, *((parent,) if parent else ()), name)
+                tex = _texture_ref(g, as_object(holder[name], tloc), tloc, warnings)
+                if tex is not None:
+                    textures.append((slot, tex))
+        mode = mat.get("alphaMode", "OPAQUE")
+        if mode not in ("OPAQUE", "MASK", "BLEND"):
+            raise MeshError(f"must be OPAQUE, MASK or BLEND, not {mode!r}", (*loc, "alphaMode"))
+        cutoff = mat.get("alphaCutoff", 0.5)
+        if isinstance(cutoff, bool) or not isinstance(cutoff, (int, float)) or not cutoff >= 0:
+            raise MeshError("must be a number of at least 0", (*loc, "alphaCutoff"))
+        sided = mat.get("doubleSided", False)
+        if not isinstance(sided, bool):
+            raise MeshError("must be true or false", (*loc, "doubleSided"))
+        out.append(Material(tuple(textures), mode, float(cutoff), sided))
+    return tuple(out)
+
+
+def _texture_ref(
+    g: Gltf, info: dict[str, Any], loc: Loc, warnings: list[str]
+) -> MaterialTexture | None:
+    index = info.get("index")
+    textures = g.items("textures")
+    if not is_index(index, len(textures)):
+        raise MeshError(f"names a missing texture {index!r}", (*loc, "index"))
+    tex = g.item("textures", index)
+    tloc = g.loc("textures", index)
+    source = tex.get("source")
+    webp = g.extension(tex, WEBP, tloc)
+    if webp is not None and "source" in webp:
+        source = webp["source"]  # decoded through OpenImageIO, preferred over a fallback
+    if source is None:
+        warnings.append(f"textures[{index}] has no image toonlit can read: sampled as white")
+        return None
+    if not is_index(source, len(g.items("images"))):
+        raise MeshError(f"names a missing image {source!r}", (*tloc, "source"))
+    tex_coord = info.get("texCoord", 0)
+    transform = g.extension(info, TRANSFORM, loc)
+    if transform is not None and "texCoord" in transform:
+        tex_coord = transform["texCoord"]
+    if isinstance(tex_coord, bool) or not isinstance(tex_coord, int) or not 0 <= tex_coord < 8:
+        raise MeshError("must be a whole number from 0 to 7", (*loc, "texCoord"))
+    filt: Literal["nearest", "linear", ""] = ""  # glTF: no sampler, filtering left to the viewer
+    wrap: Literal["clamp", "repeat", "mirror"] = "repeat"  # and repeat
+    if "sampler" in tex:
+        smp = g.item("samplers", tex["sampler"])
+        sloc = g.loc("samplers", tex["sampler"])
+        mag = smp.get("magFilter")
+        if mag in _NEAREST:
+            filt = "nearest"
+        elif mag in _LINEAR:
+            filt = "linear"
+        ws, wt = smp.get("wrapS", 10497), smp.get("wrapT", 10497)
+        if ws not in _WRAP or wt not in _WRAP:
+            raise MeshError("wrapS and wrapT must be 33071, 33648 or 10497", sloc)
+        wrap = _WRAP[ws]
+        if wt != ws:
+            warnings.append(
+                f"samplers[{tex['sampler']}] wraps s and t differently; toonlit wraps both as s "
+                f"({wrap})"
+            )
+    return MaterialTexture(int(source), tex_coord, filt, wrap)
+
+
+def texture_transform(g: Gltf, prim: dict[str, Any], slot: str, loc: Loc) -> F64 | None:
+    """The 2x3 affine KHR_texture_transform of the primitive's material's texture in `slot`
+    (uv' = T R S uv, glTF's KHR_texture_transform), or None."""
+    if "material" not in prim:
+        return None
+    mat = g.item("materials", prim["material"])
+    parent, name = SLOTS[slot]
+    holder = mat if parent is None else mat.get(parent, {})
+    info = holder.get(name) if isinstance(holder, dict) else None
+    if not isinstance(info, dict):
+        return None
+    ext = g.extension(info, TRANSFORM, (*loc, "material"))
+    if ext is None:
+        return None
+    eloc = g.loc("materials", prim["material"], name, "extensions", TRANSFORM)
+    offset = numbers(ext.get("offset", [0.0, 0.0]), 2, (*eloc, "offset"))
+    scale = numbers(ext.get("scale", [1.0, 1.0]), 2, (*eloc, "scale"))
+    (rotation,) = numbers([ext.get("rotation", 0.0)], 1, (*eloc, "rotation"))
+    c, s = np.cos(rotation), np.sin(rotation)
+    t = np.array([[1, 0, offset[0]], [0, 1, offset[1]], [0, 0, 1]])
+    # the extension's GLSL: mat3(cos, sin, 0, -sin, cos, 0, 0, 0, 1), column-major
+    r = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    sc = np.array([[scale[0], 0, 0], [0, scale[1], 0], [0, 0, 1]])
+    out: F64 = (t @ r @ sc)[:2]
+    return out

@@ -29,8 +29,10 @@ from renderer.gltf.nodes import Hierarchy
 from renderer.mesh import (
     F64,
     FileCamera,
+    Material,
     Mesh,
     MeshLimits,
+    Primitive,
     check_coordinates,
     check_mesh,
     normalize_rows,
@@ -49,6 +51,7 @@ class GltfOptions:
     morph_weights: Mapping[int, tuple[float, ...]] = field(default_factory=dict)
     animation: tuple[int, float] | None = None
     material_colors: bool = False
+    material_slots: frozenset[str] = frozenset()  # material textures asked for: their uvs
 
 
 def _triangles(
@@ -125,7 +128,8 @@ def from_gltf(
         n = len(g.items("animations"))
         warnings.append(f"the model has {n} animation(s), drawn at rest; `animation` samples one")
     hier = Hierarchy(g, pose)
-    parts = _Parts()
+    mats = materials.read_materials(g, warnings)
+    parts = _Parts(sorted(opts.material_slots))
     cameras: dict[int, FileCamera] = {}
     skipped: list[str] = []
     first_skipped: Loc | None = None
@@ -181,8 +185,12 @@ def from_gltf(
             if opts.material_colors:
                 factor = materials.base_color_factor(g, prim, where)
                 matcol = materials.material_colors(factor, geo.color0, n)
+            material = prim.get("material")
+            if material is not None:
+                g.item("materials", material)  # named: it must exist
+            matuv = {slot: _material_uv(g, prim, mats, slot, geo, where) for slot in parts.slots}
             for m in placements:
-                parts.add(m, pos, nor, tris, mirrored_v, geo.extra, matcol)
+                parts.add(m, pos, nor, tris, mirrored_v, geo.extra, matcol, material, matuv)
     if skipped:
         warnings.append(
             "points and lines are not drawn (toonlit draws triangles): skipped "
@@ -199,6 +207,7 @@ def from_gltf(
     return check_mesh(
         parts.mesh(
             images=g.images(),
+            materials=mats,
             cameras=placed,
             warnings=tuple(warnings),
         ),
@@ -316,10 +325,46 @@ def _read_primitive(g: Gltf, prim: dict[str, Any], where: Loc, max_vertices: int
     return _Geometry(pos, nor, raw_indices, extra, color0)
 
 
+def _material_uv(
+    g: Gltf,
+    prim: dict[str, Any],
+    mats: tuple[Material, ...],
+    slot: str,
+    geo: _Geometry,
+    where: Loc,
+) -> F64 | None:
+    """The texture coordinates the primitive's `slot` texture reads: TEXCOORD_n, with the
+    texture's KHR_texture_transform applied (affine, so per vertex is the same as per pixel)."""
+    material = prim.get("material")
+    tex = mats[material].texture(slot) if material is not None else None
+    if tex is None:
+        return None
+    name = f"TEXCOORD_{tex.tex_coord}"
+    attrs = as_object(prim.get("attributes", {}), (*where, "attributes"))
+    if name not in attrs:
+        raise MeshError(
+            f"its material's {slot} texture reads {name}, which the primitive lacks",
+            (*where, "attributes"),
+        )
+    uv = geo.extra.get(name)
+    if uv is None:
+        if g.item("accessors", attrs[name]).get("count") != geo.pos.shape[0]:
+            raise MeshError("count differs from POSITION's", (*where, "attributes", name))
+        uv = g.accessor(attrs[name], types=("VEC2",), use=name)
+    a = materials.texture_transform(g, prim, slot, where)
+    if a is None:
+        return np.asarray(uv, dtype=np.float64)
+    out: F64 = uv @ a[:, :2].T + a[:, 2]
+    return out
+
+
 class _Parts:
     """Placed primitives, concatenated in glTF order."""
 
-    def __init__(self) -> None:
+    def __init__(self, slots: list[str]) -> None:
+        self.slots = slots
+        self.matuv: dict[str, list[Any]] = {k: [] for k in slots}
+        self.primitives: list[Primitive] = []
         self.pos: list[F64] = []
         self.nor: list[F64] = []
         self.idx: list[NDArray[np.int64]] = []
@@ -337,6 +382,8 @@ class _Parts:
         mirrored_v: NDArray[np.bool_] | None,
         extra: dict[str, Any],
         matcol: Any,
+        material: int | None,
+        matuv: dict[str, F64 | None],
     ) -> None:
         with np.errstate(over="ignore", invalid="ignore"):
             # a huge scale overflows the determinant; check_coordinates refuses its vertices
@@ -366,6 +413,11 @@ class _Parts:
         for name, parts in self.extra.items():
             parts.append(extra[name])
         self.matcol.append(matcol)
+        for slot, uv in matuv.items():
+            self.matuv[slot].append(uv)
+        self.primitives.append(
+            Primitive(self.vertices, pos.shape[0], self.triangles, tris.shape[0], material)
+        )
         self.vertices += pos.shape[0]
         self.triangles += tris.shape[0]
 
@@ -392,6 +444,10 @@ class _Parts:
             uv0=join(self.extra["TEXCOORD_0"], 2, 0.0, np.float64),
             uv1=join(self.extra["TEXCOORD_1"], 2, 0.0, np.float64),
             material_colors=join(self.matcol, 4, 255, np.uint8),
+            primitives=tuple(self.primitives),
+            material_uv=tuple(
+                (slot, join(uvs, 2, 0.0, np.float64)) for slot, uvs in self.matuv.items()
+            ),
             **kwargs,
         )
 

@@ -69,7 +69,29 @@ def evaluate(scene: Scene, *, detail: bool = False) -> VertexResult:
     """Sections 2-7 at every vertex of the scene's mesh."""
     pos, nor = eye_space(scene)
     uv = (scene.mesh.uv0, scene.mesh.uv1)
-    return evaluate_points(scene, pos, nor, vertex_colours(scene), uv, detail=detail)
+    result = evaluate_points(scene, pos, nor, vertex_colours(scene), uv, detail=detail)
+    if scene.batches:
+        result.texels = sampled_texels(scene, result.texcoords, scene.accuracy == "fast")
+    return result
+
+
+def sampled_texels(
+    scene: Scene, coords: list[NDArray[np.float64]], fast: bool
+) -> dict[int, NDArray[np.int64]]:
+    """The texel each vertex selects in every sampled texture (semantics.md section 7), from
+    its batch's texture where material slots give batches their own images."""
+    out: dict[int, NDArray[np.int64]] = {}
+    for tg, tex in sampled_texgens(scene).items():
+        st = coords[tg]
+        if not any(b.textures[tex] is not scene.textures[tex] for b in scene.batches):
+            out[tg] = selected_texel(scene.textures[tex], st, fast)
+            continue
+        sel = np.zeros((st.shape[0], 2), dtype=np.int64)
+        for b in scene.batches:
+            rows = slice(b.first_vertex, b.first_vertex + b.vertex_count)
+            sel[rows] = selected_texel(b.textures[tex], st[rows], fast)
+        out[tg] = sel
+    return out
 
 
 def evaluate_points(
