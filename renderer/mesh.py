@@ -79,6 +79,10 @@ class Mesh:
     uv0: F64 | None = None  # (N, 2)
     uv1: F64 | None = None
     images: tuple[bytes, ...] = ()  # embedded glTF images, in glTF order
+    # glTF points and lines, drawn lit like the triangles (their vertices are in the arrays
+    # above, in glTF order): (L, 2) line segments and (P,) points, by vertex index
+    lines: NDArray[np.uint32] | None = None
+    points: NDArray[np.uint32] | None = None
     # each vertex's glTF material colour: baseColorFactor x COLOR_0, sRGB-encoded to 8 bits
     # (material_source "gltf"); None for meshes without materials (builtins, arrays)
     material_colors: NDArray[np.uint8] | None = None
@@ -145,7 +149,10 @@ def check_mesh(mesh: Mesh, limits: MeshLimits | None) -> Mesh:
                 ("mesh",),
                 f"has {mesh.triangle_count} triangles; the limit is {limits.max_triangles}",
             )
-    if mesh.vertex_count == 0 or mesh.triangle_count == 0:
+    drawn = mesh.triangle_count + sum(
+        int(a.shape[0]) for a in (mesh.lines, mesh.points) if a is not None
+    )
+    if mesh.vertex_count == 0 or drawn == 0:
         raise MeshError("has no triangles")
     check_coordinates(mesh.positions)
     return mesh

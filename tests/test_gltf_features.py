@@ -428,18 +428,78 @@ def test_instancing_beyond_the_limits_is_refused_before_it_is_built() -> None:
         gltf.from_gltf(b.gltf(), limits=meshes.MeshLimits(max_vertices=100))
 
 
-def test_triangles_lines_and_points_load_the_triangles_with_a_warning() -> None:
+def _mixed_modes() -> Builder:
     b = Builder()
     b.mesh(
         [
-            {"attributes": {"POSITION": b.accessor(TRI)}, "mode": 1},
-            {"attributes": {"POSITION": b.accessor(TRI + 1)}},
-            {"attributes": {"POSITION": b.accessor(TRI + 2)}, "mode": 0},
+            {
+                "attributes": {"POSITION": b.accessor(TRI)},
+                "mode": 1,
+                "indices": b.accessor(np.array([0, 1, 1, 2], np.uint16)),
+            },
+            {"attributes": {"POSITION": b.accessor(TRI + np.float32([2, 0, 0]))}},
+            {"attributes": {"POSITION": b.accessor(TRI + np.float32([4, 0, 0]))}, "mode": 0},
+            {"attributes": {"POSITION": b.accessor(SQUARE + np.float32([0, 2, 0]))}, "mode": 2},
         ]
     )
-    m = gltf.from_gltf(b.gltf())
-    np.testing.assert_allclose(m.positions, TRI + 1)
-    assert any("points and lines are not drawn" in w for w in m.warnings)
+    return b
+
+
+def test_triangles_lines_and_points_keep_every_vertex_in_glTF_order() -> None:
+    m = gltf.from_gltf(_mixed_modes().gltf())
+    assert m.vertex_count == 13  # 3 line vertices, 3 triangle vertices, 3 points, 4 loop vertices
+    np.testing.assert_allclose(m.positions[3:6], TRI + np.array([2, 0, 0]))
+    assert m.indices.tolist() == [[3, 4, 5]]
+    assert m.lines is not None and m.points is not None
+    # the line list, then the loop closed back to its first vertex
+    assert m.lines.tolist() == [[0, 1], [1, 2], [9, 10], [10, 11], [11, 12], [12, 9]]
+    assert m.points.tolist() == [6, 7, 8]
+    assert (m.normals[m.points] == 0).all()  # no NORMAL: the zero normal, lit by ambient
+
+
+@pytest.mark.parametrize(
+    ("accuracy", "rate"), [("hardware", "vertex"), ("reference", "vertex"), ("reference", "pixel")]
+)
+def test_points_and_lines_are_drawn_lit(gl: Any, accuracy: str, rate: str) -> None:
+    doc = {
+        "mesh": {"gltf": _mixed_modes().gltf()},
+        "camera": {"eye": [2.5, 1.5, 6], "target": [2.5, 1.5, 0]},
+        "image": {"width": 96, "height": 64, "background": [0, 0, 0, 255]},
+        "registers": {"ambient0": [200, 100, 50, 255]},
+        "accuracy": accuracy,
+        "lighting_rate": rate,
+    }
+    scene = to_render_scene(parse_scene(doc))
+    frame = gl.render(scene)
+    img = np.asarray(frame.images["final"])
+    from renderer import gx
+
+    lit = img[..., :3].sum(axis=2) > 0
+    # zero normals: the ambient term alone, through the 8-bit rules (the CPU reference's value)
+    ambient = gx.evaluate(scene).channels["color0"].out[6].tolist()
+    drawn = img[lit][:, :3]
+    assert (drawn == ambient).all(axis=1).sum() > 20
+
+    def pixel_of(p: np.ndarray) -> tuple[int, int]:
+        c = scene.camera.projection @ scene.camera.view @ np.array([*p, 1.0])
+        x, y = c[:2] / c[3]
+        return int((1 - y) / 2 * 64), int((x + 1) / 2 * 96)
+
+    for corner in (np.array([0.5, 2.0, 0.0]), np.array([1.0, 2.5, 0.0])):  # on the loop's edges
+        r, c = pixel_of(corner)
+        assert lit[max(r - 1, 0) : r + 2, max(c - 1, 0) : c + 2].any(), corner
+    if frame.vertices is not None:
+        assert frame.vertices.position_eye.shape[0] == 13
+
+
+def test_a_model_of_points_only_renders(gl: Any) -> None:
+    b = Builder()
+    b.mesh([{"attributes": {"POSITION": b.accessor(SQUARE)}, "mode": 0}])
+    scene = to_render_scene(
+        parse_scene({"mesh": {"gltf": b.gltf()}, "image": {"width": 32, "height": 32}})
+    )
+    img = np.asarray(gl.render(scene).images["final"])
+    assert 1 <= int((img[..., 3] > 0).sum()) <= 16
 
 
 def test_a_position_accessor_without_data_is_named() -> None:

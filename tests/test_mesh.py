@@ -317,12 +317,18 @@ def test_external_image_uri_is_refused_before_any_decoding() -> None:
     assert exc.value.loc == ("mesh", "gltf", "images", 0, "uri")
 
 
-@pytest.mark.parametrize("mode", [0, 1, 2, 3])
-def test_a_model_of_points_and_lines_only_is_refused(mode: int) -> None:
+@pytest.mark.parametrize(("mode", "lines", "points"), [(0, 0, 3), (1, 2, 0), (2, 3, 0), (3, 2, 0)])
+def test_a_model_of_points_or_lines_only_loads(mode: int, lines: int, points: int) -> None:
     b = Builder()
-    b.mesh([{"attributes": {"POSITION": b.accessor(TRI)}, "mode": mode}])
-    with pytest.raises(MeshError, match="only points and lines"):
-        gltf.from_gltf(b.gltf())
+    idx = b.accessor(np.array([0, 1, 2, 2], np.uint16)) if mode == 1 else None
+    prim: dict[str, Any] = {"attributes": {"POSITION": b.accessor(TRI)}, "mode": mode}
+    if idx is not None:
+        prim["indices"] = idx
+    b.mesh([prim])
+    m = gltf.from_gltf(b.gltf())
+    assert m.triangle_count == 0 and m.vertex_count == 3
+    assert (0 if m.lines is None else len(m.lines)) == lines
+    assert (0 if m.points is None else len(m.points)) == points
 
 
 def test_unknown_required_extension_is_refused() -> None:

@@ -469,11 +469,11 @@ BAD: list[tuple[str, Any, str, int, list[Any] | None]] = [
         ["mesh", "file"],
     ),
     (
-        "points-primitive",
-        {"mesh": {"gltf": _gltf_with(prim={"mode": 0})}},
+        "unknown-primitive-mode",
+        {"mesh": {"gltf": _gltf_with(prim={"mode": 7})}},
         "application/json",
         422,
-        ["mesh", "gltf", "meshes", 0, "primitives", 0],
+        ["mesh", "gltf", "meshes", 0, "primitives", 0, "mode"],
     ),
     (
         "unknown-extension",

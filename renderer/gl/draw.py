@@ -12,7 +12,7 @@ import time
 from collections import OrderedDict
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -25,7 +25,7 @@ from renderer.gx.evaluate import VertexResult, eye_space, sampled_texels, vertex
 from renderer.gx.lighting import ChannelResult
 from renderer.gx.sampling import sample
 from renderer.mesh import normalize_rows
-from renderer.scene import CHANNELS, Scene, batch_scene, draw_order
+from renderer.scene import CHANNELS, Batch, Scene, batch_scene, draw_order
 from renderer.shadergen import ShaderKey
 
 F32 = NDArray[np.float32]
@@ -423,7 +423,7 @@ class GLRenderer:
             self.ctx.front_face = "ccw"
             self.ctx.cull_face = mode
 
-    def _batched(
+    def _passes(
         self,
         scene: Scene,
         key: ShaderKey,
@@ -431,31 +431,48 @@ class GLRenderer:
         content: Callable[[Any], list[tuple[Any, str, str]]],
         owned: list[Any],
     ) -> Callable[[], None]:
-        """What draws the scene batch by batch (Scene.batches): each batch with the program of
-        its own key (the same shape; its textures' sizes and samplers, its alpha test), its
-        culling, and BLEND batches last, back to front, blended. `setup` sets a program's
-        uniforms and textures for a batch's scene, `content` gives a program's attributes."""
+        """What draws the scene's triangles, lines and points. Without batches: the whole index
+        buffer with the scene's program. With batches (Scene.batches): each batch with the
+        program of its own key (the same shape; its textures' sizes and samplers, its alpha
+        test), its culling, and BLEND batches last, back to front, blended. Lines and points
+        come last, with the scene's program. `setup` sets a program's uniforms and textures for
+        a scene, `content` gives a program's attributes."""
         import moderngl
 
-        ibo = self._buffer(owned, scene.mesh.indices, np.uint32)
-        plans = []
-        for batch in draw_order(scene):
-            view = batch_scene(scene, batch)
-            bkey = shadergen.make_key(view, key.images, uber=key.uber)
-            plans.append((batch, view, bkey, self.cache.get(bkey, "draw")))
-        vaos: dict[int, Any] = {}
+        mesh = scene.mesh
+        ibo = self._buffer(owned, mesh.indices, np.uint32) if mesh.triangle_count else None
+        plans: list[tuple[Batch | None, Scene, ShaderKey, Any]] = []
+        if scene.batches:
+            for batch in draw_order(scene):
+                view = batch_scene(scene, batch)
+                bkey = shadergen.make_key(view, key.images, uber=key.uber)
+                plans.append((batch, view, bkey, self.cache.get(bkey, "draw")))
+        elif ibo is not None:
+            plans.append((None, scene, key, self.cache.get(key, "draw")))
+        elements = [
+            (mode, self._buffer(owned, arr, np.uint32))
+            for mode, arr in ((moderngl.LINES, mesh.lines), (moderngl.POINTS, mesh.points))
+            if arr is not None and arr.size
+        ]
+        vaos: dict[tuple[int, int], Any] = {}
+
+        def vao_for(prog: Any, index: Any) -> Any:
+            vao = vaos.get((id(prog), id(index)))
+            if vao is None:
+                vao = vaos[(id(prog), id(index))] = self.ctx.vertex_array(
+                    prog, content(prog), index_buffer=index, index_element_size=4
+                )
+                owned.append(vao)
+            return vao
 
         def render() -> None:
             for batch, view, bkey, prog in plans:
                 setup(prog, view, bkey)
+                if batch is None:
+                    vao_for(prog, ibo).render(moderngl.TRIANGLES)
+                    continue
                 if batch.alpha == "mask":
                     _set(prog, "u_alpha_cutoff", batch.cutoff)
-                vao = vaos.get(id(prog))
-                if vao is None:
-                    vao = vaos[id(prog)] = self.ctx.vertex_array(
-                        prog, content(prog), index_buffer=ibo, index_element_size=4
-                    )
-                    owned.append(vao)
                 self._cull(batch.cull)
                 if batch.alpha == "blend":
                     self.ctx.enable(moderngl.BLEND)
@@ -465,12 +482,19 @@ class GLRenderer:
                         moderngl.ONE,
                         moderngl.ONE_MINUS_SRC_ALPHA,
                     )
-                vao.render(
-                    moderngl.TRIANGLES,
-                    vertices=3 * batch.triangle_count,
-                    first=3 * batch.first_triangle,
-                )
+                if batch.triangle_count:
+                    vao_for(prog, ibo).render(
+                        moderngl.TRIANGLES,
+                        vertices=3 * batch.triangle_count,
+                        first=3 * batch.first_triangle,
+                    )
                 self.ctx.disable(moderngl.BLEND)
+            if elements:
+                # glTF points and lines: one pixel wide, lit like the triangles
+                prog = self.cache.get(key, "draw")
+                setup(prog, scene, key)
+                for mode, index in elements:
+                    vao_for(prog, index).render(mode)
 
         return render
 
@@ -568,7 +592,7 @@ class GLRenderer:
             if scene.outputs.vertex_detail:
                 _attach_detail(vertices, gx.evaluate(scene, detail=True))
         images: dict[str, NDArray[np.uint8]] = {}
-        if key.images and scene.batches:
+        if key.images:
             uploaded: dict[int, Any] = {}
 
             def setup(prog: Any, view: Scene, bkey: ShaderKey) -> None:
@@ -577,17 +601,8 @@ class GLRenderer:
                 self._konst(prog, view)
                 self._textures(prog, view, bkey, owned, uploaded)
 
-            render = self._batched(scene, key, setup, self._attributes(scene, owned), owned)
+            render = self._passes(scene, key, setup, self._attributes(scene, owned), owned)
             pixels = self._draw(scene, None, len(key.images), owned, timings, render)
-            images = dict(zip(key.images, pixels, strict=True))
-        elif key.images:
-            prog = self.cache.get(key, "draw")
-            _light_uniforms(prog, scene, key)
-            self._matrices(prog, scene)
-            self._konst(prog, scene)
-            self._textures(prog, scene, key, owned)
-            vao = self._vertex_arrays(prog, scene, key, owned, indexed=True)
-            pixels = self._draw(scene, vao, len(key.images), owned, timings)
             images = dict(zip(key.images, pixels, strict=True))
         return Frame(images, vertices, key, timings)
 
@@ -609,7 +624,7 @@ class GLRenderer:
         images: dict[str, NDArray[np.uint8]] = {}
         if key.images and scene.lighting_rate == "pixel":
             images = self._reference_pixel(scene, key, timings, owned)
-        elif key.images and scene.batches:
+        elif key.images:
             uploaded: dict[int, Any] = {}
             made = [
                 (self._buffer(owned, scene.mesh.positions), "3f", "in_position"),
@@ -628,26 +643,8 @@ class GLRenderer:
             def reads(prog: Any) -> list[tuple[Any, str, str]]:
                 return [c for c in made if prog.get(c[2], None) is not None]
 
-            render = self._batched(scene, key, setup, reads, owned)
+            render = self._passes(scene, key, setup, reads, owned)
             pixels = self._draw(scene, None, len(key.images), owned, timings, render)
-            images = dict(zip(key.images, pixels, strict=True))
-        elif key.images:
-            prog = self.cache.get(key, "draw")
-            self._matrices(prog, scene)
-            self._konst(prog, scene)
-            self._textures(prog, scene, key, owned)
-            content = [
-                (self._buffer(owned, scene.mesh.positions), "3f", "in_position"),
-                (self._buffer(owned, result.pair(0)), "4f", "in_pair0"),
-                (self._buffer(owned, result.pair(1)), "4f", "in_pair1"),
-            ]
-            for k, st in enumerate(result.texcoords):
-                content.append((self._buffer(owned, st), "2f", f"in_tc{k}"))
-            content = [c for c in content if prog.get(c[2], None) is not None]
-            ibo = self._buffer(owned, scene.mesh.indices, np.uint32)
-            vao = self.ctx.vertex_array(prog, content, index_buffer=ibo, index_element_size=4)
-            owned.append(vao)
-            pixels = self._draw(scene, vao, len(key.images), owned, timings)
             images = dict(zip(key.images, pixels, strict=True))
         return Frame(images, result if capture else None, key, timings)
 
@@ -673,7 +670,7 @@ class GLRenderer:
         self._matrices(prog, scene)
         vc0, vc1 = vertex_colours(scene)
         zeros2 = np.zeros((mesh.vertex_count, 2))
-        batch_of = np.zeros(mesh.vertex_count)
+        batch_of = np.full(mesh.vertex_count, -1.0)  # -1: no batch (points, lines)
         for b, batch in enumerate(scene.batches):
             batch_of[batch.first_vertex : batch.first_vertex + batch.vertex_count] = b
         arrays = {
@@ -690,24 +687,34 @@ class GLRenderer:
             for name, (arr, fmt) in arrays.items()
             if prog.get(name, None) is not None
         ]
-        ibo = self._buffer(owned, mesh.indices, np.uint32)
-        vao = self.ctx.vertex_array(prog, content, index_buffer=ibo, index_element_size=4)
-        owned.append(vao)
         w, h = scene.image.width, scene.image.height
         fbo = self._begin_pass(scene, len(layout), "f4", (0.0, 0.0, 0.0, 0.0), owned)
         t0 = time.perf_counter()
-        if scene.batches:
-            # the nearest surface of every batch, each culled as its material says; a BLEND
-            # batch is shaded opaque here (the g-buffer keeps one surface a pixel)
-            for batch in draw_order(scene):
-                self._cull(batch.cull)
-                vao.render(
-                    moderngl.TRIANGLES,
-                    vertices=3 * batch.triangle_count,
-                    first=3 * batch.first_triangle,
+        if mesh.triangle_count:
+            ibo = self._buffer(owned, mesh.indices, np.uint32)
+            vao = self.ctx.vertex_array(prog, content, index_buffer=ibo, index_element_size=4)
+            owned.append(vao)
+            if scene.batches:
+                # the nearest surface of every batch, each culled as its material says; a
+                # BLEND batch is shaded opaque here (the g-buffer keeps one surface a pixel)
+                for batch in draw_order(scene):
+                    self._cull(batch.cull)
+                    if batch.triangle_count:
+                        vao.render(
+                            moderngl.TRIANGLES,
+                            vertices=3 * batch.triangle_count,
+                            first=3 * batch.first_triangle,
+                        )
+            else:
+                vao.render(moderngl.TRIANGLES)
+        for mode, arr in ((moderngl.LINES, mesh.lines), (moderngl.POINTS, mesh.points)):
+            if arr is not None and arr.size:  # glTF points and lines, after the triangles
+                index = self._buffer(owned, arr, np.uint32)
+                elements = self.ctx.vertex_array(
+                    prog, content, index_buffer=index, index_element_size=4
                 )
-        else:
-            vao.render(moderngl.TRIANGLES)
+                owned.append(elements)
+                elements.render(mode)
         self.ctx.finish()
         timings["raster"] = (time.perf_counter() - t0) * 1e3
         timings["readback"] = 0.0
@@ -756,8 +763,8 @@ class GLRenderer:
                     continue
                 ids = np.floor(g["batch"][covered][:, 0] + 0.5).astype(np.int64)
                 for b in np.unique(ids):
-                    batch = scene.batches[int(b)]
-                    view = batch_scene(scene, batch)
+                    chosen = scene.batches[int(b)] if b >= 0 else None
+                    view = batch_scene(scene, chosen) if chosen else replace(scene, batches=())
                     sel = ids == b
                     res = gx.evaluate_points(
                         view,
@@ -768,10 +775,10 @@ class GLRenderer:
                     )
                     rgba = _shade_points(view, res)
                     keep = np.ones(int(sel.sum()), dtype=bool)
-                    if batch.alpha == "mask":
+                    if chosen is not None and chosen.alpha == "mask":
                         # MASK: below the cutoff the pixel shows the background (the g-buffer
                         # holds the nearest surface only, not what lies behind it)
-                        keep = rgba["final"][:, 3] / 255.0 >= batch.cutoff
+                        keep = rgba["final"][:, 3] / 255.0 >= chosen.cutoff
                     where = np.zeros_like(covered)
                     idx = np.flatnonzero(covered)[sel][keep]
                     where.reshape(-1)[idx] = True

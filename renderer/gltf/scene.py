@@ -54,6 +54,26 @@ class GltfOptions:
     material_slots: frozenset[str] = frozenset()  # material textures asked for: their uvs
 
 
+def _elements(
+    mode: int, idx: NDArray[np.int64], where: Loc
+) -> tuple[NDArray[np.int64], NDArray[np.int64] | None, NDArray[np.int64] | None]:
+    """A primitive's triangles (T, 3), line segments (L, 2) and points (P,) by its mode."""
+    if mode >= 4:
+        return _triangles(mode, idx, where), None, None
+    empty = np.zeros((0, 3), dtype=np.int64)
+    if mode == 0:
+        return empty, None, idx
+    if mode == 1:
+        if idx.size % 2:
+            raise MeshError(f"line list of {idx.size} indices is not a multiple of 2", where)
+        return empty, idx.reshape(-1, 2), None
+    if idx.size < 2:
+        return empty, np.zeros((0, 2), dtype=np.int64), None
+    ends = np.roll(idx, -1) if mode == 2 else idx[1:]  # loop closes back to the first
+    starts = idx if mode == 2 else idx[:-1]
+    return empty, np.stack([starts, ends], -1), None
+
+
 def _triangles(
     mode: int, idx: NDArray[np.int64], where: tuple[str | int, ...]
 ) -> NDArray[np.int64]:
@@ -131,8 +151,6 @@ def from_gltf(
     mats = materials.read_materials(g, warnings)
     parts = _Parts(sorted(opts.material_slots))
     cameras: dict[int, FileCamera] = {}
-    skipped: list[str] = []
-    first_skipped: Loc | None = None
     for node_i, node, world in hier.order():
         if "camera" in node and node["camera"] not in cameras:
             cameras[node["camera"]] = _file_camera(g, node["camera"], world)
@@ -153,16 +171,12 @@ def from_gltf(
             where = (*mesh_loc, "primitives", p)
             prim = as_object(prim, where)
             mode = whole(prim.get("mode", 4), (*where, "mode"), hi=6)
-            if mode not in (4, 5, 6):
-                skipped.append(f"meshes[{mesh_i}].primitives[{p}] ({MODE_NAMES[mode]})")
-                first_skipped = first_skipped or where
-                continue
             geo = _read_primitive(g, prim, where, max_vertices)
             pos, nor = geo.pos, geo.nor
             n = pos.shape[0]
             if parts.vertices + n * len(placements) > max_vertices:
                 raise LimitError(("mesh",), f"has more than {max_vertices} vertices (the limit)")
-            tris = _triangles(mode, geo.indices, where)
+            tris, segments, points = _elements(mode, geo.indices, where)
             if parts.triangles + tris.shape[0] * len(placements) > max_triangles:
                 raise LimitError(("mesh",), f"has more than {max_triangles} triangles (the limit)")
             targets = as_array(prim.get("targets", []), (*where, "targets"))
@@ -181,6 +195,10 @@ def from_gltf(
             if joints is not None:
                 attrs = as_object(prim.get("attributes", {}), (*where, "attributes"))
                 pos, nor, mirrored_v = deform.skin(g, attrs, joints, pos, nor, where)
+            if mode < 4 and nor is None:
+                # glTF gives points and lines no computed normals: without NORMAL they are
+                # lit by the zero normal (semantics.md section 4: ambient, no diffuse)
+                nor = np.zeros_like(pos)
             matcol = None
             if opts.material_colors:
                 factor = materials.base_color_factor(g, prim, where)
@@ -191,18 +209,9 @@ def from_gltf(
             matuv = {slot: _material_uv(g, prim, mats, slot, geo, where) for slot in parts.slots}
             for m in placements:
                 parts.add(m, pos, nor, tris, mirrored_v, geo.extra, matcol, material, matuv)
-    if skipped:
-        warnings.append(
-            "points and lines are not drawn (toonlit draws triangles): skipped "
-            + ", ".join(skipped[:5])
-            + (f" and {len(skipped) - 5} more" if len(skipped) > 5 else "")
-        )
+                parts.add_elements(segments, points)
     if not parts.pos:
-        if first_skipped is not None:
-            raise MeshError(
-                "the model holds only points and lines; toonlit draws triangles", first_skipped
-            )
-        raise MeshError("contains no triangle primitives in its scene", ("mesh", source))
+        raise MeshError("contains no primitives in its scene", ("mesh", source))
     placed = tuple(cameras.get(i) for i in range(len(g.items("cameras"))))
     return check_mesh(
         parts.mesh(
@@ -364,6 +373,8 @@ class _Parts:
     def __init__(self, slots: list[str]) -> None:
         self.slots = slots
         self.matuv: dict[str, list[Any]] = {k: [] for k in slots}
+        self.lines: list[NDArray[np.int64]] = []
+        self.points: list[NDArray[np.int64]] = []
         self.primitives: list[Primitive] = []
         self.pos: list[F64] = []
         self.nor: list[F64] = []
@@ -421,6 +432,16 @@ class _Parts:
         self.vertices += pos.shape[0]
         self.triangles += tris.shape[0]
 
+    def add_elements(
+        self, segments: NDArray[np.int64] | None, points: NDArray[np.int64] | None
+    ) -> None:
+        """The last added primitive's lines and points (it was added with no triangles)."""
+        base = self.primitives[-1].first_vertex
+        if segments is not None:
+            self.lines.append(segments + base)
+        if points is not None:
+            self.points.append(points + base)
+
     def mesh(self, **kwargs: Any) -> Mesh:
         sizes = [p.shape[0] for p in self.pos]
 
@@ -445,6 +466,8 @@ class _Parts:
             uv1=join(self.extra["TEXCOORD_1"], 2, 0.0, np.float64),
             material_colors=join(self.matcol, 4, 255, np.uint8),
             primitives=tuple(self.primitives),
+            lines=np.concatenate(self.lines).astype(np.uint32) if self.lines else None,
+            points=np.concatenate(self.points).astype(np.uint32) if self.points else None,
             material_uv=tuple(
                 (slot, join(uvs, 2, 0.0, np.float64)) for slot, uvs in self.matuv.items()
             ),

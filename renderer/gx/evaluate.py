@@ -86,7 +86,7 @@ def sampled_texels(
         if not any(b.textures[tex] is not scene.textures[tex] for b in scene.batches):
             out[tg] = selected_texel(scene.textures[tex], st, fast)
             continue
-        sel = np.zeros((st.shape[0], 2), dtype=np.int64)
+        sel = selected_texel(scene.textures[tex], st, fast)  # vertices outside every batch
         for b in scene.batches:
             rows = slice(b.first_vertex, b.first_vertex + b.vertex_count)
             sel[rows] = selected_texel(b.textures[tex], st[rows], fast)
