@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from tests.conftest import EXAMPLES, ROOT
+from tests.conftest import ASSETS, EXAMPLES, ROOT
 
 GOLDEN_DIR = ROOT / "tests" / "data" / "golden"
 ARTIFACTS = ROOT / "tests" / "artifacts" / "golden"
@@ -47,6 +47,48 @@ def golden_scenes() -> dict[str, dict[str, Any]]:
         "textured_duck": ex("textured_duck"),
         "pixel_rate_cube": ex("pixel_rate_cube"),
         "eight_lights_knot": ex("eight_lights_knot"),
+        # real models through the glTF material path: each part its own texture and colour
+        "milk_truck_materials": milk_truck(),
+        "rgb_cube_materials": {
+            "mesh": {"file": str(ASSETS / "rgb_cube_with_primitives.gltf")},
+            "camera": {"view": "three_quarter"},
+            "image": {**SIZE, "cull": "material"},
+            "channels": {"color0": {"lighting": True, "material_source": "gltf"}},
+            "registers": {"ambient0": [60, 60, 60, 255]},
+            "accuracy": "reference",
+            "outputs": {"images": ["final"], "vertices": False},
+        },
+    }
+
+
+def milk_truck(size: dict[str, int] | None = None) -> dict[str, Any]:
+    """The Milk Truck toon-lit through its own materials: the body and wheel textures, the
+    glass and trim colours, a three-band ramp driven by COLOR0 (README's picture, larger)."""
+    return {
+        "mesh": {"file": str(ASSETS / "CesiumMilkTruck.glb")},
+        "camera": {"view": "three_quarter"},
+        "image": {**(size or SIZE), "background": [235, 235, 240, 255], "cull": "material"},
+        "lights": [{"kind": "directional", "direction": [-1.0, -1.5, -1.0]}],
+        "channels": {"color0": {"lighting": True, "material_source": "gltf"}},
+        "registers": {"ambient0": [70, 70, 80, 255]},
+        "texgens": [{"source": "uv0"}, {"source": "color0"}],
+        "textures": [
+            {"material": "baseColor", "filter": "linear"},
+            {"rows": [[[70, 70, 95, 255], [165, 165, 185, 255], [255, 255, 255, 255]]]},
+        ],
+        "stages": [
+            {"preset": "replace", "texgen": 1, "texture": 1},
+            {
+                "texgen": 0,
+                "texture": 0,
+                "raster": "pair0",
+                "color": {"a": "zero", "b": "texture", "c": "prev", "d": "zero"},
+                "alpha": {"a": "zero", "b": "zero", "c": "zero", "d": "konst"},
+                "konst": [0, 0, 0, 255],
+            },
+        ],
+        "accuracy": "reference",
+        "outputs": {"images": ["final"], "vertices": False},
     }
 
 
@@ -84,12 +126,26 @@ def compare(name: str, actual: np.ndarray) -> tuple[bool, str]:
     return ok, why
 
 
+def readme_picture(renderer: Any) -> None:
+    """docs/milk_truck.png, the README's real-model render (hardware accuracy)."""
+    from renderer.images import encode_png
+
+    doc = {**milk_truck({"width": 512, "height": 384}), "accuracy": "hardware"}
+    path = ROOT / "docs" / "milk_truck.png"
+    path.write_bytes(encode_png(render(doc, renderer)))
+    print(f"wrote {path.relative_to(ROOT)} ({renderer.renderer})")
+
+
 def main() -> int:
     from renderer.gl import GLRenderer
     from renderer.images import encode_png
 
     GOLDEN_DIR.mkdir(parents=True, exist_ok=True)
     renderer = GLRenderer()
+    if "--readme" in sys.argv[1:]:
+        readme_picture(renderer)
+        renderer.release()
+        return 0
     for name, doc in golden_scenes().items():
         path = GOLDEN_DIR / f"{name}.png"
         path.write_bytes(encode_png(render(doc, renderer)))

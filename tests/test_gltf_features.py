@@ -1129,3 +1129,13 @@ def test_alpha_blend_is_drawn_last_and_blended(gl: Any) -> None:
     a = 128 / 255
     want = [round(255 * a), round(255 * (1 - a)), 0]
     assert np.abs(img[16, 12][:3].astype(int) - want).max() <= 1
+
+
+def test_draco_present_but_not_required_is_decoded_not_drawn_as_zeros() -> None:
+    pos, nor, idx = _twin_source()
+    stream = _draco_stream(pos, nor, idx)
+    doc = _draco_doc(stream, pos.shape[0], idx.size, required=False)
+    ext = doc["meshes"][0]["primitives"][0]["extensions"]["KHR_draco_mesh_compression"]
+    ext["attributes"] = _draco_ids(stream)
+    m = gltf.from_gltf(doc)
+    np.testing.assert_array_equal(m.positions, pos.astype(np.float64))
