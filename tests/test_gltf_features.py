@@ -1139,3 +1139,31 @@ def test_draco_present_but_not_required_is_decoded_not_drawn_as_zeros() -> None:
     ext["attributes"] = _draco_ids(stream)
     m = gltf.from_gltf(doc)
     np.testing.assert_array_equal(m.positions, pos.astype(np.float64))
+
+
+def test_the_command_line_prints_warnings_and_batch_records_keep_them(tmp_path: Any) -> None:
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from service.batch import discover, render_task
+
+    (tmp_path / "scenes").mkdir()
+    (tmp_path / "scenes" / "model.glb").write_bytes(_animated("LINEAR").glb())
+    scene = {"mesh": {"file": "model.glb"}, "image": {"width": 16, "height": 16}}
+    path = tmp_path / "scenes" / "animated.json"
+    path.write_text(json.dumps(scene))
+    exe = Path(sys.executable).parent / "toonlit"
+    r = subprocess.run(
+        [str(exe), "render", str(path), "--out", str(tmp_path / "out")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 0, r.stderr
+    assert "toonlit: warning: the model has 1 animation(s)" in r.stderr
+    (task,) = discover(tmp_path / "scenes")
+    record = render_task(task, str(tmp_path / "batch"))
+    assert record["status"] == "done"
+    assert any("animation" in w for w in record["warnings"])
