@@ -27,7 +27,7 @@ test: setup lint
 	$(BIN)/python -m pytest
 
 openapi: setup
-	$(BIN)/python -m service.openapi
+	$(BIN)/python -m service.http.openapi
 
 goldens: setup
 	$(BIN)/python -m tests.golden

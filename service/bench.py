@@ -512,7 +512,7 @@ def _load(
 
 def preview_scene_doc() -> dict[str, Any]:
     """The preview page's first request: the demo scene with every image and the dump."""
-    from service.app import DEMO_SCENE
+    from service.http.ops import DEMO_SCENE
 
     doc: dict[str, Any] = json.loads(DEMO_SCENE.read_text())
     doc["outputs"] = {"images": list(shadergen.IMAGES), "vertices": True}

@@ -447,7 +447,7 @@ def test_the_array_dump_writes_the_bytes_of_the_list_dump(gl: GLRenderer, accura
     import orjson
 
     from renderer.gx.evaluate import dump_arrays
-    from service.app import _npz
+    from service.http.answers import _npz
     from service.render import json_bytes
 
     doc = SCENES["example_specular_alpha0"]

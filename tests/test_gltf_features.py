@@ -849,7 +849,7 @@ def test_textures_up_to_the_setting_are_accepted() -> None:
 def client() -> Any:
     from fastapi.testclient import TestClient
 
-    from service.app import create_app
+    from service.http.app import create_app
     from service.settings import Settings
 
     with TestClient(create_app(Settings(max_vertices=200_000, max_triangles=400_000))) as c:

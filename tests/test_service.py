@@ -18,7 +18,7 @@ import pytest
 import yaml
 from fastapi.testclient import TestClient
 
-from service.app import create_app
+from service.http.app import create_app
 from service.settings import Settings
 from tests.conftest import ROOT
 from tests.gltf_builder import TRI, Builder
@@ -700,7 +700,7 @@ def test_a_dead_context_is_recreated() -> None:
 
 
 def test_internal_errors_hide_the_trace(monkeypatch: pytest.MonkeyPatch) -> None:
-    import service.app as app_module
+    import service.http.routes as app_module
 
     def boom(*a: Any, **k: Any) -> Any:
         raise RuntimeError("secret internals /home/x/y.py line 3")
@@ -715,7 +715,7 @@ def test_internal_errors_hide_the_trace(monkeypatch: pytest.MonkeyPatch) -> None
 
 def test_only_the_draw_runs_on_the_gl_thread(monkeypatch: pytest.MonkeyPatch) -> None:
     """Decoding and encoding run in the thread pool, so they overlap other requests' draws."""
-    import service.app as app_module
+    import service.http.routes as app_module
 
     threads: dict[str, list[str]] = {"decode": [], "encode": []}
 
@@ -742,7 +742,7 @@ def test_only_the_draw_runs_on_the_gl_thread(monkeypatch: pytest.MonkeyPatch) ->
 
 
 def test_metrics_text_format() -> None:
-    from service.metrics import Metrics
+    from service.http.metrics import Metrics
 
     m = Metrics()
     m.inc("toonlit_c", "a counter", route="/r", status="200")

@@ -1,10 +1,14 @@
-"""A small Prometheus text-format registry: counters, gauges and histograms with labels."""
+"""Metrics: a small Prometheus text-format registry (counters, gauges and histograms with
+labels) and the middleware that counts and times every request."""
 
 from __future__ import annotations
 
 import threading
+import time
 from collections import defaultdict
 from collections.abc import Callable
+
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 BUCKETS = (0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0)
 
@@ -68,3 +72,41 @@ class Metrics:
         for name, fn in sorted(self.gauges.items()):
             out += [f"# HELP {name} {self.help[name]}", f"# TYPE {name} gauge", f"{name} {fn():g}"]
         return "\n".join(out) + "\n"
+
+
+class MetricsMiddleware:
+    """Counts requests by route and status and times them (pure ASGI: bodies still stream)."""
+
+    def __init__(self, app: ASGIApp, metrics: Metrics) -> None:
+        self.app = app
+        self.metrics = metrics
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        status = {"code": 500}
+        t0 = time.perf_counter()
+
+        async def capture(message: Message) -> None:
+            if message["type"] == "http.response.start":
+                status["code"] = message["status"]
+            await send(message)
+
+        try:
+            await self.app(scope, receive, capture)
+        finally:
+            route = scope.get("route")
+            path = getattr(route, "path", None) or "unmatched"
+            self.metrics.inc(
+                "toonlit_requests_total",
+                "HTTP requests by route and status",
+                route=path,
+                status=str(status["code"]),
+            )
+            self.metrics.observe(
+                "toonlit_request_seconds",
+                "HTTP request latency by route",
+                time.perf_counter() - t0,
+                route=path,
+            )

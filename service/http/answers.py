@@ -1,0 +1,113 @@
+"""Content negotiation and the answers' bytes: PNG, JSON (images as base64, the dump) or zip."""
+
+from __future__ import annotations
+
+import base64
+import io
+import json
+import zipfile
+from typing import Any
+
+import numpy as np
+
+from schemas import scene as doc
+from service.http.errors import Problem
+from service.render import STAGES, RenderResult, json_bytes
+
+ANSWERS = ("image/png", "application/json", "application/zip")
+ZIP_DATE = (1980, 1, 1, 0, 0, 0)  # fixed member dates: same scene, same bytes
+
+
+def choose_answer(accept: str | None) -> str:
+    """The answer's media type from the Accept header; 406 when none is offered."""
+    if not accept or not accept.strip():
+        return "image/png"
+    offers: list[tuple[float, int, str]] = []
+    for order, part in enumerate(accept.split(",")):
+        fields = [f.strip() for f in part.split(";")]
+        media = fields[0].lower()
+        q = 1.0
+        for f in fields[1:]:
+            if f.startswith("q="):
+                try:
+                    q = float(f[2:])
+                except ValueError:
+                    q = 0.0
+        if q <= 0:
+            continue
+        if media in ("*/*", "image/*"):
+            media = "image/png"
+        elif media == "application/*":
+            media = "application/json"
+        if media in ANSWERS:
+            offers.append((-q, order, media))
+    if not offers:
+        raise Problem(
+            406,
+            "Not acceptable",
+            f"Accept {accept!r} offers none of {', '.join(ANSWERS)}",
+            slug="not-acceptable",
+        )
+    return sorted(offers)[0][2]
+
+
+def server_timing(timings: dict[str, float]) -> str:
+    return ", ".join(f"{k};dur={timings.get(k, 0.0):.3f}" for k in STAGES)
+
+
+def _npz(vertices: dict[str, Any]) -> bytes:
+    """The dump's arrays in numpy's .npz format, written with fixed dates (deterministic)."""
+    arrays: dict[str, np.ndarray] = {}
+    for key in ("position_eye", "normal_eye", "color0", "alpha0", "color1", "alpha1"):
+        arrays[key] = np.asarray(vertices[key])
+    for k, st in enumerate(vertices["texcoords"]):
+        arrays[f"texcoords_{k}"] = np.asarray(st, dtype=np.float64).reshape(-1, 2)
+    for k, tx in zip(vertices["texel_texgens"], vertices["texels"], strict=True):
+        arrays[f"texels_{k}"] = np.asarray(tx, dtype=np.int64).reshape(-1, 2)
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+        for name, arr in arrays.items():
+            member = io.BytesIO()
+            np.lib.format.write_array(member, arr, allow_pickle=False)
+            z.writestr(zipfile.ZipInfo(f"{name}.npy", ZIP_DATE), member.getvalue())
+    return buf.getvalue()
+
+
+def zip_answer(result: RenderResult, document: doc.Scene) -> bytes:
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+        for name, png in result.images.items():
+            z.writestr(zipfile.ZipInfo(f"{name}.png", ZIP_DATE), png)
+        if result.vertices is not None:
+            z.writestr(
+                zipfile.ZipInfo("vertices.json", ZIP_DATE),
+                json_bytes(result.vertices),
+            )
+            z.writestr(zipfile.ZipInfo("vertices.npz", ZIP_DATE), _npz(result.vertices))
+        filled = document.model_dump(mode="json", exclude_none=True)
+        z.writestr(zipfile.ZipInfo("scene.json", ZIP_DATE), json.dumps(filled, indent=1))
+        if result.scene.warnings:
+            z.writestr(
+                zipfile.ZipInfo("warnings.json", ZIP_DATE),
+                json.dumps(list(result.scene.warnings), indent=1),
+            )
+    return buf.getvalue()
+
+
+def answer_bytes(result: RenderResult, document: doc.Scene, answer: str) -> bytes:
+    """The body of a render's answer in the media type the client accepted."""
+    if answer == "image/png":
+        return result.images["final"]
+    if answer == "application/zip":
+        return zip_answer(result, document)
+    body = {
+        "images": {k: base64.b64encode(v).decode() for k, v in result.images.items()},
+        "vertices": result.vertices,
+        "shader_key": result.shader_key,
+        "timings_ms": result.timings_ms,
+        "warnings": list(result.scene.warnings),
+    }
+    return json_bytes(body)
+
+
+# ------------------------------------------------------------------------------ middleware

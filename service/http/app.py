@@ -1,0 +1,99 @@
+"""The HTTP service's app factory: settings, the lifespan that owns the render worker and the
+CPU pool, error handlers, middleware, the routers and the published OpenAPI document."""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import os
+from collections.abc import AsyncIterator
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import asynccontextmanager
+
+import numpy as np
+from fastapi import FastAPI
+
+from renderer.images import decode_image, encode_png
+from service.http import errors, ops, routes
+from service.http.metrics import Metrics, MetricsMiddleware
+from service.http.openapi import install_openapi
+from service.settings import Settings, get_settings, unknown_names
+from service.worker import RenderWorker
+
+log = logging.getLogger("toonlit.app")
+
+
+def warm_codecs() -> None:
+    decode_image(encode_png(np.zeros((1, 1, 4), np.uint8)), ("warm-up",))
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    settings = settings or get_settings()
+    # python-multipart logs a warning for every malformed body before raising; the client gets
+    # that message in its 400 problem, and a stream of bad bodies should not flood the log
+    logging.getLogger("python_multipart").setLevel(logging.ERROR)
+    for name in unknown_names():
+        log.warning("ignoring %s: no setting has that name (see README, Settings)", name)
+    metrics = Metrics()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        worker = RenderWorker(settings.queue_size, ubershader=settings.ubershader)
+        app.state.worker = worker
+        # Decoding and encoding beside the GL thread: one thread a core is enough to overlap
+        # the draws, and fewer threads keep fewer malloc arenas resident.
+        app.state.cpu_pool = ThreadPoolExecutor(
+            max_workers=max(2, os.cpu_count() or 2), thread_name_prefix="toonlit-cpu"
+        )
+        worker.start()
+        loop = asyncio.get_running_loop()
+        # OpenImageIO loads its PNG plugin on first use (about 30 ms): pay it at start-up,
+        # beside the GL context's creation, rather than in the first request
+        await loop.run_in_executor(app.state.cpu_pool, warm_codecs)
+        await loop.run_in_executor(None, worker.ready.wait, 30.0)
+        try:
+            yield
+        finally:
+            await loop.run_in_executor(None, worker.stop)
+            app.state.cpu_pool.shutdown(wait=False, cancel_futures=True)
+
+    app = FastAPI(
+        title="toonlit",
+        version="0.1.0",
+        description="Toon-lit rendering of glTF scenes: GX achromatic lighting into ramp textures.",
+        lifespan=lifespan,
+    )
+    app.state.settings = settings
+    app.state.metrics = metrics
+    errors.install(app)
+    app.add_middleware(MetricsMiddleware, metrics=metrics)
+
+    def cache_stat(name: str) -> float:
+        w: RenderWorker | None = getattr(app.state, "worker", None)
+        r = w.renderer if w is not None else None
+        return float(getattr(r.cache.stats, name)) if r is not None else 0.0
+
+    metrics.gauge(
+        "toonlit_program_cache_hits",
+        "program cache hits of the live GL context",
+        lambda: cache_stat("hits"),
+    )
+    metrics.gauge(
+        "toonlit_program_cache_misses",
+        "program cache misses of the live GL context",
+        lambda: cache_stat("misses"),
+    )
+    metrics.gauge(
+        "toonlit_queue_depth",
+        "renders waiting for the GL worker",
+        lambda: float(app.state.worker.depth) if hasattr(app.state, "worker") else 0.0,
+    )
+    metrics.gauge(
+        "toonlit_contexts_created",
+        "GL contexts the worker has created",
+        lambda: float(app.state.worker.contexts_created) if hasattr(app.state, "worker") else 0.0,
+    )
+    app.include_router(routes.router)
+    app.include_router(ops.router)
+    install_openapi(app)
+    return app

@@ -1,0 +1,25 @@
+"""What a route reads from the app, as FastAPI dependencies: the settings, the metrics
+registry, the render worker (all owned by the app and its lifespan)."""
+
+from __future__ import annotations
+
+from fastapi import Request
+
+from service.http.metrics import Metrics
+from service.settings import Settings
+from service.worker import RenderWorker
+
+
+def settings_of(request: Request) -> Settings:
+    settings: Settings = request.app.state.settings
+    return settings
+
+
+def metrics_of(request: Request) -> Metrics:
+    metrics: Metrics = request.app.state.metrics
+    return metrics
+
+
+def worker_of(request: Request) -> RenderWorker:
+    worker: RenderWorker = request.app.state.worker
+    return worker

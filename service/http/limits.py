@@ -1,0 +1,194 @@
+"""Reading a request within the service's limits: media types, the body (refused as it passes
+the limit), multipart parts, image and dump sizes."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+from collections.abc import AsyncGenerator
+from typing import Any
+
+from fastapi import Request
+from starlette.datastructures import UploadFile
+from starlette.formparsers import MultiPartParser
+
+from renderer.gx.evaluate import dump_values
+from renderer.scene import Scene as RenderScene
+from schemas import scene as doc
+from schemas.parse import SceneInvalid, parse_scene
+from service.http.errors import Problem
+from service.settings import Settings
+
+
+async def read_body(request: Request, limit: int) -> bytes:
+    """The body, refused with 413 as soon as it passes the limit (never read whole first)."""
+    length = request.headers.get("content-length")
+    if length is not None and length.isdigit() and int(length) > limit:
+        raise Problem(
+            413,
+            "Body too large",
+            f"the body has {length} bytes; the limit is {limit}",
+            slug="body-too-large",
+        )
+    chunks: list[bytes] = []
+    size = 0
+    async for chunk in request.stream():
+        size += len(chunk)
+        if size > limit:
+            raise Problem(
+                413,
+                "Body too large",
+                f"the body passed the limit of {limit} bytes",
+                slug="body-too-large",
+            )
+        chunks.append(chunk)
+    return b"".join(chunks)
+
+
+async def parse_request(request: Request, settings: Settings) -> tuple[doc.Scene, bytes | None]:
+    """The scene document and, for multipart requests, the uploaded .glb bytes."""
+    data, glb = await read_request(request, settings)
+    # validation of a large document takes a while: keep it off the event loop (it touches
+    # no GL, so any thread will do)
+    return await asyncio.to_thread(parse_scene, data), glb
+
+
+async def read_request(
+    request: Request, settings: Settings
+) -> tuple[bytes | dict[str, Any], bytes | None]:
+    """The scene as sent (JSON bytes, or the multipart scene part's object) and, for multipart
+    requests, the uploaded .glb bytes; validation is the caller's (parse_scene)."""
+    ctype = request.headers.get("content-type", "")
+    media = ctype.split(";")[0].strip().lower()
+    if media not in ("application/json", "multipart/form-data"):
+        raise Problem(
+            415,
+            "Unsupported media type",
+            f"Content-Type {ctype or '(none)'!r}: send application/json or multipart/form-data",
+            slug="unsupported-media-type",
+        )
+    body = await read_body(request, settings.body_limit)
+    if media == "application/json":
+        return body, None
+
+    async def stream() -> AsyncGenerator[bytes, None]:
+        yield body
+
+    parser = MultiPartParser(request.headers, stream(), max_part_size=settings.body_limit)
+    try:
+        form = await parser.parse()
+    except Exception as e:
+        raise Problem(
+            400,
+            "Malformed multipart",
+            f"the multipart body cannot be parsed ({e}): each part must open with '--' and "
+            "the boundary that the Content-Type names, and the body end with that boundary "
+            "and '--'",
+            slug="malformed-multipart",
+        ) from None
+    try:
+        scene_part = form.get("scene")
+        mesh_part = form.get("mesh")
+        if scene_part is None:
+            raise Problem(
+                422,
+                "Invalid request",
+                "multipart needs a 'scene' part (JSON)",
+                [{"loc": ["scene"], "msg": "missing"}],
+                slug="invalid-request",
+            )
+        text = (
+            await scene_part.read() if isinstance(scene_part, UploadFile) else scene_part.encode()
+        )
+        glb = None
+        if isinstance(mesh_part, UploadFile):
+            mtype = (mesh_part.content_type or "").lower()
+            if mtype not in ("model/gltf-binary", "application/octet-stream"):
+                raise Problem(
+                    415,
+                    "Unsupported media type",
+                    f"the mesh part is {mtype or '(untyped)'}; send model/gltf-binary",
+                    [{"loc": ["mesh"], "msg": "expected model/gltf-binary"}],
+                    slug="unsupported-media-type",
+                )
+            glb = await mesh_part.read()
+        elif mesh_part is not None:
+            raise Problem(
+                422,
+                "Invalid request",
+                "the mesh part must be a file (model/gltf-binary)",
+                [{"loc": ["mesh"], "msg": "expected a file part"}],
+                slug="invalid-request",
+            )
+    finally:
+        await form.close()
+    try:
+        data = json.loads(text)
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as e:
+        raise SceneInvalid(
+            [{"loc": ["scene"], "msg": f"not valid JSON: {e}"}], malformed=True
+        ) from None
+    if not isinstance(data, dict):
+        raise SceneInvalid([{"loc": ["scene"], "msg": "the scene must be a JSON object"}])
+    if glb is not None:
+        options = data.get("mesh", {})
+        # the scene's mesh may still carry the loader's options for the uploaded model
+        if isinstance(options, dict) and set(options) <= {"morph_weights"}:
+            data = {**data, "mesh": {**options, "glb": ""}}  # the uploaded part replaces glb
+            return data, glb
+        if "mesh" in data:
+            raise SceneInvalid(
+                [
+                    {
+                        "loc": ["mesh"],
+                        "msg": "the mesh is given twice: in the scene and as the mesh part",
+                    }
+                ]
+            )
+    return data, glb
+
+
+def check_limits(document: doc.Scene, settings: Settings) -> None:
+    pixels = document.image.width * document.image.height
+    if pixels > settings.max_pixels:
+        raise Problem(
+            413,
+            "Image too large",
+            f"image is {document.image.width}x{document.image.height} = {pixels} pixels; the limit is {settings.max_pixels}",
+            [{"loc": ["image"], "msg": f"more than {settings.max_pixels} pixels"}],
+            slug="image-too-large",
+        )
+
+
+def check_dump(scene: RenderScene, settings: Settings) -> None:
+    """Refuse a dump too large to build within the service's memory (the per-vertex lists
+    peaked at about 65 bytes a number: 3.8 GB for a 655k-vertex sphere's detail), before any
+    work is done for it."""
+    if not scene.outputs.vertices:
+        return
+    detail = scene.outputs.vertex_detail
+    values = dump_values(scene, detail=detail)
+    limit = settings.max_dump_values
+    if values <= limit:
+        return
+    n = scene.mesh.vertex_count
+    plain = dump_values(scene, detail=False)
+    field = "vertex_detail" if detail and plain <= limit else "vertices"
+    hint = (
+        f"set outputs.vertex_detail to false ({plain:,} numbers)"
+        if field == "vertex_detail"
+        else "set outputs.vertices to false, or ask for image/png, which carries no dump"
+    )
+    raise Problem(
+        413,
+        "Dump too large",
+        f"the per-vertex dump would hold {values:,} numbers ({n:,} vertices x {values // n}); "
+        f"this service's limit is {limit:,} (TOONLIT_MAX_DUMP_VALUES): {hint}",
+        [
+            {
+                "loc": ["outputs", field],
+                "msg": f"a dump of {values:,} numbers; the limit is {limit:,}",
+            }
+        ],
+        slug="dump-too-large",
+    )

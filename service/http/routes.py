@@ -1,0 +1,236 @@
+"""The render routes: POST /v1/render and POST /v1/shader. Validation and mesh decoding before
+the draw and encoding after it run in the CPU pool; only the draw runs on the GL thread."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import time
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Depends, Request
+from fastapi.responses import JSONResponse, Response
+from starlette.background import BackgroundTask
+
+from renderer import shadergen
+from renderer.gl.draw import Frame
+from renderer.gltf import from_glb
+from renderer.mesh import MeshLimits
+from renderer.scene import Scene as RenderScene
+from schemas import scene as doc
+from schemas.boundary import gltf_options, to_render_scene
+from schemas.parse import parse_scene
+from service import memory
+from service.http.answers import answer_bytes, choose_answer, server_timing
+from service.http.deps import metrics_of, settings_of, worker_of
+from service.http.limits import check_dump, check_limits, parse_request, read_request
+from service.render import RenderResult, finish_render
+from service.settings import Settings
+
+router = APIRouter()
+
+
+def decode_scene(settings: Settings, document: doc.Scene, glb: bytes | None) -> RenderScene:
+    """The renderer's scene, with the uploaded .glb (a multipart part) as its mesh."""
+    limits = MeshLimits(settings.max_vertices, settings.max_triangles)
+    mesh = (
+        from_glb(glb, limits=limits, source="mesh", options=gltf_options(document))
+        if glb is not None
+        else None
+    )
+    return to_render_scene(
+        document, limits=limits, mesh=mesh, max_texture_size=settings.max_texture_size
+    )
+
+
+async def by_deadline(request: Request, deadline: float, awaitable: Any) -> Any:
+    """`awaitable`'s result if it comes by `deadline` (perf_counter seconds), else the
+    render timeout's error."""
+    remaining = max(deadline - time.perf_counter(), 0.0)
+    try:
+        return await asyncio.wait_for(awaitable, remaining)
+    except TimeoutError:
+        timeout = settings_of(request).render_timeout
+        raise TimeoutError(f"the render took longer than the {timeout:g} s timeout") from None
+
+
+async def run_job(request: Request, fn: Any, deadline: float) -> Any:
+    """`fn(renderer)` on the GL thread by `deadline`. Past it the job is abandoned if it
+    has not started, and finishes unseen if it has."""
+    job = worker_of(request).submit(fn)
+    try:
+        return await by_deadline(request, deadline, asyncio.wrap_future(job.future))
+    except TimeoutError:
+        job.abandoned = True
+        raise
+
+
+async def off_loop(request: Request, deadline: float, fn: Any, *args: Any) -> Any:
+    """`fn(*args)` in the CPU pool by `deadline` (past it the thread finishes unseen)."""
+    pool = request.app.state.cpu_pool
+    return await by_deadline(
+        request, deadline, asyncio.get_running_loop().run_in_executor(pool, fn, *args)
+    )
+
+
+@router.post(
+    "/v1/render",
+    summary="Render a scene",
+    responses={
+        200: {
+            "description": "The final image (image/png), everything as JSON, or a zip",
+            "content": {
+                "image/png": {"schema": {"type": "string", "format": "binary"}},
+                "application/json": {"schema": {"$ref": "#/components/schemas/RenderAnswer"}},
+                "application/zip": {"schema": {"type": "string", "format": "binary"}},
+            },
+            "headers": {
+                "Server-Timing": {
+                    "description": "stages: decode, lighting, raster, readback, encode",
+                    "schema": {"type": "string"},
+                }
+            },
+        },
+        **{
+            code: {
+                "description": why,
+                "content": {
+                    "application/problem+json": {"schema": {"$ref": "#/components/schemas/Problem"}}
+                },
+            }
+            for code, why in (
+                (400, "Malformed body"),
+                (406, "Unsupported Accept"),
+                (413, "Too large"),
+                (415, "Wrong media type"),
+                (422, "Invalid scene"),
+                (503, "Busy or timed out"),
+            )
+        },
+    },
+    openapi_extra={
+        "requestBody": {
+            "required": True,
+            "content": {
+                "application/json": {"schema": {"$ref": "#/components/schemas/Scene"}},
+                "multipart/form-data": {
+                    "schema": {
+                        "type": "object",
+                        "required": ["scene"],
+                        "properties": {
+                            "scene": {
+                                "type": "string",
+                                "description": "the scene as JSON; its mesh may be omitted",
+                            },
+                            "mesh": {
+                                "type": "string",
+                                "format": "binary",
+                                "description": "a .glb (model/gltf-binary)",
+                            },
+                        },
+                    }
+                },
+            },
+        }
+    },
+)
+async def render(request: Request, settings: Annotated[Settings, Depends(settings_of)]) -> Response:
+    answer = choose_answer(request.headers.get("accept"))
+    t0 = time.perf_counter()
+    data, glb = await read_request(request, settings)
+
+    def decode() -> tuple[doc.Scene, RenderScene]:
+        """Validation, limits and mesh decoding, in one trip to the CPU pool."""
+        document = parse_scene(data)
+        if answer == "image/png":
+            # the answer holds the final image alone: neither the other images nor the
+            # per-vertex dump are drawn, captured or encoded (the dump cost the README's
+            # knot about 5 of 20 ms)
+            outputs = document.outputs.model_copy(
+                update={"images": ["final"], "vertices": False, "vertex_detail": False}
+            )
+            document = document.model_copy(update={"outputs": outputs})
+        check_limits(document, settings)
+        scene = decode_scene(settings, document, glb)
+        check_dump(scene, settings)
+        return document, scene
+
+    # Only the draw runs on the GL thread: validation and mesh decoding before it and PNG
+    # encoding after it run in the CPU pool, so they overlap other requests' draws. One
+    # timeout covers all three.
+    deadline = time.perf_counter() + settings.render_timeout  # from the body's arrival
+    document, scene = await off_loop(request, deadline, decode)
+    decode_ms = (time.perf_counter() - t0) * 1e3
+    frame: Frame = await run_job(request, lambda renderer: renderer.render(scene), deadline)
+
+    def finish() -> tuple[RenderResult, bytes]:
+        """Encoding and the answer's bytes, in one trip to the CPU pool: a zip of a large
+        dump deflates for a second, which the event loop must not wait out."""
+        result = finish_render(scene, frame, decode_ms)
+        return result, answer_bytes(result, document, answer)
+
+    result, content = await off_loop(request, deadline, finish)
+    for stage, ms in result.timings_ms.items():
+        metrics_of(request).observe(
+            "toonlit_stage_seconds", "render latency by stage", ms / 1e3, stage=stage
+        )
+    headers = {
+        "Server-Timing": server_timing(result.timings_ms),
+        # what was ignored or decided: listed in JSON and zip answers, counted here
+        "Toonlit-Warnings": str(len(scene.warnings)),
+    }
+    if answer == "application/zip":
+        headers["Content-Disposition"] = 'attachment; filename="render.zip"'
+    # after a large render, once the answer is sent, its freed heap goes back to the system
+    pixels = scene.image.width * scene.image.height
+    trim = memory.is_large(pixels, scene.mesh.vertex_count, len(content))
+    return Response(
+        content,
+        media_type=answer,
+        headers=headers,
+        background=BackgroundTask(memory.release_free_memory) if trim else None,
+    )
+
+
+@router.post(
+    "/v1/shader",
+    summary="The scene's shader key and generated GLSL; nothing is rendered",
+    responses={
+        200: {
+            "content": {
+                "application/json": {"schema": {"$ref": "#/components/schemas/ShaderAnswer"}}
+            },
+            "description": "key and GLSL",
+        }
+    },
+    openapi_extra={
+        "requestBody": {
+            "required": True,
+            "content": {"application/json": {"schema": {"$ref": "#/components/schemas/Scene"}}},
+        }
+    },
+)
+async def shader(
+    request: Request, settings: Annotated[Settings, Depends(settings_of)]
+) -> JSONResponse:
+    document, glb = await parse_request(request, settings)
+
+    def job() -> dict[str, Any]:  # generation touches no GL: the GL thread is not needed
+        scene = decode_scene(settings, document, glb)
+        key = shadergen.make_key(scene, uber=settings.ubershader)
+        src = shadergen.generate(key)
+        capture = shadergen.generate(
+            shadergen.make_key(scene, uber=settings.ubershader, capture=True)
+        )
+        return {
+            "shader_key": key.canonical(),
+            "digest": key.digest(),
+            "key": json.loads(key.canonical()),
+            "vertex": src.vertex,
+            "fragment": src.fragment,
+            "capture_vertex": capture.vertex,
+            "varyings": list(capture.varyings),
+        }
+
+    deadline = time.perf_counter() + settings.render_timeout
+    return JSONResponse(await off_loop(request, deadline, job))
