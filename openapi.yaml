@@ -225,7 +225,7 @@ components:
         fov_y:
           default: 45.0
           exclusiveMaximum: 180.0
-          exclusiveMinimum: 0.0
+          minimum: 0.0001
           title: Fov Y
           type: number
         ortho_height:

@@ -232,7 +232,9 @@ class Camera(Model):
     target: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
     up: Vec3 = Field(default_factory=lambda: [0.0, 1.0, 0.0])
     projection: Literal["perspective", "orthographic"] = "perspective"
-    fov_y: Annotated[float, Field(gt=0.0, lt=180.0, allow_inf_nan=False)] = 45.0
+    # from 1e-4 degrees: below, tan(fov_y / 2) underflows towards 0 and the projection has no
+    # finite matrix
+    fov_y: Annotated[float, Field(ge=1e-4, lt=180.0, allow_inf_nan=False)] = 45.0
     ortho_height: Annotated[float, Field(gt=0.0, le=MAX_CAMERA_COORD, allow_inf_nan=False)] = 2.0
     near: Annotated[float, Field(gt=0.0, allow_inf_nan=False)] = 0.1
     far: Annotated[float, Field(gt=0.0, le=MAX_CAMERA_COORD * 10, allow_inf_nan=False)] = 100.0

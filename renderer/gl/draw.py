@@ -299,7 +299,8 @@ class GLRenderer:
         return self._trivial_prog
 
     def _buffer(self, owned: list[Any], data: NDArray[Any], dtype: Any = np.float32) -> Any:
-        buf = self.ctx.buffer(np.ascontiguousarray(data, dtype=dtype).tobytes())
+        with np.errstate(over="ignore"):  # beyond float32 is inf, as the GPU would take it
+            buf = self.ctx.buffer(np.ascontiguousarray(data, dtype=dtype).tobytes())
         owned.append(buf)
         return buf
 

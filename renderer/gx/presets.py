@@ -10,6 +10,15 @@ Vec3 = tuple[float, float, float]
 LARGE = -(2.0**20)  # libogc's far distance on GameCube builds (HW_DOL), gx_semantics.md 3.4
 
 
+def _over(num: float, den: float) -> float:
+    """num / den, infinite where den underflowed to zero: a reference distance of 1e-300 squares
+    to 0 and a cutoff of 1e-7 degrees has 1 - cos = 0. The caller's bound on coefficients then
+    refuses the light by name (a 422), where the division raised (a 500)."""
+    if den == 0.0:
+        return 0.0 if num == 0.0 else math.copysign(math.inf, num)
+    return num / den
+
+
 def spot_coefficients(fn: str, cutoff_deg: float) -> Vec3:
     """(a0, a1, a2) of the angle attenuation. `sharp` follows the console SDK (a0 divided by q);
     libogc's version lacks the /q and has no visible cutoff (gx_semantics.md 3.4)."""
@@ -21,15 +30,15 @@ def spot_coefficients(fn: str, cutoff_deg: float) -> Vec3:
     one = 1.0 - cr
     q = one * one
     if fn == "cos":
-        return (-cr / one, 1.0 / one, 0.0)
+        return (_over(-cr, one), _over(1.0, one), 0.0)
     if fn == "cos2":
-        return (0.0, -cr / one, 1.0 / one)
+        return (0.0, _over(-cr, one), _over(1.0, one))
     if fn == "sharp":
-        return (cr * (cr - 2.0) / q, 2.0 / q, -1.0 / q)
+        return (_over(cr * (cr - 2.0), q), _over(2.0, q), _over(-1.0, q))
     if fn == "ring1":
-        return (-4.0 * cr / q, 4.0 * (1.0 + cr) / q, -4.0 / q)
+        return (_over(-4.0 * cr, q), _over(4.0 * (1.0 + cr), q), _over(-4.0, q))
     if fn == "ring2":
-        return (1.0 - 2.0 * cr * cr / q, 4.0 * cr / q, -2.0 / q)
+        return (1.0 - _over(2.0 * cr * cr, q), _over(4.0 * cr, q), _over(-2.0, q))
     raise ValueError(f"unknown spot function {fn!r}")
 
 
@@ -39,11 +48,11 @@ def distance_coefficients(fn: str, ref_distance: float, ref_brightness: float) -
     if fn == "off":
         return (1.0, 0.0, 0.0)
     if fn == "gentle":
-        return (1.0, (1.0 - b) / (b * r), 0.0)
+        return (1.0, _over(1.0 - b, b * r), 0.0)
     if fn == "medium":
-        return (1.0, 0.5 * (1.0 - b) / (b * r), 0.5 * (1.0 - b) / (b * r * r))
+        return (1.0, _over(0.5 * (1.0 - b), b * r), _over(0.5 * (1.0 - b), b * r * r))
     if fn == "steep":
-        return (1.0, 0.0, (1.0 - b) / (b * r * r))
+        return (1.0, 0.0, _over(1.0 - b, b * r * r))
     raise ValueError(f"unknown distance function {fn!r}")
 
 
