@@ -29,6 +29,15 @@ class Settings(BaseModel):
     body_limit: int = Field(32 * 1024 * 1024, gt=0, description="largest request body, bytes")
     max_vertices: int = Field(2_000_000, gt=0, description="most vertices in a mesh")
     max_triangles: int = Field(4_000_000, gt=0, description="most triangles in a mesh")
+    max_gltf_nodes: int = Field(
+        50_000, gt=0, description="most nodes in a glTF model, checked before any traversal"
+    )
+    max_gltf_primitives: int = Field(
+        20_000,
+        gt=0,
+        description="most primitives a glTF model places (each mesh node's primitives, times "
+        "its instances), checked before any traversal",
+    )
     max_pixels: int = Field(
         4096 * 4096, gt=0, description="most pixels in an image (width x height)"
     )

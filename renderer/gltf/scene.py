@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -19,6 +20,7 @@ from renderer.gltf.container import (
     Resolver,
     as_array,
     as_object,
+    is_index,
     parse_glb,
     whole,
 )
@@ -90,10 +92,16 @@ def from_gltf(
         n = len(g.items("animations"))
         warnings.append(f"the model has {n} animation(s), drawn at rest; `animation` samples one")
     hier = Hierarchy(g, pose)
+    deadline = limits.deadline if limits is not None else None
+    if limits is not None:
+        check_work(g, limits)
     mats = materials.read_materials(g, warnings)
     parts = _Parts(sorted(opts.material_slots))
     at_nodes: dict[int, FileCamera] = {}
-    for node_i, node, world in hier.order():
+    for visited, (node_i, node, world) in enumerate(hier.order()):
+        if deadline is not None and visited % 256 == 0 and time.perf_counter() > deadline:
+            # past the request's deadline nobody waits for this: free the thread
+            raise TimeoutError("loading the model passed the render timeout")
         if "camera" in node and node["camera"] not in at_nodes:
             at_nodes[node["camera"]] = cameras.file_camera(g, node["camera"], world)
         if "mesh" not in node:
@@ -112,6 +120,8 @@ def from_gltf(
         for p, prim in enumerate(as_array(mesh.get("primitives", []), (*mesh_loc, "primitives"))):
             where = (*mesh_loc, "primitives", p)
             prim = as_object(prim, where)
+            if deadline is not None and p % 64 == 63 and time.perf_counter() > deadline:
+                raise TimeoutError("loading the model passed the render timeout")
             mode = whole(prim.get("mode", 4), (*where, "mode"), hi=6)
             geo = primitives.read_primitive(g, prim, where, max_vertices)
             pos, nor = geo.pos, geo.nor
@@ -167,6 +177,46 @@ def from_gltf(
         ),
         limits,
     )
+
+
+def check_work(g: Gltf, limits: MeshLimits) -> None:
+    """Bounds on the traversal, from counts alone, before any of it: the nodes, and the
+    primitives that would be placed (each mesh node's primitives, times its instances)."""
+    from renderer.gltf.nodes import INSTANCING
+
+    nodes = g.items("nodes")
+    if len(nodes) > limits.max_nodes:
+        raise LimitError(
+            ("mesh",),
+            f"has {len(nodes):,} glTF nodes; the limit is {limits.max_nodes:,} "
+            "(TOONLIT_MAX_GLTF_NODES)",
+        )
+    meshes = g.items("meshes")
+    placed = 0
+    for node in nodes:
+        if not isinstance(node, dict) or not is_index(node.get("mesh"), len(meshes)):
+            continue  # a broken reference is named where the traversal meets it
+        mesh = meshes[node["mesh"]]
+        prims = mesh.get("primitives") if isinstance(mesh, dict) else None
+        copies = 1
+        ext = node.get("extensions")
+        inst = ext.get(INSTANCING) if isinstance(ext, dict) else None
+        attrs = inst.get("attributes") if isinstance(inst, dict) else None
+        if isinstance(attrs, dict) and attrs:
+            counts = [
+                g.items("accessors")[a].get("count", 0)
+                for a in attrs.values()
+                if is_index(a, len(g.items("accessors")))
+                and isinstance(g.items("accessors")[a], dict)
+            ]
+            copies = max((c for c in counts if isinstance(c, int)), default=1)
+        placed += (len(prims) if isinstance(prims, list) else 0) * max(copies, 1)
+        if placed > limits.max_primitives:
+            raise LimitError(
+                ("mesh",),
+                f"places more than {limits.max_primitives:,} primitives (each mesh node's "
+                "primitives, times its instances); the limit is TOONLIT_MAX_GLTF_PRIMITIVES",
+            )
 
 
 class _Parts:

@@ -40,10 +40,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         worker = RenderWorker(settings.queue_size, ubershader=settings.ubershader)
         app.state.worker = worker
-        # Decoding and encoding beside the GL thread: one thread a core is enough to overlap
-        # the draws, and fewer threads keep fewer malloc arenas resident.
+        # Decoding and encoding beside the GL thread: one thread a core overlaps the draws,
+        # and fewer threads keep fewer malloc arenas resident; but at least four, so that two
+        # slow uploads (a model within the limits may take seconds to place) leave threads
+        # for the small renders behind them
         app.state.cpu_pool = ThreadPoolExecutor(
-            max_workers=max(2, os.cpu_count() or 2), thread_name_prefix="toonlit-cpu"
+            max_workers=max(4, os.cpu_count() or 2), thread_name_prefix="toonlit-cpu"
         )
         worker.start()
         loop = asyncio.get_running_loop()

@@ -30,9 +30,18 @@ from service.settings import Settings
 router = APIRouter()
 
 
-def decode_scene(settings: Settings, document: doc.Scene, glb: bytes | None) -> RenderScene:
-    """The renderer's scene, with the uploaded .glb (a multipart part) as its mesh."""
-    limits = MeshLimits(settings.max_vertices, settings.max_triangles)
+def decode_scene(
+    settings: Settings, document: doc.Scene, glb: bytes | None, deadline: float | None = None
+) -> RenderScene:
+    """The renderer's scene, with the uploaded .glb (a multipart part) as its mesh. Loading
+    stops at `deadline` (perf_counter seconds), freeing its thread for other requests."""
+    limits = MeshLimits(
+        settings.max_vertices,
+        settings.max_triangles,
+        max_nodes=settings.max_gltf_nodes,
+        max_primitives=settings.max_gltf_primitives,
+        deadline=deadline,
+    )
     mesh = (
         from_glb(glb, limits=limits, source="mesh", options=gltf_options(document))
         if glb is not None
@@ -151,7 +160,7 @@ async def render(request: Request, settings: Annotated[Settings, Depends(setting
             )
             document = document.model_copy(update={"outputs": outputs})
         check_limits(document, settings)
-        scene = decode_scene(settings, document, glb)
+        scene = decode_scene(settings, document, glb, deadline)
         check_dump(scene, settings)
         return document, scene
 
@@ -216,7 +225,7 @@ async def shader(
     document, glb = await parse_request(request, settings)
 
     def job() -> dict[str, Any]:  # generation touches no GL: the GL thread is not needed
-        scene = decode_scene(settings, document, glb)
+        scene = decode_scene(settings, document, glb, deadline)
         key = shadergen.make_key(scene, uber=settings.ubershader)
         src = shadergen.generate(key)
         capture = shadergen.generate(
