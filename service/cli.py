@@ -55,12 +55,18 @@ def cmd_render(args: argparse.Namespace) -> int:
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
-    import uvicorn
-
     from service.http.app import create_app
+    from service.http.server import serve
+    from service.settings import get_settings
 
-    uvicorn.run(create_app(), host=args.host, port=args.port, log_level=args.log_level)
-    return 0
+    settings = get_settings()
+    return serve(
+        create_app(settings),
+        host=args.host,
+        port=args.port,
+        log_level=args.log_level,
+        settings=settings,
+    )
 
 
 def cmd_batch(args: argparse.Namespace) -> int:

@@ -54,6 +54,20 @@ class Settings(BaseModel):
         description="largest texture image side, pixels (PNG, JPEG, WebP; a mesh's own images "
         "too): one 4096x4096 image holds 64 MiB decoded",
     )
+    header_timeout: float = Field(
+        10.0, gt=0, description="seconds a request's headers may take to arrive before a 408"
+    )
+    body_timeout: float = Field(
+        30.0, gt=0, description="seconds a request's body may take to arrive before a 408"
+    )
+    keep_alive_timeout: float = Field(
+        5.0, ge=1, description="seconds an idle kept-alive connection stays open"
+    )
+    shutdown_grace: float = Field(
+        10.0,
+        ge=0,
+        description="seconds a SIGTERM waits for requests in flight before abandoning them",
+    )
     render_timeout: float = Field(60.0, gt=0, description="seconds a render may take before 503")
     queue_size: int = Field(32, gt=0, description="renders waiting for the worker before 503")
     ubershader: bool = Field(

@@ -131,3 +131,204 @@ def test_a_million_empty_nodes_is_a_413_at_once(live_server: str) -> None:
     status = _post_glb(live_server, _empty_nodes(1_000_000), {"image": {"width": 8, "height": 8}})
     assert status == 413
     assert time.perf_counter() - t0 < 10  # parsing 12 MB of JSON, not a minute of walking
+
+
+# ------------------------------------------------------------------ sockets, timeouts, signals
+
+
+class Serve:
+    """A `toonlit serve` of its own, with settings in its environment."""
+
+    def __init__(self, tmp_path: Any, **env: str) -> None:
+        import os
+        import subprocess
+
+        from service.readiness import free_port, wait_ready
+        from tests.conftest import ROOT, TOONLIT
+
+        self.port = free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        self.log_path = tmp_path / f"serve-{self.port}.log"
+        self.log = self.log_path.open("wb")
+        self.proc = subprocess.Popen(
+            [TOONLIT, "serve", "--host", "127.0.0.1", "--port", str(self.port)],
+            cwd=ROOT,
+            stdout=self.log,
+            stderr=subprocess.STDOUT,
+            env={**os.environ, **{f"TOONLIT_{k.upper()}": v for k, v in env.items()}},
+        )
+        if wait_ready(self.url, self.proc, timeout=60) is None:
+            pytest.fail(f"toonlit serve did not start: {self.log_path.read_text()}")
+
+    def connect(self) -> Any:
+        import socket
+
+        return socket.create_connection(("127.0.0.1", self.port), timeout=30)
+
+    def metrics(self) -> str:
+        with urllib.request.urlopen(self.url + "/metrics", timeout=10) as r:
+            return str(r.read().decode())
+
+    def stop(self) -> int:
+        import signal
+
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+        try:
+            return int(self.proc.wait(60))
+        finally:
+            self.log.close()
+
+
+@pytest.fixture
+def serve(tmp_path: Any) -> Any:
+    made: list[Serve] = []
+
+    def start(**env: str) -> Serve:
+        made.append(Serve(tmp_path, **env))
+        return made[-1]
+
+    yield start
+    for s in made:
+        if s.proc.poll() is None:
+            s.proc.kill()
+            s.proc.wait(20)
+        s.log.close()
+
+
+def _closed(sock: Any, within: float) -> tuple[bool, bytes]:
+    """Whether the peer closes the socket within `within` seconds, and what it sent."""
+    sock.settimeout(within)
+    got = b""
+    try:
+        while True:
+            data = sock.recv(65536)
+            if not data:
+                return True, got
+            got += data
+    except TimeoutError:
+        return False, got
+    except ConnectionResetError:
+        return True, got
+
+
+def test_urllib_reads_its_413(serve: Any) -> None:
+    s = serve(body_limit=str(1 << 20))
+    req = urllib.request.Request(
+        s.url + "/v1/render",
+        data=b"{" + b" " * (5 << 20) + b"}",
+        headers={"Content-Type": "application/json"},
+        method="POST",
+    )
+    with pytest.raises(urllib.error.HTTPError) as exc:
+        urllib.request.urlopen(req, timeout=30)
+    assert exc.value.code == 413
+    assert json.loads(exc.value.read())["title"] == "Body too large"
+    assert s.stop() == 0
+
+
+def test_slow_headers_get_a_408_and_the_connection_closes(serve: Any) -> None:
+    s = serve(header_timeout="1")
+    socks = [s.connect() for _ in range(20)]
+    for k, sock in enumerate(socks):
+        sock.sendall(b"POST /v1/render HTTP/1.1\r\nHost: x\r\n" if k % 2 else b"GE")
+    t0 = time.perf_counter()
+    results = [_closed(sock, 5.0) for sock in socks]
+    assert all(closed for closed, _ in results)
+    assert time.perf_counter() - t0 < 5
+    for sock in socks:
+        sock.close()
+    assert all(b"408 Request Timeout" in got for _, got in results), results
+    with s.connect() as idle:  # a connection that never sends a byte
+        closed, _ = _closed(idle, 4.0)
+    assert closed
+
+
+def test_a_stalled_body_gets_a_408(serve: Any) -> None:
+    s = serve(body_timeout="1")
+    sock = s.connect()
+    sock.sendall(
+        b"POST /v1/render HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+        b'Content-Length: 1000\r\n\r\n{"mesh":'
+    )
+    closed, got = _closed(sock, 6.0)
+    sock.close()
+    assert b"HTTP/1.1 408" in got and b"TOONLIT_BODY_TIMEOUT" in got
+    assert closed
+
+
+def test_keep_alive_is_re_armed_after_an_early_413(serve: Any) -> None:
+    s = serve(body_limit="1000", keep_alive_timeout="1")
+    sock = s.connect()
+    body = b"x" * 5000
+    sock.sendall(
+        b"POST /v1/render HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+        + f"Content-Length: {len(body)}\r\n\r\n".encode()
+        + body
+    )
+    closed, got = _closed(sock, 5.0)
+    sock.close()
+    assert got.startswith(b"HTTP/1.1 413")
+    assert closed  # the idle connection went after the keep-alive timeout
+
+
+def test_a_refused_body_that_stops_coming_is_answered_and_closed(serve: Any) -> None:
+    s = serve(body_limit="1000", keep_alive_timeout="1")
+    sock = s.connect()
+    sock.sendall(
+        b"POST /v1/render HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+        b"Content-Length: 5000\r\n\r\n" + b"x" * 10
+    )
+    closed, got = _closed(sock, 10.0)  # the drain gives up after 5 s
+    sock.close()
+    assert got.startswith(b"HTTP/1.1 413") and closed
+
+
+def test_a_client_abort_is_a_499_not_a_500(serve: Any) -> None:
+    s = serve()
+    sock = s.connect()
+    sock.sendall(
+        b"POST /v1/render HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+        b'Content-Length: 100000\r\n\r\n{"mesh": '
+    )
+    time.sleep(0.3)
+    sock.close()
+    time.sleep(0.5)
+    text = s.metrics()
+    assert 'status="499"' in text
+    assert 'status="500"' not in text
+    assert s.stop() == 0
+    log = s.log_path.read_text()
+    assert "internal error" not in log and "Traceback" not in log
+
+
+def test_sigterm_drains_a_trickling_client_and_exits_0(serve: Any) -> None:
+    import signal
+
+    s = serve(shutdown_grace="2", body_timeout="60")
+    sock = s.connect()
+    sock.sendall(
+        b"POST /v1/render HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+        b"Content-Length: 100000\r\n\r\n{"
+    )
+    time.sleep(0.3)
+    t0 = time.perf_counter()
+    s.proc.send_signal(signal.SIGTERM)
+    stop = threading.Event()
+
+    def trickle() -> None:
+        while not stop.is_set():
+            try:
+                sock.sendall(b" ")
+            except OSError:
+                return
+            time.sleep(0.2)
+
+    threading.Thread(target=trickle, daemon=True).start()
+    try:
+        code = s.proc.wait(30)
+    finally:
+        stop.set()
+        sock.close()
+    assert code == 0
+    assert time.perf_counter() - t0 < 10  # the 2 s grace, then the in-flight request is dropped

@@ -8,8 +8,9 @@ from typing import Any
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse
+from fastapi.responses import JSONResponse, Response
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.requests import ClientDisconnect
 
 from renderer.errors import LimitError, SceneError
 from renderer.gl.context import GLUnavailable
@@ -128,7 +129,18 @@ def to_problem(exc: BaseException, *, retry_after: int = 1) -> Problem:
     )
 
 
+CLIENT_CLOSED = 499  # nginx's "client closed request": the client left; nobody reads the answer
+
+
 def install(app: FastAPI) -> None:
+    @app.exception_handler(ClientDisconnect)
+    async def _gone(request: Request, exc: ClientDisconnect) -> Response:
+        # the client's choice, not the service's fault: one line at info, its own status in
+        # the metrics, never "internal error" with a trace
+        client = request.client.host if request.client else "a client"
+        log.info("%s closed the connection before its request was read", client)
+        return Response(status_code=CLIENT_CLOSED)
+
     @app.exception_handler(Problem)
     async def _problem(request: Request, exc: Problem) -> JSONResponse:
         return problem_response(exc)

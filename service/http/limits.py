@@ -19,30 +19,66 @@ from schemas.parse import SceneInvalid, parse_scene
 from service.http.errors import Problem
 from service.settings import Settings
 
+# past the limit, how much more of a body is read and thrown away, and for how long, so that
+# the client reads its 413 (a server that closes with unread bytes makes the kernel reset the
+# connection, and Python's urllib then sees "Connection reset by peer" instead of the answer)
+DRAIN_BYTES = 64 << 20
+DRAIN_SECONDS = 5.0
 
-async def read_body(request: Request, limit: int) -> bytes:
-    """The body, refused with 413 as soon as it passes the limit (never read whole first)."""
+
+async def read_body(request: Request, limit: int, timeout: float = 30.0) -> bytes:
+    """The body, refused with 413 as soon as it passes the limit (never read whole first) and
+    with 408 when it has not arrived within `timeout` seconds."""
     length = request.headers.get("content-length")
-    if length is not None and length.isdigit() and int(length) > limit:
-        raise Problem(
-            413,
-            "Body too large",
-            f"the body has {length} bytes; the limit is {limit}",
-            slug="body-too-large",
-        )
+    declared = int(length) if length is not None and length.isdigit() else None
+    if declared is not None and declared > limit:
+        drained = await _drain(request, declared)
+        raise _too_large(f"the body has {declared} bytes; the limit is {limit}", drained)
     chunks: list[bytes] = []
     size = 0
-    async for chunk in request.stream():
-        size += len(chunk)
-        if size > limit:
-            raise Problem(
-                413,
-                "Body too large",
-                f"the body passed the limit of {limit} bytes",
-                slug="body-too-large",
-            )
-        chunks.append(chunk)
+    try:
+        async with asyncio.timeout(timeout):
+            async for chunk in request.stream():
+                size += len(chunk)
+                if size > limit:
+                    break
+                chunks.append(chunk)
+    except TimeoutError:
+        raise Problem(
+            408,
+            "Request timeout",
+            f"the body did not arrive within {timeout:g} s (TOONLIT_BODY_TIMEOUT)",
+            headers={"Connection": "close"},
+            slug="request-timeout",
+        ) from None
+    if size > limit:
+        drained = await _drain(request, declared)
+        raise _too_large(f"the body passed the limit of {limit} bytes", drained)
     return b"".join(chunks)
+
+
+def _too_large(detail: str, drained: bool) -> Problem:
+    # a body read to its end leaves the connection reusable (and its keep-alive timer armed);
+    # one that was not is closed after the answer
+    headers = {} if drained else {"Connection": "close"}
+    return Problem(413, "Body too large", detail, headers=headers, slug="body-too-large")
+
+
+async def _drain(request: Request, declared: int | None) -> bool:
+    """Reads and drops what is left of a refused body, up to DRAIN_BYTES and DRAIN_SECONDS;
+    whether it reached the body's end."""
+    if declared is not None and declared > DRAIN_BYTES:
+        return False  # too much to read for nothing: close instead
+    drained = 0
+    try:
+        async with asyncio.timeout(DRAIN_SECONDS):
+            async for chunk in request.stream():
+                drained += len(chunk)
+                if drained > DRAIN_BYTES:
+                    return False
+    except (TimeoutError, RuntimeError):  # RuntimeError: the stream was consumed already
+        return False
+    return True
 
 
 async def parse_request(request: Request, settings: Settings) -> tuple[doc.Scene, bytes | None]:
@@ -67,7 +103,7 @@ async def read_request(
             f"Content-Type {ctype or '(none)'!r}: send application/json or multipart/form-data",
             slug="unsupported-media-type",
         )
-    body = await read_body(request, settings.body_limit)
+    body = await read_body(request, settings.body_limit, settings.body_timeout)
     if media == "application/json":
         return body, None
 
