@@ -55,7 +55,9 @@ def decode_image(
         config.attribute("oiio:UnassociatedAlpha", 1)
         inp = oiio.ImageInput.open(str(path), config)
         if inp is None:
-            raise SceneError(loc, f"cannot be decoded: {oiio.geterror() or 'unknown error'}")
+            oiio.geterror()  # cleared: it names the temporary file and the codec's own words
+            kind = {".png": "PNG", ".jpg": "JPEG", ".webp": "WebP"}[suffix]
+            raise SceneError(loc, f"cannot be decoded as {kind} (malformed or truncated)")
         try:
             spec = inp.spec()
             if spec.width > max_size or spec.height > max_size:

@@ -6,8 +6,9 @@ from __future__ import annotations
 import os
 from collections.abc import Mapping
 from functools import lru_cache
+from pathlib import Path
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from renderer.envflags import EnvError, env_flag, parse_flag
 from renderer.gl.context import JIT_OPTIMISE_ENV
@@ -73,6 +74,43 @@ class Settings(BaseModel):
     ubershader: bool = Field(
         False, description="render with the ubershader (a baseline, never the default)"
     )
+    api_keys: str = Field(
+        "",
+        description="API keys, comma-separated; set, every route but the probes and the "
+        "page needs Authorization: Bearer <key>",
+    )
+    api_key_file: str = Field("", description="a file of API keys, one a line (# comments)")
+    metrics_require_key: bool = Field(True, description="with API keys set, /metrics needs one")
+    rate_limit: str = Field(
+        "",
+        description="requests to /v1/ per API key (or address without keys), in the limits "
+        "library's notation, e.g. 120/minute; empty: no limit",
+    )
+    cors_origins: str = Field(
+        "",
+        description="origins, comma-separated, whose browsers may call the API; empty: the "
+        "service's own origin only. Other origins' POSTs are refused (403), forms included",
+    )
+    docs: bool = Field(False, description="serve Swagger UI at /docs (it loads from a CDN)")
+
+    @field_validator("rate_limit")
+    @classmethod
+    def _limit(cls, v: str) -> str:
+        if v:
+            from limits import parse
+
+            try:
+                parse(v)
+            except ValueError:
+                raise ValueError(f"{v!r} is not a rate such as 120/minute") from None
+        return v
+
+    @field_validator("api_key_file")
+    @classmethod
+    def _key_file(cls, v: str) -> str:
+        if v and not Path(v).is_file():
+            raise ValueError(f"{v} is not a readable file")
+        return v
 
     @classmethod
     def from_env(cls, environ: Mapping[str, str] | None = None) -> Settings:

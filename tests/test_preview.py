@@ -48,7 +48,9 @@ def browser() -> Iterator[Any]:
 
 @pytest.fixture
 def page(browser: Any, live_server: str) -> Iterator[Any]:
-    pg = browser.new_page(viewport={"width": 1400, "height": 1000})
+    # the tests' own predicates are evaluated in the page, which its Content-Security-Policy
+    # forbids (no eval): they bypass it; test_the_page_works_under_its_own_csp does not
+    pg = browser.new_page(viewport={"width": 1400, "height": 1000}, bypass_csp=True)
     errors: list[str] = []
     pg.on("pageerror", lambda e: errors.append(str(e)))
     pg.goto(live_server + "/")
@@ -71,6 +73,25 @@ def wait_rendered(pg: Any, after: int) -> int:
 def final_pixels(pg: Any) -> np.ndarray:
     b64 = pg.evaluate("window.toonlit.state.lastImages.final")
     return decode_image(base64.b64decode(b64), ("final",), max_size=4096)
+
+
+def test_the_page_works_under_its_own_csp(browser: Any, live_server: str) -> None:
+    pg = browser.new_page(viewport={"width": 1400, "height": 1000})
+    blocked: list[str] = []
+    pg.on(
+        "console",
+        lambda m: blocked.append(m.text) if "Content Security Policy" in m.text else None,
+    )
+    errors: list[str] = []
+    pg.on("pageerror", lambda e: errors.append(str(e)))
+    response = pg.goto(live_server + "/")
+    assert response is not None
+    assert "frame-ancestors 'none'" in response.headers["content-security-policy"]
+    pg.wait_for_selector("body[data-rendered]:not([data-rendering])", timeout=60_000)
+    pg.wait_for_selector("#timings .fill", timeout=60_000)  # a bar sized through the CSSOM
+    assert pg.get_attribute("#final", "src").startswith("data:image/png;base64,")
+    pg.close()
+    assert blocked == [] and errors == [], (blocked, errors)
 
 
 def test_page_loads_with_the_demo_scene_rendered(page: Any, live_server: str) -> None:

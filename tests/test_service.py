@@ -205,7 +205,7 @@ def test_health_readiness_metrics(client: TestClient) -> None:
     assert 'toonlit_requests_total{route="/v1/render",status="200"}' in text
     assert 'toonlit_stage_seconds_bucket{le="+Inf",stage="raster"}' in text
     assert "toonlit_program_cache_hits" in text and "toonlit_program_cache_misses" in text
-    assert "toonlit_queue_depth 0" in text
+    assert "toonlit_queue_depth 0.0" in text
 
 
 # ---- bad input ------------------------------------------------------------------------------
@@ -745,14 +745,17 @@ def test_metrics_text_format() -> None:
     from service.http.metrics import Metrics
 
     m = Metrics()
-    m.inc("toonlit_c", "a counter", route="/r", status="200")
-    m.observe("toonlit_h", "a histogram", 0.003, stage="raster")
+    m.requests.labels(route="/r", status="200").inc()
+    m.stage_seconds.labels(stage="raster").observe(0.003)
     m.gauge("toonlit_g", "a gauge", lambda: 4.0)
-    text = m.render()
-    assert 'toonlit_c{route="/r",status="200"} 1' in text
-    assert 'toonlit_h_bucket{le="0.0025",stage="raster"} 0' in text
-    assert 'toonlit_h_bucket{le="0.005",stage="raster"} 1' in text
-    assert 'toonlit_h_count{stage="raster"} 1' in text and "toonlit_g 4" in text
+    text = m.render().decode()
+    assert 'toonlit_requests_total{route="/r",status="200"} 1.0' in text
+    assert 'toonlit_stage_seconds_bucket{le="0.0025",stage="raster"} 0.0' in text
+    assert 'toonlit_stage_seconds_bucket{le="0.005",stage="raster"} 1.0' in text
+    assert 'toonlit_stage_seconds_count{stage="raster"} 1.0' in text and "toonlit_g 4.0" in text
+    assert "_created" not in text
+    # a second app's registry is its own: the names do not clash
+    Metrics().requests.labels(route="/r", status="200").inc()
 
 
 def test_zip_scene_json_round_trips(client: TestClient) -> None:

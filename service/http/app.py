@@ -12,11 +12,13 @@ from contextlib import asynccontextmanager
 
 import numpy as np
 from fastapi import FastAPI
+from starlette.middleware.cors import CORSMiddleware
 
 from renderer.images import decode_image, encode_png
 from service.http import errors, ops, routes
 from service.http.metrics import Metrics, MetricsMiddleware
 from service.http.openapi import install_openapi
+from service.http.security import SecurityMiddleware
 from service.settings import Settings, get_settings, unknown_names
 from service.worker import RenderWorker
 
@@ -64,10 +66,25 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         version="0.1.0",
         description="Toon-lit rendering of glTF scenes: GX achromatic lighting into ramp textures.",
         lifespan=lifespan,
+        # Swagger UI loads its scripts from a CDN: off unless asked for (openapi.json stays)
+        docs_url="/docs" if settings.docs else None,
+        redoc_url=None,
     )
     app.state.settings = settings
     app.state.metrics = metrics
     errors.install(app)
+    # outermost last: metrics see every answer, CORS answers allowed origins' preflights,
+    # then keys, rate and origin checks, then the routes
+    app.add_middleware(SecurityMiddleware, settings=settings)
+    origins = [o.strip() for o in settings.cors_origins.split(",") if o.strip()]
+    if origins:
+        app.add_middleware(
+            CORSMiddleware,
+            allow_origins=origins,
+            allow_methods=["GET", "POST"],
+            allow_headers=["Authorization", "Content-Type", "Accept"],
+            expose_headers=["Server-Timing", "Toonlit-Warnings", "Retry-After"],
+        )
     app.add_middleware(MetricsMiddleware, metrics=metrics)
 
     def cache_stat(name: str) -> float:

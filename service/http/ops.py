@@ -9,6 +9,7 @@ from typing import Any
 
 from fastapi import APIRouter, Request
 from fastapi.responses import FileResponse, JSONResponse, PlainTextResponse
+from prometheus_client import CONTENT_TYPE_LATEST
 
 from renderer.gl.context import jit_mode
 from schemas import scene as doc
@@ -51,8 +52,7 @@ async def readyz(request: Request) -> JSONResponse:
 
 @router.get("/metrics", summary="Prometheus metrics", response_class=PlainTextResponse)
 async def metrics_route(request: Request) -> PlainTextResponse:
-    text = metrics_of(request).render()
-    return PlainTextResponse(text, media_type="text/plain; version=0.0.4")
+    return PlainTextResponse(metrics_of(request).render(), media_type=CONTENT_TYPE_LATEST)
 
 
 @router.get("/v1/demo-scene", summary="The demo scene the preview page starts from")

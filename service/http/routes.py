@@ -180,9 +180,7 @@ async def render(request: Request, settings: Annotated[Settings, Depends(setting
 
     result, content = await off_loop(request, deadline, finish)
     for stage, ms in result.timings_ms.items():
-        metrics_of(request).observe(
-            "toonlit_stage_seconds", "render latency by stage", ms / 1e3, stage=stage
-        )
+        metrics_of(request).stage_seconds.labels(stage=stage).observe(ms / 1e3)
     headers = {
         "Server-Timing": server_timing(result.timings_ms),
         # what was ignored or decided: listed in JSON and zip answers, counted here

@@ -77,6 +77,8 @@ function el(tag, attrs = {}, ...children) {
   for (const [k, v] of Object.entries(attrs)) {
     if (k === "on") for (const [ev, fn] of Object.entries(v)) e.addEventListener(ev, fn);
     else if (k === "text") e.textContent = v;
+    // through the CSSOM: the page's Content-Security-Policy refuses style attributes
+    else if (k === "style") Object.assign(e.style, v);
     else if (v !== undefined && v !== null && v !== false) e.setAttribute(k, v === true ? "" : v);
   }
   for (const c of children) if (c !== null && c !== undefined) e.append(c);
@@ -594,7 +596,7 @@ function showTimings(header) {
   const max = Math.max(1, ...stages.map((s) => s[1]));
   for (const [name, ms] of stages) {
     box.append(el("div", { class: "bar" }, el("span", { class: "name", text: name }),
-      el("span", { class: "fill", style: `width:${(100 * ms) / max}%` }), el("span", { class: "ms", text: ms.toFixed(2) })));
+      el("span", { class: "fill", style: { width: `${(100 * ms) / max}%` } }), el("span", { class: "ms", text: ms.toFixed(2) })));
   }
 }
 
