@@ -332,3 +332,27 @@ def test_sigterm_drains_a_trickling_client_and_exits_0(serve: Any) -> None:
         sock.close()
     assert code == 0
     assert time.perf_counter() - t0 < 10  # the 2 s grace, then the in-flight request is dropped
+
+
+def test_json_access_log_lines_carry_the_request_id(serve: Any) -> None:
+    s = serve()
+    for given in ("job-42.frame:7", "not a plain token!"):
+        req = urllib.request.Request(
+            s.url + "/v1/render",
+            data=json.dumps(
+                {"mesh": {"builtin": "cube"}, "image": {"width": 8, "height": 8}}
+            ).encode(),
+            headers={"Content-Type": "application/json", "X-Request-ID": given},
+            method="POST",
+        )
+        with urllib.request.urlopen(req, timeout=30) as r:
+            echoed = r.headers["X-Request-ID"]
+        if given == "job-42.frame:7":
+            assert echoed == given
+        else:
+            assert echoed != given and len(echoed) == 32  # a fresh id in place of junk
+    assert s.stop() == 0
+    lines = [json.loads(x) for x in s.log_path.read_text().splitlines() if x.startswith("{")]
+    renders = [x for x in lines if x["path"] == "/v1/render"]
+    assert len(renders) == 2 and renders[0]["request_id"] == "job-42.frame:7"
+    assert all(x["status"] == 200 and x["method"] == "POST" and x["ms"] > 0 for x in renders)

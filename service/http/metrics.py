@@ -3,8 +3,13 @@ middleware that counts and times every request."""
 
 from __future__ import annotations
 
+import json
+import logging
+import re
 import time
+import uuid
 from collections.abc import Callable
+from datetime import UTC, datetime
 
 import prometheus_client
 from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram, generate_latest
@@ -48,8 +53,14 @@ class Metrics:
         return generate_latest(self.registry)
 
 
+_REQUEST_ID = re.compile(r"[A-Za-z0-9._:-]{1,128}")
+access_log = logging.getLogger("toonlit.access")
+
+
 class MetricsMiddleware:
-    """Counts requests by route and status and times them (pure ASGI: bodies still stream)."""
+    """Counts requests by route and status and times them, gives each request an id (the
+    client's X-Request-ID when it is a plain token, else a new one; echoed on the answer) and
+    writes one JSON access-log line a request (pure ASGI: bodies still stream)."""
 
     def __init__(self, app: ASGIApp, metrics: Metrics) -> None:
         self.app = app
@@ -61,10 +72,17 @@ class MetricsMiddleware:
             return
         status = {"code": 500}
         t0 = time.perf_counter()
+        given = dict(scope["headers"]).get(b"x-request-id", b"").decode("latin-1")
+        request_id = given if _REQUEST_ID.fullmatch(given) else uuid.uuid4().hex
+        scope.setdefault("state", {})["request_id"] = request_id
 
         async def capture(message: Message) -> None:
             if message["type"] == "http.response.start":
                 status["code"] = message["status"]
+                message["headers"] = [
+                    *message.get("headers", []),
+                    (b"x-request-id", request_id.encode()),
+                ]
             await send(message)
 
         try:
@@ -72,5 +90,22 @@ class MetricsMiddleware:
         finally:
             route = scope.get("route")
             path = getattr(route, "path", None) or "unmatched"
+            seconds = time.perf_counter() - t0
             self.metrics.requests.labels(route=path, status=str(status["code"])).inc()
-            self.metrics.request_seconds.labels(route=path).observe(time.perf_counter() - t0)
+            self.metrics.request_seconds.labels(route=path).observe(seconds)
+            if access_log.isEnabledFor(logging.INFO):
+                client = scope.get("client")
+                access_log.info(
+                    json.dumps(
+                        {
+                            "time": datetime.now(UTC).isoformat(timespec="milliseconds"),
+                            "request_id": request_id,
+                            "method": scope.get("method"),
+                            "path": scope.get("path"),
+                            "route": path,
+                            "status": status["code"],
+                            "ms": round(seconds * 1e3, 3),
+                            "client": client[0] if client else None,
+                        }
+                    )
+                )

@@ -106,12 +106,21 @@ class CleanExitServer(uvicorn.Server):
 
 def serve(app: Any, *, host: str, port: int, log_level: str, settings: Settings) -> int:
     GuardedHttpToolsProtocol.header_timeout = settings.header_timeout
+    # one JSON line a request from toonlit.access (with its X-Request-ID), in place of
+    # uvicorn's plain access log
+    handler = logging.StreamHandler()
+    handler.setFormatter(logging.Formatter("%(message)s"))
+    access = logging.getLogger("toonlit.access")
+    access.addHandler(handler)
+    access.setLevel(getattr(logging, log_level.upper(), logging.DEBUG))  # trace: DEBUG
+    access.propagate = False
     config = uvicorn.Config(
         app,
         host=host,
         port=port,
         log_level=log_level,
         http=GuardedHttpToolsProtocol,
+        access_log=False,
         timeout_keep_alive=int(settings.keep_alive_timeout),
         # in-flight work past the grace is abandoned; then the process exits
         timeout_graceful_shutdown=int(settings.shutdown_grace),
