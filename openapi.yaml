@@ -19,7 +19,8 @@ paths:
               properties:
                 scene:
                   type: string
-                  description: the scene as JSON; its mesh may be omitted
+                  contentMediaType: application/json
+                  description: the scene as JSON; its mesh may be omitted, or hold only morph_weights
                 mesh:
                   type: string
                   format: binary
@@ -27,6 +28,11 @@ paths:
               type: object
               required:
               - scene
+            encoding:
+              scene:
+                contentType: application/json
+              mesh:
+                contentType: model/gltf-binary
         required: true
       responses:
         '200':
@@ -49,7 +55,19 @@ paths:
                 type: string
                 format: binary
         '400':
-          description: Malformed body
+          description: Malformed body (JSON or multipart)
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '401':
+          description: An API key is needed (TOONLIT_API_KEYS)
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: A cross-origin request from an origin not allowed
           content:
             application/problem+json:
               schema:
@@ -60,8 +78,14 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '408':
+          description: Headers or body too slow
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '413':
-          description: Too large
+          description: Body, mesh, image or dump over a limit
           content:
             application/problem+json:
               schema:
@@ -73,13 +97,19 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '422':
-          description: Invalid scene
+          description: Invalid scene, naming the field
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '429':
+          description: Over the rate limit (TOONLIT_RATE_LIMIT), with Retry-After
           content:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
         '503':
-          description: Busy or timed out
+          description: Busy or timed out, with Retry-After
           content:
             application/problem+json:
               schema:
@@ -93,6 +123,25 @@ paths:
           application/json:
             schema:
               $ref: '#/components/schemas/Scene'
+          multipart/form-data:
+            schema:
+              properties:
+                scene:
+                  type: string
+                  contentMediaType: application/json
+                  description: the scene as JSON; its mesh may be omitted, or hold only morph_weights
+                mesh:
+                  type: string
+                  format: binary
+                  description: a .glb (model/gltf-binary)
+              type: object
+              required:
+              - scene
+            encoding:
+              scene:
+                contentType: application/json
+              mesh:
+                contentType: model/gltf-binary
         required: true
       responses:
         '200':
@@ -101,6 +150,66 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ShaderAnswer'
+        '400':
+          description: Malformed body (JSON or multipart)
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '401':
+          description: An API key is needed (TOONLIT_API_KEYS)
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: A cross-origin request from an origin not allowed
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '406':
+          description: Unsupported Accept
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '408':
+          description: Headers or body too slow
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '413':
+          description: Body, mesh, image or dump over a limit
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '415':
+          description: Wrong media type
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '422':
+          description: Invalid scene, naming the field
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '429':
+          description: Over the rate limit (TOONLIT_RATE_LIMIT), with Retry-After
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '503':
+          description: Busy or timed out, with Retry-After
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
   /healthz:
     get:
       summary: The process is alive (touches no GL)
@@ -558,6 +667,15 @@ components:
     Mesh:
       additionalProperties: false
       description: Exactly one of glb, gltf, arrays, builtin (or file, on the command line only).
+      oneOf:
+      - required:
+        - glb
+      - required:
+        - gltf
+      - required:
+        - arrays
+      - required:
+        - builtin
       properties:
         glb:
           anyOf:
@@ -949,6 +1067,15 @@ components:
       type: object
     Texture:
       additionalProperties: false
+      oneOf:
+      - required:
+        - rows
+      - required:
+        - png
+      - required:
+        - mesh_image
+      - required:
+        - material
       properties:
         rows:
           anyOf:

@@ -140,6 +140,13 @@ class MeshArrays(Model):
 class Mesh(Model):
     """Exactly one of glb, gltf, arrays, builtin (or file, on the command line only)."""
 
+    # "exactly one of", as the schema says it (the file form is the command line's only)
+    model_config = ConfigDict(
+        json_schema_extra={
+            "oneOf": [{"required": [k]} for k in ("glb", "gltf", "arrays", "builtin")]
+        }
+    )
+
     glb: str | None = Field(default=None, description="base64 of a .glb file")
     gltf: dict[str, Any] | None = Field(
         default=None, description="glTF 2.0 JSON; buffers and images as data: URIs only"
@@ -440,6 +447,11 @@ class Texgen(Model):
 
 
 class Texture(Model):
+    model_config = ConfigDict(
+        json_schema_extra={
+            "oneOf": [{"required": [k]} for k in ("rows", "png", "mesh_image", "material")]
+        }
+    )
     rows: (
         Annotated[
             list[Annotated[list[RGBA8], Field(min_length=1, max_length=MAX_TEXTURE_SIZE)]],

@@ -161,9 +161,8 @@ async def read_request(
     try:
         data = json.loads(text)
     except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as e:
-        raise SceneInvalid(
-            [{"loc": ["scene"], "msg": f"not valid JSON: {e}"}], malformed=True
-        ) from None
+        # the body is well-formed multipart: its scene field is what is invalid (422)
+        raise SceneInvalid([{"loc": ["scene"], "msg": f"not valid JSON: {e}"}]) from None
     if not isinstance(data, dict):
         raise SceneInvalid([{"loc": ["scene"], "msg": "the scene must be a JSON object"}])
     if glb is not None:

@@ -29,6 +29,60 @@ from service.settings import Settings
 
 router = APIRouter()
 
+# every status a render or shader request can answer besides 200, each a problem document
+PROBLEMS: dict[int | str, dict[str, Any]] = {
+    code: {
+        "description": why,
+        "content": {
+            "application/problem+json": {"schema": {"$ref": "#/components/schemas/Problem"}}
+        },
+    }
+    for code, why in (
+        (400, "Malformed body (JSON or multipart)"),
+        (401, "An API key is needed (TOONLIT_API_KEYS)"),
+        (403, "A cross-origin request from an origin not allowed"),
+        (406, "Unsupported Accept"),
+        (408, "Headers or body too slow"),
+        (413, "Body, mesh, image or dump over a limit"),
+        (415, "Wrong media type"),
+        (422, "Invalid scene, naming the field"),
+        (429, "Over the rate limit (TOONLIT_RATE_LIMIT), with Retry-After"),
+        (503, "Busy or timed out, with Retry-After"),
+    )
+}
+# both bodies each route takes: the scene as JSON, or multipart with the scene part and a .glb
+REQUEST_BODY: dict[str, Any] = {
+    "requestBody": {
+        "required": True,
+        "content": {
+            "application/json": {"schema": {"$ref": "#/components/schemas/Scene"}},
+            "multipart/form-data": {
+                "schema": {
+                    "type": "object",
+                    "required": ["scene"],
+                    "properties": {
+                        "scene": {
+                            "type": "string",
+                            "contentMediaType": "application/json",
+                            "description": "the scene as JSON; its mesh may be omitted, or "
+                            "hold only morph_weights",
+                        },
+                        "mesh": {
+                            "type": "string",
+                            "format": "binary",
+                            "description": "a .glb (model/gltf-binary)",
+                        },
+                    },
+                },
+                "encoding": {
+                    "scene": {"contentType": "application/json"},
+                    "mesh": {"contentType": "model/gltf-binary"},
+                },
+            },
+        },
+    }
+}
+
 
 def decode_scene(
     settings: Settings, document: doc.Scene, glb: bytes | None, deadline: float | None = None
@@ -100,48 +154,9 @@ async def off_loop(request: Request, deadline: float, fn: Any, *args: Any) -> An
                 }
             },
         },
-        **{
-            code: {
-                "description": why,
-                "content": {
-                    "application/problem+json": {"schema": {"$ref": "#/components/schemas/Problem"}}
-                },
-            }
-            for code, why in (
-                (400, "Malformed body"),
-                (406, "Unsupported Accept"),
-                (413, "Too large"),
-                (415, "Wrong media type"),
-                (422, "Invalid scene"),
-                (503, "Busy or timed out"),
-            )
-        },
+        **PROBLEMS,
     },
-    openapi_extra={
-        "requestBody": {
-            "required": True,
-            "content": {
-                "application/json": {"schema": {"$ref": "#/components/schemas/Scene"}},
-                "multipart/form-data": {
-                    "schema": {
-                        "type": "object",
-                        "required": ["scene"],
-                        "properties": {
-                            "scene": {
-                                "type": "string",
-                                "description": "the scene as JSON; its mesh may be omitted",
-                            },
-                            "mesh": {
-                                "type": "string",
-                                "format": "binary",
-                                "description": "a .glb (model/gltf-binary)",
-                            },
-                        },
-                    }
-                },
-            },
-        }
-    },
+    openapi_extra=REQUEST_BODY,
 )
 async def render(request: Request, settings: Annotated[Settings, Depends(settings_of)]) -> Response:
     answer = choose_answer(request.headers.get("accept"))
@@ -208,14 +223,10 @@ async def render(request: Request, settings: Annotated[Settings, Depends(setting
                 "application/json": {"schema": {"$ref": "#/components/schemas/ShaderAnswer"}}
             },
             "description": "key and GLSL",
-        }
+        },
+        **PROBLEMS,
     },
-    openapi_extra={
-        "requestBody": {
-            "required": True,
-            "content": {"application/json": {"schema": {"$ref": "#/components/schemas/Scene"}}},
-        }
-    },
+    openapi_extra=REQUEST_BODY,
 )
 async def shader(
     request: Request, settings: Annotated[Settings, Depends(settings_of)]
