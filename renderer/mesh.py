@@ -114,6 +114,7 @@ class MeshLimits:
     # to place, a 16 MB one of a million empty nodes over 20 s (2-core machine)
     max_nodes: int = 50_000
     max_primitives: int = 20_000  # primitives placed: each mesh node's, times its instances
+    max_accessors: int = 100_000
     deadline: float | None = None  # time.perf_counter() by which loading must end
 
 

@@ -39,6 +39,9 @@ class Settings(BaseModel):
         description="most primitives a glTF model places (each mesh node's primitives, times "
         "its instances), checked before any traversal",
     )
+    max_gltf_accessors: int = Field(
+        100_000, gt=0, description="most accessors in a glTF model, checked before any reading"
+    )
     max_pixels: int = Field(
         4096 * 4096, gt=0, description="most pixels in an image (width x height)"
     )

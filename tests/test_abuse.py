@@ -356,3 +356,12 @@ def test_json_access_log_lines_carry_the_request_id(serve: Any) -> None:
     renders = [x for x in lines if x["path"] == "/v1/render"]
     assert len(renders) == 2 and renders[0]["request_id"] == "job-42.frame:7"
     assert all(x["status"] == 200 and x["method"] == "POST" and x["ms"] > 0 for x in renders)
+
+
+def test_accessor_counts_are_refused_before_reading() -> None:
+    b = Builder()
+    b.mesh([{"attributes": {"POSITION": b.accessor(TRI)}}])
+    b.doc["accessors"] += [dict(b.doc["accessors"][0]) for _ in range(2_000)]
+    with pytest.raises(LimitError, match="TOONLIT_MAX_GLTF_ACCESSORS"):
+        gltf.from_glb(b.glb(), limits=meshes.MeshLimits(max_accessors=1_000))
+    assert gltf.from_glb(b.glb(), limits=meshes.MeshLimits()).vertex_count == 3

@@ -14,8 +14,8 @@ from service.settings import Settings
 # small images and meshes keep each generated render cheap; the limits are part of what is
 # checked (a 413 must be documented like any other status)
 APP = create_app(Settings(max_pixels=128 * 128, max_vertices=20_000, max_triangles=40_000))
-_CLIENT = TestClient(APP, raise_server_exceptions=False)
-_CLIENT.__enter__()  # the lifespan: the GL worker and the CPU pool
+# Schemathesis calls the app through Starlette's test client, which runs the app's lifespan
+# (the GL worker, the CPU pool) around each call
 schema = schemathesis.openapi.from_asgi("/openapi.json", APP)
 
 
@@ -28,3 +28,15 @@ schema = schemathesis.openapi.from_asgi("/openapi.json", APP)
 )
 def test_the_service_keeps_its_contract(case: schemathesis.Case) -> None:
     case.call_and_validate()
+
+
+def test_exactly_one_of_is_oneof_in_the_published_schema() -> None:
+    components = APP.openapi()["components"]["schemas"]
+    assert components["Mesh"]["oneOf"] == [
+        {"required": [k]} for k in ("glb", "gltf", "arrays", "builtin")
+    ]
+    assert {"required": ["material"]} in components["Texture"]["oneOf"]
+    # {"mesh": {}} matches none of them, and the service says which it needs
+    with TestClient(APP) as client:
+        r = client.post("/v1/render", json={"mesh": {}})
+    assert r.status_code == 422 and "exactly one of" in r.text

@@ -191,6 +191,13 @@ def check_work(g: Gltf, limits: MeshLimits) -> None:
             f"has {len(nodes):,} glTF nodes; the limit is {limits.max_nodes:,} "
             "(TOONLIT_MAX_GLTF_NODES)",
         )
+    accessors = g.items("accessors")
+    if len(accessors) > limits.max_accessors:
+        raise LimitError(
+            ("mesh",),
+            f"has {len(accessors):,} glTF accessors; the limit is {limits.max_accessors:,} "
+            "(TOONLIT_MAX_GLTF_ACCESSORS)",
+        )
     meshes = g.items("meshes")
     placed = 0
     for node in nodes:

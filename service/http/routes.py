@@ -94,6 +94,7 @@ def decode_scene(
         settings.max_triangles,
         max_nodes=settings.max_gltf_nodes,
         max_primitives=settings.max_gltf_primitives,
+        max_accessors=settings.max_gltf_accessors,
         deadline=deadline,
     )
     mesh = (
