@@ -11,6 +11,7 @@ from typing import Any
 from renderer import gx, shadergen
 from schemas.boundary import to_render_scene
 from schemas.parse import parse_scene
+from service import bench_hooks
 
 
 def machine() -> dict[str, Any]:
@@ -166,7 +167,7 @@ def render(repeat: int) -> dict[str, Any]:
 
     def floor() -> bytes:
         timings: dict[str, float] = {}
-        pixels = renderer.draw_floor(scene, timings)
+        pixels = bench_hooks.draw_floor(renderer, scene, timings)
         t0 = time.perf_counter()
         png = encode_png(pixels)
         note("floor_", timings, (time.perf_counter() - t0) * 1e3)
@@ -247,8 +248,12 @@ def specialise(repeat: int) -> dict[str, Any]:
     rows = []
     for name, doc in _specialise_docs().items():
         scene = to_render_scene(parse_scene(doc))
-        spec = statistics.median(renderer.time_vertex_stage(scene, ubershader=False, repeat=repeat))
-        uber = statistics.median(renderer.time_vertex_stage(scene, ubershader=True, repeat=repeat))
+        spec = statistics.median(
+            bench_hooks.time_vertex_stage(renderer, scene, ubershader=False, repeat=repeat)
+        )
+        uber = statistics.median(
+            bench_hooks.time_vertex_stage(renderer, scene, ubershader=True, repeat=repeat)
+        )
         rows.append(
             {
                 "scene": name,

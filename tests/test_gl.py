@@ -16,6 +16,7 @@ from renderer.gx.evaluate import dump
 from renderer.images import encode_png
 from schemas.boundary import to_render_scene
 from schemas.parse import parse_scene
+from service import bench_hooks
 from tests.conftest import EXAMPLES
 from tests.scenes import HARD_CASES, examples
 from tests.test_properties import scenes as random_scenes
@@ -129,7 +130,7 @@ def test_two_renderers_in_one_thread_each_draw_in_their_own_context(gl: GLRender
         for _ in range(2):  # interleaved: every call enters its own context
             assert np.array_equal(gl.render(duck).images["final"], duck_alone)
             assert np.array_equal(other.render(knot).images["final"], knot_alone)
-        assert np.array_equal(gl.draw_floor(duck), gl.draw_floor(duck))
+        assert np.array_equal(bench_hooks.draw_floor(gl, duck), bench_hooks.draw_floor(gl, duck))
     finally:
         other.release()
     # the released context was the current one: the session's renderer still draws
@@ -139,7 +140,7 @@ def test_two_renderers_in_one_thread_each_draw_in_their_own_context(gl: GLRender
 def test_render_targets_are_kept_cleared_and_bounded(
     gl: GLRenderer, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import renderer.gl.draw as draw
+    import renderer.gl.targets as targets
 
     doc = SCENES["example_textured_duck"]
 
@@ -159,7 +160,7 @@ def test_render_targets_are_kept_cleared_and_bounded(
     assert len(gl.ctx.objects) == 0
 
     one_set = 64 * 48 * (4 + 4)
-    monkeypatch.setattr(draw, "TARGET_CACHE_BYTES", one_set)
+    monkeypatch.setattr(targets, "TARGET_CACHE_BYTES", one_set)
     render(48, 64, [0, 0, 0, 0])  # fits alone: the older set goes
     assert list(gl._targets) == [(48, 64, 1, "f1")]
     render(128, 96, [0, 0, 0, 0])  # larger than the budget: released with the render
@@ -171,9 +172,9 @@ def test_floor_timing_and_probe_release_their_objects(gl: GLRenderer) -> None:
     from renderer.gl.draw import probe_frame
 
     scene = build(SCENES["example_textured_duck"])
-    gl.draw_floor(scene)
+    bench_hooks.draw_floor(gl, scene)
     assert len(gl.ctx.objects) == 0
-    gl.time_vertex_stage(scene, ubershader=False, repeat=1)
+    bench_hooks.time_vertex_stage(gl, scene, ubershader=False, repeat=1)
     assert len(gl.ctx.objects) == 0
     probe_frame(gl)
     assert len(gl.ctx.objects) == 0
@@ -247,7 +248,7 @@ def test_reference_pixel_rate_bands_are_invisible(
 ) -> None:
     """The reference pixel path reads back and evaluates bands of rows to bound its memory;
     the images must not depend on the band height (uneven last band included)."""
-    import renderer.gl.draw as draw
+    import renderer.gl.reference_pass as reference_pass
 
     images = ("final", "color0", "alpha1", "texcoord0", "texel0")
     doc = {**SCENES[name], "image": {"width": 96, "height": 80, "background": [9, 8, 7, 6]}}
@@ -256,7 +257,7 @@ def test_reference_pixel_rate_bands_are_invisible(
     # a real image: several colours, over rows that many bands share
     assert len(np.unique(whole["final"].reshape(-1, 4), axis=0)) >= 4
     assert np.any(whole["final"] != (9, 8, 7, 6), axis=2).any(axis=1).sum() > 3 * 7
-    monkeypatch.setattr(draw, "REFERENCE_BAND_PIXELS", 96 * 7)  # 7-row bands, 3 rows last
+    monkeypatch.setattr(reference_pass, "REFERENCE_BAND_PIXELS", 96 * 7)  # 7-row bands, 3 rows last
     banded = gl.render(scene, images=images, capture=False).images
     for img in images:
         assert np.array_equal(banded[img], whole[img]), img
@@ -495,7 +496,7 @@ def test_a_per_render_framebuffer_goes_with_its_render(
     the next render."""
     import weakref
 
-    import renderer.gl.draw as draw
+    import renderer.gl.targets as targets
 
     made: list[Any] = []
     for factory in ("framebuffer", "renderbuffer", "depth_renderbuffer"):
@@ -507,7 +508,7 @@ def test_a_per_render_framebuffer_goes_with_its_render(
             return obj
 
         monkeypatch.setattr(gl.ctx, factory, record)
-    monkeypatch.setattr(draw, "TARGET_CACHE_BYTES", 0)  # every target set is per-render
+    monkeypatch.setattr(targets, "TARGET_CACHE_BYTES", 0)  # every target set is per-render
     scene = build(SCENES["example_textured_duck"], image={"width": 64, "height": 64})
     frame = gl.render(scene, images=("final", "color0"), capture=False)
     assert frame.images["final"].shape == (64, 64, 4)

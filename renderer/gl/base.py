@@ -1,0 +1,199 @@
+"""What every pass of a renderer shares: the frame it answers, the per-render object policy,
+buffers, matrices, textures, vertex attributes, and one pass into RGBA8 targets with readback."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from renderer.gl.programs import ProgramCache, make_current
+from renderer.gl.targets import Targets
+from renderer.gl.uniforms import mat32, set_uniform, write_matrix
+from renderer.gx.evaluate import VertexResult, vertex_colours
+from renderer.scene import Scene
+from renderer.shadergen import ShaderKey
+
+
+@dataclass
+class Frame:
+    images: dict[str, NDArray[np.uint8]]  # name -> (H, W, 4), row 0 at the top; read-only
+    vertices: VertexResult | None
+    key: ShaderKey
+    timings_ms: dict[str, float] = field(default_factory=dict)
+
+
+class RendererBase(Targets):
+    """The state and helpers of GLRenderer that its passes (lit_pass, reference_pass) use."""
+
+    cache: ProgramCache
+    ubershader: bool
+    _tf_fbo: Any
+    _trivial_prog: Any
+
+    @contextmanager
+    def _per_render(self) -> Iterator[list[Any]]:
+        """This renderer's context made current, and the one GC policy (context_gc) for
+        per-render GL objects: they go in the yielded list and are built by a function called
+        inside the block, so that when the block ends the list is the last reference; dropping
+        it queues each object, and ctx.gc() releases them on the GL thread before the caller
+        returns."""
+        import moderngl
+
+        owned: list[Any] = []
+        make_current(self.ctx)
+        try:
+            yield owned
+        finally:
+            scratch_targets = any(isinstance(obj, moderngl.Framebuffer) for obj in owned)
+            # moderngl's ctx.fbo holds the framebuffer last used: bind a kept one, or a
+            # per-render framebuffer (the large ones) and its targets outlived the render
+            # until the next render's gc. A 4096x4096 render's 7 targets and depth are 512 MiB.
+            self._tf_fbo.use()
+            owned.clear()
+            self.ctx.gc()
+            if scratch_targets:
+                # llvmpipe frees a deleted target's memory only when a later scene is
+                # flushed: a 1x1 clear now, rather than the next request's draw
+                self._tf_fbo.clear()
+                self.ctx.finish()
+
+    def _trivial(self) -> Any:
+        if self._trivial_prog is None:
+            self._trivial_prog = self.ctx.program(
+                vertex_shader="#version 330 core\nuniform mat4 u_mvp; in vec3 in_position;\n"
+                "void main() { gl_Position = u_mvp * vec4(in_position, 1.0); }\n",
+                fragment_shader="#version 330 core\nout vec4 o; void main() { o = vec4(1.0); }\n",
+            )
+        return self._trivial_prog
+
+    def _buffer(self, owned: list[Any], data: NDArray[Any], dtype: Any = np.float32) -> Any:
+        with np.errstate(over="ignore"):  # beyond float32 is inf, as the GPU would take it
+            buf = self.ctx.buffer(np.ascontiguousarray(data, dtype=dtype).tobytes())
+        owned.append(buf)
+        return buf
+
+    def _matrices(self, prog: Any, scene: Scene) -> None:
+        view = scene.camera.view
+        write_matrix(prog, "u_modelview", mat32(view))
+        write_matrix(prog, "u_projection", mat32(scene.camera.projection))
+        write_matrix(prog, "u_normal_matrix", mat32(np.linalg.inv(view[:3, :3]).T))
+
+    def _textures(
+        self,
+        prog: Any,
+        scene: Scene,
+        key: ShaderKey,
+        owned: list[Any],
+        uploaded: dict[int, Any] | None = None,
+    ) -> None:
+        import moderngl
+
+        fast = scene.accuracy == "fast"
+        for unit, tk in enumerate(key.textures):
+            tex = scene.textures[tk.index]
+            gl_tex = uploaded.get(id(tex)) if uploaded is not None else None
+            if gl_tex is None:
+                gl_tex = self.ctx.texture((tex.width, tex.height), 4, tex.texels.tobytes())
+                owned.append(gl_tex)
+                if uploaded is not None:
+                    uploaded[id(tex)] = gl_tex
+            if fast and tk.filter == "linear":
+                gl_tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
+            else:
+                gl_tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            # hardware accuracy fetches texels itself; fast uses the sampler (mirror: the shader
+            # folds the coordinate onto a clamped sampler, see shadergen._sample_function)
+            gl_tex.repeat_x = gl_tex.repeat_y = fast and tk.wrap == "repeat"
+            gl_tex.use(unit)
+            set_uniform(prog, f"u_tex{tk.index}", unit)
+
+    def _konst(self, prog: Any, scene: Scene) -> None:
+        for s, stage in enumerate(scene.stages):
+            set_uniform(prog, f"u_konst{s}", tuple(c / 255.0 for c in stage.konst))
+
+    def _draw(
+        self,
+        scene: Scene,
+        vao: Any,
+        n_images: int,
+        owned: list[Any],
+        timings: dict[str, float] | None = None,
+        render: Callable[[], None] | None = None,
+    ) -> list[NDArray[np.uint8]]:
+        """One pass into `n_images` RGBA8 targets: the whole index buffer of `vao`, or what
+        `render` draws (the batches of a scene with glTF material inputs), then readback."""
+        import moderngl
+
+        w, h = scene.image.width, scene.image.height
+        bg = tuple(c / 255.0 for c in scene.image.background)
+        fbo = self._begin_pass(scene, n_images, "f1", bg, owned)
+        t0 = time.perf_counter()
+        if render is None:
+            vao.render(moderngl.TRIANGLES)
+        else:
+            render()
+        self.ctx.finish()
+        t1 = time.perf_counter()
+        out = []
+        for k in range(n_images):
+            raw = fbo.read(viewport=(0, 0, w, h), components=4, attachment=k, dtype="f1")
+            # GL rows run bottom-up: a reversed, read-only view, so that the GL thread copies
+            # nothing; encode_png packs it off that thread, where it also costs less than
+            # OpenImageIO's own handling of the view
+            out.append(np.frombuffer(raw, dtype=np.uint8).reshape(h, w, 4)[::-1])
+        if timings is not None:
+            timings["raster"] = timings.get("raster", 0.0) + (t1 - t0) * 1e3
+            timings["readback"] = timings.get("readback", 0.0) + (time.perf_counter() - t1) * 1e3
+        return out
+
+    def _vertex_arrays(
+        self, prog: Any, scene: Scene, key: ShaderKey, owned: list[Any], indexed: bool
+    ) -> Any:
+        content = self._attributes(scene, owned)(prog)
+        ibo = self._buffer(owned, scene.mesh.indices, np.uint32) if indexed else None
+        vao = self.ctx.vertex_array(prog, content, index_buffer=ibo, index_element_size=4)
+        owned.append(vao)
+        return vao
+
+    def _attributes(
+        self, scene: Scene, owned: list[Any]
+    ) -> Callable[[Any], list[tuple[Any, str, str]]]:
+        """A program's vertex attributes from the mesh, each buffer made once however many
+        programs read it (a scene's batches)."""
+        mesh = scene.mesh
+        made: dict[str, Any] = {}
+
+        def content(prog: Any) -> list[tuple[Any, str, str]]:
+            wanted = [
+                n
+                for n in ("in_position", "in_normal", "in_color0", "in_color1", "in_uv0", "in_uv1")
+                if prog.get(n, None) is not None
+            ]
+            out = []
+            for name in wanted:
+                if name not in made:
+                    if name in ("in_color0", "in_color1"):
+                        vc = vertex_colours(scene)
+                        made["in_color0"] = (self._buffer(owned, vc[0]), "4f")
+                        made["in_color1"] = (self._buffer(owned, vc[1]), "4f")
+                    else:
+                        arr = {
+                            "in_position": mesh.positions,
+                            "in_normal": mesh.normals,
+                            "in_uv0": mesh.uv0,
+                            "in_uv1": mesh.uv1,
+                        }[name]
+                        fmt = "2f" if name.startswith("in_uv") else "3f"
+                        made[name] = None if arr is None else (self._buffer(owned, arr), fmt)
+                if made[name] is not None:
+                    buf, fmt = made[name]
+                    out.append((buf, fmt, name))
+            return out
+
+        return content

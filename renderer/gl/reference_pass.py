@@ -1,0 +1,288 @@
+"""The reference pass: the CPU reference (float64) lights every vertex, and at the pixel rate
+a g-buffer gives the CPU every covered pixel to light and shade; the GPU only rasterises."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from renderer import gx
+from renderer.gl.base import Frame
+from renderer.gl.lit_pass import LitPass
+from renderer.gx.combine import combine
+from renderer.gx.evaluate import VertexResult, vertex_colours
+from renderer.gx.sampling import sample
+from renderer.mesh import normalize_rows
+from renderer.scene import Scene, batch_scene, draw_order
+from renderer.shadergen import ShaderKey
+
+# pixels a band of the reference pixel-rate path evaluates at once (about 150 MB of float64
+# working set); a test lowers it to prove the bands invisible
+REFERENCE_BAND_PIXELS = 1 << 18
+
+
+class ReferencePass(LitPass):
+    _gbuffer: dict[tuple[str, ...], Any]  # g-buffer programs by target layout
+
+    def _render_reference(
+        self,
+        scene: Scene,
+        key: ShaderKey,
+        capture: bool,
+        timings: dict[str, float],
+        owned: list[Any],
+    ) -> Frame:
+        t0 = time.perf_counter()
+        result = gx.evaluate(scene, detail=scene.outputs.vertex_detail)
+        timings["lighting"] = (time.perf_counter() - t0) * 1e3
+        images: dict[str, NDArray[np.uint8]] = {}
+        if key.images and scene.lighting_rate == "pixel":
+            images = self._reference_pixel(scene, key, timings, owned)
+        elif key.images:
+            uploaded: dict[int, Any] = {}
+            made = [
+                (self._buffer(owned, scene.mesh.positions), "3f", "in_position"),
+                (self._buffer(owned, result.pair(0)), "4f", "in_pair0"),
+                (self._buffer(owned, result.pair(1)), "4f", "in_pair1"),
+            ] + [
+                (self._buffer(owned, st), "2f", f"in_tc{k}")
+                for k, st in enumerate(result.texcoords)
+            ]
+
+            def setup(prog: Any, view: Scene, bkey: ShaderKey) -> None:
+                self._matrices(prog, view)
+                self._konst(prog, view)
+                self._textures(prog, view, bkey, owned, uploaded)
+
+            def reads(prog: Any) -> list[tuple[Any, str, str]]:
+                return [c for c in made if prog.get(c[2], None) is not None]
+
+            render = self._passes(scene, key, setup, reads, owned)
+            pixels = self._draw(scene, None, len(key.images), owned, timings, render)
+            images = dict(zip(key.images, pixels, strict=True))
+        return Frame(images, result if capture else None, key, timings)
+
+    def _reference_pixel(
+        self, scene: Scene, key: ShaderKey, timings: dict[str, float], owned: list[Any]
+    ) -> dict[str, NDArray[np.uint8]]:
+        """Reference accuracy at the pixel rate: the GPU rasterises eye-space position, normal,
+        vertex colours and uvs into float32 targets; the CPU reference then evaluates sections
+        3-8 in float64 at every covered pixel."""
+        import moderngl
+
+        mesh = scene.mesh
+        # only the targets this mesh fills: a mesh without colours or uvs needs 2 of the 5
+        # float32 targets (at 4096x4096 each is 256 MiB)
+        layout: tuple[str, ...] = ("position", "normal")
+        if mesh.colors0 is not None or mesh.colors1 is not None:
+            layout += ("color0", "color1")
+        if mesh.uv0 is not None or mesh.uv1 is not None:
+            layout += ("uv",)
+        if scene.batches:
+            layout += ("batch",)  # which batch's textures and alpha mode shade the pixel
+        prog = self._gbuffer_program(layout)
+        self._matrices(prog, scene)
+        vc0, vc1 = vertex_colours(scene)
+        zeros2 = np.zeros((mesh.vertex_count, 2))
+        batch_of = np.full(mesh.vertex_count, -1.0)  # -1: no batch (points, lines)
+        for b, batch in enumerate(scene.batches):
+            batch_of[batch.first_vertex : batch.first_vertex + batch.vertex_count] = b
+        arrays = {
+            "in_position": (mesh.positions, "3f"),
+            "in_normal": (mesh.normals, "3f"),
+            "in_color0": (vc0, "4f"),
+            "in_color1": (vc1, "4f"),
+            "in_uv0": (mesh.uv0 if mesh.uv0 is not None else zeros2, "2f"),
+            "in_uv1": (mesh.uv1 if mesh.uv1 is not None else zeros2, "2f"),
+            "in_batch": (batch_of, "1f"),
+        }
+        content = [  # the attributes the layout's program reads
+            (self._buffer(owned, arr), fmt, name)
+            for name, (arr, fmt) in arrays.items()
+            if prog.get(name, None) is not None
+        ]
+        w, h = scene.image.width, scene.image.height
+        fbo = self._begin_pass(scene, len(layout), "f4", (0.0, 0.0, 0.0, 0.0), owned)
+        t0 = time.perf_counter()
+        if mesh.triangle_count:
+            ibo = self._buffer(owned, mesh.indices, np.uint32)
+            vao = self.ctx.vertex_array(prog, content, index_buffer=ibo, index_element_size=4)
+            owned.append(vao)
+            if scene.batches:
+                # the nearest surface of every batch, each culled as its material says; a
+                # BLEND batch is shaded opaque here (the g-buffer keeps one surface a pixel)
+                for batch in draw_order(scene):
+                    self._cull(batch.cull)
+                    if batch.triangle_count:
+                        vao.render(
+                            moderngl.TRIANGLES,
+                            vertices=3 * batch.triangle_count,
+                            first=3 * batch.first_triangle,
+                        )
+            else:
+                vao.render(moderngl.TRIANGLES)
+        for mode, arr in ((moderngl.LINES, mesh.lines), (moderngl.POINTS, mesh.points)):
+            if arr is not None and arr.size:  # glTF points and lines, after the triangles
+                index = self._buffer(owned, arr, np.uint32)
+                elements = self.ctx.vertex_array(
+                    prog, content, index_buffer=index, index_element_size=4
+                )
+                owned.append(elements)
+                elements.render(mode)
+        self.ctx.finish()
+        timings["raster"] = (time.perf_counter() - t0) * 1e3
+        timings["readback"] = 0.0
+        bg = np.asarray(scene.image.background, dtype=np.uint8)
+        out = {name: np.empty((h, w, 4), dtype=np.uint8) for name in key.images}
+        for img in out.values():
+            img[:] = bg
+        # Bands of rows, read back and evaluated one at a time: every pixel is evaluated on
+        # its own, so the images are the same for any band height, while the float64 working
+        # set stays near REFERENCE_BAND_PIXELS whatever the image size (a 4096x4096 frame
+        # peaked at 6.3 GB evaluated whole).
+        band = max(1, REFERENCE_BAND_PIXELS // w)
+        for y0 in range(0, h, band):  # GL rows run bottom-up
+            rows = min(band, h - y0)
+            t_read = time.perf_counter()
+            g = {
+                name: np.frombuffer(
+                    fbo.read(viewport=(0, y0, w, rows), components=4, attachment=k, dtype="f4"),
+                    dtype=np.float32,
+                )
+                .reshape(rows, w, 4)[::-1]
+                .astype(np.float64)
+                for k, name in enumerate(layout)
+            }
+            t1 = time.perf_counter()
+            timings["readback"] += (t1 - t_read) * 1e3
+            covered = g["position"][:, :, 3] > 0.5
+            if covered.any():
+                n = int(covered.sum())
+                pos = g["position"][covered][:, :3]
+                nor = normalize_rows(g["normal"][covered][:, :3])
+                white = np.full((n, 4), 255.0)  # semantics.md section 2: no colours, white
+                vcols = (
+                    (np.floor(g["color0"][covered] + 0.5), np.floor(g["color1"][covered] + 0.5))
+                    if "color0" in g
+                    else (white, white)
+                )
+                uvs = g["uv"][covered] if "uv" in g else np.zeros((n, 4))
+                uv = (uvs[:, :2], uvs[:, 2:4])
+                top = h - y0 - rows  # the band's first row, counted from the image's top
+                if not scene.batches:
+                    res = gx.evaluate_points(scene, pos, nor, vcols, uv)
+                    rgba = _shade_points(scene, res)
+                    for name, img in out.items():
+                        img[top : top + rows][covered] = rgba[name]
+                    continue
+                ids = np.floor(g["batch"][covered][:, 0] + 0.5).astype(np.int64)
+                for b in np.unique(ids):
+                    chosen = scene.batches[int(b)] if b >= 0 else None
+                    view = batch_scene(scene, chosen) if chosen else replace(scene, batches=())
+                    sel = ids == b
+                    res = gx.evaluate_points(
+                        view,
+                        pos[sel],
+                        nor[sel],
+                        (vcols[0][sel], vcols[1][sel]),
+                        (uv[0][sel], uv[1][sel]),
+                    )
+                    rgba = _shade_points(view, res)
+                    keep = np.ones(int(sel.sum()), dtype=bool)
+                    if chosen is not None and chosen.alpha == "mask":
+                        # MASK: below the cutoff the pixel shows the background (the g-buffer
+                        # holds the nearest surface only, not what lies behind it)
+                        keep = rgba["final"][:, 3] / 255.0 >= chosen.cutoff
+                    where = np.zeros_like(covered)
+                    idx = np.flatnonzero(covered)[sel][keep]
+                    where.reshape(-1)[idx] = True
+                    for name, img in out.items():
+                        img[top : top + rows][where] = rgba[name][keep]
+            timings["lighting"] = timings.get("lighting", 0.0) + (time.perf_counter() - t1) * 1e3
+        return out
+
+    def _gbuffer_program(self, layout: tuple[str, ...]) -> Any:
+        prog = self._gbuffer.get(layout)
+        if prog is None:
+            prog = self._gbuffer[layout] = self.ctx.program(
+                vertex_shader=GBUFFER_VS, fragment_shader=gbuffer_fs(layout)
+            )
+        return prog
+
+
+GBUFFER_VS = """#version 330 core
+uniform mat4 u_modelview; uniform mat3 u_normal_matrix; uniform mat4 u_projection;
+in vec3 in_position; in vec3 in_normal; in vec4 in_color0; in vec4 in_color1; in vec2 in_uv0; in vec2 in_uv1;
+in float in_batch;
+out vec3 v_position; out vec3 v_normal; out vec4 v_color0; out vec4 v_color1; out vec4 v_uv;
+flat out float v_batch;
+void main() {
+    vec4 eye = u_modelview * vec4(in_position, 1.0);
+    gl_Position = u_projection * eye;
+    vec3 n = u_normal_matrix * in_normal; float nn = dot(n, n);
+    v_position = eye.xyz; v_normal = nn < 1e-24 ? vec3(0.0) : n * inversesqrt(nn);
+    v_color0 = in_color0; v_color1 = in_color1; v_uv = vec4(in_uv0, in_uv1); v_batch = in_batch;
+}
+"""
+
+GBUFFER_OUTPUTS = {
+    "position": "vec4(v_position, 1.0)",  # w: coverage
+    "normal": "vec4(v_normal, 0.0)",
+    "color0": "v_color0",
+    "color1": "v_color1",
+    "uv": "v_uv",
+    "batch": "vec4(v_batch, 0.0, 0.0, 1.0)",
+}
+
+
+def gbuffer_fs(layout: tuple[str, ...]) -> str:
+    """The reference pixel path's fragment shader: one float32 target per name in `layout`."""
+    lines = [
+        "#version 330 core",
+        "in vec3 v_position; in vec3 v_normal; in vec4 v_color0; in vec4 v_color1; in vec4 v_uv;",
+        "flat in float v_batch;",
+    ]
+    lines += [f"layout(location = {k}) out vec4 o_{n};" for k, n in enumerate(layout)]
+    lines.append("void main() {")
+    lines += [f"    o_{n} = {GBUFFER_OUTPUTS[n]};" for n in layout]
+    lines.append("}")
+    return "\n".join(lines) + "\n"
+
+
+def _shade_points(scene: Scene, res: VertexResult) -> dict[str, NDArray[np.uint8]]:
+    """Sections 7-8 on the CPU for evaluated points (reference accuracy, pixel rate)."""
+    n = res.position_eye.shape[0]
+    pairs = (res.pair(0) / 255.0, res.pair(1) / 255.0)
+    sampled: list[NDArray[np.float64] | None] = []
+    for stage in scene.stages:
+        if stage.texture is None or stage.texgen is None:
+            sampled.append(None)
+        else:
+            sampled.append(
+                sample(scene.textures[stage.texture], res.texcoords[stage.texgen], False) / 255.0
+            )
+    final = combine(scene.stages, pairs, sampled, hardware=True)
+
+    def u8(x: NDArray[np.float64]) -> NDArray[np.uint8]:
+        return np.clip(np.floor(x * 255.0 + 0.5), 0, 255).astype(np.uint8)
+
+    one = np.ones((n, 1))
+    tc0 = res.texcoords[0] if res.texcoords else np.zeros((n, 2))
+    texel0 = (
+        sampled[0]
+        if sampled and sampled[0] is not None
+        else np.concatenate([np.zeros((n, 3)), one], 1)
+    )
+    return {
+        "final": u8(final),
+        "color0": u8(np.concatenate([pairs[0][:, :3], one], 1)),
+        "alpha0": u8(np.concatenate([np.repeat(pairs[0][:, 3:4], 3, 1), one], 1)),
+        "color1": u8(np.concatenate([pairs[1][:, :3], one], 1)),
+        "alpha1": u8(np.concatenate([np.repeat(pairs[1][:, 3:4], 3, 1), one], 1)),
+        "texcoord0": u8(np.concatenate([tc0, np.zeros((n, 1)), one], 1)),
+        "texel0": u8(texel0),
+    }
