@@ -514,6 +514,18 @@ components:
           minItems: 4
           title: Background
           type: array
+        samples:
+          default: 1
+          description: 'anti-aliasing of the final image by multisampling: shading stays one exact value
+            a pixel, only coverage at edges blends; debug images and the dump are unchanged. Up to what
+            the driver offers (llvmpipe: 4)'
+          enum:
+          - 1
+          - 2
+          - 4
+          - 8
+          title: Samples
+          type: integer
         cull:
           default: none
           description: 'material: each glTF primitive as its material says (doubleSided: none, else back)'

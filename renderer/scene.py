@@ -96,6 +96,7 @@ class ImageSettings:
     height: int
     background: RGBA
     cull: Literal["none", "back", "front"]
+    samples: int = 1  # anti-aliasing of the final image: multisampling, resolved
 
 
 @dataclass(frozen=True)

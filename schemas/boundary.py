@@ -488,6 +488,11 @@ def to_render_scene(
         warnings.append(
             f'the model has {len(mesh.cameras)} camera(s), not used; camera: {{"gltf": N}} uses one'
         )
+    if img.samples > 1 and document.accuracy == "reference" and document.lighting_rate == "pixel":
+        warnings.append(
+            "image.samples is not applied at the reference pixel rate (the CPU shades one "
+            "point a pixel)"
+        )
     lights = tuple(make_light(i, light, camera.view) for i, light in enumerate(document.lights))
     textures = tuple(
         make_texture(t, tex, mesh, max_texture_size) for t, tex in enumerate(document.textures)
@@ -513,6 +518,7 @@ def to_render_scene(
             img.height,
             rgba(img.background),
             "back" if img.cull == "material" else img.cull,
+            img.samples,
         ),
         lights=lights,
         channels=(channels[0], channels[1], channels[2], channels[3]),

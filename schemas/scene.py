@@ -330,6 +330,12 @@ class Image(Model):
     width: Annotated[int, Field(ge=1, le=MAX_IMAGE_SIZE)] = 512
     height: Annotated[int, Field(ge=1, le=MAX_IMAGE_SIZE)] = 512
     background: RGBA8 = Field(default_factory=lambda: [0, 0, 0, 0])
+    samples: Literal[1, 2, 4, 8] = Field(
+        default=1,
+        description="anti-aliasing of the final image by multisampling: shading stays one "
+        "exact value a pixel, only coverage at edges blends; debug images and the dump are "
+        "unchanged. Up to what the driver offers (llvmpipe: 4)",
+    )
     cull: Literal["none", "back", "front", "material"] = Field(
         default="none",
         description="material: each glTF primitive as its material says (doubleSided: none, "

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from renderer import shadergen
 from renderer.gl.programs import ProgramCache, make_current
 from renderer.gl.targets import Targets
 from renderer.gl.uniforms import mat32, set_uniform, write_matrix
@@ -125,19 +126,28 @@ class RendererBase(Targets):
         owned: list[Any],
         timings: dict[str, float] | None = None,
         render: Callable[[], None] | None = None,
+        samples: int = 1,
     ) -> list[NDArray[np.uint8]]:
         """One pass into `n_images` RGBA8 targets: the whole index buffer of `vao`, or what
-        `render` draws (the batches of a scene with glTF material inputs), then readback."""
+        `render` draws (the batches of a scene with glTF material inputs), then readback. With
+        `samples` > 1 (one image only) it draws multisampled and resolves before reading."""
         import moderngl
 
         w, h = scene.image.width, scene.image.height
         bg = tuple(c / 255.0 for c in scene.image.background)
-        fbo = self._begin_pass(scene, n_images, "f1", bg, owned)
+        samples = min(samples, self.ctx.max_samples)  # llvmpipe offers 4
+        fbo = self._begin_pass(scene, n_images, "f1", bg, owned, samples)
         t0 = time.perf_counter()
         if render is None:
             vao.render(moderngl.TRIANGLES)
         else:
             render()
+        if samples > 1:
+            # the resolve averages each pixel's samples: only coverage at edges blends, the
+            # fragment's (exact) colour is the same in every sample it covers
+            resolved = self._framebuffer(w, h, n_images, "f1", owned)
+            self.ctx.copy_framebuffer(resolved, fbo)
+            fbo = resolved
         self.ctx.finish()
         t1 = time.perf_counter()
         out = []
@@ -151,6 +161,21 @@ class RendererBase(Targets):
             timings["raster"] = timings.get("raster", 0.0) + (t1 - t0) * 1e3
             timings["readback"] = timings.get("readback", 0.0) + (time.perf_counter() - t1) * 1e3
         return out
+
+    def _image_passes(self, scene: Scene, key: ShaderKey) -> list[tuple[ShaderKey, int]]:
+        """The passes that draw a key's images, each with its sample count: with
+        image.samples > 1 the final image is drawn multisampled on its own, and the debug
+        images single-sampled (anti-aliasing blends the final image's edges only)."""
+        samples = scene.image.samples
+        if samples <= 1 or "final" not in key.images:
+            return [(key, 1)]
+        rest = tuple(i for i in key.images if i != "final")
+        if not rest:
+            return [(key, samples)]
+        return [
+            (shadergen.make_key(scene, ("final",), uber=key.uber), samples),
+            (shadergen.make_key(scene, rest, uber=key.uber), 1),
+        ]
 
     def _vertex_arrays(
         self, prog: Any, scene: Scene, key: ShaderKey, owned: list[Any], indexed: bool

@@ -152,9 +152,13 @@ class LitPass(RendererBase):
                 self._konst(prog, view)
                 self._textures(prog, view, bkey, owned, uploaded)
 
-            render = self._passes(scene, key, setup, self._attributes(scene, owned), owned)
-            pixels = self._draw(scene, None, len(key.images), owned, timings, render)
-            images = dict(zip(key.images, pixels, strict=True))
+            attributes = self._attributes(scene, owned)
+            drawn: dict[str, NDArray[np.uint8]] = {}
+            for pkey, samples in self._image_passes(scene, key):
+                render = self._passes(scene, pkey, setup, attributes, owned)
+                pixels = self._draw(scene, None, len(pkey.images), owned, timings, render, samples)
+                drawn.update(zip(pkey.images, pixels, strict=True))
+            images = {name: drawn[name] for name in key.images}
         return Frame(images, vertices, key, timings)
 
 

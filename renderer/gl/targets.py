@@ -19,21 +19,24 @@ class Targets:
     ctx: Any
     _targets: OrderedDict[tuple[int, int, int, str], tuple[Any, list[Any], Any, int]]
 
-    def _framebuffer(self, w: int, h: int, targets: int, dtype: str, owned: list[Any]) -> Any:
+    def _framebuffer(
+        self, w: int, h: int, targets: int, dtype: str, owned: list[Any], samples: int = 1
+    ) -> Any:
         """Render targets kept between renders while they fit TARGET_CACHE_BYTES (least
         recently used dropped first): allocating and first touching them cost about 0.25 ms
         of a 10-12 ms standard render at 512x512 and 6 ms of 116 ms at 2048x2048 (bench
         render's machine, alternating runs). Larger sets are per-render objects, released
         with the render."""
-        ident = (w, h, targets, dtype)
+        ident = (w, h, targets, dtype if samples == 1 else f"{dtype}x{samples}")
         kept = self._targets.get(ident)
         if kept is not None:
             self._targets.move_to_end(ident)
             return kept[0]
-        colour = [self.ctx.renderbuffer((w, h), 4, dtype=dtype) for _ in range(targets)]
-        depth = self.ctx.depth_renderbuffer((w, h))
+        ms = samples if samples > 1 else 0  # moderngl: 0 is single-sampled storage, 1 is not
+        colour = [self.ctx.renderbuffer((w, h), 4, dtype=dtype, samples=ms) for _ in range(targets)]
+        depth = self.ctx.depth_renderbuffer((w, h), samples=ms)
         fbo = self.ctx.framebuffer(color_attachments=colour, depth_attachment=depth)
-        size = w * h * (targets * (4 if dtype == "f1" else 16) + 4)
+        size = w * h * (targets * (4 if dtype == "f1" else 16) + 4) * samples
         if size > TARGET_CACHE_BYTES:
             owned.extend([*colour, depth, fbo])
             return fbo
@@ -43,14 +46,21 @@ class Targets:
         return fbo
 
     def _begin_pass(
-        self, scene: Scene, targets: int, dtype: str, clear: tuple[float, ...], owned: list[Any]
+        self,
+        scene: Scene,
+        targets: int,
+        dtype: str,
+        clear: tuple[float, ...],
+        owned: list[Any],
+        samples: int = 1,
     ) -> Any:
-        """A framebuffer of `targets` colour attachments and depth, bound and cleared, with the
-        scene's depth test (less) and culling (counter-clockwise front faces)."""
+        """A framebuffer of `targets` colour attachments and depth (multisampled when `samples`
+        > 1), bound and cleared, with the scene's depth test (less) and culling
+        (counter-clockwise front faces)."""
         import moderngl
 
         w, h = scene.image.width, scene.image.height
-        fbo = self._framebuffer(w, h, targets, dtype, owned)
+        fbo = self._framebuffer(w, h, targets, dtype, owned, samples)
         fbo.use()
         self.ctx.viewport = (0, 0, w, h)
         fbo.clear(*clear, depth=1.0)
