@@ -192,6 +192,10 @@ async def render(request: Request, settings: Annotated[Settings, Depends(setting
         """Encoding and the answer's bytes, in one trip to the CPU pool: a zip of a large
         dump deflates for a second, which the event loop must not wait out."""
         result = finish_render(scene, frame, decode_ms)
+        if time.perf_counter() > deadline:
+            # nobody waits past the deadline: skip packing the answer (a zip of a large dump
+            # deflates for seconds) and free the thread
+            raise TimeoutError("encoding the answer passed the render timeout")
         return result, answer_bytes(result, document, answer)
 
     result, content = await off_loop(request, deadline, finish)
