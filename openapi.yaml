@@ -816,6 +816,38 @@ components:
       - positions
       title: MeshArrays
       type: object
+    Outline:
+      additionalProperties: false
+      description: 'An ink line around the silhouette: the inverted hull (back faces pushed out along
+        their
+
+        normals in clip space, drawn in the colour), a constant width in pixels at any distance.'
+      properties:
+        color:
+          items:
+            maximum: 255
+            minimum: 0
+            type: integer
+          maxItems: 4
+          minItems: 4
+          title: Color
+          type: array
+        width:
+          default: 2.0
+          description: pixels
+          exclusiveMinimum: 0.0
+          maximum: 64.0
+          title: Width
+          type: number
+        method:
+          const: hull
+          default: hull
+          description: 'hull: back faces pushed out along the normal in clip space, the console technique
+            (the screen-space method is not offered yet)'
+          title: Method
+          type: string
+      title: Outline
+      type: object
     Outputs:
       additionalProperties: false
       properties:
@@ -1224,6 +1256,12 @@ components:
           - type: 'null'
           default: null
           description: 'glTF meshes: pose the model at one sample of an animation'
+        outline:
+          anyOf:
+          - $ref: '#/components/schemas/Outline'
+          - type: 'null'
+          default: null
+          description: an ink line around the silhouette
       required:
       - mesh
       title: Scene

@@ -106,6 +106,12 @@ class Outputs:
     vertex_detail: bool = False
 
 
+@dataclass(frozen=True)
+class Outline:
+    color: RGBA
+    width: float  # pixels
+
+
 @dataclass(frozen=True, eq=False)
 class Batch:
     """A contiguous range of the mesh drawn with its own material inputs under the scene's one
@@ -143,6 +149,7 @@ class Scene:
     # own textures and culling (every scene without glTF material inputs)
     batches: tuple[Batch, ...] = ()
     alpha_cutoff: float | None = None  # alpha mode MASK: discard below it (a batch's view)
+    outline: Outline | None = None
 
 
 def batch_scene(scene: Scene, batch: Batch) -> Scene:

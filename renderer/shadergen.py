@@ -59,12 +59,14 @@ class ShaderKey:
     attributes: tuple[str, ...]  # vertex attributes the code reads beyond position and normal
     images: tuple[str, ...]
     alpha_test: bool = False  # glTF alphaMode MASK: discard below u_alpha_cutoff
+    outline: bool = False  # the final image's pass draws the inverted hull after the scene
 
     @functools.lru_cache(maxsize=256)  # noqa: B019 - keys are small, frozen and few
     def canonical(self) -> str:
         fields = asdict(self)
-        if not self.alpha_test:
-            del fields["alpha_test"]  # keys without it read as they always have
+        for name in ("alpha_test", "outline"):
+            if not fields[name]:
+                del fields[name]  # keys without them read as they always have
         return json.dumps(fields, sort_keys=True, separators=(",", ":"))
 
     def digest(self) -> str:
@@ -179,6 +181,12 @@ def make_key(
         attributes=tuple(attributes),
         images=wanted,
         alpha_test=scene.alpha_cutoff is not None and bool(wanted),
+        # the hull writes the final image only: it is drawn in that image's own pass
+        outline=(
+            scene.outline is not None
+            and wanted == ("final",)
+            and not (scene.accuracy == "reference" and scene.lighting_rate == "pixel")
+        ),
     )
 
 

@@ -26,6 +26,7 @@ from renderer.scene import (
     Channel,
     ImageSettings,
     Light,
+    Outline,
     Outputs,
     Stage,
     StageOp,
@@ -488,6 +489,12 @@ def to_render_scene(
         warnings.append(
             f'the model has {len(mesh.cameras)} camera(s), not used; camera: {{"gltf": N}} uses one'
         )
+    if (
+        document.outline is not None
+        and document.accuracy == "reference"
+        and document.lighting_rate == "pixel"
+    ):
+        warnings.append("outline is not drawn at the reference pixel rate (a CPU-shaded frame)")
     if img.samples > 1 and document.accuracy == "reference" and document.lighting_rate == "pixel":
         warnings.append(
             "image.samples is not applied at the reference pixel rate (the CPU shades one "
@@ -532,4 +539,9 @@ def to_render_scene(
         outputs=Outputs(tuple(out.images), out.vertices, out.vertex_detail),
         warnings=tuple(warnings),
         batches=batches,
+        outline=(
+            Outline(rgba(document.outline.color), document.outline.width)
+            if document.outline is not None
+            else None
+        ),
     )

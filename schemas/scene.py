@@ -585,6 +585,21 @@ class Outputs(Model):
 # ------------------------------------------------------------------------------------------ scene
 
 
+class Outline(Model):
+    """An ink line around the silhouette: the inverted hull (back faces pushed out along their
+    normals in clip space, drawn in the colour), a constant width in pixels at any distance."""
+
+    color: RGBA8 = Field(default_factory=lambda: [0, 0, 0, 255])
+    width: Annotated[float, Field(gt=0.0, le=64.0, allow_inf_nan=False)] = Field(
+        default=2.0, description="pixels"
+    )
+    method: Literal["hull"] = Field(
+        default="hull",
+        description="hull: back faces pushed out along the normal in clip space, the console "
+        "technique (the screen-space method is not offered yet)",
+    )
+
+
 class Animation(Model):
     index: Annotated[int, Field(ge=0)] = 0
     time: Annotated[
@@ -610,6 +625,7 @@ class Scene(Model):
     animation: Animation | None = Field(
         default=None, description="glTF meshes: pose the model at one sample of an animation"
     )
+    outline: Outline | None = Field(default=None, description="an ink line around the silhouette")
 
     @model_validator(mode="after")
     def _references(self) -> Scene:

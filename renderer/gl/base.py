@@ -165,9 +165,10 @@ class RendererBase(Targets):
     def _image_passes(self, scene: Scene, key: ShaderKey) -> list[tuple[ShaderKey, int]]:
         """The passes that draw a key's images, each with its sample count: with
         image.samples > 1 the final image is drawn multisampled on its own, and the debug
-        images single-sampled (anti-aliasing blends the final image's edges only)."""
+        images single-sampled (anti-aliasing blends the final image's edges only); an outline
+        likewise draws into the final image's own pass."""
         samples = scene.image.samples
-        if samples <= 1 or "final" not in key.images:
+        if (samples <= 1 and scene.outline is None) or "final" not in key.images:
             return [(key, 1)]
         rest = tuple(i for i in key.images if i != "final")
         if not rest:

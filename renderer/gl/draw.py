@@ -36,6 +36,7 @@ class GLRenderer(ReferencePass):
         self._targets: OrderedDict[tuple[int, int, int, str], tuple[Any, list[Any], Any, int]]
         self._targets = OrderedDict()
         self._trivial_prog: Any = None
+        self._hull_prog: Any = None
         make_current(self.ctx)
         # A surfaceless EGL context has no default framebuffer, and any draw, transform
         # feedback with the rasterizer discarded included, needs a complete one bound
@@ -51,7 +52,7 @@ class GLRenderer(ReferencePass):
         self.cache.clear()
         self._gbuffer = {}
         self._targets.clear()
-        self._trivial_prog = self._tf_fbo = self._tf_target = None
+        self._trivial_prog = self._hull_prog = self._tf_fbo = self._tf_target = None
         self.ctx.gc()
         self.ctx.release()
         self.ctx = None

@@ -46,6 +46,7 @@ class ReferencePass(LitPass):
             uploaded: dict[int, Any] = {}
             made = [
                 (self._buffer(owned, scene.mesh.positions), "3f", "in_position"),
+                (self._buffer(owned, scene.mesh.normals), "3f", "in_normal"),  # the outline
                 (self._buffer(owned, result.pair(0)), "4f", "in_pair0"),
                 (self._buffer(owned, result.pair(1)), "4f", "in_pair1"),
             ] + [
