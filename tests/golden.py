@@ -49,6 +49,17 @@ def golden_scenes() -> dict[str, dict[str, Any]]:
         "eight_lights_knot": ex("eight_lights_knot"),
         # real models through the glTF material path: each part its own texture and colour
         "milk_truck_materials": milk_truck(),
+        # finished images (issue 15): an outline and 4x multisampling, exact shading inside
+        "outlined_knot": {
+            **ex("eight_lights_knot"),
+            "image": {**SIZE, "samples": 4, "background": [250, 250, 245, 255]},
+            "outline": {"color": [20, 10, 30, 255], "width": 2.0},
+        },
+        "outlined_milk_truck": {
+            **milk_truck(),
+            "image": {**SIZE, "samples": 4, "background": [235, 235, 240, 255], "cull": "material"},
+            "outline": {"color": [30, 30, 40, 255], "width": 1.5},
+        },
         "rgb_cube_materials": {
             "mesh": {"file": str(ASSETS / "rgb_cube_with_primitives.gltf")},
             "camera": {"view": "three_quarter"},
