@@ -1192,6 +1192,34 @@ components:
           type: string
       title: Texture
       type: object
+    Turntable:
+      additionalProperties: false
+      description: 'Frames around the vertical axis through the model''s centre, at a constant distance
+        (the
+
+        bounding sphere''s fit), from `azimuth` on in equal steps.'
+      properties:
+        frames:
+          default: 8
+          maximum: 64
+          minimum: 1
+          title: Frames
+          type: integer
+        elevation:
+          default: 20.0
+          maximum: 89.0
+          minimum: -89.0
+          title: Elevation
+          type: number
+        azimuth:
+          default: 0.0
+          description: degrees of the first frame, about +y from +z towards +x
+          maximum: 360.0
+          minimum: -360.0
+          title: Azimuth
+          type: number
+      title: Turntable
+      type: object
     Scene:
       additionalProperties: false
       properties:
@@ -1262,6 +1290,23 @@ components:
           - type: 'null'
           default: null
           description: an ink line around the silhouette
+        views:
+          anyOf:
+          - items:
+              $ref: '#/components/schemas/Camera'
+            maxItems: 64
+            minItems: 1
+            type: array
+          - type: 'null'
+          default: null
+          description: several frames in one request, one camera each
+          title: Views
+        turntable:
+          anyOf:
+          - $ref: '#/components/schemas/Turntable'
+          - type: 'null'
+          default: null
+          description: frames around the model; `camera` may give the lens (fov_y, projection)
       required:
       - mesh
       title: Scene
@@ -1316,6 +1361,21 @@ components:
           type: object
           additionalProperties:
             type: number
+        warnings:
+          type: array
+          items:
+            type: string
+        frames:
+          type: array
+          description: 'views or turntable: each frame''s images, dump, view and projection'
+          items:
+            type: object
+        grid:
+          type: object
+          description: the sprite sheet's columns, rows and cells
+        sprite_sheet:
+          type: string
+          contentEncoding: base64
     ShaderAnswer:
       type: object
       properties:

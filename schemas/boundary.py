@@ -545,3 +545,54 @@ def to_render_scene(
             else None
         ),
     )
+
+
+def frame_cameras(document: doc.Scene, mesh: meshes.Mesh) -> list[Camera] | None:
+    """The cameras of a request with several frames (views, turntable), or None."""
+    img = document.image
+    warnings: list[str] = []
+    if document.views is not None:
+        return [make_camera(v, mesh, img.width, img.height, warnings) for v in document.views]
+    t = document.turntable
+    if t is None:
+        return None
+    lens = document.camera or doc.Camera()
+    aspect = img.width / img.height
+    lo, hi = mesh.bounds()
+    center = (lo + hi) / 2
+    radius = float(np.linalg.norm(hi - lo) / 2) or 1.0
+    if lens.projection == "perspective":
+        dist = radius / math.sin(math.radians(lens.fov_y) / 2)
+    else:
+        dist = 2.0 * radius + 1.0
+    near, far = max(dist - 2.0 * radius, dist * 1e-3), dist + 2.0 * radius
+    el = math.radians(t.elevation)
+    out = []
+    for i in range(t.frames):
+        az = math.radians(t.azimuth + 360.0 * i / t.frames)
+        back = np.array([math.sin(az) * math.cos(el), math.sin(el), math.cos(az) * math.cos(el)])
+        view = look_at(center + dist * back, center, np.array([0.0, 1.0, 0.0]))
+        if lens.projection == "perspective":
+            proj = perspective(lens.fov_y, aspect, near, far)
+        else:
+            height = lens.ortho_height if "ortho_height" in lens.model_fields_set else 2.2 * radius
+            proj = orthographic(height, aspect, near, far)
+        out.append(Camera(view, proj))
+    return out
+
+
+def frame_scenes(base: RenderScene, document: doc.Scene) -> list[RenderScene]:
+    """One renderer scene a frame: the base scene (mesh, textures, batches decoded once) with
+    each frame's camera and its lights moved into that camera's eye space. One frame for a
+    request without views or turntable."""
+    cameras = frame_cameras(document, base.mesh)
+    if cameras is None:
+        return [base]
+    return [
+        replace(
+            base,
+            camera=cam,
+            lights=tuple(make_light(i, light, cam.view) for i, light in enumerate(document.lights)),
+        )
+        for cam in cameras
+    ]

@@ -34,6 +34,7 @@ MAX_CAMERA_COORD = 1e7
 MAX_MORPH_TARGETS = 1024
 MAX_MORPH_WEIGHT = 1e3
 MAX_ANIMATION_TIME = 1e6
+MAX_FRAMES = 64
 
 Byte = Annotated[int, Field(ge=0, le=255)]
 Finite = Annotated[float, Field(allow_inf_nan=False)]
@@ -600,6 +601,17 @@ class Outline(Model):
     )
 
 
+class Turntable(Model):
+    """Frames around the vertical axis through the model's centre, at a constant distance (the
+    bounding sphere's fit), from `azimuth` on in equal steps."""
+
+    frames: Annotated[int, Field(ge=1, le=MAX_FRAMES)] = 8
+    elevation: Annotated[float, Field(ge=-89.0, le=89.0, allow_inf_nan=False)] = 20.0
+    azimuth: Annotated[float, Field(ge=-360.0, le=360.0, allow_inf_nan=False)] = Field(
+        default=0.0, description="degrees of the first frame, about +y from +z towards +x"
+    )
+
+
 class Animation(Model):
     index: Annotated[int, Field(ge=0)] = 0
     time: Annotated[
@@ -626,10 +638,21 @@ class Scene(Model):
         default=None, description="glTF meshes: pose the model at one sample of an animation"
     )
     outline: Outline | None = Field(default=None, description="an ink line around the silhouette")
+    views: Annotated[list[Camera], Field(min_length=1, max_length=MAX_FRAMES)] | None = Field(
+        default=None, description="several frames in one request, one camera each"
+    )
+    turntable: Turntable | None = Field(
+        default=None,
+        description="frames around the model; `camera` may give the lens (fov_y, projection)",
+    )
 
     @model_validator(mode="after")
     def _references(self) -> Scene:
         errors: list[InitErrorDetails] = []
+        if self.views is not None and self.turntable is not None:
+            errors.append(_error(("turntable",), "give views or turntable, not both"))
+        if self.views is not None and self.camera is not None:
+            errors.append(_error(("camera",), "with views, each view is a camera: leave it out"))
         if self.animation is not None and (
             self.mesh.builtin is not None or self.mesh.arrays is not None
         ):

@@ -156,7 +156,14 @@ def render_task(task: Task, out: str) -> dict[str, Any]:
     target = out_dir / task.id
     try:
         doc = parse_scene(task.text, allow_file=True)
-        result = render_document(doc, base_dir=Path(task.base_dir))
+        frames = None
+        if doc.views is not None or doc.turntable is not None:
+            from service.render import render_frames
+
+            results, frames = render_frames(doc, base_dir=Path(task.base_dir))
+            result = results[0]
+        else:
+            result = render_document(doc, base_dir=Path(task.base_dir))
     except SceneInvalid as e:
         return _failed(
             base,
@@ -173,7 +180,12 @@ def render_task(task: Task, out: str) -> dict[str, Any]:
         return _failed(base, target, f"{type(e).__name__}: {e}")
     staging = out_dir / f".{task.id}.partial"
     shutil.rmtree(staging, ignore_errors=True)
-    files = write_outputs(result, staging)
+    if frames is not None:
+        from service.render import write_frames
+
+        files = write_frames(results, frames, staging)
+    else:
+        files = write_outputs(result, staging)
     shutil.rmtree(target, ignore_errors=True)
     os.replace(staging, target)
     record = {

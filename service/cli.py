@@ -36,6 +36,15 @@ def cmd_render(args: argparse.Namespace) -> int:
         return render_remote(args.server, path, Path(args.out))
     try:
         document = parse_scene(text, allow_file=True)
+        if document.views is not None or document.turntable is not None:
+            from service.render import render_frames, write_frames
+
+            results, frames = render_frames(document, base_dir=path.parent.resolve())
+            for warning in results[0].scene.warnings:
+                print(f"toonlit: warning: {warning}", file=sys.stderr)
+            for name in write_frames(results, frames, Path(args.out)):
+                print(Path(args.out) / name)
+            return 0
         result = render_document(document, base_dir=path.parent.resolve())
     except SceneInvalid as exc:
         _print_invalid(str(path), exc)

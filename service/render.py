@@ -3,12 +3,15 @@ document -> frozen scene -> GL frame -> PNG bytes and the per-vertex dump."""
 
 from __future__ import annotations
 
+import json
+import math
 import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import orjson
 
 from renderer.gl import GLRenderer
@@ -78,6 +81,66 @@ def render_document(
     scene = to_render_scene(document, base_dir=base_dir, limits=limits, mesh=mesh)
     decode_ms = (time.perf_counter() - t0) * 1e3
     return render_scene(scene, renderer or thread_renderer(), decode_ms)
+
+
+def sprite_sheet(images: list[np.ndarray]) -> tuple[np.ndarray, dict[str, int]]:
+    """The frames in a grid, row by row, as square as it goes; empty cells transparent."""
+    n = len(images)
+    columns = math.ceil(math.sqrt(n))
+    rows = math.ceil(n / columns)
+    h, w = images[0].shape[:2]
+    sheet = np.zeros((rows * h, columns * w, 4), dtype=np.uint8)
+    for i, img in enumerate(images):
+        r, c = divmod(i, columns)
+        sheet[r * h : (r + 1) * h, c * w : (c + 1) * w] = img
+    grid = {"columns": columns, "rows": rows, "cell_width": w, "cell_height": h, "frames": n}
+    return sheet, grid
+
+
+def render_frames(
+    document: doc.Scene, *, base_dir: Path | None = None, renderer: GLRenderer | None = None
+) -> tuple[list[RenderResult], list[Frame]]:
+    """Every frame of a document with views or a turntable (one for a document without):
+    the mesh and textures decoded once, the frames drawn on one context with one program."""
+    from schemas.boundary import frame_scenes
+
+    t0 = time.perf_counter()
+    base = to_render_scene(document, base_dir=base_dir)
+    scenes = frame_scenes(base, document)
+    decode_ms = (time.perf_counter() - t0) * 1e3
+    r = renderer or thread_renderer()
+    frames = [r.render(s) for s in scenes]
+    results = [
+        finish_render(s, f, decode_ms if k == 0 else 0.0)
+        for k, (s, f) in enumerate(zip(scenes, frames, strict=True))
+    ]
+    return results, frames
+
+
+def write_frames(results: list[RenderResult], frames: list[Frame], out: Path) -> list[str]:
+    """frames/NNN/ (each frame's files), sprite_sheet.png and frames.json, as the zip answer."""
+    from renderer.images import encode_png
+
+    written = []
+    for i, result in enumerate(results):
+        written += [
+            f"frames/{i:03d}/{n}" for n in write_outputs(result, out / "frames" / f"{i:03d}")
+        ]
+    sheet, grid = sprite_sheet([f.images["final"] for f in frames])
+    (out / "sprite_sheet.png").write_bytes(encode_png(sheet))
+    meta = {
+        "grid": grid,
+        "frames": [
+            {
+                "index": i,
+                "view": r.scene.camera.view.tolist(),
+                "projection": r.scene.camera.projection.tolist(),
+            }
+            for i, r in enumerate(results)
+        ],
+    }
+    (out / "frames.json").write_text(json.dumps(meta, indent=1))
+    return [*written, "sprite_sheet.png", "frames.json"]
 
 
 def json_bytes(value: Any) -> bytes:

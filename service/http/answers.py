@@ -12,7 +12,7 @@ import numpy as np
 
 from schemas import scene as doc
 from service.http.errors import Problem
-from service.render import STAGES, RenderResult, json_bytes
+from service.render import STAGES, RenderResult, json_bytes, sprite_sheet
 
 ANSWERS = ("image/png", "application/json", "application/zip")
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)  # fixed member dates: same scene, same bytes
@@ -111,3 +111,71 @@ def answer_bytes(result: RenderResult, document: doc.Scene, answer: str) -> byte
 
 
 # ------------------------------------------------------------------------------ middleware
+
+
+def total(results: list[RenderResult]) -> RenderResult:
+    """One result for a request of several frames: the first frame's, with every stage's time
+    summed over the frames."""
+    first = results[0]
+    timings = {k: round(sum(r.timings_ms.get(k, 0.0) for r in results), 3) for k in STAGES}
+    return RenderResult(first.scene, None, {}, first.shader_key, timings)
+
+
+def frames_answer(
+    results: list[RenderResult], frames: list[Any], document: doc.Scene, answer: str
+) -> bytes:
+    """Several frames (views, turntable): image/png is the sprite sheet of the final images;
+    zip holds frames/NNN/ (each frame's images and dump), sprite_sheet.png and frames.json;
+    JSON lists the frames and carries the sheet."""
+    from renderer.images import encode_png
+
+    sheet, grid = sprite_sheet([f.images["final"] for f in frames])
+    sheet_png = encode_png(sheet)
+    if answer == "image/png":
+        return sheet_png
+    per_frame: list[dict[str, Any]] = [
+        {
+            "index": i,
+            "column": i % grid["columns"],
+            "row": i // grid["columns"],
+            "view": r.scene.camera.view.tolist(),
+            "projection": r.scene.camera.projection.tolist(),
+        }
+        for i, r in enumerate(results)
+    ]
+    meta = {"grid": grid, "frames": per_frame}
+    warnings = list(results[0].scene.warnings)
+    if answer == "application/zip":
+        buf = io.BytesIO()
+        with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+            for i, r in enumerate(results):
+                for name, png in r.images.items():
+                    z.writestr(zipfile.ZipInfo(f"frames/{i:03d}/{name}.png", ZIP_DATE), png)
+                if r.vertices is not None:
+                    z.writestr(
+                        zipfile.ZipInfo(f"frames/{i:03d}/vertices.json", ZIP_DATE),
+                        json_bytes(r.vertices),
+                    )
+            z.writestr(zipfile.ZipInfo("sprite_sheet.png", ZIP_DATE), sheet_png)
+            z.writestr(zipfile.ZipInfo("frames.json", ZIP_DATE), json.dumps(meta, indent=1))
+            filled = document.model_dump(mode="json", exclude_none=True)
+            z.writestr(zipfile.ZipInfo("scene.json", ZIP_DATE), json.dumps(filled, indent=1))
+            if warnings:
+                z.writestr(zipfile.ZipInfo("warnings.json", ZIP_DATE), json.dumps(warnings))
+        return buf.getvalue()
+    body = {
+        "frames": [
+            {
+                **frame_meta,
+                "images": {k: base64.b64encode(v).decode() for k, v in r.images.items()},
+                "vertices": r.vertices,
+            }
+            for frame_meta, r in zip(per_frame, results, strict=True)
+        ],
+        "grid": grid,
+        "sprite_sheet": base64.b64encode(sheet_png).decode(),
+        "shader_key": results[0].shader_key,
+        "timings_ms": total(results).timings_ms,
+        "warnings": warnings,
+    }
+    return json_bytes(body)

@@ -195,14 +195,14 @@ def check_limits(document: doc.Scene, settings: Settings) -> None:
         )
 
 
-def check_dump(scene: RenderScene, settings: Settings) -> None:
+def check_dump(scene: RenderScene, settings: Settings, frames: int = 1) -> None:
     """Refuse a dump too large to build within the service's memory (the per-vertex lists
     peaked at about 65 bytes a number: 3.8 GB for a 655k-vertex sphere's detail), before any
     work is done for it."""
     if not scene.outputs.vertices:
         return
     detail = scene.outputs.vertex_detail
-    values = dump_values(scene, detail=detail)
+    values = dump_values(scene, detail=detail) * frames  # a dump a frame
     limit = settings.max_dump_values
     if values <= limit:
         return

@@ -96,6 +96,14 @@ RENDER_ANSWER_SCHEMA: dict[str, Any] = {
         },
         "shader_key": {"type": "string"},
         "timings_ms": {"type": "object", "additionalProperties": {"type": "number"}},
+        "warnings": {"type": "array", "items": {"type": "string"}},
+        "frames": {
+            "type": "array",
+            "description": "views or turntable: each frame's images, dump, view and projection",
+            "items": {"type": "object"},
+        },
+        "grid": {"type": "object", "description": "the sprite sheet's columns, rows and cells"},
+        "sprite_sheet": {"type": "string", "contentEncoding": "base64"},
     },
 }
 SHADER_ANSWER_SCHEMA: dict[str, Any] = {

@@ -18,10 +18,10 @@ from renderer.gltf import from_glb
 from renderer.mesh import MeshLimits
 from renderer.scene import Scene as RenderScene
 from schemas import scene as doc
-from schemas.boundary import gltf_options, to_render_scene
+from schemas.boundary import frame_scenes, gltf_options, to_render_scene
 from schemas.parse import parse_scene
 from service import memory
-from service.http.answers import answer_bytes, choose_answer, server_timing
+from service.http.answers import answer_bytes, choose_answer, frames_answer, server_timing, total
 from service.http.deps import metrics_of, settings_of, worker_of
 from service.http.limits import check_dump, check_limits, parse_request, read_request
 from service.render import RenderResult, finish_render
@@ -164,8 +164,9 @@ async def render(request: Request, settings: Annotated[Settings, Depends(setting
     t0 = time.perf_counter()
     data, glb = await read_request(request, settings)
 
-    def decode() -> tuple[doc.Scene, RenderScene]:
-        """Validation, limits and mesh decoding, in one trip to the CPU pool."""
+    def decode() -> tuple[doc.Scene, list[RenderScene]]:
+        """Validation, limits and mesh decoding, in one trip to the CPU pool: one renderer
+        scene a frame."""
         document = parse_scene(data)
         if answer == "image/png":
             # the answer holds the final image alone: neither the other images nor the
@@ -177,26 +178,37 @@ async def render(request: Request, settings: Annotated[Settings, Depends(setting
             document = document.model_copy(update={"outputs": outputs})
         check_limits(document, settings)
         scene = decode_scene(settings, document, glb, deadline)
-        check_dump(scene, settings)
-        return document, scene
+        scenes = frame_scenes(scene, document)
+        check_dump(scene, settings, frames=len(scenes))
+        return document, scenes
 
     # Only the draw runs on the GL thread: validation and mesh decoding before it and PNG
     # encoding after it run in the CPU pool, so they overlap other requests' draws. One
     # timeout covers all three.
     deadline = time.perf_counter() + settings.render_timeout  # from the body's arrival
-    document, scene = await off_loop(request, deadline, decode)
+    document, scenes = await off_loop(request, deadline, decode)
+    scene = scenes[0]
     decode_ms = (time.perf_counter() - t0) * 1e3
-    frame: Frame = await run_job(request, lambda renderer: renderer.render(scene), deadline)
+    # every frame in one job on the one context: the same program, compiled once at most
+    frames: list[Frame] = await run_job(
+        request, lambda renderer: [renderer.render(s) for s in scenes], deadline
+    )
+    many = document.views is not None or document.turntable is not None
 
     def finish() -> tuple[RenderResult, bytes]:
         """Encoding and the answer's bytes, in one trip to the CPU pool: a zip of a large
         dump deflates for a second, which the event loop must not wait out."""
-        result = finish_render(scene, frame, decode_ms)
+        results = [
+            finish_render(s, f, decode_ms if k == 0 else 0.0)
+            for k, (s, f) in enumerate(zip(scenes, frames, strict=True))
+        ]
         if time.perf_counter() > deadline:
             # nobody waits past the deadline: skip packing the answer (a zip of a large dump
             # deflates for seconds) and free the thread
             raise TimeoutError("encoding the answer passed the render timeout")
-        return result, answer_bytes(result, document, answer)
+        if many:
+            return total(results), frames_answer(results, frames, document, answer)
+        return results[0], answer_bytes(results[0], document, answer)
 
     result, content = await off_loop(request, deadline, finish)
     for stage, ms in result.timings_ms.items():

@@ -1,0 +1,152 @@
+"""Several frames in one request (views, turntable): each frame is the render of its camera,
+the sprite sheet's cells are the frames, and the whole request compiles one program."""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import zipfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+
+from renderer.images import decode_image
+from service.http.app import create_app
+from service.settings import Settings
+
+BASE: dict[str, Any] = {
+    "mesh": {"builtin": "knot", "detail": 2},
+    "texgens": [{"source": "color0"}],
+    "textures": [{"rows": [[[40, 30, 80, 255], [200, 90, 120, 255], [255, 230, 190, 255]]]}],
+    "stages": [{"preset": "replace"}],
+    "image": {"width": 40, "height": 32},
+}
+VIEWS = [{"eye": [0, 0, 3]}, {"eye": [3, 0.5, 0]}, {"eye": [0, 3, 0.01]}]
+
+
+@pytest.fixture(scope="module")
+def client() -> Iterator[TestClient]:
+    with TestClient(create_app(Settings(max_dump_values=200_000))) as c:
+        yield c
+
+
+def _png(data: bytes) -> np.ndarray:
+    return decode_image(data, ("x",))
+
+
+def test_each_view_is_the_render_of_its_camera_byte_for_byte(client: TestClient) -> None:
+    r = client.post(
+        "/v1/render", json={**BASE, "views": VIEWS}, headers={"Accept": "application/zip"}
+    )
+    assert r.status_code == 200, r.text
+    z = zipfile.ZipFile(io.BytesIO(r.content))
+    for i, cam in enumerate(VIEWS):
+        single = client.post("/v1/render", json={**BASE, "camera": cam})
+        assert z.read(f"frames/{i:03d}/final.png") == single.content, i
+    meta = json.loads(z.read("frames.json"))
+    assert meta["grid"] == {
+        "columns": 2,
+        "rows": 2,
+        "cell_width": 40,
+        "cell_height": 32,
+        "frames": 3,
+    }
+
+
+def test_the_sprite_sheet_cells_are_the_frames(client: TestClient) -> None:
+    doc = {**BASE, "turntable": {"frames": 5, "elevation": 15}}
+    z = zipfile.ZipFile(
+        io.BytesIO(
+            client.post("/v1/render", json=doc, headers={"Accept": "application/zip"}).content
+        )
+    )
+    sheet = _png(z.read("sprite_sheet.png"))
+    assert sheet.shape == (2 * 32, 3 * 40, 4)  # 5 frames: 3 columns, 2 rows
+    frames = [_png(z.read(f"frames/{i:03d}/final.png")) for i in range(5)]
+    for i, frame in enumerate(frames):
+        r, c = divmod(i, 3)
+        assert (sheet[r * 32 : (r + 1) * 32, c * 40 : (c + 1) * 40] == frame).all(), i
+    assert (sheet[32:, 80:] == 0).all()  # the empty cell
+    assert len({f.tobytes() for f in frames}) == 5  # five different sides
+    png = client.post("/v1/render", json=doc)
+    assert png.headers["content-type"] == "image/png"
+    assert (_png(png.content) == sheet).all()  # image/png answers the sheet
+
+
+def test_the_turntable_circles_at_a_constant_distance(client: TestClient) -> None:
+    doc = {**BASE, "turntable": {"frames": 4, "elevation": 30, "azimuth": 10}}
+    body = client.post("/v1/render", json=doc, headers={"Accept": "application/json"}).json()
+    assert len(body["frames"]) == 4 and body["grid"]["frames"] == 4
+    eyes = []
+    for k, frame in enumerate(body["frames"]):
+        view = np.array(frame["view"])
+        eye = -view[:3, :3].T @ view[:3, 3]
+        eyes.append(eye)
+        back = view[2, :3]  # eye space looks down -z: the row is the direction to the eye
+        az, el = math.radians(10 + 90 * k), math.radians(30)
+        want = [math.sin(az) * math.cos(el), math.sin(el), math.cos(az) * math.cos(el)]
+        np.testing.assert_allclose(back, want, atol=1e-9)
+        assert set(frame["images"]) == {"final"} and frame["vertices"] is not None
+    from renderer import builtins
+
+    lo, hi = builtins.builtin("knot", 2).bounds()
+    dists = [float(np.linalg.norm(e - (lo + hi) / 2)) for e in eyes]
+    assert max(dists) - min(dists) < 1e-9 * max(dists)
+
+
+def test_one_program_serves_every_frame(client: TestClient) -> None:
+    worker = client.app.state.worker  # type: ignore[attr-defined]
+    doc = {**BASE, "stages": [{"preset": "decal"}], "turntable": {"frames": 6}}
+    before = worker.renderer.cache.stats.misses
+    assert client.post("/v1/render", json=doc).status_code == 200
+    assert worker.renderer.cache.stats.misses - before == 1
+
+
+def test_dumps_of_many_frames_count_against_the_limit(client: TestClient) -> None:
+    one = client.post("/v1/render", json=BASE, headers={"Accept": "application/json"})
+    assert one.status_code == 200
+    many = {**BASE, "turntable": {"frames": 64}}
+    r = client.post("/v1/render", json=many, headers={"Accept": "application/json"})
+    assert r.status_code == 413 and "outputs" in r.json()["errors"][0]["loc"]
+
+
+def test_views_and_turntable_together_are_refused(client: TestClient) -> None:
+    r = client.post("/v1/render", json={**BASE, "views": VIEWS, "turntable": {"frames": 2}})
+    assert r.status_code == 422 and r.json()["errors"][0]["loc"][-1] == "turntable"
+
+
+def test_the_command_line_writes_frames_and_the_sheet(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    scene = tmp_path / "turn.json"
+    scene.write_text(json.dumps({**BASE, "turntable": {"frames": 3}}))
+    exe = Path(sys.executable).parent / "toonlit"
+    r = subprocess.run(
+        [str(exe), "render", str(scene), "--out", str(tmp_path / "out")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 0, r.stderr
+    out = tmp_path / "out"
+    assert (out / "sprite_sheet.png").is_file() and (out / "frames.json").is_file()
+    assert all((out / "frames" / f"{i:03d}" / "final.png").is_file() for i in range(3))
+
+
+def test_the_batch_runner_renders_every_frame(tmp_path: Path) -> None:
+    from service.batch import discover, render_task
+
+    src = tmp_path / "scenes"
+    src.mkdir()
+    (src / "turn.json").write_text(json.dumps({**BASE, "turntable": {"frames": 2}}))
+    (task,) = discover(src)
+    record = render_task(task, str(tmp_path / "out"))
+    assert record["status"] == "done", record
+    files = {o["file"] for o in record["outputs"]}
+    assert {"frames/000/final.png", "frames/001/final.png", "sprite_sheet.png"} <= files
