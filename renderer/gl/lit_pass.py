@@ -117,6 +117,24 @@ class LitPass(RendererBase):
 
         return render
 
+    def _draw_images(
+        self,
+        scene: Scene,
+        key: ShaderKey,
+        setup: Callable[[Any, Scene, ShaderKey], None],
+        content: Callable[[Any], list[tuple[Any, str, str]]],
+        owned: list[Any],
+        timings: dict[str, float],
+    ) -> dict[str, NDArray[np.uint8]]:
+        """The key's images, drawn in the passes _image_passes gives (the final image alone
+        when it is multisampled or outlined), in the key's order."""
+        drawn: dict[str, NDArray[np.uint8]] = {}
+        for pkey, samples in self._image_passes(scene, key):
+            render = self._passes(scene, pkey, setup, content, owned)
+            pixels = self._draw(scene, None, len(pkey.images), owned, timings, render, samples)
+            drawn.update(zip(pkey.images, pixels, strict=True))
+        return {name: drawn[name] for name in key.images}
+
     def _hull(self, scene: Scene, ibo: Any, owned: list[Any], vao_for: Any) -> None:
         """The inverted hull: back faces pushed out along their normals by the outline's width
         in pixels (in clip space, so the width holds at any distance), drawn in its colour
@@ -196,12 +214,7 @@ class LitPass(RendererBase):
                 self._textures(prog, view, bkey, owned, uploaded)
 
             attributes = self._attributes(scene, owned)
-            drawn: dict[str, NDArray[np.uint8]] = {}
-            for pkey, samples in self._image_passes(scene, key):
-                render = self._passes(scene, pkey, setup, attributes, owned)
-                pixels = self._draw(scene, None, len(pkey.images), owned, timings, render, samples)
-                drawn.update(zip(pkey.images, pixels, strict=True))
-            images = {name: drawn[name] for name in key.images}
+            images = self._draw_images(scene, key, setup, attributes, owned, timings)
         return Frame(images, vertices, key, timings)
 
 

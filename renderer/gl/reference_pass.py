@@ -62,12 +62,7 @@ class ReferencePass(LitPass):
             def reads(prog: Any) -> list[tuple[Any, str, str]]:
                 return [c for c in made if prog.get(c[2], None) is not None]
 
-            drawn: dict[str, NDArray[np.uint8]] = {}
-            for pkey, samples in self._image_passes(scene, key):
-                render = self._passes(scene, pkey, setup, reads, owned)
-                pixels = self._draw(scene, None, len(pkey.images), owned, timings, render, samples)
-                drawn.update(zip(pkey.images, pixels, strict=True))
-            images = {name: drawn[name] for name in key.images}
+            images = self._draw_images(scene, key, setup, reads, owned, timings)
         return Frame(images, result if capture else None, key, timings)
 
     def _reference_pixel(
