@@ -66,8 +66,7 @@ def _triangles(
 def colors(arr: F64) -> NDArray[np.uint8]:
     if arr.shape[1] == 3:
         arr = np.concatenate([arr, np.ones((arr.shape[0], 1))], axis=1)
-    # semantics.md section 2: a vertex colour becomes 8-bit by round(x*255)
-    return np.floor(np.clip(arr, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+    return materials.to_byte(arr)
 
 
 @dataclass

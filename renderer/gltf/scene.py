@@ -185,19 +185,15 @@ def check_work(g: Gltf, limits: MeshLimits) -> None:
     from renderer.gltf.nodes import INSTANCING
 
     nodes = g.items("nodes")
-    if len(nodes) > limits.max_nodes:
-        raise LimitError(
-            ("mesh",),
-            f"has {len(nodes):,} glTF nodes; the limit is {limits.max_nodes:,} "
-            "(TOONLIT_MAX_GLTF_NODES)",
-        )
-    accessors = g.items("accessors")
-    if len(accessors) > limits.max_accessors:
-        raise LimitError(
-            ("mesh",),
-            f"has {len(accessors):,} glTF accessors; the limit is {limits.max_accessors:,} "
-            "(TOONLIT_MAX_GLTF_ACCESSORS)",
-        )
+    for kind, limit, setting in (
+        ("nodes", limits.max_nodes, "TOONLIT_MAX_GLTF_NODES"),
+        ("accessors", limits.max_accessors, "TOONLIT_MAX_GLTF_ACCESSORS"),
+    ):
+        count = len(g.items(kind))
+        if count > limit:
+            raise LimitError(
+                ("mesh",), f"has {count:,} glTF {kind}; the limit is {limit:,} ({setting})"
+            )
     meshes = g.items("meshes")
     placed = 0
     for node in nodes:
