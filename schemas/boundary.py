@@ -121,7 +121,7 @@ def make_camera(
         c0 = doc.Camera()
         eye, target, radius = load.frame(mesh, c0.fov_y)
         dist = float(np.linalg.norm(eye - target))
-        near, far = max(dist - 2.0 * radius, dist * 1e-3), dist + 2.0 * radius
+        near, far = _hugging(dist, radius)
         view = look_at(eye, target, np.array([0.0, 1.0, 0.0]))
         return Camera(view, perspective(c0.fov_y, aspect, near, far))
     if c.gltf is not None:
@@ -136,11 +136,24 @@ def make_camera(
     return Camera(view, proj)
 
 
+def _toward_eye(azimuth: float, elevation: float) -> F64:
+    """The unit vector from the target to the eye, in degrees about +y from +z towards +x and
+    above the horizon."""
+    az, el = math.radians(azimuth), math.radians(elevation)
+    return np.array([math.sin(az) * math.cos(el), math.sin(el), math.cos(az) * math.cos(el)])
+
+
+def _hugging(dist: float, radius: float) -> tuple[float, float]:
+    """Near and far planes that hug a bounding sphere seen from `dist`."""
+    return max(dist - 2.0 * radius, dist * 1e-3), dist + 2.0 * radius
+
+
 def _framed_camera(c: doc.Camera, mesh: meshes.Mesh, aspect: float) -> Camera:
     """The automatic camera from (azimuth, elevation), fitted to the bounding box's corners
     (tighter than the bounding sphere of the camera-less default); lens fields as given."""
-    az, el = (math.radians(a) for a in c.direction())
-    back = np.array([math.sin(az) * math.cos(el), math.sin(el), math.cos(az) * math.cos(el)])
+    azimuth, elevation = c.direction()
+    az, el = math.radians(azimuth), math.radians(elevation)
+    back = _toward_eye(azimuth, elevation)
     if abs(el) > math.radians(89.9):
         # looking straight down or up: the screen's top is the far side (-z for top)
         s = 1.0 if el > 0 else -1.0
@@ -166,8 +179,9 @@ def _framed_camera(c: doc.Camera, mesh: meshes.Mesh, aspect: float) -> Camera:
             dist = radius / math.sin(math.radians(c.fov_y) / 2)
     else:
         dist = 2.0 * radius + 1.0
-    near = c.near if "near" in given else max(dist - 2.0 * radius, dist * 1e-3)
-    far = c.far if "far" in given else dist + 2.0 * radius
+    hug_near, hug_far = _hugging(dist, radius)
+    near = c.near if "near" in given else hug_near
+    far = c.far if "far" in given else hug_far
     if near >= far:
         raise SceneError(("camera", "near"), f"near {near:g} must be less than far {far:g}")
     view = look_at(center + dist * back, center, up)
@@ -558,19 +572,15 @@ def frame_cameras(document: doc.Scene, mesh: meshes.Mesh) -> list[Camera] | None
         return None
     lens = document.camera or doc.Camera()
     aspect = img.width / img.height
-    lo, hi = mesh.bounds()
-    center = (lo + hi) / 2
-    radius = float(np.linalg.norm(hi - lo) / 2) or 1.0
+    eye, center, radius = load.frame(mesh, lens.fov_y)  # the camera-less default's fit
     if lens.projection == "perspective":
-        dist = radius / math.sin(math.radians(lens.fov_y) / 2)
+        dist = float(np.linalg.norm(eye - center))
     else:
         dist = 2.0 * radius + 1.0
-    near, far = max(dist - 2.0 * radius, dist * 1e-3), dist + 2.0 * radius
-    el = math.radians(t.elevation)
+    near, far = _hugging(dist, radius)
     out = []
     for i in range(t.frames):
-        az = math.radians(t.azimuth + 360.0 * i / t.frames)
-        back = np.array([math.sin(az) * math.cos(el), math.sin(el), math.cos(az) * math.cos(el)])
+        back = _toward_eye(t.azimuth + 360.0 * i / t.frames, t.elevation)
         view = look_at(center + dist * back, center, np.array([0.0, 1.0, 0.0]))
         if lens.projection == "perspective":
             proj = perspective(lens.fov_y, aspect, near, far)
