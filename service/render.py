@@ -117,28 +117,36 @@ def render_frames(
     return results, frames
 
 
-def write_frames(results: list[RenderResult], frames: list[Frame], out: Path) -> list[str]:
-    """frames/NNN/ (each frame's files), sprite_sheet.png and frames.json, as the zip answer."""
+def sheet_and_frames(
+    results: list[RenderResult], frames: list[Frame]
+) -> tuple[bytes, dict[str, Any]]:
+    """The sprite sheet of the final images as PNG, and frames.json: the grid, and each
+    frame's cell, view and projection."""
     from renderer.images import encode_png
 
+    sheet, grid = sprite_sheet([f.images["final"] for f in frames])
+    per_frame = [
+        {
+            "index": i,
+            "column": i % grid["columns"],
+            "row": i // grid["columns"],
+            "view": r.scene.camera.view.tolist(),
+            "projection": r.scene.camera.projection.tolist(),
+        }
+        for i, r in enumerate(results)
+    ]
+    return encode_png(sheet), {"grid": grid, "frames": per_frame}
+
+
+def write_frames(results: list[RenderResult], frames: list[Frame], out: Path) -> list[str]:
+    """frames/NNN/ (each frame's files), sprite_sheet.png and frames.json, as the zip answer."""
     written = []
     for i, result in enumerate(results):
         written += [
             f"frames/{i:03d}/{n}" for n in write_outputs(result, out / "frames" / f"{i:03d}")
         ]
-    sheet, grid = sprite_sheet([f.images["final"] for f in frames])
-    (out / "sprite_sheet.png").write_bytes(encode_png(sheet))
-    meta = {
-        "grid": grid,
-        "frames": [
-            {
-                "index": i,
-                "view": r.scene.camera.view.tolist(),
-                "projection": r.scene.camera.projection.tolist(),
-            }
-            for i, r in enumerate(results)
-        ],
-    }
+    sheet_png, meta = sheet_and_frames(results, frames)
+    (out / "sprite_sheet.png").write_bytes(sheet_png)
     (out / "frames.json").write_text(json.dumps(meta, indent=1))
     return [*written, "sprite_sheet.png", "frames.json"]
 

@@ -12,7 +12,7 @@ import numpy as np
 
 from schemas import scene as doc
 from service.http.errors import Problem
-from service.render import STAGES, RenderResult, json_bytes, sprite_sheet
+from service.render import STAGES, RenderResult, json_bytes, sheet_and_frames
 
 ANSWERS = ("image/png", "application/json", "application/zip")
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)  # fixed member dates: same scene, same bytes
@@ -73,24 +73,28 @@ def _npz(vertices: dict[str, Any]) -> bytes:
     return buf.getvalue()
 
 
+def _result_members(z: zipfile.ZipFile, result: RenderResult, prefix: str = "") -> None:
+    """A render's images and dump (vertices.json, vertices.npz) under `prefix`."""
+    for name, png in result.images.items():
+        z.writestr(zipfile.ZipInfo(f"{prefix}{name}.png", ZIP_DATE), png)
+    if result.vertices is not None:
+        z.writestr(zipfile.ZipInfo(f"{prefix}vertices.json", ZIP_DATE), json_bytes(result.vertices))
+        z.writestr(zipfile.ZipInfo(f"{prefix}vertices.npz", ZIP_DATE), _npz(result.vertices))
+
+
+def _document_members(z: zipfile.ZipFile, document: doc.Scene, warnings: list[str]) -> None:
+    """scene.json (the defaults filled in) and, when there are any, warnings.json."""
+    filled = document.model_dump(mode="json", exclude_none=True)
+    z.writestr(zipfile.ZipInfo("scene.json", ZIP_DATE), json.dumps(filled, indent=1))
+    if warnings:
+        z.writestr(zipfile.ZipInfo("warnings.json", ZIP_DATE), json.dumps(warnings, indent=1))
+
+
 def zip_answer(result: RenderResult, document: doc.Scene) -> bytes:
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
-        for name, png in result.images.items():
-            z.writestr(zipfile.ZipInfo(f"{name}.png", ZIP_DATE), png)
-        if result.vertices is not None:
-            z.writestr(
-                zipfile.ZipInfo("vertices.json", ZIP_DATE),
-                json_bytes(result.vertices),
-            )
-            z.writestr(zipfile.ZipInfo("vertices.npz", ZIP_DATE), _npz(result.vertices))
-        filled = document.model_dump(mode="json", exclude_none=True)
-        z.writestr(zipfile.ZipInfo("scene.json", ZIP_DATE), json.dumps(filled, indent=1))
-        if result.scene.warnings:
-            z.writestr(
-                zipfile.ZipInfo("warnings.json", ZIP_DATE),
-                json.dumps(list(result.scene.warnings), indent=1),
-            )
+        _result_members(z, result)
+        _document_members(z, document, list(result.scene.warnings))
     return buf.getvalue()
 
 
@@ -127,41 +131,18 @@ def frames_answer(
     """Several frames (views, turntable): image/png is the sprite sheet of the final images;
     zip holds frames/NNN/ (each frame's images and dump), sprite_sheet.png and frames.json;
     JSON lists the frames and carries the sheet."""
-    from renderer.images import encode_png
-
-    sheet, grid = sprite_sheet([f.images["final"] for f in frames])
-    sheet_png = encode_png(sheet)
+    sheet_png, meta = sheet_and_frames(results, frames)
     if answer == "image/png":
         return sheet_png
-    per_frame: list[dict[str, Any]] = [
-        {
-            "index": i,
-            "column": i % grid["columns"],
-            "row": i // grid["columns"],
-            "view": r.scene.camera.view.tolist(),
-            "projection": r.scene.camera.projection.tolist(),
-        }
-        for i, r in enumerate(results)
-    ]
-    meta = {"grid": grid, "frames": per_frame}
     warnings = list(results[0].scene.warnings)
     if answer == "application/zip":
         buf = io.BytesIO()
         with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
             for i, r in enumerate(results):
-                for name, png in r.images.items():
-                    z.writestr(zipfile.ZipInfo(f"frames/{i:03d}/{name}.png", ZIP_DATE), png)
-                if r.vertices is not None:
-                    z.writestr(
-                        zipfile.ZipInfo(f"frames/{i:03d}/vertices.json", ZIP_DATE),
-                        json_bytes(r.vertices),
-                    )
+                _result_members(z, r, f"frames/{i:03d}/")
             z.writestr(zipfile.ZipInfo("sprite_sheet.png", ZIP_DATE), sheet_png)
             z.writestr(zipfile.ZipInfo("frames.json", ZIP_DATE), json.dumps(meta, indent=1))
-            filled = document.model_dump(mode="json", exclude_none=True)
-            z.writestr(zipfile.ZipInfo("scene.json", ZIP_DATE), json.dumps(filled, indent=1))
-            if warnings:
-                z.writestr(zipfile.ZipInfo("warnings.json", ZIP_DATE), json.dumps(warnings))
+            _document_members(z, document, warnings)
         return buf.getvalue()
     body = {
         "frames": [
@@ -170,9 +151,9 @@ def frames_answer(
                 "images": {k: base64.b64encode(v).decode() for k, v in r.images.items()},
                 "vertices": r.vertices,
             }
-            for frame_meta, r in zip(per_frame, results, strict=True)
+            for frame_meta, r in zip(meta["frames"], results, strict=True)
         ],
-        "grid": grid,
+        "grid": meta["grid"],
         "sprite_sheet": base64.b64encode(sheet_png).decode(),
         "shader_key": results[0].shader_key,
         "timings_ms": total(results).timings_ms,
