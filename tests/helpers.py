@@ -1,7 +1,12 @@
-"""Small builders shared by the tests: one-vertex scenes with an identity view."""
+"""Small builders shared by the tests: one-vertex scenes with an identity view, and the
+`toonlit` command line as a subprocess."""
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -41,3 +46,16 @@ def lit(channel: str = "color0", **kw: Any) -> dict[str, Any]:
 
 def first(arr: np.ndarray) -> Any:
     return arr[0].tolist()
+
+
+def toonlit(*args: str) -> subprocess.CompletedProcess[str]:
+    """The real console script, run from the repository root."""
+    exe = Path(sys.executable).parent / "toonlit"
+    return subprocess.run(
+        [str(exe), *args],
+        capture_output=True,
+        text=True,
+        cwd=Path(__file__).resolve().parent.parent,
+        timeout=300,
+        env={**os.environ, "PYTHONHASHSEED": "0"},
+    )

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -12,20 +11,9 @@ import numpy as np
 import pytest
 
 from tests.conftest import EXAMPLES, ROOT
+from tests.helpers import toonlit
 
 EXAMPLE_FILES = sorted(EXAMPLES.glob("*.json"))
-
-
-def toonlit(*args: str) -> subprocess.CompletedProcess[str]:
-    exe = Path(sys.executable).parent / "toonlit"
-    return subprocess.run(
-        [str(exe), *args],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        timeout=300,
-        env={**os.environ, "PYTHONHASHSEED": "0"},
-    )
 
 
 def test_there_are_at_least_six_examples() -> None:

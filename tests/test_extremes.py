@@ -7,9 +7,6 @@ from __future__ import annotations
 
 import copy
 import json
-import os
-import subprocess
-import sys
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -19,6 +16,7 @@ from fastapi.testclient import TestClient
 
 from service.http.app import create_app
 from service.settings import Settings
+from tests.helpers import toonlit
 
 FULL: dict[str, Any] = {
     "mesh": {
@@ -148,14 +146,7 @@ def test_the_command_line_refuses_by_name(
 ) -> None:
     scene = tmp_path / "scene.json"
     scene.write_text(json.dumps(_with(path, value)))
-    exe = Path(sys.executable).parent / "toonlit"
-    r = subprocess.run(
-        [str(exe), "render", str(scene), "--out", str(tmp_path / "out")],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        env={**os.environ},
-    )
+    r = toonlit("render", str(scene), "--out", str(tmp_path / "out"))
     assert r.returncode == 2, r.stderr
     assert "Traceback" not in r.stderr
     assert ".".join(str(p) for p in path[:2]) in r.stderr

@@ -18,6 +18,7 @@ from fastapi.testclient import TestClient
 from renderer.images import decode_image
 from service.http.app import create_app
 from service.settings import Settings
+from tests.helpers import toonlit
 
 BASE: dict[str, Any] = {
     "mesh": {"builtin": "knot", "detail": 2},
@@ -121,18 +122,10 @@ def test_views_and_turntable_together_are_refused(client: TestClient) -> None:
 
 
 def test_the_command_line_writes_frames_and_the_sheet(tmp_path: Path) -> None:
-    import subprocess
-    import sys
 
     scene = tmp_path / "turn.json"
     scene.write_text(json.dumps({**BASE, "turntable": {"frames": 3}}))
-    exe = Path(sys.executable).parent / "toonlit"
-    r = subprocess.run(
-        [str(exe), "render", str(scene), "--out", str(tmp_path / "out")],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    r = toonlit("render", str(scene), "--out", str(tmp_path / "out"))
     assert r.returncode == 0, r.stderr
     out = tmp_path / "out"
     assert (out / "sprite_sheet.png").is_file() and (out / "frames.json").is_file()

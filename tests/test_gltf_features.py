@@ -17,6 +17,7 @@ from renderer.errors import LimitError, MeshError, SceneError
 from schemas.boundary import to_render_scene
 from schemas.parse import parse_scene
 from tests.gltf_builder import TRI, Builder
+from tests.helpers import toonlit
 
 SQUARE = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], dtype=np.float32)
 SQUARE_IDX = np.array([0, 1, 2, 0, 2, 3], dtype=np.uint16)
@@ -1143,9 +1144,6 @@ def test_draco_present_but_not_required_is_decoded_not_drawn_as_zeros() -> None:
 
 def test_the_command_line_prints_warnings_and_batch_records_keep_them(tmp_path: Any) -> None:
     import json
-    import subprocess
-    import sys
-    from pathlib import Path
 
     from service.batch import discover, render_task
 
@@ -1154,13 +1152,7 @@ def test_the_command_line_prints_warnings_and_batch_records_keep_them(tmp_path: 
     scene = {"mesh": {"file": "model.glb"}, "image": {"width": 16, "height": 16}}
     path = tmp_path / "scenes" / "animated.json"
     path.write_text(json.dumps(scene))
-    exe = Path(sys.executable).parent / "toonlit"
-    r = subprocess.run(
-        [str(exe), "render", str(path), "--out", str(tmp_path / "out")],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    r = toonlit("render", str(path), "--out", str(tmp_path / "out"))
     assert r.returncode == 0, r.stderr
     assert "toonlit: warning: the model has 1 animation(s)" in r.stderr
     (task,) = discover(tmp_path / "scenes")
