@@ -979,6 +979,16 @@ def _textured_quads(
     return b
 
 
+# the final colour from the texture, the final alpha from the lit material (pair 0)
+TEXTURE_COLOUR_MATERIAL_ALPHA = {
+    "texgen": 0,
+    "texture": 0,
+    "raster": "pair0",
+    "color": {"a": "zero", "b": "zero", "c": "zero", "d": "texture"},
+    "alpha": {"a": "zero", "b": "zero", "c": "zero", "d": "raster"},
+}
+
+
 def _slot_scene(mesh: dict[str, Any], **extra: Any) -> dict[str, Any]:
     return {
         "mesh": mesh,
@@ -1085,15 +1095,7 @@ def test_alpha_mask_discards_below_the_cutoff(gl: Any) -> None:
     doc = _slot_scene(
         {"gltf": b.gltf()},
         channels={"alpha0": {"material_source": "gltf"}},
-        stages=[
-            {
-                "texgen": 0,
-                "texture": 0,
-                "raster": "pair0",
-                "color": {"a": "zero", "b": "zero", "c": "zero", "d": "texture"},
-                "alpha": {"a": "zero", "b": "zero", "c": "zero", "d": "raster"},
-            }
-        ],
+        stages=[TEXTURE_COLOUR_MATERIAL_ALPHA],
     )
     for accuracy in ("hardware", "reference"):
         img = np.asarray(
@@ -1110,15 +1112,7 @@ def test_alpha_blend_is_drawn_last_and_blended(gl: Any) -> None:
     doc = _slot_scene(
         {"gltf": g},
         channels={"alpha0": {"material_source": "gltf"}},
-        stages=[
-            {
-                "texgen": 0,
-                "texture": 0,
-                "raster": "pair0",
-                "color": {"a": "zero", "b": "zero", "c": "zero", "d": "texture"},
-                "alpha": {"a": "zero", "b": "zero", "c": "zero", "d": "raster"},
-            }
-        ],
+        stages=[TEXTURE_COLOUR_MATERIAL_ALPHA],
     )
     scene = to_render_scene(parse_scene(doc))
     assert [bt.alpha for bt in scene.batches] == ["blend", "opaque"]
