@@ -196,13 +196,15 @@ class Gltf:
         resolver: Resolver | None,
         source: str,
         max_count: int,
+        decode_limit: int | None = None,
     ):
         self.doc = doc
         self.source = source
         self.max_count = max_count
-        # bytes that compressed data may decode to in all: what the largest mesh within the
-        # limits holds uncompressed (48 bytes a vertex, 4 an index)
-        self.decode_budget = 48 * max_count
+        # bytes that compressed data may decode to in all (compression.py): by default 48 a
+        # vertex for the longest accessor
+        self.decode_limit = 48 * max_count if decode_limit is None else decode_limit
+        self.decode_budget = self.decode_limit
         asset = doc.get("asset")
         if not isinstance(asset, dict) or not str(asset.get("version", "")).startswith("2"):
             raise MeshError(
@@ -274,7 +276,7 @@ class Gltf:
             if self.decode_budget < 0:
                 raise MeshError(
                     "compressed data would decode to more than the mesh limits allow "
-                    f"({48 * self.max_count} bytes in all)",
+                    f"({self.decode_limit} bytes in all)",
                     loc,
                 )
 

@@ -14,7 +14,6 @@ from renderer.gltf import compression, materials
 from renderer.gltf.container import COMPONENTS, INDEX_COMPONENTS, Gltf, Loc, as_object, whole
 from renderer.mesh import F64, Material
 
-MODE_NAMES = {0: "points", 1: "lines", 2: "line loop", 3: "line strip"}
 EXTRA = ("COLOR_0", "COLOR_1", "TEXCOORD_0", "TEXCOORD_1")
 
 
@@ -52,15 +51,12 @@ def _triangles(
         k = np.arange(n)
         odd = k % 2
         return np.stack([idx[k], idx[k + 1 + odd], idx[k + 2 - odd]], -1)
-    if mode == 6:  # fan
-        n = idx.size - 2
-        if n < 1:
-            return np.zeros((0, 3), dtype=np.int64)
-        k = np.arange(n)
-        return np.stack([idx[k + 1], idx[k + 2], np.full(n, idx[0])], -1)
-    raise MeshError(
-        f"primitive mode {mode} ({MODE_NAMES.get(mode, 'unknown')}) is not drawn", where
-    )
+    # 6, fan (elements() gives the others, and whole() bounds the mode at 6)
+    n = idx.size - 2
+    if n < 1:
+        return np.zeros((0, 3), dtype=np.int64)
+    k = np.arange(n)
+    return np.stack([idx[k + 1], idx[k + 2], np.full(n, idx[0])], -1)
 
 
 def colors(arr: F64) -> NDArray[np.uint8]:

@@ -67,9 +67,12 @@ def from_gltf(
     max_count = (
         max(limits.max_vertices, 3 * limits.max_triangles) if limits is not None else 2**32 - 1
     )
-    g = Gltf(doc, binary, resolver, source, max_count)
-    if limits is not None:
-        g.decode_budget = 48 * limits.max_vertices + 12 * limits.max_triangles
+    # what the largest mesh within the limits holds uncompressed: 48 bytes a vertex
+    # (positions, normals, uvs, colours) and 12 a triangle
+    decode_limit = (
+        48 * limits.max_vertices + 12 * limits.max_triangles if limits is not None else None
+    )
+    g = Gltf(doc, binary, resolver, source, max_count, decode_limit)
     max_vertices = limits.max_vertices if limits is not None else 2**32 - 1
     max_triangles = limits.max_triangles if limits is not None else 2**32 - 1
     warnings: list[str] = []
@@ -195,6 +198,7 @@ def check_work(g: Gltf, limits: MeshLimits) -> None:
                 ("mesh",), f"has {count:,} glTF {kind}; the limit is {limit:,} ({setting})"
             )
     meshes = g.items("meshes")
+    accessors = g.items("accessors")
     placed = 0
     for node in nodes:
         if not isinstance(node, dict) or not is_index(node.get("mesh"), len(meshes)):
@@ -207,10 +211,9 @@ def check_work(g: Gltf, limits: MeshLimits) -> None:
         attrs = inst.get("attributes") if isinstance(inst, dict) else None
         if isinstance(attrs, dict) and attrs:
             counts = [
-                g.items("accessors")[a].get("count", 0)
+                accessors[a].get("count", 0)
                 for a in attrs.values()
-                if is_index(a, len(g.items("accessors")))
-                and isinstance(g.items("accessors")[a], dict)
+                if is_index(a, len(accessors)) and isinstance(accessors[a], dict)
             ]
             copies = max((c for c in counts if isinstance(c, int)), default=1)
         placed += (len(prims) if isinstance(prims, list) else 0) * max(copies, 1)

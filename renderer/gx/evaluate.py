@@ -86,10 +86,14 @@ def sampled_texels(
         if not any(b.textures[tex] is not scene.textures[tex] for b in scene.batches):
             out[tg] = selected_texel(scene.textures[tex], st, fast)
             continue
-        sel = selected_texel(scene.textures[tex], st, fast)  # vertices outside every batch
+        sel = np.zeros((st.shape[0], 2), dtype=np.int64)
+        outside = np.ones(st.shape[0], dtype=bool)  # points and lines belong to no batch
         for b in scene.batches:
             rows = slice(b.first_vertex, b.first_vertex + b.vertex_count)
             sel[rows] = selected_texel(b.textures[tex], st[rows], fast)
+            outside[rows] = False
+        if outside.any():
+            sel[outside] = selected_texel(scene.textures[tex], st[outside], fast)
         out[tg] = sel
     return out
 
