@@ -88,8 +88,8 @@ def _numeric_paths(x: Any, path: tuple[Any, ...] = ()) -> Iterator[tuple[Any, ..
         yield path
 
 
-def _with(path: tuple[Any, ...], value: float) -> dict[str, Any]:
-    doc = copy.deepcopy(FULL)
+def _with(path: tuple[Any, ...], value: float, base: dict[str, Any] = FULL) -> dict[str, Any]:
+    doc = copy.deepcopy(base)
     node = doc
     for k in path[:-1]:
         node = node[k]
@@ -98,6 +98,54 @@ def _with(path: tuple[Any, ...], value: float) -> dict[str, Any]:
 
 
 PATHS = list(_numeric_paths(FULL))
+
+# the fields of finished images and of glTF loading: outline, samples, frames, the automatic
+# camera's direction, morph weights, an animation's time
+SPHERE = {"builtin": "sphere", "detail": 1}
+NEW_FIELDS: dict[str, dict[str, Any]] = {
+    "turntable": {
+        "mesh": SPHERE,
+        "camera": {"fov_y": 45.0},
+        "image": {"width": 8, "height": 8, "samples": 4},
+        "outline": {"width": 2.0},
+        "turntable": {"frames": 2, "elevation": 20.0, "azimuth": 0.0},
+    },
+    "views": {
+        "mesh": SPHERE,
+        "image": {"width": 8, "height": 8},
+        "views": [{"azimuth": 30.0, "elevation": 10.0, "fov_y": 40.0}, {"eye": [0, 0, 3]}],
+    },
+}
+
+
+def _gltf_docs() -> dict[str, dict[str, Any]]:
+    from tests.test_gltf_features import _animated, _morph_model
+
+    return {
+        "morph": {
+            "mesh": {"gltf": _morph_model(None, None).gltf(), "morph_weights": {"0": [0.5, 0.5]}},
+            "image": {"width": 8, "height": 8},
+        },
+        "animation": {
+            "mesh": {"gltf": _animated("CUBICSPLINE").gltf()},
+            "animation": {"index": 0, "time": 0.5},
+            "image": {"width": 8, "height": 8},
+        },
+    }
+
+
+def _new_cases() -> list[tuple[str, tuple[Any, ...]]]:
+    docs = {**NEW_FIELDS, **_gltf_docs()}
+    skip = {"gltf", "arrays"}  # the model's own bytes are not scene fields
+    return [
+        (name, p)
+        for name, base in docs.items()
+        for p in _numeric_paths(base)
+        if not skip & {x for x in p if isinstance(x, str)}
+    ]
+
+
+NEW_CASES = _new_cases()
 
 
 @pytest.fixture(scope="module")
@@ -130,6 +178,29 @@ def test_every_extreme_is_a_200_or_a_named_422(client: TestClient, path: tuple[A
             if r.status_code == 422:
                 errors = r.json()["errors"]
                 assert errors and all(e["loc"] for e in errors), (route, path, value, r.text)
+
+
+@pytest.mark.parametrize(
+    ("base", "path"), NEW_CASES, ids=lambda c: ".".join(map(str, c)) if isinstance(c, tuple) else c
+)
+def test_every_extreme_of_a_new_field_is_a_200_or_a_named_4xx(
+    client: TestClient, base: str, path: tuple[Any, ...]
+) -> None:
+    doc0 = {**NEW_FIELDS, **_gltf_docs()}[base]
+    for value in EXTREMES:
+        doc = _with(path, value, doc0)
+        for route in ("/v1/render", "/v1/shader"):
+            r = client.post(route, json=doc)
+            assert r.status_code in (200, 413, 422), (route, path, value, r.text)
+            if r.status_code != 200:
+                errors = r.json()["errors"]
+                assert errors and all(e["loc"] for e in errors), (route, path, value, r.text)
+
+
+def test_the_new_field_sweep_reaches_them_all() -> None:
+    fields = {p[-1] for _, p in NEW_CASES if isinstance(p[-1], str)}
+    assert {"width", "samples", "frames", "elevation", "azimuth", "time", "index"} <= fields
+    assert any("morph_weights" in p for _, p in NEW_CASES)
 
 
 @pytest.mark.parametrize(
