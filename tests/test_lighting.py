@@ -155,7 +155,8 @@ def test_light_kind_registers(
 
 
 def test_world_lights_move_with_the_view() -> None:
-    from schemas.boundary import look_at, make_light
+    from schemas.boundary import make_light
+    from schemas.cameras import look_at
     from schemas.scene import Light as DocLight
 
     view = look_at(np.array([0.0, 0.0, 5.0]), np.zeros(3), np.array([0.0, 1.0, 0.0]))
