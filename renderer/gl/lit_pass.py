@@ -11,35 +11,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from renderer import gx, shadergen
-from renderer.gl.base import Frame, RendererBase
+from renderer.gl.base import Frame
+from renderer.gl.outline_pass import OutlinePass
 from renderer.gl.uniforms import light_uniforms, set_uniform
 from renderer.gx.evaluate import VertexResult, sampled_texels
 from renderer.gx.lighting import ChannelResult
 from renderer.scene import CHANNELS, Batch, Scene, batch_scene, draw_order
 from renderer.shadergen import ShaderKey
 
-HULL_VS = """#version 330 core
-uniform mat4 u_modelview; uniform mat4 u_projection; uniform mat3 u_normal_matrix;
-uniform vec2 u_px;  // the outline's width, in clip units a pixel apart
-in vec3 in_position; in vec3 in_normal;
-void main() {
-    vec4 clip = u_projection * (u_modelview * vec4(in_position, 1.0));
-    vec2 dir = (u_projection * vec4(u_normal_matrix * in_normal, 0.0)).xy;
-    float len = length(dir);
-    if (len > 1e-12) clip.xy += dir / len * u_px * clip.w;
-    gl_Position = clip;
-}
-"""
-HULL_FS = """#version 330 core
-uniform vec4 u_color;
-layout(location = 0) out vec4 o_final;
-void main() { o_final = u_color; }
-"""
 
-
-class LitPass(RendererBase):
-    _hull_prog: Any
-
+class LitPass(OutlinePass):
     def _passes(
         self,
         scene: Scene,
@@ -107,7 +88,7 @@ class LitPass(RendererBase):
                     )
                 self.ctx.disable(moderngl.BLEND)
             if key.outline and ibo is not None and scene.outline is not None:
-                self._hull(scene, ibo, owned, vao_for)
+                self._outline(scene, ibo, owned, vao_for)
             if elements:
                 # glTF points and lines: one pixel wide, lit like the triangles
                 prog = self.cache.get(key, "draw")
@@ -134,27 +115,6 @@ class LitPass(RendererBase):
             pixels = self._draw(scene, None, len(pkey.images), owned, timings, render, samples)
             drawn.update(zip(pkey.images, pixels, strict=True))
         return {name: drawn[name] for name in key.images}
-
-    def _hull(self, scene: Scene, ibo: Any, owned: list[Any], vao_for: Any) -> None:
-        """The inverted hull: back faces pushed out along their normals by the outline's width
-        in pixels (in clip space, so the width holds at any distance), drawn in its colour
-        behind the lit surface, which hides it inside the silhouette."""
-        import moderngl
-
-        outline = scene.outline
-        assert outline is not None
-        if self._hull_prog is None:
-            self._hull_prog = self.ctx.program(vertex_shader=HULL_VS, fragment_shader=HULL_FS)
-        prog = self._hull_prog
-        self._matrices(prog, scene)
-        w, h = scene.image.width, scene.image.height
-        set_uniform(prog, "u_px", (2.0 * outline.width / w, 2.0 * outline.width / h))
-        set_uniform(prog, "u_color", tuple(c / 255.0 for c in outline.color))
-        self.ctx.enable(moderngl.CULL_FACE)
-        self.ctx.front_face = "ccw"
-        self.ctx.cull_face = "front"
-        vao_for(prog, ibo).render(moderngl.TRIANGLES)
-        self._cull(scene.image.cull)
 
     def _capture(
         self, scene: Scene, key: ShaderKey, timings: dict[str, float], owned: list[Any]
