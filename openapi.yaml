@@ -818,10 +818,9 @@ components:
       type: object
     Outline:
       additionalProperties: false
-      description: 'An ink line around the silhouette: the inverted hull (back faces pushed out along
-        their
+      description: 'An ink line around the silhouette, and with `crease_angle` along creases and material
 
-        normals in clip space, drawn in the colour), a constant width in pixels at any distance.'
+        boundaries, of a constant width in pixels at any distance.'
       properties:
         color:
           items:
@@ -840,12 +839,26 @@ components:
           title: Width
           type: number
         method:
-          const: hull
           default: hull
           description: 'hull: back faces pushed out along the normal in clip space, the console technique
-            (the screen-space method is not offered yet)'
+            (cheapest; needs smooth normals, its creases are the mesh''s edges); screen: a pass over eye-space
+            position, face normal and material id (exact width, inner silhouettes and creases of any mesh,
+            at the cost of two full-screen passes)'
+          enum:
+          - hull
+          - screen
           title: Method
           type: string
+        crease_angle:
+          anyOf:
+          - exclusiveMaximum: 180.0
+            exclusiveMinimum: 0.0
+            type: number
+          - type: 'null'
+          default: null
+          description: 'degrees: lines also where the surface bends by more than this, and where one material
+            meets another; absent: the silhouette only'
+          title: Crease Angle
       title: Outline
       type: object
     Outputs:

@@ -110,6 +110,8 @@ class Outputs:
 class Outline:
     color: RGBA
     width: float  # pixels
+    method: Literal["hull", "screen"] = "hull"
+    crease_angle: float | None = None  # degrees; None: the silhouette only
 
 
 @dataclass(frozen=True, eq=False)

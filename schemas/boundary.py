@@ -253,7 +253,12 @@ def to_render_scene(
         warnings=tuple(warnings),
         batches=batches,
         outline=(
-            Outline(rgba(document.outline.color), document.outline.width)
+            Outline(
+                rgba(document.outline.color),
+                document.outline.width,
+                document.outline.method,
+                document.outline.crease_angle,
+            )
             if document.outline is not None
             else None
         ),

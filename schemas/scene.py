@@ -587,17 +587,24 @@ class Outputs(Model):
 
 
 class Outline(Model):
-    """An ink line around the silhouette: the inverted hull (back faces pushed out along their
-    normals in clip space, drawn in the colour), a constant width in pixels at any distance."""
+    """An ink line around the silhouette, and with `crease_angle` along creases and material
+    boundaries, of a constant width in pixels at any distance."""
 
     color: RGBA8 = Field(default_factory=lambda: [0, 0, 0, 255])
     width: Annotated[float, Field(gt=0.0, le=64.0, allow_inf_nan=False)] = Field(
         default=2.0, description="pixels"
     )
-    method: Literal["hull"] = Field(
+    method: Literal["hull", "screen"] = Field(
         default="hull",
         description="hull: back faces pushed out along the normal in clip space, the console "
-        "technique (the screen-space method is not offered yet)",
+        "technique (cheapest; needs smooth normals, its creases are the mesh's edges); screen: "
+        "a pass over eye-space position, face normal and material id (exact width, inner "
+        "silhouettes and creases of any mesh, at the cost of two full-screen passes)",
+    )
+    crease_angle: Annotated[float, Field(gt=0.0, lt=180.0, allow_inf_nan=False)] | None = Field(
+        default=None,
+        description="degrees: lines also where the surface bends by more than this, and where "
+        "one material meets another; absent: the silhouette only",
     )
 
 

@@ -110,6 +110,16 @@ NEW_FIELDS: dict[str, dict[str, Any]] = {
         "outline": {"width": 2.0},
         "turntable": {"frames": 2, "elevation": 20.0, "azimuth": 0.0},
     },
+    "screen_outline": {
+        "mesh": SPHERE,
+        "image": {"width": 8, "height": 8},
+        "outline": {"width": 2.0, "method": "screen", "crease_angle": 60.0},
+    },
+    "hull_creases": {
+        "mesh": {"builtin": "cube"},
+        "image": {"width": 8, "height": 8},
+        "outline": {"width": 2.0, "crease_angle": 60.0},
+    },
     "views": {
         "mesh": SPHERE,
         "image": {"width": 8, "height": 8},
@@ -199,7 +209,16 @@ def test_every_extreme_of_a_new_field_is_a_200_or_a_named_4xx(
 
 def test_the_new_field_sweep_reaches_them_all() -> None:
     fields = {p[-1] for _, p in NEW_CASES if isinstance(p[-1], str)}
-    assert {"width", "samples", "frames", "elevation", "azimuth", "time", "index"} <= fields
+    assert {
+        "width",
+        "samples",
+        "frames",
+        "elevation",
+        "azimuth",
+        "time",
+        "index",
+        "crease_angle",
+    } <= fields
     assert any("morph_weights" in p for _, p in NEW_CASES)
 
 

@@ -1,5 +1,6 @@
-"""outline: the inverted hull, a constant width in pixels at any distance, drawn only around the
-silhouette; a scene without it has the key and the bytes it always had."""
+"""outline: the inverted hull and the screen-space method, a constant width in pixels at any
+distance, around the silhouette and, with a crease angle, along creases and material boundaries;
+a scene without it has the key and the bytes it always had."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ from renderer.gl import GLRenderer
 from schemas.boundary import to_render_scene
 from schemas.parse import parse_scene
 from service.render import json_bytes, render_scene
+from tests.gltf_builder import Builder
 
 RED = [255, 0, 0, 255]
 
@@ -38,12 +40,17 @@ def _pixels(png: bytes) -> np.ndarray:
     return decode_image(png, ("final",)).astype(int)
 
 
+METHODS = ["hull", "screen"]
+
+
+@pytest.mark.parametrize("method", METHODS)
 @pytest.mark.parametrize("distance", [4.0, 9.0])
 @pytest.mark.parametrize("width", [2.0, 4.0])
 def test_the_ring_is_as_wide_as_asked_at_any_distance(
-    gl: GLRenderer, distance: float, width: float
+    gl: GLRenderer, distance: float, width: float, method: str
 ) -> None:
-    img = _pixels(_final(gl, _sphere(distance, {"color": RED, "width": width})).images["final"])
+    outline = {"color": RED, "width": width, "method": method}
+    img = _pixels(_final(gl, _sphere(distance, outline)).images["final"])
     red = (img == RED).all(axis=2)
     for row in (img.shape[0] // 2, img.shape[0] // 2 - 1):
         runs = np.flatnonzero(red[row])
@@ -55,10 +62,13 @@ def test_the_ring_is_as_wide_as_asked_at_any_distance(
             assert abs(side.size - width) <= 1.0, (distance, width, side)
 
 
-def test_the_outline_only_covers_background_and_leaves_the_rest(gl: GLRenderer) -> None:
+@pytest.mark.parametrize("method", METHODS)
+def test_the_outline_only_covers_background_and_leaves_the_rest(
+    gl: GLRenderer, method: str
+) -> None:
     doc = _sphere(4.0, None, outputs={"images": ["final", "color0"], "vertices": True})
     plain = _final(gl, doc)
-    lined = _final(gl, {**doc, "outline": {"color": RED, "width": 3.0}})
+    lined = _final(gl, {**doc, "outline": {"color": RED, "width": 3.0, "method": method}})
     a, b = _pixels(plain.images["final"]), _pixels(lined.images["final"])
     changed = (a != b).any(axis=2)
     assert changed.any()
@@ -83,3 +93,123 @@ def test_outline_and_antialiasing_together(gl: GLRenderer) -> None:
     assert (img == RED).all(axis=2).sum() > 100
     partial_red = (img[..., 0] > 0) & (img[..., 0] < 255) & (img[..., 1] == 0)
     assert partial_red.any()  # the ring's outer edge blends into the background
+
+
+# ------------------------------------------------------------------------------------ creases
+
+CUBE_SIZE = 160
+
+
+def _cube(gl: GLRenderer, eye: list[float], outline: dict[str, Any]) -> tuple[np.ndarray, Any]:
+    doc = {
+        "mesh": {"builtin": "cube"},
+        "camera": {"eye": eye, "fov_y": 40.0},
+        "image": {"width": CUBE_SIZE, "height": CUBE_SIZE, "background": [0, 0, 0, 255]},
+        "outline": {"color": RED, "width": 2.0, **outline},
+    }
+    scene = to_render_scene(parse_scene(doc))
+    return _pixels(render_scene(scene, gl).images["final"]), scene
+
+
+def _to_pixel(scene: Any, p: np.ndarray) -> tuple[int, int]:
+    clip = scene.camera.projection @ scene.camera.view @ np.append(p, 1.0)
+    ndc = clip[:3] / clip[3]
+    x = (ndc[0] + 1) / 2 * CUBE_SIZE
+    y = (1 - ndc[1]) / 2 * CUBE_SIZE
+    return int(y), int(x)
+
+
+def _inked_near(red: np.ndarray, at: tuple[int, int], radius: int) -> bool:
+    r, c = at
+    return bool(red[max(r - radius, 0) : r + radius + 1, max(c - radius, 0) : c + radius + 1].any())
+
+
+# the unit cube's 6 faces (outward normal) and 12 edges, each with the two faces it joins
+FACES = [
+    np.array(v, float)
+    for v in ([1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1])
+]
+
+
+def _edges() -> list[tuple[np.ndarray, np.ndarray, int, int]]:
+    out = []
+    for i, fi in enumerate(FACES):
+        for j, fj in enumerate(FACES):
+            if j <= i or abs(fi @ fj) > 0.5:
+                continue
+            along = np.cross(fi, fj)
+            mid = 0.5 * (fi + fj)
+            out.append((mid - 0.5 * along, mid + 0.5 * along, i, j))
+    return out
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_creases_draw_the_cubes_12_edges_and_nothing_across_its_faces(
+    gl: GLRenderer, method: str
+) -> None:
+    edges = _edges()
+    assert len(edges) == 12
+    seen: set[int] = set()
+    for eye in ([3.0, 2.5, 4.0], [-3.0, -2.5, -4.0]):
+        img, scene = _cube(gl, eye, {"method": method, "crease_angle": 60.0})
+        plain, _ = _cube(gl, eye, {"method": method})
+        red, plain_red = (img == RED).all(axis=2), (plain == RED).all(axis=2)
+        facing = [f @ (np.array(eye) - 0.5 * f) > 0 for f in FACES]
+        for k, (a, b, i, j) in enumerate(edges):
+            if not (facing[i] or facing[j]):
+                continue  # behind the cube from this side: hidden
+            seen.add(k)
+            crease = facing[i] and facing[j]
+            for t in (0.25, 0.5, 0.75):
+                at = _to_pixel(scene, a + t * (b - a))
+                assert _inked_near(red, at, 1), (eye, k, t)
+                if crease:  # without a crease angle, only the silhouette is drawn
+                    assert not _inked_near(plain_red, at, 2), (eye, k, t)
+        for f, face in enumerate(FACES):
+            if facing[f]:
+                centre = _to_pixel(scene, 0.5 * face)
+                assert not _inked_near(red, centre, 6), (eye, f)
+    assert seen == set(range(12))
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_creases_follow_material_boundaries_on_a_flat_surface(gl: GLRenderer, method: str) -> None:
+    b = Builder()
+    b.doc["materials"] = [
+        {"pbrMetallicRoughness": {"baseColorFactor": [1.0, 1.0, 1.0, 1.0]}},
+        {"pbrMetallicRoughness": {"baseColorFactor": [0.0, 0.5, 1.0, 1.0]}},
+    ]
+    square = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], np.float32)
+    idx = b.accessor(np.array([0, 1, 2, 0, 2, 3], np.uint16))
+    b.mesh(  # two coplanar squares meeting along x = 0
+        [
+            {
+                "attributes": {"POSITION": b.accessor(square - np.float32([1, 0.5, 0]))},
+                "indices": idx,
+                "material": 0,
+            },
+            {
+                "attributes": {"POSITION": b.accessor(square - np.float32([0, 0.5, 0]))},
+                "indices": idx,
+                "material": 1,
+            },
+        ]
+    )
+
+    def render(outline: dict[str, Any]) -> np.ndarray:
+        doc = {
+            "mesh": {"gltf": b.gltf()},
+            "camera": {"eye": [0, 0, 3], "projection": "orthographic", "ortho_height": 1.5},
+            "image": {"width": 120, "height": 60, "background": [0, 0, 0, 255]},
+            "channels": {"color0": {"lighting": False, "material_source": "gltf"}},
+            "outline": {"color": RED, "width": 2.0, "method": method, **outline},
+        }
+        return (_pixels(_final(gl, doc).images["final"]) == RED).all(axis=2)
+
+    lined, plain = render({"crease_angle": 30.0}), render({})
+    # the boundary: the middle column, between the squares' outer outlines
+    boundary = lined[20:40, 58:62]
+    assert boundary.any(axis=1).all()
+    assert not plain[20:40, 50:70].any()
+    # no line across either square's inside
+    assert not lined[20:40, 20:50].any() and not lined[20:40, 70:100].any()

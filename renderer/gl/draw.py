@@ -36,7 +36,7 @@ class GLRenderer(ReferencePass):
         self._targets: OrderedDict[tuple[int, int, int, str], tuple[Any, list[Any], Any, int]]
         self._targets = OrderedDict()
         self._trivial_prog: Any = None
-        self._hull_prog: Any = None
+        self._outline_progs: dict[str, Any] = {}
         make_current(self.ctx)
         # A surfaceless EGL context has no default framebuffer, and any draw, transform
         # feedback with the rasterizer discarded included, needs a complete one bound
@@ -52,7 +52,8 @@ class GLRenderer(ReferencePass):
         self.cache.clear()
         self._gbuffer = {}
         self._targets.clear()
-        self._trivial_prog = self._hull_prog = self._tf_fbo = self._tf_target = None
+        self._outline_progs = {}
+        self._trivial_prog = self._tf_fbo = self._tf_target = None
         self.ctx.gc()
         self.ctx.release()
         self.ctx = None
