@@ -36,7 +36,8 @@ paths:
         required: true
       responses:
         '200':
-          description: The final image (image/png), everything as JSON, or a zip
+          description: The final image (image/png; with views or a turntable the sprite sheet), the frames
+            as an animated PNG (image/apng), everything as JSON, or a zip
           headers:
             Server-Timing:
               description: 'stages: decode, lighting, raster, readback, encode'
@@ -47,6 +48,10 @@ paths:
               schema:
                 $ref: '#/components/schemas/RenderAnswer'
             image/png:
+              schema:
+                type: string
+                format: binary
+            image/apng:
               schema:
                 type: string
                 format: binary

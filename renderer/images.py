@@ -153,3 +153,38 @@ def encode_pngs(images: Mapping[str, NDArray[np.uint8]]) -> dict[str, bytes]:
     for helper in helpers:
         helper.result()  # re-raises a helper's encoding error
     return {name: out[name] for name in names}
+
+
+# an animated PNG's frame time: a turntable at 10 frames a second, looping
+APNG_FRAME_MS = 100
+
+
+def encode_apng(frames: list[NDArray[np.uint8]], frame_ms: int = APNG_FRAME_MS) -> bytes:
+    """An animated PNG of RGBA frames, looping. Pillow writes it: OpenImageIO writes no APNG,
+    and Pillow is the maintained Python imaging library whose PNG plug-in has written APNG
+    (acTL, fcTL, fdAT) since 7.1; its output depends on its zlib alone (deterministic). Pillow
+    stores a frame as the rectangle that changed from the one before, and merges identical
+    consecutive frames (their times add up). A viewer without APNG support shows the first
+    frame. One frame is a plain PNG."""
+    import io
+
+    from PIL import Image
+
+    if len(frames) == 1:
+        return encode_png(frames[0])
+    images = [Image.fromarray(np.ascontiguousarray(f), "RGBA") for f in frames]
+    buf = io.BytesIO()
+    images[0].save(
+        buf,
+        format="PNG",
+        save_all=True,
+        append_images=images[1:],
+        duration=frame_ms,
+        loop=0,
+        disposal=0,
+        blend=0,
+        default_image=False,
+        optimize=False,
+        compress_level=6,
+    )
+    return buf.getvalue()

@@ -125,17 +125,55 @@ def sheet_and_frames(
     from renderer.images import encode_png
 
     sheet, grid = sprite_sheet([f.images["final"] for f in frames])
+    return encode_png(sheet), frames_meta([r.scene for r in results], grid)
+
+
+def frames_meta(scenes: list[RenderScene], grid: dict[str, int]) -> dict[str, Any]:
+    """frames.json: the sheet's grid, and each frame's cell, view and projection."""
     per_frame = [
         {
             "index": i,
             "column": i % grid["columns"],
             "row": i // grid["columns"],
-            "view": r.scene.camera.view.tolist(),
-            "projection": r.scene.camera.projection.tolist(),
+            "view": s.camera.view.tolist(),
+            "projection": s.camera.projection.tolist(),
         }
-        for i, r in enumerate(results)
+        for i, s in enumerate(scenes)
     ]
-    return encode_png(sheet), {"grid": grid, "frames": per_frame}
+    return {"grid": grid, "frames": per_frame}
+
+
+def animation_png(frames: list[Frame]) -> bytes:
+    """The frames' final images as an animated PNG (renderer.images.encode_apng)."""
+    from renderer.images import encode_apng
+
+    return encode_apng([f.images["final"] for f in frames])
+
+
+def image_answer(
+    scenes: list[RenderScene], frames: list[Frame], decode_ms: float, animated: bool
+) -> tuple[RenderResult, bytes]:
+    """A request of several frames answered by one image: the sprite sheet, or the animated
+    PNG. Only that image is encoded (the frames' own PNGs would be thrown away); the result
+    carries every stage's time summed over the frames."""
+    from renderer.images import encode_png
+
+    t0 = time.perf_counter()
+    if animated:
+        content = animation_png(frames)
+    else:
+        content = encode_png(sprite_sheet([f.images["final"] for f in frames])[0])
+    timings = {k: sum(f.timings_ms.get(k, 0.0) for f in frames) for k in STAGES}
+    timings["decode"] = decode_ms
+    timings["encode"] = (time.perf_counter() - t0) * 1e3
+    result = RenderResult(
+        scenes[0],
+        None,
+        {},
+        frames[0].key.canonical(),
+        {k: round(v, 3) for k, v in timings.items()},
+    )
+    return result, content
 
 
 def write_frames(results: list[RenderResult], frames: list[Frame], out: Path) -> list[str]:
@@ -147,8 +185,9 @@ def write_frames(results: list[RenderResult], frames: list[Frame], out: Path) ->
         ]
     sheet_png, meta = sheet_and_frames(results, frames)
     (out / "sprite_sheet.png").write_bytes(sheet_png)
+    (out / "animation.png").write_bytes(animation_png(frames))
     (out / "frames.json").write_text(json.dumps(meta, indent=1))
-    return [*written, "sprite_sheet.png", "frames.json"]
+    return [*written, "sprite_sheet.png", "animation.png", "frames.json"]
 
 
 def json_bytes(value: Any) -> bytes:

@@ -79,6 +79,41 @@ def test_the_sprite_sheet_cells_are_the_frames(client: TestClient) -> None:
     assert (_png(png.content) == sheet).all()  # image/png answers the sheet
 
 
+def _apng_frames(data: bytes) -> list[np.ndarray]:
+    """Every frame of an animated PNG as Pillow composes it, RGBA."""
+    from PIL import Image
+
+    im = Image.open(io.BytesIO(data))
+    out = []
+    for k in range(getattr(im, "n_frames", 1)):
+        im.seek(k)
+        out.append(np.asarray(im.convert("RGBA")))
+    return out
+
+
+def test_the_animated_png_plays_the_frames(client: TestClient) -> None:
+    doc = {**BASE, "turntable": {"frames": 4, "elevation": 10}}
+    z = zipfile.ZipFile(
+        io.BytesIO(
+            client.post("/v1/render", json=doc, headers={"Accept": "application/zip"}).content
+        )
+    )
+    frames = [_png(z.read(f"frames/{i:03d}/final.png")) for i in range(4)]
+    r = client.post("/v1/render", json=doc, headers={"Accept": "image/apng"})
+    assert r.status_code == 200 and r.headers["content-type"] == "image/apng"
+    assert r.content == z.read("animation.png")
+    assert r.content[37:41] == b"acTL"  # the animation control chunk, right after IHDR
+    played = _apng_frames(r.content)
+    assert len(played) == 4
+    for got, want in zip(played, frames, strict=True):
+        assert (got == want).all()
+    again = client.post("/v1/render", json=doc, headers={"Accept": "image/apng"})
+    assert again.content == r.content  # deterministic
+    # one frame: the plain PNG
+    single = client.post("/v1/render", json=BASE, headers={"Accept": "image/apng"})
+    assert single.content == client.post("/v1/render", json=BASE).content
+
+
 def test_the_turntable_circles_at_a_constant_distance(client: TestClient) -> None:
     doc = {**BASE, "turntable": {"frames": 4, "elevation": 30, "azimuth": 10}}
     body = client.post("/v1/render", json=doc, headers={"Accept": "application/json"}).json()
@@ -130,6 +165,10 @@ def test_the_command_line_writes_frames_and_the_sheet(tmp_path: Path) -> None:
     out = tmp_path / "out"
     assert (out / "sprite_sheet.png").is_file() and (out / "frames.json").is_file()
     assert all((out / "frames" / f"{i:03d}" / "final.png").is_file() for i in range(3))
+    frames = [_png((out / "frames" / f"{i:03d}" / "final.png").read_bytes()) for i in range(3)]
+    assert len(_apng_frames((out / "animation.png").read_bytes())) == 3
+    for got, want in zip(_apng_frames((out / "animation.png").read_bytes()), frames, strict=True):
+        assert (got == want).all()
 
 
 def test_the_batch_runner_renders_every_frame(tmp_path: Path) -> None:
@@ -142,4 +181,9 @@ def test_the_batch_runner_renders_every_frame(tmp_path: Path) -> None:
     record = render_task(task, str(tmp_path / "out"))
     assert record["status"] == "done", record
     files = {o["file"] for o in record["outputs"]}
-    assert {"frames/000/final.png", "frames/001/final.png", "sprite_sheet.png"} <= files
+    assert {
+        "frames/000/final.png",
+        "frames/001/final.png",
+        "sprite_sheet.png",
+        "animation.png",
+    } <= files

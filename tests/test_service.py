@@ -632,6 +632,7 @@ def test_openapi_yaml_is_what_the_app_publishes(client: TestClient) -> None:
     render = pinned["paths"]["/v1/render"]["post"]
     assert set(render["responses"]["200"]["content"]) == {
         "image/png",
+        "image/apng",
         "application/json",
         "application/zip",
     }

@@ -12,9 +12,10 @@ import numpy as np
 
 from schemas import scene as doc
 from service.http.errors import Problem
-from service.render import STAGES, RenderResult, json_bytes, sheet_and_frames
+from service.render import STAGES, RenderResult, animation_png, json_bytes, sheet_and_frames
 
-ANSWERS = ("image/png", "application/json", "application/zip")
+# image/apng: the frames of views or a turntable as an animated PNG (one frame: the PNG)
+ANSWERS = ("image/png", "image/apng", "application/json", "application/zip")
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)  # fixed member dates: same scene, same bytes
 
 
@@ -100,7 +101,7 @@ def zip_answer(result: RenderResult, document: doc.Scene) -> bytes:
 
 def answer_bytes(result: RenderResult, document: doc.Scene, answer: str) -> bytes:
     """The body of a render's answer in the media type the client accepted."""
-    if answer == "image/png":
+    if answer in ("image/png", "image/apng"):
         return result.images["final"]
     if answer == "application/zip":
         return zip_answer(result, document)
@@ -128,12 +129,10 @@ def total(results: list[RenderResult]) -> RenderResult:
 def frames_answer(
     results: list[RenderResult], frames: list[Any], document: doc.Scene, answer: str
 ) -> bytes:
-    """Several frames (views, turntable): image/png is the sprite sheet of the final images;
-    zip holds frames/NNN/ (each frame's images and dump), sprite_sheet.png and frames.json;
-    JSON lists the frames and carries the sheet."""
+    """Several frames (views, turntable) as zip or JSON: zip holds frames/NNN/ (each frame's
+    images and dump), sprite_sheet.png, animation.png and frames.json; JSON lists the frames
+    and carries the sheet. (image/png and image/apng: service.render.image_answer.)"""
     sheet_png, meta = sheet_and_frames(results, frames)
-    if answer == "image/png":
-        return sheet_png
     warnings = list(results[0].scene.warnings)
     if answer == "application/zip":
         buf = io.BytesIO()
@@ -141,6 +140,7 @@ def frames_answer(
             for i, r in enumerate(results):
                 _result_members(z, r, f"frames/{i:03d}/")
             z.writestr(zipfile.ZipInfo("sprite_sheet.png", ZIP_DATE), sheet_png)
+            z.writestr(zipfile.ZipInfo("animation.png", ZIP_DATE), animation_png(frames))
             z.writestr(zipfile.ZipInfo("frames.json", ZIP_DATE), json.dumps(meta, indent=1))
             _document_members(z, document, warnings)
         return buf.getvalue()

@@ -24,7 +24,7 @@ from service import memory
 from service.http.answers import answer_bytes, choose_answer, frames_answer, server_timing, total
 from service.http.deps import metrics_of, settings_of, worker_of
 from service.http.limits import check_dump, check_limits, parse_request, read_request
-from service.render import RenderResult, finish_render
+from service.render import RenderResult, finish_render, image_answer
 from service.settings import Settings
 
 router = APIRouter()
@@ -142,9 +142,11 @@ async def off_loop(request: Request, deadline: float, fn: Any, *args: Any) -> An
     summary="Render a scene",
     responses={
         200: {
-            "description": "The final image (image/png), everything as JSON, or a zip",
+            "description": "The final image (image/png; with views or a turntable the sprite "
+            "sheet), the frames as an animated PNG (image/apng), everything as JSON, or a zip",
             "content": {
                 "image/png": {"schema": {"type": "string", "format": "binary"}},
+                "image/apng": {"schema": {"type": "string", "format": "binary"}},
                 "application/json": {"schema": {"$ref": "#/components/schemas/RenderAnswer"}},
                 "application/zip": {"schema": {"type": "string", "format": "binary"}},
             },
@@ -168,7 +170,7 @@ async def render(request: Request, settings: Annotated[Settings, Depends(setting
         """Validation, limits and mesh decoding, in one trip to the CPU pool: one renderer
         scene a frame."""
         document = parse_scene(data)
-        if answer == "image/png":
+        if answer in ("image/png", "image/apng"):
             # the answer holds the final image alone: neither the other images nor the
             # per-vertex dump are drawn, captured or encoded (the dump cost the README's
             # knot about 5 of 20 ms)
@@ -198,6 +200,8 @@ async def render(request: Request, settings: Annotated[Settings, Depends(setting
     def finish() -> tuple[RenderResult, bytes]:
         """Encoding and the answer's bytes, in one trip to the CPU pool: a zip of a large
         dump deflates for a second, which the event loop must not wait out."""
+        if many and answer in ("image/png", "image/apng"):
+            return image_answer(scenes, frames, decode_ms, animated=answer == "image/apng")
         results = [
             finish_render(s, f, decode_ms if k == 0 else 0.0)
             for k, (s, f) in enumerate(zip(scenes, frames, strict=True))
