@@ -534,10 +534,18 @@ BENCHMARKS = {
 
 
 def run(which: str, repeat: int) -> dict[str, Any]:
+    if which == "finish":
+        from service import bench_finish
+
+        return bench_finish.finish(repeat)
     return BENCHMARKS[which](repeat)
 
 
 def format_report(r: dict[str, Any]) -> str:
+    if r["benchmark"] == "finish":
+        from service import bench_finish
+
+        return bench_finish.format_report(r)
     if r["benchmark"] == "reference":
         return (
             f"toonlit bench reference ({r['processor']}, {r['cpus']} CPUs, Python {r['python']})\n"

@@ -118,6 +118,7 @@ BENCH_REPEAT = {
     "specialise": 5,
     "compile": 10,
     "http": 40,
+    "finish": 20,
     "accuracy": 5,
 }
 

@@ -12,6 +12,7 @@ and before the multisample resolve. Two methods (schemas.scene.Outline says when
 from __future__ import annotations
 
 import math
+import weakref
 from typing import Any
 
 import numpy as np
@@ -111,58 +112,67 @@ MARK_FS = (
     + """
 uniform float u_crease_cos; uniform bool u_creases;
 layout(location = 0) out vec4 o_mark;  // r: near side of a discontinuity; g: beside a crease
-void main() {
-    ivec2 p = ivec2(gl_FragCoord.xy);
-    vec4 sp = texelFetch(u_surface, p, 0);
-    vec3 np = texelFetch(u_normal, p, 0).xyz;
-    float near = 0.0, crease = 0.0;
-    if (sp.w > 0.0) {
-        ivec2 steps[4] = ivec2[4](ivec2(1, 0), ivec2(0, 1), ivec2(-1, 0), ivec2(0, -1));
-        for (int k = 0; k < 4; ++k) {
-            ivec2 q = p + steps[k];
-            if (!inside(q)) continue;
-            vec4 sq = texelFetch(u_surface, q, 0);
-            vec3 nq = texelFetch(u_normal, q, 0).xyz;
-            if (sq.w == 0.0) { near = 1.0; continue; }
-            if (apart(sp, np, sq, nq)) {
-                if (-sp.z < -sq.z) near = 1.0;
-            } else if (u_creases && k < 2 && (dot(np, nq) < u_crease_cos || sp.w != sq.w)) {
-                crease = 1.0;  // one side only (the +x and +y neighbours): a line 1 px wide
-            }
-        }
+ivec2 p; vec4 sp; vec3 np; float near = 0.0, crease = 0.0;
+void neighbour(ivec2 step, bool crease_side) {
+    ivec2 q = p + step;
+    if (!inside(q)) return;
+    vec4 sq = texelFetch(u_surface, q, 0);
+    if (sq.w == 0.0) { near = 1.0; return; }
+    vec3 nq = texelFetch(u_normal, q, 0).xyz;
+    if (apart(sp, np, sq, nq)) {
+        if (-sp.z < -sq.z) near = 1.0;
+    } else if (crease_side && u_creases && (dot(np, nq) < u_crease_cos || sp.w != sq.w)) {
+        crease = 1.0;
     }
+}
+void main() {
+    p = ivec2(gl_FragCoord.xy);
+    sp = texelFetch(u_surface, p, 0);
+    if (sp.w == 0.0) discard;  // the background is never the near side (cleared to 0)
+    np = texelFetch(u_normal, p, 0).xyz;
+    // creases from the +x and +y neighbours only: one side of the crease, a line 1 px wide
+    neighbour(ivec2(1, 0), true);
+    neighbour(ivec2(0, 1), true);
+    neighbour(ivec2(-1, 0), false);
+    neighbour(ivec2(0, -1), false);
+    if (near == 0.0 && crease == 0.0) discard;
     o_mark = vec4(near, crease, 0.0, 1.0);
 }
 """
 )
-INK_SCREEN_FS = (
+# Each marked pixel, read back, is drawn as a square point as wide as the line's reach; its
+# fragments ink the pixels within the width (a disc). Cheaper than a full-screen pass that
+# searches a disc around every pixel: the marks are a few thousand of 262,144 pixels at 512².
+INK_VS = """#version 330 core
+uniform vec2 u_viewport; uniform float u_size;
+in vec3 in_mark;  // the marked pixel's centre (x, y), its kind (1 near, 2 crease, 3 both)
+flat out vec3 v_mark;
+void main() {
+    v_mark = in_mark;
+    gl_Position = vec4(in_mark.xy / u_viewport * 2.0 - 1.0, 0.0, 1.0);
+    gl_PointSize = u_size;
+}
+"""
+INK_POINT_FS = (
     _SURFACE_READ
     + """
-uniform sampler2D u_mark;
 uniform float u_width; uniform float u_crease_radius; uniform vec4 u_color;
+flat in vec3 v_mark;
 layout(location = 0) out vec4 o_final;
 void main() {
-    ivec2 p = ivec2(gl_FragCoord.xy);
+    vec2 o = floor(gl_FragCoord.xy) - floor(v_mark.xy);
+    float d2 = dot(o, o);
+    ivec2 p = ivec2(gl_FragCoord.xy), q = ivec2(v_mark.xy);
     vec4 sp = texelFetch(u_surface, p, 0);
-    vec3 np = texelFetch(u_normal, p, 0).xyz;
-    int r = int(ceil(u_width));
-    float r2 = u_width * u_width, c2 = u_crease_radius * u_crease_radius;
-    for (int dy = -r; dy <= r; ++dy) {
-        for (int dx = -r; dx <= r; ++dx) {
-            float d2 = float(dx * dx + dy * dy);
-            ivec2 q = p + ivec2(dx, dy);
-            if (d2 > r2 || !inside(q)) continue;
-            vec2 m = texelFetch(u_mark, q, 0).rg;
-            if (m.g > 0.5 && d2 <= c2 && sp.w > 0.0) { o_final = u_color; return; }
-            if (m.r > 0.5 && d2 > 0.0) {
-                // the silhouette's line lies on the far side of its near pixel, as the hull's
-                vec4 sq = texelFetch(u_surface, q, 0);
-                vec3 nq = texelFetch(u_normal, q, 0).xyz;
-                if (sp.w == 0.0 || (-sp.z > -sq.z && apart(sp, np, sq, nq))) {
-                    o_final = u_color; return;
-                }
-            }
-        }
+    int kind = int(v_mark.z);
+    if ((kind & 2) != 0 && d2 <= u_crease_radius * u_crease_radius && sp.w > 0.0) {
+        o_final = u_color; return;
+    }
+    if ((kind & 1) != 0 && d2 > 0.0 && d2 <= u_width * u_width) {
+        // the silhouette's line lies on the far side of its near pixel, as the hull's
+        vec4 sq = texelFetch(u_surface, q, 0);
+        vec3 np = texelFetch(u_normal, p, 0).xyz, nq = texelFetch(u_normal, q, 0).xyz;
+        if (sp.w == 0.0 || (-sp.z > -sq.z && apart(sp, np, sq, nq))) { o_final = u_color; return; }
     }
     discard;
 }
@@ -183,7 +193,7 @@ class OutlinePass(RendererBase):
                 "crease": (CREASE_VS, INK_FS),
                 "surface": (SURFACE_VS, SURFACE_FS),
                 "mark": (SCREEN_VS, MARK_FS),
-                "ink": (SCREEN_VS, INK_SCREEN_FS),
+                "ink": (INK_VS, INK_POINT_FS),
             }[name]
             prog = self._outline_progs[name] = self.ctx.program(
                 vertex_shader=vs, fragment_shader=fs
@@ -301,13 +311,12 @@ class OutlinePass(RendererBase):
             vao.render(moderngl.TRIANGLES)
 
         self.ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
-        empty = self.ctx.vertex_array(self._outline_prog("mark"), [])
-        owned.append(empty)
         surface.use(0)
         normal.use(1)
         creases = outline.crease_angle is not None
         crease_cos = math.cos(math.radians(outline.crease_angle or 0.0))
         marks.use()
+        marks.clear(0.0, 0.0, 0.0, 0.0)
         prog = self._outline_prog("mark")
         values: tuple[tuple[str, Any], ...] = (
             ("u_surface", 0),
@@ -318,25 +327,37 @@ class OutlinePass(RendererBase):
         )
         for name, value in values:
             set_uniform(prog, name, value)
+        empty = self.ctx.vertex_array(prog, [])
+        owned.append(empty)
         empty.render(moderngl.TRIANGLES, vertices=3)
-
+        raw = np.frombuffer(marks.read(components=4, dtype="f1"), np.uint8).reshape(h, w, 4)
+        kind = (raw[..., 0] > 127).astype(np.uint8) | ((raw[..., 1] > 127).astype(np.uint8) << 1)
+        ys, xs = np.nonzero(kind)
         target.use()
-        mark.use(2)
+        if not len(xs):
+            self.ctx.enable(moderngl.DEPTH_TEST)
+            self._cull(scene.image.cull)
+            return
+        points = np.stack([xs + 0.5, ys + 0.5, kind[ys, xs]], axis=1)
         prog = self._outline_prog("ink")
-        ink = self.ctx.vertex_array(prog, [])
-        owned.append(ink)
+        reach = math.ceil(outline.width)
         values = (
             ("u_surface", 0),
             ("u_normal", 1),
-            ("u_mark", 2),
             ("u_depth_eps", DEPTH_EPS),
+            ("u_viewport", (float(w), float(h))),
+            ("u_size", float(2 * reach + 1)),
             ("u_width", outline.width),
             ("u_crease_radius", max(0.0, (outline.width - 1.0) / 2.0)),
             ("u_color", tuple(c / 255.0 for c in outline.color)),
         )
         for name, value in values:
             set_uniform(prog, name, value)
-        ink.render(moderngl.TRIANGLES, vertices=3)
+        ink = self.ctx.vertex_array(prog, [(self._buffer(owned, points), "3f", "in_mark")])
+        owned.append(ink)
+        self.ctx.enable(moderngl.PROGRAM_POINT_SIZE)
+        ink.render(moderngl.POINTS)
+        self.ctx.disable(moderngl.PROGRAM_POINT_SIZE)
         self.ctx.enable(moderngl.DEPTH_TEST)
         self._cull(scene.image.cull)
 
@@ -361,33 +382,51 @@ def crease_edges(
 ) -> NDArray[np.float64]:
     """(E, 2, 3) end points of the edges shared by exactly two triangles (vertices welded by
     position, as glTF splits them at hard edges) whose faces bend by more than `crease_angle`
-    degrees or have different materials."""
+    degrees or have different materials. Kept per mesh and angle while the mesh lives (the
+    frames of a turntable share one)."""
+    kept = _CREASES.setdefault(mesh, {})
+    found = kept.get(crease_angle)
+    if found is None:
+        found = kept[crease_angle] = _crease_edges(mesh, material_of, crease_angle)
+    return found
+
+
+_CREASES: weakref.WeakKeyDictionary[Mesh, dict[float, NDArray[np.float64]]] = (
+    weakref.WeakKeyDictionary()
+)
+
+
+def _crease_edges(
+    mesh: Mesh, material_of: NDArray[np.int64] | None, crease_angle: float
+) -> NDArray[np.float64]:
     if not mesh.triangle_count:
         return np.zeros((0, 2, 3))
     tris = np.asarray(mesh.indices, np.int64).reshape(-1, 3)
-    positions, welded = np.unique(np.asarray(mesh.positions), axis=0, return_inverse=True)
+    pos = np.ascontiguousarray(mesh.positions, np.float64)
+    # weld: one id per distinct position (rows compared as 24-byte strings: a sort of
+    # N keys instead of numpy's row-wise unique)
+    rows = pos.view(np.dtype((np.void, pos.dtype.itemsize * 3))).ravel()
+    _, first, welded = np.unique(rows, return_index=True, return_inverse=True)
+    positions = pos[first]
     faces = welded.reshape(-1)[tris]
     p = positions[faces]
     n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
     length = np.linalg.norm(n, axis=1)
-    keep = length > 0  # degenerate triangles have no face to bend
     n = n / np.where(length > 0, length, 1.0)[:, None]
     e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
     owner = np.tile(np.arange(len(faces)), 3)
-    valid = np.tile(keep, 3) & (e[:, 0] != e[:, 1])
+    # degenerate triangles have no face to bend
+    valid = np.tile(length > 0, 3) & (e[:, 0] != e[:, 1])
     e, owner = np.sort(e[valid], axis=1), owner[valid]
-    order = np.lexsort((e[:, 1], e[:, 0]))
-    e, owner = e[order], owner[order]
-    same = (e[1:] == e[:-1]).all(axis=1)
-    # pairs: an edge equal to the next and unlike the one after (exactly two faces share it)
-    first = np.flatnonzero(same)
-    if first.size:
-        alone = np.ones(first.size, bool)
-        alone &= ~np.isin(first + 1, first)
-        alone &= ~np.isin(first - 1, first)
-        first = first[alone]
-    f0, f1 = owner[first], owner[first + 1]
+    keys = e[:, 0] * len(positions) + e[:, 1]
+    order = np.argsort(keys, kind="stable")
+    keys, owner = keys[order], owner[order]
+    _, start, count = np.unique(keys, return_index=True, return_counts=True)
+    pair = start[count == 2]  # shared by exactly two faces
+    f0, f1 = owner[pair], owner[pair + 1]
     bend = (n[f0] * n[f1]).sum(axis=1) < math.cos(math.radians(crease_angle))
     if material_of is not None:
         bend |= material_of[f0] != material_of[f1]
-    return np.asarray(positions[e[first[bend]]], np.float64)
+    chosen = keys[pair[bend]]
+    ends = np.stack([chosen // len(positions), chosen % len(positions)], axis=1)
+    return np.asarray(positions[ends], np.float64)
