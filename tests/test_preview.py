@@ -339,3 +339,51 @@ def test_a_mesh_too_large_for_the_dump_still_previews_without_it(page: Any) -> N
     pixels = final_pixels(page)
     assert np.any(pixels != pixels[0, 0], axis=2).mean() > 0.05  # the sphere is drawn
     assert page.locator("#debug-images img").count() == 6
+
+
+def test_samples_and_outline_controls_reach_the_image(page: Any) -> None:
+    seq = page.evaluate("Number(document.body.dataset.rendered)")
+    page.get_by_label("Samples (anti-aliasing)").select_option("4")
+    seq = wait_rendered(page, seq)
+    assert page.evaluate("window.toonlit.state.scene.image.samples") == 4
+    page.get_by_label("Outline", exact=True).check()
+    seq = wait_rendered(page, seq)
+    picker = page.get_by_label("Outline colour")
+    picker.evaluate(
+        "(e) => { e.value = '#ff0000'; e.dispatchEvent(new Event('input', {bubbles: true})); }"
+    )
+    seq = wait_rendered(page, seq)
+    red = (final_pixels(page) == [255, 0, 0, 255]).all(axis=2).sum()
+    assert red > 500, red  # the ring around the knot
+    page.get_by_label("Outline method").select_option("screen")
+    seq = wait_rendered(page, seq)
+    page.get_by_label("Crease angle (°, empty: silhouette only)").fill("30")
+    seq = wait_rendered(page, seq)
+    outline = page.evaluate("window.toonlit.state.scene.outline")
+    assert outline == {
+        "color": [255, 0, 0, 255],
+        "width": 2.0,
+        "method": "screen",
+        "crease_angle": 30,
+    }
+    assert (final_pixels(page) == [255, 0, 0, 255]).all(axis=2).sum() > 500
+    page.get_by_label("Outline", exact=True).uncheck()
+    wait_rendered(page, seq)
+    assert page.evaluate("window.toonlit.state.scene.outline") is None
+
+
+def test_the_turntable_preview_plays_its_frames(page: Any) -> None:
+    page.get_by_label("Turntable frames").fill("4")
+    page.click("#play-turntable")
+    page.wait_for_selector("#turntable:not([hidden])", timeout=60_000)
+    seen: set[str] = set()
+    for _ in range(40):
+        seen.add(page.get_attribute("#turntable-frame", "src") or "")
+        if len(seen) == 4:
+            break
+        page.wait_for_timeout(60)
+    assert len(seen) == 4  # four different sides, shown in turn
+    assert page.evaluate("window.toonlit.state.turntable.frameCount") == 4
+    assert page.evaluate("window.toonlit.state.scene.turntable") is None  # the scene is kept
+    page.click("#stop-turntable")
+    assert page.locator("#turntable").is_hidden()

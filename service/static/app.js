@@ -23,6 +23,7 @@ const CLASSIC_RAMPS = {
   "grey, 8 steps": [0, 1, 2, 3, 4, 5, 6, 7].map((i) => [36 * i + 3, 36 * i + 3, 36 * i + 3]),
 };
 const DEBOUNCE_MS = 200;
+const TURNTABLE_FRAME_MS = 125;
 
 const state = {
   scene: null,
@@ -37,6 +38,7 @@ const state = {
   meshFile: null, // File
   meshBase64: null, // for "Download scene JSON" only, so that the file stands on its own
   presets: {}, // each stage preset's ops, from GET /v1/stage-presets
+  turntable: { frames: 8, elevation: 20, timer: null, frameCount: 0 },
 };
 
 // ------------------------------------------------------------------------------- paths
@@ -430,6 +432,44 @@ function buildImage() {
   panel.append(el("span", { class: "error", "data-error-for": "image" }));
 }
 
+const OUTLINE_DEFAULT = { color: [0, 0, 0, 255], width: 2.0, method: "hull" };
+
+/** image.samples as a number (1 is today's image: the field is left out). */
+function samplesInput() {
+  const v = getAt(state.scene, ["image", "samples"]) ?? 1;
+  return el("select", { "data-loc": locKey(["image", "samples"]), on: { change: (e) => {
+    const n = parseInt(e.target.value, 10);
+    if (n === 1) deleteAt(state.scene, ["image", "samples"]); else setAt(state.scene, ["image", "samples"], n);
+    changed();
+  } } }, ...[1, 2, 4, 8].map((n) => el("option", { value: String(n), text: String(n), selected: n === v })));
+}
+
+function buildFinish() {
+  const panel = document.getElementById("finish-panel");
+  panel.replaceChildren();
+  panel.append(row("Samples (anti-aliasing)", samplesInput(), ["image", "samples"]));
+  const on = !!state.scene.outline;
+  const toggle = el("input", { type: "checkbox", checked: on, "data-loc": "outline", on: { change: (e) => {
+    if (e.target.checked) state.scene.outline = JSON.parse(JSON.stringify(OUTLINE_DEFAULT)); else delete state.scene.outline;
+    changed(true);
+  } } });
+  panel.append(row("Outline", toggle, ["outline"]));
+  if (on) {
+    panel.append(colourInput(["outline", "color"], OUTLINE_DEFAULT.color, "Outline"));
+    panel.append(row("Outline width (px)", numberInput(["outline", "width"], 2.0, { step: 0.5 }), ["outline", "width"]));
+    panel.append(row("Outline method", selectInput(["outline", "method"], ["hull", "screen"], "hull"), ["outline", "method"]));
+    // empty: the silhouette only (the field is left out)
+    panel.append(row("Crease angle (°, empty: silhouette only)", numberInput(["outline", "crease_angle"], ""), ["outline", "crease_angle"]));
+  }
+  const frames = el("input", { type: "number", min: 2, max: 64, step: 1, value: state.turntable.frames,
+    on: { input: (e) => { state.turntable.frames = parseInt(e.target.value || "8", 10); } } });
+  const elevation = el("input", { type: "number", min: -89, max: 89, step: "any", value: state.turntable.elevation,
+    on: { input: (e) => { state.turntable.elevation = parseFloat(e.target.value || "0"); } } });
+  panel.append(row("Turntable frames", frames, ["turntable", "frames"]));
+  panel.append(row("Turntable elevation (°)", elevation, ["turntable", "elevation"]));
+  panel.append(button("Play turntable", playTurntable, { id: "play-turntable" }));
+}
+
 function buildControls() {
   buildMesh();
   buildLights();
@@ -438,6 +478,7 @@ function buildControls() {
   buildTextures();
   buildStages();
   buildImage();
+  buildFinish();
 }
 
 // ---------------------------------------------------------------------------- camera
@@ -496,6 +537,60 @@ function requestScene() {
   return scene;
 }
 
+/** POST a scene for JSON, with the uploaded model as its own multipart part when there is one. */
+function postScene(scene, signal) {
+  let body = JSON.stringify(scene);
+  const headers = { Accept: "application/json" };
+  if (state.meshFile) {
+    const form = new FormData();
+    form.append("scene", body);
+    form.append("mesh", new Blob([state.meshFile], { type: "model/gltf-binary" }), state.meshFile.name);
+    body = form; // the browser sets the multipart Content-Type with its boundary
+  } else {
+    headers["Content-Type"] = "application/json";
+  }
+  return fetch("/v1/render", { method: "POST", headers, body, signal });
+}
+
+// ---------------------------------------------------------------------------- turntable
+
+function stopTurntable() {
+  clearInterval(state.turntable.timer);
+  state.turntable.timer = null;
+  document.getElementById("turntable").hidden = true;
+  delete document.body.dataset.turntable;
+}
+
+/** One request of the scene as a turntable (final images only), its frames played in turn in
+ * the page; the scene itself is left as it is. */
+async function playTurntable() {
+  stopTurntable();
+  const scene = JSON.parse(JSON.stringify(state.scene));
+  const lens = scene.camera ? Object.fromEntries(Object.entries(scene.camera).filter(([k]) => ["fov_y", "projection", "ortho_height", "near", "far"].includes(k))) : null;
+  if (lens && Object.keys(lens).length) scene.camera = lens; else delete scene.camera;
+  scene.turntable = { frames: state.turntable.frames, elevation: state.turntable.elevation };
+  scene.outputs = { images: ["final"], vertices: false };
+  setStatus("rendering the turntable…");
+  const resp = await postScene(scene);
+  const answer = await resp.json();
+  if (!resp.ok) { showProblem(answer); setStatus(`${resp.status} ${answer.title}`); return; }
+  const frames = answer.frames.map((f) => `data:image/png;base64,${f.images.final}`);
+  const img = document.getElementById("turntable-frame");
+  const caption = document.getElementById("turntable-caption");
+  let k = 0;
+  const show = () => {
+    img.src = frames[k];
+    caption.textContent = `frame ${k + 1} of ${frames.length}`;
+    document.body.dataset.turntable = String(k);
+    k = (k + 1) % frames.length;
+  };
+  document.getElementById("turntable").hidden = false;
+  show();
+  state.turntable.frameCount = frames.length;
+  state.turntable.timer = setInterval(show, TURNTABLE_FRAME_MS);
+  setStatus(`turntable: ${frames.length} frames`);
+}
+
 async function render() {
   const seq = ++state.seq;
   if (state.controller) state.controller.abort(); // only the latest request counts
@@ -504,19 +599,7 @@ async function render() {
   setStatus("rendering…");
   document.body.dataset.rendering = "1";
   try {
-    const send = (scene) => {
-      let body = JSON.stringify(scene);
-      const headers = { Accept: "application/json" };
-      if (state.meshFile) {
-        const form = new FormData();
-        form.append("scene", body);
-        form.append("mesh", new Blob([state.meshFile], { type: "model/gltf-binary" }), state.meshFile.name);
-        body = form; // the browser sets the multipart Content-Type with its boundary
-      } else {
-        headers["Content-Type"] = "application/json";
-      }
-      return fetch("/v1/render", { method: "POST", headers, body, signal: controller.signal });
-    };
+    const send = (scene) => postScene(scene, controller.signal);
     const scene = requestScene();
     let resp = await send(scene);
     let answer = await resp.json();
@@ -697,6 +780,7 @@ async function init() {
   document.getElementById("copy-curl").addEventListener("click", copyCurl);
   document.getElementById("download-json").addEventListener("click", downloadJson);
   document.getElementById("apply-json").addEventListener("click", applyJson);
+  document.getElementById("stop-turntable").addEventListener("click", stopTurntable);
   installOrbit();
   const [scene, presets] = await Promise.all([
     fetch("/v1/demo-scene").then((r) => r.json()),
