@@ -60,6 +60,18 @@ def golden_scenes() -> dict[str, dict[str, Any]]:
             "image": {**SIZE, "samples": 4, "background": [235, 235, 240, 255], "cull": "material"},
             "outline": {"color": [30, 30, 40, 255], "width": 1.5},
         },
+        # the screen-space method with creases: inner silhouettes, folds and the places where
+        # one material meets another get ink too
+        "screen_outlined_milk_truck": {
+            **milk_truck(),
+            "image": {**SIZE, "samples": 4, "background": [235, 235, 240, 255], "cull": "material"},
+            "outline": {
+                "color": [30, 30, 40, 255],
+                "width": 1.5,
+                "method": "screen",
+                "crease_angle": 50.0,
+            },
+        },
         "rgb_cube_materials": {
             "mesh": {"file": str(ASSETS / "rgb_cube_with_primitives.gltf")},
             "camera": {"view": "three_quarter"},
