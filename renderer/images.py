@@ -80,36 +80,32 @@ def decode_image(
     return np.ascontiguousarray(arr[:, :, :4])
 
 
-PNG_FILTER_NONE = 8  # libpng's PNG_FILTER_NONE
+PNG_MODE_ENV = "TOONLIT_PNG"
+_png_mode: list[str] = []  # set by set_png_mode (the service's settings), else from the env
 
 
-def encode_png(pixels: NDArray[np.uint8], compression: int = 3) -> bytes:
-    """(H, W, C) uint8, row 0 at the top, as PNG bytes. Deterministic: same pixels, same bytes."""
-    oiio = _oiio()
-    h, w, c = pixels.shape
-    spec = oiio.ImageSpec(w, h, c, "uint8")
-    spec.attribute("oiio:UnassociatedAlpha", 1)
-    spec.attribute("png:compressionLevel", compression)
-    # No row filter: toon images are flat bands, which zlib packs well unfiltered. On the
-    # standard scene at level 3: 2.9 ms and 41 kB, against 10.5 ms and 42 kB with libpng's
-    # adaptive filters (level 6 unfiltered: 5.3 ms, 25 kB).
-    spec.attribute("png:filter", PNG_FILTER_NONE)
-    with tempfile.TemporaryDirectory(prefix="toonlit-", dir=_TMP_ROOT) as tmp:
-        path = Path(tmp) / "out.png"
-        out = oiio.ImageOutput.create(str(path))
-        if out is None or not out.open(str(path), spec):
-            raise RuntimeError(f"PNG encode failed: {oiio.geterror()}")
-        try:
-            # Packed first: OpenImageIO writes a strided array (the GL readback is a bottom-up
-            # view) slower and with more memory than it takes us to copy it. A 512x512 render
-            # to PNG took 8.1-8.7 ms against 8.3-9.2 through the view; a 4096x4096 image 441
-            # against 598 ms, peaking at +64 against +384 MiB. A packed array is not copied.
-            ok = out.write_image(np.ascontiguousarray(pixels))
-        finally:
-            out.close()
-        if not ok:
-            raise RuntimeError(f"PNG encode failed: {out.geterror()}")
-        return path.read_bytes()
+def set_png_mode(mode: str) -> None:
+    """The PNG mode of every later encode in this process (renderer.png: fast or small)."""
+    from renderer.png import PNG_MODES
+
+    if mode not in PNG_MODES:
+        raise ValueError(f"{PNG_MODE_ENV}={mode!r}: give one of {', '.join(PNG_MODES)}")
+    _png_mode[:] = [mode]
+
+
+def png_mode() -> str:
+    if not _png_mode:
+        set_png_mode(os.environ.get(PNG_MODE_ENV, "fast") or "fast")
+    return _png_mode[0]
+
+
+def encode_png(pixels: NDArray[np.uint8], mode: str | None = None) -> bytes:
+    """(H, W, C) uint8, row 0 at the top, as PNG bytes: renderer.png's writer in the
+    process's mode (fast: ISA-L; small: zlib). Deterministic: same pixels, same bytes."""
+    from renderer import png
+
+    chosen = mode or png_mode()
+    return png.encode(pixels, "small" if chosen == "small" else "fast")
 
 
 _POOL_WORKERS = max(1, (os.cpu_count() or 2) - 1)  # the caller encodes as well

@@ -7,6 +7,7 @@ import os
 from collections.abc import Mapping
 from functools import lru_cache
 from pathlib import Path
+from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
@@ -95,6 +96,11 @@ class Settings(BaseModel):
         "service's own origin only. Other origins' POSTs are refused (403), forms included",
     )
     docs: bool = Field(False, description="serve Swagger UI at /docs (it loads from a CDN)")
+    png: Literal["fast", "small"] = Field(
+        "fast",
+        description="PNG answers: fast (ISA-L deflate, about 3x OpenImageIO's speed, similar "
+        "bytes) or small (zlib level 6: about 0.6x the bytes at twice OpenImageIO's time)",
+    )
 
     @field_validator("rate_limit")
     @classmethod

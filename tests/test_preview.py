@@ -387,3 +387,42 @@ def test_the_turntable_preview_plays_its_frames(page: Any) -> None:
     assert page.evaluate("window.toonlit.state.scene.turntable") is None  # the scene is kept
     page.click("#stop-turntable")
     assert page.locator("#turntable").is_hidden()
+
+
+def test_chromium_decodes_an_answer_to_the_pixels_pillow_and_oiio_see(
+    page: Any, live_server: str
+) -> None:
+    """The PNG writer's answers, as the browser decodes them (an opaque image: a canvas
+    premultiplies alpha)."""
+    import io
+
+    from PIL import Image
+
+    scene = {
+        "mesh": {"builtin": "knot", "detail": 2},
+        "image": {"width": 97, "height": 61, "background": [20, 40, 60, 255]},
+        "texgens": [{"source": "color0"}],
+        "textures": [{"rows": [[[40, 30, 80, 255], [200, 90, 120, 255], [255, 230, 190, 255]]]}],
+        "stages": [{"preset": "replace"}],
+        "outline": {"color": [250, 0, 0, 255], "width": 1.5},
+    }
+    body, _ = post_scene(live_server, scene)
+    pillow = np.asarray(Image.open(io.BytesIO(body)).convert("RGBA"))
+    oiio = decode_image(body, ("answer",))
+    assert (pillow == oiio).all()
+    b64 = base64.b64encode(body).decode()
+    seen = page.evaluate(
+        """async (b64) => {
+            const img = new Image();
+            img.src = `data:image/png;base64,${b64}`;
+            await img.decode();
+            const c = document.createElement("canvas");
+            c.width = img.naturalWidth; c.height = img.naturalHeight;
+            const g = c.getContext("2d");
+            g.drawImage(img, 0, 0);
+            return Array.from(g.getImageData(0, 0, c.width, c.height).data);
+        }""",
+        b64,
+    )
+    chromium = np.array(seen, dtype=np.uint8).reshape(61, 97, 4)
+    assert (chromium == pillow).all()

@@ -14,7 +14,7 @@ import numpy as np
 from fastapi import FastAPI
 from starlette.middleware.cors import CORSMiddleware
 
-from renderer.images import decode_image, encode_png
+from renderer.images import decode_image, encode_png, set_png_mode
 from service.http import errors, ops, routes
 from service.http.metrics import Metrics, MetricsMiddleware
 from service.http.openapi import install_openapi
@@ -31,6 +31,7 @@ def warm_codecs() -> None:
 
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or get_settings()
+    set_png_mode(settings.png)
     # python-multipart logs a warning for every malformed body before raising; the client gets
     # that message in its 400 problem, and a stream of bad bodies should not flood the log
     logging.getLogger("python_multipart").setLevel(logging.ERROR)
