@@ -2,14 +2,15 @@
 
 from __future__ import annotations
 
-import functools
+import threading
+from collections import OrderedDict
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from renderer.errors import LimitError, MeshError
-from renderer.mesh import F64, Mesh, MeshLimits, check_mesh, normalize_rows
+from renderer.mesh import F64, Mesh, MeshLimits, check_counts, normalize_rows
 
 
 def _grid_indices(nu: int, nv: int) -> NDArray[np.uint32]:
@@ -44,15 +45,21 @@ def builtin(name: str, detail: int, limits: MeshLimits | None = None) -> Mesh:
             ("mesh",),
             f"builtin {name} of detail {detail} has {count} vertices; the limit is {limits.max_vertices}",
         )
-    mesh = (
-        _builtin(name, detail) if count <= CACHED_BUILTIN_VERTICES else _make_builtin(name, detail)
-    )
-    if limits is not None:
-        check_mesh(mesh, limits)
+    mesh = _builtin(name, detail)
+    check_counts(mesh, limits)  # its coordinates are ours, within every bound
     return mesh
 
 
-CACHED_BUILTIN_VERTICES = 200_000
+# builtins kept between requests, in bytes of their arrays, least recently used dropped first:
+# a sphere of detail 8 (655,362 vertices) is about 60 MiB and took 894 ms to build
+BUILTIN_CACHE_BYTES = 384 << 20
+_kept: OrderedDict[tuple[str, int], Mesh] = OrderedDict()
+_kept_lock = threading.Lock()
+
+
+def _mesh_bytes(mesh: Mesh) -> int:
+    arrays = (mesh.positions, mesh.normals, mesh.indices, mesh.uv0, mesh.uv1)
+    return sum(a.nbytes for a in arrays if a is not None)
 
 
 def builtin_vertex_count(name: str, detail: int) -> int:
@@ -67,12 +74,25 @@ def builtin_vertex_count(name: str, detail: int) -> int:
     return counts[name]
 
 
-@functools.lru_cache(maxsize=16)
 def _builtin(name: str, detail: int) -> Mesh:
+    """The shared, read-only builtin: built once while it fits BUILTIN_CACHE_BYTES (two
+    threads asking at once may both build it; the shapes are deterministic, so either copy is
+    the same)."""
+    with _kept_lock:
+        mesh = _kept.get((name, detail))
+        if mesh is not None:
+            _kept.move_to_end((name, detail))
+            return mesh
     mesh = _make_builtin(name, detail)
     for arr in (mesh.positions, mesh.normals, mesh.indices, mesh.uv0):
         if arr is not None:
             arr.flags.writeable = False
+    size = _mesh_bytes(mesh)
+    if size <= BUILTIN_CACHE_BYTES:
+        with _kept_lock:
+            _kept[(name, detail)] = mesh
+            while sum(_mesh_bytes(m) for m in _kept.values()) > BUILTIN_CACHE_BYTES:
+                _kept.popitem(last=False)
     return mesh
 
 

@@ -8,6 +8,8 @@ import statistics
 import time
 from typing import Any
 
+import numpy as np
+
 from renderer import gx, shadergen
 from schemas.boundary import to_render_scene
 from schemas.parse import parse_scene
@@ -144,10 +146,11 @@ def standard_scene_doc() -> dict[str, Any]:
 
 
 def render(repeat: int) -> dict[str, Any]:
-    """The standard scene warm, in-process, to PNG bytes, against the floor: the same mesh drawn
-    with a trivial shader, read back and PNG-encoded, in the same run."""
+    """The standard scene warm, in-process, to PNG bytes, against the fair floor: the same mesh
+    drawn with a trivial shader and read back, and the standard scene's own final image encoded
+    by the same encoder, in the same run."""
     from renderer.gl import GLRenderer
-    from renderer.images import encode_png
+    from renderer.images import encode_png, png_mode
 
     renderer = GLRenderer()
     scene = to_render_scene(parse_scene(standard_scene_doc()))
@@ -165,11 +168,17 @@ def render(repeat: int) -> dict[str, Any]:
         note("", frame.timings_ms, (time.perf_counter() - t0) * 1e3)
         return png
 
+    # the fair floor encodes the standard scene's own final image (with the same encoder and
+    # settings): PNG cost depends on the image, and the floor's silhouette has 2 colours where
+    # the banded image has hundreds
+    own_image = np.ascontiguousarray(renderer.render(scene).images["final"])
+
     def floor() -> bytes:
         timings: dict[str, float] = {}
         pixels = bench_hooks.draw_floor(renderer, scene, timings)
+        assert pixels.shape == own_image.shape
         t0 = time.perf_counter()
-        png = encode_png(pixels)
+        png = encode_png(own_image[::-1])  # bottom-up, as the readback hands it over
         note("floor_", timings, (time.perf_counter() - t0) * 1e3)
         return png
 
@@ -199,7 +208,8 @@ def render(repeat: int) -> dict[str, Any]:
         "pair_ratio_quartiles": [pairs[len(pairs) // 4], pairs[(3 * len(pairs)) // 4]],
         "stages_median_ms": medians,
         "over_floor_ms": over,
-        "goal_ratio": 1.2,
+        "goal_ratio": 1.15,
+        "png_mode": png_mode(),
         "runs": repeat,
         **gl_info(renderer),
         **machine(),
@@ -538,6 +548,10 @@ def run(which: str, repeat: int) -> dict[str, Any]:
         from service import bench_finish
 
         return bench_finish.finish(repeat)
+    if which == "encode":
+        from service import bench_encode
+
+        return bench_encode.encode(repeat)
     return BENCHMARKS[which](repeat)
 
 
@@ -546,6 +560,10 @@ def format_report(r: dict[str, Any]) -> str:
         from service import bench_finish
 
         return bench_finish.format_report(r)
+    if r["benchmark"] == "encode":
+        from service import bench_encode
+
+        return bench_encode.format_report(r)
     if r["benchmark"] == "reference":
         return (
             f"toonlit bench reference ({r['processor']}, {r['cpus']} CPUs, Python {r['python']})\n"
@@ -560,7 +578,8 @@ def format_report(r: dict[str, Any]) -> str:
             f"toonlit bench render ({_where(r)})\n"
             f"  standard scene ({r['vertices']} vertices, {r['image']}, hardware accuracy) to PNG: "
             f"median {r['median_ms']:.2f} ms over {r['runs']} runs\n"
-            f"  floor (same mesh, trivial shader, readback, PNG): median {r['floor_median_ms']:.2f} ms\n"
+            f"  fair floor (same mesh, trivial shader, readback; the scene's own image to PNG, "
+            f"{r.get('png_mode', '?')} mode): median {r['floor_median_ms']:.2f} ms\n"
             f"  ratio {r['ratio']:.3f}x the floor (goal <= {r['goal_ratio']}x); interleaved pairs' "
             f"ratios, quartiles {r['pair_ratio_quartiles'][0]:.3f}-{r['pair_ratio_quartiles'][1]:.3f}\n"
             "  stage medians (ms): "

@@ -119,6 +119,7 @@ BENCH_REPEAT = {
     "compile": 10,
     "http": 40,
     "finish": 20,
+    "encode": 20,
     "accuracy": 5,
 }
 

@@ -449,6 +449,37 @@ def test_builtins_are_shared_read_only() -> None:
         a.positions[0, 0] = 5.0
 
 
+@pytest.mark.parametrize(
+    ("name", "detail"), [("sphere", 3), ("knot", 2), ("torus", 1), ("cube", 0)]
+)
+def test_a_cached_builtin_equals_a_fresh_one(name: str, detail: int) -> None:
+    kept = builtins.builtin(name, detail)
+    fresh = builtins._make_builtin(name, detail)
+    for field in ("positions", "normals", "indices", "uv0"):
+        a, b = getattr(kept, field), getattr(fresh, field)
+        assert (a is None and b is None) or np.array_equal(a, b), field
+    lo, hi = kept.bounds()
+    assert np.array_equal(lo, fresh.positions.min(axis=0))
+    assert np.array_equal(hi, fresh.positions.max(axis=0))
+
+
+def test_the_builtin_cache_keeps_its_byte_budget(monkeypatch: pytest.MonkeyPatch) -> None:
+    one = builtins._mesh_bytes(builtins._make_builtin("sphere", 4))
+    monkeypatch.setattr(builtins, "BUILTIN_CACHE_BYTES", 2 * one)
+    monkeypatch.setattr(builtins, "_kept", type(builtins._kept)())
+    a = builtins.builtin("sphere", 4)
+    b = builtins.builtin("torus", 3)  # about the sphere's size
+    assert builtins.builtin("sphere", 4) is a  # kept: the most recently used now
+    builtins.builtin("knot", 2)
+    kept = set(builtins._kept)
+    assert sum(builtins._mesh_bytes(m) for m in builtins._kept.values()) <= 2 * one
+    assert ("sphere", 4) in kept and ("torus", 3) not in kept  # the least recent went first
+    assert builtins.builtin("torus", 3) is not b  # built again
+    # larger than the whole budget: built for the request, never kept
+    monkeypatch.setattr(builtins, "BUILTIN_CACHE_BYTES", 1000)
+    assert ("sphere", 5) not in builtins._kept and builtins.builtin("sphere", 5).vertex_count
+
+
 def test_a_huge_builtin_is_refused_without_building_it() -> None:
     with pytest.raises(LimitError, match="4194304 vertices"):
         builtins.builtin("knot", 8, meshes.MeshLimits(max_vertices=2_000_000))
