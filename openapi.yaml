@@ -9,40 +9,10 @@ paths:
     post:
       summary: Render a scene
       operationId: render_v1_render_post
-      requestBody:
-        content:
-          application/json:
-            schema:
-              $ref: '#/components/schemas/Scene'
-          multipart/form-data:
-            schema:
-              properties:
-                scene:
-                  type: string
-                  contentMediaType: application/json
-                  description: the scene as JSON; its mesh may be omitted, or hold only morph_weights
-                mesh:
-                  type: string
-                  format: binary
-                  description: a .glb (model/gltf-binary)
-              type: object
-              required:
-              - scene
-            encoding:
-              scene:
-                contentType: application/json
-              mesh:
-                contentType: model/gltf-binary
-        required: true
       responses:
         '200':
           description: The final image (image/png; with views or a turntable the sprite sheet), the frames
             as an animated PNG (image/apng), everything as JSON, or a zip
-          headers:
-            Server-Timing:
-              description: 'stages: decode, lighting, raster, readback, encode'
-              schema:
-                type: string
           content:
             application/json:
               schema:
@@ -59,6 +29,23 @@ paths:
               schema:
                 type: string
                 format: binary
+          headers:
+            Server-Timing:
+              description: 'stages: decode, lighting, raster, readback, encode; cache;desc=hit for an
+                answer served from the answer cache'
+              schema:
+                type: string
+            ETag:
+              description: 'strong entity tag: a hash of the resolved scene, the uploaded mesh, the answer
+                type and the renderer'
+              schema:
+                type: string
+        '304':
+          description: 'Not modified: If-None-Match named this request''s entity tag'
+          headers:
+            ETag:
+              schema:
+                type: string
         '400':
           description: Malformed body (JSON or multipart)
           content:
@@ -119,6 +106,38 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/Scene'
+          multipart/form-data:
+            schema:
+              type: object
+              required:
+              - scene
+              properties:
+                scene:
+                  type: string
+                  contentMediaType: application/json
+                  description: the scene as JSON; its mesh may be omitted, or hold only morph_weights
+                mesh:
+                  type: string
+                  format: binary
+                  description: a .glb (model/gltf-binary)
+            encoding:
+              scene:
+                contentType: application/json
+              mesh:
+                contentType: model/gltf-binary
+      parameters:
+      - name: If-None-Match
+        in: header
+        required: false
+        description: 'entity tags of answers the client holds: 304 if one matches'
+        schema:
+          type: string
   /v1/shader:
     post:
       summary: The scene's shader key and generated GLSL; nothing is rendered

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import platform
 import statistics
 import time
@@ -396,10 +397,13 @@ def http(repeat: int, requests: int = 1000, clients: int = 8) -> dict[str, Any]:
     headers = {"Content-Type": "application/json", "Accept": "image/png"}
     port = free_port()
     exe = str(Path(sys.executable).parent / "toonlit")
+    serve = [exe, "serve", "--host", "127.0.0.1", "--port", str(port), "--log-level", "error"]
+    # no answer cache: every request below is rendered (the cached repeat is measured after)
     proc = subprocess.Popen(
-        [exe, "serve", "--host", "127.0.0.1", "--port", str(port), "--log-level", "error"],
+        serve,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
+        env={**os.environ, "TOONLIT_ANSWER_CACHE_BYTES": "0"},
     )
 
     try:
@@ -445,6 +449,7 @@ def http(repeat: int, requests: int = 1000, clients: int = 8) -> dict[str, Any]:
     finally:
         proc.terminate()
         proc.wait(20)
+    repeat_client, repeat_server = _cached_repeat(serve, port, body, headers, repeat)
     med_http, med_local = statistics.median(t_http), statistics.median(t_local)
     return {
         "benchmark": "http",
@@ -467,11 +472,49 @@ def http(repeat: int, requests: int = 1000, clients: int = 8) -> dict[str, Any]:
         "preview_errors": preview_errors,
         "preview_throughput_rps": len(preview_lat) / preview_wall,
         "preview_p50_ms": preview_lat[len(preview_lat) // 2] * 1e3,
+        "repeat_client_median_ms": repeat_client,
+        "repeat_server_median_ms": repeat_server,
+        "goal_repeat_server_ms": 2.0,
         "runs": repeat,
         "gl_renderer": gl_renderer,
         "jit": jit,
         **machine(),
     }
+
+
+def _cached_repeat(
+    serve: list[str], port: int, body: bytes, headers: dict[str, str], repeat: int
+) -> tuple[float, float]:
+    """The standard scene asked again and again of a server with its answer cache (the
+    default): the client's round trip and the server's own time (Server-Timing's cache dur),
+    medians in ms."""
+    import http.client
+    import subprocess
+
+    from service.readiness import wait_ready
+
+    proc = subprocess.Popen(serve, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        if wait_ready(f"http://127.0.0.1:{port}", proc, timeout=60) is None:
+            raise RuntimeError("toonlit serve did not become ready")
+        conn = http.client.HTTPConnection("127.0.0.1", port, timeout=60)
+        _post(conn, body, headers)  # rendered once, then kept
+        client, server = [], []
+        for _ in range(max(repeat, 5)):
+            t0 = time.perf_counter()
+            conn.request("POST", "/v1/render", body=body, headers=headers)
+            resp = conn.getresponse()
+            resp.read()
+            client.append((time.perf_counter() - t0) * 1e3)
+            timing = resp.getheader("Server-Timing") or ""
+            if not timing.startswith("cache"):
+                raise RuntimeError(f"a repeat was not served from the cache: {timing!r}")
+            server.append(float(timing.split("dur=")[1]))
+        conn.close()
+    finally:
+        proc.terminate()
+        proc.wait(20)
+    return statistics.median(client), statistics.median(server)
 
 
 def _post(conn: Any, body: bytes, headers: dict[str, str]) -> int:
@@ -623,6 +666,9 @@ def format_report(r: dict[str, Any]) -> str:
             f"  preview request (demo knot, all 7 images and the dump, JSON): one client median "
             f"{r['preview_single_median_ms']:.1f} ms; {r['clients']} clients, "
             f"{r['preview_requests']} requests: {r['preview_throughput_rps']:.1f} req/s, p50 "
-            f"{r['preview_p50_ms']:.1f} ms, {r['preview_errors']} errors"
+            f"{r['preview_p50_ms']:.1f} ms, {r['preview_errors']} errors\n"
+            f"  the standard scene repeated, from the answer cache: server "
+            f"{r['repeat_server_median_ms']:.3f} ms (goal <= {r['goal_repeat_server_ms']:.0f} ms), "
+            f"client round trip {r['repeat_client_median_ms']:.2f} ms"
         )
     return str(r)

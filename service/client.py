@@ -28,8 +28,29 @@ def _inline_gltf(path: Path) -> dict[str, Any]:
     return doc
 
 
-def _request(url: str, scene: dict[str, Any], glb: bytes | None) -> urllib.request.Request:
+# beside a --server render's files: the answer's ETag and the files it wrote, so that the same
+# render again is a 304 (If-None-Match) that leaves them as they are
+STAMP = ".toonlit-render.json"
+
+
+def _held_tag(out: Path) -> str | None:
+    """The ETag of the render `out` holds, if every file it wrote is still there."""
+    try:
+        stamp = json.loads((out / STAMP).read_text())
+        tag, files = stamp["etag"], stamp["files"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    if not isinstance(tag, str) or not all((out / f).is_file() for f in files):
+        return None
+    return tag
+
+
+def _request(
+    url: str, scene: dict[str, Any], glb: bytes | None, tag: str | None = None
+) -> urllib.request.Request:
     headers = {"Accept": "application/zip"}
+    if tag is not None:
+        headers["If-None-Match"] = tag
     if glb is None:
         body = json.dumps(scene).encode()
         headers["Content-Type"] = "application/json"
@@ -73,10 +94,15 @@ def render_remote(url: str, scene_path: Path, out: Path, timeout: float = 300.0)
         except OSError as e:
             print(f"toonlit: cannot read the mesh {model}: {e.strerror}", file=sys.stderr)
             return 2
+    held = _held_tag(out)
     try:
-        with urllib.request.urlopen(_request(url, scene, glb), timeout=timeout) as resp:
+        with urllib.request.urlopen(_request(url, scene, glb, held), timeout=timeout) as resp:
             data = resp.read()
+            tag = resp.headers.get("ETag")
     except urllib.error.HTTPError as e:
+        if e.code == 304:
+            print(f"{out}: not modified (it holds this render)")
+            return 0
         try:
             problem = json.loads(e.read())
         except ValueError:
@@ -92,9 +118,21 @@ def render_remote(url: str, scene_path: Path, out: Path, timeout: float = 300.0)
         print(f"toonlit: cannot reach {url}: {e.reason}", file=sys.stderr)
         return 1
     out.mkdir(parents=True, exist_ok=True)
+    (out / STAMP).unlink(missing_ok=True)
+    written = []
     with zipfile.ZipFile(io.BytesIO(data)) as z:
         for name in z.namelist():
-            if name.endswith(".png") or name == "vertices.json":
-                (out / name).write_bytes(z.read(name))
-                print(out / name)
+            parts = Path(name).parts
+            unsafe = Path(name).is_absolute() or ".." in parts
+            if unsafe or not (
+                name.endswith(".png") or parts[-1] in ("vertices.json", "frames.json")
+            ):
+                continue  # the scene and warnings stay in the zip; no path leaves `out`
+            target = out / name
+            target.parent.mkdir(parents=True, exist_ok=True)
+            target.write_bytes(z.read(name))
+            written.append(name)
+            print(target)
+    if tag:
+        (out / STAMP).write_text(json.dumps({"etag": tag, "files": written}))
     return 0

@@ -96,6 +96,12 @@ class Settings(BaseModel):
         "service's own origin only. Other origins' POSTs are refused (403), forms included",
     )
     docs: bool = Field(False, description="serve Swagger UI at /docs (it loads from a CDN)")
+    answer_cache_bytes: int = Field(
+        64 * 1024 * 1024,
+        ge=0,
+        description="recent render answers kept in memory by entity tag, bytes; 0: none kept "
+        "(ETag and If-None-Match still work)",
+    )
     png: Literal["fast", "small"] = Field(
         "fast",
         description="PNG answers: fast (ISA-L deflate, about 3x OpenImageIO's speed, similar "

@@ -48,6 +48,7 @@ class RenderWorker:
         self.queue: queue.Queue[Job | None] = queue.Queue(maxsize=queue_size)
         self.ubershader = ubershader
         self.renderer: GLRenderer | None = None
+        self.gl_renderer = ""  # the GL renderer's name, once a context exists (cache identity)
         self.ready = threading.Event()
         self.error: str | None = None
         self.contexts_created = 0
@@ -84,6 +85,7 @@ class RenderWorker:
     def _context(self) -> GLRenderer:
         if self.renderer is None:
             self.renderer = GLRenderer(ubershader=self.ubershader)
+            self.gl_renderer = self.renderer.renderer
             self.contexts_created += 1
             self._test_frame(self.renderer)
         return self.renderer

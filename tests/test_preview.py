@@ -426,3 +426,21 @@ def test_chromium_decodes_an_answer_to_the_pixels_pillow_and_oiio_see(
     )
     chromium = np.array(seen, dtype=np.uint8).reshape(61, 97, 4)
     assert (chromium == pillow).all()
+
+
+def test_a_repeat_is_answered_from_the_pages_copy(page: Any) -> None:
+    """The page sends the ETag of an answer it holds: the service answers 304, and the page
+    shows its copy, the same pixels."""
+    first = final_pixels(page)
+    seq = page.evaluate("Number(document.body.dataset.rendered)")
+    page.locator("details", has_text="Image, accuracy and rate").locator("summary").click()
+    width = page.get_by_label("Width")
+    width.fill("500")
+    seq = wait_rendered(page, seq)
+    assert final_pixels(page).shape[1] == 500
+    width.fill("512")  # the demo scene again
+    wait_rendered(page, seq)
+    assert page.evaluate("document.body.dataset.answerOrigin") == "page-copy"
+    assert (final_pixels(page) == first).all()
+    assert page.locator("#timings .bar").count() == 5
+    assert "not modified" in page.inner_text("#timings")

@@ -52,10 +52,23 @@ def test_render_through_the_server_writes_the_same_files(
     assert local.returncode == 0, local.stderr
     assert remote.returncode == 0, remote.stderr
     names = sorted(p.name for p in (tmp_path / "local").iterdir())
-    assert names == sorted(p.name for p in (tmp_path / "remote").iterdir())
+    stamp = tmp_path / "remote" / ".toonlit-render.json"
+    assert names == sorted(p.name for p in (tmp_path / "remote").iterdir() if p != stamp)
     assert "vertices.json" in names and "final.png" in names
     for n in names:
         assert (tmp_path / "local" / n).read_bytes() == (tmp_path / "remote" / n).read_bytes(), n
+    # the same render again: the stamp's ETag goes as If-None-Match, and the 304 keeps the files
+    assert json.loads(stamp.read_text())["etag"].startswith('"')
+    before = {n: (tmp_path / "remote" / n).stat().st_mtime_ns for n in names}
+    again = subprocess.run(
+        [EXE, "render", scene, "--server", live_server, "--out", str(tmp_path / "remote")],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+    )
+    assert again.returncode == 0 and "not modified" in again.stdout, again.stderr
+    assert before == {n: (tmp_path / "remote" / n).stat().st_mtime_ns for n in names}
 
 
 def test_render_through_the_server_reports_bad_input(live_server: str, tmp_path: Path) -> None:
@@ -167,3 +180,26 @@ def test_render_names_the_egl_device_switch_when_it_picks_no_device(tmp_path: Pa
     assert "GLCONTEXT_DEVICE_INDEX='99' picks the EGL device" in proc.stderr
     assert "apt-get" not in proc.stderr and "Traceback" not in proc.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_turntable_through_the_server_writes_its_frames(live_server: str, tmp_path: Path) -> None:
+    scene = tmp_path / "turn.json"
+    scene.write_text(
+        json.dumps(
+            {
+                "mesh": {"builtin": "torus", "detail": 2},
+                "image": {"width": 32, "height": 32},
+                "turntable": {"frames": 3},
+            }
+        )
+    )
+    out = tmp_path / "out"
+    r = subprocess.run(
+        [EXE, "render", str(scene), "--server", live_server, "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 0, r.stderr
+    for name in ("sprite_sheet.png", "animation.png", "frames.json", "frames/002/final.png"):
+        assert (out / name).is_file(), name

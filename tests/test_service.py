@@ -690,7 +690,8 @@ def test_full_queue_answers_503_with_retry_after() -> None:
 
 
 def test_a_dead_context_is_recreated() -> None:
-    with TestClient(create_app(Settings())) as c:
+    # no answer cache: the second request must be drawn
+    with TestClient(create_app(Settings(answer_cache_bytes=0))) as c:
         worker = c.app.state.worker
         assert post(c, SMALL).status_code == 200
         worker.submit(lambda r: r.ctx.release()).future.result(10)  # the context dies

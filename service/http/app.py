@@ -16,6 +16,7 @@ from starlette.middleware.cors import CORSMiddleware
 
 from renderer.images import decode_image, encode_png, set_png_mode
 from service.http import errors, ops, routes
+from service.http.cache import AnswerCache
 from service.http.metrics import Metrics, MetricsMiddleware
 from service.http.openapi import install_openapi
 from service.http.security import SecurityMiddleware
@@ -73,6 +74,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.state.settings = settings
     app.state.metrics = metrics
+    app.state.answer_cache = answer_cache = AnswerCache(settings.answer_cache_bytes)
     errors.install(app)
     # outermost last: metrics see every answer, CORS answers allowed origins' preflights,
     # then keys, rate and origin checks, then the routes
@@ -83,8 +85,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             CORSMiddleware,
             allow_origins=origins,
             allow_methods=["GET", "POST"],
-            allow_headers=["Authorization", "Content-Type", "Accept"],
-            expose_headers=["Server-Timing", "Toonlit-Warnings", "Retry-After"],
+            allow_headers=["Authorization", "Content-Type", "Accept", "If-None-Match"],
+            expose_headers=["Server-Timing", "Toonlit-Warnings", "Retry-After", "ETag"],
         )
     app.add_middleware(MetricsMiddleware, metrics=metrics)
 
@@ -102,6 +104,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         "toonlit_program_cache_misses",
         "program cache misses of the live GL context",
         lambda: cache_stat("misses"),
+    )
+    metrics.gauge(
+        "toonlit_answer_cache_bytes",
+        "bytes of the render answers kept in memory",
+        lambda: float(answer_cache.bytes),
     )
     metrics.gauge(
         "toonlit_queue_depth",

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from fastapi import Request
 
+from service.http.cache import AnswerCache
 from service.http.metrics import Metrics
 from service.settings import Settings
 from service.worker import RenderWorker
@@ -23,3 +24,8 @@ def metrics_of(request: Request) -> Metrics:
 def worker_of(request: Request) -> RenderWorker:
     worker: RenderWorker = request.app.state.worker
     return worker
+
+
+def cache_of(request: Request) -> AnswerCache:
+    cache: AnswerCache = request.app.state.answer_cache
+    return cache

@@ -46,6 +46,14 @@ class Metrics:
             registry=self.registry,
         )
 
+        self.cache = Counter(
+            "toonlit_answer_cache",
+            "render answers by cache outcome: hit (served from memory), miss (rendered), "
+            "not_modified (304 to If-None-Match)",
+            ["outcome"],
+            registry=self.registry,
+        )
+
     def gauge(self, name: str, help: str, fn: Callable[[], float]) -> None:
         Gauge(name, help, registry=self.registry).set_function(fn)
 

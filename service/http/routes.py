@@ -22,12 +22,20 @@ from schemas.boundary import frame_scenes, gltf_options, to_render_scene
 from schemas.parse import parse_scene
 from service import memory
 from service.http.answers import answer_bytes, choose_answer, frames_answer, server_timing, total
-from service.http.deps import metrics_of, settings_of, worker_of
+from service.http.cache import Cached, entity_tag, identity, none_match
+from service.http.deps import cache_of, metrics_of, settings_of, worker_of
 from service.http.limits import check_dump, check_limits, parse_request, read_request
 from service.render import RenderResult, finish_render, image_answer
 from service.settings import Settings
+from service.worker import RenderWorker
 
 router = APIRouter()
+
+
+def identity_of(worker: RenderWorker, settings: Settings) -> str:
+    """What besides the request decides an answer's bytes (service.http.cache)."""
+    return identity(worker.gl_renderer, settings.png, settings.ubershader)
+
 
 # every status a render or shader request can answer besides 200, each a problem document
 PROBLEMS: dict[int | str, dict[str, Any]] = {
@@ -152,23 +160,45 @@ async def off_loop(request: Request, deadline: float, fn: Any, *args: Any) -> An
             },
             "headers": {
                 "Server-Timing": {
-                    "description": "stages: decode, lighting, raster, readback, encode",
+                    "description": "stages: decode, lighting, raster, readback, encode; "
+                    "cache;desc=hit for an answer served from the answer cache",
                     "schema": {"type": "string"},
-                }
+                },
+                "ETag": {
+                    "description": "strong entity tag: a hash of the resolved scene, the "
+                    "uploaded mesh, the answer type and the renderer",
+                    "schema": {"type": "string"},
+                },
             },
+        },
+        304: {
+            "description": "Not modified: If-None-Match named this request's entity tag",
+            "headers": {"ETag": {"schema": {"type": "string"}}},
         },
         **PROBLEMS,
     },
-    openapi_extra=REQUEST_BODY,
+    openapi_extra={
+        **REQUEST_BODY,
+        "parameters": [
+            {
+                "name": "If-None-Match",
+                "in": "header",
+                "required": False,
+                "description": "entity tags of answers the client holds: 304 if one matches",
+                "schema": {"type": "string"},
+            }
+        ],
+    },
 )
 async def render(request: Request, settings: Annotated[Settings, Depends(settings_of)]) -> Response:
     answer = choose_answer(request.headers.get("accept"))
     t0 = time.perf_counter()
     data, glb = await read_request(request, settings)
+    worker = worker_of(request)
 
-    def decode() -> tuple[doc.Scene, list[RenderScene]]:
-        """Validation, limits and mesh decoding, in one trip to the CPU pool: one renderer
-        scene a frame."""
+    def validate() -> tuple[doc.Scene, str, str]:
+        """Validation and limits, and the answer's entity tag (a hash of the resolved scene,
+        the uploaded mesh, the answer type and the renderer), in the CPU pool."""
         document = parse_scene(data)
         if answer in ("image/png", "image/apng"):
             # the answer holds the final image alone: neither the other images nor the
@@ -179,16 +209,41 @@ async def render(request: Request, settings: Annotated[Settings, Depends(setting
             )
             document = document.model_copy(update={"outputs": outputs})
         check_limits(document, settings)
+        ident = identity_of(worker, settings)
+        return document, entity_tag(document, glb, answer, ident), ident
+
+    def decode(document: doc.Scene) -> list[RenderScene]:
+        """Mesh decoding: one renderer scene a frame."""
         scene = decode_scene(settings, document, glb, deadline)
         scenes = frame_scenes(scene, document)
         check_dump(scene, settings, frames=len(scenes))
-        return document, scenes
+        return scenes
 
     # Only the draw runs on the GL thread: validation and mesh decoding before it and PNG
     # encoding after it run in the CPU pool, so they overlap other requests' draws. One
     # timeout covers all three.
     deadline = time.perf_counter() + settings.render_timeout  # from the body's arrival
-    document, scenes = await off_loop(request, deadline, decode)
+    document, tag, ident = await off_loop(request, deadline, validate)
+    metrics = metrics_of(request)
+    if none_match(request.headers.get("if-none-match"), tag):
+        metrics.cache.labels(outcome="not_modified").inc()
+        return Response(status_code=304, headers={"ETag": tag})
+    cache = cache_of(request)
+    hit = cache.get(tag)
+    if hit is not None:
+        metrics.cache.labels(outcome="hit").inc()
+        return Response(
+            hit.content,
+            media_type=hit.media_type,
+            headers={
+                **hit.headers,
+                "ETag": tag,
+                # the server's own time for the answer, from the body's arrival
+                "Server-Timing": f"cache;desc=hit;dur={(time.perf_counter() - t0) * 1e3:.3f}",
+            },
+        )
+    metrics.cache.labels(outcome="miss").inc()
+    scenes = await off_loop(request, deadline, decode, document)
     scene = scenes[0]
     decode_ms = (time.perf_counter() - t0) * 1e3
     # every frame in one job on the one context: the same program, compiled once at most
@@ -224,6 +279,13 @@ async def render(request: Request, settings: Annotated[Settings, Depends(setting
     }
     if answer == "application/zip":
         headers["Content-Disposition"] = 'attachment; filename="render.zip"'
+    if identity_of(worker, settings) != ident:
+        # the process's first render made the context that the tag names: tag it again
+        tag = await off_loop(
+            request, deadline, entity_tag, document, glb, answer, identity_of(worker, settings)
+        )
+    cache.put(tag, Cached(content, answer, dict(headers)))
+    headers["ETag"] = tag
     # after a large render, once the answer is sent, its freed heap goes back to the system
     pixels = scene.image.width * scene.image.height
     trim = memory.is_large(pixels, scene.mesh.vertex_count, len(content))

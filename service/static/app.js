@@ -24,6 +24,7 @@ const CLASSIC_RAMPS = {
 };
 const DEBOUNCE_MS = 200;
 const TURNTABLE_FRAME_MS = 125;
+const ANSWERS_KEPT = 16; // answers the page keeps to reuse on a 304
 
 const state = {
   scene: null,
@@ -39,6 +40,7 @@ const state = {
   meshBase64: null, // for "Download scene JSON" only, so that the file stands on its own
   presets: {}, // each stage preset's ops, from GET /v1/stage-presets
   turntable: { frames: 8, elevation: 20, timer: null, frameCount: 0 },
+  answers: new Map(), // request -> {etag, answer}: the page's copies, oldest first
 };
 
 // ------------------------------------------------------------------------------- paths
@@ -537,10 +539,15 @@ function requestScene() {
   return scene;
 }
 
-/** POST a scene for JSON, with the uploaded model as its own multipart part when there is one. */
+/** POST a scene for JSON, with the uploaded model as its own multipart part when there is one.
+ * A scene the page has had answered before is sent with that answer's ETag in If-None-Match:
+ * a 304 reuses the page's copy (answered.get). */
 function postScene(scene, signal) {
   let body = JSON.stringify(scene);
+  const memo = answerKey(body);
   const headers = { Accept: "application/json" };
+  const known = state.answers.get(memo);
+  if (known) headers["If-None-Match"] = known.etag;
   if (state.meshFile) {
     const form = new FormData();
     form.append("scene", body);
@@ -549,7 +556,34 @@ function postScene(scene, signal) {
   } else {
     headers["Content-Type"] = "application/json";
   }
-  return fetch("/v1/render", { method: "POST", headers, body, signal });
+  return fetch("/v1/render", { method: "POST", headers, body, signal }).then((resp) => {
+    resp.memo = memo;
+    return resp;
+  });
+}
+
+function answerKey(body) {
+  const f = state.meshFile;
+  return f ? `${body}\n${f.name}\n${f.size}\n${f.lastModified}` : body;
+}
+
+/** The answer's JSON: the page's copy on a 304, else the body (kept with its ETag, the last
+ * ANSWERS_KEPT answers). origin says where it came from: null (rendered), "service-cache", or
+ * "page-copy". */
+async function readAnswer(resp) {
+  if (resp.status === 304) {
+    const known = state.answers.get(resp.memo);
+    return { answer: known.answer, ok: true, status: 200, origin: "page-copy" };
+  }
+  const answer = await resp.json();
+  const etag = resp.headers.get("ETag");
+  if (resp.ok && etag) {
+    state.answers.delete(resp.memo);
+    state.answers.set(resp.memo, { etag, answer });
+    while (state.answers.size > ANSWERS_KEPT) state.answers.delete(state.answers.keys().next().value);
+  }
+  const hit = (resp.headers.get("Server-Timing") || "").startsWith("cache");
+  return { answer, ok: resp.ok, status: resp.status, origin: hit ? "service-cache" : null };
 }
 
 // ---------------------------------------------------------------------------- turntable
@@ -571,9 +605,8 @@ async function playTurntable() {
   scene.turntable = { frames: state.turntable.frames, elevation: state.turntable.elevation };
   scene.outputs = { images: ["final"], vertices: false };
   setStatus("rendering the turntable…");
-  const resp = await postScene(scene);
-  const answer = await resp.json();
-  if (!resp.ok) { showProblem(answer); setStatus(`${resp.status} ${answer.title}`); return; }
+  const { answer, ok, status } = await readAnswer(await postScene(scene));
+  if (!ok) { showProblem(answer); setStatus(`${status} ${answer.title}`); return; }
   const frames = answer.frames.map((f) => `data:image/png;base64,${f.images.final}`);
   const img = document.getElementById("turntable-frame");
   const caption = document.getElementById("turntable-caption");
@@ -602,26 +635,29 @@ async function render() {
     const send = (scene) => postScene(scene, controller.signal);
     const scene = requestScene();
     let resp = await send(scene);
-    let answer = await resp.json();
+    let got = await readAnswer(resp);
+    let answer = got.answer;
     let notice = null;
-    if (resp.status === 413 && String(answer.type).endsWith("/dump-too-large")) {
+    if (got.status === 413 && String(answer.type).endsWith("/dump-too-large")) {
       // a mesh too large for the service's dump limit still previews: images without the
       // per-vertex dump (and so without the histogram), saying why
       notice = `Shown without the per-vertex dump: ${answer.detail}`;
       scene.outputs.vertices = false;
       resp = await send(scene);
-      answer = await resp.json();
+      got = await readAnswer(resp);
+      answer = got.answer;
     }
     const timing = resp.headers.get("Server-Timing");
     if (seq !== state.seq) return;
-    if (!resp.ok) { showProblem(answer); setStatus(`${resp.status} ${answer.title}`); return; }
+    if (!got.ok) { showProblem(answer); setStatus(`${got.status} ${answer.title}`); return; }
     clearErrors();
     if (notice) document.getElementById("errors").append(el("p", { class: "notice", text: notice }));
     showImages(answer.images);
     state.lastVertices = answer.vertices;
     drawHistogram(answer.vertices);
     document.getElementById("shader-key").textContent = JSON.stringify(JSON.parse(answer.shader_key), null, 1);
-    showTimings(timing);
+    showTimings(timing, answer, got.origin);
+    document.body.dataset.answerOrigin = got.origin || "rendered";
     const text = JSON.stringify(state.scene, null, 1);
     if (text.length < 200000) document.getElementById("scene-json").value = text;
     setStatus(`rendered ${answer.vertices ? answer.vertices.count + " vertices" : ""}`);
@@ -667,20 +703,27 @@ function showProblem(problem) {
   }
 }
 
-function showTimings(header) {
+function showTimings(header, answer, origin) {
   const box = document.getElementById("timings");
   box.replaceChildren();
-  if (!header) return;
-  const stages = header.split(",").map((s) => {
+  if (!header && !answer) return;
+  let stages = (header || "").split(",").map((s) => {
     const [name, ...params] = s.trim().split(";");
     const dur = params.find((x) => x.trim().startsWith("dur="));
     return [name, dur ? parseFloat(dur.split("=")[1]) : 0];
   });
+  if (origin && answer && answer.timings_ms) {
+    // a repeat: the answer carries the stage times of the render that made it
+    stages = Object.entries(answer.timings_ms);
+  }
   const max = Math.max(1, ...stages.map((s) => s[1]));
   for (const [name, ms] of stages) {
     box.append(el("div", { class: "bar" }, el("span", { class: "name", text: name }),
       el("span", { class: "fill", style: { width: `${(100 * ms) / max}%` } }), el("span", { class: "ms", text: ms.toFixed(2) })));
   }
+  if (origin) box.append(el("p", { class: "notice", "data-origin": origin, text: origin === "service-cache"
+    ? "served from the service's answer cache (the times are the first render's)"
+    : "not modified: the page's copy of this answer (the times are the first render's)" }));
 }
 
 function drawHistogram(vertices) {
