@@ -10,9 +10,7 @@ from __future__ import annotations
 
 import os
 import tempfile
-import threading
 from collections.abc import Mapping
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -108,47 +106,14 @@ def encode_png(pixels: NDArray[np.uint8], mode: str | None = None) -> bytes:
     return png.encode(pixels, "small" if chosen == "small" else "fast")
 
 
-_POOL_WORKERS = max(1, (os.cpu_count() or 2) - 1)  # the caller encodes as well
-_pool: ThreadPoolExecutor | None = None
-_pool_lock = threading.Lock()
-
-
-def _encode_pool() -> ThreadPoolExecutor:
-    global _pool
-    with _pool_lock:
-        if _pool is None:
-            _pool = ThreadPoolExecutor(max_workers=_POOL_WORKERS, thread_name_prefix="toonlit-png")
-        return _pool
-
-
 def encode_pngs(images: Mapping[str, NDArray[np.uint8]]) -> dict[str, bytes]:
-    """Several images as PNG bytes, in parallel: OpenImageIO releases the GIL while it
-    writes, so with the debug images (7 at 512x512) 2 cores took 34 ms down to 20. The
-    calling thread encodes too, taking images from the same list as the pool's helpers until
-    none is left, so it never waits while work remains: a busy pool (many requests at once)
-    costs no more than encoding alone, and a caller that is itself a pool thread cannot
-    deadlock it. Each image's bytes are what encode_png gives it alone."""
+    """Several images as PNG bytes, in parallel (renderer.workpool: the deflate releases the
+    GIL; with the debug images, 7 at 512x512, 2 cores took 34 ms down to 20 under the encoder
+    before). Each image's bytes are what encode_png gives it alone."""
+    from renderer.workpool import share
+
     names = list(images)
-    if len(names) < 2:
-        return {name: encode_png(images[name]) for name in names}
-    pending = list(reversed(names))
-    lock = threading.Lock()
-    out: dict[str, bytes] = {}
-
-    def work() -> None:
-        while True:
-            with lock:
-                if not pending:
-                    return
-                name = pending.pop()
-            out[name] = encode_png(images[name])
-
-    pool = _encode_pool()
-    helpers = [pool.submit(work) for _ in range(min(len(names) - 1, _POOL_WORKERS))]
-    work()
-    for helper in helpers:
-        helper.result()  # re-raises a helper's encoding error
-    return {name: out[name] for name in names}
+    return dict(zip(names, share(lambda n: encode_png(images[n]), names), strict=True))
 
 
 # an animated PNG's frame time: a turntable at 10 frames a second, looping

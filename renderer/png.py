@@ -21,6 +21,8 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from renderer import workpool
+
 PngMode = Literal["fast", "small"]
 PNG_MODES: tuple[PngMode, ...] = ("fast", "small")
 SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -39,8 +41,8 @@ def _chunk(kind: bytes, data: bytes) -> bytes:
 
 
 def _scanlines(pixels: NDArray[np.uint8]) -> NDArray[np.uint8]:
-    """Each row behind its filter byte (0, none), in one packed array: a strided view (the GL
-    readback is bottom-up) is packed by this copy alone."""
+    """Each row behind its filter byte (0, none), in one packed array: a reversed view (the
+    GL readback is bottom-up) is packed by this copy alone."""
     h, w, c = pixels.shape
     raw = np.empty((h, w * c + 1), np.uint8)
     raw[:, 0] = 0
@@ -48,13 +50,57 @@ def _scanlines(pixels: NDArray[np.uint8]) -> NDArray[np.uint8]:
     return raw
 
 
-def deflate(data: memoryview | bytes, mode: PngMode) -> bytes:
-    """The zlib stream of `data` in the mode's library and level."""
+# Rows are deflated in bands of about this many bytes, each its own raw deflate stream ended by
+# a sync flush (the last by the final block), joined into one zlib stream as pigz does: the
+# bands run in parallel (both deflates release the GIL), and since the bands depend on the
+# image's shape alone, the bytes are the same on any number of cores.
+BAND_BYTES = 1024 * 1024
+
+
+def _adler32_combine(a1: int, a2: int, len2: int) -> int:
+    """The Adler-32 of two pieces joined, from each piece's (zlib's adler32_combine: python's
+    zlib module does not expose it)."""
+    base = 65521
+    rem = len2 % base
+    s1 = a1 & 0xFFFF
+    s2 = (rem * s1) % base
+    s1 = (s1 + (a2 & 0xFFFF) + base - 1) % base
+    s2 = (s2 + (a1 >> 16) + (a2 >> 16) + base - rem) % base
+    return (s2 << 16) | s1
+
+
+def _band(args: tuple[NDArray[np.uint8], PngMode, bool]) -> tuple[bytes, int, int]:
+    """One band of pixel rows as scanlines (each row behind its filter byte, 0: none), raw
+    deflated: the copy into scanlines runs in the band's thread too."""
+    pixels, mode, last = args
+    raw = _scanlines(pixels)
+    data = raw.data.cast("B")
     if mode == "fast":
         from isal import isal_zlib
 
-        return bytes(isal_zlib.compress(data, FAST_LEVEL))
-    return zlib.compress(data, SMALL_LEVEL)
+        c = isal_zlib.compressobj(FAST_LEVEL, isal_zlib.DEFLATED, -15)
+        body = c.compress(data) + c.flush(isal_zlib.Z_FINISH if last else isal_zlib.Z_SYNC_FLUSH)
+        return bytes(body), isal_zlib.adler32(data), len(data)
+    z = zlib.compressobj(SMALL_LEVEL, zlib.DEFLATED, -15)
+    body = z.compress(data) + z.flush(zlib.Z_FINISH if last else zlib.Z_SYNC_FLUSH)
+    return body, zlib.adler32(data), len(data)
+
+
+def deflate(pixels: NDArray[np.uint8], mode: PngMode) -> bytes:
+    """The zlib stream of the image's scanlines, band by band."""
+    h, w, c = pixels.shape
+    rows = max(1, -(-BAND_BYTES // (w * c + 1)))
+    starts = list(range(0, h, rows))
+    bands = [(pixels[k : k + rows], mode, k == starts[-1]) for k in starts]
+    parts = workpool.share(_band, bands)
+    adler = parts[0][1]
+    for _, a, n in parts[1:]:
+        adler = _adler32_combine(adler, a, n)
+    level = 1 if mode == "fast" else 2  # FLEVEL: fast or default compression
+    cmf = 0x78  # deflate, 32 KiB window
+    flg = level << 6
+    flg += 31 - (cmf * 256 + flg) % 31
+    return b"".join([bytes([cmf, flg]), *(p[0] for p in parts), adler.to_bytes(4, "big")])
 
 
 def encode(pixels: NDArray[np.uint8], mode: PngMode = "fast") -> bytes:
@@ -67,13 +113,12 @@ def encode(pixels: NDArray[np.uint8], mode: PngMode = "fast") -> bytes:
         raise ValueError(f"PNG needs at least one pixel, got {w}x{h}")
     if pixels.strides[1] != c or pixels.strides[2] != 1:
         pixels = np.ascontiguousarray(pixels)  # rows of packed pixels (a reversed view is fine)
-    raw = _scanlines(pixels)
     header = struct.pack(">IIBBBBB", w, h, 8, COLOUR_TYPE[c], 0, 0, 0)
     return b"".join(
         (
             SIGNATURE,
             _chunk(b"IHDR", header),
-            _chunk(b"IDAT", deflate(raw.data, mode)),
+            _chunk(b"IDAT", deflate(pixels, mode)),
             _chunk(b"IEND", b""),
         )
     )

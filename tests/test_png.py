@@ -101,3 +101,24 @@ def test_the_setting_is_checked_at_start_and_chooses_the_mode() -> None:
             set_png_mode("medium")
     finally:
         set_png_mode(before)
+
+
+@pytest.mark.parametrize("mode", png.PNG_MODES)
+def test_images_of_many_bands_join_into_one_stream(
+    mode: png.PngMode, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Bands deflated apart (in parallel) make one zlib stream with the whole image's
+    Adler-32; the split depends on the shape alone, so the bytes do not depend on the cores."""
+    img = np.random.default_rng(7).integers(0, 256, (37, 29, 4), dtype=np.uint8)
+    img[10:20] = 90  # some flat rows, as a toon image has
+    monkeypatch.setattr(png, "BAND_BYTES", 300)  # 3 rows a band: 13 bands, the last short
+    banded = png.encode(img, mode)
+    assert (_pillow(banded) == img).all() and (decode_image(banded, ("x",)) == img).all()
+    monkeypatch.setattr(png.workpool, "WORKERS", 1)
+    assert png.encode(img, mode) == banded  # one helper or many: the same bytes
+    monkeypatch.setattr(png, "BAND_BYTES", 1 << 30)
+    whole = png.encode(img, mode)
+    assert (_pillow(whole) == img).all() and whole != banded
+    idat = banded[33 + 8 : -12 - 4]  # IDAT's body: after the signature and IHDR, before IEND
+    scan = np.concatenate([np.zeros((37, 1), np.uint8), img.reshape(37, -1)], axis=1)
+    assert zlib.decompress(idat) == scan.tobytes()
