@@ -261,6 +261,15 @@ def test_reference_pixel_rate_bands_are_invisible(
     banded = gl.render(scene, images=images, capture=False).images
     for img in images:
         assert np.array_equal(banded[img], whole[img]), img
+    # and the chunks of covered pixels that the pool's threads evaluate at once: one thread
+    # or many, any chunk size, the same images
+    monkeypatch.setattr(reference_pass, "REFERENCE_CHUNK_PIXELS", 97)
+    chunked = gl.render(scene, images=images, capture=False).images
+    monkeypatch.setattr(reference_pass.workpool, "WORKERS", 1)
+    single = gl.render(scene, images=images, capture=False).images
+    for img in images:
+        assert np.array_equal(chunked[img], whole[img]), img
+        assert np.array_equal(single[img], whole[img]), img
 
 
 def test_pixel_rate_differs_from_vertex_rate_on_a_coarse_mesh(gl: GLRenderer) -> None:

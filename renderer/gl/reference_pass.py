@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from renderer import gx
+from renderer import gx, workpool
 from renderer.gl.base import Frame
 from renderer.gl.lit_pass import LitPass
 from renderer.gx.combine import combine
@@ -37,12 +37,20 @@ class ReferencePass(LitPass):
         owned: list[Any],
     ) -> Frame:
         t0 = time.perf_counter()
-        result = gx.evaluate(scene, detail=scene.outputs.vertex_detail)
+        pixel_rate = bool(key.images) and scene.lighting_rate == "pixel"
+        # per-vertex values: the dump's, and the vertex rate's colours (the pixel rate
+        # lights every pixel itself)
+        result = (
+            gx.evaluate(scene, detail=scene.outputs.vertex_detail)
+            if capture or not pixel_rate
+            else None
+        )
         timings["lighting"] = (time.perf_counter() - t0) * 1e3
         images: dict[str, NDArray[np.uint8]] = {}
-        if key.images and scene.lighting_rate == "pixel":
+        if pixel_rate:
             images = self._reference_pixel(scene, key, timings, owned)
         elif key.images:
+            assert result is not None
             uploaded: dict[int, Any] = {}
             made = [
                 (self._buffer(owned, scene.mesh.positions), "3f", "in_position"),
@@ -151,9 +159,7 @@ class ReferencePass(LitPass):
                 name: np.frombuffer(
                     fbo.read(viewport=(0, y0, w, rows), components=4, attachment=k, dtype="f4"),
                     dtype=np.float32,
-                )
-                .reshape(rows, w, 4)[::-1]
-                .astype(np.float64)
+                ).reshape(rows, w, 4)[::-1]
                 for k, name in enumerate(layout)
             }
             t1 = time.perf_counter()
@@ -161,36 +167,42 @@ class ReferencePass(LitPass):
             covered = g["position"][:, :, 3] > 0.5
             if covered.any():
                 n = int(covered.sum())
-                pos = g["position"][covered][:, :3]
-                nor = normalize_rows(g["normal"][covered][:, :3])
+                # float64 from here on, for the covered pixels only
+                c: dict[str, NDArray[np.float64]] = {
+                    name: v[covered].astype(np.float64) for name, v in g.items()
+                }
+                pos = c["position"][:, :3]
+                nor = normalize_rows(c["normal"][:, :3])
                 white = np.full((n, 4), 255.0)  # semantics.md section 2: no colours, white
                 vcols = (
-                    (np.floor(g["color0"][covered] + 0.5), np.floor(g["color1"][covered] + 0.5))
-                    if "color0" in g
+                    (np.floor(c["color0"] + 0.5), np.floor(c["color1"] + 0.5))
+                    if "color0" in c
                     else (white, white)
                 )
-                uvs = g["uv"][covered] if "uv" in g else np.zeros((n, 4))
+                uvs = c["uv"] if "uv" in c else np.zeros((n, 4))
                 uv = (uvs[:, :2], uvs[:, 2:4])
                 top = h - y0 - rows  # the band's first row, counted from the image's top
                 if not scene.batches:
-                    res = gx.evaluate_points(scene, pos, nor, vcols, uv)
-                    rgba = _shade_points(scene, res)
+                    rgba = _lit_points(scene, key.images, pos, nor, vcols, uv)
                     for name, img in out.items():
                         img[top : top + rows][covered] = rgba[name]
-                    continue
-                ids = np.floor(g["batch"][covered][:, 0] + 0.5).astype(np.int64)
+                ids = (
+                    np.floor(c["batch"][:, 0] + 0.5).astype(np.int64)
+                    if scene.batches
+                    else np.zeros(0, np.int64)
+                )
                 for b in np.unique(ids):
                     chosen = scene.batches[int(b)] if b >= 0 else None
                     view = batch_scene(scene, chosen) if chosen else replace(scene, batches=())
                     sel = ids == b
-                    res = gx.evaluate_points(
+                    rgba = _lit_points(
                         view,
+                        key.images,
                         pos[sel],
                         nor[sel],
                         (vcols[0][sel], vcols[1][sel]),
                         (uv[0][sel], uv[1][sel]),
                     )
-                    rgba = _shade_points(view, res)
                     keep = np.ones(int(sel.sum()), dtype=bool)
                     if chosen is not None and chosen.alpha == "mask":
                         # MASK: below the cutoff the pixel shows the background (the g-buffer
@@ -252,8 +264,42 @@ def gbuffer_fs(layout: tuple[str, ...]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _shade_points(scene: Scene, res: VertexResult) -> dict[str, NDArray[np.uint8]]:
-    """Sections 7-8 on the CPU for evaluated points (reference accuracy, pixel rate)."""
+# covered pixels a thread evaluates at once: the chunks run on renderer.workpool's threads
+# (numpy releases the GIL in its loops); every pixel is evaluated on its own, so the images are
+# the same for any chunk size
+REFERENCE_CHUNK_PIXELS = 1 << 15
+
+
+def _lit_points(
+    scene: Scene,
+    images: tuple[str, ...],
+    pos: NDArray[np.float64],
+    nor: NDArray[np.float64],
+    vcols: tuple[NDArray[np.float64], NDArray[np.float64]],
+    uv: tuple[NDArray[np.float64], NDArray[np.float64]],
+) -> dict[str, NDArray[np.uint8]]:
+    """Sections 3-8 at every covered pixel, in float64, chunk by chunk in parallel."""
+    n = pos.shape[0]
+    step = REFERENCE_CHUNK_PIXELS
+
+    def one(k: int) -> dict[str, NDArray[np.uint8]]:
+        s = slice(k, min(k + step, n))
+        res = gx.evaluate_points(
+            scene, pos[s], nor[s], (vcols[0][s], vcols[1][s]), (uv[0][s], uv[1][s])
+        )
+        return _shade_points(scene, res, images)
+
+    parts = workpool.share(one, list(range(0, n, step)))
+    if len(parts) == 1:
+        return parts[0]
+    return {name: np.concatenate([p[name] for p in parts]) for name in parts[0]}
+
+
+def _shade_points(
+    scene: Scene, res: VertexResult, images: tuple[str, ...] = ()
+) -> dict[str, NDArray[np.uint8]]:
+    """Sections 7-8 on the CPU for evaluated points (reference accuracy, pixel rate): the final
+    image and the debug images named in `images`."""
     n = res.position_eye.shape[0]
     pairs = (res.pair(0) / 255.0, res.pair(1) / 255.0)
     sampled: list[NDArray[np.float64] | None] = []
@@ -264,24 +310,29 @@ def _shade_points(scene: Scene, res: VertexResult) -> dict[str, NDArray[np.uint8
             sampled.append(
                 sample(scene.textures[stage.texture], res.texcoords[stage.texgen], False) / 255.0
             )
-    final = combine(scene.stages, pairs, sampled, hardware=True)
 
     def u8(x: NDArray[np.float64]) -> NDArray[np.uint8]:
         return np.clip(np.floor(x * 255.0 + 0.5), 0, 255).astype(np.uint8)
 
     one = np.ones((n, 1))
-    tc0 = res.texcoords[0] if res.texcoords else np.zeros((n, 2))
-    texel0 = (
-        sampled[0]
-        if sampled and sampled[0] is not None
-        else np.concatenate([np.zeros((n, 3)), one], 1)
-    )
-    return {
-        "final": u8(final),
-        "color0": u8(np.concatenate([pairs[0][:, :3], one], 1)),
-        "alpha0": u8(np.concatenate([np.repeat(pairs[0][:, 3:4], 3, 1), one], 1)),
-        "color1": u8(np.concatenate([pairs[1][:, :3], one], 1)),
-        "alpha1": u8(np.concatenate([np.repeat(pairs[1][:, 3:4], 3, 1), one], 1)),
-        "texcoord0": u8(np.concatenate([tc0, np.zeros((n, 1)), one], 1)),
-        "texel0": u8(texel0),
+
+    def texcoord0() -> NDArray[np.float64]:
+        tc0 = res.texcoords[0] if res.texcoords else np.zeros((n, 2))
+        return np.concatenate([tc0, np.zeros((n, 1)), one], 1)
+
+    def texel0() -> NDArray[np.float64]:
+        if sampled and sampled[0] is not None:
+            return sampled[0]
+        return np.concatenate([np.zeros((n, 3)), one], 1)
+
+    makers = {
+        "final": lambda: combine(scene.stages, pairs, sampled, hardware=True),
+        "color0": lambda: np.concatenate([pairs[0][:, :3], one], 1),
+        "alpha0": lambda: np.concatenate([np.repeat(pairs[0][:, 3:4], 3, 1), one], 1),
+        "color1": lambda: np.concatenate([pairs[1][:, :3], one], 1),
+        "alpha1": lambda: np.concatenate([np.repeat(pairs[1][:, 3:4], 3, 1), one], 1),
+        "texcoord0": texcoord0,
+        "texel0": texel0,
     }
+    # the final image always: a MASK batch's cutoff reads its alpha
+    return {name: u8(makers[name]()) for name in dict.fromkeys(("final", *images))}
