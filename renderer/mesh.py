@@ -7,6 +7,8 @@ order (semantics.md section 2): primitives in node-traversal order, concatenated
 
 from __future__ import annotations
 
+import threading
+import weakref
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -129,6 +131,39 @@ class MeshLimits:
 
 
 # ------------------------------------------------------------------------------------ utilities
+
+# float32 copies of read-only arrays (a cached builtin's positions and normals), kept while the
+# array lives: a 1M-vertex mesh's conversion cost 7 ms an array a render
+_FLOAT32: dict[int, tuple[weakref.ref[NDArray[Any]], NDArray[np.float32]]] = {}
+_FLOAT32_LOCK = threading.Lock()
+
+
+def as_float32(data: NDArray[Any]) -> NDArray[np.float32]:
+    """`data` as packed float32 (beyond float32 is inf, as the GPU would take it). For a
+    read-only array of 4096 values or more, the copy is made once and kept while the array
+    lives (writable arrays may change, so they are converted each time)."""
+    if data.dtype == np.float32 and data.flags.c_contiguous:
+        return data
+    # read-only: a cached builtin's arrays (their bases are the builder's, never exposed)
+    cacheable = isinstance(data, np.ndarray) and not data.flags.writeable and data.size >= 4096
+    if cacheable:
+        with _FLOAT32_LOCK:
+            kept = _FLOAT32.get(id(data))
+            if kept is not None and kept[0]() is data:
+                return kept[1]
+    with np.errstate(over="ignore"):
+        out = np.ascontiguousarray(data, dtype=np.float32)
+    if cacheable:
+        key = id(data)
+
+        def forget(_: object) -> None:
+            with _FLOAT32_LOCK:
+                if key in _FLOAT32 and _FLOAT32[key][0]() is None:
+                    del _FLOAT32[key]
+
+        with _FLOAT32_LOCK:
+            _FLOAT32[key] = (weakref.ref(data, forget), out)
+    return out
 
 
 def normalize_rows(v: F64) -> F64:

@@ -212,11 +212,77 @@ def render(repeat: int) -> dict[str, Any]:
         "goal_ratio": 1.15,
         "png_mode": png_mode(),
         "runs": repeat,
+        "pixel_rate": _pixel_rate_tiers(renderer, max(5, repeat // 4)),
+        "vertex_heavy": _vertex_heavy(renderer, max(3, repeat // 8)),
+        "goal_vertex_heavy_ratio": 1.4,
+        "goal_reference_pixel_ratio": 2.5,
         **gl_info(renderer),
         **machine(),
     }
     renderer.release()
     return report
+
+
+def _vertex_heavy(renderer: Any, repeat: int) -> dict[str, Any]:
+    """The standard scene's lighting on a 1M-vertex mesh (the knot of detail 7) and a 655k one
+    (the sphere of detail 8), each against its trivial draw (the floor's shader), interleaved,
+    the final image read back (no encode): medians in ms."""
+    from renderer.mesh import MeshLimits
+
+    rows = []
+    for mesh in ({"builtin": "knot", "detail": 7}, {"builtin": "sphere", "detail": 8}):
+        doc = {**standard_scene_doc(), "mesh": mesh}
+        doc["outputs"] = {"images": ["final"], "vertices": False}
+        scene = to_render_scene(parse_scene(doc), limits=MeshLimits(max_vertices=2_000_000))
+
+        def toon(s: Any = scene) -> None:
+            renderer.render(s)
+
+        def trivial(s: Any = scene) -> None:
+            bench_hooks.draw_floor(renderer, s)
+
+        fns = {"toon": toon, "trivial": trivial}
+        times: dict[str, list[float]] = {k: [] for k in fns}
+        for fn in fns.values():
+            fn()
+        for _ in range(repeat):
+            for k, fn in fns.items():
+                t0 = time.perf_counter()
+                fn()
+                times[k].append((time.perf_counter() - t0) * 1e3)
+        toon, trivial = statistics.median(times["toon"]), statistics.median(times["trivial"])
+        rows.append(
+            {
+                "mesh": f"{mesh['builtin']} {mesh['detail']}",
+                "vertices": scene.mesh.vertex_count,
+                "toon_ms": toon,
+                "trivial_ms": trivial,
+                "ratio": toon / trivial,
+            }
+        )
+    return {"rows": rows}
+
+
+def _pixel_rate_tiers(renderer: Any, repeat: int) -> dict[str, float]:
+    """The standard scene at the pixel rate, hardware and reference tiers interleaved, to PNG:
+    medians in ms and their ratio."""
+    from renderer.images import encode_png
+
+    doc = {**standard_scene_doc(), "lighting_rate": "pixel"}
+    scenes = {
+        tier: to_render_scene(parse_scene({**doc, "accuracy": tier}))
+        for tier in ("hardware", "reference")
+    }
+    times: dict[str, list[float]] = {tier: [] for tier in scenes}
+    for scene in scenes.values():
+        encode_png(renderer.render(scene).images["final"])  # warm
+    for _ in range(repeat):
+        for tier, scene in scenes.items():
+            t0 = time.perf_counter()
+            encode_png(renderer.render(scene).images["final"])
+            times[tier].append((time.perf_counter() - t0) * 1e3)
+    hw, ref = statistics.median(times["hardware"]), statistics.median(times["reference"])
+    return {"hardware_ms": hw, "reference_ms": ref, "ratio": ref / hw}
 
 
 def _specialise_docs() -> dict[str, dict[str, Any]]:
@@ -629,7 +695,16 @@ def format_report(r: dict[str, Any]) -> str:
             + ", ".join(f"{k} {v:.2f}" for k, v in r["stages_median_ms"].items())
             + "\n  over the floor (ms): "
             + ", ".join(f"{k} {v:+.2f}" for k, v in r["over_floor_ms"].items())
-            + f"; the goal allows {(r['goal_ratio'] - 1) * r['floor_median_ms']:+.2f} in all"
+            + f"; the goal allows {(r['goal_ratio'] - 1) * r['floor_median_ms']:+.2f} in all\n"
+            f"  pixel rate, to PNG: hardware {r['pixel_rate']['hardware_ms']:.1f} ms, reference "
+            f"{r['pixel_rate']['reference_ms']:.1f} ms: {r['pixel_rate']['ratio']:.2f}x (goal <= "
+            f"{r['goal_reference_pixel_ratio']}x)"
+            + "".join(
+                f"\n  vertex-heavy, {v['mesh']} ({v['vertices']} vertices): toon {v['toon_ms']:.1f} ms, "
+                f"trivial {v['trivial_ms']:.1f} ms: {v['ratio']:.2f}x (goal <= "
+                f"{r['goal_vertex_heavy_ratio']}x)"
+                for v in r["vertex_heavy"]["rows"]
+            )
         )
     if r["benchmark"] == "specialise":
         lines = [f"toonlit bench specialise ({_where(r)})"]

@@ -698,3 +698,24 @@ def test_random_breaks_give_a_mesh_or_a_mesh_error(assets: Path, name: str) -> N
             assert e.loc[0] == "mesh" and e.msg, e
             outcomes["refused"] += 1
     assert outcomes["refused"] > 30 and outcomes["loaded"] > 10, outcomes  # both paths ran
+
+
+def test_float32_copies_of_read_only_arrays_are_kept_while_the_array_lives() -> None:
+    import gc
+
+    from renderer.mesh import _FLOAT32, as_float32
+
+    a = np.linspace(-1.0, 1.0, 9000).reshape(-1, 3)
+    a[0, 0] = -1e39  # beyond float32: inf, as the GPU would take it
+    a.flags.writeable = False
+    b = as_float32(a)
+    assert b.dtype == np.float32 and b.flags.c_contiguous and as_float32(a) is b
+    assert np.isinf(b[0, 0]) and np.array_equal(b[1:], a[1:].astype(np.float32))
+    writable = np.ones((3000, 3))
+    assert as_float32(writable) is not as_float32(writable)  # it may change: never kept
+    key = id(a)
+    del a, b
+    gc.collect()
+    assert key not in _FLOAT32
+    mesh = builtins.builtin("sphere", 5)
+    assert as_float32(mesh.positions) is as_float32(mesh.positions)

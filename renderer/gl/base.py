@@ -17,6 +17,7 @@ from renderer.gl.programs import ProgramCache, make_current
 from renderer.gl.targets import Targets
 from renderer.gl.uniforms import mat32, set_uniform, write_matrix
 from renderer.gx.evaluate import VertexResult, vertex_colours
+from renderer.mesh import as_float32
 from renderer.scene import Scene
 from renderer.shadergen import ShaderKey
 
@@ -74,8 +75,12 @@ class RendererBase(Targets):
         return self._trivial_prog
 
     def _buffer(self, owned: list[Any], data: NDArray[Any], dtype: Any = np.float32) -> Any:
-        with np.errstate(over="ignore"):  # beyond float32 is inf, as the GPU would take it
-            buf = self.ctx.buffer(np.ascontiguousarray(data, dtype=dtype).tobytes())
+        """A per-render GL buffer of `data` as `dtype`: uploaded from the packed array itself
+        (moderngl reads the buffer protocol; a bytes copy first cost 21 ms for a 1M-vertex
+        knot's 24 MB of indices). A mesh's float64 positions and normals are converted once a
+        mesh (renderer.mesh.as_float32)."""
+        packed = as_float32(data) if dtype is np.float32 else np.ascontiguousarray(data, dtype)
+        buf = self.ctx.buffer(packed)
         owned.append(buf)
         return buf
 
