@@ -235,13 +235,13 @@ def _vertex_heavy(renderer: Any, repeat: int) -> dict[str, Any]:
         doc["outputs"] = {"images": ["final"], "vertices": False}
         scene = to_render_scene(parse_scene(doc), limits=MeshLimits(max_vertices=2_000_000))
 
-        def toon(s: Any = scene) -> None:
+        def draw_toon(s: Any = scene) -> None:
             renderer.render(s)
 
-        def trivial(s: Any = scene) -> None:
+        def draw_trivial(s: Any = scene) -> None:
             bench_hooks.draw_floor(renderer, s)
 
-        fns = {"toon": toon, "trivial": trivial}
+        fns = {"toon": draw_toon, "trivial": draw_trivial}
         times: dict[str, list[float]] = {k: [] for k in fns}
         for fn in fns.values():
             fn()
