@@ -155,21 +155,25 @@ class ReferencePass(LitPass):
         for y0 in range(0, h, band):  # GL rows run bottom-up
             rows = min(band, h - y0)
             t_read = time.perf_counter()
-            g = {
+            g = {  # GL's rows, bottom-up, one pixel a row of the array
                 name: np.frombuffer(
                     fbo.read(viewport=(0, y0, w, rows), components=4, attachment=k, dtype="f4"),
                     dtype=np.float32,
-                ).reshape(rows, w, 4)[::-1]
+                ).reshape(rows * w, 4)
                 for k, name in enumerate(layout)
             }
             t1 = time.perf_counter()
             timings["readback"] += (t1 - t_read) * 1e3
-            covered = g["position"][:, :, 3] > 0.5
+            covered = g["position"][:, 3].reshape(rows, w)[::-1] > 0.5  # the image's rows
             if covered.any():
                 n = int(covered.sum())
-                # float64 from here on, for the covered pixels only
+                # the covered pixels in the image's order, gathered by index from GL's rows
+                # (a boolean mask over the flipped view took 8 ms at 512x512), in float64
+                # from here on
+                flat = np.flatnonzero(covered)
+                gl_index = (rows - 1 - flat // w) * w + flat % w
                 c: dict[str, NDArray[np.float64]] = {
-                    name: v[covered].astype(np.float64) for name, v in g.items()
+                    name: np.take(v, gl_index, axis=0).astype(np.float64) for name, v in g.items()
                 }
                 pos = c["position"][:, :3]
                 nor = normalize_rows(c["normal"][:, :3])
