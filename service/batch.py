@@ -38,46 +38,106 @@ class Task:
     source: str  # where the scene came from: a file, or manifest:line
     text: str  # the scene JSON
     base_dir: str  # resolves mesh.file
+    root: str = ""  # every file the scene reads lies inside (resolved); "" for none
+    error: str | None = None  # why the input cannot be a scene: the task fails with it
 
 
 def _read_json(path: Path) -> Any:
     return json.loads(path.read_text())
 
 
-def discover(source: Path) -> list[Task]:
+def outside(path: Path, root: Path) -> bool:
+    """`path` (symlinks resolved) does not lie inside `root`."""
+    try:
+        return not path.resolve().is_relative_to(root.resolve())
+    except (OSError, RuntimeError):  # a symlink loop
+        return True
+
+
+def _confined(name: str, path: Path, root: Path) -> str | None:
+    """The refusal of a path outside the batch root, in the same words whether or not the
+    file exists (so that it tells nothing about the rest of the machine)."""
+    if outside(path, root):
+        return f"{name} {str(path)!r} is outside the batch root {str(root)!r} (see --root)"
+    return None
+
+
+def _text(path: Path) -> tuple[str, str | None]:
+    """A scene file's text, or why it cannot be read (not UTF-8, unreadable)."""
+    try:
+        return path.read_bytes().decode("utf-8"), None
+    except UnicodeDecodeError as e:
+        return "", f"{path.name} is not UTF-8 text (byte {e.start}: {e.reason})"
+    except OSError as e:
+        return "", f"{path.name} cannot be read: {e.strerror}"
+
+
+def discover(source: Path, root: Path | None = None, exclude: Path | None = None) -> list[Task]:
     """Scenes from a directory of *.json files (recursively, sorted) or a JSON-lines manifest
-    whose lines are scene objects or scene paths (relative to the manifest)."""
+    whose lines are scene objects or scene paths (relative to the manifest). Every file a scene
+    names lies inside `root` (default: the directory, or the manifest's folder); files inside
+    `exclude` (the run's output folder) are never taken for scenes. An input that cannot be a
+    scene (not UTF-8, not JSON, outside the root) becomes a task that fails with the reason."""
     tasks: list[Task] = []
     if source.is_dir():
+        top = (root or source).resolve()
         for path in sorted(source.rglob("*.json")):
+            if exclude is not None and not outside(path, exclude):
+                continue  # the run's own records, dumps and manifests
             rel = path.relative_to(source).with_suffix("")
-            tasks.append(
-                Task(
-                    rel.as_posix().replace("/", "__"), str(path), path.read_text(), str(path.parent)
-                )
-            )
+            tid = rel.as_posix().replace("/", "__")
+            refusal = _confined("the scene", path, top)
+            text, error = ("", refusal) if refusal else _text(path)
+            tasks.append(Task(tid, str(path), text, str(path.parent), str(top), error))
         return tasks
-    for n, line in enumerate(source.read_text().splitlines(), start=1):
+    top = (root or source.parent).resolve()
+    raw, error = _text(source)
+    if error is not None and not raw:
+        # not UTF-8 as a whole: each line on its own, so that one bad line fails alone
+        lines = source.read_bytes().split(b"\n")
+    else:
+        lines = [line.encode() for line in raw.split("\n")]
+    for n, data in enumerate(lines, start=1):
+        try:
+            line = data.decode("utf-8").rstrip("\r")
+        except UnicodeDecodeError as e:
+            tid = f"{source.stem}-{n:05d}"
+            why = f"line {n} is not UTF-8 text (byte {e.start}: {e.reason})"
+            tasks.append(Task(tid, f"{source.name}:{n}", "", str(source.parent), str(top), why))
+            continue
         if not line.strip() or line.lstrip().startswith("#"):
             continue
-        try:
-            item = json.loads(line)
-        except json.JSONDecodeError:
-            item = line.strip()  # a bare path
-        if isinstance(item, str):
-            path = (source.parent / item).resolve()
-            text = path.read_text() if path.is_file() else json.dumps({"__missing__": item})
-            tasks.append(Task(f"{source.stem}-{n:05d}-{path.stem}", item, text, str(path.parent)))
-        else:
-            tasks.append(
-                Task(
-                    f"{source.stem}-{n:05d}",
-                    f"{source.name}:{n}",
-                    json.dumps(item),
-                    str(source.parent),
-                )
-            )
+        tasks.append(_line_task(source, n, line.strip(), top))
     return tasks
+
+
+def _line_task(source: Path, n: int, line: str, top: Path) -> Task:
+    """One manifest line: a scene object, a JSON string naming a scene file, or a bare path
+    (a line that is no JSON, has no braces and ends in .json); anything else fails."""
+    where = f"{source.name}:{n}"
+    tid = f"{source.stem}-{n:05d}"
+    try:
+        item: Any = json.loads(line)
+    except json.JSONDecodeError as e:
+        looks_like_path = line.endswith(".json") and not any(c in line for c in '{}[]"')
+        if not looks_like_path:
+            why = f"line {n} is not JSON ({e.msg} at column {e.colno}) nor a path to a .json file"
+            return Task(tid, where, "", str(source.parent), str(top), why)
+        item = line
+    if isinstance(item, str):
+        path = source.parent / item
+        tid = f"{tid}-{Path(item).stem}"
+        refusal = _confined("the scene", path, top)
+        if refusal is not None:
+            return Task(tid, item, "", str(source.parent), str(top), refusal)
+        if not path.is_file():
+            return Task(tid, item, "", str(source.parent), str(top), f"no scene file {item!r}")
+        text, error = _text(path)
+        return Task(tid, item, text, str(path.resolve().parent), str(top), error)
+    if not isinstance(item, dict):
+        why = f"line {n} is a JSON {type(item).__name__}, not a scene object or a path"
+        return Task(tid, where, "", str(source.parent), str(top), why)
+    return Task(tid, where, json.dumps(item), str(source.parent), str(top))
 
 
 def shard_of(task_id: str, count: int) -> int:
@@ -86,7 +146,8 @@ def shard_of(task_id: str, count: int) -> int:
 
 
 def parse_shard(text: str | None, environ: dict[str, str] | None = None) -> tuple[int, int]:
-    """`--shard I/N`, or a Kubernetes Indexed Job's JOB_COMPLETION_INDEX / JOB_COMPLETIONS."""
+    """`--shard I/N` (I counts from 0 to N-1), or a Kubernetes Indexed Job's
+    JOB_COMPLETION_INDEX / JOB_COMPLETIONS (the same convention)."""
     env = os.environ if environ is None else environ
     if text is None and "JOB_COMPLETION_INDEX" in env and "JOB_COMPLETIONS" in env:
         text = f"{env['JOB_COMPLETION_INDEX']}/{env['JOB_COMPLETIONS']}"
@@ -97,7 +158,10 @@ def parse_shard(text: str | None, environ: dict[str, str] | None = None) -> tupl
     except ValueError:
         raise ValueError(f"shard must be I/N, got {text!r}") from None
     if not (n >= 1 and 0 <= i < n):
-        raise ValueError(f"shard {i}/{n}: need 0 <= I < N")
+        raise ValueError(
+            f"shard {i}/{n}: shards count from 0, as a Kubernetes Indexed Job's "
+            f"JOB_COMPLETION_INDEX does: I is 0 to {max(n - 1, 0)} for N = {n}"
+        )
     return i, n
 
 
@@ -108,14 +172,25 @@ def scene_hash(task: Task) -> str:
     try:
         doc = parse_scene(task.text, allow_file=True)
         h.update(json.dumps(doc.model_dump(mode="json"), sort_keys=True).encode())
-        if doc.mesh.file is not None:
-            model = Path(doc.mesh.file)
-            model = model if model.is_absolute() else Path(task.base_dir) / model
-            if model.is_file():
-                h.update(model.read_bytes())
+        model = _model_path(task, doc.mesh.file)
+        if model is not None and _model_refusal(task, model) is None and model.is_file():
+            h.update(model.read_bytes())
     except SceneInvalid:
         h.update(task.text.encode())
+    if task.error is not None:
+        h.update(task.error.encode())
     return h.hexdigest()
+
+
+def _model_path(task: Task, file: str | None) -> Path | None:
+    if file is None:
+        return None
+    model = Path(file)
+    return model if model.is_absolute() else Path(task.base_dir) / model
+
+
+def _model_refusal(task: Task, model: Path) -> str | None:
+    return _confined("mesh.file", model, Path(task.root)) if task.root else None
 
 
 def _sha256(path: Path) -> str:
@@ -154,8 +229,14 @@ def render_task(task: Task, out: str) -> dict[str, Any]:
     t0 = time.perf_counter()
     base: dict[str, Any] = {"id": task.id, "source": task.source, "scene_hash": digest}
     target = out_dir / task.id
+    if task.error is not None:
+        return _failed(base, target, task.error)
     try:
         doc = parse_scene(task.text, allow_file=True)
+        model = _model_path(task, doc.mesh.file)
+        refusal = _model_refusal(task, model) if model is not None else None
+        if refusal is not None:
+            return _failed(base, target, refusal)
         frames = None
         if doc.views is not None or doc.turntable is not None:
             from service.render import render_frames
@@ -207,45 +288,79 @@ def _failed(base: dict[str, Any], target: Path, message: str) -> dict[str, Any]:
 
 
 class Progress:
-    """A one-line progress bar: done, failed, rate, ETA. Plain lines when not on a terminal."""
+    """Progress of the scenes a run renders (the skipped ones are counted once, up front): a
+    tqdm bar on a terminal; elsewhere (logs, CI) plain lines, about one per tenth of the run.
+    Rate and ETA come from the renders seen so far, from the first one's end on, so that the
+    workers' start-up does not inflate the first estimate."""
 
-    def __init__(self, total: int, stream: TextIO = sys.stderr) -> None:
+    def __init__(self, total: int, skipped: int, stream: TextIO = sys.stderr) -> None:
         self.total = total
+        self.skipped = skipped
+        self.todo = total - skipped
         self.stream = stream
-        self.done = self.failed = self.skipped = 0
-        self.t0 = time.perf_counter()
+        self.done = self.failed = 0
+        self.t_first: float | None = None
         self.tty = stream.isatty()
-        self._last_line = -1
+        self._printed = -1
+        self.bar: Any = None
+        if self.tty and self.todo:
+            from tqdm import tqdm
 
-    def update(self, record: dict[str, Any], skipped: bool = False) -> None:
+            self.bar = tqdm(
+                total=self.todo, file=stream, unit="scene", desc="rendering", dynamic_ncols=True
+            )
         if skipped:
-            self.skipped += 1
-        elif record["status"] == "done":
+            self._write(f"{skipped} of {total} scenes already done: skipped")
+
+    def _write(self, line: str) -> None:
+        if self.bar is not None:
+            self.bar.write(line, file=self.stream)
+        else:
+            self.stream.write(line + "\n")
+            self.stream.flush()
+
+    def update(self, record: dict[str, Any]) -> None:
+        if record["status"] == "done":
             self.done += 1
         else:
             self.failed += 1
-        self.show()
+        if self.t_first is None:
+            self.t_first = time.perf_counter()
+        if self.bar is not None:
+            self.bar.set_postfix(failed=self.failed, refresh=False)
+            self.bar.update(1)
+            return
+        n = self.done + self.failed
+        step = max(1, self.todo // 10)
+        if n // step != self._printed or n == self.todo:
+            self._printed = n // step
+            self._line()
 
-    def show(self, final: bool = False) -> None:
-        n = self.done + self.failed + self.skipped
-        elapsed = time.perf_counter() - self.t0
-        worked = self.done + self.failed
-        rate = worked / elapsed if elapsed > 0 and worked else 0.0
-        eta = (self.total - n) / rate if rate else 0.0
+    def rate(self) -> float | None:
+        """Scenes a second over the renders after the first, None before there are two."""
+        n = self.done + self.failed
+        if self.t_first is None or n < 2:
+            return None
+        elapsed = time.perf_counter() - self.t_first
+        return (n - 1) / elapsed if elapsed > 0 else None
+
+    def _line(self) -> None:
+        n = self.done + self.failed
         width = 30
-        filled = int(width * n / self.total) if self.total else width
-        line = (
-            f"[{'#' * filled}{'.' * (width - filled)}] {n}/{self.total} done {self.done}, "
-            f"failed {self.failed}, skipped {self.skipped}, {rate:.1f} scenes/s, ETA {eta:.0f}s"
+        filled = int(width * n / self.todo) if self.todo else width
+        rate = self.rate()
+        eta = f"{(self.todo - n) / rate:.0f}s" if rate else "?"
+        speed = f"{rate:.1f} scenes/s" if rate else "? scenes/s"
+        self._write(
+            f"[{'#' * filled}{'.' * (width - filled)}] {n}/{self.todo} done {self.done}, "
+            f"failed {self.failed}, skipped {self.skipped}, {speed}, ETA {eta}"
         )
-        if self.tty:
-            self.stream.write("\r" + line + ("\n" if final else ""))
-        else:
-            step = max(1, self.total // 10)
-            if final or n // step != self._last_line:
-                self._last_line = n // step
-                self.stream.write(line + "\n")
-        self.stream.flush()
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+        elif self.todo and self._printed < 0:
+            self._line()
 
 
 def _manifest_name(shard: tuple[int, int]) -> str:
@@ -269,29 +384,33 @@ def run(
     *,
     jobs: int = 1,
     shard: tuple[int, int] = (0, 1),
+    root: Path | None = None,
     stream: TextIO = sys.stderr,
 ) -> dict[str, Any]:
+    if source.is_dir() and not outside(source, out):
+        raise ValueError(f"--out {out} is the source folder or inside it: give another folder")
     out.mkdir(parents=True, exist_ok=True)
-    everything = sorted(discover(source), key=lambda t: t.id)
+    everything = sorted(discover(source, root=root, exclude=out), key=lambda t: t.id)
     ids = [t.id for t in everything]
     if len(set(ids)) != len(ids):
         raise ValueError("two scenes map to the same id; rename one of them")
     index, count = shard
     tasks = [t for t in everything if shard_of(t.id, count) == index]
-    progress = Progress(len(tasks), stream)
     records: dict[str, dict[str, Any]] = {}
     todo: list[Task] = []
     for t in tasks:
         done = is_done(t, out, scene_hash(t))
         if done is not None:
             records[t.id] = done
-            progress.update(done, skipped=True)
         else:
             todo.append(t)
-    for record in _render_all(todo, out, jobs):
-        records[record["id"]] = record
-        progress.update(record)
-    progress.show(final=True)
+    progress = Progress(len(tasks), len(tasks) - len(todo), stream)
+    try:
+        for record in _render_all(todo, out, jobs):
+            records[record["id"]] = record
+            progress.update(record)
+    finally:
+        progress.close()
     scenes = [_entry(records[t.id]) for t in tasks]
     manifest: dict[str, Any] = {
         "shard": {"index": index, "count": count},
@@ -301,7 +420,7 @@ def run(
     _write_atomic(out / _manifest_name(shard), json.dumps(manifest, indent=1))
     return {
         "manifest": manifest,
-        "rendered": progress.done + progress.failed,
+        "rendered": progress.done,
         "skipped": progress.skipped,
         "failed": progress.failed,
     }
@@ -322,8 +441,33 @@ def _render_all(tasks: list[Task], out: Path, jobs: int) -> Iterator[dict[str, A
         return
     # spawn, not fork: a GL context does not survive fork, and each process makes its own
     ctx = multiprocessing.get_context("spawn")
-    with ctx.Pool(processes=jobs) as pool:
+    with ctx.Pool(processes=jobs, initializer=_worker_start, initargs=(os.getpid(),)) as pool:
         yield from pool.imap_unordered(_render_star, [(t, str(out)) for t in tasks])
+
+
+def _worker_start(parent: int) -> None:
+    """A worker ends with the run: killed by the kernel the moment its parent dies (Linux's
+    PR_SET_PDEATHSIG), and, where that is not offered, by a watchdog that sees the parent
+    gone within half a second. A worker that outlived a SIGKILLed run went on writing
+    records for seconds."""
+    import ctypes
+    import signal
+    import threading
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+    if os.getppid() != parent:  # the parent died before the signal was armed
+        os._exit(1)
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="toonlit-parent-watch", daemon=True).start()
 
 
 def _render_star(args: tuple[Task, str]) -> dict[str, Any]:

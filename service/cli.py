@@ -95,14 +95,19 @@ def cmd_batch(args: argparse.Namespace) -> int:
         return 2
     try:
         shard = batch.parse_shard(args.shard)
-        report = batch.run(Path(args.source), Path(args.out), jobs=args.jobs, shard=shard)
+        root = Path(args.root) if args.root else None
+        report = batch.run(
+            Path(args.source), Path(args.out), jobs=args.jobs, shard=shard, root=root
+        )
     except (ValueError, OSError) as e:
         print(f"toonlit batch: {e}", file=sys.stderr)
         return 2
     s = report["manifest"]["summary"]
+    label = f" (shard {shard[0]} of {shard[1]}, counting from 0)" if shard[1] > 1 else ""
+    # the three counts add up to the scenes
     print(
-        f"{s['scenes']} scenes (shard {shard[0]}/{shard[1]}): rendered {report['rendered']}, skipped "
-        f"{report['skipped']}, failed {s['failed']}"
+        f"{s['scenes']} scenes{label}: {report['rendered']} rendered, {report['failed']} "
+        f"failed, {report['skipped']} skipped"
     )
     for scene in report["manifest"]["scenes"]:
         if scene["status"] == "failed":
@@ -163,7 +168,14 @@ def build_parser() -> argparse.ArgumentParser:
     bt.add_argument("--jobs", type=int, default=1, help="render in N processes (default 1)")
     bt.add_argument(
         "--shard",
-        help="I/N: render shard I of N (default from JOB_COMPLETION_INDEX/JOB_COMPLETIONS)",
+        help="I/N: render shard I of N shards, I counting from 0 to N-1 as a Kubernetes "
+        "Indexed Job's JOB_COMPLETION_INDEX does (default from JOB_COMPLETION_INDEX and "
+        "JOB_COMPLETIONS)",
+    )
+    bt.add_argument(
+        "--root",
+        help="the folder every scene file and mesh.file must lie in, symlinks resolved "
+        "(default: the source folder, or the manifest's folder)",
     )
     bt.add_argument(
         "--merge", metavar="DIR", help="join DIR's manifest parts into DIR/manifest.json"

@@ -106,10 +106,14 @@ def test_batch_over_22_scenes_writes_a_manifest_whose_hashes_match(reference_run
 def test_progress_bar_reports_done_failed_rate_and_eta(source: Path, tmp_path: Path) -> None:
     r = batch(str(source / "variations"), "--out", str(tmp_path / "o"))
     assert r.returncode == 0
-    last = r.stderr.strip().splitlines()[-1]
+    lines = r.stderr.strip().splitlines()
     assert re.search(
-        r"\[#+\] 14/14 done 14, failed 0, skipped 0, [\d.]+ scenes/s, ETA \d+s", last
-    ), last
+        r"\[#+\] 14/14 done 14, failed 0, skipped 0, [\d.]+ scenes/s, ETA 0s", lines[-1]
+    ), lines[-1]
+    assert len(lines) == len(set(lines))  # the last line once, not twice
+    # no estimate from the first render alone (it carries the workers' start-up)
+    assert "ETA ?" in lines[0] and "1/14" in lines[0]
+    assert r.stdout.strip() == "14 scenes: 14 rendered, 0 failed, 0 skipped"
 
 
 def test_a_killed_run_resumes_and_matches_an_uninterrupted_one(
@@ -135,7 +139,9 @@ def test_a_killed_run_resumes_and_matches_an_uninterrupted_one(
     assert not (out / "manifest.json").exists()
     r = batch(str(source), "--out", str(out))
     assert r.returncode == 0, r.stderr
-    assert f"rendered {22 - len(finished)}, skipped {len(finished)}" in r.stdout
+    assert (
+        f"22 scenes: {22 - len(finished)} rendered, 0 failed, {len(finished)} skipped" in r.stdout
+    )
     assert tree(out) == tree(reference_run)  # byte for byte
     assert without_timings(json.loads((out / "manifest.json").read_text())) == without_timings(
         json.loads((reference_run / "manifest.json").read_text())
@@ -151,7 +157,7 @@ def test_a_changed_scene_is_rendered_again(source: Path, tmp_path: Path) -> None
     scene["registers"]["ambient1"] = [200, 255, 0, 255]
     (src / "v03.json").write_text(json.dumps(scene))
     r = batch(str(src), "--out", str(out))
-    assert "rendered 1, skipped 13" in r.stdout
+    assert "14 scenes: 1 rendered, 0 failed, 13 skipped" in r.stdout
 
 
 def test_three_shards_cover_every_scene_once(
@@ -317,3 +323,187 @@ def test_the_indexed_job_passes_its_shards_to_batch() -> None:
         for i in range(spec["completions"])
     }
     assert shards == {(i, spec["completions"]) for i in range(spec["completions"])}
+
+
+# ------------------------------------------------------------------ inputs a batch cannot trust
+
+GOOD = {"mesh": {"builtin": "cube"}, "image": {"width": 16, "height": 16}}
+
+
+def _messages(out: Path) -> dict[str, str]:
+    manifest = json.loads((out / "manifest.json").read_text())
+    return {s["id"]: s.get("message", s["status"]) for s in manifest["scenes"]}
+
+
+def test_files_outside_the_batch_root_are_refused_alike(tmp_path: Path) -> None:
+    outside_glb = tmp_path / "outside.glb"
+    shutil.copy(EXAMPLES / "models" / "Duck.glb", outside_glb)
+    src = tmp_path / "src"
+    src.mkdir()
+    (src / "link.glb").symlink_to(outside_glb)
+    shutil.copy(EXAMPLES / "models" / "Duck.glb", src / "inside.glb")
+    cases = {
+        "absolute_existing": "/etc/passwd",
+        "absolute_missing": "/etc/no-such-file-here.glb",
+        "dotdot": "../outside.glb",
+        "symlink": "link.glb",
+    }
+    for name, file in cases.items():
+        (src / f"{name}.json").write_text(json.dumps({**GOOD, "mesh": {"file": file}}))
+    (src / "inside.json").write_text(json.dumps({**GOOD, "mesh": {"file": "inside.glb"}}))
+    out = tmp_path / "out"
+    r = batch(str(src), "--out", str(out))
+    assert r.returncode == 1
+    messages = _messages(out)
+    assert messages["inside"] == "done"
+    for name in cases:
+        assert "is outside the batch root" in messages[name], (name, messages[name])
+    # the same words whether the forbidden file exists or not: nothing learnt about /etc
+    existing = messages["absolute_existing"].replace("/etc/passwd", "X")
+    missing = messages["absolute_missing"].replace("/etc/no-such-file-here.glb", "X")
+    assert existing == missing
+    # a wider --root lets the model outside the folder in
+    r = batch(str(src), "--out", str(tmp_path / "wide"), "--root", str(tmp_path))
+    wide = _messages(tmp_path / "wide")
+    assert wide["dotdot"] == "done" and wide["symlink"] == "done"
+    assert "outside the batch root" in wide["absolute_existing"]
+
+
+def test_a_manifest_line_outside_the_root_fails_alone(tmp_path: Path) -> None:
+    (tmp_path / "outside.json").write_text(json.dumps(GOOD))
+    jobs = tmp_path / "jobs"
+    jobs.mkdir()
+    (jobs / "in.json").write_text(json.dumps(GOOD))
+    (jobs / "list.jsonl").write_text("in.json\n../outside.json\n/etc/passwd.json\n")
+    r = batch(str(jobs / "list.jsonl"), "--out", str(tmp_path / "out"))
+    messages = _messages(tmp_path / "out")
+    assert r.returncode == 1
+    assert messages["list-00001-in"] == "done"
+    assert "outside the batch root" in messages["list-00002-outside"]
+    assert "outside the batch root" in messages["list-00003-passwd"]
+
+
+def test_bytes_that_are_not_utf8_fail_their_scene_and_the_run_goes_on(tmp_path: Path) -> None:
+    src = tmp_path / "src"
+    src.mkdir()
+    (src / "a.json").write_text(json.dumps(GOOD))
+    (src / "b.json").write_bytes(b'{"mesh": {"builtin": "cube\xff"}}')
+    out = tmp_path / "out"
+    r = batch(str(src), "--out", str(out))
+    assert r.returncode == 1 and (out / "manifest.json").is_file()
+    messages = _messages(out)
+    assert messages["a"] == "done" and "not UTF-8" in messages["b"]
+    lines = [
+        json.dumps(GOOD).encode(),
+        b'{"mesh": "\xfe"}',
+        b"{broken json",
+        json.dumps(GOOD).encode(),
+    ]
+    (tmp_path / "m.jsonl").write_bytes(b"\n".join(lines))
+    r = batch(str(tmp_path / "m.jsonl"), "--out", str(tmp_path / "o2"))
+    messages = _messages(tmp_path / "o2")
+    assert messages["m-00001"] == "done" and messages["m-00004"] == "done"
+    assert "line 2 is not UTF-8" in messages["m-00002"]
+    # a line that is no JSON is not taken for a path: it fails under its line number
+    assert "line 3 is not JSON" in messages["m-00003"]
+    assert not any("broken" in p.name for p in (tmp_path / "o2").iterdir())
+
+
+def test_outputs_inside_the_source_are_never_taken_for_scenes(tmp_path: Path) -> None:
+    src = tmp_path / "src"
+    src.mkdir()
+    for k in range(3):
+        (src / f"s{k}.json").write_text(json.dumps({**GOOD, "accuracy": "fast"}))
+    out = src / "renders"
+    for _ in range(2):
+        r = batch(str(src), "--out", str(out))
+        assert r.returncode == 0, r.stdout + r.stderr
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert [s["id"] for s in manifest["scenes"]] == ["s0", "s1", "s2"]
+    assert "3 scenes: 0 rendered, 0 failed, 3 skipped" in r.stdout
+    r = batch(str(src), "--out", str(src))
+    assert r.returncode == 2 and "source folder" in r.stderr
+
+
+def _children(pid: int) -> list[int]:
+    kids = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            kids.append(int(stat.parent.name))
+    return kids
+
+
+def _cmdline(pid: int) -> bytes:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        return b""
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def test_workers_end_with_their_parent(tmp_path: Path) -> None:
+    """SIGKILL the run while both workers are inside long renders: they die with it at once,
+    and write nothing after."""
+    src = tmp_path / "slow"
+    src.mkdir()
+    slow = {
+        "mesh": {"builtin": "sphere", "detail": 6},
+        "image": {"width": 1024, "height": 1024},
+        "accuracy": "reference",
+        "lighting_rate": "pixel",
+    }
+    (src / "a_quick.json").write_text(json.dumps(GOOD))
+    for k in range(4):
+        (src / f"s{k}.json").write_text(
+            json.dumps({**slow, "image": {"width": 1024 + k, "height": 1024}})
+        )
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [TOONLIT, "batch", str(src), "--out", str(out), "--jobs", "2"],
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    deadline = time.monotonic() + 120
+    while not list(out.glob("*/record.json")) and time.monotonic() < deadline:
+        time.sleep(0.01)
+    time.sleep(0.3)  # both workers now inside a slow scene
+    workers = [k for k in _children(proc.pid) if _alive(k) and b"spawn_main" in _cmdline(k)]
+    assert proc.poll() is None and len(workers) == 2, "no workers to watch"
+    records = len(list(out.glob("*/record.json")))
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    deadline = time.monotonic() + 1.5
+    while any(_alive(k) for k in workers) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not any(_alive(k) for k in workers)
+    time.sleep(3)  # a slow scene's render would have ended by now
+    assert len(list(out.glob("*/record.json"))) == records  # nothing written after the death
+
+
+def test_one_shard_convention_from_0(source: Path, tmp_path: Path) -> None:
+    r = batch(str(source / "variations"), "--out", str(tmp_path / "o"), "--shard", "2/2")
+    assert r.returncode == 2 and "count from 0" in r.stderr and "0 to 1" in r.stderr
+    helptext = (
+        batch("--help").stdout
+        + subprocess.run(
+            [TOONLIT, "batch", "--help"], capture_output=True, text=True, cwd=ROOT
+        ).stdout
+    )
+    assert "counting from 0" in " ".join(helptext.split())
+    r = batch(str(source / "variations"), "--out", str(tmp_path / "o"), "--shard", "1/2")
+    assert r.returncode == 0 and "(shard 1 of 2, counting from 0)" in r.stdout
+    assert (tmp_path / "o" / "manifest.part-1-of-2.json").is_file()
+    r = batch(str(source / "variations"), "--out", str(tmp_path / "u"))
+    assert "(shard" not in r.stdout
