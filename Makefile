@@ -5,9 +5,9 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 SRC := renderer schemas service
 
-.PHONY: setup system test lint run openapi goldens glsl-snapshots container-smoke clean
+.PHONY: setup system test lint run openapi goldens glsl-snapshots container-smoke lock clean
 
-$(STAMP): pyproject.toml scripts/setup.sh scripts/setup-system.sh
+$(STAMP): pyproject.toml requirements.lock scripts/setup.sh scripts/setup-system.sh
 	VENV=$(VENV) bash scripts/setup.sh --dev
 	@touch $(STAMP)
 
@@ -25,6 +25,11 @@ lint: setup
 test: setup lint
 	@TOONLIT_OPTIONAL_PACKAGES="chromium fonts-dejavu-core" bash scripts/setup-system.sh
 	$(BIN)/python -m pytest
+
+# the runtime dependencies pinned with their hashes for Linux x86-64, Python 3.11 (the image's)
+lock: setup
+	$(BIN)/uv pip compile pyproject.toml --python-version 3.11 \
+	  --python-platform x86_64-manylinux_2_28 --generate-hashes --no-header -o requirements.lock
 
 openapi: setup
 	$(BIN)/python -m service.http.openapi

@@ -1,11 +1,14 @@
 #!/usr/bin/env python3
 """Prove docker/Dockerfile's recipe without a Docker engine (`make container-smoke`, as root).
 
-1. debootstrap a Debian root file system of the Dockerfile's base (bookworm, minbase);
+0. find debootstrap (install it with apt-get when it is missing, or say how);
+1. debootstrap a Debian root file system of the Dockerfile's base (bookworm, minbase) into a
+   fresh temporary folder (TOONLIT_SMOKE_BASE=DIR keeps the base there for later runs);
 2. replay the Dockerfile in a chroot: ENV, WORKDIR and COPY as Docker would, every RUN in order,
    USER for what follows;
 3. start the image's ENTRYPOINT + CMD there (the port moved to a free one) as the image's user,
-   wait for /readyz and render the demo scene through POST /v1/render.
+   wait for /readyz and render the demo scene through POST /v1/render;
+4. unmount and delete the temporary folder, whatever happened.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ import shlex
 import shutil
 import subprocess
 import sys
+import tempfile
 import time
 import urllib.request
 from pathlib import Path
@@ -25,9 +29,46 @@ sys.path.insert(0, str(ROOT))
 from service.readiness import free_port, wait_ready  # noqa: E402 - stdlib only, beside this script
 
 DOCKERFILE = ROOT / "docker" / "Dockerfile"
-ROOTFS = Path(os.environ.get("ROOTFS", "/var/tmp/toonlit-rootfs"))
-BASE = ROOTFS.with_name(ROOTFS.name + "-base")  # debootstrap's output, never modified
 MIRROR = os.environ.get("DEBIAN_MIRROR", "http://deb.debian.org/debian")
+ROOTFS = Path("/nonexistent")  # the run's root file system, set by main()
+
+
+def ensure_debootstrap(which: object = shutil.which, can_install: bool | None = None) -> str | None:
+    """None when debootstrap is there (installed with apt-get first, as root, if missing);
+    else what to do about it."""
+    find = which if callable(which) else shutil.which
+    if find("debootstrap"):
+        return None
+    if can_install is None:
+        can_install = os.geteuid() == 0 and bool(find("apt-get"))
+    if not can_install:
+        return "needs debootstrap: apt-get install debootstrap (Debian, Ubuntu), then run again"
+    say("installing debootstrap with apt-get")
+    env = {**os.environ, "DEBIAN_FRONTEND": "noninteractive"}
+    subprocess.run(["apt-get", "update", "-qq"], check=False, env=env)
+    done = subprocess.run(
+        ["apt-get", "install", "-y", "-qq", "--no-install-recommends", "debootstrap"],
+        check=False,
+        env=env,
+    )
+    if done.returncode != 0 or not find("debootstrap"):
+        return "needs debootstrap, and apt-get could not install it"
+    return None
+
+
+def workspace() -> Path:
+    """A fresh folder of this run's own (no fixed shared paths), on a disk with room."""
+    parent = os.environ.get("TMPDIR", "/var/tmp")
+    return Path(tempfile.mkdtemp(prefix="toonlit-smoke-", dir=parent))
+
+
+def clean_up(work: Path) -> None:
+    """Unmount what the chroot had, then delete the run's folder (never through a mount)."""
+    mounts(False)
+    if busy := mounted_under(work):
+        say(f"leaving {work}: still mounted there: {', '.join(busy)}")
+        return
+    shutil.rmtree(work, ignore_errors=True)
 
 
 def say(msg: str) -> None:
@@ -101,31 +142,41 @@ def in_chroot(user: str, env: dict[str, str], script: str) -> list[str]:
 
 
 def main() -> int:
+    global ROOTFS
     if os.geteuid() != 0:
         say("needs root (debootstrap, mount, chroot)")
         return 1
+    if (problem := ensure_debootstrap()) is not None:
+        say(problem)
+        return 2
     steps = instructions()
-    base = next(a for w, a in steps if w == "FROM")
-    suite = base.split(":")[1].split("-")[0]
+    base_image = next(a for w, a in steps if w == "FROM")
+    suite = base_image.split(":")[1].split("-")[0]
     t0 = time.monotonic()
-    # Like `docker build`, every run starts from the untouched base image: debootstrap once into
-    # BASE, then copy it afresh (replaying the RUN steps onto an earlier run's result fails,
-    # useradd first).
-    if not (BASE / "usr" / "bin").is_dir():
-        say(f"debootstrap {suite} ({base}) into {BASE}")
+    work = workspace()
+    ROOTFS = work / "rootfs"
+    kept = os.environ.get("TOONLIT_SMOKE_BASE")
+    base = Path(kept) if kept else work / "base"
+    try:
+        return _smoke(steps, base, base_image, suite, t0)
+    finally:
+        clean_up(work)
+        say(f"removed {work}" if not work.exists() else f"could not remove {work}")
+
+
+def _smoke(steps: list[tuple[str, str]], base: Path, base_image: str, suite: str, t0: float) -> int:
+    # Like `docker build`, every run starts from the untouched base image: debootstrap into
+    # the base, then copy it afresh (replaying the RUN steps onto an earlier run's result
+    # fails, useradd first).
+    if not (base / "usr" / "bin").is_dir():
+        say(f"debootstrap {suite} ({base_image}) into {base}")
         run(
-            ["debootstrap", "--variant=minbase", suite, str(BASE), MIRROR],
+            ["debootstrap", "--variant=minbase", suite, str(base), MIRROR],
             stdout=subprocess.DEVNULL,
         )
     else:
-        say(f"reusing the debootstrapped base in {BASE}")
-    mounts(False)
-    if busy := mounted_under(ROOTFS):
-        say(f"refusing to replace {ROOTFS}: still mounted there: {', '.join(busy)}")
-        return 1
-    if ROOTFS.exists():
-        shutil.rmtree(ROOTFS)
-    run(["cp", "-a", str(BASE), str(ROOTFS)])
+        say(f"reusing the debootstrapped base in {base}")
+    run(["cp", "-a", str(base), str(ROOTFS)])
     # the host's CA bundle lets pip reach the registry through this workplace's TLS proxy
     extra_env: dict[str, str] = {}
     host_ca = os.environ.get("PIP_CERT") or os.environ.get("SSL_CERT_FILE")

@@ -37,9 +37,12 @@ fi
 bash scripts/setup-system.sh
 "$python" -m venv "$venv"
 "$venv/bin/python" -m pip install -q --upgrade pip
+# the runtime dependencies at the versions of requirements.lock (hash-checked), then the
+# project: the image and the test venv run the same versions (`make lock` writes the file)
+"$venv/bin/python" -m pip install -q --require-hashes -r requirements.lock
 if [[ $dev -eq 1 ]]; then
   "$venv/bin/python" -m pip install -q -e '.[test]'
 else
-  "$venv/bin/python" -m pip install -q .
+  "$venv/bin/python" -m pip install -q --no-deps .
 fi
 echo "setup: toonlit installed in $venv"

@@ -474,19 +474,52 @@ def _render_star(args: tuple[Task, str]) -> dict[str, Any]:
     return render_task(*args)
 
 
-def merge(out: Path) -> dict[str, Any]:
-    """Join DIR/manifest.part-*-of-N.json into DIR/manifest.json, in the unsharded order."""
+class PartsMissing(ValueError):
+    """Not every shard has written its manifest part yet."""
+
+
+def merge(
+    out: Path,
+    *,
+    shards: int | None = None,
+    wait: float = 0.0,
+    poll: float = 5.0,
+    stream: TextIO = sys.stderr,
+) -> dict[str, Any]:
+    """Join DIR/manifest.part-*-of-N.json into DIR/manifest.json, in the unsharded order.
+    With `wait` seconds, missing parts are waited for (a merge Job started beside the Indexed
+    Job); `shards` says how many to expect (else the parts' own N)."""
+    deadline = time.monotonic() + wait
+    said = ""
+    while True:
+        try:
+            return _merge(out, shards)
+        except PartsMissing as e:
+            if time.monotonic() + poll > deadline:
+                raise
+            if str(e) != said:
+                said = str(e)
+                stream.write(f"toonlit batch --merge: {e}; waiting\n")
+                stream.flush()
+            time.sleep(poll)
+
+
+def _merge(out: Path, shards: int | None) -> dict[str, Any]:
     parts = sorted(out.glob("manifest.part-*-of-*.json"))
     if not parts:
-        raise ValueError(f"no manifest parts in {out}")
+        raise PartsMissing(f"no manifest parts in {out}")
     counts = {int(p.stem.split("-of-")[1]) for p in parts}
     if len(counts) != 1:
         raise ValueError(f"manifest parts from different shard counts: {sorted(counts)}")
     (count,) = counts
+    if shards is not None and count != shards:
+        raise ValueError(f"manifest parts of {count} shards where {shards} were expected")
     found = {int(p.stem.split("part-")[1].split("-of-")[0]) for p in parts}
     if found != set(range(count)):
         missing = sorted(set(range(count)) - found)
-        raise ValueError(f"shards {missing} of {count} have no manifest part yet")
+        raise PartsMissing(
+            f"shards {missing} of {count} (counting from 0) have no manifest part yet"
+        )
     scenes: list[dict[str, Any]] = []
     for p in parts:
         scenes += _read_json(p)["scenes"]

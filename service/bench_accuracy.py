@@ -12,6 +12,7 @@ import json
 import math
 import platform
 import statistics
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -169,7 +170,15 @@ def run(repeat: int = 7, tiny: bool = False, out: Path | None = None) -> dict[st
         out.mkdir(parents=True, exist_ok=True)
         (out / "accuracy.json").write_text(json.dumps(report, indent=1, default=_json_float))
         (out / "accuracy.md").write_text(markdown(report))
-        plot(report, out / "accuracy.png")
+        try:
+            plot(report, out / "accuracy.png")
+        except ImportError:
+            # matplotlib is the bench extra: the image ships without it
+            print(
+                "toonlit bench accuracy: no plot (accuracy.png) without matplotlib: "
+                "pip install 'toonlit[bench]'",
+                file=sys.stderr,
+            )
     return report
 
 

@@ -83,7 +83,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
 
     if args.merge:
         try:
-            manifest = batch.merge(Path(args.merge))
+            manifest = batch.merge(Path(args.merge), shards=args.shards, wait=args.wait)
         except ValueError as e:
             print(f"toonlit batch --merge: {e}", file=sys.stderr)
             return 2
@@ -179,6 +179,19 @@ def build_parser() -> argparse.ArgumentParser:
     )
     bt.add_argument(
         "--merge", metavar="DIR", help="join DIR's manifest parts into DIR/manifest.json"
+    )
+    bt.add_argument(
+        "--wait",
+        type=float,
+        default=0.0,
+        metavar="SECONDS",
+        help="--merge: wait up to SECONDS for the parts still missing (default 0)",
+    )
+    bt.add_argument(
+        "--shards",
+        type=int,
+        metavar="N",
+        help="--merge: the number of shards to expect (default: the parts' own)",
     )
     bt.set_defaults(func=cmd_batch)
 

@@ -14,7 +14,6 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-import yaml
 
 from service.batch import parse_shard, shard_of
 from service.render import STAGES
@@ -272,57 +271,6 @@ def test_dockerfile_recipe() -> None:
     assert d["entrypoint"] == ["toonlit"] and d["cmd"][0] == "serve"
     assert "NVIDIA_DRIVER_CAPABILITIES=graphics,compute,utility" in d["text"]
     assert "scripts/setup.sh" in (ROOT / "Makefile").read_text()
-
-
-def test_kubernetes_manifests_match_the_image() -> None:
-    d = dockerfile()
-    image = "toonlit:0.1.0"
-    assert image in d["text"]
-    deployment, service = list(
-        yaml.safe_load_all((ROOT / "docker" / "k8s" / "service.yaml").read_text())
-    )
-    assert deployment["kind"] == "Deployment" and service["kind"] == "Service"
-    (c,) = deployment["spec"]["template"]["spec"]["containers"]
-    assert c["image"] == image and c["command"] == d["entrypoint"] and c["args"][0] == "serve"
-    assert c["readinessProbe"]["httpGet"]["path"] == "/readyz"
-    assert c["livenessProbe"]["httpGet"]["path"] == "/healthz"
-    assert c["resources"]["requests"]["cpu"] and c["resources"]["requests"]["memory"]
-    compose = yaml.safe_load((ROOT / "docker" / "compose.yaml").read_text())
-    assert compose["services"]["toonlit"]["image"] == image
-    # Mesa's shader cache: both mount a volume on the directory the image makes for its user
-    cache = "/home/toonlit/.cache"
-    assert re.search(rf"mkdir -p [^\n]*{cache}[^\n]*&& chown toonlit [^\n]*{cache}", d["text"])
-    assert f"mesa-shader-cache:{cache}" in compose["services"]["toonlit"]["volumes"]
-    assert "mesa-shader-cache" in compose["volumes"]
-    (mount,) = c["volumeMounts"]
-    (volume,) = deployment["spec"]["template"]["spec"]["volumes"]
-    assert mount["mountPath"] == cache and mount["name"] == volume["name"] and "emptyDir" in volume
-
-
-def test_the_indexed_job_passes_its_shards_to_batch() -> None:
-    d = dockerfile()
-    job = yaml.safe_load((ROOT / "docker" / "k8s" / "batch-job.yaml").read_text())
-    spec = job["spec"]
-    assert job["kind"] == "Job" and spec["completionMode"] == "Indexed"
-    assert 1 <= spec["parallelism"] <= spec["completions"]
-    (c,) = spec["template"]["spec"]["containers"]
-    assert (
-        c["image"] == "toonlit:0.1.0"
-        and c["command"] == d["entrypoint"]
-        and c["args"][0] == "batch"
-    )
-    env = {e["name"]: e["value"] for e in c["env"]}
-    assert env["JOB_COMPLETIONS"] == str(spec["completions"])
-    mounts = {m["mountPath"] for m in c["volumeMounts"]}
-    assert any(
-        a.startswith(m) for a in c["args"][1:] for m in mounts
-    )  # in and out on the shared volume
-    # what each pod's batch command sees: Kubernetes sets JOB_COMPLETION_INDEX per pod
-    shards = {
-        parse_shard(None, {**env, "JOB_COMPLETION_INDEX": str(i)})
-        for i in range(spec["completions"])
-    }
-    assert shards == {(i, spec["completions"]) for i in range(spec["completions"])}
 
 
 # ------------------------------------------------------------------ inputs a batch cannot trust

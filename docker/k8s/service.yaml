@@ -1,4 +1,6 @@
 # The toonlit service: kubectl apply -f docker/k8s/service.yaml
+# (GPU nodes: docker/k8s/service-gpu.yaml instead of the Deployment here)
+# The image comes from your registry: replace toonlit:0.1.0 with its name there.
 apiVersion: apps/v1
 kind: Deployment
 metadata:
@@ -12,9 +14,13 @@ spec:
     metadata:
       labels: {app: toonlit}
     spec:
+      # the "restricted" Pod Security Standard: non-root, no privilege escalation, every
+      # capability dropped, the runtime's seccomp profile, a read-only root file system
       securityContext:
         runAsNonRoot: true
         runAsUser: 10001
+        runAsGroup: 10001
+        seccompProfile: {type: RuntimeDefault}
       containers:
         - name: toonlit
           image: toonlit:0.1.0
@@ -25,34 +31,79 @@ spec:
           env:
             - {name: TOONLIT_QUEUE_SIZE, value: "32"}
             - {name: TOONLIT_RENDER_TIMEOUT, value: "60"}
+          securityContext:
+            allowPrivilegeEscalation: false
+            readOnlyRootFilesystem: true
+            capabilities: {drop: ["ALL"]}
           volumeMounts:
-            # Mesa's on-disk shader cache, kept across container restarts within the pod
+            # the only writable places: temporary files (texture decoding) and Mesa's
+            # on-disk shader cache, kept across container restarts within the pod
+            - {name: tmp, mountPath: /tmp}
             - {name: mesa-shader-cache, mountPath: /home/toonlit/.cache}
           readinessProbe:
             httpGet: {path: /readyz, port: http}
             initialDelaySeconds: 2
             periodSeconds: 5
+            # /healthz took 1.7 s during a 4096x4096 render on a busy 2-core machine: the
+            # default 1 s would fail a busy pod
+            timeoutSeconds: 5
+            failureThreshold: 3
           livenessProbe:
             httpGet: {path: /healthz, port: http}
             initialDelaySeconds: 10
             periodSeconds: 15
+            timeoutSeconds: 5
+            failureThreshold: 4
           resources:
             # one GL worker renders at a time: one core renders, one serves HTTP and encodes.
             # Memory: idle about 180 MiB; the largest requests the default limits allow peaked
             # at 1.6 GiB (4096x4096, reference accuracy at the pixel rate, all 7 images) and
             # 1.3 GiB (the same in hardware accuracy), a dump over TOONLIT_MAX_DUMP_VALUES
             # (11.8M numbers) at +0.5 GiB; the next request draws while the previous one
-            # encodes, hence 3 GiB
+            # encodes, and the answer cache holds 64 MiB: hence 3 GiB
             requests: {cpu: "2", memory: 1Gi}
             limits: {cpu: "2", memory: 3Gi}
       volumes:
-        - {name: mesa-shader-cache, emptyDir: {}}
+        - name: tmp
+          emptyDir: {medium: Memory, sizeLimit: 512Mi}
+        - name: mesa-shader-cache
+          emptyDir: {sizeLimit: 256Mi}
 ---
 apiVersion: v1
 kind: Service
 metadata:
   name: toonlit
+  labels: {app: toonlit}
 spec:
   selector: {app: toonlit}
   ports:
     - {name: http, port: 80, targetPort: http}
+---
+# Scales the Deployment by CPU: a rendering pod is CPU-bound (llvmpipe). To scale by queue
+# depth instead, expose toonlit_queue_depth (GET /metrics) through the Prometheus adapter as a
+# Pods metric and target an average of about 2 waiting renders a pod.
+apiVersion: autoscaling/v2
+kind: HorizontalPodAutoscaler
+metadata:
+  name: toonlit
+spec:
+  scaleTargetRef: {apiVersion: apps/v1, kind: Deployment, name: toonlit}
+  minReplicas: 2
+  maxReplicas: 10
+  metrics:
+    - type: Resource
+      resource:
+        name: cpu
+        target: {type: Utilization, averageUtilization: 70}
+  behavior:
+    scaleDown:
+      stabilizationWindowSeconds: 300
+---
+apiVersion: policy/v1
+kind: PodDisruptionBudget
+metadata:
+  name: toonlit
+spec:
+  minAvailable: 1
+  selector:
+    matchLabels: {app: toonlit}
