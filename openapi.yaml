@@ -1402,6 +1402,35 @@ components:
           type: array
           items:
             type: string
+        camera:
+          type: object
+          description: 'the camera the render used: view and projection (row-major 4x4) and, for a placed
+            or automatic camera, eye, target and up'
+          properties:
+            view:
+              type: array
+              items:
+                type: array
+                items:
+                  type: number
+            projection:
+              type: array
+              items:
+                type: array
+                items:
+                  type: number
+            eye:
+              type: array
+              items:
+                type: number
+            target:
+              type: array
+              items:
+                type: number
+            up:
+              type: array
+              items:
+                type: number
         frames:
           type: array
           description: 'views or turntable: each frame''s images, dump, view and projection'

@@ -88,6 +88,9 @@ class Stage:
 class Camera:
     view: NDArray[np.float64]  # 4x4, world -> eye
     projection: NDArray[np.float64]  # 4x4, eye -> clip (OpenGL conventions)
+    # the placement the view came from, when there is one (placed or automatic cameras):
+    # answers report it, so that a client can orbit around the framing the service chose
+    placed: tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]] | None = None
 
 
 @dataclass(frozen=True)

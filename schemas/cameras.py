@@ -50,6 +50,18 @@ def orthographic(height: float, aspect: float, near: float, far: float) -> F64:
     return m
 
 
+Placed = tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]
+
+
+def _placed(eye: F64, target: F64, up: F64) -> Placed:
+    """Eye, target and up as plain floats (what an answer reports)."""
+    return (
+        tuple(float(x) for x in eye),
+        tuple(float(x) for x in target),
+        tuple(float(x) for x in up),
+    )
+
+
 def make_camera(
     c: doc.Camera | None, mesh: meshes.Mesh, width: int, height: int, warnings: list[str]
 ) -> Camera:
@@ -61,18 +73,20 @@ def make_camera(
         eye, target, radius = load.frame(mesh, c0.fov_y)
         dist = float(np.linalg.norm(eye - target))
         near, far = _hugging(dist, radius)
-        view = look_at(eye, target, np.array([0.0, 1.0, 0.0]))
-        return Camera(view, perspective(c0.fov_y, aspect, near, far))
+        up = np.array([0.0, 1.0, 0.0])
+        view = look_at(eye, target, up)
+        return Camera(view, perspective(c0.fov_y, aspect, near, far), _placed(eye, target, up))
     if c.gltf is not None:
         return _file_camera(c.gltf, mesh, aspect, warnings)
     if c.framed:
         return _framed_camera(c, mesh, aspect)
-    view = look_at(np.array(c.eye), np.array(c.target), np.array(c.up))
+    eye, target, up = np.array(c.eye), np.array(c.target), np.array(c.up)
+    view = look_at(eye, target, up)
     if c.projection == "perspective":
         proj = perspective(c.fov_y, aspect, c.near, c.far)
     else:
         proj = orthographic(c.ortho_height, aspect, c.near, c.far)
-    return Camera(view, proj)
+    return Camera(view, proj, _placed(eye, target, up))
 
 
 def _toward_eye(azimuth: float, elevation: float) -> F64:
@@ -124,13 +138,14 @@ def _framed_camera(c: doc.Camera, mesh: meshes.Mesh, aspect: float) -> Camera:
     if near >= far:
         raise SceneError(("camera", "near"), f"near {near:g} must be less than far {far:g}")
     view = look_at(center + dist * back, center, up)
+    placed = _placed(center + dist * back, center, up)
     if c.projection == "perspective":
-        return Camera(view, perspective(c.fov_y, aspect, near, far))
+        return Camera(view, perspective(c.fov_y, aspect, near, far), placed)
     height = c.ortho_height
     if "ortho_height" not in given:
         extent = max(float(np.abs(local[:, 1]).max()), float(np.abs(local[:, 0]).max()) / aspect)
         height = 2.0 * extent * margin or 2.0
-    return Camera(view, orthographic(height, aspect, near, far))
+    return Camera(view, orthographic(height, aspect, near, far), placed)
 
 
 def _file_camera(index: int, mesh: meshes.Mesh, aspect: float, warnings: list[str]) -> Camera:
@@ -186,11 +201,12 @@ def frame_cameras(document: doc.Scene, mesh: meshes.Mesh) -> list[Camera] | None
     out = []
     for i in range(t.frames):
         back = _toward_eye(t.azimuth + 360.0 * i / t.frames, t.elevation)
-        view = look_at(center + dist * back, center, np.array([0.0, 1.0, 0.0]))
+        up = np.array([0.0, 1.0, 0.0])
+        view = look_at(center + dist * back, center, up)
         if lens.projection == "perspective":
             proj = perspective(lens.fov_y, aspect, near, far)
         else:
             height = lens.ortho_height if "ortho_height" in lens.model_fields_set else 2.2 * radius
             proj = orthographic(height, aspect, near, far)
-        out.append(Camera(view, proj))
+        out.append(Camera(view, proj, _placed(center + dist * back, center, up)))
     return out

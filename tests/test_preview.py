@@ -444,3 +444,118 @@ def test_a_repeat_is_answered_from_the_pages_copy(page: Any) -> None:
     assert (final_pixels(page) == first).all()
     assert page.locator("#timings .bar").count() == 5
     assert "not modified" in page.inner_text("#timings")
+
+
+# ------------------------------------------------------------------ issue 17: items 7-10
+
+
+def test_orbiting_an_uploaded_model_keeps_the_services_framing(page: Any, assets: Path) -> None:
+    seq = page.evaluate("Number(document.body.dataset.rendered)")
+    page.set_input_files("input[type=file]", str(assets / "Duck.glb"))
+    seq = wait_rendered(page, seq)
+    framed = page.evaluate("window.toonlit.state.lastCamera")
+    assert framed and framed["eye"] and framed["target"]
+    before = final_pixels(page)
+    cover = np.any(before != before[0, 0], axis=2).mean()
+    box = page.locator("#final").bounding_box()
+    page.mouse.move(box["x"] + 200, box["y"] + 200)
+    page.mouse.down()
+    page.mouse.move(box["x"] + 203, box["y"] + 200)
+    page.mouse.up()
+    wait_rendered(page, seq)
+    cam = page.evaluate("window.toonlit.state.scene.camera")
+    target, eye = np.array(framed["target"]), np.array(framed["eye"])
+    assert np.allclose(cam["target"], target)  # around the model's centre, not the origin
+    dist = np.linalg.norm(np.array(cam["eye"]) - target)
+    assert abs(dist - np.linalg.norm(eye - target)) < 1e-3 * dist  # at the framed distance
+    after = final_pixels(page)
+    assert abs(np.any(after != after[0, 0], axis=2).mean() - cover) < 0.3 * cover  # still framed
+
+
+def test_a_refused_pasted_field_is_dropped_on_the_next_edit(page: Any) -> None:
+    scene = page.evaluate("window.toonlit.state.scene")
+    scene["lights"][0] = {
+        "kind": "spot",
+        "position": [1, 2, 3],
+        "direction": [-1, -2, -3],
+        "spot": {"cutoff": 120, "fn": "cos"},
+    }
+    seq = page.evaluate("Number(document.body.dataset.rendered)")
+    page.locator("details", has_text="Scene JSON").locator("summary").click()
+    page.fill("#scene-json", json.dumps(scene))
+    page.click("#apply-json")
+    page.wait_for_function(
+        "document.getElementById('status').textContent.startsWith('422')", timeout=60_000
+    )
+    # an edit elsewhere: the refused cutoff goes, the render succeeds
+    picker = page.get_by_label("Background colour")
+    page.locator("details", has_text="Image, accuracy and rate").locator("summary").click()
+    picker.evaluate(
+        "(e) => { e.value = '#102030'; e.dispatchEvent(new Event('input', {bubbles: true})); }"
+    )
+    wait_rendered(page, seq)
+    assert page.evaluate("window.toonlit.state.scene.lights[0].spot.cutoff") is None
+    assert "lights.0.spot.cutoff" in page.inner_text("#errors")  # said, as a notice
+    assert final_pixels(page)[0, 0].tolist() == [16, 32, 48, 255]
+
+
+def test_an_added_light_joins_the_lit_channels_and_the_hint_says_what_drives_the_ramp(
+    page: Any,
+) -> None:
+    hint = page.locator("#lights-panel .ramp-hint").inner_text()
+    assert "COLOR1's red" in hint and "light 0" in hint
+    before = final_pixels(page)
+    seq = page.evaluate("Number(document.body.dataset.rendered)")
+    page.get_by_role("button", name="Add light").click()
+    wait_rendered(page, seq)
+    channels = page.evaluate("window.toonlit.state.scene.channels")
+    assert 2 in channels["color1"]["lights"] and 2 in channels["alpha0"]["lights"]
+    assert "lights 0, 2" in page.locator("#lights-panel .ramp-hint").inner_text()
+    assert np.any(final_pixels(page) != before, axis=2).mean() > 0.01  # it visibly lights
+
+
+def test_mesh_image_textures_and_gltf_uploads(page: Any, assets: Path, tmp_path: Path) -> None:
+    from tests.gltf_builder import TRI, Builder
+
+    assert page.locator("#add-mesh-image").is_disabled()  # a builtin has no images
+    seq = page.evaluate("Number(document.body.dataset.rendered)")
+    page.set_input_files("input[type=file]", str(assets / "Duck.glb"))
+    seq = wait_rendered(page, seq)
+    page.click("#add-mesh-image")
+    seq = wait_rendered(page, seq)
+    scene = page.evaluate("window.toonlit.state.scene")
+    assert scene["textures"][-1]["mesh_image"] == 0
+    assert any(tg["source"] == "uv0" for tg in scene["texgens"])
+    assert page.locator("#textures-panel").get_by_label("Mesh image").count() == 1
+    assert "rendered" in page.inner_text("#status")
+    # a .gltf with its buffers as data: URIs travels inside the scene (a fresh page: the
+    # triangle has no image for the Duck's texture)
+    page.reload()
+    seq = wait_rendered(page, 0)
+    b = Builder()
+    b.mesh([{"attributes": {"POSITION": b.accessor(TRI)}}])
+    path = tmp_path / "tri.gltf"
+    path.write_text(json.dumps(b.gltf()))
+    page.set_input_files("input[type=file]", str(path))
+    wait_rendered(page, seq)
+    assert page.evaluate("window.toonlit.state.scene.mesh.gltf.asset.version") == "2.0"
+    assert page.evaluate("window.toonlit.state.lastVertices.count") == 3
+
+
+@pytest.mark.parametrize("width", [360, 800, 1400])
+def test_the_layout_fits_from_a_phone_up(browser: Any, live_server: str, width: int) -> None:
+    pg = browser.new_page(viewport={"width": width, "height": 900}, bypass_csp=True)
+    pg.goto(live_server + "/")
+    wait_rendered(pg, 0)
+    overflow = pg.evaluate("document.documentElement.scrollWidth - window.innerWidth")
+    assert overflow <= 0, overflow
+    outside = pg.evaluate(
+        """() => [...document.querySelectorAll('input, select, button, img, canvas')]
+            .filter(e => e.offsetParent !== null)
+            .filter(e => { const r = e.getBoundingClientRect(); return r.right > window.innerWidth + 1 || r.left < -1; })
+            .map(e => e.outerHTML.slice(0, 60))"""
+    )
+    assert outside == []
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    pg.screenshot(path=str(ARTIFACTS / f"preview-{width}.png"), full_page=True)
+    pg.close()

@@ -111,8 +111,19 @@ def answer_bytes(result: RenderResult, document: doc.Scene, answer: str) -> byte
         "shader_key": result.shader_key,
         "timings_ms": result.timings_ms,
         "warnings": list(result.scene.warnings),
+        "camera": camera_used(result.scene),
     }
     return json_bytes(body)
+
+
+def camera_used(scene: Any) -> dict[str, Any]:
+    """The camera the render used: its view and projection matrices and, where it was placed
+    (given or automatic), eye, target and up; a client orbits around these."""
+    cam = scene.camera
+    out: dict[str, Any] = {"view": cam.view.tolist(), "projection": cam.projection.tolist()}
+    if cam.placed is not None:
+        out.update(zip(("eye", "target", "up"), (list(v) for v in cam.placed), strict=True))
+    return out
 
 
 # ------------------------------------------------------------------------------ middleware

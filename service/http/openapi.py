@@ -97,6 +97,21 @@ RENDER_ANSWER_SCHEMA: dict[str, Any] = {
         "shader_key": {"type": "string"},
         "timings_ms": {"type": "object", "additionalProperties": {"type": "number"}},
         "warnings": {"type": "array", "items": {"type": "string"}},
+        "camera": {
+            "type": "object",
+            "description": "the camera the render used: view and projection (row-major 4x4) "
+            "and, for a placed or automatic camera, eye, target and up",
+            "properties": {
+                "view": {"type": "array", "items": {"type": "array", "items": {"type": "number"}}},
+                "projection": {
+                    "type": "array",
+                    "items": {"type": "array", "items": {"type": "number"}},
+                },
+                "eye": {"type": "array", "items": {"type": "number"}},
+                "target": {"type": "array", "items": {"type": "number"}},
+                "up": {"type": "array", "items": {"type": "number"}},
+            },
+        },
         "frames": {
             "type": "array",
             "description": "views or turntable: each frame's images, dump, view and projection",

@@ -41,6 +41,9 @@ const state = {
   presets: {}, // each stage preset's ops, from GET /v1/stage-presets
   turntable: { frames: 8, elevation: 20, timer: null, frameCount: 0 },
   answers: new Map(), // request -> {etag, answer}: the page's copies, oldest first
+  refused: [], // after a 422: [{path, value}] of the fields the service refused
+  droppedNotice: null,
+  framed: false, // the camera is the service's framing (no eye in the scene)
 };
 
 // ------------------------------------------------------------------------------- paths
@@ -175,8 +178,8 @@ function buildMesh() {
   } } }, ...options.map((o) => el("option", { value: o, text: o, selected: o === kind })));
   panel.append(row("Mesh", sel, ["mesh"]));
   if (mesh.builtin && !state.meshFile) panel.append(row("Detail", numberInput(["mesh", "detail"], 3, { int: true, step: 1 }), ["mesh", "detail"]));
-  const file = el("input", { type: "file", accept: ".glb,model/gltf-binary", on: { change: uploadGlb } });
-  panel.append(row("Upload .glb", file, ["mesh", "glb"]));
+  const file = el("input", { type: "file", accept: ".glb,.gltf,model/gltf-binary,model/gltf+json", on: { change: uploadGlb } });
+  panel.append(row("Upload .glb or .gltf", file, ["mesh", "glb"]));
   const cam = state.scene.camera || {};
   panel.append(row("Projection", selectInput(["camera", "projection"], ["perspective", "orthographic"], cam.projection || "perspective"), ["camera", "projection"]));
   panel.append(row("Field of view (°)", numberInput(["camera", "fov_y"], 45), ["camera", "fov_y"]));
@@ -189,13 +192,27 @@ function buildMesh() {
 function uploadGlb(e) {
   const f = e.target.files[0];
   if (!f) return;
+  if (f.name.toLowerCase().endsWith(".gltf")) {
+    // glTF JSON (its buffers and images as data: URIs) travels inside the scene
+    f.text().then((text) => {
+      let gltf;
+      try { gltf = JSON.parse(text); } catch (err) { setStatus(`${f.name} is not JSON: ${err.message}`); return; }
+      state.meshFile = state.meshBase64 = null;
+      state.scene.mesh = { gltf };
+      delete state.scene.camera;
+      state.framed = true;
+      setStatus(`loaded ${f.name} (${f.size} bytes)`);
+      changed(true);
+    });
+    return;
+  }
   const reader = new FileReader();
   reader.onload = () => {
     state.meshFile = f;
     state.meshBase64 = reader.result.split(",", 2)[1];
     delete state.scene.mesh; // the multipart mesh part carries it
     delete state.scene.camera; // let the service frame the new model
-    state.orbit.target = [0, 0, 0];
+    state.framed = true; // orbit around the camera the answer reports
     setStatus(`loaded ${f.name} (${f.size} bytes)`);
     changed(true);
   };
@@ -240,7 +257,17 @@ function buildLights() {
     fs.append(button(`Remove light ${i}`, () => { removeLight(i); }));
     panel.append(fs);
   });
-  panel.append(button("Add light", () => { lights.push(defaultLight()); changed(true); }, { disabled: lights.length >= 8 }));
+  panel.append(button("Add light", () => {
+    lights.push(defaultLight());
+    // the lit channels with a mask take the new light too: otherwise it lights nothing
+    const added = lights.length - 1;
+    for (const name of CHANNELS) {
+      const ch = state.scene.channels?.[name];
+      if (ch && ch.lighting && Array.isArray(ch.lights) && !ch.lights.includes(added)) ch.lights.push(added);
+    }
+    changed(true);
+  }, { disabled: lights.length >= 8 }));
+  panel.append(rampHint());
   panel.append(el("span", { class: "error", "data-error-for": "lights" }));
 }
 
@@ -322,7 +349,35 @@ function buildTextures() {
     if (!state.scene.texgens.length) state.scene.texgens.push({ source: "color0" });
     changed(true);
   }, { disabled: state.scene.textures.length >= 8 }));
+  // a glTF model's own image (its index in the file), sampled through its first uv set
+  panel.append(button("Add mesh image", () => {
+    state.scene.textures.push({ mesh_image: 0, filter: "linear", wrap: "repeat" });
+    if (!state.scene.texgens.some((tg) => tg.source === "uv0")) state.scene.texgens.push({ source: "uv0" });
+    changed(true);
+  }, { id: "add-mesh-image", disabled: state.scene.textures.length >= 8 || !meshIsGltf() }));
+  panel.append(rampHint());
   panel.append(el("span", { class: "error", "data-error-for": "textures" }));
+}
+
+function meshIsGltf() {
+  const mesh = state.scene.mesh || {};
+  return !!(state.meshFile || mesh.glb || mesh.gltf || mesh.file);
+}
+
+/** One line on what drives each colour texgen's ramp coordinate (semantics.md section 6:
+ * s = R/255 and t = G/255 of the pair's lit COLOR), and which lights reach it. */
+function rampHint() {
+  const parts = (state.scene.texgens || []).map((tg, k) => {
+    const src = tg.source || "color0";
+    if (!src.startsWith("color")) return null;
+    const channel = src; // COLOR0 or COLOR1
+    const ch = (state.scene.channels || {})[channel] || {};
+    if (ch.lighting === false) return `texgen ${k}: ${channel.toUpperCase()} is unlit, so its material's red and green alone pick the texel`;
+    const lights = Array.isArray(ch.lights) ? ch.lights : (state.scene.lights || []).map((_, i) => i);
+    const which = lights.length ? `light${lights.length > 1 ? "s" : ""} ${lights.join(", ")}` : "no light";
+    return `texgen ${k}: s is ${channel.toUpperCase()}'s red, t its green, lit by ${which}: a light's red moves the bands, its blue does not`;
+  }).filter(Boolean);
+  return el("p", { class: "hint ramp-hint", text: parts.length ? parts.join("; ") + "." : "" });
 }
 
 function textureEditor(tex, t) {
@@ -488,16 +543,21 @@ function buildControls() {
 function orbitFromScene() {
   const cam = state.scene.camera;
   if (!cam || !cam.eye) { state.orbit = { az: 0, el: 0, dist: 3, target: [0, 0, 0] }; return; }
-  const t = cam.target || [0, 0, 0];
-  const d = [cam.eye[0] - t[0], cam.eye[1] - t[1], cam.eye[2] - t[2]];
+  orbitFrom(cam.eye, cam.target || [0, 0, 0]);
+}
+
+function orbitFrom(eye, target) {
+  const t = target || [0, 0, 0];
+  const d = [eye[0] - t[0], eye[1] - t[1], eye[2] - t[2]];
   const dist = Math.hypot(...d) || 3;
-  state.orbit = { az: Math.atan2(d[0], d[2]), el: Math.asin(Math.max(-1, Math.min(1, d[1] / dist))), dist, target: t };
+  state.orbit = { az: Math.atan2(d[0], d[2]), el: Math.asin(Math.max(-1, Math.min(1, d[1] / dist))), dist, target: [...t] };
 }
 
 function applyOrbit() {
   const o = state.orbit;
   o.el = Math.max(-1.45, Math.min(1.45, o.el));
   const t = getAt(state.scene, ["camera", "target"]) || o.target;
+  state.framed = false;
   const eye = [t[0] + o.dist * Math.cos(o.el) * Math.sin(o.az), t[1] + o.dist * Math.sin(o.el), t[2] + o.dist * Math.cos(o.el) * Math.cos(o.az)];
   state.scene.camera = { ...(state.scene.camera || {}), eye: eye.map((x) => Math.round(x * 1e4) / 1e4), target: t, up: [0, 1, 0] };
   schedule();
@@ -529,8 +589,28 @@ function installOrbit() {
 function setStatus(text) { document.getElementById("status").textContent = text; }
 
 function schedule() {
+  dropRefused();
   clearTimeout(state.timer);
   state.timer = setTimeout(render, DEBOUNCE_MS);
+}
+
+/** After a 422, the user's next edit drops every refused field that still holds the value the
+ * service refused (an edit of that field itself keeps the new value), so that one bad pasted
+ * field does not fail every later render. */
+function dropRefused() {
+  const refused = state.refused || [];
+  state.refused = [];
+  const dropped = [];
+  for (const { path, value } of refused) {
+    if (path.length && JSON.stringify(getAt(state.scene, path)) === value) {
+      deleteAt(state.scene, path);
+      dropped.push(path.join("."));
+    }
+  }
+  if (dropped.length) {
+    buildControls();
+    state.droppedNotice = `Dropped what the service refused: ${dropped.join(", ")}`;
+  }
 }
 
 function requestScene() {
@@ -649,10 +729,28 @@ async function render() {
     }
     const timing = resp.headers.get("Server-Timing");
     if (seq !== state.seq) return;
-    if (!got.ok) { showProblem(answer); setStatus(`${got.status} ${answer.title}`); return; }
+    if (!got.ok) {
+      showProblem(answer);
+      setStatus(`${got.status} ${answer.title}`);
+      if (got.status === 422) {
+        state.refused = (answer.errors || []).filter((e) => Array.isArray(e.loc) && e.loc.length)
+          .map((e) => ({ path: e.loc, value: JSON.stringify(getAt(state.scene, e.loc)) }))
+          .filter((e) => e.value !== undefined);
+      }
+      return;
+    }
     clearErrors();
+    if (state.droppedNotice) {
+      document.getElementById("errors").append(el("p", { class: "notice", text: state.droppedNotice }));
+      state.droppedNotice = null;
+    }
     if (notice) document.getElementById("errors").append(el("p", { class: "notice", text: notice }));
     showImages(answer.images);
+    state.lastCamera = answer.camera || null;
+    if (answer.camera && answer.camera.eye && !(state.scene.camera && state.scene.camera.eye)) {
+      // the service framed the model: orbit and zoom around the camera it used
+      orbitFrom(answer.camera.eye, answer.camera.target);
+    }
     state.lastVertices = answer.vertices;
     drawHistogram(answer.vertices);
     document.getElementById("shader-key").textContent = JSON.stringify(JSON.parse(answer.shader_key), null, 1);
