@@ -214,6 +214,8 @@ def render(repeat: int) -> dict[str, Any]:
         "runs": repeat,
         "pixel_rate": _pixel_rate_tiers(renderer, max(5, repeat // 4)),
         "vertex_heavy": _vertex_heavy(renderer, max(3, repeat // 8)),
+        "large_frame": _large_frame(max(3, repeat // 8)),
+        "goal_large_frame_ms": 30.0,
         "goal_vertex_heavy_ratio": 1.4,
         "goal_reference_pixel_ratio": 2.5,
         **gl_info(renderer),
@@ -221,6 +223,33 @@ def render(repeat: int) -> dict[str, Any]:
     }
     renderer.release()
     return report
+
+
+def _large_frame(repeat: int) -> dict[str, Any]:
+    """The standard scene at 4096x4096 (final image only), rendered again and again: the
+    targets' making (or finding) and the readback, medians of the renders after the first, with
+    the default frame budget and with one that holds the frame (TOONLIT_FRAME_CACHE_BYTES)."""
+    import gc
+
+    from renderer.gl import GLRenderer
+
+    doc = {**standard_scene_doc(), "image": {"width": 4096, "height": 4096}}
+    doc["outputs"] = {"images": ["final"], "vertices": False}
+    scene = to_render_scene(parse_scene(doc))
+    rows = {}
+    for name, budget in (("default budget", None), ("256 MiB budget", 256 << 20)):
+        renderer = GLRenderer(frame_budget=budget)
+        spent = []
+        for k in range(repeat + 1):
+            frame = renderer.render(scene)
+            t = frame.timings_ms
+            if k:
+                spent.append(t["targets"] + t["readback"])
+            del frame
+            gc.collect()  # the frame's images released, as after an answer
+        renderer.release()
+        rows[name] = statistics.median(spent)
+    return rows
 
 
 def _vertex_heavy(renderer: Any, repeat: int) -> dict[str, Any]:
@@ -705,6 +734,9 @@ def format_report(r: dict[str, Any]) -> str:
                 f"{r['goal_vertex_heavy_ratio']}x)"
                 for v in r["vertex_heavy"]["rows"]
             )
+            + "\n  4096x4096, a render after the first, targets + readback: "
+            + ", ".join(f"{k} {v:.1f} ms" for k, v in r["large_frame"].items())
+            + f" (goal <= {r['goal_large_frame_ms']:.0f} ms)"
         )
     if r["benchmark"] == "specialise":
         lines = [f"toonlit bench specialise ({_where(r)})"]

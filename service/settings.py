@@ -102,6 +102,19 @@ class Settings(BaseModel):
         description="recent render answers kept in memory by entity tag, bytes; 0: none kept "
         "(ETag and If-None-Match still work)",
     )
+    gl_workers: int = Field(
+        1,
+        ge=1,
+        le=16,
+        description="GL worker threads, each with its own GL context, taking renders from one "
+        "queue (see README, Sizing)",
+    )
+    frame_cache_bytes: int = Field(
+        32 * 1024 * 1024,
+        ge=0,
+        description="render targets and readback buffers each GL worker keeps between renders, "
+        "bytes: a 4096x4096 final image needs 192 MiB to allocate nothing the second time",
+    )
     png: Literal["fast", "small"] = Field(
         "fast",
         description="PNG answers: fast (ISA-L deflate, about 3x OpenImageIO's speed, similar "

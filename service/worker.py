@@ -1,7 +1,8 @@
-"""The render worker: one thread that owns the GL context; requests queue to it.
+"""The render worker: GL threads (TOONLIT_GL_WORKERS, default 1), each owning its own GL
+context; requests queue to them from one queue.
 
 A GL context is current in one thread only (research/peers.md finding 5), so every render runs
-here, never in Starlette's shared threadpool. The queue is bounded (a full queue answers 503), a
+in one of these threads, never in Starlette's shared threadpool. The queue is bounded (a full queue answers 503), a
 job that outlives the render timeout is abandoned by its request (503) while the worker carries
 on, and a context that fails is released and recreated before the job is tried once more.
 """
@@ -44,30 +45,52 @@ class Job:
 
 
 class RenderWorker:
-    def __init__(self, queue_size: int, *, ubershader: bool = False) -> None:
+    def __init__(
+        self,
+        queue_size: int,
+        *,
+        ubershader: bool = False,
+        workers: int = 1,
+        frame_budget: int | None = None,
+    ) -> None:
+        if workers < 1:
+            raise ValueError(f"need at least one GL worker, got {workers}")
         self.queue: queue.Queue[Job | None] = queue.Queue(maxsize=queue_size)
         self.ubershader = ubershader
-        self.renderer: GLRenderer | None = None
+        self.frame_budget = frame_budget
+        self.renderers: list[GLRenderer | None] = [None] * workers
         self.gl_renderer = ""  # the GL renderer's name, once a context exists (cache identity)
         self.ready = threading.Event()
         self.error: str | None = None
         self.contexts_created = 0
         self.jobs_done = 0
-        self._thread = threading.Thread(target=self._run, name="toonlit-gl", daemon=True)
+        self._count = threading.Lock()
+        self._threads = [
+            threading.Thread(target=self._run, args=(k,), name=f"toonlit-gl-{k}", daemon=True)
+            for k in range(workers)
+        ]
+
+    @property
+    def renderer(self) -> GLRenderer | None:
+        """The first GL thread's renderer (the only one with TOONLIT_GL_WORKERS=1)."""
+        return self.renderers[0]
 
     # ---------------------------------------------------------------------- request side
 
     def start(self) -> None:
-        self._thread.start()
+        for t in self._threads:
+            t.start()
 
     def stop(self, timeout: float = 10.0) -> None:
-        if self._thread.is_alive():
+        alive = [t for t in self._threads if t.is_alive()]
+        for _ in alive:
             with contextlib.suppress(queue.Full):
                 self.queue.put(None, timeout=timeout)
-            self._thread.join(timeout)
+        for t in alive:
+            t.join(timeout)
 
     def submit(self, fn: Callable[[GLRenderer], T]) -> Job:
-        if not self._thread.is_alive():
+        if not any(t.is_alive() for t in self._threads):
             raise WorkerStopped("the render worker is not running")
         job = Job(fn, Future())
         try:
@@ -82,13 +105,16 @@ class RenderWorker:
 
     # ----------------------------------------------------------------------- worker side
 
-    def _context(self) -> GLRenderer:
-        if self.renderer is None:
-            self.renderer = GLRenderer(ubershader=self.ubershader)
-            self.gl_renderer = self.renderer.renderer
-            self.contexts_created += 1
-            self._test_frame(self.renderer)
-        return self.renderer
+    def _context(self, k: int) -> GLRenderer:
+        renderer = self.renderers[k]
+        if renderer is None:
+            renderer = GLRenderer(ubershader=self.ubershader, frame_budget=self.frame_budget)
+            self.renderers[k] = renderer
+            self.gl_renderer = renderer.renderer
+            with self._count:
+                self.contexts_created += 1
+            self._test_frame(renderer)
+        return renderer
 
     @staticmethod
     def _test_frame(renderer: GLRenderer) -> None:
@@ -97,17 +123,17 @@ class RenderWorker:
 
         probe_frame(renderer)
 
-    def _drop_context(self) -> None:
-        renderer, self.renderer = self.renderer, None
+    def _drop_context(self, k: int) -> None:
+        renderer, self.renderers[k] = self.renderers[k], None
         if renderer is not None:
             try:
                 renderer.release()
             except Exception:  # a dead context may fail to release; it is dropped anyway
                 log.warning("releasing a failed GL context raised", exc_info=True)
 
-    def _run(self) -> None:
+    def _run(self, k: int) -> None:
         try:
-            self._context()
+            self._context(k)
             self.ready.set()
         except (GLUnavailable, EnvError) as e:
             self.error = str(e)
@@ -119,7 +145,7 @@ class RenderWorker:
             if job.abandoned or not job.future.set_running_or_notify_cancel():
                 continue
             try:
-                result = self._attempt(job)
+                result = self._attempt(k, job)
             except BaseException as e:
                 job.future.set_exception(e)
             else:
@@ -129,13 +155,14 @@ class RenderWorker:
                 # 448 MiB), which stayed resident until another request came.
                 del result
             del job
-            self.jobs_done += 1
-        self._drop_context()
+            with self._count:
+                self.jobs_done += 1
+        self._drop_context(k)
 
-    def _attempt(self, job: Job) -> Any:
+    def _attempt(self, k: int, job: Job) -> Any:
         for attempt in (1, 2):
             try:
-                renderer = self._context()
+                renderer = self._context(k)
                 self.ready.set()
                 self.error = None
                 return job.fn(renderer)
@@ -149,5 +176,5 @@ class RenderWorker:
                     "render failed (%s: %s); recreating the GL context", type(e).__name__, e
                 )
                 self.ready.clear()
-                self._drop_context()
+                self._drop_context(k)
         raise AssertionError("unreachable")

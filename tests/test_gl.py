@@ -618,3 +618,50 @@ def test_hardware_images_equal_the_reference_images_on_random_scenes(
                 assert (diff.max(axis=2) > 0).mean() <= 0.01, (rate, name)
             else:
                 assert diff.max() <= 1, (rate, name)  # the issue's bound (ad hoc: 0 at vertex rate)
+
+
+def test_a_frame_budget_reuses_targets_and_readbacks_and_frees_beyond_it(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """With a budget that holds the frame, the second render of a size allocates no target
+    and no readback buffer and gives the same bytes; an image still held keeps its buffer from
+    being reused; a frame over the budget is freed with its render."""
+    import gc
+    import weakref
+
+    renderer = GLRenderer(frame_budget=8 << 20)
+    scene = build(SCENES["example_textured_duck"], image={"width": 256, "height": 192})
+    made: list[Any] = []
+    for factory in ("renderbuffer", "depth_renderbuffer", "framebuffer"):
+        original = getattr(renderer.ctx, factory)
+
+        def record(*args: Any, _original: Any = original, **kwargs: Any) -> Any:
+            obj = _original(*args, **kwargs)
+            made.append(obj)
+            return obj
+
+        monkeypatch.setattr(renderer.ctx, factory, record)
+    first = renderer.render(scene, images=("final",), capture=False).images["final"]
+    first_bytes = first.tobytes()
+    base = id(first.base)  # an id, not a reference: a reference would hold the buffer
+    del first
+    gc.collect()
+    made.clear()
+    second = renderer.render(scene, images=("final",), capture=False).images["final"]
+    assert made == []  # no target made again
+    assert id(second.base) == base  # the same readback buffer (kept, so its id is its own)
+    assert second.tobytes() == first_bytes
+    held = renderer.render(scene, images=("final",), capture=False).images["final"]
+    assert held.base is not second.base  # `second` still views its buffer: not overwritten
+    assert second.tobytes() == first_bytes
+    # over the budget: per-render targets and buffers, gone with their render
+    renderer.frame_budget = 1000
+    renderer._targets.clear()
+    renderer._readbacks.clear()
+    big = renderer.render(scene, images=("final",), capture=False).images["final"]
+    assert big.tobytes() == first_bytes and not renderer._readbacks and not renderer._targets
+    ref = weakref.ref(big.base)
+    del big
+    gc.collect()
+    assert ref() is None
+    renderer.release()

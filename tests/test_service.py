@@ -941,3 +941,35 @@ def test_a_malformed_multipart_body_is_a_400_without_log_noise(
     assert r.status_code == 400 and r.headers["content-type"] == "application/problem+json"
     assert "cannot be parsed" in r.json()["detail"] and "boundary" in r.json()["detail"]
     assert [rec.getMessage() for rec in caplog.records if "multipart" in rec.name] == []
+
+
+def test_two_gl_workers_answer_what_one_does() -> None:
+    docs = [
+        {"mesh": {"builtin": b, "detail": 2}, "image": {"width": 40 + k, "height": 32}}
+        for k, b in enumerate(["knot", "torus", "sphere", "cube", "knot", "torus"])
+    ]
+    answers = {}
+    for workers in (1, 2):
+        settings = Settings(gl_workers=workers, answer_cache_bytes=0)
+        with TestClient(create_app(settings)) as c:
+            import concurrent.futures
+
+            with concurrent.futures.ThreadPoolExecutor(4) as pool:
+                got = list(pool.map(lambda d: c.post("/v1/render", json=d).content, docs))
+            worker = c.app.state.worker  # type: ignore[attr-defined]
+            assert sum(r is not None for r in worker.renderers) == workers
+            answers[workers] = got
+    assert answers[1] == answers[2]
+
+
+def test_worker_and_budget_settings_are_checked_at_start() -> None:
+    for name, value in (
+        ("TOONLIT_GL_WORKERS", "0"),
+        ("TOONLIT_GL_WORKERS", "17"),
+        ("TOONLIT_GL_WORKERS", "two"),
+        ("TOONLIT_FRAME_CACHE_BYTES", "-1"),
+    ):
+        with pytest.raises((ValueError, SystemExit)) as e:
+            Settings.from_env({name: value})
+        assert name in str(e.value), (name, value)
+    assert Settings.from_env({"TOONLIT_GL_WORKERS": "3"}).gl_workers == 3

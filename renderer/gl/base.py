@@ -141,6 +141,7 @@ class RendererBase(Targets):
         w, h = scene.image.width, scene.image.height
         bg = tuple(c / 255.0 for c in scene.image.background)
         samples = min(samples, self.ctx.max_samples)  # llvmpipe offers 4
+        t_targets = time.perf_counter()
         fbo = self._begin_pass(scene, n_images, "f1", bg, owned, samples)
         t0 = time.perf_counter()
         if render is None:
@@ -157,12 +158,17 @@ class RendererBase(Targets):
         t1 = time.perf_counter()
         out = []
         for k in range(n_images):
-            raw = fbo.read(viewport=(0, 0, w, h), components=4, attachment=k, dtype="f1")
+            buf = self._readback_buffer(w * h * 4)
+            fbo.read_into(buf, viewport=(0, 0, w, h), components=4, attachment=k, dtype="f1")
             # GL rows run bottom-up: a reversed, read-only view, so that the GL thread copies
-            # nothing; encode_png packs it off that thread, where it also costs less than
-            # OpenImageIO's own handling of the view
-            out.append(np.frombuffer(raw, dtype=np.uint8).reshape(h, w, 4)[::-1])
+            # nothing; the encoder packs it off that thread. The buffer is reused once no
+            # image views it any more (Targets._readback_buffer)
+            view = buf.reshape(h, w, 4)[::-1]
+            view.flags.writeable = False
+            out.append(view)
         if timings is not None:
+            # making (or finding) and clearing the targets: not a Server-Timing stage
+            timings["targets"] = timings.get("targets", 0.0) + (t0 - t_targets) * 1e3
             timings["raster"] = timings.get("raster", 0.0) + (t1 - t0) * 1e3
             timings["readback"] = timings.get("readback", 0.0) + (time.perf_counter() - t1) * 1e3
         return out

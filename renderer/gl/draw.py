@@ -27,8 +27,14 @@ class GLRenderer(ReferencePass):
     """Owns one GL context and its program cache. Not thread-safe: use it from one thread.
     Its passes live in lit_pass and reference_pass, its targets in targets."""
 
-    def __init__(self, ctx: Any | None = None, *, ubershader: bool = False) -> None:
+    def __init__(
+        self, ctx: Any | None = None, *, ubershader: bool = False, frame_budget: int | None = None
+    ) -> None:
+        """`frame_budget`: bytes of render targets and readback buffers kept between renders
+        (None: renderer.gl.targets.TARGET_CACHE_BYTES)."""
         self.ctx = ctx if ctx is not None else create_context()
+        self.frame_budget = frame_budget
+        self._readbacks = OrderedDict()
         self.cache = ProgramCache(self.ctx)
         self.ubershader = ubershader
         self.renderer = renderer_name(self.ctx)
@@ -52,6 +58,7 @@ class GLRenderer(ReferencePass):
         self.cache.clear()
         self._gbuffer = {}
         self._targets.clear()
+        self._readbacks.clear()
         self._outline_progs = {}
         self._trivial_prog = self._tf_fbo = self._tf_target = None
         self.ctx.gc()

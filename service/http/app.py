@@ -42,7 +42,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        worker = RenderWorker(settings.queue_size, ubershader=settings.ubershader)
+        worker = RenderWorker(
+            settings.queue_size,
+            ubershader=settings.ubershader,
+            workers=settings.gl_workers,
+            frame_budget=settings.frame_cache_bytes,
+        )
         app.state.worker = worker
         # Decoding and encoding beside the GL thread: one thread a core overlaps the draws,
         # and fewer threads keep fewer malloc arenas resident; but at least four, so that two
