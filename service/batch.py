@@ -382,7 +382,7 @@ def run(
     source: Path,
     out: Path,
     *,
-    jobs: int = 1,
+    jobs: int | None = 1,
     shard: tuple[int, int] = (0, 1),
     root: Path | None = None,
     stream: TextIO = sys.stderr,
@@ -405,6 +405,8 @@ def run(
         else:
             todo.append(t)
     progress = Progress(len(tasks), len(tasks) - len(todo), stream)
+    if jobs is None:
+        jobs = default_jobs(len(todo))
     try:
         for record in _render_all(todo, out, jobs):
             records[record["id"]] = record
@@ -423,6 +425,7 @@ def run(
         "rendered": progress.done,
         "skipped": progress.skipped,
         "failed": progress.failed,
+        "jobs": jobs,
     }
 
 
@@ -441,18 +444,42 @@ def _render_all(tasks: list[Task], out: Path, jobs: int) -> Iterator[dict[str, A
         return
     # spawn, not fork: a GL context does not survive fork, and each process makes its own
     ctx = multiprocessing.get_context("spawn")
-    with ctx.Pool(processes=jobs, initializer=_worker_start, initargs=(os.getpid(),)) as pool:
+    start = (os.getpid(), jobs)
+    with ctx.Pool(processes=jobs, initializer=_worker_start, initargs=start) as pool:
         yield from pool.imap_unordered(_render_star, [(t, str(out)) for t in tasks])
 
 
-def _worker_start(parent: int) -> None:
+def default_jobs(scenes: int, cpus: int | None = None) -> int:
+    """--jobs when it is not given. Measured on 2 cores (llvmpipe, rasteriser threads split):
+    40 standard scenes took 2.4-2.8 s in one process and 3.2-3.5 s in two (a spawned worker's
+    start-up, 1-3 s, is not paid back), 16 heavy ones (1024x1024, reference, pixel rate) about
+    the same either way. So: one job up to 2 cores; above, a job for every 2 cores (each with 2
+    rasteriser threads) but no more than one for every 8 scenes to render, so that a worker's
+    start-up is shared by enough renders. Not measured on more cores here: the README says so."""
+    cores = cpus or os.cpu_count() or 1
+    if cores <= 2:
+        return 1
+    return max(1, min(cores // 2, scenes // 8))
+
+
+def rasteriser_threads(jobs: int, cpus: int | None = None) -> int:
+    """llvmpipe's rasteriser threads for each of `jobs` workers: the machine's cores split
+    between them (each llvmpipe starts one thread a core, so two workers' threads fought over
+    2 cores: 25-43% slower than one job)."""
+    return max(1, (cpus or os.cpu_count() or 1) // max(1, jobs))
+
+
+def _worker_start(parent: int, jobs: int = 1) -> None:
     """A worker ends with the run: killed by the kernel the moment its parent dies (Linux's
     PR_SET_PDEATHSIG), and, where that is not offered, by a watchdog that sees the parent
     gone within half a second. A worker that outlived a SIGKILLed run went on writing
-    records for seconds."""
+    records for seconds. Its llvmpipe gets its share of the cores, unless LP_NUM_THREADS is
+    set (read when the GL context is made, after this)."""
     import ctypes
     import signal
     import threading
+
+    os.environ.setdefault("LP_NUM_THREADS", str(rasteriser_threads(jobs)))
 
     try:
         libc = ctypes.CDLL(None, use_errno=True)

@@ -90,6 +90,9 @@ def cmd_batch(args: argparse.Namespace) -> int:
         s = manifest["summary"]
         print(f"merged {s['scenes']} scenes: {s['done']} done, {s['failed']} failed")
         return 1 if s["failed"] else 0
+    if args.jobs is not None and args.jobs < 1:
+        print(f"toonlit batch: --jobs {args.jobs}: give 1 or more", file=sys.stderr)
+        return 2
     if not args.source or not args.out:
         print("toonlit batch: give SOURCE and --out DIR (or --merge DIR)", file=sys.stderr)
         return 2
@@ -165,7 +168,13 @@ def build_parser() -> argparse.ArgumentParser:
     bt = sub.add_parser("batch", help="render many scenes (resumable, sharded)")
     bt.add_argument("source", nargs="?", help="a folder of scene files or a JSON-lines manifest")
     bt.add_argument("--out", help="output folder")
-    bt.add_argument("--jobs", type=int, default=1, help="render in N processes (default 1)")
+    bt.add_argument(
+        "--jobs",
+        type=int,
+        default=None,
+        help="render in N processes, the cores split between their rasterisers (default: 1 "
+        "up to 2 cores, else one for every 2 cores and every 8 scenes; README, Sizing)",
+    )
     bt.add_argument(
         "--shard",
         help="I/N: render shard I of N shards, I counting from 0 to N-1 as a Kubernetes "

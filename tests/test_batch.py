@@ -455,3 +455,31 @@ def test_one_shard_convention_from_0(source: Path, tmp_path: Path) -> None:
     assert (tmp_path / "o" / "manifest.part-1-of-2.json").is_file()
     r = batch(str(source / "variations"), "--out", str(tmp_path / "u"))
     assert "(shard" not in r.stdout
+
+
+def test_jobs_share_the_cores_and_the_default_is_measured() -> None:
+    import os
+    import sys
+
+    from service.batch import default_jobs, rasteriser_threads
+
+    assert rasteriser_threads(2, cpus=2) == 1 and rasteriser_threads(3, cpus=16) == 5
+    assert rasteriser_threads(4, cpus=2) == 1  # never none
+    assert default_jobs(1000, cpus=2) == 1  # on 2 cores one process is never slower
+    assert default_jobs(1000, cpus=16) == 8 and default_jobs(20, cpus=16) == 2
+    assert default_jobs(3, cpus=16) == 1
+    code = (
+        "import os; from service.batch import _worker_start; "
+        "_worker_start(os.getppid(), 2); print(os.environ['LP_NUM_THREADS'])"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "LP_NUM_THREADS"}
+    r = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, env=env
+    )
+    assert r.stdout.strip() == str(rasteriser_threads(2)), r.stderr
+    env["LP_NUM_THREADS"] = "7"  # the user's choice wins
+    r = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, env=env
+    )
+    assert r.stdout.strip() == "7", r.stderr
+    assert batch("x", "--out", "y", "--jobs", "0").returncode == 2
