@@ -545,6 +545,7 @@ def http(repeat: int, requests: int = 1000, clients: int = 8) -> dict[str, Any]:
         proc.terminate()
         proc.wait(20)
     repeat_client, repeat_server = _cached_repeat(serve, port, body, headers, repeat)
+    outside, by_workers = _workers_and_overhead(serve, port, body, headers, repeat, clients)
     med_http, med_local = statistics.median(t_http), statistics.median(t_local)
     return {
         "benchmark": "http",
@@ -567,6 +568,9 @@ def http(repeat: int, requests: int = 1000, clients: int = 8) -> dict[str, Any]:
         "preview_errors": preview_errors,
         "preview_throughput_rps": len(preview_lat) / preview_wall,
         "preview_p50_ms": preview_lat[len(preview_lat) // 2] * 1e3,
+        "python_outside_draw_and_encode_ms": outside,
+        "goal_python_outside_ms": 2.0,
+        "throughput_by_gl_workers": by_workers,
         "repeat_client_median_ms": repeat_client,
         "repeat_server_median_ms": repeat_server,
         "goal_repeat_server_ms": 2.0,
@@ -575,6 +579,56 @@ def http(repeat: int, requests: int = 1000, clients: int = 8) -> dict[str, Any]:
         "jit": jit,
         **machine(),
     }
+
+
+def _workers_and_overhead(
+    serve: list[str], port: int, body: bytes, headers: dict[str, str], repeat: int, clients: int
+) -> tuple[float, dict[str, float]]:
+    """Per request, the time a client waits beyond the draw and the encode (the round trip less
+    Server-Timing's lighting, raster, readback and encode: decoding, validation, routing, the
+    HTTP stack), one client, medians in ms; then `clients` clients' throughput (req/s) with
+    TOONLIT_GL_WORKERS=1 and 2 (no answer cache)."""
+    import http.client
+    import subprocess
+
+    from service.readiness import wait_ready
+
+    outside: list[float] = []
+    by_workers: dict[str, float] = {}
+    for workers in (1, 2):
+        env = {**os.environ, "TOONLIT_ANSWER_CACHE_BYTES": "0", "TOONLIT_GL_WORKERS": str(workers)}
+        proc = subprocess.Popen(
+            serve, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env
+        )
+        try:
+            if wait_ready(f"http://127.0.0.1:{port}", proc, timeout=60) is None:
+                raise RuntimeError("toonlit serve did not become ready")
+            if workers == 1:
+                conn = http.client.HTTPConnection("127.0.0.1", port, timeout=60)
+                for k in range(max(repeat, 5) + 3):
+                    t0 = time.perf_counter()
+                    conn.request("POST", "/v1/render", body=body, headers=headers)
+                    resp = conn.getresponse()
+                    resp.read()
+                    wall = (time.perf_counter() - t0) * 1e3
+                    stages = dict(
+                        (p.split(";")[0].strip(), float(p.split("dur=")[1]))
+                        for p in (resp.getheader("Server-Timing") or "").split(",")
+                        if "dur=" in p
+                    )
+                    if k >= 3:  # after the warm-up
+                        drawn = sum(
+                            stages.get(x, 0.0) for x in ("lighting", "raster", "readback", "encode")
+                        )
+                        outside.append(wall - drawn)
+                conn.close()
+            _load(port, body, headers, clients, 4 * clients)  # warm
+            lat, _, wall_s = _load(port, body, headers, clients, 40 * clients)
+            by_workers[f"{workers} worker{'s' if workers > 1 else ''}"] = len(lat) / wall_s
+        finally:
+            proc.terminate()
+            proc.wait(20)
+    return statistics.median(outside), by_workers
 
 
 def _cached_repeat(
@@ -774,6 +828,12 @@ def format_report(r: dict[str, Any]) -> str:
             f"{r['preview_single_median_ms']:.1f} ms; {r['clients']} clients, "
             f"{r['preview_requests']} requests: {r['preview_throughput_rps']:.1f} req/s, p50 "
             f"{r['preview_p50_ms']:.1f} ms, {r['preview_errors']} errors\n"
+            f"  one client, beyond the draw and the encode (round trip less Server-Timing's "
+            f"lighting, raster, readback, encode): {r['python_outside_draw_and_encode_ms']:.2f} ms "
+            f"(goal <= {r['goal_python_outside_ms']:.0f} ms)\n"
+            f"  {r['clients']} clients by GL workers: "
+            + ", ".join(f"{k} {v:.1f} req/s" for k, v in r["throughput_by_gl_workers"].items())
+            + "\n"
             f"  the standard scene repeated, from the answer cache: server "
             f"{r['repeat_server_median_ms']:.3f} ms (goal <= {r['goal_repeat_server_ms']:.0f} ms), "
             f"client round trip {r['repeat_client_median_ms']:.2f} ms"

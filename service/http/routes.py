@@ -219,31 +219,43 @@ async def render(request: Request, settings: Annotated[Settings, Depends(setting
         check_dump(scene, settings, frames=len(scenes))
         return scenes
 
+    cache = cache_of(request)
+    wanted = request.headers.get("if-none-match")
+
+    def prepare() -> tuple[doc.Scene, str, str, str, Cached | list[RenderScene] | None]:
+        """One trip to the CPU pool: validation and the tag, then the answer's outcome: not
+        modified (None), a cached answer, or the decoded scenes to draw. (Two trips, one to
+        tag and one to decode, cost about 1 ms more a request.)"""
+        document, tag, ident = validate()
+        if none_match(wanted, tag):
+            return document, tag, ident, "not_modified", None
+        hit = cache.get(tag)
+        if hit is not None:
+            return document, tag, ident, "hit", hit
+        return document, tag, ident, "miss", decode(document)
+
     # Only the draw runs on the GL thread: validation and mesh decoding before it and PNG
     # encoding after it run in the CPU pool, so they overlap other requests' draws. One
     # timeout covers all three.
     deadline = time.perf_counter() + settings.render_timeout  # from the body's arrival
-    document, tag, ident = await off_loop(request, deadline, validate)
+    document, tag, ident, outcome, got = await off_loop(request, deadline, prepare)
     metrics = metrics_of(request)
-    if none_match(request.headers.get("if-none-match"), tag):
-        metrics.cache.labels(outcome="not_modified").inc()
+    metrics.cache.labels(outcome=outcome).inc()
+    if outcome == "not_modified":
         return Response(status_code=304, headers={"ETag": tag})
-    cache = cache_of(request)
-    hit = cache.get(tag)
-    if hit is not None:
-        metrics.cache.labels(outcome="hit").inc()
+    if isinstance(got, Cached):
         return Response(
-            hit.content,
-            media_type=hit.media_type,
+            got.content,
+            media_type=got.media_type,
             headers={
-                **hit.headers,
+                **got.headers,
                 "ETag": tag,
                 # the server's own time for the answer, from the body's arrival
                 "Server-Timing": f"cache;desc=hit;dur={(time.perf_counter() - t0) * 1e3:.3f}",
             },
         )
-    metrics.cache.labels(outcome="miss").inc()
-    scenes = await off_loop(request, deadline, decode, document)
+    assert got is not None
+    scenes = got
     scene = scenes[0]
     decode_ms = (time.perf_counter() - t0) * 1e3
     # every frame in one job on the one context: the same program, compiled once at most
