@@ -16,6 +16,12 @@ def settings_of(request: Request) -> Settings:
     return settings
 
 
+async def settings_dependency(request: Request) -> Settings:
+    """settings_of as a FastAPI dependency: a coroutine, which FastAPI runs on the loop (a
+    plain function it sends to its threadpool, a thread hop every request)."""
+    return settings_of(request)
+
+
 def metrics_of(request: Request) -> Metrics:
     metrics: Metrics = request.app.state.metrics
     return metrics

@@ -23,7 +23,7 @@ from schemas.parse import parse_scene
 from service import memory
 from service.http.answers import answer_bytes, choose_answer, frames_answer, server_timing, total
 from service.http.cache import Cached, entity_tag, identity, none_match
-from service.http.deps import cache_of, metrics_of, settings_of, worker_of
+from service.http.deps import cache_of, metrics_of, settings_dependency, settings_of, worker_of
 from service.http.limits import check_dump, check_limits, parse_request, read_request
 from service.render import RenderResult, finish_render, image_answer
 from service.settings import Settings
@@ -190,7 +190,9 @@ async def off_loop(request: Request, deadline: float, fn: Any, *args: Any) -> An
         ],
     },
 )
-async def render(request: Request, settings: Annotated[Settings, Depends(settings_of)]) -> Response:
+async def render(
+    request: Request, settings: Annotated[Settings, Depends(settings_dependency)]
+) -> Response:
     answer = choose_answer(request.headers.get("accept"))
     t0 = time.perf_counter()
     data, glb = await read_request(request, settings)
@@ -324,7 +326,7 @@ async def render(request: Request, settings: Annotated[Settings, Depends(setting
     openapi_extra=REQUEST_BODY,
 )
 async def shader(
-    request: Request, settings: Annotated[Settings, Depends(settings_of)]
+    request: Request, settings: Annotated[Settings, Depends(settings_dependency)]
 ) -> JSONResponse:
     document, glb = await parse_request(request, settings)
 
