@@ -404,6 +404,7 @@ def run(
             records[t.id] = done
         else:
             todo.append(t)
+    jit = _jit_mode()  # before any context here sets GALLIVM_PERF itself
     progress = Progress(len(tasks), len(tasks) - len(todo), stream)
     if jobs is None:
         jobs = default_jobs(len(todo))
@@ -418,6 +419,8 @@ def run(
         "shard": {"index": index, "count": count},
         "scenes": scenes,
         "summary": _summary(scenes),
+        "jobs": jobs,
+        "jit": jit,
     }
     _write_atomic(out / _manifest_name(shard), json.dumps(manifest, indent=1))
     return {
@@ -427,6 +430,17 @@ def run(
         "failed": progress.failed,
         "jobs": jobs,
     }
+
+
+def _jit_mode() -> str:
+    """The llvmpipe JIT mode the run's renderers were made in (GALLIVM_PERF as the user set
+    it wins; see renderer.gl.context.configure_driver)."""
+    from renderer.envflags import env_flag
+    from renderer.gl.context import JIT_OPTIMISE_ENV
+
+    if "GALLIVM_PERF" in os.environ and not env_flag(JIT_OPTIMISE_ENV, os.environ):
+        return f"GALLIVM_PERF={os.environ['GALLIVM_PERF']}"
+    return "optimising" if env_flag(JIT_OPTIMISE_ENV, os.environ) else "nopt"
 
 
 def _summary(scenes: list[dict[str, Any]]) -> dict[str, int]:

@@ -90,6 +90,13 @@ def cmd_batch(args: argparse.Namespace) -> int:
         s = manifest["summary"]
         print(f"merged {s['scenes']} scenes: {s['done']} done, {s['failed']} failed")
         return 1 if s["failed"] else 0
+    if "GALLIVM_PERF" not in os.environ:
+        # A batch renders each key many times: llvmpipe's optimising JIT rendered the accuracy
+        # table's scenes in 0.83x the time (0.86x with two processes at once) for about 27 ms
+        # more a cache miss (README, Benchmarks). The service keeps the quick-compiling default.
+        from renderer.gl.context import JIT_OPTIMISE_ENV
+
+        os.environ.setdefault(JIT_OPTIMISE_ENV, "1")
     if args.jobs is not None and args.jobs < 1:
         print(f"toonlit batch: --jobs {args.jobs}: give 1 or more", file=sys.stderr)
         return 2

@@ -483,3 +483,25 @@ def test_jobs_share_the_cores_and_the_default_is_measured() -> None:
     )
     assert r.stdout.strip() == "7", r.stderr
     assert batch("x", "--out", "y", "--jobs", "0").returncode == 2
+
+
+def test_batch_uses_the_optimising_jit_unless_told(tmp_path: Path) -> None:
+    import os
+
+    src = tmp_path / "src"
+    src.mkdir()
+    (src / "a.json").write_text(json.dumps(GOOD))
+    env = {k: v for k, v in os.environ.items() if k not in ("TOONLIT_JIT_OPTIMISE", "GALLIVM_PERF")}
+    for extra, want in (({}, "optimising"), ({"TOONLIT_JIT_OPTIMISE": "0"}, "nopt")):
+        out = tmp_path / f"out-{want}"
+        r = subprocess.run(
+            [TOONLIT, "batch", str(src), "--out", str(out)],
+            capture_output=True,
+            text=True,
+            cwd=ROOT,
+            env={**env, **extra},
+            timeout=120,
+        )
+        assert r.returncode == 0, r.stderr
+        manifest = json.loads((out / "manifest.json").read_text())
+        assert manifest["jit"] == want and manifest["jobs"] == 1
