@@ -744,6 +744,10 @@ def run(which: str, repeat: int) -> dict[str, Any]:
         from service import bench_encode
 
         return bench_encode.encode(repeat)
+    if which == "batch":
+        from service import bench_batch
+
+        return bench_batch.batch(repeat)
     return BENCHMARKS[which](repeat)
 
 
@@ -756,6 +760,10 @@ def format_report(r: dict[str, Any]) -> str:
         from service import bench_encode
 
         return bench_encode.format_report(r)
+    if r["benchmark"] == "batch":
+        from service import bench_batch
+
+        return bench_batch.format_report(r)
     if r["benchmark"] == "reference":
         return (
             f"toonlit bench reference ({r['processor']}, {r['cpus']} CPUs, Python {r['python']})\n"

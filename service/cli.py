@@ -135,6 +135,7 @@ BENCH_REPEAT = {
     "http": 40,
     "finish": 20,
     "encode": 20,
+    "batch": 3,
     "accuracy": 5,
 }
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -186,3 +187,16 @@ def test_the_jit_mode_changes_speed_not_output(tmp_path: Path, accuracy: str) ->
         outs[mode] = {p.name: p.read_bytes() for p in sorted(out.iterdir())}
     assert "final.png" in outs["nopt"] and "vertices.json" in outs["nopt"]
     assert outs["nopt"] == outs["optimising"]
+
+
+@pytest.mark.parametrize("which", ["finish", "encode", "batch"])
+def test_the_newer_benchmarks_print_numbers(which: str) -> None:
+    r = toonlit("bench", which, "--repeat", "1")
+    assert r.returncode == 0, r.stderr
+    assert "goal" in r.stdout and re.search(r"\d+\.\d+ (ms|s)", r.stdout), r.stdout
+    if which == "finish":
+        assert "outline screen" in r.stdout and "turntable of 8 frames" in r.stdout
+    if which == "encode":
+        assert "OpenImageIO" in r.stdout and "fast" in r.stdout
+    if which == "batch":
+        assert "jobs 1" in r.stdout and "jobs 2" in r.stdout
