@@ -4,7 +4,7 @@ buffers, matrices, textures, vertex attributes, and one pass into RGBA8 targets 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
@@ -18,7 +18,7 @@ from renderer.gl.targets import Targets
 from renderer.gl.uniforms import mat32, set_uniform, write_matrix
 from renderer.gx.evaluate import VertexResult, vertex_colours
 from renderer.mesh import as_float32
-from renderer.scene import Scene
+from renderer.scene import Batch, Scene
 from renderer.shadergen import ShaderKey
 
 
@@ -172,6 +172,24 @@ class RendererBase(Targets):
             timings["raster"] = timings.get("raster", 0.0) + (t1 - t0) * 1e3
             timings["readback"] = timings.get("readback", 0.0) + (time.perf_counter() - t1) * 1e3
         return out
+
+    def _surfaces(self, vao: Any, scene: Scene, batches: Iterable[Batch] | None = None) -> None:
+        """The mesh's triangles with one program: batch by batch, each culled as its material
+        says (`batches`: their order; default the scene's), or whole with the scene's culling."""
+        import moderngl
+
+        if not scene.batches:
+            self._cull(scene.image.cull)
+            vao.render(moderngl.TRIANGLES)
+            return
+        for batch in scene.batches if batches is None else batches:
+            self._cull(batch.cull)
+            if batch.triangle_count:
+                vao.render(
+                    moderngl.TRIANGLES,
+                    vertices=3 * batch.triangle_count,
+                    first=3 * batch.first_triangle,
+                )
 
     def _image_passes(self, scene: Scene, key: ShaderKey) -> list[tuple[ShaderKey, int]]:
         """The passes that draw a key's images, each with its sample count: with

@@ -297,18 +297,7 @@ class OutlinePass(RendererBase):
         ]
         vao = self.ctx.vertex_array(prog, content, index_buffer=ibo, index_element_size=4)
         owned.append(vao)
-        if scene.batches:
-            for batch in scene.batches:
-                self._cull(batch.cull)
-                if batch.triangle_count:
-                    vao.render(
-                        moderngl.TRIANGLES,
-                        vertices=3 * batch.triangle_count,
-                        first=3 * batch.first_triangle,
-                    )
-        else:
-            self._cull(scene.image.cull)
-            vao.render(moderngl.TRIANGLES)
+        self._surfaces(vao, scene)
 
         self.ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
         surface.use(0)

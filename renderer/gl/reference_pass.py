@@ -119,19 +119,9 @@ class ReferencePass(LitPass):
             ibo = self._buffer(owned, mesh.indices, np.uint32)
             vao = self.ctx.vertex_array(prog, content, index_buffer=ibo, index_element_size=4)
             owned.append(vao)
-            if scene.batches:
-                # the nearest surface of every batch, each culled as its material says; a
-                # BLEND batch is shaded opaque here (the g-buffer keeps one surface a pixel)
-                for batch in draw_order(scene):
-                    self._cull(batch.cull)
-                    if batch.triangle_count:
-                        vao.render(
-                            moderngl.TRIANGLES,
-                            vertices=3 * batch.triangle_count,
-                            first=3 * batch.first_triangle,
-                        )
-            else:
-                vao.render(moderngl.TRIANGLES)
+            # the nearest surface of every batch, each culled as its material says; a BLEND
+            # batch is shaded opaque here (the g-buffer keeps one surface a pixel)
+            self._surfaces(vao, scene, draw_order(scene) if scene.batches else None)
         for mode, arr in ((moderngl.LINES, mesh.lines), (moderngl.POINTS, mesh.points)):
             if arr is not None and arr.size:  # glTF points and lines, after the triangles
                 index = self._buffer(owned, arr, np.uint32)
