@@ -213,3 +213,20 @@ def test_creases_follow_material_boundaries_on_a_flat_surface(gl: GLRenderer, me
     assert not plain[20:40, 50:70].any()
     # no line across either square's inside
     assert not lined[20:40, 20:50].any() and not lined[20:40, 70:100].any()
+
+
+def test_crease_edges_weld_vertices_whose_zeros_differ_in_sign() -> None:
+    """A flat-shaded cube's split copies of a corner may carry -0.0 where another copy has
+    0.0: they are one position, and all 12 edges are still found."""
+    from dataclasses import replace
+
+    from renderer.builtins import builtin
+    from renderer.gl.outline_pass import _crease_edges
+
+    cube = builtin("cube", 0)
+    positions = cube.positions + 0.5  # corners at 0.0 and 1.0
+    signs = np.where(np.random.default_rng(1).random(positions.shape) < 0.5, -0.0, 0.0)
+    positions = np.where(positions == 0.0, signs, positions)  # each zero +0.0 or -0.0
+    assert (np.signbit(positions) & (positions == 0.0)).any()
+    assert (~np.signbit(positions) & (positions == 0.0)).any()
+    assert len(_crease_edges(replace(cube, positions=positions), None, 45.0)) == 12

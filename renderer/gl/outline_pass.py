@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 
 from renderer.gl.base import RendererBase
 from renderer.gl.uniforms import set_uniform
-from renderer.mesh import Mesh
+from renderer.mesh import Mesh, weld
 from renderer.scene import Scene
 
 HULL_VS = """#version 330 core
@@ -391,13 +391,9 @@ def _crease_edges(
     if not mesh.triangle_count:
         return np.zeros((0, 2, 3))
     tris = np.asarray(mesh.indices, np.int64).reshape(-1, 3)
-    pos = np.ascontiguousarray(mesh.positions, np.float64)
-    # weld: one id per distinct position (rows compared as 24-byte strings: a sort of
-    # N keys instead of numpy's row-wise unique)
-    rows = pos.view(np.dtype((np.void, pos.dtype.itemsize * 3))).ravel()
-    _, first, welded = np.unique(rows, return_index=True, return_inverse=True)
-    positions = pos[first]
-    faces = welded.reshape(-1)[tris]
+    first, welded = weld(mesh.positions)
+    positions = np.asarray(mesh.positions, np.float64)[first]
+    faces = welded[tris]
     p = positions[faces]
     n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
     length = np.linalg.norm(n, axis=1)
