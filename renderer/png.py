@@ -46,7 +46,7 @@ def _scanlines(pixels: NDArray[np.uint8]) -> NDArray[np.uint8]:
     h, w, c = pixels.shape
     raw = np.empty((h, w * c + 1), np.uint8)
     raw[:, 0] = 0
-    raw[:, 1:] = pixels.reshape(h, w * c) if pixels.flags.c_contiguous else pixels.reshape(h, -1)
+    raw[:, 1:] = pixels.reshape(h, w * c)
     return raw
 
 

@@ -91,13 +91,8 @@ def discover(source: Path, root: Path | None = None, exclude: Path | None = None
             tasks.append(Task(tid, str(path), text, str(path.parent), str(top), error))
         return tasks
     top = (root or source.parent).resolve()
-    raw, error = _text(source)
-    if error is not None and not raw:
-        # not UTF-8 as a whole: each line on its own, so that one bad line fails alone
-        lines = source.read_bytes().split(b"\n")
-    else:
-        lines = [line.encode() for line in raw.split("\n")]
-    for n, data in enumerate(lines, start=1):
+    # decoded line by line, so that one line that is not UTF-8 fails alone
+    for n, data in enumerate(source.read_bytes().split(b"\n"), start=1):
         try:
             line = data.decode("utf-8").rstrip("\r")
         except UnicodeDecodeError as e:

@@ -122,10 +122,16 @@ def sheet_and_frames(
 ) -> tuple[bytes, dict[str, Any]]:
     """The sprite sheet of the final images as PNG, and frames.json: the grid, and each
     frame's cell, view and projection."""
+    png, grid = sheet_png(frames)
+    return png, frames_meta([r.scene for r in results], grid)
+
+
+def sheet_png(frames: list[Frame]) -> tuple[bytes, dict[str, int]]:
+    """The sprite sheet of the frames' final images, as PNG, and its grid."""
     from renderer.images import encode_png
 
     sheet, grid = sprite_sheet([f.images["final"] for f in frames])
-    return encode_png(sheet), frames_meta([r.scene for r in results], grid)
+    return encode_png(sheet), grid
 
 
 def frames_meta(scenes: list[RenderScene], grid: dict[str, int]) -> dict[str, Any]:
@@ -156,13 +162,8 @@ def image_answer(
     """A request of several frames answered by one image: the sprite sheet, or the animated
     PNG. Only that image is encoded (the frames' own PNGs would be thrown away); the result
     carries every stage's time summed over the frames."""
-    from renderer.images import encode_png
-
     t0 = time.perf_counter()
-    if animated:
-        content = animation_png(frames)
-    else:
-        content = encode_png(sprite_sheet([f.images["final"] for f in frames])[0])
+    content = animation_png(frames) if animated else sheet_png(frames)[0]
     timings = {k: sum(f.timings_ms.get(k, 0.0) for f in frames) for k in STAGES}
     timings["decode"] = decode_ms
     timings["encode"] = (time.perf_counter() - t0) * 1e3
