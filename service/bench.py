@@ -7,6 +7,8 @@ import os
 import platform
 import statistics
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
@@ -480,12 +482,11 @@ def http(repeat: int, requests: int = 1000, clients: int = 8) -> dict[str, Any]:
     the in-process render in the same run; then `clients` concurrent clients for `requests`
     requests: throughput, p50/p99, errors, and the server's resident memory."""
     import http.client
-    import subprocess
     import sys
     from pathlib import Path
 
     from renderer.gl import GLRenderer
-    from service.readiness import free_port, wait_ready
+    from service.readiness import free_port
     from service.render import render_document
 
     body = json.dumps(standard_scene_doc()).encode()
@@ -494,17 +495,7 @@ def http(repeat: int, requests: int = 1000, clients: int = 8) -> dict[str, Any]:
     exe = str(Path(sys.executable).parent / "toonlit")
     serve = [exe, "serve", "--host", "127.0.0.1", "--port", str(port), "--log-level", "error"]
     # no answer cache: every request below is rendered (the cached repeat is measured after)
-    proc = subprocess.Popen(
-        serve,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        env={**os.environ, "TOONLIT_ANSWER_CACHE_BYTES": "0"},
-    )
-
-    try:
-        info = wait_ready(f"http://127.0.0.1:{port}", proc, timeout=60)
-        if info is None:
-            raise RuntimeError("toonlit serve did not become ready")
+    with _served(serve, port, {"TOONLIT_ANSWER_CACHE_BYTES": "0"}) as (proc, info):
         gl_renderer, jit = info.get("gl_renderer", "?"), info.get("jit", "?")
 
         # one client, alternating with the in-process render so that drift hits both
@@ -541,9 +532,6 @@ def http(repeat: int, requests: int = 1000, clients: int = 8) -> dict[str, Any]:
         preview_lat, preview_errors, preview_wall = _load(
             port, preview_body, preview_headers, clients, 15 * clients
         )
-    finally:
-        proc.terminate()
-        proc.wait(20)
     repeat_client, repeat_server = _cached_repeat(serve, port, body, headers, repeat)
     outside, by_workers = _workers_and_overhead(serve, port, body, headers, repeat, clients)
     med_http, med_local = statistics.median(t_http), statistics.median(t_local)
@@ -581,6 +569,32 @@ def http(repeat: int, requests: int = 1000, clients: int = 8) -> dict[str, Any]:
     }
 
 
+@contextmanager
+def _served(
+    serve: list[str], port: int, env: dict[str, str] | None = None
+) -> Iterator[tuple[Any, dict[str, Any]]]:
+    """A `toonlit serve` process (`serve` its command line, listening on `port`, with `env`
+    added to the environment), ready: the process and its readiness answer; stopped after."""
+    import subprocess
+
+    from service.readiness import wait_ready
+
+    proc = subprocess.Popen(
+        serve,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env={**os.environ, **(env or {})},
+    )
+    try:
+        info = wait_ready(f"http://127.0.0.1:{port}", proc, timeout=60)
+        if info is None:
+            raise RuntimeError("toonlit serve did not become ready")
+        yield proc, info
+    finally:
+        proc.terminate()
+        proc.wait(20)
+
+
 def _workers_and_overhead(
     serve: list[str], port: int, body: bytes, headers: dict[str, str], repeat: int, clients: int
 ) -> tuple[float, dict[str, float]]:
@@ -589,20 +603,12 @@ def _workers_and_overhead(
     HTTP stack), one client, medians in ms; then `clients` clients' throughput (req/s) with
     TOONLIT_GL_WORKERS=1 and 2 (no answer cache)."""
     import http.client
-    import subprocess
-
-    from service.readiness import wait_ready
 
     outside: list[float] = []
     by_workers: dict[str, float] = {}
     for workers in (1, 2):
-        env = {**os.environ, "TOONLIT_ANSWER_CACHE_BYTES": "0", "TOONLIT_GL_WORKERS": str(workers)}
-        proc = subprocess.Popen(
-            serve, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env
-        )
-        try:
-            if wait_ready(f"http://127.0.0.1:{port}", proc, timeout=60) is None:
-                raise RuntimeError("toonlit serve did not become ready")
+        env = {"TOONLIT_ANSWER_CACHE_BYTES": "0", "TOONLIT_GL_WORKERS": str(workers)}
+        with _served(serve, port, env):
             if workers == 1:
                 conn = http.client.HTTPConnection("127.0.0.1", port, timeout=60)
                 for k in range(max(repeat, 5) + 3):
@@ -625,9 +631,6 @@ def _workers_and_overhead(
             _load(port, body, headers, clients, 4 * clients)  # warm
             lat, _, wall_s = _load(port, body, headers, clients, 40 * clients)
             by_workers[f"{workers} worker{'s' if workers > 1 else ''}"] = len(lat) / wall_s
-        finally:
-            proc.terminate()
-            proc.wait(20)
     return statistics.median(outside), by_workers
 
 
@@ -638,14 +641,8 @@ def _cached_repeat(
     default): the client's round trip and the server's own time (Server-Timing's cache dur),
     medians in ms."""
     import http.client
-    import subprocess
 
-    from service.readiness import wait_ready
-
-    proc = subprocess.Popen(serve, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    try:
-        if wait_ready(f"http://127.0.0.1:{port}", proc, timeout=60) is None:
-            raise RuntimeError("toonlit serve did not become ready")
+    with _served(serve, port):
         conn = http.client.HTTPConnection("127.0.0.1", port, timeout=60)
         _post(conn, body, headers)  # rendered once, then kept
         client, server = [], []
@@ -660,9 +657,6 @@ def _cached_repeat(
                 raise RuntimeError(f"a repeat was not served from the cache: {timing!r}")
             server.append(float(timing.split("dur=")[1]))
         conn.close()
-    finally:
-        proc.terminate()
-        proc.wait(20)
     return statistics.median(client), statistics.median(server)
 
 
