@@ -205,7 +205,7 @@ class OutlinePass(RendererBase):
         outline = scene.outline
         assert outline is not None
         if outline.method == "screen":
-            self._screen(scene, ibo, owned, vao_for)
+            self._screen(scene, ibo, owned)
             return
         self._hull(scene, ibo, vao_for)
         if outline.crease_angle is not None:
@@ -264,7 +264,7 @@ class OutlinePass(RendererBase):
         vao.render(moderngl.TRIANGLES)
         self._cull(scene.image.cull)
 
-    def _screen(self, scene: Scene, ibo: Any, owned: list[Any], vao_for: Any) -> None:
+    def _screen(self, scene: Scene, ibo: Any, owned: list[Any]) -> None:
         """The screen-space method: surface buffer, marks, ink (the module's docstring)."""
         import moderngl
 
@@ -323,11 +323,19 @@ class OutlinePass(RendererBase):
         kind = (raw[..., 0] > 127).astype(np.uint8) | ((raw[..., 1] > 127).astype(np.uint8) << 1)
         ys, xs = np.nonzero(kind)
         target.use()
-        if not len(xs):
-            self.ctx.enable(moderngl.DEPTH_TEST)
-            self._cull(scene.image.cull)
-            return
-        points = np.stack([xs + 0.5, ys + 0.5, kind[ys, xs]], axis=1)
+        if len(xs):
+            self._ink(scene, np.stack([xs + 0.5, ys + 0.5, kind[ys, xs]], axis=1), owned)
+        self.ctx.enable(moderngl.DEPTH_TEST)
+        self._cull(scene.image.cull)
+
+    def _ink(self, scene: Scene, points: NDArray[np.float64], owned: list[Any]) -> None:
+        """Each mark (pixel centre, kind) drawn as a point as wide as the line's reach into
+        the bound target; its fragments ink the pixels within the width."""
+        import moderngl
+
+        outline = scene.outline
+        assert outline is not None
+        w, h = scene.image.width, scene.image.height
         prog = self._outline_prog("ink")
         reach = math.ceil(outline.width)
         values = (
@@ -347,8 +355,6 @@ class OutlinePass(RendererBase):
         self.ctx.enable(moderngl.PROGRAM_POINT_SIZE)
         ink.render(moderngl.POINTS)
         self.ctx.disable(moderngl.PROGRAM_POINT_SIZE)
-        self.ctx.enable(moderngl.DEPTH_TEST)
-        self._cull(scene.image.cull)
 
 
 def _material_id(material: int | None) -> float:
