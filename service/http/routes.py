@@ -224,26 +224,24 @@ async def render(
     cache = cache_of(request)
     wanted = request.headers.get("if-none-match")
 
-    def prepare() -> tuple[doc.Scene, str, str, str, Cached | list[RenderScene] | None]:
+    def prepare() -> tuple[doc.Scene, str, str, Cached | list[RenderScene] | None]:
         """One trip to the CPU pool: validation and the tag, then the answer's outcome: not
         modified (None), a cached answer, or the decoded scenes to draw. (Two trips, one to
         tag and one to decode, cost about 1 ms more a request.)"""
         document, tag, ident = validate()
         if none_match(wanted, tag):
-            return document, tag, ident, "not_modified", None
+            return document, tag, ident, None
         hit = cache.get(tag)
-        if hit is not None:
-            return document, tag, ident, "hit", hit
-        return document, tag, ident, "miss", decode(document)
+        return document, tag, ident, hit if hit is not None else decode(document)
 
     # Only the draw runs on the GL thread: validation and mesh decoding before it and PNG
     # encoding after it run in the CPU pool, so they overlap other requests' draws. One
     # timeout covers all three.
     deadline = time.perf_counter() + settings.render_timeout  # from the body's arrival
-    document, tag, ident, outcome, got = await off_loop(request, deadline, prepare)
-    metrics = metrics_of(request)
-    metrics.cache.labels(outcome=outcome).inc()
-    if outcome == "not_modified":
+    document, tag, ident, got = await off_loop(request, deadline, prepare)
+    outcome = "not_modified" if got is None else "hit" if isinstance(got, Cached) else "miss"
+    metrics_of(request).cache.labels(outcome=outcome).inc()
+    if got is None:
         return Response(status_code=304, headers={"ETag": tag})
     if isinstance(got, Cached):
         return Response(
@@ -256,7 +254,6 @@ async def render(
                 "Server-Timing": f"cache;desc=hit;dur={(time.perf_counter() - t0) * 1e3:.3f}",
             },
         )
-    assert got is not None
     scenes = got
     scene = scenes[0]
     decode_ms = (time.perf_counter() - t0) * 1e3
