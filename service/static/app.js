@@ -41,9 +41,9 @@ const state = {
   presets: {}, // each stage preset's ops, from GET /v1/stage-presets
   turntable: { frames: 8, elevation: 20, timer: null, frameCount: 0 },
   answers: new Map(), // request -> {etag, answer}: the page's copies, oldest first
+  lastCamera: null, // the camera the last answer reports: a framed model is orbited around it
   refused: [], // after a 422: [{path, value}] of the fields the service refused
   droppedNotice: null,
-  framed: false, // the camera is the service's framing (no eye in the scene)
 };
 
 // ------------------------------------------------------------------------------- paths
@@ -200,7 +200,6 @@ function uploadGlb(e) {
       state.meshFile = state.meshBase64 = null;
       state.scene.mesh = { gltf };
       delete state.scene.camera;
-      state.framed = true;
       setStatus(`loaded ${f.name} (${f.size} bytes)`);
       changed(true);
     });
@@ -212,7 +211,6 @@ function uploadGlb(e) {
     state.meshBase64 = reader.result.split(",", 2)[1];
     delete state.scene.mesh; // the multipart mesh part carries it
     delete state.scene.camera; // let the service frame the new model
-    state.framed = true; // orbit around the camera the answer reports
     setStatus(`loaded ${f.name} (${f.size} bytes)`);
     changed(true);
   };
@@ -557,7 +555,6 @@ function applyOrbit() {
   const o = state.orbit;
   o.el = Math.max(-1.45, Math.min(1.45, o.el));
   const t = getAt(state.scene, ["camera", "target"]) || o.target;
-  state.framed = false;
   const eye = [t[0] + o.dist * Math.cos(o.el) * Math.sin(o.az), t[1] + o.dist * Math.sin(o.el), t[2] + o.dist * Math.cos(o.el) * Math.cos(o.az)];
   state.scene.camera = { ...(state.scene.camera || {}), eye: eye.map((x) => Math.round(x * 1e4) / 1e4), target: t, up: [0, 1, 0] };
   schedule();
