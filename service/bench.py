@@ -7,8 +7,6 @@ import os
 import platform
 import statistics
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
@@ -20,7 +18,6 @@ from service import bench_hooks
 
 
 def machine() -> dict[str, Any]:
-    import os
 
     return {
         "machine": platform.machine(),
@@ -389,7 +386,6 @@ def compile_(repeat: int) -> dict[str, Any]:
     driver reads the switch when it loads), the same cold misses under llvmpipe's optimising JIT
     (TOONLIT_JIT_OPTIMISE=1, the trade-off beside the default), and with the driver's cache as
     it is."""
-    import os
     import subprocess
     import sys
 
@@ -477,240 +473,6 @@ def _rss_kib(pid: int) -> int:
     return 0
 
 
-def http(repeat: int, requests: int = 1000, clients: int = 8) -> dict[str, Any]:
-    """The standard scene end to end over HTTP (a `toonlit serve` process on loopback) against
-    the in-process render in the same run; then `clients` concurrent clients for `requests`
-    requests: throughput, p50/p99, errors, and the server's resident memory."""
-    import http.client
-    import sys
-    from pathlib import Path
-
-    from renderer.gl import GLRenderer
-    from service.readiness import free_port
-    from service.render import render_document
-
-    body = json.dumps(standard_scene_doc()).encode()
-    headers = {"Content-Type": "application/json", "Accept": "image/png"}
-    port = free_port()
-    exe = str(Path(sys.executable).parent / "toonlit")
-    serve = [exe, "serve", "--host", "127.0.0.1", "--port", str(port), "--log-level", "error"]
-    # no answer cache: every request below is rendered (the cached repeat is measured after)
-    with _served(serve, port, {"TOONLIT_ANSWER_CACHE_BYTES": "0"}) as (proc, info):
-        gl_renderer, jit = info.get("gl_renderer", "?"), info.get("jit", "?")
-
-        # one client, alternating with the in-process render so that drift hits both
-        renderer = GLRenderer()
-        conn = http.client.HTTPConnection("127.0.0.1", port, timeout=60)
-        for _ in range(5):
-            _post(conn, body, headers)
-            render_document(parse_scene(body), renderer=renderer)
-        t_http: list[float] = []
-        t_local: list[float] = []
-        for _ in range(repeat):
-            t0 = time.perf_counter()
-            if _post(conn, body, headers) != 200:
-                raise RuntimeError("the standard scene failed over HTTP")
-            t_http.append(time.perf_counter() - t0)
-            t0 = time.perf_counter()
-            render_document(parse_scene(body), renderer=renderer)
-            t_local.append(time.perf_counter() - t0)
-        renderer.release()
-        conn.close()
-        rss_warm = _rss_kib(proc.pid)
-
-        lat, errors, wall = _load(port, body, headers, clients, requests)
-        rss_end = _rss_kib(proc.pid)
-
-        # the preview page's request: the demo knot with every debug image and the dump, as
-        # JSON (after the RSS reading, which is about the standard scene's plateau)
-        preview_body = json.dumps(preview_scene_doc()).encode()
-        preview_headers = {"Content-Type": "application/json", "Accept": "application/json"}
-        _load(port, preview_body, preview_headers, 1, 3)  # warm: the first requests compile
-        single, failed, _ = _load(port, preview_body, preview_headers, 1, 10)
-        if failed:
-            raise RuntimeError("the preview scene failed over HTTP")
-        preview_lat, preview_errors, preview_wall = _load(
-            port, preview_body, preview_headers, clients, 15 * clients
-        )
-    repeat_client, repeat_server = _cached_repeat(serve, port, body, headers, repeat)
-    outside, by_workers = _workers_and_overhead(serve, port, body, headers, repeat, clients)
-    med_http, med_local = statistics.median(t_http), statistics.median(t_local)
-    return {
-        "benchmark": "http",
-        "single_http_median_ms": med_http * 1e3,
-        "single_inprocess_median_ms": med_local * 1e3,
-        "overhead_ms": (med_http - med_local) * 1e3,
-        "goal_overhead_ms": 3.0,
-        "clients": clients,
-        "requests": len(lat),
-        "errors": errors,
-        "throughput_rps": len(lat) / wall,
-        "p50_ms": lat[len(lat) // 2] * 1e3,
-        "p99_ms": lat[min(len(lat) - 1, int(len(lat) * 0.99))] * 1e3,
-        "rss_after_warmup_mib": rss_warm / 1024,
-        "rss_end_mib": rss_end / 1024,
-        "rss_growth_mib": (rss_end - rss_warm) / 1024,
-        "goal_rss_growth_mib": 30.0,
-        "preview_single_median_ms": statistics.median(single) * 1e3,
-        "preview_requests": len(preview_lat),
-        "preview_errors": preview_errors,
-        "preview_throughput_rps": len(preview_lat) / preview_wall,
-        "preview_p50_ms": preview_lat[len(preview_lat) // 2] * 1e3,
-        "python_outside_draw_and_encode_ms": outside,
-        "goal_python_outside_ms": 2.0,
-        "throughput_by_gl_workers": by_workers,
-        "repeat_client_median_ms": repeat_client,
-        "repeat_server_median_ms": repeat_server,
-        "goal_repeat_server_ms": 2.0,
-        "runs": repeat,
-        "gl_renderer": gl_renderer,
-        "jit": jit,
-        **machine(),
-    }
-
-
-@contextmanager
-def _served(
-    serve: list[str], port: int, env: dict[str, str] | None = None
-) -> Iterator[tuple[Any, dict[str, Any]]]:
-    """A `toonlit serve` process (`serve` its command line, listening on `port`, with `env`
-    added to the environment), ready: the process and its readiness answer; stopped after."""
-    import subprocess
-
-    from service.readiness import wait_ready
-
-    proc = subprocess.Popen(
-        serve,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        env={**os.environ, **(env or {})},
-    )
-    try:
-        info = wait_ready(f"http://127.0.0.1:{port}", proc, timeout=60)
-        if info is None:
-            raise RuntimeError("toonlit serve did not become ready")
-        yield proc, info
-    finally:
-        proc.terminate()
-        proc.wait(20)
-
-
-def _workers_and_overhead(
-    serve: list[str], port: int, body: bytes, headers: dict[str, str], repeat: int, clients: int
-) -> tuple[float, dict[str, float]]:
-    """Per request, the time a client waits beyond the draw and the encode (the round trip less
-    Server-Timing's lighting, raster, readback and encode: decoding, validation, routing, the
-    HTTP stack), one client, medians in ms; then `clients` clients' throughput (req/s) with
-    TOONLIT_GL_WORKERS=1 and 2 (no answer cache)."""
-    import http.client
-
-    outside: list[float] = []
-    by_workers: dict[str, float] = {}
-    for workers in (1, 2):
-        env = {"TOONLIT_ANSWER_CACHE_BYTES": "0", "TOONLIT_GL_WORKERS": str(workers)}
-        with _served(serve, port, env):
-            if workers == 1:
-                conn = http.client.HTTPConnection("127.0.0.1", port, timeout=60)
-                for k in range(max(repeat, 5) + 3):
-                    t0 = time.perf_counter()
-                    conn.request("POST", "/v1/render", body=body, headers=headers)
-                    resp = conn.getresponse()
-                    resp.read()
-                    wall = (time.perf_counter() - t0) * 1e3
-                    stages = dict(
-                        (p.split(";")[0].strip(), float(p.split("dur=")[1]))
-                        for p in (resp.getheader("Server-Timing") or "").split(",")
-                        if "dur=" in p
-                    )
-                    if k >= 3:  # after the warm-up
-                        drawn = sum(
-                            stages.get(x, 0.0) for x in ("lighting", "raster", "readback", "encode")
-                        )
-                        outside.append(wall - drawn)
-                conn.close()
-            _load(port, body, headers, clients, 4 * clients)  # warm
-            lat, _, wall_s = _load(port, body, headers, clients, 40 * clients)
-            by_workers[f"{workers} worker{'s' if workers > 1 else ''}"] = len(lat) / wall_s
-    return statistics.median(outside), by_workers
-
-
-def _cached_repeat(
-    serve: list[str], port: int, body: bytes, headers: dict[str, str], repeat: int
-) -> tuple[float, float]:
-    """The standard scene asked again and again of a server with its answer cache (the
-    default): the client's round trip and the server's own time (Server-Timing's cache dur),
-    medians in ms."""
-    import http.client
-
-    with _served(serve, port):
-        conn = http.client.HTTPConnection("127.0.0.1", port, timeout=60)
-        _post(conn, body, headers)  # rendered once, then kept
-        client, server = [], []
-        for _ in range(max(repeat, 5)):
-            t0 = time.perf_counter()
-            conn.request("POST", "/v1/render", body=body, headers=headers)
-            resp = conn.getresponse()
-            resp.read()
-            client.append((time.perf_counter() - t0) * 1e3)
-            timing = resp.getheader("Server-Timing") or ""
-            if not timing.startswith("cache"):
-                raise RuntimeError(f"a repeat was not served from the cache: {timing!r}")
-            server.append(float(timing.split("dur=")[1]))
-        conn.close()
-    return statistics.median(client), statistics.median(server)
-
-
-def _post(conn: Any, body: bytes, headers: dict[str, str]) -> int:
-    """One POST to /v1/render on a keep-alive connection, its answer read whole: the status."""
-    conn.request("POST", "/v1/render", body=body, headers=headers)
-    resp = conn.getresponse()
-    resp.read()
-    status: int = resp.status
-    return status
-
-
-def _load(
-    port: int, body: bytes, headers: dict[str, str], clients: int, requests: int
-) -> tuple[list[float], int, float]:
-    """`clients` keep-alive connections sharing `requests` POSTs to /v1/render: the sorted
-    latencies (s), the number of errors and the wall time (s)."""
-    import http.client
-    import threading
-
-    latencies: list[float] = []
-    errors = 0
-    lock = threading.Lock()
-    tickets = iter(range(requests))
-
-    def client() -> None:
-        nonlocal errors
-        c = http.client.HTTPConnection("127.0.0.1", port, timeout=120)
-        while True:
-            with lock:
-                if next(tickets, None) is None:
-                    break
-            t0 = time.perf_counter()
-            try:
-                status = _post(c, body, headers)
-            except OSError:
-                status = 0
-                c.close()
-                c = http.client.HTTPConnection("127.0.0.1", port, timeout=120)
-            dt = time.perf_counter() - t0
-            with lock:
-                latencies.append(dt)
-                errors += status != 200
-        c.close()
-
-    t0 = time.perf_counter()
-    threads = [threading.Thread(target=client) for _ in range(clients)]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
-    return sorted(latencies), errors, time.perf_counter() - t0
-
-
 def preview_scene_doc() -> dict[str, Any]:
     """The preview page's first request: the demo scene with every image and the dump."""
     from service.http.ops import DEMO_SCENE
@@ -725,39 +487,29 @@ BENCHMARKS = {
     "render": render,
     "specialise": specialise,
     "compile": compile_,
-    "http": http,
 }
+# the benchmarks in modules of their own (service/bench_NAME.py): each has a function of the
+# benchmark's name and a format_report
+ELSEWHERE = ("http", "finish", "encode", "batch")
+
+
+def _module(which: str) -> Any:
+    import importlib
+
+    return importlib.import_module(f"service.bench_{which}")
 
 
 def run(which: str, repeat: int) -> dict[str, Any]:
-    if which == "finish":
-        from service import bench_finish
-
-        return bench_finish.finish(repeat)
-    if which == "encode":
-        from service import bench_encode
-
-        return bench_encode.encode(repeat)
-    if which == "batch":
-        from service import bench_batch
-
-        return bench_batch.batch(repeat)
+    if which in ELSEWHERE:
+        report: dict[str, Any] = getattr(_module(which), which)(repeat)
+        return report
     return BENCHMARKS[which](repeat)
 
 
 def format_report(r: dict[str, Any]) -> str:
-    if r["benchmark"] == "finish":
-        from service import bench_finish
-
-        return bench_finish.format_report(r)
-    if r["benchmark"] == "encode":
-        from service import bench_encode
-
-        return bench_encode.format_report(r)
-    if r["benchmark"] == "batch":
-        from service import bench_batch
-
-        return bench_batch.format_report(r)
+    if r["benchmark"] in ELSEWHERE:
+        text: str = _module(r["benchmark"]).format_report(r)
+        return text
     if r["benchmark"] == "reference":
         return (
             f"toonlit bench reference ({r['processor']}, {r['cpus']} CPUs, Python {r['python']})\n"
@@ -814,30 +566,5 @@ def format_report(r: dict[str, Any]) -> str:
             f"median {r['optimising_jit_median_ms']:.1f} ms, max {r['optimising_jit_max_ms']:.1f} ms\n"
             f"  the same misses with Mesa's on-disk shader cache as it is: median "
             f"{r['driver_cache_median_ms']:.1f} ms, max {r['driver_cache_max_ms']:.1f} ms"
-        )
-    if r["benchmark"] == "http":
-        return (
-            f"toonlit bench http ({_where(r)}; "
-            "server and clients on loopback)\n"
-            f"  standard scene, one client: HTTP median {r['single_http_median_ms']:.2f} ms, in-process "
-            f"{r['single_inprocess_median_ms']:.2f} ms -> overhead {r['overhead_ms']:.2f} ms "
-            f"(goal <= {r['goal_overhead_ms']:.0f} ms; {r['runs']} runs)\n"
-            f"  {r['clients']} clients, {r['requests']} requests: {r['throughput_rps']:.1f} req/s, "
-            f"p50 {r['p50_ms']:.1f} ms, p99 {r['p99_ms']:.1f} ms, {r['errors']} errors\n"
-            f"  server RSS after warm-up {r['rss_after_warmup_mib']:.1f} MiB, at the end "
-            f"{r['rss_end_mib']:.1f} MiB: growth {r['rss_growth_mib']:.1f} MiB (goal < {r['goal_rss_growth_mib']:.0f} MiB)\n"
-            f"  preview request (demo knot, all 7 images and the dump, JSON): one client median "
-            f"{r['preview_single_median_ms']:.1f} ms; {r['clients']} clients, "
-            f"{r['preview_requests']} requests: {r['preview_throughput_rps']:.1f} req/s, p50 "
-            f"{r['preview_p50_ms']:.1f} ms, {r['preview_errors']} errors\n"
-            f"  one client, beyond the draw and the encode (round trip less Server-Timing's "
-            f"lighting, raster, readback, encode): {r['python_outside_draw_and_encode_ms']:.2f} ms "
-            f"(goal <= {r['goal_python_outside_ms']:.0f} ms)\n"
-            f"  {r['clients']} clients by GL workers: "
-            + ", ".join(f"{k} {v:.1f} req/s" for k, v in r["throughput_by_gl_workers"].items())
-            + "\n"
-            f"  the standard scene repeated, from the answer cache: server "
-            f"{r['repeat_server_median_ms']:.3f} ms (goal <= {r['goal_repeat_server_ms']:.0f} ms), "
-            f"client round trip {r['repeat_client_median_ms']:.2f} ms"
         )
     return str(r)

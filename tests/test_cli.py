@@ -134,9 +134,9 @@ def test_bench_reference_prints_numbers() -> None:
 def test_bench_http_measures_a_real_server() -> None:
     """A shortened `bench http`: a `toonlit serve` process, the standard scene and the
     preview request, every request answered."""
-    from service import bench
+    from service import bench, bench_http
 
-    report = bench.http(repeat=2, requests=16, clients=2)
+    report = bench_http.http(repeat=2, requests=16, clients=2)
     assert report["requests"] == 16 and report["errors"] == 0
     assert report["preview_requests"] == 30 and report["preview_errors"] == 0
     assert report["single_http_median_ms"] > 0 and report["preview_single_median_ms"] > 0
