@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from tests.conftest import EXAMPLES, ROOT, TOONLIT, post_scene
+from tests.helpers import toonlit
 
 EXE = TOONLIT
 
@@ -34,21 +35,8 @@ def test_render_through_the_server_writes_the_same_files(
     live_server: str, name: str, tmp_path: Path
 ) -> None:
     scene = str(EXAMPLES / f"{name}.json")
-    env = {**os.environ}
-    local = subprocess.run(
-        [EXE, "render", scene, "--out", str(tmp_path / "local")],
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=300,
-    )
-    remote = subprocess.run(
-        [EXE, "render", scene, "--server", live_server, "--out", str(tmp_path / "remote")],
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=300,
-    )
+    local = toonlit("render", scene, "--out", str(tmp_path / "local"))
+    remote = toonlit("render", scene, "--server", live_server, "--out", str(tmp_path / "remote"))
     assert local.returncode == 0, local.stderr
     assert remote.returncode == 0, remote.stderr
     names = sorted(p.name for p in (tmp_path / "local").iterdir())
@@ -60,13 +48,7 @@ def test_render_through_the_server_writes_the_same_files(
     # the same render again: the stamp's ETag goes as If-None-Match, and the 304 keeps the files
     assert json.loads(stamp.read_text())["etag"].startswith('"')
     before = {n: (tmp_path / "remote" / n).stat().st_mtime_ns for n in names}
-    again = subprocess.run(
-        [EXE, "render", scene, "--server", live_server, "--out", str(tmp_path / "remote")],
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=300,
-    )
+    again = toonlit("render", scene, "--server", live_server, "--out", str(tmp_path / "remote"))
     assert again.returncode == 0 and "not modified" in again.stdout, again.stderr
     assert before == {n: (tmp_path / "remote" / n).stat().st_mtime_ns for n in names}
 
@@ -74,12 +56,7 @@ def test_render_through_the_server_writes_the_same_files(
 def test_render_through_the_server_reports_bad_input(live_server: str, tmp_path: Path) -> None:
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"mesh": {"builtin": "cube"}, "image": {"width": 0}}))
-    r = subprocess.run(
-        [EXE, "render", str(bad), "--server", live_server, "--out", str(tmp_path)],
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
+    r = toonlit("render", str(bad), "--server", live_server, "--out", str(tmp_path))
     assert r.returncode == 2
     assert "422" in r.stderr and "image.width" in r.stderr
 
@@ -194,12 +171,7 @@ def test_a_turntable_through_the_server_writes_its_frames(live_server: str, tmp_
         )
     )
     out = tmp_path / "out"
-    r = subprocess.run(
-        [EXE, "render", str(scene), "--server", live_server, "--out", str(out)],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    r = toonlit("render", str(scene), "--server", live_server, "--out", str(out))
     assert r.returncode == 0, r.stderr
     for name in ("sprite_sheet.png", "animation.png", "frames.json", "frames/002/final.png"):
         assert (out / name).is_file(), name
