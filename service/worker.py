@@ -15,7 +15,7 @@ import queue
 import threading
 import time
 from collections.abc import Callable
-from concurrent.futures import Future
+from concurrent.futures import Executor, Future, InvalidStateError
 from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
@@ -34,6 +34,25 @@ class QueueFull(Exception):
 
 class WorkerStopped(Exception):
     """The worker is not running."""
+
+
+def _settle(out: Future[T], done: Future[T]) -> None:
+    """`out` settled as `done` was; nothing if `out` was cancelled (its waiter left)."""
+    try:
+        if done.cancelled():
+            out.cancel()
+        elif (exc := done.exception()) is not None:
+            out.set_exception(exc)
+        else:
+            out.set_result(done.result())
+    except InvalidStateError:
+        pass
+
+
+def _failed(exc: BaseException) -> Future[Any]:
+    f: Future[Any] = Future()
+    f.set_exception(exc)
+    return f
 
 
 @dataclass
@@ -98,6 +117,32 @@ class RenderWorker:
         except queue.Full:
             raise QueueFull(f"{self.queue.maxsize} renders are already waiting") from None
         return job
+
+    def submit_then(
+        self, fn: Callable[[GLRenderer], Any], then: Callable[[Any], T], pool: Executor
+    ) -> tuple[Job, Future[T]]:
+        """`fn` on a GL thread, then `then(its result)` in `pool`, handed over by the GL
+        thread itself: the event loop waits for the end alone, instead of waking between the
+        two to pass the result on (a hop to the loop and one back to the pool, about 0.5 ms a
+        request on 2 cores). The job (to abandon it) and the future of `then`'s result."""
+        job = self.submit(fn)
+        out: Future[T] = Future()
+
+        def handed(f: Future[Any]) -> None:
+            if f.cancelled() or f.exception() is not None or out.cancelled():
+                _settle(out, f)
+                return
+            try:
+                nxt = pool.submit(then, f.result())
+            except RuntimeError as e:  # the pool shut down with the service
+                _settle(out, _failed(WorkerStopped(str(e))))
+                return
+            nxt.add_done_callback(lambda g: _settle(out, g))
+
+        job.future.add_done_callback(handed)
+        # a waiter that leaves before the draw starts takes the draw with it, as with submit
+        out.add_done_callback(lambda o: job.future.cancel() if o.cancelled() else None)
+        return job, out
 
     @property
     def depth(self) -> int:

@@ -4,8 +4,11 @@ the draw and encoding after it run in the CPU pool; only the draw runs on the GL
 from __future__ import annotations
 
 import asyncio
+import functools
 import json
 import time
+from concurrent.futures import Future
+from dataclasses import dataclass
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, Request
@@ -27,9 +30,19 @@ from service.http.deps import cache_of, metrics_of, settings_dependency, setting
 from service.http.limits import check_dump, check_limits, parse_request, read_request
 from service.render import RenderResult, finish_render, image_answer
 from service.settings import Settings
-from service.worker import RenderWorker
+from service.worker import Job, RenderWorker
 
 router = APIRouter()
+
+
+@dataclass(frozen=True)
+class Drawing:
+    """A render on its way: its first frame's scene, its GL job, and the future of its
+    answer (the result and the answer's bytes)."""
+
+    scene: RenderScene
+    job: Job
+    answer: Future[tuple[RenderResult, bytes]]
 
 
 def identity_of(worker: RenderWorker, settings: Settings) -> str:
@@ -126,17 +139,6 @@ async def by_deadline(request: Request, deadline: float, awaitable: Any) -> Any:
         raise TimeoutError(f"the render took longer than the {timeout:g} s timeout") from None
 
 
-async def run_job(request: Request, fn: Any, deadline: float) -> Any:
-    """`fn(renderer)` on the GL thread by `deadline`. Past it the job is abandoned if it
-    has not started, and finishes unseen if it has."""
-    job = worker_of(request).submit(fn)
-    try:
-        return await by_deadline(request, deadline, asyncio.wrap_future(job.future))
-    except TimeoutError:
-        job.abandoned = True
-        raise
-
-
 async def off_loop(request: Request, deadline: float, fn: Any, *args: Any) -> Any:
     """`fn(*args)` in the CPU pool by `deadline` (past it the thread finishes unseen)."""
     pool = request.app.state.cpu_pool
@@ -221,18 +223,50 @@ async def render(
         check_dump(scene, settings, frames=len(scenes))
         return scenes
 
+    def finish(
+        document: doc.Scene, scenes: list[RenderScene], decode_ms: float, frames: list[Frame]
+    ) -> tuple[RenderResult, bytes]:
+        """Encoding and the answer's bytes, in the CPU pool: a zip of a large dump deflates
+        for a second, which neither the event loop nor the GL thread must wait out."""
+        many = document.views is not None or document.turntable is not None
+        if many and answer in ("image/png", "image/apng"):
+            return image_answer(scenes, frames, decode_ms, animated=answer == "image/apng")
+        results = [
+            finish_render(s, f, decode_ms if k == 0 else 0.0)
+            for k, (s, f) in enumerate(zip(scenes, frames, strict=True))
+        ]
+        if time.perf_counter() > deadline:
+            # nobody waits past the deadline: skip packing the answer (a zip of a large dump
+            # deflates for seconds) and free the thread
+            raise TimeoutError("encoding the answer passed the render timeout")
+        if many:
+            return total(results), frames_answer(results, frames, document, answer)
+        return results[0], answer_bytes(results[0], document, answer)
+
     cache = cache_of(request)
     wanted = request.headers.get("if-none-match")
+    pool = request.app.state.cpu_pool
 
-    def prepare() -> tuple[doc.Scene, str, str, Cached | list[RenderScene] | None]:
+    def prepare() -> tuple[doc.Scene, str, str, Cached | Drawing | None]:
         """One trip to the CPU pool: validation and the tag, then the answer's outcome: not
-        modified (None), a cached answer, or the decoded scenes to draw. (Two trips, one to
-        tag and one to decode, cost about 1 ms more a request.)"""
+        modified (None), a cached answer, or the scenes decoded and sent on to be drawn and
+        then encoded. (Two trips, one to tag and one to decode, cost about 1 ms more a
+        request; the draw's hand-over, worker.submit_then, another 0.5.)"""
         document, tag, ident = validate()
         if none_match(wanted, tag):
             return document, tag, ident, None
         hit = cache.get(tag)
-        return document, tag, ident, hit if hit is not None else decode(document)
+        if hit is not None:
+            return document, tag, ident, hit
+        scenes = decode(document)
+        decode_ms = (time.perf_counter() - t0) * 1e3
+        # every frame in one job on the one context: the same program, compiled once at most
+        job, answered = worker.submit_then(
+            lambda renderer: [renderer.render(s) for s in scenes],
+            functools.partial(finish, document, scenes, decode_ms),
+            pool,
+        )
+        return document, tag, ident, Drawing(scenes[0], job, answered)
 
     # Only the draw runs on the GL thread: validation and mesh decoding before it and PNG
     # encoding after it run in the CPU pool, so they overlap other requests' draws. One
@@ -254,33 +288,12 @@ async def render(
                 "Server-Timing": f"cache;desc=hit;dur={(time.perf_counter() - t0) * 1e3:.3f}",
             },
         )
-    scenes = got
-    scene = scenes[0]
-    decode_ms = (time.perf_counter() - t0) * 1e3
-    # every frame in one job on the one context: the same program, compiled once at most
-    frames: list[Frame] = await run_job(
-        request, lambda renderer: [renderer.render(s) for s in scenes], deadline
-    )
-    many = document.views is not None or document.turntable is not None
-
-    def finish() -> tuple[RenderResult, bytes]:
-        """Encoding and the answer's bytes, in one trip to the CPU pool: a zip of a large
-        dump deflates for a second, which the event loop must not wait out."""
-        if many and answer in ("image/png", "image/apng"):
-            return image_answer(scenes, frames, decode_ms, animated=answer == "image/apng")
-        results = [
-            finish_render(s, f, decode_ms if k == 0 else 0.0)
-            for k, (s, f) in enumerate(zip(scenes, frames, strict=True))
-        ]
-        if time.perf_counter() > deadline:
-            # nobody waits past the deadline: skip packing the answer (a zip of a large dump
-            # deflates for seconds) and free the thread
-            raise TimeoutError("encoding the answer passed the render timeout")
-        if many:
-            return total(results), frames_answer(results, frames, document, answer)
-        return results[0], answer_bytes(results[0], document, answer)
-
-    result, content = await off_loop(request, deadline, finish)
+    scene = got.scene
+    try:
+        result, content = await by_deadline(request, deadline, asyncio.wrap_future(got.answer))
+    except TimeoutError:
+        got.job.abandoned = True  # not drawn if it has not started
+        raise
     for stage, ms in result.timings_ms.items():
         metrics_of(request).stage_seconds.labels(stage=stage).observe(ms / 1e3)
     headers = {
