@@ -1,17 +1,26 @@
 """Throughput: the draw's hand-over from the GL thread straight to the CPU pool
-(RenderWorker.submit_then), through a real GL context."""
+(RenderWorker.submit_then), and the driver's calls made with the GIL released
+(renderer.gl.released), each through a real GL context."""
 
 from __future__ import annotations
 
+import ctypes
 import threading
+import time
 from collections.abc import Iterator
 from concurrent.futures import CancelledError, ThreadPoolExecutor
 from typing import Any
 
+import numpy as np
 import pytest
 
 from renderer.errors import SceneError
+from renderer.gl import GLRenderer, released
+from schemas.boundary import to_render_scene
+from schemas.parse import parse_scene
 from service.worker import RenderWorker, WorkerStopped
+from tests.conftest import EXAMPLES
+from tests.golden import golden_scenes
 
 
 @pytest.fixture(scope="module")
@@ -88,3 +97,74 @@ def test_a_pool_shut_down_answers_worker_stopped(worker: RenderWorker) -> None:
     _, out = worker.submit_then(lambda r: 1, lambda x: x, closed)
     with pytest.raises(WorkerStopped):
         out.result(30)
+
+
+def test_released_calls_draw_the_same_bytes_as_moderngl_s(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    assert released.calls() is not None  # EGL's loader gives every entry point here
+    docs = golden_scenes()
+    renderer = GLRenderer()
+    try:
+        scenes = {
+            k: to_render_scene(parse_scene(d, allow_file=True), base_dir=EXAMPLES)
+            for k, d in docs.items()
+        }
+        ours = {k: renderer.render(s).images for k, s in scenes.items()}
+        monkeypatch.setattr(released, "calls", lambda: None)  # moderngl's own calls
+        theirs = {k: renderer.render(s).images for k, s in scenes.items()}
+    finally:
+        renderer.release()
+    assert ours.keys() == theirs.keys() and len(ours) >= 10
+    for name in ours:
+        for image in ours[name]:
+            assert np.array_equal(ours[name][image], theirs[name][image]), (name, image)
+
+
+def _longest_stall(renderer: GLRenderer, doc: dict[str, Any]) -> float:
+    """The longest a Python thread went without running while `renderer` drew `doc` three
+    times, in seconds."""
+    s = to_render_scene(parse_scene(doc))
+    renderer.render(s)  # compiled and warm
+    stamps: list[float] = []
+    stop = threading.Event()
+
+    def tick() -> None:
+        while not stop.is_set():
+            stamps.append(time.perf_counter())
+
+    spinner = threading.Thread(target=tick)
+    spinner.start()
+    time.sleep(0.05)
+    t0 = time.perf_counter()
+    for _ in range(3):
+        renderer.render(s)
+    t1 = time.perf_counter()
+    stop.set()
+    spinner.join()
+    during = np.array([t for t in stamps if t0 <= t <= t1])
+    gaps = np.diff(np.concatenate(([t0], during, [t1])))
+    return float(gaps.max())
+
+
+def test_other_threads_run_while_the_driver_draws(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A large frame: with moderngl's calls a spinning thread stands still for a good part
+    of a render (the GIL is held in the driver); with the released calls its longest wait is
+    a fraction of that. Three alternating rounds, the least of each: preemption by other
+    processes only lengthens a stall."""
+    gl = released.calls()
+    assert gl is not None
+    # a foreign function made with CFUNCTYPE releases the GIL; PYFUNCTYPE's would not
+    assert not type(gl.glFinish)._flags_ & ctypes._FUNCFLAG_PYTHONAPI  # type: ignore[attr-defined]
+    doc = {"mesh": {"builtin": "knot", "detail": 4}, "image": {"width": 1536, "height": 1536}}
+    renderer = GLRenderer()
+    ours, theirs = [], []
+    try:
+        for _ in range(3):
+            ours.append(_longest_stall(renderer, doc))
+            with monkeypatch.context() as m:
+                m.setattr(released, "calls", lambda: None)
+                theirs.append(_longest_stall(renderer, doc))
+    finally:
+        renderer.release()
+    assert min(ours) < 0.5 * min(theirs), (ours, theirs)

@@ -13,6 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from renderer import shadergen
+from renderer.gl import released
 from renderer.gl.programs import ProgramCache, make_current
 from renderer.gl.targets import Targets
 from renderer.gl.uniforms import mat32, set_uniform, write_matrix
@@ -145,7 +146,7 @@ class RendererBase(Targets):
         fbo = self._begin_pass(scene, n_images, "f1", bg, owned, samples)
         t0 = time.perf_counter()
         if render is None:
-            vao.render(moderngl.TRIANGLES)
+            released.draw(vao, moderngl.TRIANGLES)
         else:
             render()
         if samples > 1:
@@ -154,12 +155,12 @@ class RendererBase(Targets):
             resolved = self._framebuffer(w, h, n_images, "f1", owned)
             self.ctx.copy_framebuffer(resolved, fbo)
             fbo = resolved
-        self.ctx.finish()
+        released.finish(self.ctx)
         t1 = time.perf_counter()
         out = []
         for k in range(n_images):
             buf = self._readback_buffer(w * h * 4)
-            fbo.read_into(buf, viewport=(0, 0, w, h), components=4, attachment=k, dtype="f1")
+            released.read_rgba8(self.ctx, fbo, buf, w, h, k)
             # GL rows run bottom-up: a reversed, read-only view, so that the GL thread copies
             # nothing; the encoder packs it off that thread. The buffer is reused once no
             # image views it any more (Targets._readback_buffer)
@@ -180,12 +181,13 @@ class RendererBase(Targets):
 
         if not scene.batches:
             self._cull(scene.image.cull)
-            vao.render(moderngl.TRIANGLES)
+            released.draw(vao, moderngl.TRIANGLES)
             return
         for batch in scene.batches if batches is None else batches:
             self._cull(batch.cull)
             if batch.triangle_count:
-                vao.render(
+                released.draw(
+                    vao,
                     moderngl.TRIANGLES,
                     vertices=3 * batch.triangle_count,
                     first=3 * batch.first_triangle,

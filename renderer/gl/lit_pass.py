@@ -11,6 +11,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from renderer import gx, shadergen
+from renderer.gl import released
 from renderer.gl.base import Frame
 from renderer.gl.outline_pass import OutlinePass
 from renderer.gl.uniforms import light_uniforms, set_uniform
@@ -67,7 +68,7 @@ class LitPass(OutlinePass):
             for batch, view, bkey, prog in plans:
                 setup(prog, view, bkey)
                 if batch is None:
-                    vao_for(prog, ibo).render(moderngl.TRIANGLES)
+                    released.draw(vao_for(prog, ibo), moderngl.TRIANGLES)
                     continue
                 if batch.alpha == "mask":
                     set_uniform(prog, "u_alpha_cutoff", batch.cutoff)
@@ -81,7 +82,8 @@ class LitPass(OutlinePass):
                         moderngl.ONE_MINUS_SRC_ALPHA,
                     )
                 if batch.triangle_count:
-                    vao_for(prog, ibo).render(
+                    released.draw(
+                        vao_for(prog, ibo),
                         moderngl.TRIANGLES,
                         vertices=3 * batch.triangle_count,
                         first=3 * batch.first_triangle,
@@ -94,7 +96,7 @@ class LitPass(OutlinePass):
                 prog = self.cache.get(key, "draw")
                 setup(prog, scene, key)
                 for mode, index in elements:
-                    vao_for(prog, index).render(mode)
+                    released.draw(vao_for(prog, index), mode)
 
         return render
 
