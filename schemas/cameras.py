@@ -19,12 +19,23 @@ from schemas import scene as doc
 F64 = NDArray[np.float64]
 
 
+def cross3(a: F64, b: F64) -> F64:
+    """np.cross of two 3-vectors, the same products and differences in the same order
+    (numpy's own cross, numeric.py) without its axis handling: a tenth of the time, which a
+    request paid twice a camera."""
+    if a.dtype != np.float64 or b.dtype != np.float64:
+        return np.cross(a, b)  # other types' arithmetic is numpy's own
+    a0, a1, a2 = a.tolist()
+    b0, b1, b2 = b.tolist()
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def look_at(eye: F64, target: F64, up: F64) -> F64:
     f = target - eye
     f = f / np.linalg.norm(f)
-    s = np.cross(f, up)
+    s = cross3(f, up)
     s = s / np.linalg.norm(s)
-    u = np.cross(s, f)
+    u = cross3(s, f)
     m = np.eye(4)
     m[0, :3], m[1, :3], m[2, :3] = s, u, -f
     m[:3, 3] = -m[:3, :3] @ eye

@@ -201,3 +201,25 @@ def test_denormal_denominator_does_not_overflow() -> None:
         {"diffuse": "none", "attenuation": "spot"},
     )
     assert r.channels["color0"].lights[0][0][0] == 1.0
+
+
+def test_the_cameras_cross_product_is_numpys_bit_for_bit() -> None:
+    """schemas.cameras.cross3 replaces np.cross in look_at for speed: the view matrix, and so
+    every image, must not change by one bit, at any magnitude, with zeros and signed zeros."""
+    from schemas.cameras import cross3
+
+    rng = np.random.default_rng(18)
+    specials = np.array([0.0, -0.0, 1.0, -1.0, 1e-310, 1e308, np.inf, np.nan])
+    for scale in (1e-300, 1e-8, 1.0, 1e8, 1e300):
+        a = rng.standard_normal((2000, 3)) * scale
+        b = rng.standard_normal((2000, 3))
+        a[:200] = rng.choice(specials, (200, 3))
+        for x, y in zip(a, b, strict=True):
+            with np.errstate(all="ignore"):
+                ours, theirs = cross3(x, y), np.cross(x, y)
+            assert ours.dtype == theirs.dtype
+            assert ours.tobytes() == theirs.tobytes() or (
+                np.isnan(ours).any() and np.array_equal(ours, theirs, equal_nan=True)
+            ), (x, y)
+    f32 = np.array([0.1, 0.2, 0.3], np.float32)
+    assert cross3(f32, f32[::-1]).dtype == np.float32  # other types: numpy's own arithmetic
