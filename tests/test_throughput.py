@@ -104,6 +104,10 @@ def test_released_calls_draw_the_same_bytes_as_moderngl_s(
 ) -> None:
     assert released.calls() is not None  # EGL's loader gives every entry point here
     docs = golden_scenes()
+    knot = docs["outlined_knot"]
+    # the screen-space method's surface, mark and ink passes too, with creases
+    docs["screen_outline"] = {**knot, "outline": {**knot["outline"], "method": "screen"}}
+    docs["creased_hull"] = {**knot, "outline": {**knot["outline"], "crease_angle": 40.0}}
     renderer = GLRenderer()
     try:
         scenes = {

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from renderer.gl import released
 from renderer.gl.base import RendererBase
 from renderer.gl.uniforms import set_uniform
 from renderer.mesh import Mesh, weld
@@ -227,7 +228,7 @@ class OutlinePass(RendererBase):
         self.ctx.enable(moderngl.CULL_FACE)
         self.ctx.front_face = "ccw"
         self.ctx.cull_face = "front"
-        vao_for(prog, ibo).render(moderngl.TRIANGLES)
+        released.draw(vao_for(prog, ibo), moderngl.TRIANGLES)
         self._cull(scene.image.cull)
 
     def _creases(self, scene: Scene, owned: list[Any]) -> None:
@@ -261,7 +262,7 @@ class OutlinePass(RendererBase):
         vao = self.ctx.vertex_array(prog, content, index_buffer=index, index_element_size=4)
         owned.append(vao)
         self.ctx.disable(moderngl.CULL_FACE)
-        vao.render(moderngl.TRIANGLES)
+        released.draw(vao, moderngl.TRIANGLES)
         self._cull(scene.image.cull)
 
     def _screen(self, scene: Scene, ibo: Any, owned: list[Any]) -> None:
@@ -318,7 +319,7 @@ class OutlinePass(RendererBase):
             set_uniform(prog, name, value)
         empty = self.ctx.vertex_array(prog, [])
         owned.append(empty)
-        empty.render(moderngl.TRIANGLES, vertices=3)
+        released.draw(empty, moderngl.TRIANGLES, vertices=3)
         raw = np.frombuffer(marks.read(components=4, dtype="f1"), np.uint8).reshape(h, w, 4)
         kind = (raw[..., 0] > 127).astype(np.uint8) | ((raw[..., 1] > 127).astype(np.uint8) << 1)
         ys, xs = np.nonzero(kind)
@@ -353,7 +354,7 @@ class OutlinePass(RendererBase):
         ink = self.ctx.vertex_array(prog, [(self._buffer(owned, points), "3f", "in_mark")])
         owned.append(ink)
         self.ctx.enable(moderngl.PROGRAM_POINT_SIZE)
-        ink.render(moderngl.POINTS)
+        released.draw(ink, moderngl.POINTS)
         self.ctx.disable(moderngl.PROGRAM_POINT_SIZE)
 
 

@@ -11,6 +11,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from renderer import gx, workpool
+from renderer.gl import released
 from renderer.gl.base import Frame
 from renderer.gl.lit_pass import LitPass
 from renderer.gx.combine import combine
@@ -129,8 +130,8 @@ class ReferencePass(LitPass):
                     prog, content, index_buffer=index, index_element_size=4
                 )
                 owned.append(elements)
-                elements.render(mode)
-        self.ctx.finish()
+                released.draw(elements, mode)
+        released.finish(self.ctx)
         timings["raster"] = (time.perf_counter() - t0) * 1e3
         timings["readback"] = 0.0
         bg = np.asarray(scene.image.background, dtype=np.uint8)
