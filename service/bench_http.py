@@ -73,6 +73,9 @@ def http(repeat: int, requests: int = 1000, clients: int = 8) -> dict[str, Any]:
         )
     repeat_client, repeat_server = _cached_repeat(serve, port, body, headers, repeat)
     outside, by_workers = _workers_and_overhead(serve, port, body, headers, repeat, clients)
+    before_draw = python_path(repeat)
+    one = by_workers["1 worker"]["1 client"]
+    best = max(by_workers, key=lambda k: by_workers[k][f"{clients} clients"])
     med_http, med_local = statistics.median(t_http), statistics.median(t_local)
     return {
         "benchmark": "http",
@@ -98,6 +101,11 @@ def http(repeat: int, requests: int = 1000, clients: int = 8) -> dict[str, Any]:
         "python_outside_draw_and_encode_ms": outside,
         "goal_python_outside_ms": 2.0,
         "throughput_by_gl_workers": by_workers,
+        "best_gl_workers": best,
+        "clients_vs_one_ratio": by_workers[best][f"{clients} clients"] / one,
+        "goal_clients_vs_one_ratio": 1.6,
+        "python_before_draw_back_to_back_ms": before_draw["back_to_back_ms"],
+        "python_before_draw_after_draw_ms": before_draw["after_draw_ms"],
         "repeat_client_median_ms": repeat_client,
         "repeat_server_median_ms": repeat_server,
         "goal_repeat_server_ms": 2.0,
@@ -134,18 +142,25 @@ def _served(
         proc.wait(20)
 
 
+def gl_worker_counts(cores: int) -> list[int]:
+    """The TOONLIT_GL_WORKERS settings `bench http` compares: 1, 2 and, on larger machines,
+    one a pair of cores (README, Sizing)."""
+    return sorted({1, 2, max(1, cores // 2)})
+
+
 def _workers_and_overhead(
     serve: list[str], port: int, body: bytes, headers: dict[str, str], repeat: int, clients: int
-) -> tuple[float, dict[str, float]]:
+) -> tuple[float, dict[str, dict[str, float]]]:
     """Per request, the time a client waits beyond the draw and the encode (the round trip less
     Server-Timing's lighting, raster, readback and encode: decoding, validation, routing, the
-    HTTP stack), one client, medians in ms; then `clients` clients' throughput (req/s) with
-    TOONLIT_GL_WORKERS=1 and 2 (no answer cache)."""
+    HTTP stack), one client, medians in ms; then, for each GL worker count
+    (gl_worker_counts), the throughput (req/s) of one client and of `clients` clients (no
+    answer cache)."""
     import http.client
 
     outside: list[float] = []
-    by_workers: dict[str, float] = {}
-    for workers in (1, 2):
+    by_workers: dict[str, dict[str, float]] = {}
+    for workers in gl_worker_counts(os.cpu_count() or 1):
         env = {"TOONLIT_ANSWER_CACHE_BYTES": "0", "TOONLIT_GL_WORKERS": str(workers)}
         with _served(serve, port, env):
             if workers == 1:
@@ -168,9 +183,56 @@ def _workers_and_overhead(
                         outside.append(wall - drawn)
                 conn.close()
             _load(port, body, headers, clients, 4 * clients)  # warm
-            lat, _, wall_s = _load(port, body, headers, clients, 40 * clients)
-            by_workers[f"{workers} worker{'s' if workers > 1 else ''}"] = len(lat) / wall_s
+            rates = {}
+            for n in (1, clients):
+                lat, _, wall_s = _load(port, body, headers, n, 40 * clients)
+                rates[f"{n} client{'s' if n > 1 else ''}"] = len(lat) / wall_s
+            by_workers[f"{workers} worker{'s' if workers > 1 else ''}"] = rates
     return statistics.median(outside), by_workers
+
+
+def python_path(repeat: int) -> dict[str, float]:
+    """The Python a render request runs before its draw (parse, limits, entity tag, the
+    renderer's scene), in-process on the standard scene, medians in ms: back to back, and
+    right after a draw and its encode, as in the service. The two differ by what the draw
+    leaves in the CPU caches, not by the work."""
+    from renderer.gl import GLRenderer
+    from service.http.cache import entity_tag
+    from service.http.limits import check_limits
+    from service.http.routes import decode_scene
+    from service.render import finish_render
+    from service.settings import get_settings
+
+    settings = get_settings()
+    body = json.dumps(standard_scene_doc()).encode()
+
+    def before_draw() -> Any:
+        document = parse_scene(body)
+        check_limits(document, settings)
+        entity_tag(document, None, "image/png", "bench")
+        return decode_scene(settings, document, None)
+
+    renderer = GLRenderer()
+    try:
+        scene = before_draw()
+        for _ in range(5):
+            finish_render(scene, renderer.render(scene), 0.0)
+        hot: list[float] = []
+        cold: list[float] = []
+        for _ in range(max(repeat, 10)):
+            t0 = time.perf_counter()
+            before_draw()
+            hot.append(time.perf_counter() - t0)  # the second in a row
+            finish_render(scene, renderer.render(scene), 0.0)
+            t0 = time.perf_counter()
+            before_draw()
+            cold.append(time.perf_counter() - t0)
+    finally:
+        renderer.release()
+    return {
+        "back_to_back_ms": statistics.median(hot) * 1e3,
+        "after_draw_ms": statistics.median(cold) * 1e3,
+    }
 
 
 def _cached_repeat(
@@ -268,9 +330,17 @@ def format_report(r: dict[str, Any]) -> str:
         f"  one client, beyond the draw and the encode (round trip less Server-Timing's "
         f"lighting, raster, readback, encode): {r['python_outside_draw_and_encode_ms']:.2f} ms "
         f"(goal <= {r['goal_python_outside_ms']:.0f} ms)\n"
-        f"  {r['clients']} clients by GL workers: "
-        + ", ".join(f"{k} {v:.1f} req/s" for k, v in r["throughput_by_gl_workers"].items())
-        + "\n"
+        f"  Python before the draw (parse, limits, tag, the renderer's scene), in-process: "
+        f"{r['python_before_draw_back_to_back_ms']:.2f} ms back to back, "
+        f"{r['python_before_draw_after_draw_ms']:.2f} ms right after a draw and its encode\n"
+        "  throughput by GL workers: "
+        + "; ".join(
+            f"{k}: " + ", ".join(f"{n} {v:.1f} req/s" for n, v in rates.items())
+            for k, rates in r["throughput_by_gl_workers"].items()
+        )
+        + f"\n  {r['clients']} clients vs 1 ({r['best_gl_workers']}): "
+        f"{r['clients_vs_one_ratio']:.2f}x (goal >= {r['goal_clients_vs_one_ratio']:.1f}x on 4+ "
+        "cores)\n"
         f"  the standard scene repeated, from the answer cache: server "
         f"{r['repeat_server_median_ms']:.3f} ms (goal <= {r['goal_repeat_server_ms']:.0f} ms), "
         f"client round trip {r['repeat_client_median_ms']:.2f} ms"

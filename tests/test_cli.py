@@ -144,6 +144,13 @@ def test_bench_http_measures_a_real_server() -> None:
     text = bench.format_report(report)
     assert "llvmpipe" in text or "NVIDIA" in text
     assert "preview request (demo knot, all 7 images and the dump, JSON)" in text
+    # throughput for one client and for all of them, each GL worker count, and their ratio
+    assert set(report["throughput_by_gl_workers"]) >= {"1 worker", "2 workers"}
+    for rates in report["throughput_by_gl_workers"].values():
+        assert set(rates) == {"1 client", "2 clients"} and min(rates.values()) > 0
+    assert report["clients_vs_one_ratio"] > 0 and "2 clients vs 1" in text
+    assert 0 < report["python_before_draw_back_to_back_ms"] < 1e3
+    assert 0 < report["python_before_draw_after_draw_ms"] < 1e3
 
 
 def test_dump_names_the_texgen_of_each_texel_list(tmp_path: Path) -> None:
