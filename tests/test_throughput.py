@@ -5,8 +5,10 @@
 from __future__ import annotations
 
 import ctypes
+import gc
 import threading
 import time
+import weakref
 from collections.abc import Iterator
 from concurrent.futures import CancelledError, ThreadPoolExecutor
 from typing import Any
@@ -89,6 +91,27 @@ def test_a_waiter_that_leaves_before_the_draw_takes_the_draw_along(
     assert drawn == []
     with pytest.raises(CancelledError):
         out.result(0)
+
+
+def test_a_handed_over_draw_is_freed_without_the_cyclic_gc(
+    worker: RenderWorker, pool: ThreadPoolExecutor
+) -> None:
+    """The draw's future and the answer's must not hold each other: a cycle kept every
+    answer's frames (a 4096x4096 one's readbacks are hundreds of MiB) until the cyclic GC."""
+    gc.disable()
+    try:
+        job, out = worker.submit_then(
+            lambda r: np.zeros(1 << 20, np.uint8), lambda frames: len(frames), pool
+        )
+        assert out.result(30) == 1 << 20
+        ref = weakref.ref(job.future.result())
+        del job, out
+        deadline = time.monotonic() + 10
+        while ref() is not None and time.monotonic() < deadline:  # the threads let go
+            time.sleep(0.01)
+        assert ref() is None
+    finally:
+        gc.enable()
 
 
 def test_a_pool_shut_down_answers_worker_stopped(worker: RenderWorker) -> None:
