@@ -37,20 +37,29 @@ class WorkerStopped(Exception):
     """The worker is not running."""
 
 
-def _settle(out: Future[T], done: Future[T]) -> None:
-    """`out` settled as `done` was; nothing if `out` was cancelled (its waiter left)."""
+def settle(out: Future[Any], done: Future[Any], how: Callable[[Any], Any] | None = None) -> None:
+    """`out` settled as `done` was (its result passed through `how`, if given); nothing if
+    `out` was cancelled (its waiter left)."""
     try:
         if done.cancelled():
             out.cancel()
         elif (exc := done.exception()) is not None:
             out.set_exception(exc)
-        else:
+        elif how is None:
             out.set_result(done.result())
+        else:
+            try:
+                value = how(done.result())
+            except BaseException as e:
+                out.set_exception(e)
+            else:
+                out.set_result(value)
     except InvalidStateError:
         pass
 
 
-def _failed(exc: BaseException) -> Future[Any]:
+def failed(exc: BaseException) -> Future[Any]:
+    """A future that failed with `exc`."""
     f: Future[Any] = Future()
     f.set_exception(exc)
     return f
@@ -131,14 +140,14 @@ class RenderWorker:
 
         def handed(f: Future[Any]) -> None:
             if f.cancelled() or f.exception() is not None or out.cancelled():
-                _settle(out, f)
+                settle(out, f)
                 return
             try:
                 nxt = pool.submit(then, f.result())
             except RuntimeError as e:  # the pool shut down with the service
-                _settle(out, _failed(WorkerStopped(str(e))))
+                settle(out, failed(WorkerStopped(str(e))))
                 return
-            nxt.add_done_callback(lambda g: _settle(out, g))
+            nxt.add_done_callback(lambda g: settle(out, g))
 
         job.future.add_done_callback(handed)
         # A waiter that leaves before the draw starts takes the draw with it, as with submit.

@@ -195,3 +195,70 @@ def test_other_threads_run_while_the_driver_draws(monkeypatch: pytest.MonkeyPatc
     finally:
         renderer.release()
     assert min(ours) < 0.5 * min(theirs), (ours, theirs)
+
+
+def _drawing(worker: RenderWorker, pool: ThreadPoolExecutor, draw: Any) -> Any:
+    """A prepare() as the render route's: the scene goes on to be drawn, then 'encoded'."""
+    from service.http.routes import Drawing
+
+    def prepare() -> Any:
+        job, answer = worker.submit_then(draw, lambda frames: ("result", frames), pool)
+        return "document", "tag", "ident", Drawing("scene", job, answer)  # type: ignore[arg-type]
+
+    return prepare
+
+
+def test_the_loop_hears_once_with_the_finished_answer(
+    worker: RenderWorker, pool: ThreadPoolExecutor
+) -> None:
+    from service.http.routes import one_wake
+
+    outcome, jobs = one_wake(pool, _drawing(worker, pool, lambda r: "frames"))
+    assert outcome.result(30) == ("document", "tag", "ident", "scene", ("result", "frames"))
+    assert len(jobs) == 1 and jobs[0].future.result(0) == "frames"
+    # not modified or cached: settled by the pool thread, nothing drawn
+    outcome, jobs = one_wake(pool, lambda: ("document", "tag", "ident", None))
+    assert outcome.result(30) == ("document", "tag", "ident", None, None) and jobs == []
+    outcome, _ = one_wake(pool, lambda: 1 / 0)  # type: ignore[arg-type, return-value]
+    with pytest.raises(ZeroDivisionError):
+        outcome.result(30)
+
+
+def test_a_request_that_leaves_while_its_draw_waits_is_not_drawn(
+    worker: RenderWorker, pool: ThreadPoolExecutor
+) -> None:
+    from service.http.routes import one_wake
+
+    release = threading.Event()
+    busy = worker.submit(lambda r: release.wait(30))
+    drawn: list[int] = []
+    outcome, jobs = one_wake(pool, _drawing(worker, pool, lambda r: drawn.append(1)))
+    try:
+        deadline = time.monotonic() + 10
+        while not jobs and time.monotonic() < deadline:  # prepared, the draw queued
+            time.sleep(0.01)
+        assert jobs and outcome.cancel()  # the client left, or the deadline passed
+        assert jobs[0].future.cancelled()
+    finally:
+        release.set()
+    busy.future.result(30)
+    worker.submit(lambda r: None).future.result(30)
+    assert drawn == []
+
+
+def test_the_loops_future_keeps_no_frames_alive(
+    worker: RenderWorker, pool: ThreadPoolExecutor
+) -> None:
+    from service.http.routes import one_wake
+
+    gc.disable()
+    try:
+        outcome, jobs = one_wake(pool, _drawing(worker, pool, lambda r: np.zeros(1 << 20)))
+        ref = weakref.ref(outcome.result(30)[4][1])
+        del outcome, jobs
+        deadline = time.monotonic() + 10
+        while ref() is not None and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert ref() is None
+    finally:
+        gc.enable()

@@ -4,10 +4,13 @@ the draw and encoding after it run in the CPU pool; only the draw runs on the GL
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import functools
 import json
 import time
-from concurrent.futures import Future
+import weakref
+from collections.abc import Callable
+from concurrent.futures import Executor, Future, InvalidStateError
 from dataclasses import dataclass
 from typing import Annotated, Any
 
@@ -30,7 +33,7 @@ from service.http.deps import cache_of, metrics_of, settings_dependency, setting
 from service.http.limits import check_dump, check_limits, parse_request, read_request
 from service.render import RenderResult, finish_render, image_answer
 from service.settings import Settings
-from service.worker import Job, RenderWorker
+from service.worker import Job, RenderWorker, WorkerStopped, failed, settle
 
 router = APIRouter()
 
@@ -126,6 +129,53 @@ def decode_scene(
     return to_render_scene(
         document, limits=limits, mesh=mesh, max_texture_size=settings.max_texture_size
     )
+
+
+Prepared = tuple[doc.Scene, str, str, "Cached | Drawing | None"]
+# what the loop waits for: the document, its tag and identity, then not modified (None), a
+# cached answer or the first frame's scene, and for a drawn scene its result and answer bytes
+Outcome = tuple[
+    doc.Scene, str, str, "Cached | RenderScene | None", "tuple[RenderResult, bytes] | None"
+]
+
+
+def one_wake(pool: Executor, prepare: Callable[[], Prepared]) -> tuple[Future[Outcome], list[Job]]:
+    """`prepare` in `pool` and, when it sends scenes on to be drawn, the draw and the encode
+    after it, as one future that settles once: the event loop wakes for the finished answer
+    alone. (Woken between preparing and drawing, it took the GIL from the GL thread just as
+    the draw began.) The list receives the draw's job, to be abandoned past the deadline."""
+    out: Future[Outcome] = Future()
+    jobs: list[Job] = []
+
+    def run() -> None:
+        try:
+            document, tag, ident, got = prepare()
+        except BaseException as e:
+            settle(out, failed(e))
+            return
+        if not isinstance(got, Drawing):
+            with contextlib.suppress(InvalidStateError):  # unless its waiter left
+                out.set_result((document, tag, ident, got, None))
+            return
+        jobs.append(got.job)
+        scene, answer = got.scene, got.answer  # not the Drawing: it holds `answer` (a cycle)
+        answer.add_done_callback(
+            lambda a: settle(out, a, lambda drawn: (document, tag, ident, scene, drawn))
+        )
+        held = weakref.ref(answer)  # weakly: `answer`'s callback holds `out`
+
+        def left(o: Future[Outcome]) -> None:
+            a = held()
+            if o.cancelled() and a is not None:
+                a.cancel()  # a waiter that leaves takes the draw along
+
+        out.add_done_callback(left)
+
+    try:
+        pool.submit(run)
+    except RuntimeError as e:  # the pool shut down with the service
+        raise WorkerStopped(str(e)) from None
+    return out, jobs
 
 
 async def by_deadline(request: Request, deadline: float, awaitable: Any) -> Any:
@@ -248,10 +298,8 @@ async def render(
     pool = request.app.state.cpu_pool
 
     def prepare() -> tuple[doc.Scene, str, str, Cached | Drawing | None]:
-        """One trip to the CPU pool: validation and the tag, then the answer's outcome: not
-        modified (None), a cached answer, or the scenes decoded and sent on to be drawn and
-        then encoded. (Two trips, one to tag and one to decode, cost about 1 ms more a
-        request; the draw's hand-over, worker.submit_then, another 0.5.)"""
+        """Validation and the tag, then the answer's outcome: not modified (None), a cached
+        answer, or the scenes decoded and sent on to be drawn and then encoded."""
         document, tag, ident = validate()
         if none_match(wanted, tag):
             return document, tag, ident, None
@@ -272,9 +320,17 @@ async def render(
     # encoding after it run in the CPU pool, so they overlap other requests' draws. One
     # timeout covers all three.
     deadline = time.perf_counter() + settings.render_timeout  # from the body's arrival
-    document, tag, ident, got = await off_loop(request, deadline, prepare)
-    outcome = "not_modified" if got is None else "hit" if isinstance(got, Cached) else "miss"
-    metrics_of(request).cache.labels(outcome=outcome).inc()
+    outcome, jobs = one_wake(pool, prepare)
+    try:
+        document, tag, ident, got, drawn = await by_deadline(
+            request, deadline, asyncio.wrap_future(outcome)
+        )
+    except TimeoutError:
+        for job in jobs:
+            job.abandoned = True  # not drawn if it has not started
+        raise
+    label = "not_modified" if got is None else "hit" if isinstance(got, Cached) else "miss"
+    metrics_of(request).cache.labels(outcome=label).inc()
     if got is None:
         return Response(status_code=304, headers={"ETag": tag})
     if isinstance(got, Cached):
@@ -288,12 +344,9 @@ async def render(
                 "Server-Timing": f"cache;desc=hit;dur={(time.perf_counter() - t0) * 1e3:.3f}",
             },
         )
-    scene = got.scene
-    try:
-        result, content = await by_deadline(request, deadline, asyncio.wrap_future(got.answer))
-    except TimeoutError:
-        got.job.abandoned = True  # not drawn if it has not started
-        raise
+    scene = got
+    assert drawn is not None
+    result, content = drawn
     for stage, ms in result.timings_ms.items():
         metrics_of(request).stage_seconds.labels(stage=stage).observe(ms / 1e3)
     headers = {
