@@ -58,6 +58,21 @@ def settle(out: Future[Any], done: Future[Any], how: Callable[[Any], Any] | None
         pass
 
 
+def cancels(out: Future[Any], inner: Future[Any]) -> None:
+    """When `out` is cancelled (its waiter left), `inner` is cancelled too. `inner` is held
+    weakly: its callbacks hold `out`, and a strong hold back made a cycle that kept every
+    answer's frames until the cyclic GC ran (the server grew by 50-95 MiB under 8 clients,
+    against 13 without the cycle)."""
+    held = weakref.ref(inner)
+
+    def left(o: Future[Any]) -> None:
+        f = held()
+        if o.cancelled() and f is not None:
+            f.cancel()
+
+    out.add_done_callback(left)
+
+
 def failed(exc: BaseException) -> Future[Any]:
     """A future that failed with `exc`."""
     f: Future[Any] = Future()
@@ -150,18 +165,7 @@ class RenderWorker:
             nxt.add_done_callback(lambda g: settle(out, g))
 
         job.future.add_done_callback(handed)
-        # A waiter that leaves before the draw starts takes the draw with it, as with submit.
-        # The draw's future is held weakly here: its callback (handed) holds `out`, and a
-        # strong hold back made a cycle that kept every answer's frames until the cyclic GC
-        # ran (the server grew by 50-95 MiB under 8 clients, against 13 without the cycle).
-        draw = weakref.ref(job.future)
-
-        def left(o: Future[T]) -> None:
-            f = draw()
-            if o.cancelled() and f is not None:
-                f.cancel()
-
-        out.add_done_callback(left)
+        cancels(out, job.future)  # a waiter that leaves before the draw takes it along
         return job, out
 
     @property

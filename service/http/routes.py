@@ -8,7 +8,6 @@ import contextlib
 import functools
 import json
 import time
-import weakref
 from collections.abc import Callable
 from concurrent.futures import Executor, Future, InvalidStateError
 from dataclasses import dataclass
@@ -33,7 +32,7 @@ from service.http.deps import cache_of, metrics_of, settings_dependency, setting
 from service.http.limits import check_dump, check_limits, parse_request, read_request
 from service.render import RenderResult, finish_render, image_answer
 from service.settings import Settings
-from service.worker import Job, RenderWorker, WorkerStopped, failed, settle
+from service.worker import Job, RenderWorker, WorkerStopped, cancels, failed, settle
 
 router = APIRouter()
 
@@ -162,14 +161,7 @@ def one_wake(pool: Executor, prepare: Callable[[], Prepared]) -> tuple[Future[Ou
         answer.add_done_callback(
             lambda a: settle(out, a, lambda drawn: (document, tag, ident, scene, drawn))
         )
-        held = weakref.ref(answer)  # weakly: `answer`'s callback holds `out`
-
-        def left(o: Future[Outcome]) -> None:
-            a = held()
-            if o.cancelled() and a is not None:
-                a.cancel()  # a waiter that leaves takes the draw along
-
-        out.add_done_callback(left)
+        cancels(out, answer)  # a waiter that leaves takes the draw along
 
     try:
         pool.submit(run)
