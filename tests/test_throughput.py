@@ -11,6 +11,7 @@ import time
 import weakref
 from collections.abc import Iterator
 from concurrent.futures import CancelledError, ThreadPoolExecutor
+from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
@@ -38,6 +39,20 @@ def worker() -> Iterator[RenderWorker]:
 def pool() -> Iterator[ThreadPoolExecutor]:
     with ThreadPoolExecutor(2, thread_name_prefix="test-cpu") as p:
         yield p
+
+
+@contextmanager
+def occupied(worker: RenderWorker) -> Iterator[None]:
+    """The GL thread kept busy until the block ends; then the queue drained past whatever
+    the block queued."""
+    release = threading.Event()
+    busy = worker.submit(lambda r: release.wait(30))
+    try:
+        yield
+    finally:
+        release.set()
+        busy.future.result(30)
+        worker.submit(lambda r: None).future.result(30)
 
 
 def test_the_draws_result_goes_from_the_gl_thread_to_the_pool(
@@ -77,17 +92,11 @@ def test_an_error_in_the_draw_or_after_it_reaches_the_waiter(
 def test_a_waiter_that_leaves_before_the_draw_takes_the_draw_along(
     worker: RenderWorker, pool: ThreadPoolExecutor
 ) -> None:
-    release = threading.Event()
-    busy = worker.submit(lambda r: release.wait(30))
     drawn: list[int] = []
-    job, out = worker.submit_then(lambda r: drawn.append(1), lambda x: x, pool)
-    try:
+    with occupied(worker):
+        job, out = worker.submit_then(lambda r: drawn.append(1), lambda x: x, pool)
         assert out.cancel()
         assert job.future.cancelled()
-    finally:
-        release.set()
-    busy.future.result(30)
-    worker.submit(lambda r: None).future.result(30)  # the queue has drained past the job
     assert drawn == []
     with pytest.raises(CancelledError):
         out.result(0)
@@ -229,20 +238,14 @@ def test_a_request_that_leaves_while_its_draw_waits_is_not_drawn(
 ) -> None:
     from service.http.routes import one_wake
 
-    release = threading.Event()
-    busy = worker.submit(lambda r: release.wait(30))
     drawn: list[int] = []
-    outcome, jobs = one_wake(pool, _drawing(worker, pool, lambda r: drawn.append(1)))
-    try:
+    with occupied(worker):
+        outcome, jobs = one_wake(pool, _drawing(worker, pool, lambda r: drawn.append(1)))
         deadline = time.monotonic() + 10
         while not jobs and time.monotonic() < deadline:  # prepared, the draw queued
             time.sleep(0.01)
         assert jobs and outcome.cancel()  # the client left, or the deadline passed
         assert jobs[0].future.cancelled()
-    finally:
-        release.set()
-    busy.future.result(30)
-    worker.submit(lambda r: None).future.result(30)
     assert drawn == []
 
 
