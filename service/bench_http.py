@@ -153,35 +153,16 @@ def _workers_and_overhead(
 ) -> tuple[float, dict[str, dict[str, float]]]:
     """Per request, the time a client waits beyond the draw and the encode (the round trip less
     Server-Timing's lighting, raster, readback and encode: decoding, validation, routing, the
-    HTTP stack), one client, medians in ms; then, for each GL worker count
+    HTTP stack), one client in a process of its own, median in ms; then, for each GL worker count
     (gl_worker_counts), the throughput (req/s) of one client and of `clients` clients (no
     answer cache)."""
-    import http.client
-
     outside: list[float] = []
     by_workers: dict[str, dict[str, float]] = {}
     for workers in gl_worker_counts(os.cpu_count() or 1):
         env = {"TOONLIT_ANSWER_CACHE_BYTES": "0", "TOONLIT_GL_WORKERS": str(workers)}
         with _served(serve, port, env):
             if workers == 1:
-                conn = http.client.HTTPConnection("127.0.0.1", port, timeout=60)
-                for k in range(max(repeat, 5) + 3):
-                    t0 = time.perf_counter()
-                    conn.request("POST", "/v1/render", body=body, headers=headers)
-                    resp = conn.getresponse()
-                    resp.read()
-                    wall = (time.perf_counter() - t0) * 1e3
-                    stages = dict(
-                        (p.split(";")[0].strip(), float(p.split("dur=")[1]))
-                        for p in (resp.getheader("Server-Timing") or "").split(",")
-                        if "dur=" in p
-                    )
-                    if k >= 3:  # after the warm-up
-                        drawn = sum(
-                            stages.get(x, 0.0) for x in ("lighting", "raster", "readback", "encode")
-                        )
-                        outside.append(wall - drawn)
-                conn.close()
+                outside = _beyond_in_fresh_client(port, max(repeat, 5))
             _load(port, body, headers, clients, 4 * clients)  # warm
             rates = {}
             for n in (1, clients):
@@ -189,6 +170,57 @@ def _workers_and_overhead(
                 rates[f"{n} client{'s' if n > 1 else ''}"] = len(lat) / wall_s
             by_workers[f"{workers} worker{'s' if workers > 1 else ''}"] = rates
     return statistics.median(outside), by_workers
+
+
+def _beyond_in_fresh_client(port: int, repeat: int) -> list[float]:
+    """beyond_draw_and_encode measured by a client process of its own, as a real client is
+    (in the benchmark's process, whose heap the earlier measurements have grown, the same
+    server measured 6.0 ms against 3.2-4.1)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; from service.bench_http import beyond_draw_and_encode as b; b(*sys.argv[1:])"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code, str(port), str(repeat)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=True,
+    )
+    got: list[float] = json.loads(done.stdout)
+    return got
+
+
+def beyond_draw_and_encode(port: str, repeat: str) -> None:
+    """Prints, as JSON, what one client waits beyond the draw and the encode for each of
+    `repeat` standard-scene requests to the server on `port` (after 3 to warm up): the round
+    trip less Server-Timing's lighting, raster, readback and encode, in ms."""
+    import http.client
+
+    body = json.dumps(standard_scene_doc()).encode()
+    headers = {"Content-Type": "application/json", "Accept": "image/png"}
+    conn = http.client.HTTPConnection("127.0.0.1", int(port), timeout=60)
+    outside: list[float] = []
+    for k in range(int(repeat) + 3):
+        t0 = time.perf_counter()
+        conn.request("POST", "/v1/render", body=body, headers=headers)
+        resp = conn.getresponse()
+        resp.read()
+        wall = (time.perf_counter() - t0) * 1e3
+        if resp.status != 200:
+            raise RuntimeError(f"the standard scene answered {resp.status}")
+        stages = dict(
+            (p.split(";")[0].strip(), float(p.split("dur=")[1]))
+            for p in (resp.getheader("Server-Timing") or "").split(",")
+            if "dur=" in p
+        )
+        if k >= 3:  # after the warm-up
+            drawn = sum(stages.get(x, 0.0) for x in ("lighting", "raster", "readback", "encode"))
+            outside.append(wall - drawn)
+    conn.close()
+    print(json.dumps(outside))
 
 
 def python_path(repeat: int) -> dict[str, float]:
