@@ -1,8 +1,9 @@
-"""Small builders shared by the tests: one-vertex scenes with an identity view, and the
-`toonlit` command line as a subprocess."""
+"""Small builders shared by the tests: one-vertex scenes with an identity view, the
+`toonlit` command line as a subprocess, and a small scene posted to a test client."""
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -58,4 +59,25 @@ def toonlit(*args: str) -> subprocess.CompletedProcess[str]:
         cwd=Path(__file__).resolve().parent.parent,
         timeout=300,
         env={**os.environ, "PYTHONHASHSEED": "0"},
+    )
+
+
+# a small scene the service tests post
+SMALL: dict[str, Any] = {
+    "mesh": {"builtin": "sphere", "detail": 2},
+    "image": {"width": 64, "height": 64},
+    "lights": [{"kind": "point", "position": [1.0, 2.0, 3.0]}],
+    "channels": {"color1": {"lighting": True, "diffuse": "clamp", "attenuation": "none"}},
+    "texgens": [{"source": "color1"}],
+    "textures": [{"rows": [[[20, 30, 90, 255], [90, 130, 200, 255], [240, 240, 255, 255]]]}],
+    "stages": [{"preset": "replace"}],
+}
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def post(client: Any, body: Any, accept: str | None = None, **kw: Any) -> Any:
+    headers = {"Content-Type": "application/json", **({"Accept": accept} if accept else {})}
+    data = body if isinstance(body, bytes | str) else json.dumps(body)
+    return client.post(
+        "/v1/render", content=data, headers={**headers, **kw.pop("headers", {})}, **kw
     )
