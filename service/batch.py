@@ -21,7 +21,7 @@ import shutil
 import sys
 import time
 from collections.abc import Iterable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -40,6 +40,7 @@ class Task:
     base_dir: str  # resolves mesh.file
     root: str = ""  # every file the scene reads lies inside (resolved); "" for none
     error: str | None = None  # why the input cannot be a scene: the task fails with it
+    digest: str = ""  # scene_hash, once the batch has computed it to skip finished scenes
 
 
 def _read_json(path: Path) -> Any:
@@ -220,7 +221,7 @@ def render_task(task: Task, out: str) -> dict[str, Any]:
     from service.render import render_document, write_outputs
 
     out_dir = Path(out)
-    digest = scene_hash(task)
+    digest = task.digest or scene_hash(task)  # hashing validates the scene: once is enough
     t0 = time.perf_counter()
     base: dict[str, Any] = {"id": task.id, "source": task.source, "scene_hash": digest}
     target = out_dir / task.id
@@ -394,11 +395,12 @@ def run(
     records: dict[str, dict[str, Any]] = {}
     todo: list[Task] = []
     for t in tasks:
-        done = is_done(t, out, scene_hash(t))
+        digest = scene_hash(t)
+        done = is_done(t, out, digest)
         if done is not None:
             records[t.id] = done
         else:
-            todo.append(t)
+            todo.append(replace(t, digest=digest))
     jit = _jit_mode()  # before any context here sets GALLIVM_PERF itself
     progress = Progress(len(tasks), len(tasks) - len(todo), stream)
     if jobs is None:

@@ -505,3 +505,28 @@ def test_batch_uses_the_optimising_jit_unless_told(tmp_path: Path) -> None:
         assert r.returncode == 0, r.stderr
         manifest = json.loads((out / "manifest.json").read_text())
         assert manifest["jit"] == want and manifest["jobs"] == 1
+
+
+def test_each_scene_is_validated_for_its_hash_once(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The batch hashes a scene (which validates it) to skip finished work; the render
+    reuses that hash instead of validating the scene a third time."""
+    import io
+
+    from service import batch as batch_module
+
+    src = tmp_path / "src"
+    src.mkdir()
+    for k in range(3):
+        doc = {"mesh": {"builtin": "cube"}, "image": {"width": 8 + k, "height": 8}}
+        (src / f"s{k}.json").write_text(json.dumps(doc))
+    hashed: list[str] = []
+    real = batch_module.scene_hash
+    monkeypatch.setattr(batch_module, "scene_hash", lambda t: hashed.append(t.id) or real(t))
+    manifest = batch_module.run(src, tmp_path / "out", jobs=1, stream=io.StringIO())["manifest"]
+    assert manifest["summary"] == {"scenes": 3, "done": 3, "failed": 0}
+    assert sorted(hashed) == ["s0", "s1", "s2"]  # once each, in the batch, none in the render
+    tasks = {t.id: t for t in batch_module.discover(src)}
+    for record in manifest["scenes"]:
+        assert record["scene_hash"] == real(tasks[record["id"]])
