@@ -143,9 +143,9 @@ def _served(
 
 
 def gl_worker_counts(cores: int) -> list[int]:
-    """The TOONLIT_GL_WORKERS settings `bench http` compares: 1, 2 and, on larger machines,
-    one a pair of cores (README, Sizing)."""
-    return sorted({1, 2, max(1, cores // 2)})
+    """The TOONLIT_GL_WORKERS settings `bench http` compares: 1, 2, one a pair of cores and
+    one a core and one more (README, Sizing), within the setting's 16."""
+    return sorted({1, 2, max(1, cores // 2), min(cores + 1, 16)})
 
 
 def _workers_and_overhead(

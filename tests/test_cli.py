@@ -145,6 +145,9 @@ def test_bench_http_measures_a_real_server() -> None:
     assert "llvmpipe" in text or "NVIDIA" in text
     assert "preview request (demo knot, all 7 images and the dump, JSON)" in text
     # throughput for one client and for all of them, each GL worker count, and their ratio
+    from service.bench_http import gl_worker_counts
+
+    assert gl_worker_counts(2) == [1, 2, 3] and gl_worker_counts(16) == [1, 2, 8, 16]
     assert set(report["throughput_by_gl_workers"]) >= {"1 worker", "2 workers"}
     for rates in report["throughput_by_gl_workers"].values():
         assert set(rates) == {"1 client", "2 clients"} and min(rates.values()) > 0
