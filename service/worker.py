@@ -37,25 +37,31 @@ class WorkerStopped(Exception):
     """The worker is not running."""
 
 
+def give(out: Future[Any], value: Any) -> None:
+    """`out` resolved with `value`, unless it was cancelled (its waiter left)."""
+    with contextlib.suppress(InvalidStateError):
+        out.set_result(value)
+
+
+def fail(out: Future[Any], exc: BaseException) -> None:
+    """`out` failed with `exc`, unless it was cancelled (its waiter left)."""
+    with contextlib.suppress(InvalidStateError):
+        out.set_exception(exc)
+
+
 def settle(out: Future[Any], done: Future[Any], how: Callable[[Any], Any] | None = None) -> None:
-    """`out` settled as `done` was (its result passed through `how`, if given); nothing if
-    `out` was cancelled (its waiter left)."""
-    try:
-        if done.cancelled():
-            out.cancel()
-        elif (exc := done.exception()) is not None:
-            out.set_exception(exc)
-        elif how is None:
-            out.set_result(done.result())
+    """`out` settled as `done` was, its result passed through `how` if given."""
+    if done.cancelled():
+        out.cancel()
+    elif (exc := done.exception()) is not None:
+        fail(out, exc)
+    else:
+        try:
+            value = done.result() if how is None else how(done.result())
+        except BaseException as e:
+            fail(out, e)
         else:
-            try:
-                value = how(done.result())
-            except BaseException as e:
-                out.set_exception(e)
-            else:
-                out.set_result(value)
-    except InvalidStateError:
-        pass
+            give(out, value)
 
 
 def cancels(out: Future[Any], inner: Future[Any]) -> None:
@@ -71,13 +77,6 @@ def cancels(out: Future[Any], inner: Future[Any]) -> None:
             f.cancel()
 
     out.add_done_callback(left)
-
-
-def failed(exc: BaseException) -> Future[Any]:
-    """A future that failed with `exc`."""
-    f: Future[Any] = Future()
-    f.set_exception(exc)
-    return f
 
 
 @dataclass
@@ -160,7 +159,7 @@ class RenderWorker:
             try:
                 nxt = pool.submit(then, f.result())
             except RuntimeError as e:  # the pool shut down with the service
-                settle(out, failed(WorkerStopped(str(e))))
+                fail(out, WorkerStopped(str(e)))
                 return
             nxt.add_done_callback(lambda g: settle(out, g))
 

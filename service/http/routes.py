@@ -4,12 +4,11 @@ the draw and encoding after it run in the CPU pool; only the draw runs on the GL
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import functools
 import json
 import time
 from collections.abc import Callable
-from concurrent.futures import Executor, Future, InvalidStateError
+from concurrent.futures import Executor, Future
 from dataclasses import dataclass
 from typing import Annotated, Any
 
@@ -32,7 +31,7 @@ from service.http.deps import cache_of, metrics_of, settings_dependency, setting
 from service.http.limits import check_dump, check_limits, parse_request, read_request
 from service.render import RenderResult, finish_render, image_answer
 from service.settings import Settings
-from service.worker import Job, RenderWorker, WorkerStopped, cancels, failed, settle
+from service.worker import Job, RenderWorker, WorkerStopped, cancels, fail, give, settle
 
 router = APIRouter()
 
@@ -150,11 +149,10 @@ def one_wake(pool: Executor, prepare: Callable[[], Prepared]) -> tuple[Future[Ou
         try:
             document, tag, ident, got = prepare()
         except BaseException as e:
-            settle(out, failed(e))
+            fail(out, e)
             return
         if not isinstance(got, Drawing):
-            with contextlib.suppress(InvalidStateError):  # unless its waiter left
-                out.set_result((document, tag, ident, got, None))
+            give(out, (document, tag, ident, got, None))
             return
         jobs.append(got.job)
         scene, answer = got.scene, got.answer  # not the Drawing: it holds `answer` (a cycle)
@@ -289,7 +287,7 @@ async def render(
     wanted = request.headers.get("if-none-match")
     pool = request.app.state.cpu_pool
 
-    def prepare() -> tuple[doc.Scene, str, str, Cached | Drawing | None]:
+    def prepare() -> Prepared:
         """Validation and the tag, then the answer's outcome: not modified (None), a cached
         answer, or the scenes decoded and sent on to be drawn and then encoded."""
         document, tag, ident = validate()
