@@ -162,7 +162,7 @@ def _workers_and_overhead(
         env = {"TOONLIT_ANSWER_CACHE_BYTES": "0", "TOONLIT_GL_WORKERS": str(workers)}
         with _served(serve, port, env):
             if workers == 1:
-                outside = _beyond_in_fresh_client(port, max(repeat, 5))
+                outside = _beyond_in_fresh_client(port, body, max(repeat, 5))
             _load(port, body, headers, clients, 4 * clients)  # warm
             rates = {}
             for n in (1, clients):
@@ -172,20 +172,21 @@ def _workers_and_overhead(
     return statistics.median(outside), by_workers
 
 
-def _beyond_in_fresh_client(port: int, repeat: int) -> list[float]:
+def _beyond_in_fresh_client(port: int, body: bytes, repeat: int) -> list[float]:
     """beyond_draw_and_encode measured by a client process of its own, as a real client is
     (in the benchmark's process, whose heap the earlier measurements have grown, the same
-    server measured 6.0 ms against 3.2-4.1)."""
+    server measured 6.0 ms against 3.2-4.1); `body` goes to it on standard input."""
     import subprocess
     import sys
 
     code = (
-        "import sys; from service.bench_http import beyond_draw_and_encode as b; b(*sys.argv[1:])"
+        "import sys; from service.bench_http import beyond_draw_and_encode as b; "
+        "b(int(sys.argv[1]), sys.stdin.buffer.read(), int(sys.argv[2]))"
     )
     done = subprocess.run(
         [sys.executable, "-c", code, str(port), str(repeat)],
+        input=body,
         capture_output=True,
-        text=True,
         timeout=600,
         check=True,
     )
@@ -193,24 +194,23 @@ def _beyond_in_fresh_client(port: int, repeat: int) -> list[float]:
     return got
 
 
-def beyond_draw_and_encode(port: str, repeat: str) -> None:
+def beyond_draw_and_encode(port: int, body: bytes, repeat: int) -> None:
     """Prints, as JSON, what one client waits beyond the draw and the encode for each of
-    `repeat` standard-scene requests to the server on `port` (after 3 to warm up): the round
-    trip less Server-Timing's lighting, raster, readback and encode, in ms."""
+    `repeat` requests of `body` (a scene, answered as PNG) to the server on `port`, after 3 to
+    warm up: the round trip less Server-Timing's lighting, raster, readback and encode, in ms."""
     import http.client
 
-    body = json.dumps(standard_scene_doc()).encode()
     headers = {"Content-Type": "application/json", "Accept": "image/png"}
-    conn = http.client.HTTPConnection("127.0.0.1", int(port), timeout=60)
+    conn = http.client.HTTPConnection("127.0.0.1", port, timeout=60)
     outside: list[float] = []
-    for k in range(int(repeat) + 3):
+    for k in range(repeat + 3):
         t0 = time.perf_counter()
         conn.request("POST", "/v1/render", body=body, headers=headers)
         resp = conn.getresponse()
         resp.read()
         wall = (time.perf_counter() - t0) * 1e3
         if resp.status != 200:
-            raise RuntimeError(f"the standard scene answered {resp.status}")
+            raise RuntimeError(f"the scene answered {resp.status}")
         stages = dict(
             (p.split(";")[0].strip(), float(p.split("dur=")[1]))
             for p in (resp.getheader("Server-Timing") or "").split(",")
