@@ -11,6 +11,17 @@ class SceneError(ValueError):
         self.loc = loc
         self.msg = msg
 
+    def __reduce__(self) -> tuple[object, ...]:
+        # raised in a decoder's process (renderer.sandbox) and unpickled here: the message
+        # alone would not rebuild it
+        return (_rebuild, (type(self), self.loc, self.msg))
+
+
+def _rebuild(cls: type[SceneError], loc: tuple[str | int, ...], msg: str) -> SceneError:
+    e = cls.__new__(cls)
+    SceneError.__init__(e, loc, msg)
+    return e
+
 
 class MeshError(SceneError):
     """A mesh that cannot be loaded safely (bad glTF, external URI, unsupported primitive)."""
@@ -21,3 +32,8 @@ class MeshError(SceneError):
 
 class LimitError(SceneError):
     """Input over one of the service's size limits (vertices, triangles, pixels)."""
+
+
+class StorageFull(OSError):
+    """The temporary folder (TOONLIT_TMPDIR) has no room for a decoder's file: the service's
+    fault, not the request's (507)."""

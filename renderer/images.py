@@ -19,7 +19,28 @@ from numpy.typing import NDArray
 
 from renderer.errors import SceneError
 
-_TMP_ROOT = "/dev/shm" if os.access("/dev/shm", os.W_OK) else None  # RAM-backed when possible
+TMPDIR_ENV = "TOONLIT_TMPDIR"
+# decoded in this process, without the sandbox: PNGs of at most this many pixels (a ramp, a
+# small texture), whose decode is linear in the pixels and takes milliseconds; every JPEG and
+# WebP, and larger PNGs, go to renderer.sandbox, where a pathological one (a progressive JPEG of
+# a thousand scans) cannot hold the GIL or outlive its request
+IN_PROCESS_PIXELS = 1 << 20
+
+
+_temp_root: list[str] = []  # set by set_temp_root (the service's settings), else from the env
+
+
+def set_temp_root(path: str) -> None:
+    """The folder of every later decode's temporary files; empty: the system's."""
+    _temp_root[:] = [path]
+
+
+def temp_root() -> str | None:
+    """Where the decoder's temporary files go: TOONLIT_TMPDIR, else the system's temporary
+    folder (never /dev/shm by surprise: a container's is 64 MiB)."""
+    if _temp_root:
+        return _temp_root[0] or None
+    return os.environ.get(TMPDIR_ENV) or None
 
 
 def _oiio() -> Any:
@@ -38,17 +59,75 @@ def _sniff(data: bytes) -> str | None:
     return None
 
 
+def _png_pixels(data: bytes) -> int | None:
+    """Width x height from a PNG's IHDR (always its first chunk), or None."""
+    if len(data) < 24 or data[12:16] != b"IHDR":
+        return None
+    return int.from_bytes(data[16:20], "big") * int.from_bytes(data[20:24], "big")
+
+
 def decode_image(
     data: bytes, loc: tuple[str | int, ...], max_size: int = 4096
 ) -> NDArray[np.uint8]:
-    """A PNG, JPEG or WebP as (H, W, 4) uint8, row 0 first; grey and RGB gain opaque alpha."""
+    """A PNG, JPEG or WebP as (H, W, 4) uint8, row 0 first; grey and RGB gain opaque alpha.
+    Within a request (renderer.budget) one source is decoded once however many fields name
+    it, its decoded size is charged to the request's budget before its pixels are read, and
+    all but small PNGs decode in the sandbox (renderer.sandbox). The array is read-only: it
+    may be shared."""
+    from renderer import budget, sandbox
+
     suffix = _sniff(data)
     if suffix is None:
         raise SceneError(loc, "is not a PNG, JPEG or WebP image")
+    b = budget.current()
+    key, hit = b.image(data, max_size)
+    if hit is not None:
+        cached: NDArray[np.uint8] = hit
+        return cached
+    allowance = b.remaining()
+    pixels = _png_pixels(data) if suffix == ".png" else None
+    if pixels is not None and pixels <= IN_PROCESS_PIXELS:
+        arr = decode_file(data, suffix, loc, max_size, allowance, temp_root())
+    else:
+        arr = sandbox.call(
+            decode_file,
+            data,
+            suffix,
+            loc,
+            max_size,
+            allowance,
+            temp_root(),
+            loc=loc,
+            what="decoding the image",
+        )
+    b.charge(arr.nbytes, loc, "the decoded image")
+    arr.flags.writeable = False
+    b.keep_image(key, arr)
+    return arr
+
+
+def decode_file(
+    data: bytes,
+    suffix: str,
+    loc: tuple[str | int, ...],
+    max_size: int,
+    allowance: int | None,
+    tmp_root: str | None,
+) -> NDArray[np.uint8]:
+    """OpenImageIO's decode of one image through a private temporary file; its size (side
+    and bytes decoded, against `allowance`) is checked from the header before the pixels are
+    read."""
     oiio = _oiio()
-    with tempfile.TemporaryDirectory(prefix="toonlit-", dir=_TMP_ROOT) as tmp:
+    try:
+        tmp_ctx = tempfile.TemporaryDirectory(prefix="toonlit-", dir=tmp_root)
+    except OSError as e:
+        raise _storage(e, tmp_root) from None
+    with tmp_ctx as tmp:
         path = Path(tmp) / f"in{suffix}"
-        path.write_bytes(data)
+        try:
+            path.write_bytes(data)
+        except OSError as e:
+            raise _storage(e, tmp_root) from None
         config = oiio.ImageSpec()
         config.attribute("oiio:UnassociatedAlpha", 1)
         inp = oiio.ImageInput.open(str(path), config)
@@ -63,6 +142,16 @@ def decode_image(
                     loc,
                     f"is {spec.width}x{spec.height}; textures are at most {max_size}x{max_size}",
                 )
+            need = spec.width * spec.height * max(spec.nchannels, 4)
+            if allowance is not None and need > allowance:
+                from renderer.budget import SETTING
+                from renderer.errors import LimitError
+
+                raise LimitError(
+                    loc,
+                    f"a {spec.width}x{spec.height} image decodes to {need:,} bytes, past what "
+                    f"is left of this request's memory budget ({allowance:,} bytes; {SETTING})",
+                )
             pixels = inp.read_image(0, 0, 0, spec.nchannels, "uint8")
         finally:
             inp.close()
@@ -76,6 +165,17 @@ def decode_image(
     if arr.shape[2] == 3:
         arr = np.concatenate([arr, np.full((*arr.shape[:2], 1), 255, np.uint8)], axis=2)
     return np.ascontiguousarray(arr[:, :, :4])
+
+
+def _storage(e: OSError, root: str | None) -> OSError:
+    import errno
+
+    from renderer.errors import StorageFull
+
+    if e.errno in (errno.ENOSPC, errno.EDQUOT):
+        where = root or tempfile.gettempdir()
+        return StorageFull(f"no room for a decoder's temporary file in {where} ({TMPDIR_ENV})")
+    return e
 
 
 PNG_MODE_ENV = "TOONLIT_PNG"

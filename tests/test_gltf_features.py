@@ -635,7 +635,8 @@ def test_a_draco_stream_that_disagrees_with_its_accessors_is_named() -> None:
     pos, nor, idx = _twin_source()
     stream = _draco_stream(pos, nor, idx)
     doc = _draco_doc(stream, pos.shape[0] + 7, idx.size)
-    with pytest.raises(MeshError, match="decodes to") as exc:
+    # the header's count is held to the accessor's before the decoder runs
+    with pytest.raises(MeshError, match="POSITION accessor says") as exc:
         gltf.from_gltf(doc, limits=meshes.MeshLimits())
     assert exc.value.loc[-1] == "KHR_draco_mesh_compression"
 

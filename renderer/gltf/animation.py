@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from renderer import budget
 from renderer.errors import MeshError, SceneError
 from renderer.gltf.container import Gltf, as_array, as_object, is_index
 from renderer.mesh import F64
@@ -111,6 +112,7 @@ def sample(g: Gltf, index: int, time: float, warnings: list[str]) -> Pose:
         )
         time = clamped
     pose = Pose()
+    outputs: dict[int, F64] = {}
     for c_i, ch in enumerate(channels):
         cloc = (*loc, "channels", c_i)
         ch = as_object(ch, cloc)
@@ -133,31 +135,39 @@ def sample(g: Gltf, index: int, time: float, warnings: list[str]) -> Pose:
                 (*loc, "samplers", s_i, "interpolation"),
             )
         times = inputs[s_i]
+        per_key = 3 if interpolation == "CUBICSPLINE" else 1
         if path == "weights":
-            out = g.accessor(smp.get("output"), types=("SCALAR",), use="weights output")
-            width = 0
+            # the width is the target's morph target count: the output's count is checked
+            # against it before a value is read (an output of 12M elements with no data
+            # took 92 MiB a channel)
+            width = _morph_targets(g, node)
+            if width == 0:
+                warnings.append(
+                    f"animation {index} channel {c_i}: nodes[{node}] has no morph targets; "
+                    "its weights are not applied"
+                )
+                continue
+            kind = "SCALAR"
         elif path in PATHS:
             width = PATHS[path]
             kind = "VEC4" if path == "rotation" else "VEC3"
-            out = g.accessor(smp.get("output"), types=(kind,), use=f"{path} output")
         else:
             warnings.append(f"animation {index} channel {c_i}: path {path!r} is not applied")
             continue
-        per_key = 3 if interpolation == "CUBICSPLINE" else 1
-        flat = out.reshape(-1)
-        if path == "weights":
-            if flat.size % (times.size * per_key):
-                raise MeshError(
-                    f"weights output of {flat.size} values does not divide into {times.size} keys",
-                    (*loc, "samplers", s_i, "output"),
-                )
-            width = flat.size // (times.size * per_key)
-        if flat.size != times.size * per_key * width:
+        oloc = (*loc, "samplers", s_i, "output")
+        out_acc = g.item("accessors", smp.get("output"))
+        elements = times.size * per_key * (width if path == "weights" else 1)
+        if out_acc.get("count") != elements:
             raise MeshError(
-                f"output has {flat.size // max(width, 1)} elements for {times.size} keys "
-                f"({interpolation} needs {times.size * per_key})",
-                (*loc, "samplers", s_i, "output"),
+                f"output has {out_acc.get('count')!r} elements; {times.size} keys of "
+                f"{interpolation}{f' x {width} morph targets' if path == 'weights' else ''} "
+                f"need {elements}",
+                oloc,
             )
+        budget.current().check_time("sampling the animation")
+        if s_i not in outputs:  # channels may share a sampler: read its output once
+            outputs[s_i] = g.accessor(smp.get("output"), types=(kind,), use=f"{path} output")
+        flat = outputs[s_i].reshape(-1)
         values = flat.reshape(times.size, 3, width) if per_key == 3 else flat.reshape(-1, width)
         value = _interpolate(times, values, interpolation, time, path)
         if path == "weights":
@@ -172,3 +182,17 @@ def sample(g: Gltf, index: int, time: float, warnings: list[str]) -> Pose:
                 continue
             pose.trs.setdefault(node, {})[path] = value
     return pose
+
+
+def _morph_targets(g: Gltf, node: int) -> int:
+    """The morph target count of a node's mesh (its primitives share it), or 0."""
+    nd = g.item("nodes", node)
+    if not is_index(nd.get("mesh"), len(g.items("meshes"))):
+        return 0
+    prims = g.item("meshes", nd["mesh"]).get("primitives")
+    counts = [
+        len(p["targets"])
+        for p in (prims if isinstance(prims, list) else [])
+        if isinstance(p, dict) and isinstance(p.get("targets"), list)
+    ]
+    return max(counts, default=0)

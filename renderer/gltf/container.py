@@ -14,6 +14,7 @@ from typing import Any, TypeGuard
 import numpy as np
 from numpy.typing import NDArray
 
+from renderer import budget
 from renderer.errors import MeshError
 from renderer.mesh import F64
 
@@ -272,6 +273,7 @@ class Gltf:
         """Takes count x size bytes of compressed data's output from the decode budget, before
         the decoder runs."""
         if isinstance(count, int) and isinstance(size, int) and count > 0 and size > 0:
+            budget.current().charge(count * size, loc, "compressed data's output")
             self.decode_budget -= count * size
             if self.decode_budget < 0:
                 raise MeshError(
@@ -414,6 +416,13 @@ class Gltf:
             )
         # bounded before anything is allocated: an accessor without a bufferView is zeros
         count = whole(acc.get("count", 0), (*loc, "count"), hi=self.max_count)
+        # the copy read from the buffer and the float64 array made of it
+        itemsize = np.dtype(COMPONENTS[ctype][0]).itemsize
+        budget.current().charge(
+            count * ncomp * (itemsize + (8 if as_float else 0)),
+            (*loc, "count"),
+            f"accessors[{i}] ({count:,} x {kind}{f' for {use}' if use else ''})",
+        )
         if "bufferView" in acc:
             offset = whole(acc.get("byteOffset", 0), (*loc, "byteOffset"))
             data = self._read(acc["bufferView"], offset, ctype, ncomp, count, loc).copy()

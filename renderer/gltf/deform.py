@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from renderer import budget
 from renderer.errors import MeshError
 from renderer.gltf.container import Gltf, Loc, as_array, as_object
 from renderer.mesh import F64
@@ -26,10 +27,14 @@ def morph(
     n = pos.shape[0]
     pos = pos.copy()
     nor = None if nor is None else nor.copy()
+    b = budget.current()
     for t, target in enumerate(targets):
         w = float(weights[t])
         if w == 0.0:
             continue
+        # each target read is charged to the request's budget (Gltf.accessor); past the
+        # deadline the loop stops and frees its thread
+        b.check_time("applying morph targets")
         tloc = (*loc, "targets", t)
         target = as_object(target, tloc)
         for name, arr in (("POSITION", pos), ("NORMAL", nor)):
@@ -87,6 +92,8 @@ def joint_matrices(g: Gltf, skin_index: Any, world_of: Any) -> F64:
     if not joints:
         raise MeshError("a skin needs at least one joint", (*loc, "joints"))
     if "inverseBindMatrices" in skin:
+        # glTF allows more matrices than joints: the accessor's whole count is charged to
+        # the request's budget before it is read (a claim of 12M for two joints is a 413)
         ibm = g.accessor(skin["inverseBindMatrices"], types=("MAT4",), use="inverseBindMatrices")
         if ibm.shape[0] < len(joints):
             raise MeshError(

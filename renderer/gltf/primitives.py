@@ -11,7 +11,16 @@ from numpy.typing import NDArray
 
 from renderer.errors import LimitError, MeshError
 from renderer.gltf import compression, materials
-from renderer.gltf.container import COMPONENTS, INDEX_COMPONENTS, Gltf, Loc, as_object, whole
+from renderer.gltf.container import (
+    ATTRIBUTE_TYPES,
+    COMPONENTS,
+    INDEX_COMPONENTS,
+    TYPE_SIZE,
+    Gltf,
+    Loc,
+    as_object,
+    whole,
+)
 from renderer.mesh import F64, Material
 
 EXTRA = ("COLOR_0", "COLOR_1", "TEXCOORD_0", "TEXCOORD_1")
@@ -108,6 +117,26 @@ def read_primitive(g: Gltf, prim: dict[str, Any], where: Loc, max_vertices: int)
                 continue
             data = compression.draco_attribute(dmesh, uid, (*dloc, "attributes", name))
             acc = g.item("accessors", attrs[name])
+            aloc = (*g.loc("accessors", attrs[name]), "type")
+            kind = acc.get("type")
+            width = TYPE_SIZE.get(kind, 0) if isinstance(kind, str) else 0
+            wanted = ATTRIBUTE_TYPES.get(name)
+            if wanted is not None and acc.get("type") not in wanted:
+                raise MeshError(
+                    f"is {acc.get('type')!r}; {name} must be {' or '.join(wanted)}", aloc
+                )
+            if data.shape[1] != width:
+                raise MeshError(
+                    f"the Draco attribute {uid} has {data.shape[1]} components but the "
+                    f"{name} accessor is {acc.get('type')!r}",
+                    (*dloc, "attributes", name),
+                )
+            if data.shape[0] != acc.get("count"):
+                raise MeshError(
+                    f"the Draco stream decodes {data.shape[0]} values for {name} but its "
+                    f"accessor says {acc.get('count')!r}",
+                    (*dloc, "attributes", name),
+                )
             scale = _DTYPE_SCALE.get(data.dtype)
             values = data.astype(np.float64)
             if acc.get("normalized") and scale is not None:

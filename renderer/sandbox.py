@@ -1,0 +1,136 @@
+"""Decoders that cannot be interrupted, run in worker processes with a hard time and memory limit.
+
+DracoPy and OpenImageIO decode in native code that holds the GIL and checks nothing against the
+request: a progressive JPEG of 1,000 scans froze the event loop for 41 s, a Draco stream claiming
+60M points took 2.1 GiB before it could be refused, and a native crash would take the server with
+it. Here each decode runs in one of a few worker processes (pebble's ProcessPool, a maintained
+pool that kills and replaces a worker whose task passes its timeout or that dies), under:
+
+* a timeout: the request's time left (renderer.budget), so a runaway decode ends with its request;
+* a memory limit: the child's address space may grow by the request's remaining budget and a
+  little slack (RLIMIT_AS, set for each task), so it cannot take the machine's memory;
+* its own death: a native crash (SIGSEGV, abort) costs that one request a 422 naming the field,
+  and the pool starts a fresh worker for the next.
+
+The service starts one sandbox for its lifetime (`start`, `stop`); without one (the command line,
+batch, the library's tests) the same functions run in-process, with the same budget checks.
+Children are forked from a forkserver that imported the decoders already, so a replaced worker is
+ready in about 50 ms.
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing
+import threading
+from collections.abc import Callable
+from concurrent.futures import CancelledError
+from typing import Any, TypeVar
+
+from renderer import budget
+from renderer.errors import LimitError, MeshError
+
+log = logging.getLogger("toonlit.sandbox")
+T = TypeVar("T")
+Loc = tuple[str | int, ...]
+# address space a task may use beyond the worker's own, besides the request's budget: the
+# decoders' working buffers and the pickled answer
+SLACK_BYTES = 256 << 20
+# the modules a worker forks with imported (renderer.sandbox_child imports the decoders)
+PRELOAD = ["renderer.sandbox_child"]
+
+
+class DecoderCrashed(MeshError):
+    """A decoder's process died (a native crash) on this input."""
+
+
+class Sandbox:
+    def __init__(self, workers: int = 2) -> None:
+        import pebble
+
+        ctx = multiprocessing.get_context("forkserver")
+        ctx.set_forkserver_preload(PRELOAD)
+        self.workers = workers
+        self.pool = pebble.ProcessPool(max_workers=workers, context=ctx)
+        self.crashes = 0
+        self.timeouts = 0
+
+    def run(self, fn: Callable[..., T], args: tuple[Any, ...], *, loc: Loc, what: str) -> T:
+        """fn(*args) in a worker, under the running request's time left and remaining memory."""
+        import pebble
+
+        from renderer import sandbox_child
+
+        b = budget.current()
+        remaining = b.remaining()
+        allowance = None if remaining is None else remaining + SLACK_BYTES
+        timeout = b.seconds_left()
+        future = self.pool.schedule(
+            sandbox_child.limited, args=(fn, allowance, *args), timeout=timeout
+        )
+        try:
+            # the task's own timeout starts when a worker takes it: wait no longer than the
+            # request does either way
+            result: T = future.result(timeout=None if timeout is None else timeout + 1.0)
+        except TimeoutError:
+            future.cancel()  # type: ignore[no-untyped-call]  # its worker is replaced
+            self.timeouts += 1
+            raise TimeoutError(f"{what} passed the render timeout") from None
+        except pebble.ProcessExpired as e:
+            self.crashes += 1
+            log.warning("decoder process died (%s) on %s", e.exitcode, ".".join(map(str, loc)))
+            raise DecoderCrashed(
+                f"{what}: the decoder crashed on this data (its process exited with "
+                f"{e.exitcode}); the data is malformed",
+                loc,
+            ) from None
+        except MemoryError:
+            raise LimitError(
+                loc,
+                f"{what} needs more memory than this request's budget allows "
+                f"({b.limit:,} bytes; {budget.SETTING})",
+            ) from None
+        except CancelledError:  # the pool stopped under the task: the service is shutting down
+            raise TimeoutError(f"{what} was cancelled: the service is stopping") from None
+        return result
+
+    def stop(self) -> None:
+        """Stops every worker now, running decodes included (their requests get errors)."""
+        self.pool.stop()  # type: ignore[no-untyped-call]
+        self.pool.join(timeout=5)
+
+
+_active: list[Sandbox] = []
+_users = [0]  # apps that started it and have not stopped it (tests run several in turn)
+_lock = threading.Lock()
+
+
+def start(workers: int = 2) -> Sandbox:
+    with _lock:
+        if not _active:
+            _active.append(Sandbox(workers))
+        _users[0] += 1
+        return _active[0]
+
+
+def stop() -> None:
+    with _lock:
+        _users[0] = max(_users[0] - 1, 0)
+        if _active and _users[0] == 0:
+            _active.pop().stop()
+
+
+def active() -> Sandbox | None:
+    return _active[0] if _active else None
+
+
+def call(fn: Callable[..., T], *args: Any, loc: Loc, what: str) -> T:
+    """fn(*args) in the sandbox when one runs, else in this process. `fn` raises SceneError
+    for bad data; in a worker, a MemoryError past the limit is a 413 naming `loc`."""
+    box = active()
+    if box is None:
+        try:
+            return fn(*args)
+        except MemoryError:
+            raise LimitError(loc, f"{what} needs more memory than is available") from None
+    return box.run(fn, args, loc=loc, what=what)
