@@ -121,6 +121,47 @@ class Settings(BaseModel):
         "bytes) or small (zlib level 6: about 0.6x the bytes at twice OpenImageIO's time)",
     )
 
+    request_memory_bytes: int = Field(
+        1024 * 1024 * 1024,
+        gt=0,
+        description="memory one request's decoding may take, bytes: every count in a model that "
+        "sizes an allocation (accessors, Draco and meshopt output, images by decoded size, "
+        "frames x pixels) is charged against it before the allocation, and a request past "
+        "it is a 413 naming the field (see README, Memory)",
+    )
+    decode_workers: int = Field(
+        2,
+        ge=1,
+        le=16,
+        description="processes that decode Draco streams and JPEG, WebP and large PNG images, "
+        "each decode under the request's time left and remaining memory budget; a decoder that "
+        "crashes costs its request a 422, never the server",
+    )
+    tmpdir: str = Field(
+        "",
+        description="folder for the image decoder's temporary files; empty: the system's "
+        "temporary folder (TMPDIR, else /tmp). A full one answers 507",
+    )
+    allowed_hosts: str = Field(
+        "localhost,127.0.0.1,[::1],::1",
+        description="Host names this service answers to, comma-separated (a name, or "
+        "*.example.com for its subdomains, or * for any); other Host headers get a 400, before "
+        "the same-origin check, so a DNS-rebound name cannot pass as the service's own origin",
+    )
+    trusted_proxies: str = Field(
+        "",
+        description="addresses of proxies whose X-Forwarded-For and X-Forwarded-Proto are "
+        "believed, comma-separated (uvicorn's forwarded_allow_ips; * for any); empty: none, "
+        "the peer's own address is the client's",
+    )
+
+    @field_validator("tmpdir")
+    @classmethod
+    def _tmpdir(cls, v: str) -> str:
+        if v and not Path(v).is_dir():
+            raise ValueError(f"{v} is not a folder")
+        return v
+
     @field_validator("rate_limit")
     @classmethod
     def _limit(cls, v: str) -> str:

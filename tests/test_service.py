@@ -650,9 +650,9 @@ def test_zip_scene_json_round_trips(client: TestClient) -> None:
 def test_no_temporary_file_is_left_behind(client: TestClient) -> None:
     import tempfile
 
-    from renderer.images import _TMP_ROOT
+    from renderer.images import temp_root
 
-    roots = [Path(_TMP_ROOT or tempfile.gettempdir()), Path(tempfile.gettempdir())]
+    roots = [Path(temp_root() or tempfile.gettempdir()), Path(tempfile.gettempdir())]
 
     def ours() -> set[Path]:
         return {p for r in roots for p in r.glob("toonlit-*")}

@@ -14,7 +14,8 @@ import numpy as np
 from fastapi import FastAPI
 from starlette.middleware.cors import CORSMiddleware
 
-from renderer.images import decode_image, encode_png, set_png_mode
+from renderer import sandbox
+from renderer.images import decode_image, encode_png, set_png_mode, set_temp_root
 from service.http import errors, ops, routes
 from service.http.cache import AnswerCache
 from service.http.metrics import Metrics, MetricsMiddleware
@@ -33,6 +34,7 @@ def warm_codecs() -> None:
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or get_settings()
     set_png_mode(settings.png)
+    set_temp_root(settings.tmpdir)
     # python-multipart logs a warning for every malformed body before raising; the client gets
     # that message in its 400 problem, and a stream of bad bodies should not flood the log
     logging.getLogger("python_multipart").setLevel(logging.ERROR)
@@ -58,6 +60,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         )
         worker.start()
         loop = asyncio.get_running_loop()
+        # the decoders that cannot be interrupted run in processes of their own
+        # (renderer.sandbox); started beside the GL context, their forkserver imports them once
+        app.state.sandbox = await loop.run_in_executor(None, sandbox.start, settings.decode_workers)
         # OpenImageIO loads its PNG plugin on first use (about 30 ms): pay it at start-up,
         # beside the GL context's creation, rather than in the first request
         await loop.run_in_executor(app.state.cpu_pool, warm_codecs)
@@ -65,6 +70,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         try:
             yield
         finally:
+            # running decodes are stopped, not waited for: their requests end with the server
+            await loop.run_in_executor(None, sandbox.stop)
             await loop.run_in_executor(None, worker.stop)
             app.state.cpu_pool.shutdown(wait=False, cancel_futures=True)
 

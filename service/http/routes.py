@@ -16,7 +16,7 @@ from fastapi import APIRouter, Depends, Request
 from fastapi.responses import JSONResponse, Response
 from starlette.background import BackgroundTask
 
-from renderer import shadergen
+from renderer import budget, shadergen
 from renderer.gl.draw import Frame
 from renderer.gltf import from_glb
 from renderer.mesh import MeshLimits
@@ -119,13 +119,39 @@ def decode_scene(
         max_accessors=settings.max_gltf_accessors,
         deadline=deadline,
     )
-    mesh = (
-        from_glb(glb, limits=limits, source="mesh", options=gltf_options(document))
-        if glb is not None
-        else None
-    )
-    return to_render_scene(
-        document, limits=limits, mesh=mesh, max_texture_size=settings.max_texture_size
+    # one memory budget and one deadline for every decoder this request reaches
+    with budget.scope(budget.Budget(settings.request_memory_bytes, deadline)) as spent:
+        charge_frames(document, spent)
+        mesh = (
+            from_glb(glb, limits=limits, source="mesh", options=gltf_options(document))
+            if glb is not None
+            else None
+        )
+        return to_render_scene(
+            document, limits=limits, mesh=mesh, max_texture_size=settings.max_texture_size
+        )
+
+
+# what a frame holds while a request is answered: its images as RGBA (the final and any other
+# asked for) and its PNG, with room for the multisampled and outline targets of the draw
+FRAME_BYTES_A_PIXEL = 12
+
+
+def charge_frames(document: doc.Scene, spent: budget.Budget) -> None:
+    """Frames times pixels, charged before anything is decoded: a 64-frame turntable at
+    2048x2048 peaked at 2.3 GiB, and every frame's images are held until the answer is packed."""
+    frames = 1
+    field: tuple[str | int, ...] = ("image",)
+    if document.views is not None:
+        frames, field = len(document.views), ("views",)
+    elif document.turntable is not None:
+        frames, field = document.turntable.frames, ("turntable", "frames")
+    pixels = document.image.width * document.image.height
+    per_pixel = FRAME_BYTES_A_PIXEL + 4 * max(len(document.outputs.images) - 1, 0)
+    spent.charge(
+        frames * pixels * per_pixel,
+        field,
+        f"{frames} frame(s) of {document.image.width}x{document.image.height}",
     )
 
 
@@ -166,6 +192,17 @@ def one_wake(pool: Executor, prepare: Callable[[], Prepared]) -> tuple[Future[Ou
     except RuntimeError as e:  # the pool shut down with the service
         raise WorkerStopped(str(e)) from None
     return out, jobs
+
+
+def draw_frames(scenes: list[RenderScene], deadline: float, renderer: Any) -> list[Frame]:
+    """Every frame in one job on the one context (the same program, compiled once at most),
+    stopping between frames once the request's deadline has passed: nobody waits for them."""
+    frames = []
+    for k, s in enumerate(scenes):
+        if k and time.perf_counter() > deadline:
+            raise TimeoutError(f"drawing frame {k} of {len(scenes)} passed the render timeout")
+        frames.append(renderer.render(s))
+    return frames
 
 
 async def by_deadline(request: Request, deadline: float, awaitable: Any) -> Any:
@@ -300,7 +337,7 @@ async def render(
         decode_ms = (time.perf_counter() - t0) * 1e3
         # every frame in one job on the one context: the same program, compiled once at most
         job, answered = worker.submit_then(
-            lambda renderer: [renderer.render(s) for s in scenes],
+            functools.partial(draw_frames, scenes, deadline),
             functools.partial(finish, document, scenes, decode_ms),
             pool,
         )
