@@ -132,18 +132,23 @@ def make_batches(
             "materials are drawn opaque, and MASK pixels below the cutoff show the background"
         )
     decoded: dict[tuple[int, str, str, int], Texture] = {}
+    kept: list[object] = []  # the arrays whose ids key `decoded`, alive while it is
 
     def slot_texture(t: int, mat: meshes.Material) -> Texture:
         ref = mat.texture(slots[t])
         if ref is None:
             return textures[t]  # white
         tex = document.textures[t]
-        ident = (ref.image, ref.filter, ref.wrap, t)
+        loc = ("textures", t, "material")
+        if ref.image >= len(mesh.images) or not mesh.images[ref.image]:
+            raise SceneError(loc, f"the model's image {ref.image} is not embedded")
+        # decoded once per source within the request (renderer.images), and one Texture per
+        # decoded source: the GL upload goes by Texture, so 16 image entries of one 4096x4096
+        # source are one 64 MiB upload, not 16
+        texels = decode_image(mesh.images[ref.image], loc, max_size)
+        kept.append(texels)
+        ident = (id(texels), ref.filter, ref.wrap, t)
         if ident not in decoded:
-            loc = ("textures", t, "material")
-            if ref.image >= len(mesh.images) or not mesh.images[ref.image]:
-                raise SceneError(loc, f"the model's image {ref.image} is not embedded")
-            texels = decode_image(mesh.images[ref.image], loc, max_size)
             decoded[ident] = Texture(
                 np.ascontiguousarray(texels), ref.filter or tex.filter, ref.wrap, tex.texel_rule
             )

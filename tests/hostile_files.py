@@ -1,0 +1,241 @@
+"""Crafted hostile files, made in memory: each is small and claims big (issue 23's audit)."""
+
+from __future__ import annotations
+
+import base64
+import io
+import struct
+from typing import Any
+
+import numpy as np
+
+from tests.gltf_builder import TRI, Builder
+
+
+def meshopt_quaternion_at_stride_4(count: int = 63) -> bytes:
+    """POSITION (quantised: byte VEC3, 4 bytes a vertex) read from an EXT_meshopt_compression
+    view with the QUATERNION filter at byteStride 4 (the filter needs 8: the decoder wrote
+    count x 8 bytes into count x 4 and corrupted the heap)."""
+    import meshoptimizer
+
+    b = Builder()
+    raw = np.zeros((count, 4), np.uint8)
+    encoded = bytes(meshoptimizer.encode_vertex_buffer(raw, count, 4))
+    src = b.view(encoded)
+    b.doc["bufferViews"][src]["extensions"] = {
+        "EXT_meshopt_compression": {
+            "buffer": 0,
+            "byteOffset": b.doc["bufferViews"][src]["byteOffset"],
+            "byteLength": len(encoded),
+            "byteStride": 4,
+            "count": count,
+            "mode": "ATTRIBUTES",
+            "filter": "QUATERNION",
+        }
+    }
+    b.doc["bufferViews"][src]["byteLength"] = count * 4
+    b.doc["bufferViews"][src]["byteStride"] = 4
+    b.doc["accessors"].append(
+        {
+            "bufferView": src,
+            "componentType": 5120,
+            "count": count,
+            "type": "VEC3",
+            "normalized": True,
+        }
+    )
+    b.mesh([{"attributes": {"POSITION": len(b.doc["accessors"]) - 1}}])
+    b.doc["extensionsUsed"] = ["EXT_meshopt_compression", "KHR_mesh_quantization"]
+    return b.glb()
+
+
+def _varint(n: int) -> bytes:
+    out = bytearray()
+    while True:
+        byte = n & 0x7F
+        n >>= 7
+        out.append(byte | (0x80 if n else 0))
+        if not n:
+            return bytes(out)
+
+
+def draco_claiming(points: int, *, point_cloud: bool) -> bytes:
+    """A GLB whose accessors say 3 vertices, with a Draco stream whose header claims `points`
+    (a point cloud's fixed-width count, or a sequential mesh's varints)."""
+    if point_cloud:
+        stream = b"DRACO" + bytes([2, 3, 0, 1, 0, 0]) + struct.pack("<I", points) + b"\0" * 64
+    else:
+        stream = b"DRACO" + bytes([2, 2, 1, 0, 0, 0]) + _varint(1) + _varint(points) + b"\0" * 64
+    b = Builder()
+    view = b.view(stream)
+    b.doc["accessors"] = [
+        {"componentType": 5126, "count": 3, "type": "VEC3"},
+        {"componentType": 5125, "count": 3, "type": "SCALAR"},
+    ]
+    b.mesh(
+        [
+            {
+                "attributes": {"POSITION": 0},
+                "indices": 1,
+                "extensions": {
+                    "KHR_draco_mesh_compression": {
+                        "bufferView": view,
+                        "attributes": {"POSITION": 0},
+                    }
+                },
+            }
+        ]
+    )
+    b.doc["extensionsUsed"] = b.doc["extensionsRequired"] = ["KHR_draco_mesh_compression"]
+    return b.glb()
+
+
+def weight_channels(channels: int = 32, elements: int = 12_000_000) -> bytes:
+    """`channels` weight channels whose output accessor claims `elements` with no data, for a
+    mesh of 2 morph targets."""
+    b = Builder()
+    pos = b.accessor(TRI)
+    delta = b.accessor(np.zeros((3, 3), np.float32))
+    b.mesh([{"attributes": {"POSITION": pos}, "targets": [{"POSITION": delta}] * 2}])
+    times = b.accessor(np.array([0.0, 1.0], np.float32))
+    b.doc["accessors"].append({"componentType": 5126, "count": elements, "type": "SCALAR"})
+    out = len(b.doc["accessors"]) - 1
+    b.doc["animations"] = [
+        {
+            "samplers": [{"input": times, "output": out}],
+            "channels": [
+                {"sampler": 0, "target": {"node": 0, "path": "weights"}} for _ in range(channels)
+            ],
+        }
+    ]
+    return b.glb()
+
+
+def inverse_bind_matrices(count: int = 12_000_000) -> bytes:
+    """A skin of 2 joints whose inverseBindMatrices claim `count` MAT4 with no data."""
+    b = Builder()
+    pos = b.accessor(TRI)
+    joints = b.accessor(np.zeros((3, 4), np.uint8))
+    weights = b.accessor(np.tile(np.array([[1, 0, 0, 0]], np.float32), (3, 1)))
+    b.mesh(
+        [{"attributes": {"POSITION": pos, "JOINTS_0": joints, "WEIGHTS_0": weights}}],
+        node={"skin": 0},
+    )
+    b.doc["accessors"].append({"componentType": 5126, "count": count, "type": "MAT4"})
+    b.doc["nodes"] += [{}, {}]
+    b.doc["skins"] = [{"joints": [1, 2], "inverseBindMatrices": len(b.doc["accessors"]) - 1}]
+    return b.glb()
+
+
+def webp(side: int) -> bytes:
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.new("RGBA", (side, side), (200, 120, 40, 255)).save(buf, "WEBP", lossless=True)
+    return buf.getvalue()
+
+
+def one_image_many_entries(entries: int = 16, side: int = 4096) -> bytes:
+    """`entries` materials, each textured by its own image entry, all of one small WebP of
+    side x side."""
+    b = Builder()
+    data = webp(side)
+    view = b.view(data)
+    pos = b.accessor(TRI)
+    uv = b.accessor(np.array([[0, 0], [1, 0], [0, 1]], np.float32))
+    b.doc["images"] = [{"bufferView": view, "mimeType": "image/webp"} for _ in range(entries)]
+    b.doc["textures"] = [
+        {"extensions": {"EXT_texture_webp": {"source": i}}} for i in range(entries)
+    ]
+    b.doc["materials"] = [
+        {"pbrMetallicRoughness": {"baseColorTexture": {"index": i}}} for i in range(entries)
+    ]
+    b.mesh(
+        [{"attributes": {"POSITION": pos, "TEXCOORD_0": uv}, "material": i} for i in range(entries)]
+    )
+    b.doc["extensionsUsed"] = ["EXT_texture_webp"]
+    return b.glb()
+
+
+def progressive_jpeg(side: int, scans: int) -> bytes:
+    """A progressive JPEG of one colour whose last scan repeats until there are `scans`: a
+    decoder goes over every pixel again for every scan (about 24 s for 1,000 at 4096x4096)."""
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.new("RGB", (side, side), (120, 80, 40)).save(buf, "JPEG", progressive=True, quality=90)
+    data = buf.getvalue()
+    at, head_end, segments = 2, 0, []
+    while data[at + 1] != 0xD9:
+        marker = data[at + 1]
+        (length,) = struct.unpack(">H", data[at + 2 : at + 4])
+        if marker == 0xDA:  # a scan: its header, then entropy-coded data up to the next marker
+            end = at + 2 + length
+            while True:
+                end = data.index(b"\xff", end)
+                if data[end + 1] == 0 or 0xD0 <= data[end + 1] <= 0xD7:
+                    end += 2
+                    continue
+                break
+            segments.append(data[at:end])
+            at = end
+        else:
+            if not segments:
+                head_end = at + 2 + length
+            else:
+                segments.append(data[at : at + 2 + length])
+            at += 2 + length
+    body = b"".join(segments) + segments[-1] * (scans - len(segments))
+    return data[:head_end] + body + b"\xff\xd9"
+
+
+def morph_targets_over_meshopt(vertices: int, targets: int) -> bytes:
+    """POSITION of `vertices` constant vertices stored meshopt-encoded (a few KB), and
+    `targets` morph targets of that count with no data, all weighted 1: each target read is
+    vertices x 3 numbers."""
+    import meshoptimizer
+
+    b = Builder()
+    raw = np.zeros((vertices, 3), np.float32)
+    encoded = bytes(meshoptimizer.encode_vertex_buffer(raw, vertices, 12))
+    src = b.view(encoded)
+    b.doc["bufferViews"][src]["extensions"] = {
+        "EXT_meshopt_compression": {
+            "buffer": 0,
+            "byteOffset": b.doc["bufferViews"][src]["byteOffset"],
+            "byteLength": len(encoded),
+            "byteStride": 12,
+            "count": vertices,
+            "mode": "ATTRIBUTES",
+        }
+    }
+    b.doc["bufferViews"][src]["byteLength"] = vertices * 12
+    b.doc["accessors"].append(
+        {"bufferView": src, "componentType": 5126, "count": vertices, "type": "VEC3"}
+    )
+    pos = len(b.doc["accessors"]) - 1
+    b.doc["accessors"].append({"componentType": 5126, "count": vertices, "type": "VEC3"})
+    delta = len(b.doc["accessors"]) - 1
+    b.doc["meshes"].append(
+        {
+            "primitives": [
+                {"attributes": {"POSITION": pos}, "targets": [{"POSITION": delta}] * targets}
+            ],
+            "weights": [1.0] * targets,
+        }
+    )
+    b.doc["nodes"].append({"mesh": 0})
+    b.doc["scenes"][0]["nodes"].append(0)
+    b.doc["extensionsUsed"] = ["EXT_meshopt_compression"]
+    return b.glb()
+
+
+def texture_scene(image: bytes, **extra: Any) -> dict[str, Any]:
+    """A small scene that samples `image` as its texture."""
+    return {
+        "mesh": {"builtin": "cube"},
+        "image": {"width": 16, "height": 16},
+        "textures": [{"png": base64.b64encode(image).decode()}],
+        "texgens": [{"source": "uv0"}],
+        **extra,
+    }
