@@ -22,6 +22,7 @@ OTHER_NAMES = (
     "TOONLIT_SHARED",
     "TOONLIT_BENCH_CHILD",
     "TOONLIT_OPTIONAL_PACKAGES",
+    "TOONLIT_FUZZ",  # the hostile-input fuzz test's mutation count
 )
 
 

@@ -125,7 +125,7 @@ def test_draco_attributes_that_disagree_with_their_accessors_are_422() -> None:
     normal_count = doc["accessors"][1]["count"]
     wrong = json.loads(json.dumps(doc))
     wrong["accessors"][1]["count"] = normal_count + 1  # NORMAL: one more than decoded
-    with pytest.raises(MeshError, match="decodes .* values for NORMAL"):
+    with pytest.raises(MeshError, match=r"decodes .* values for NORMAL"):
         gltf.from_gltf(wrong, limits=meshes.MeshLimits())
     flat = json.loads(json.dumps(doc))  # POSITION mapped to a 2-component accessor
     flat["accessors"][0]["type"] = "VEC2"
@@ -179,10 +179,12 @@ def test_mutated_draco_and_meshopt_streams_never_crash_nor_run_long() -> None:
                 + base64.b64encode(new_blob).decode(),
             }
             outcomes[_outcome(lambda d=d: gltf.from_gltf(d, limits=meshes.MeshLimits()), k)] = 1
+        encoded, n = _meshopt_sphere()
+        assert _load(_meshopt_glb(encoded, n)).vertex_count == n
+        for k, mutated in enumerate(_mutations(encoded, 24, FUZZ, keep=1)):
+            outcomes[_outcome(lambda m=mutated: _load(_meshopt_glb(m, n)), k)] = 1
         quat = hostile.meshopt_quaternion_at_stride_4()
-        plain = _meshopt_plain()
-        for k, mutated in enumerate(_mutations(plain, 24, FUZZ, keep=20) + [quat]):
-            outcomes[_outcome(lambda m=mutated: _load(m), k)] = 1
+        outcomes[_outcome(lambda: _load(quat), -1)] = 1
     finally:
         sandbox.stop()
     assert box.timeouts == 0
@@ -201,17 +203,20 @@ def _outcome(fn: Any, k: int) -> str:
     return result
 
 
-def _meshopt_plain() -> bytes:
-    """A GLB whose POSITION is a valid meshopt stream (a sphere's vertices)."""
+def _meshopt_sphere() -> tuple[bytes, int]:
+    """A real meshopt vertex stream: a sphere's positions, and their count."""
     import meshoptimizer
 
     from renderer import builtins
+
+    pos = builtins.builtin("sphere", 1).positions.astype(np.float32)
+    return bytes(meshoptimizer.encode_vertex_buffer(pos, pos.shape[0], 12)), pos.shape[0]
+
+
+def _meshopt_glb(encoded: bytes, n: int) -> bytes:
+    """A GLB of n points whose POSITION is the meshopt stream `encoded`."""
     from tests.gltf_builder import Builder
 
-    sphere = builtins.builtin("sphere", 1)
-    pos = sphere.positions.astype(np.float32)
-    n = pos.shape[0]
-    encoded = bytes(meshoptimizer.encode_vertex_buffer(pos, n, 12))
     b = Builder()
     src = b.view(encoded)
     b.doc["bufferViews"][src].update(
@@ -231,9 +236,7 @@ def _meshopt_plain() -> bytes:
     b.doc["accessors"].append(
         {"bufferView": src, "componentType": 5126, "count": n, "type": "VEC3"}
     )
-    idx = b.accessor(sphere.indices.reshape(-1).astype(np.uint32))
-    b.mesh([{"attributes": {"POSITION": 0}, "indices": idx}])
-    assert _load(b.glb()).vertex_count == n
+    b.mesh([{"attributes": {"POSITION": 0}, "mode": 0}])
     return b.glb()
 
 
