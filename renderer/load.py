@@ -7,6 +7,8 @@ import base64
 import binascii
 import json
 import math
+from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 
@@ -22,6 +24,34 @@ def decode_base64(text: str, loc: tuple[str | int, ...]) -> bytes:
         raise MeshError("is not valid base64", loc) from None
 
 
+def folder_resolver(folder: Path) -> Callable[[str], bytes]:
+    """The reader of a model's own files: relative names inside `folder` only (no scheme, no
+    absolute path, no `..` out of it, no link that resolves outside). The in-process render and
+    `toonlit render --server`, which inlines them before sending, share it."""
+    root = folder.resolve()
+
+    def resolver(uri: str) -> bytes:
+        from urllib.parse import unquote, urlparse
+
+        if urlparse(uri).scheme:
+            raise MeshError(
+                f"URI {uri!r} refused: only relative file names and data: URIs", ("mesh", "file")
+            )
+        target = (root / unquote(uri)).resolve()
+        if not target.is_relative_to(root):
+            raise MeshError(f"URI {uri!r} points outside the model's folder", ("mesh", "file"))
+        if not target.is_file():
+            raise MeshError(f"{uri!r} next to the model is not a regular file", ("mesh", "file"))
+        try:
+            return target.read_bytes()
+        except OSError as e:
+            raise MeshError(
+                f"cannot read {uri!r} next to the model: {e.strerror}", ("mesh", "file")
+            ) from None
+
+    return resolver
+
+
 def load_file(
     path: str, *, limits: MeshLimits | None = None, options: GltfOptions | None = None
 ) -> Mesh:
@@ -34,25 +64,7 @@ def load_file(
         data = p.read_bytes()
     except OSError as e:
         raise MeshError(f"cannot read {path}: {e.strerror}", ("mesh", "file")) from None
-    root = p.parent.resolve()
-
-    def resolver(uri: str) -> bytes:
-        from urllib.parse import unquote, urlparse
-
-        if urlparse(uri).scheme:
-            raise MeshError(
-                f"URI {uri!r} refused: only relative file names and data: URIs", ("mesh", "file")
-            )
-        target = (root / unquote(uri)).resolve()
-        if not target.is_relative_to(root):
-            raise MeshError(f"URI {uri!r} points outside the model's folder", ("mesh", "file"))
-        try:
-            return target.read_bytes()
-        except OSError as e:
-            raise MeshError(
-                f"cannot read {uri!r} next to the model: {e.strerror}", ("mesh", "file")
-            ) from None
-
+    resolver = folder_resolver(p.parent)
     if data[:4] == GLB_MAGIC:
         return from_glb(data, resolver=resolver, limits=limits, source="file", options=options)
     try:

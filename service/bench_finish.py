@@ -51,7 +51,7 @@ def _frames(repeat: int, base: dict[str, Any], frames: int = 8) -> dict[str, Any
     singles = [
         {**doc, "camera": {"azimuth": 360.0 * k / frames, "elevation": 20.0}} for k in range(frames)
     ]
-    with TestClient(create_app(Settings())) as client:
+    with TestClient(create_app(Settings()), base_url="http://localhost") as client:
 
         def one() -> None:
             r = client.post("/v1/render", json=turntable)

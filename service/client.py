@@ -13,15 +13,22 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
+from renderer.errors import SceneError
+
 
 def _inline_gltf(path: Path) -> dict[str, Any]:
-    """A .gltf with its relative buffers and images embedded as data: URIs."""
+    """A .gltf with its relative buffers and images embedded as data: URIs, read with the
+    in-process render's confinement (renderer.load.folder_resolver): nothing outside the
+    model's folder is read, let alone sent (`../secret.txt` and `/etc/hostname` were)."""
+    from renderer.load import folder_resolver
+
+    read = folder_resolver(path.parent)
     doc: dict[str, Any] = json.loads(path.read_text())
     for kind in ("buffers", "images"):
         for item in doc.get(kind, []):
-            uri = item.get("uri")
+            uri = item.get("uri") if isinstance(item, dict) else None
             if isinstance(uri, str) and not uri.startswith("data:"):
-                data = (path.parent / uri).read_bytes()
+                data = read(uri)
                 item["uri"] = (
                     "data:application/octet-stream;base64," + base64.b64encode(data).decode()
                 )
@@ -93,6 +100,9 @@ def render_remote(url: str, scene_path: Path, out: Path, timeout: float = 300.0)
                 scene = {**scene, "mesh": {"gltf": _inline_gltf(model)}}
         except OSError as e:
             print(f"toonlit: cannot read the mesh {model}: {e.strerror}", file=sys.stderr)
+            return 2
+        except (SceneError, ValueError) as e:
+            print(f"toonlit: {model}: {e}", file=sys.stderr)
             return 2
     held = _held_tag(out)
     try:

@@ -22,7 +22,7 @@ SCENE: dict[str, Any] = {
 
 @pytest.fixture(scope="module")
 def client() -> Iterator[TestClient]:
-    with TestClient(create_app(Settings())) as c:
+    with TestClient(create_app(Settings()), base_url="http://localhost") as c:
         yield c
 
 
@@ -58,11 +58,45 @@ def test_the_same_scene_has_the_same_tag_and_any_change_a_new_one(client: TestCl
 def test_if_none_match_is_answered_304_without_a_render(client: TestClient) -> None:
     tag = _post(client, SCENE).headers["etag"]
     before = _jobs(client)
-    for header in (tag, f"W/{tag}", f'"nope", {tag}', "*"):
+    for header in (tag, f"W/{tag}", f'"nope", {tag}'):
         r = _post(client, SCENE, **{"if-none-match": header})
         assert r.status_code == 304 and r.content == b"" and r.headers["etag"] == tag, header
     assert _jobs(client) == before
     assert _post(client, SCENE, **{"if-none-match": '"other"'}).status_code == 200
+
+
+def test_if_none_match_star_is_412_for_a_render(client: TestClient) -> None:
+    # RFC 9110 section 13.1.2: a POST whose If-None-Match: * is false answers 412, and a
+    # scene never rendered must not be answered 304
+    r = _post(client, {**SCENE, "image": {"width": 12, "height": 12}}, **{"if-none-match": "*"})
+    assert r.status_code == 412
+    assert r.headers["content-type"] == "application/problem+json"
+    assert "If-None-Match" in r.json()["detail"]
+
+
+def test_the_cache_counts_what_it_holds() -> None:
+    """20,000 tiny answers: the cache's count of its bytes is within 25% of what they take
+    (tracemalloc), where a flat 256 bytes an entry once counted a third of it."""
+    import tracemalloc
+
+    cache = AnswerCache(1 << 30)
+    tracemalloc.start()
+    try:
+        before = tracemalloc.get_traced_memory()[0]
+        for i in range(20_000):
+            tag = f'"{i:040d}"'
+            cache.put(
+                tag,
+                Cached(
+                    b"x" * 40,
+                    "image/png",
+                    {"Server-Timing": f"decode;dur=0.{i}", "Toonlit-Warnings": "0"},
+                ),
+            )
+        held = tracemalloc.get_traced_memory()[0] - before
+    finally:
+        tracemalloc.stop()
+    assert 0.75 * held <= cache.bytes <= 1.25 * held, (cache.bytes, held)
 
 
 def test_a_repeat_is_served_from_the_cache(client: TestClient) -> None:
@@ -82,7 +116,7 @@ def test_a_repeat_is_served_from_the_cache(client: TestClient) -> None:
 
 
 def test_the_cache_keeps_its_byte_budget() -> None:
-    cache = AnswerCache(3 * (1000 + 256))
+    cache = AnswerCache(3 * Cached(b"x" * 1000, "image/png").size)
     for k in range(5):
         cache.put(f'"{k}"', Cached(b"x" * 1000, "image/png"))
         assert cache.bytes <= cache.budget
@@ -95,7 +129,9 @@ def test_the_cache_keeps_its_byte_budget() -> None:
 
 
 def test_eviction_in_the_service_renders_again() -> None:
-    with TestClient(create_app(Settings(answer_cache_bytes=6000))) as c:
+    with TestClient(
+        create_app(Settings(answer_cache_bytes=6000)), base_url="http://localhost"
+    ) as c:
         docs = [{**SCENE, "image": {"width": 40 + k, "height": 40}} for k in range(4)]
         for doc in docs:
             assert _post(c, doc).status_code == 200
@@ -109,7 +145,7 @@ def test_eviction_in_the_service_renders_again() -> None:
 
 
 def test_a_zero_budget_keeps_nothing_but_still_answers_304() -> None:
-    with TestClient(create_app(Settings(answer_cache_bytes=0))) as c:
+    with TestClient(create_app(Settings(answer_cache_bytes=0)), base_url="http://localhost") as c:
         tag = _post(c, SCENE).headers["etag"]
         before = _jobs(c)
         assert _post(c, SCENE).status_code == 200 and _jobs(c) == before + 1

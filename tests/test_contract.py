@@ -13,7 +13,15 @@ from service.settings import Settings
 
 # small images and meshes keep each generated render cheap; the limits are part of what is
 # checked (a 413 must be documented like any other status)
-APP = create_app(Settings(max_pixels=128 * 128, max_vertices=20_000, max_triangles=40_000))
+# schemathesis calls the app as http://testserver
+APP = create_app(
+    Settings(
+        max_pixels=128 * 128,
+        max_vertices=20_000,
+        max_triangles=40_000,
+        allowed_hosts="testserver,localhost",
+    )
+)
 # Schemathesis calls the app through Starlette's test client, which runs the app's lifespan
 # (the GL worker, the CPU pool) around each call
 schema = schemathesis.openapi.from_asgi("/openapi.json", APP)
@@ -37,6 +45,6 @@ def test_exactly_one_of_is_oneof_in_the_published_schema() -> None:
     ]
     assert {"required": ["material"]} in components["Texture"]["oneOf"]
     # {"mesh": {}} matches none of them, and the service says which it needs
-    with TestClient(APP) as client:
+    with TestClient(APP, base_url="http://localhost") as client:
         r = client.post("/v1/render", json={"mesh": {}})
     assert r.status_code == 422 and "exactly one of" in r.text

@@ -160,7 +160,9 @@ NEW_CASES = _new_cases()
 
 @pytest.fixture(scope="module")
 def client() -> Iterator[TestClient]:
-    with TestClient(create_app(Settings()), raise_server_exceptions=False) as c:
+    with TestClient(
+        create_app(Settings()), raise_server_exceptions=False, base_url="http://localhost"
+    ) as c:
         yield c
 
 

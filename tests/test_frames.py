@@ -32,7 +32,9 @@ VIEWS = [{"eye": [0, 0, 3]}, {"eye": [3, 0.5, 0]}, {"eye": [0, 3, 0.01]}]
 
 @pytest.fixture(scope="module")
 def client() -> Iterator[TestClient]:
-    with TestClient(create_app(Settings(max_dump_values=200_000))) as c:
+    with TestClient(
+        create_app(Settings(max_dump_values=200_000)), base_url="http://localhost"
+    ) as c:
         yield c
 
 

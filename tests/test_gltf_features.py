@@ -854,7 +854,10 @@ def client() -> Any:
     from service.http.app import create_app
     from service.settings import Settings
 
-    with TestClient(create_app(Settings(max_vertices=200_000, max_triangles=400_000))) as c:
+    with TestClient(
+        create_app(Settings(max_vertices=200_000, max_triangles=400_000)),
+        base_url="http://localhost",
+    ) as c:
         yield c
 
 

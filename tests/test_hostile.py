@@ -5,6 +5,7 @@ in the sandbox, and the server keeps serving."""
 from __future__ import annotations
 
 import base64
+import io
 import json
 import os
 import random
@@ -439,3 +440,37 @@ def test_a_progressive_jpeg_cannot_freeze_the_server(serve: Any) -> None:  # noq
     assert s.stop() == 0
     assert time.perf_counter() - t0 < 2 + 3
     late.join(30)
+
+
+def test_a_full_temporary_folder_is_a_507(tmp_path: Path) -> None:
+    """TOONLIT_TMPDIR on a 16 KiB file system (a tmpfs mounted for the test): an image too
+    large for it is a 507 problem, in-process (a small PNG) and in the sandbox (a JPEG)."""
+    import subprocess
+
+    from fastapi.testclient import TestClient
+    from PIL import Image
+
+    from service.http.app import create_app
+    from service.settings import Settings
+
+    tiny = tmp_path / "tiny"
+    tiny.mkdir()
+    subprocess.run(["mount", "-t", "tmpfs", "-o", "size=16k", "tmpfs", str(tiny)], check=True)
+    try:
+        noise = np.random.default_rng(0).integers(0, 255, (128, 128, 4), dtype=np.uint8)
+        png, jpeg = io.BytesIO(), io.BytesIO()
+        Image.fromarray(noise, "RGBA").save(png, "PNG")
+        Image.fromarray(noise[:, :, :3], "RGB").save(jpeg, "JPEG", quality=100)
+        settings = Settings(tmpdir=str(tiny))
+        with TestClient(create_app(settings), base_url="http://localhost") as c:
+            for image in (png.getvalue(), jpeg.getvalue()):
+                assert len(image) > 16 << 10
+                r = c.post("/v1/render", json=hostile.texture_scene(image))
+                assert r.status_code == 507, r.text
+                assert r.headers["content-type"] == "application/problem+json"
+                assert str(tiny) in r.json()["detail"]
+            # the folder is left as it was, and a render without images still works
+            assert list(tiny.iterdir()) == []
+            assert c.post("/v1/render", json={"mesh": {"builtin": "cube"}}).status_code == 200
+    finally:
+        subprocess.run(["umount", str(tiny)], check=True)

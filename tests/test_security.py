@@ -19,7 +19,10 @@ SMALL = {"mesh": {"builtin": "cube"}, "image": {"width": 8, "height": 8}}
 
 @pytest.fixture(scope="module")
 def keyed() -> Iterator[TestClient]:
-    with TestClient(create_app(Settings(api_keys="alpha, beta", rate_limit="4/second"))) as c:
+    with TestClient(
+        create_app(Settings(api_keys="alpha, beta", rate_limit="4/second")),
+        base_url="http://localhost",
+    ) as c:
         yield c
 
 
@@ -61,7 +64,9 @@ def test_the_rate_limit_answers_429_then_recovers(keyed: TestClient) -> None:
 
 @pytest.fixture(scope="module")
 def open_app() -> Iterator[TestClient]:
-    with TestClient(create_app(Settings(cors_origins="https://tools.example"))) as c:
+    with TestClient(
+        create_app(Settings(cors_origins="https://tools.example")), base_url="http://localhost"
+    ) as c:
         yield c
 
 
@@ -77,7 +82,7 @@ def test_cross_origin_posts_are_refused_forms_included(open_app: TestClient) -> 
             headers={"Origin": "https://evil.example", "Content-Type": ctype},
         )
         assert r.status_code == 403, (ctype, r.text)
-    same = open_app.post("/v1/render", json=SMALL, headers={"Origin": "http://testserver"})
+    same = open_app.post("/v1/render", json=SMALL, headers={"Origin": "http://localhost"})
     assert same.status_code == 200
     allowed = open_app.post("/v1/render", json=SMALL, headers={"Origin": "https://tools.example"})
     assert allowed.status_code == 200
@@ -104,7 +109,7 @@ def test_the_page_carries_security_headers(open_app: TestClient) -> None:
 def test_docs_are_off_unless_asked_for(open_app: TestClient) -> None:
     assert open_app.get("/docs").status_code == 404
     assert open_app.get("/openapi.json").status_code == 200
-    with TestClient(create_app(Settings(docs=True))) as c:
+    with TestClient(create_app(Settings(docs=True)), base_url="http://localhost") as c:
         assert c.get("/docs").status_code == 200
 
 
@@ -123,7 +128,7 @@ def test_bad_security_settings_are_refused_at_start(tmp_path: Any) -> None:
         Settings.from_env({"TOONLIT_API_KEY_FILE": str(tmp_path / "missing")})
     keys = tmp_path / "keys"
     keys.write_text("# the team\nsecret-one\n\nsecret-two\n")
-    with TestClient(create_app(Settings(api_key_file=str(keys)))) as c:
+    with TestClient(create_app(Settings(api_key_file=str(keys))), base_url="http://localhost") as c:
         ok = c.post("/v1/shader", json=SMALL, headers={"Authorization": "Bearer secret-two"})
         assert ok.status_code == 200
         assert (
@@ -132,3 +137,91 @@ def test_bad_security_settings_are_refused_at_start(tmp_path: Any) -> None:
             ).status_code
             == 401
         )
+
+
+# ------------------------------------------------ hosts, tenants, guessed keys, proxies (issue 23)
+
+
+def test_only_allowed_hosts_are_answered_before_the_same_origin_rule() -> None:
+    settings = Settings(allowed_hosts="localhost,render.example,*.tools.example")
+    with TestClient(create_app(settings), base_url="http://localhost") as c:
+        # DNS rebinding: the attacker's name resolves here, and Host and Origin agree
+        rebound = c.post(
+            "/v1/render",
+            json=SMALL,
+            headers={"Host": "attacker.example", "Origin": "http://attacker.example"},
+        )
+        assert rebound.status_code == 400 and "TOONLIT_ALLOWED_HOSTS" in rebound.json()["detail"]
+        assert rebound.headers["content-type"] == "application/problem+json"
+        assert c.get("/", headers={"Host": "attacker.example"}).status_code == 400
+        for host in ("localhost:8000", "render.example", "a.tools.example:443"):
+            assert c.post("/v1/render", json=SMALL, headers={"Host": host}).status_code == 200
+        assert c.get("/", headers={"Host": "tools.example"}).status_code == 400
+        # kubelet's probes name the pod's address
+        assert c.get("/healthz", headers={"Host": "10.1.2.3:8000"}).status_code == 200
+        assert c.get("/readyz", headers={"Host": "10.1.2.3:8000"}).status_code == 200
+    with TestClient(create_app(Settings()), base_url="http://[::1]:8000") as c:
+        assert c.get("/").status_code == 200  # the loopback names by default
+
+
+def test_the_answer_cache_is_kept_per_api_key() -> None:
+    with TestClient(create_app(Settings(api_keys="alpha,beta")), base_url="http://localhost") as c:
+        scene = {**SMALL, "image": {"width": 9, "height": 9}}
+
+        def post(key: str) -> Any:
+            return c.post("/v1/render", json=scene, headers={"Authorization": f"Bearer {key}"})
+
+        first = post("alpha")
+        assert first.status_code == 200 and "cache;desc=hit" not in first.headers["server-timing"]
+        assert "cache;desc=hit" in post("alpha").headers["server-timing"]
+        other = post("beta")  # the same scene: the same bytes, but not from alpha's entry
+        assert other.content == first.content
+        assert "cache;desc=hit" not in other.headers["server-timing"]
+
+
+def test_wrong_keys_count_against_the_rate_limit() -> None:
+    settings = Settings(api_keys="alpha", rate_limit="5/minute")
+    with TestClient(create_app(settings), base_url="http://localhost") as c:
+        codes = [
+            c.post("/v1/render", json=SMALL, headers={"Authorization": f"Bearer k{i}"}).status_code
+            for i in range(30)
+        ]
+    assert codes[:5] == [401] * 5 and set(codes[5:]) == {429}
+
+
+def test_forwarded_for_is_believed_from_trusted_proxies_only(tmp_path: Any) -> None:
+    import json
+    import urllib.error
+    import urllib.request
+
+    from tests.test_abuse import Serve
+
+    def codes(url: str) -> list[int]:
+        out = []
+        for i in range(4):
+            req = urllib.request.Request(
+                url + "/v1/shader",
+                data=json.dumps(SMALL).encode(),
+                headers={"Content-Type": "application/json", "X-Forwarded-For": f"203.0.113.{i}"},
+            )
+            try:
+                with urllib.request.urlopen(req, timeout=30) as r:
+                    out.append(int(r.status))
+            except urllib.error.HTTPError as e:
+                out.append(int(e.code))
+        return out
+
+    plain = Serve(tmp_path, rate_limit="2/minute")
+    try:
+        # a client behind no proxy cannot pick its address: one bucket for all four
+        assert codes(plain.url) == [200, 200, 429, 429]
+    finally:
+        plain.stop()
+    log = plain.log_path.read_text()
+    assert "203.0.113." not in log and "127.0.0.1" in log
+    proxied = Serve(tmp_path, rate_limit="2/minute", trusted_proxies="127.0.0.1")
+    try:
+        assert codes(proxied.url) == [200] * 4  # the proxy's word: four clients
+    finally:
+        proxied.stop()
+    assert "203.0.113.3" in proxied.log_path.read_text()

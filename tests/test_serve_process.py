@@ -175,3 +175,40 @@ def test_a_turntable_through_the_server_writes_its_frames(live_server: str, tmp_
     assert r.returncode == 0, r.stderr
     for name in ("sprite_sheet.png", "animation.png", "frames.json", "frames/002/final.png"):
         assert (out / name).is_file(), name
+
+
+def test_render_server_reads_nothing_outside_the_models_folder(
+    live_server: str, tmp_path: Path
+) -> None:
+    """A .gltf whose buffer URIs name `../secret.txt` and an absolute path: refused before a
+    byte is read or sent, as the in-process render refuses them."""
+    import base64
+
+    from tests.gltf_builder import TRI, Builder
+
+    secret = tmp_path / "secret.txt"
+    secret.write_bytes(b"\0" * 64)
+    folder = tmp_path / "model"
+    folder.mkdir()
+    b = Builder()
+    b.mesh([{"attributes": {"POSITION": b.accessor(TRI)}}])
+    good = b.gltf()
+    blob = base64.b64decode(good["buffers"][0]["uri"].split(",", 1)[1])
+    (folder / "tri.bin").write_bytes(blob)
+    for name, uri in (("up", "../secret.txt"), ("abs", str(secret)), ("ok", "tri.bin")):
+        doc = {**good, "buffers": [{"byteLength": len(blob), "uri": uri}]}
+        (folder / f"{name}.gltf").write_text(json.dumps(doc))
+        scene = folder / f"{name}.json"
+        scene.write_text(
+            json.dumps({"mesh": {"file": f"{name}.gltf"}, "image": {"width": 8, "height": 8}})
+        )
+        local = toonlit("render", str(scene), "--out", str(tmp_path / f"local-{name}"))
+        remote = toonlit(
+            "render", str(scene), "--server", live_server, "--out", str(tmp_path / name)
+        )
+        if name == "ok":
+            assert local.returncode == 0 and remote.returncode == 0, remote.stderr
+        else:
+            assert local.returncode != 0 and remote.returncode == 2, (name, remote.stderr)
+            assert "outside the model's folder" in remote.stderr or "refused" in remote.stderr
+            assert not (tmp_path / name / "final.png").exists()

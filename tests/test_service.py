@@ -33,7 +33,7 @@ def client() -> Iterator[TestClient]:
         max_pixels=1024 * 1024,
         queue_size=64,
     )
-    with TestClient(create_app(settings)) as c:
+    with TestClient(create_app(settings), base_url="http://localhost") as c:
         yield c
 
 
@@ -168,7 +168,7 @@ def test_stage_presets_endpoint_gives_each_presets_ops(client: TestClient) -> No
 
 
 def test_shader_endpoint_follows_the_ubershader_setting() -> None:
-    with TestClient(create_app(Settings(ubershader=True))) as c:
+    with TestClient(create_app(Settings(ubershader=True)), base_url="http://localhost") as c:
         jobs = c.app.state.worker.jobs_done  # type: ignore[attr-defined]
         data = c.post("/v1/shader", json=SMALL).json()
         assert c.app.state.worker.jobs_done == jobs  # type: ignore[attr-defined]  # no GL work
@@ -715,7 +715,7 @@ def test_a_dump_too_large_for_the_service_is_refused_naming_the_field() -> None:
     plain = dump_values(render_scene, detail=False)
     full = dump_values(render_scene, detail=True)
     assert plain == 162 * 18 and full > plain
-    with TestClient(create_app(Settings(max_dump_values=plain))) as c:
+    with TestClient(create_app(Settings(max_dump_values=plain)), base_url="http://localhost") as c:
         r = post(c, scene, "application/json")
         assert r.status_code == 413, r.text
         assert r.headers["content-type"] == "application/problem+json"
@@ -727,7 +727,9 @@ def test_a_dump_too_large_for_the_service_is_refused_naming_the_field() -> None:
         plain_scene = {**scene, "outputs": {"vertices": True}}
         assert post(c, plain_scene, "application/json").status_code == 200  # at the limit
         assert post(c, scene, "image/png").status_code == 200  # a PNG carries no dump
-    with TestClient(create_app(Settings(max_dump_values=plain - 1))) as c:
+    with TestClient(
+        create_app(Settings(max_dump_values=plain - 1)), base_url="http://localhost"
+    ) as c:
         r = post(c, {**scene, "outputs": {"vertices": True}}, "application/zip")
         assert r.status_code == 413
         assert r.json()["errors"][0]["loc"] == ["outputs", "vertices"]

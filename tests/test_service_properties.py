@@ -24,7 +24,9 @@ ALPHA_INPUTS = ["prev", "texture", "raster", "konst", "one", "half", "zero"]
 
 @pytest.fixture(scope="module")
 def client() -> Iterator[TestClient]:
-    with TestClient(create_app(Settings()), raise_server_exceptions=False) as c:
+    with TestClient(
+        create_app(Settings()), raise_server_exceptions=False, base_url="http://localhost"
+    ) as c:
         yield c
 
 

@@ -24,14 +24,14 @@ def test_render_past_the_timeout_answers_503_and_the_worker_carries_on() -> None
         "mesh": {"builtin": "sphere", "detail": 6},
         "image": {"width": 1024, "height": 1024},
     }
-    with TestClient(create_app(Settings(render_timeout=0.001))) as c:
+    with TestClient(create_app(Settings(render_timeout=0.001)), base_url="http://localhost") as c:
         r = post(c, big)
         assert r.status_code == 503 and "timeout" in r.json()["detail"]
         assert r.headers["retry-after"]
         c.app.state.settings  # noqa: B018 - the app keeps serving
     # the CPU shades every pixel of this one: hundreds of ms, far past 50 ms on any machine
     slow = {**big, "accuracy": "reference", "lighting_rate": "pixel"}
-    with TestClient(create_app(Settings(render_timeout=0.05))) as c:
+    with TestClient(create_app(Settings(render_timeout=0.05)), base_url="http://localhost") as c:
         worker = c.app.state.worker
         assert post(c, slow).status_code == 503
         done = worker.jobs_done
@@ -45,7 +45,7 @@ def test_render_past_the_timeout_answers_503_and_the_worker_carries_on() -> None
 
 
 def test_full_queue_answers_503_with_retry_after() -> None:
-    with TestClient(create_app(Settings(queue_size=1))) as c:
+    with TestClient(create_app(Settings(queue_size=1)), base_url="http://localhost") as c:
         worker = c.app.state.worker
         release = threading.Event()
         worker.submit(lambda r: release.wait(30))  # occupies the worker
@@ -66,7 +66,7 @@ def test_full_queue_answers_503_with_retry_after() -> None:
 
 def test_a_dead_context_is_recreated() -> None:
     # no answer cache: the second request must be drawn
-    with TestClient(create_app(Settings(answer_cache_bytes=0))) as c:
+    with TestClient(create_app(Settings(answer_cache_bytes=0)), base_url="http://localhost") as c:
         worker = c.app.state.worker
         assert post(c, SMALL).status_code == 200
         worker.submit(lambda r: r.ctx.release()).future.result(10)  # the context dies
@@ -83,7 +83,9 @@ def test_internal_errors_hide_the_trace(monkeypatch: pytest.MonkeyPatch) -> None
         raise RuntimeError("secret internals /home/x/y.py line 3")
 
     monkeypatch.setattr(app_module, "finish_render", boom)
-    with TestClient(create_app(Settings()), raise_server_exceptions=False) as c:
+    with TestClient(
+        create_app(Settings()), raise_server_exceptions=False, base_url="http://localhost"
+    ) as c:
         r = post(c, SMALL)
         assert r.status_code == 500
         assert r.headers["content-type"] == "application/problem+json"
@@ -105,7 +107,7 @@ def test_only_the_draw_runs_on_the_gl_thread(monkeypatch: pytest.MonkeyPatch) ->
 
     monkeypatch.setattr(app_module, "to_render_scene", spy("decode", app_module.to_render_scene))
     monkeypatch.setattr(app_module, "finish_render", spy("encode", app_module.finish_render))
-    with TestClient(create_app(Settings())) as c:
+    with TestClient(create_app(Settings()), base_url="http://localhost") as c:
         r = post(c, SMALL)
         assert r.status_code == 200 and r.content.startswith(b"\x89PNG")
         jobs = c.app.state.worker.jobs_done  # type: ignore[attr-defined]
@@ -151,7 +153,7 @@ def test_two_gl_workers_answer_what_one_does() -> None:
     answers = {}
     for workers in (1, 2):
         settings = Settings(gl_workers=workers, answer_cache_bytes=0)
-        with TestClient(create_app(settings)) as c:
+        with TestClient(create_app(settings), base_url="http://localhost") as c:
             import concurrent.futures
 
             with concurrent.futures.ThreadPoolExecutor(4) as pool:

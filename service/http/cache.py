@@ -8,6 +8,7 @@ PNG mode, the ubershader switch)."""
 from __future__ import annotations
 
 import hashlib
+import sys
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass, field
@@ -49,9 +50,13 @@ def none_match(header: str | None, tag: str) -> bool:
     if header is None:
         return False
     if header.strip() == "*":
-        return True
+        return False  # the route answers 412 for it (RFC 9110: a POST's false condition)
     opaque = tag.removeprefix("W/")
     return any(t.strip().removeprefix("W/") == opaque for t in header.split(","))
+
+
+# the entry object (56 bytes), its tag (a 42-character str, 91) and the OrderedDict's link
+ENTRY_OVERHEAD = 200
 
 
 @dataclass(frozen=True)
@@ -62,7 +67,12 @@ class Cached:
 
     @property
     def size(self) -> int:
-        return len(self.content) + 256  # the entry's own bookkeeping, roughly
+        """What the entry holds, measured: the content and headers as Python objects, the
+        entry itself, its tag and the cache's link to it. (A flat 256 bytes of bookkeeping
+        counted 194k tiny answers as 64 MiB when they held 146.)"""
+        # header names are the same few strings in every entry: only the values are its own
+        headers = sys.getsizeof(self.headers) + sum(map(sys.getsizeof, self.headers.values()))
+        return sys.getsizeof(self.content) + headers + ENTRY_OVERHEAD
 
 
 class AnswerCache:

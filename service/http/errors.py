@@ -12,7 +12,7 @@ from fastapi.responses import JSONResponse, Response
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.requests import ClientDisconnect
 
-from renderer.errors import LimitError, SceneError
+from renderer.errors import LimitError, SceneError, StorageFull
 from renderer.gl.context import GLUnavailable
 from schemas.parse import SceneInvalid
 from service.worker import QueueFull, WorkerStopped
@@ -96,6 +96,14 @@ def to_problem(exc: BaseException, *, retry_after: int = 1) -> Problem:
             [{"loc": list(exc.loc), "msg": exc.msg}],
             slug="invalid-scene",
         )
+    if isinstance(exc, StorageFull):
+        return Problem(
+            507,
+            "Insufficient storage",
+            f"{exc}; the service needs room there to decode images",
+            headers={"Retry-After": str(retry_after)},
+            slug="insufficient-storage",
+        )
     if isinstance(exc, QueueFull):
         return Problem(
             503,
@@ -166,7 +174,15 @@ def install(app: FastAPI) -> None:
         return problem_response(to_problem(exc))
 
     # the request's faults and the service's known states, each mapped by to_problem
-    for kind in (SceneInvalid, SceneError, QueueFull, TimeoutError, GLUnavailable, WorkerStopped):
+    for kind in (
+        SceneInvalid,
+        SceneError,
+        StorageFull,
+        QueueFull,
+        TimeoutError,
+        GLUnavailable,
+        WorkerStopped,
+    ):
         app.add_exception_handler(kind, _mapped)
     # anything else is the service's own fault: a 500 problem, the trace only in the log
     app.add_exception_handler(Exception, _mapped)

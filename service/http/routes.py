@@ -28,7 +28,9 @@ from service import memory
 from service.http.answers import answer_bytes, choose_answer, frames_answer, server_timing, total
 from service.http.cache import Cached, entity_tag, identity, none_match
 from service.http.deps import cache_of, metrics_of, settings_dependency, settings_of, worker_of
+from service.http.errors import Problem
 from service.http.limits import check_dump, check_limits, parse_request, read_request
+from service.http.security import TENANT
 from service.render import RenderResult, finish_render, image_answer
 from service.settings import Settings
 from service.worker import Job, RenderWorker, WorkerStopped, cancels, fail, give, settle
@@ -60,16 +62,18 @@ PROBLEMS: dict[int | str, dict[str, Any]] = {
         },
     }
     for code, why in (
-        (400, "Malformed body (JSON or multipart)"),
         (401, "An API key is needed (TOONLIT_API_KEYS)"),
         (403, "A cross-origin request from an origin not allowed"),
         (406, "Unsupported Accept"),
+        (400, "Malformed body, or a Host this service does not answer to"),
         (408, "Headers or body too slow"),
-        (413, "Body, mesh, image or dump over a limit"),
+        (412, "If-None-Match: * (it cannot hold for a render)"),
+        (413, "Body, mesh, image, dump or the request's memory budget over a limit"),
         (415, "Wrong media type"),
         (422, "Invalid scene, naming the field"),
         (429, "Over the rate limit (TOONLIT_RATE_LIMIT), with Retry-After"),
         (503, "Busy or timed out, with Retry-After"),
+        (507, "No room for the decoder's temporary files (TOONLIT_TMPDIR)"),
     )
 }
 # both bodies each route takes: the scene as JSON, or multipart with the scene part and a .glb
@@ -322,15 +326,30 @@ async def render(
 
     cache = cache_of(request)
     wanted = request.headers.get("if-none-match")
+    tenant = getattr(request.state, TENANT, None) or ""
+
+    def cache_key(tag: str) -> str:
+        """Answers are kept per API key: a hit would tell one tenant what another rendered."""
+        return f"{tenant}|{tag}"
+
     pool = request.app.state.cpu_pool
 
     def prepare() -> Prepared:
         """Validation and the tag, then the answer's outcome: not modified (None), a cached
         answer, or the scenes decoded and sent on to be drawn and then encoded."""
         document, tag, ident = validate()
+        if wanted is not None and wanted.strip() == "*":
+            # RFC 9110 section 13.1.2: `*` is false for a resource that exists, and a POST
+            # whose condition is false answers 412 (a 304 claimed the client held an answer)
+            raise Problem(
+                412,
+                "Precondition failed",
+                "If-None-Match: * cannot hold for a render; send the entity tags you hold",
+                slug="precondition-failed",
+            )
         if none_match(wanted, tag):
             return document, tag, ident, None
-        hit = cache.get(tag)
+        hit = cache.get(cache_key(tag))
         if hit is not None:
             return document, tag, ident, hit
         scenes = decode(document)
@@ -388,11 +407,15 @@ async def render(
         tag = await off_loop(
             request, deadline, entity_tag, document, glb, answer, identity_of(worker, settings)
         )
-    cache.put(tag, Cached(content, answer, dict(headers)))
+    cache.put(cache_key(tag), Cached(content, answer, dict(headers)))
     headers["ETag"] = tag
     # after a large render, once the answer is sent, its freed heap goes back to the system
-    pixels = scene.image.width * scene.image.height
-    trim = memory.is_large(pixels, scene.mesh.vertex_count, len(content))
+    # the whole answer's frames, not the first one's: every frame's images were held
+    frames = len(document.views) if document.views is not None else 1
+    if document.turntable is not None:
+        frames = document.turntable.frames
+    pixels = scene.image.width * scene.image.height * frames
+    trim = memory.is_large(pixels, scene.mesh.vertex_count * frames, len(content))
     return Response(
         content,
         media_type=answer,

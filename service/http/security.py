@@ -35,6 +35,37 @@ DOCS_CSP = (
     "style-src 'self' https://cdn.jsdelivr.net; script-src 'self' 'unsafe-inline' "
     "https://cdn.jsdelivr.net; frame-ancestors 'none'"
 )
+# answered whatever the Host: kubelet's probes name the pod's address
+PROBE_PATHS = ("/healthz", "/readyz")
+# where the middleware leaves the caller's key identity for the routes (request.state)
+TENANT = "toonlit_tenant"
+
+
+def allowed_hosts(setting: str) -> list[str]:
+    return [h.strip().lower() for h in setting.split(",") if h.strip()]
+
+
+def host_name(host: str) -> str:
+    """A Host header's name without its port: `[::1]:8000` -> `[::1]`, `a.b:80` -> `a.b`."""
+    host = host.strip().lower()
+    if host.startswith("["):
+        end = host.find("]")
+        return host[: end + 1] if end > 0 else host
+    return host.rsplit(":", 1)[0] if host.count(":") == 1 else host
+
+
+def host_allowed(host: str, allowed: list[str]) -> bool:
+    name = host_name(host)
+    if not name:
+        return False
+    for entry in allowed:
+        if entry == "*" or entry == name:
+            return True
+        if entry.startswith("*.") and name.endswith(entry[1:]) and len(name) > len(entry) - 1:
+            return True
+    return False
+
+
 HEADERS = [
     (b"x-content-type-options", b"nosniff"),
     (b"referrer-policy", b"no-referrer"),
@@ -74,6 +105,7 @@ class SecurityMiddleware:
             parse(settings.rate_limit) if settings.rate_limit else None
         )
         self.limiter = MovingWindowRateLimiter(MemoryStorage()) if self.limit else None
+        self.hosts = allowed_hosts(settings.allowed_hosts)
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
@@ -104,6 +136,16 @@ class SecurityMiddleware:
 
     def _refusal(self, scope: Scope, path: str, headers: dict[str, str]) -> Any:
         method = scope.get("method", "GET")
+        if path not in PROBE_PATHS and not host_allowed(headers.get("host", ""), self.hosts):
+            # before the same-origin rule, which trusts Host: a page on a name that an attacker
+            # rebinds to this address would otherwise pass as the service's own origin
+            shown = headers.get("host", "")[:80] or "(none)"
+            return _problem(
+                400,
+                "Invalid host",
+                f"Host {shown!r} is not one this service answers to (TOONLIT_ALLOWED_HOSTS)",
+                [],
+            )
         origin = headers.get("origin")
         if (
             origin
@@ -127,6 +169,10 @@ class SecurityMiddleware:
             scheme, _, given = token.partition(" ")
             ok = scheme.lower() == "bearer" and self._known(given.strip().encode())
             if not ok:
+                # a wrong key counts against its address's limit: guessing is rate-limited too
+                limited = self._over_limit(scope, None)
+                if limited is not None:
+                    return limited
                 return _problem(
                     401,
                     "Unauthorized",
@@ -134,19 +180,30 @@ class SecurityMiddleware:
                     [(b"www-authenticate", b'Bearer realm="toonlit"')],
                 )
             identity = "key:" + hmac.new(b"toonlit", given.strip().encode(), "sha256").hexdigest()
-        if self.limit is not None and self.limiter is not None and path.startswith("/v1/"):
-            client = scope.get("client")
-            who = identity or "addr:" + (client[0] if client else "?")
-            if not self.limiter.hit(self.limit, who):
-                reset = self.limiter.get_window_stats(self.limit, who).reset_time
-                wait = max(1, math.ceil(reset - time.time()))
-                return _problem(
-                    429,
-                    "Too many requests",
-                    f"the rate limit is {self.limit} (TOONLIT_RATE_LIMIT); retry in {wait} s",
-                    [(b"retry-after", str(wait).encode())],
-                )
+            # the answer cache is kept per key: a hit must not tell one tenant what another
+            # rendered (service.http.routes)
+            scope.setdefault("state", {})[TENANT] = identity
+        if path.startswith("/v1/"):
+            return self._over_limit(scope, identity)
         return None
+
+    def _over_limit(self, scope: Scope, identity: str | None) -> Any:
+        """A 429 when this key (or, without one, the client's address) is past the rate
+        limit; each call counts one request."""
+        if self.limit is None or self.limiter is None:
+            return None
+        client = scope.get("client")
+        who = identity or "addr:" + (client[0] if client else "?")
+        if self.limiter.hit(self.limit, who):
+            return None
+        reset = self.limiter.get_window_stats(self.limit, who).reset_time
+        wait = max(1, math.ceil(reset - time.time()))
+        return _problem(
+            429,
+            "Too many requests",
+            f"the rate limit is {self.limit} (TOONLIT_RATE_LIMIT); retry in {wait} s",
+            [(b"retry-after", str(wait).encode())],
+        )
 
     def _known(self, given: bytes) -> bool:
         # every key compared in constant time, and all of them, so the time tells nothing

@@ -124,6 +124,11 @@ def serve(app: Any, *, host: str, port: int, log_level: str, settings: Settings)
         timeout_keep_alive=int(settings.keep_alive_timeout),
         # in-flight work past the grace is abandoned; then the process exits
         timeout_graceful_shutdown=int(settings.shutdown_grace),
+        # X-Forwarded-For is believed from the proxies named only: uvicorn's own default
+        # believes any client on 127.0.0.1, which let a local client pick its address (and
+        # so its rate-limit bucket and its line in the access log)
+        proxy_headers=bool(settings.trusted_proxies.strip()),
+        forwarded_allow_ips=settings.trusted_proxies.strip() or None,
     )
     CleanExitServer(config).run()
     return 0
