@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import re
 import shutil
 import signal
@@ -515,6 +516,7 @@ def test_each_scene_is_validated_for_its_hash_once(
     import io
 
     from service import batch as batch_module
+    from service.batch import runner
 
     src = tmp_path / "src"
     src.mkdir()
@@ -523,10 +525,37 @@ def test_each_scene_is_validated_for_its_hash_once(
         (src / f"s{k}.json").write_text(json.dumps(doc))
     hashed: list[str] = []
     real = batch_module.scene_hash
-    monkeypatch.setattr(batch_module, "scene_hash", lambda t: hashed.append(t.id) or real(t))
+    monkeypatch.setattr(runner, "scene_hash", lambda t: hashed.append(t.id) or real(t))
     manifest = batch_module.run(src, tmp_path / "out", jobs=1, stream=io.StringIO())["manifest"]
     assert manifest["summary"] == {"scenes": 3, "done": 3, "failed": 0}
     assert sorted(hashed) == ["s0", "s1", "s2"]  # once each, in the batch, none in the render
     tasks = {t.id: t for t in batch_module.discover(src)}
     for record in manifest["scenes"]:
         assert record["scene_hash"] == real(tasks[record["id"]])
+
+
+def test_jobs_follow_the_cgroup_cpu_quota_not_the_node(tmp_path: Path) -> None:
+    """A pod limited to 2 CPUs on a big node: cgroup v2's cpu.max (and v1's cfs files) cap
+    the cores that --jobs and the rasteriser threads are sized from."""
+    from renderer.cpus import usable_cpus
+    from service.batch import default_jobs
+
+    cores = len(os.sched_getaffinity(0))
+    v2 = tmp_path / "v2"
+    v2.mkdir()
+    (v2 / "cpu.max").write_text("max 100000\n")
+    assert usable_cpus(v2) == cores
+    (v2 / "cpu.max").write_text("150000 100000\n")  # 1.5 CPUs: rounded up
+    assert usable_cpus(v2) == min(cores, 2)
+    (v2 / "cpu.max").write_text("50000 100000\n")
+    assert usable_cpus(v2) == 1
+    v1 = tmp_path / "v1"
+    (v1 / "cpu").mkdir(parents=True)
+    (v1 / "cpu" / "cpu.cfs_quota_us").write_text("100000\n")
+    (v1 / "cpu" / "cpu.cfs_period_us").write_text("100000\n")
+    assert usable_cpus(v1) == 1
+    (v1 / "cpu" / "cpu.cfs_quota_us").write_text("-1\n")
+    assert usable_cpus(v1) == cores
+    assert usable_cpus(tmp_path / "none") == cores
+    # the rule itself: 2 usable cores make one job whatever the node has
+    assert default_jobs(800, cpus=2) == 1 and default_jobs(800, cpus=16) == 8

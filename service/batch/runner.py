@@ -1,0 +1,237 @@
+"""Rendering the scenes a run has to do: one process, or a pool of spawned workers each with
+its own GL context; a failed scene becomes a failed record, never the end of the run."""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+import shutil
+import sys
+import time
+from collections.abc import Iterator
+from dataclasses import replace
+from pathlib import Path
+from typing import Any, TextIO
+
+from renderer.cpus import usable_cpus
+from renderer.errors import SceneError
+from renderer.gl.context import GLUnavailable
+from schemas.parse import SceneInvalid, parse_scene, scene_error
+from service.batch.manifest import (
+    _entry,
+    _manifest_name,
+    _sha256,
+    _summary,
+    _write_atomic,
+    is_done,
+)
+from service.batch.progress import Progress
+from service.batch.shards import shard_of
+from service.batch.tasks import (
+    Task,
+    _model_path,
+    _model_refusal,
+    discover,
+    outside,
+    scene_hash,
+)
+
+
+def render_task(task: Task, out: str) -> dict[str, Any]:
+    """Render one scene into out/<id> (runs in a worker process with its own GL context)."""
+    from service.render import render_document, write_outputs
+
+    out_dir = Path(out)
+    digest = task.digest or scene_hash(task)  # hashing validates the scene: once is enough
+    t0 = time.perf_counter()
+    base: dict[str, Any] = {"id": task.id, "source": task.source, "scene_hash": digest}
+    target = out_dir / task.id
+    if task.error is not None:
+        return _failed(base, target, task.error)
+    try:
+        doc = parse_scene(task.text, allow_file=True)
+        model = _model_path(task, doc.mesh.file)
+        refusal = _model_refusal(task, model) if model is not None else None
+        if refusal is not None:
+            return _failed(base, target, refusal)
+        frames = None
+        if doc.views is not None or doc.turntable is not None:
+            from service.render import render_frames
+
+            results, frames = render_frames(doc, base_dir=Path(task.base_dir))
+            result = results[0]
+        else:
+            result = render_document(doc, base_dir=Path(task.base_dir))
+    except SceneInvalid as e:
+        return _failed(
+            base,
+            target,
+            "; ".join(
+                f"{'.'.join(map(str, x['loc'])) or '(document)'}: {x['msg']}" for x in e.errors
+            ),
+        )
+    except SceneError as e:
+        return _failed(base, target, str(scene_error(e)))
+    except GLUnavailable as e:
+        return _failed(base, target, f"no GL context: {e}")
+    except Exception as e:  # one bad scene must not stop the batch
+        return _failed(base, target, f"{type(e).__name__}: {e}")
+    staging = out_dir / f".{task.id}.partial"
+    shutil.rmtree(staging, ignore_errors=True)
+    if frames is not None:
+        from service.render import write_frames
+
+        files = write_frames(results, frames, staging)
+    else:
+        files = write_outputs(result, staging)
+    shutil.rmtree(target, ignore_errors=True)
+    os.replace(staging, target)
+    record = {
+        **base,
+        "status": "done",
+        "outputs": [{"file": f, "sha256": _sha256(target / f)} for f in sorted(files)],
+        "timings_ms": {**result.timings_ms, "total": round((time.perf_counter() - t0) * 1e3, 3)},
+        "warnings": list(result.scene.warnings),
+    }
+    _write_atomic(target / "record.json", json.dumps(record, indent=1))
+    return record
+
+
+def _failed(base: dict[str, Any], target: Path, message: str) -> dict[str, Any]:
+    record = {**base, "status": "failed", "message": message, "outputs": []}
+    target.mkdir(parents=True, exist_ok=True)
+    _write_atomic(target / "record.json", json.dumps(record, indent=1))
+    return record
+
+
+def run(
+    source: Path,
+    out: Path,
+    *,
+    jobs: int | None = 1,
+    shard: tuple[int, int] = (0, 1),
+    root: Path | None = None,
+    stream: TextIO = sys.stderr,
+) -> dict[str, Any]:
+    if source.is_dir() and not outside(source, out):
+        raise ValueError(f"--out {out} is the source folder or inside it: give another folder")
+    out.mkdir(parents=True, exist_ok=True)
+    everything = sorted(discover(source, root=root, exclude=out), key=lambda t: t.id)
+    ids = [t.id for t in everything]
+    if len(set(ids)) != len(ids):
+        raise ValueError("two scenes map to the same id; rename one of them")
+    index, count = shard
+    tasks = [t for t in everything if shard_of(t.id, count) == index]
+    records: dict[str, dict[str, Any]] = {}
+    todo: list[Task] = []
+    for t in tasks:
+        digest = scene_hash(t)
+        done = is_done(t, out, digest)
+        if done is not None:
+            records[t.id] = done
+        else:
+            todo.append(replace(t, digest=digest))
+    jit = _jit_mode()  # before any context here sets GALLIVM_PERF itself
+    progress = Progress(len(tasks), len(tasks) - len(todo), stream)
+    if jobs is None:
+        jobs = default_jobs(len(todo))
+    try:
+        for record in _render_all(todo, out, jobs):
+            records[record["id"]] = record
+            progress.update(record)
+    finally:
+        progress.close()
+    scenes = [_entry(records[t.id]) for t in tasks]
+    manifest: dict[str, Any] = {
+        "shard": {"index": index, "count": count},
+        "scenes": scenes,
+        "summary": _summary(scenes),
+        "jobs": jobs,
+        "jit": jit,
+    }
+    _write_atomic(out / _manifest_name(shard), json.dumps(manifest, indent=1))
+    return {
+        "manifest": manifest,
+        "rendered": progress.done,
+        "skipped": progress.skipped,
+        "failed": progress.failed,
+        "jobs": jobs,
+    }
+
+
+def _jit_mode() -> str:
+    """The llvmpipe JIT mode the run's renderers were made in (GALLIVM_PERF as the user set
+    it wins; see renderer.gl.context.configure_driver)."""
+    from renderer.envflags import env_flag
+    from renderer.gl.context import JIT_OPTIMISE_ENV
+
+    if "GALLIVM_PERF" in os.environ and not env_flag(JIT_OPTIMISE_ENV, os.environ):
+        return f"GALLIVM_PERF={os.environ['GALLIVM_PERF']}"
+    return "optimising" if env_flag(JIT_OPTIMISE_ENV, os.environ) else "nopt"
+
+
+def _render_all(tasks: list[Task], out: Path, jobs: int) -> Iterator[dict[str, Any]]:
+    if jobs <= 1 or len(tasks) <= 1:
+        for t in tasks:
+            yield render_task(t, str(out))
+        return
+    # spawn, not fork: a GL context does not survive fork, and each process makes its own
+    ctx = multiprocessing.get_context("spawn")
+    start = (os.getpid(), jobs)
+    with ctx.Pool(processes=jobs, initializer=_worker_start, initargs=start) as pool:
+        yield from pool.imap_unordered(_render_star, [(t, str(out)) for t in tasks])
+
+
+def default_jobs(scenes: int, cpus: int | None = None) -> int:
+    """--jobs when it is not given. Measured on 2 cores (llvmpipe, rasteriser threads split):
+    40 standard scenes took 2.4-2.8 s in one process and 3.2-3.5 s in two (a spawned worker's
+    start-up, 1-3 s, is not paid back), 16 heavy ones (1024x1024, reference, pixel rate) about
+    the same either way. So: one job up to 2 cores; above, a job for every 2 cores (each with 2
+    rasteriser threads) but no more than one for every 8 scenes to render, so that a worker's
+    start-up is shared by enough renders. Not measured on more cores here: the README says so.
+    Cores are the ones this process may use: the affinity mask and the cgroup's CPU quota
+    (renderer.cpus), not the node's."""
+    cores = cpus or usable_cpus()
+    if cores <= 2:
+        return 1
+    return max(1, min(cores // 2, scenes // 8))
+
+
+def rasteriser_threads(jobs: int, cpus: int | None = None) -> int:
+    """llvmpipe's rasteriser threads for each of `jobs` workers: the machine's cores split
+    between them (each llvmpipe starts one thread a core, so two workers' threads fought over
+    2 cores: 25-43% slower than one job)."""
+    return max(1, (cpus or usable_cpus()) // max(1, jobs))
+
+
+def _worker_start(parent: int, jobs: int = 1) -> None:
+    """A worker ends with the run: killed by the kernel the moment its parent dies (Linux's
+    PR_SET_PDEATHSIG), and, where that is not offered, by a watchdog that sees the parent
+    gone within half a second. A worker that outlived a SIGKILLed run went on writing
+    records for seconds. Its llvmpipe gets its share of the cores, unless LP_NUM_THREADS is
+    set (read when the GL context is made, after this)."""
+    import ctypes
+    import signal
+    import threading
+
+    os.environ.setdefault("LP_NUM_THREADS", str(rasteriser_threads(jobs)))
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+    if os.getppid() != parent:  # the parent died before the signal was armed
+        os._exit(1)
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="toonlit-parent-watch", daemon=True).start()
+
+
+def _render_star(args: tuple[Task, str]) -> dict[str, Any]:
+    return render_task(*args)
