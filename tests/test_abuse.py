@@ -231,7 +231,7 @@ def test_slow_headers_get_a_408_and_the_connection_closes(serve: Any) -> None:
     s = serve(header_timeout="1")
     socks = [s.connect() for _ in range(20)]
     for k, sock in enumerate(socks):
-        sock.sendall(b"POST /v1/render HTTP/1.1\r\nHost: x\r\n" if k % 2 else b"GE")
+        sock.sendall(b"POST /v1/render HTTP/1.1\r\nHost: localhost\r\n" if k % 2 else b"GE")
     t0 = time.perf_counter()
     results = [_closed(sock, 5.0) for sock in socks]
     assert all(closed for closed, _ in results)
@@ -248,7 +248,7 @@ def test_a_stalled_body_gets_a_408(serve: Any) -> None:
     s = serve(body_timeout="1")
     sock = s.connect()
     sock.sendall(
-        b"POST /v1/render HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+        b"POST /v1/render HTTP/1.1\r\nHost: localhost\r\nContent-Type: application/json\r\n"
         b'Content-Length: 1000\r\n\r\n{"mesh":'
     )
     closed, got = _closed(sock, 6.0)
@@ -262,7 +262,7 @@ def test_keep_alive_is_re_armed_after_an_early_413(serve: Any) -> None:
     sock = s.connect()
     body = b"x" * 5000
     sock.sendall(
-        b"POST /v1/render HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+        b"POST /v1/render HTTP/1.1\r\nHost: localhost\r\nContent-Type: application/json\r\n"
         + f"Content-Length: {len(body)}\r\n\r\n".encode()
         + body
     )
@@ -276,7 +276,7 @@ def test_a_refused_body_that_stops_coming_is_answered_and_closed(serve: Any) -> 
     s = serve(body_limit="1000", keep_alive_timeout="1")
     sock = s.connect()
     sock.sendall(
-        b"POST /v1/render HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+        b"POST /v1/render HTTP/1.1\r\nHost: localhost\r\nContent-Type: application/json\r\n"
         b"Content-Length: 5000\r\n\r\n" + b"x" * 10
     )
     closed, got = _closed(sock, 10.0)  # the drain gives up after 5 s
@@ -288,7 +288,7 @@ def test_a_client_abort_is_a_499_not_a_500(serve: Any) -> None:
     s = serve()
     sock = s.connect()
     sock.sendall(
-        b"POST /v1/render HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+        b"POST /v1/render HTTP/1.1\r\nHost: localhost\r\nContent-Type: application/json\r\n"
         b'Content-Length: 100000\r\n\r\n{"mesh": '
     )
     time.sleep(0.3)
@@ -308,7 +308,7 @@ def test_sigterm_drains_a_trickling_client_and_exits_0(serve: Any) -> None:
     s = serve(shutdown_grace="2", body_timeout="60")
     sock = s.connect()
     sock.sendall(
-        b"POST /v1/render HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+        b"POST /v1/render HTTP/1.1\r\nHost: localhost\r\nContent-Type: application/json\r\n"
         b"Content-Length: 100000\r\n\r\n{"
     )
     time.sleep(0.3)

@@ -158,7 +158,8 @@ def test_the_autoscaler_scales_the_deployment_by_cpu() -> None:
 
 
 def test_the_gpu_variant_asks_for_a_gpu() -> None:
-    (gpu,) = list(yaml.safe_load_all((K8S / "service-gpu.yaml").read_text()))
+    docs = {d["kind"]: d for d in yaml.safe_load_all((K8S / "service-gpu.yaml").read_text())}
+    gpu = docs["Deployment"]
     spec = gpu["spec"]["template"]["spec"]
     assert spec["runtimeClassName"] == "nvidia"
     (c,) = spec["containers"]
@@ -166,6 +167,40 @@ def test_the_gpu_variant_asks_for_a_gpu() -> None:
     env = {e["name"]: e["value"] for e in c["env"]}
     assert "graphics" in env["NVIDIA_DRIVER_CAPABILITIES"]
     assert env["NVIDIA_DRIVER_CAPABILITIES"] in _dockerfile()["text"]
+    # its own autoscaler and disruption budget, which fit its one replica: the CPU set's
+    # select none of its pods (a pod under two budgets cannot be evicted)
+    assert (
+        docs["HorizontalPodAutoscaler"]["spec"]["scaleTargetRef"]["name"] == gpu["metadata"]["name"]
+    )
+    assert docs["HorizontalPodAutoscaler"]["spec"]["minReplicas"] == gpu["spec"]["replicas"]
+    assert "minAvailable" not in docs["PodDisruptionBudget"]["spec"]
+    labels = gpu["spec"]["template"]["metadata"]["labels"]
+    cpu_docs = {d["kind"]: d for d in yaml.safe_load_all((K8S / "service.yaml").read_text())}
+    cpu_pdb = cpu_docs["PodDisruptionBudget"]["spec"]["selector"]["matchLabels"]
+    assert not all(labels.get(k) == v for k, v in cpu_pdb.items())
+    assert all(labels.get(k) == v for k, v in cpu_docs["Service"]["spec"]["selector"].items())
+
+
+def test_the_service_pods_drain_within_their_grace_and_fit_their_budget() -> None:
+    """preStop keeps a stopping pod serving while its endpoint goes; its pause and the
+    shutdown grace fit the termination grace; the memory limit holds one request's budget
+    beside the largest render (README, Memory); the allowed hosts name the Service."""
+    for name in ("service.yaml", "service-gpu.yaml"):
+        deploy = next(
+            d for d in yaml.safe_load_all((K8S / name).read_text()) if d["kind"] == "Deployment"
+        )
+        spec = deploy["spec"]["template"]["spec"]
+        (c,) = spec["containers"]
+        env = {e["name"]: e["value"] for e in c["env"]}
+        pause = c["lifecycle"]["preStop"]["sleep"]["seconds"]
+        assert pause + int(env["TOONLIT_SHUTDOWN_GRACE"]) < spec["terminationGracePeriodSeconds"]
+        limit = c["resources"]["limits"]["memory"]
+        assert limit.endswith("Gi")
+        budget = int(env["TOONLIT_REQUEST_MEMORY_BYTES"])
+        assert budget + int(1.6 * 2**30) + (256 << 20) <= int(limit[:-2]) * 2**30, name
+        assert "toonlit" in env["TOONLIT_ALLOWED_HOSTS"].split(",")
+        assert env["TOONLIT_TMPDIR"] == "/tmp"
+        assert {"mountPath": "/tmp", "name": "tmp"} in c["volumeMounts"]
 
 
 def test_compose_matches_the_image() -> None:

@@ -48,6 +48,8 @@ spec:
             readOnlyRootFilesystem: true
             capabilities: {drop: ["ALL"]}
           resources:
+            # --jobs and llvmpipe's threads follow the CPU limit (the cgroup's quota: 2
+            # here, so one job), not the node's cores (renderer/cpus.py)
             requests: {cpu: "1", memory: 1Gi}
             limits: {cpu: "2", memory: 2Gi}
           volumeMounts:

@@ -1,22 +1,23 @@
 # The toonlit service on NVIDIA GPU nodes: kubectl apply -f docker/k8s/service-gpu.yaml
-# (instead of service.yaml's Deployment; its Service, autoscaler and disruption budget apply
-# unchanged). Needs the NVIDIA device plugin (the nvidia.com/gpu resource) and a RuntimeClass
+# (beside or instead of service.yaml's Deployment: service.yaml's Service reaches these pods too,
+# and this file brings their own autoscaler and disruption budget, which fit one GPU replica). Needs the NVIDIA device plugin (the nvidia.com/gpu resource) and a RuntimeClass
 # named "nvidia" from the NVIDIA container toolkit; the image must carry the NVIDIA EGL vendor
 # library, which the toolkit mounts with NVIDIA_DRIVER_CAPABILITIES=graphics. GET /readyz then
 # names the GPU as gl_renderer instead of llvmpipe.
 apiVersion: apps/v1
 kind: Deployment
 metadata:
-  name: toonlit
+  name: toonlit-gpu
   labels: {app: toonlit, accelerator: nvidia}
 spec:
   replicas: 1
   selector:
-    matchLabels: {app: toonlit}
+    matchLabels: {app: toonlit, accelerator: nvidia}
   template:
     metadata:
       labels: {app: toonlit, accelerator: nvidia}
     spec:
+      terminationGracePeriodSeconds: 30
       runtimeClassName: nvidia
       securityContext:
         runAsNonRoot: true
@@ -36,6 +37,14 @@ spec:
             - {name: NVIDIA_DRIVER_CAPABILITIES, value: "graphics,compute,utility"}
             - {name: TOONLIT_QUEUE_SIZE, value: "32"}
             - {name: TOONLIT_RENDER_TIMEOUT, value: "60"}
+            - {name: TOONLIT_SHUTDOWN_GRACE, value: "10"}
+            - {name: TOONLIT_REQUEST_MEMORY_BYTES, value: "1073741824"}
+            - {name: TOONLIT_TMPDIR, value: /tmp}
+            - name: TOONLIT_ALLOWED_HOSTS
+              value: "toonlit,toonlit.default,toonlit.default.svc,toonlit.default.svc.cluster.local,localhost"
+          lifecycle:
+            preStop:
+              sleep: {seconds: 5}
           securityContext:
             allowPrivilegeEscalation: false
             readOnlyRootFilesystem: true
@@ -57,9 +66,39 @@ spec:
             failureThreshold: 4
           resources:
             requests: {cpu: "2", memory: 1Gi}
-            limits: {cpu: "4", memory: 3Gi, nvidia.com/gpu: 1}
+            # as service.yaml's: one request's decoding budget beside the largest render
+            limits: {cpu: "4", memory: 4Gi, nvidia.com/gpu: 1}
       volumes:
         - name: tmp
           emptyDir: {medium: Memory, sizeLimit: 512Mi}
         - name: shader-cache
           emptyDir: {sizeLimit: 256Mi}
+---
+# One GPU replica, scaled out by CPU (the host's work around the GPU's draws: decoding and
+# encoding) when more GPU nodes are free
+apiVersion: autoscaling/v2
+kind: HorizontalPodAutoscaler
+metadata:
+  name: toonlit-gpu
+spec:
+  scaleTargetRef: {apiVersion: apps/v1, kind: Deployment, name: toonlit-gpu}
+  minReplicas: 1
+  maxReplicas: 4
+  metrics:
+    - type: Resource
+      resource:
+        name: cpu
+        target: {type: Utilization, averageUtilization: 70}
+  behavior:
+    scaleDown:
+      stabilizationWindowSeconds: 300
+---
+# With one replica, minAvailable 1 would block every node drain: allow one pod down at a time
+apiVersion: policy/v1
+kind: PodDisruptionBudget
+metadata:
+  name: toonlit-gpu
+spec:
+  maxUnavailable: 1
+  selector:
+    matchLabels: {app: toonlit, accelerator: nvidia}

@@ -9,11 +9,13 @@ metadata:
 spec:
   replicas: 2
   selector:
-    matchLabels: {app: toonlit}
+    matchLabels: {app: toonlit, accelerator: none}
   template:
     metadata:
-      labels: {app: toonlit}
+      labels: {app: toonlit, accelerator: none}
     spec:
+      # the preStop pause, then TOONLIT_SHUTDOWN_GRACE's drain, then room to exit
+      terminationGracePeriodSeconds: 30
       # the "restricted" Pod Security Standard: non-root, no privilege escalation, every
       # capability dropped, the runtime's seccomp profile, a read-only root file system
       securityContext:
@@ -31,6 +33,20 @@ spec:
           env:
             - {name: TOONLIT_QUEUE_SIZE, value: "32"}
             - {name: TOONLIT_RENDER_TIMEOUT, value: "60"}
+            - {name: TOONLIT_SHUTDOWN_GRACE, value: "10"}
+            # one request's decoding (see resources below and README, Memory)
+            - {name: TOONLIT_REQUEST_MEMORY_BYTES, value: "1073741824"}
+            # the decoder's temporary files go to the /tmp volume, never /dev/shm (64 MiB)
+            - {name: TOONLIT_TMPDIR, value: /tmp}
+            # the names clients reach the pods by: the Service's, and your Ingress host's
+            # (probes are answered whatever their Host)
+            - name: TOONLIT_ALLOWED_HOSTS
+              value: "toonlit,toonlit.default,toonlit.default.svc,toonlit.default.svc.cluster.local,localhost"
+          lifecycle:
+            # endpoints are removed while the pod already stops: keep serving a few seconds
+            # so that connections made just after SIGTERM are not reset
+            preStop:
+              sleep: {seconds: 5}
           securityContext:
             allowPrivilegeEscalation: false
             readOnlyRootFilesystem: true
@@ -56,13 +72,13 @@ spec:
             failureThreshold: 4
           resources:
             # one GL worker renders at a time: one core renders, one serves HTTP and encodes.
-            # Memory: idle about 180 MiB; the largest requests the default limits allow peaked
-            # at 1.6 GiB (4096x4096, reference accuracy at the pixel rate, all 7 images) and
-            # 1.3 GiB (the same in hardware accuracy), a dump over TOONLIT_MAX_DUMP_VALUES
-            # (11.8M numbers) at +0.5 GiB; the next request draws while the previous one
-            # encodes, and the answer cache holds 64 MiB: hence 3 GiB
+            # Memory: idle about 250 MiB with the two decode processes; one request's
+            # decoding is held to TOONLIT_REQUEST_MEMORY_BYTES (1 GiB) before it allocates,
+            # and the largest render the default limits allow (4096x4096, every image) peaks
+            # at about 1.6 GiB (README, Memory); the next request decodes while the previous
+            # one draws, and the answer cache holds 64 MiB: hence 4 GiB
             requests: {cpu: "2", memory: 1Gi}
-            limits: {cpu: "2", memory: 3Gi}
+            limits: {cpu: "2", memory: 4Gi}
       volumes:
         - name: tmp
           emptyDir: {medium: Memory, sizeLimit: 512Mi}
@@ -79,7 +95,7 @@ spec:
   ports:
     - {name: http, port: 80, targetPort: http}
 ---
-# Scales the Deployment by CPU: a rendering pod is CPU-bound (llvmpipe). To scale by queue
+# Scales the CPU Deployment by CPU (the GPU Deployment has its own: service-gpu.yaml): a rendering pod is CPU-bound (llvmpipe). To scale by queue
 # depth instead, expose toonlit_queue_depth (GET /metrics) through the Prometheus adapter as a
 # Pods metric and target an average of about 2 waiting renders a pod.
 apiVersion: autoscaling/v2
@@ -106,4 +122,4 @@ metadata:
 spec:
   minAvailable: 1
   selector:
-    matchLabels: {app: toonlit}
+    matchLabels: {app: toonlit, accelerator: none}

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import asyncio
 import logging
-import os
 from collections.abc import AsyncIterator
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import asynccontextmanager
@@ -15,6 +14,7 @@ from fastapi import FastAPI
 from starlette.middleware.cors import CORSMiddleware
 
 from renderer import sandbox
+from renderer.cpus import usable_cpus
 from renderer.images import decode_image, encode_png, set_png_mode, set_temp_root
 from service.http import errors, ops, routes
 from service.http.cache import AnswerCache
@@ -56,7 +56,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         # slow uploads (a model within the limits may take seconds to place) leave threads
         # for the small renders behind them
         app.state.cpu_pool = ThreadPoolExecutor(
-            max_workers=max(4, os.cpu_count() or 2), thread_name_prefix="toonlit-cpu"
+            max_workers=max(4, usable_cpus()), thread_name_prefix="toonlit-cpu"
         )
         worker.start()
         loop = asyncio.get_running_loop()

@@ -159,7 +159,9 @@ async def read_request(
     finally:
         await form.close()
     try:
-        data = json.loads(text)
+        # a scene part may hold tens of MB of JSON (a 28.8 MB one stalled the event loop for
+        # 3.6 s): parse it in a thread
+        data = await asyncio.to_thread(json.loads, text)
     except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as e:
         # the body is well-formed multipart: its scene field is what is invalid (422)
         raise SceneInvalid([{"loc": ["scene"], "msg": f"not valid JSON: {e}"}]) from None
