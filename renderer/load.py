@@ -61,6 +61,8 @@ def load_file(
 
     p = Path(path)
     try:
+        if not p.is_file():  # a FIFO or a device would block the read (or never end)
+            raise MeshError(f"{path} is not a regular file", ("mesh", "file"))
         data = p.read_bytes()
     except OSError as e:
         raise MeshError(f"cannot read {path}: {e.strerror}", ("mesh", "file")) from None

@@ -113,6 +113,10 @@ def cmd_batch(args: argparse.Namespace) -> int:
         print(f"toonlit batch: {e}", file=sys.stderr)
         return 2
     s = report["manifest"]["summary"]
+    if report["interrupted"]:
+        done = s["done"]
+        print(f"interrupted: {done} done, {report['left']} left; rerun to resume", file=sys.stderr)
+        return 130
     label = f" (shard {shard[0]} of {shard[1]}, counting from 0)" if shard[1] > 1 else ""
     # the three counts add up to the scenes
     print(

@@ -559,3 +559,132 @@ def test_jobs_follow_the_cgroup_cpu_quota_not_the_node(tmp_path: Path) -> None:
     assert usable_cpus(tmp_path / "none") == cores
     # the rule itself: 2 usable cores make one job whatever the node has
     assert default_jobs(800, cpus=2) == 1 and default_jobs(800, cpus=16) == 8
+
+
+# ------------------------------------------------------------ hostile inputs and stops (issue 23)
+
+
+def _small_scenes(src: Path, n: int, side: int = 16) -> None:
+    src.mkdir(parents=True, exist_ok=True)
+    for k in range(n):
+        doc = {
+            "mesh": {"builtin": "sphere", "detail": 2},
+            "image": {"width": side + k, "height": side},
+        }
+        (src / f"s{k:02d}.json").write_text(json.dumps(doc))
+
+
+def _batch(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [TOONLIT, "batch", *args], capture_output=True, text=True, timeout=timeout, cwd=ROOT
+    )
+
+
+def test_fifos_and_huge_files_are_failed_records_not_a_hang(tmp_path: Path) -> None:
+    src = tmp_path / "src"
+    _small_scenes(src, 2)
+    os.mkfifo(src / "pipe.json")  # a scene that is a FIFO
+    os.mkfifo(src / "model.glb")
+    (src / "uses-fifo.json").write_text(json.dumps({"mesh": {"file": "model.glb"}}))
+    with (src / "huge.json").open("wb") as f:  # sparse: 65 MiB claimed, nothing written
+        f.truncate(65 << 20)
+    r = _batch(str(src), "--out", str(tmp_path / "out"), timeout=60)
+    assert r.returncode == 1, r.stderr
+    assert "Traceback" not in r.stderr
+    manifest = json.loads((tmp_path / "out" / "manifest.json").read_text())
+    by_id = {s["id"]: s for s in manifest["scenes"]}
+    assert by_id["pipe"]["status"] == "failed" and "not a regular file" in by_id["pipe"]["message"]
+    assert "not a regular file" in by_id["uses-fifo"]["message"]
+    assert by_id["huge"]["status"] == "failed" and "at most" in by_id["huge"]["message"]
+    assert by_id["s00"]["status"] == by_id["s01"]["status"] == "done"
+
+
+def test_two_batches_into_one_folder_both_finish(tmp_path: Path) -> None:
+    """A replacement pod starting while the old one still renders: the second waits for the
+    first, then resumes from its records; neither aborts, and the manifest is complete."""
+    src = tmp_path / "src"
+    _small_scenes(src, 8, side=64)
+    out = tmp_path / "out"
+    cmd = [TOONLIT, "batch", str(src), "--out", str(out), "--jobs", "1"]
+    first = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT
+    )
+    time.sleep(0.3)
+    second = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT
+    )
+    (out1, err1), (out2, err2) = first.communicate(120), second.communicate(120)
+    assert first.returncode == 0 and second.returncode == 0, (err1, err2)
+    assert "Traceback" not in err1 + err2
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["summary"] == {"scenes": 8, "done": 8, "failed": 0}
+    assert not list(out.glob(".*.partial"))
+    assert "8 skipped" in out1 + out2 or "waiting" in err2  # the second resumed, or waited
+
+
+def test_a_full_disk_fails_scenes_cleans_up_and_resumes(tmp_path: Path) -> None:
+    """--out on a small tmpfs nearly filled: the scenes that do not fit fail with a clear
+    message (no traceback, no .partial folder left); with room again, a rerun renders the
+    rest and the manifest counts what it skipped."""
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(disk)], check=True)
+    try:
+        src = tmp_path / "src"
+        _small_scenes(src, 6, side=48)
+        out = disk / "out"
+        filler = disk / "filler"
+        filler.write_bytes(b"\0" * (1024 * 1024 - 160 * 1024))
+        r = _batch(str(src), "--out", str(out))
+        assert r.returncode != 0 and "Traceback" not in r.stderr, r.stderr
+        assert "No space left" in r.stdout + r.stderr or "cannot be written" in r.stderr
+        assert not list(out.glob(".*.partial"))
+        done = [p for p in out.glob("*/record.json") if '"done"' in p.read_text()]
+        assert 0 < len(done) < 6
+        filler.unlink()
+        again = _batch(str(src), "--out", str(out))
+        assert again.returncode == 0, again.stderr
+        manifest = json.loads((out / "manifest.json").read_text())
+        assert manifest["summary"] == {"scenes": 6, "done": 6, "failed": 0}
+        assert manifest["run"]["skipped"] == len(done)
+        assert manifest["run"]["rendered"] == 6 - len(done)
+    finally:
+        subprocess.run(["umount", str(disk)], check=True)
+
+
+@pytest.mark.parametrize("jobs", ["1", "2"])
+def test_ctrl_c_finishes_the_scenes_in_hand_and_writes_the_manifest(
+    tmp_path: Path, jobs: str
+) -> None:
+    src = tmp_path / "src"
+    _small_scenes(src, 40, side=96)
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [TOONLIT, "batch", str(src), "--out", str(out), "--jobs", jobs],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=ROOT,
+        start_new_session=True,  # its own process group, as a terminal's foreground job
+    )
+    deadline = time.time() + 90
+    while time.time() < deadline and not list(out.glob("*/record.json")):
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C: the whole group
+    stdout, stderr = proc.communicate(120)
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr
+    m = re.search(r"interrupted: (\d+) done, (\d+) left; rerun to resume", stderr)
+    assert m is not None, stderr
+    done, left = int(m.group(1)), int(m.group(2))
+    assert done >= 1 and left >= 1 and done + left == 40
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["run"]["interrupted"] is True and manifest["run"]["left"] == left
+    assert manifest["summary"]["done"] == done and manifest["summary"]["pending"] == left
+    records = list(out.glob("*/record.json"))
+    assert len(records) == done  # the scenes in hand finished; none half-written
+    assert not list(out.glob(".*.partial"))
+    again = _batch(str(src), "--out", str(out), "--jobs", jobs)
+    assert again.returncode == 0, again.stderr
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["run"]["skipped"] == done and manifest["summary"]["done"] == 40

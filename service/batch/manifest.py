@@ -60,11 +60,15 @@ def _entry(record: dict[str, Any]) -> dict[str, Any]:
 
 
 def _summary(scenes: list[dict[str, Any]]) -> dict[str, int]:
-    return {
+    summary = {
         "scenes": len(scenes),
         "done": sum(s["status"] == "done" for s in scenes),
         "failed": sum(s["status"] == "failed" for s in scenes),
     }
+    pending = sum(s["status"] == "pending" for s in scenes)
+    if pending:  # an interrupted run: these are rendered by the next
+        summary["pending"] = pending
+    return summary
 
 
 class PartsMissing(ValueError):

@@ -3,9 +3,11 @@ its own GL context; a failed scene becomes a failed record, never the end of the
 
 from __future__ import annotations
 
+import contextlib
 import json
 import multiprocessing
 import os
+import queue
 import shutil
 import sys
 import time
@@ -18,6 +20,7 @@ from renderer.cpus import usable_cpus
 from renderer.errors import SceneError
 from renderer.gl.context import GLUnavailable
 from schemas.parse import SceneInvalid, parse_scene, scene_error
+from service.batch.interruption import Interruption, ignore_in_workers
 from service.batch.manifest import (
     _entry,
     _manifest_name,
@@ -78,15 +81,21 @@ def render_task(task: Task, out: str) -> dict[str, Any]:
     except Exception as e:  # one bad scene must not stop the batch
         return _failed(base, target, f"{type(e).__name__}: {e}")
     staging = out_dir / f".{task.id}.partial"
-    shutil.rmtree(staging, ignore_errors=True)
-    if frames is not None:
-        from service.render import write_frames
+    try:
+        shutil.rmtree(staging, ignore_errors=True)
+        if frames is not None:
+            from service.render import write_frames
 
-        files = write_frames(results, frames, staging)
-    else:
-        files = write_outputs(result, staging)
-    shutil.rmtree(target, ignore_errors=True)
-    os.replace(staging, target)
+            files = write_frames(results, frames, staging)
+        else:
+            files = write_outputs(result, staging)
+        shutil.rmtree(target, ignore_errors=True)
+        os.replace(staging, target)
+    except OSError as e:
+        # a full disk (or a folder another writer removed): this scene fails, its partial
+        # folder goes, and the run goes on to write its manifest
+        shutil.rmtree(staging, ignore_errors=True)
+        return _failed(base, target, f"its outputs cannot be written: {e.strerror or e}")
     record = {
         **base,
         "status": "done",
@@ -100,8 +109,11 @@ def render_task(task: Task, out: str) -> dict[str, Any]:
 
 def _failed(base: dict[str, Any], target: Path, message: str) -> dict[str, Any]:
     record = {**base, "status": "failed", "message": message, "outputs": []}
-    target.mkdir(parents=True, exist_ok=True)
-    _write_atomic(target / "record.json", json.dumps(record, indent=1))
+    try:
+        target.mkdir(parents=True, exist_ok=True)
+        _write_atomic(target / "record.json", json.dumps(record, indent=1))
+    except OSError:
+        pass  # a full disk: the manifest still names the failure
     return record
 
 
@@ -117,6 +129,44 @@ def run(
     if source.is_dir() and not outside(source, out):
         raise ValueError(f"--out {out} is the source folder or inside it: give another folder")
     out.mkdir(parents=True, exist_ok=True)
+    with writer_lock(out, shard, stream):
+        return _run(source, out, jobs=jobs, shard=shard, root=root, stream=stream)
+
+
+def writer_lock(out: Path, shard: tuple[int, int], stream: TextIO) -> Any:
+    """One writer for each shard of an output folder: a second batch into the same folder
+    and shard (a replacement pod starting while the old one stops) waits for the first to
+    finish, then resumes from its records. Both used to abort, each on the other's
+    `.partial` folder. Shards of one run write disjoint scenes, so they do not wait."""
+    import fcntl
+
+    lock = (out / f".toonlit-batch-{shard[0]}-of-{shard[1]}.lock").open("a")
+
+    @contextlib.contextmanager
+    def held() -> Iterator[None]:
+        try:
+            try:
+                fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                stream.write(f"waiting for the batch already writing to {out}\n")
+                stream.flush()
+                fcntl.flock(lock, fcntl.LOCK_EX)
+            yield
+        finally:
+            lock.close()  # releases the lock
+
+    return held()
+
+
+def _run(
+    source: Path,
+    out: Path,
+    *,
+    jobs: int | None,
+    shard: tuple[int, int],
+    root: Path | None,
+    stream: TextIO,
+) -> dict[str, Any]:
     everything = sorted(discover(source, root=root, exclude=out), key=lambda t: t.id)
     ids = [t.id for t in everything]
     if len(set(ids)) != len(ids):
@@ -136,17 +186,33 @@ def run(
     progress = Progress(len(tasks), len(tasks) - len(todo), stream)
     if jobs is None:
         jobs = default_jobs(len(todo))
+    stop = Interruption()
     try:
-        for record in _render_all(todo, out, jobs):
-            records[record["id"]] = record
-            progress.update(record)
+        with stop.installed():
+            for record in _render_all(todo, out, jobs, stop):
+                records[record["id"]] = record
+                progress.update(record)
     finally:
         progress.close()
-    scenes = [_entry(records[t.id]) for t in tasks]
+    left = [t for t in tasks if t.id not in records]
+    scenes = [
+        _entry(records[t.id])
+        if t.id in records
+        else {"id": t.id, "source": t.source, "status": "pending", "outputs": []}
+        for t in tasks
+    ]
     manifest: dict[str, Any] = {
         "shard": {"index": index, "count": count},
         "scenes": scenes,
         "summary": _summary(scenes),
+        # this run's own counts: a resumed run skips what an earlier one rendered
+        "run": {
+            "rendered": progress.done,
+            "failed": progress.failed,
+            "skipped": progress.skipped,
+            "left": len(left),
+            "interrupted": stop.asked.is_set(),
+        },
         "jobs": jobs,
         "jit": jit,
     }
@@ -156,6 +222,8 @@ def run(
         "rendered": progress.done,
         "skipped": progress.skipped,
         "failed": progress.failed,
+        "left": len(left),
+        "interrupted": stop.asked.is_set(),
         "jobs": jobs,
     }
 
@@ -171,16 +239,44 @@ def _jit_mode() -> str:
     return "optimising" if env_flag(JIT_OPTIMISE_ENV, os.environ) else "nopt"
 
 
-def _render_all(tasks: list[Task], out: Path, jobs: int) -> Iterator[dict[str, Any]]:
+def _render_all(
+    tasks: list[Task], out: Path, jobs: int, stop: Interruption
+) -> Iterator[dict[str, Any]]:
+    """Each task's record as it finishes. Once `stop` is asked, no new scene starts; the ones
+    in hand finish (at most `jobs` are ever in hand)."""
     if jobs <= 1 or len(tasks) <= 1:
         for t in tasks:
+            if stop.asked.is_set():
+                return
             yield render_task(t, str(out))
         return
     # spawn, not fork: a GL context does not survive fork, and each process makes its own
     ctx = multiprocessing.get_context("spawn")
     start = (os.getpid(), jobs)
+    finished: queue.Queue[Any] = queue.Queue()
     with ctx.Pool(processes=jobs, initializer=_worker_start, initargs=start) as pool:
-        yield from pool.imap_unordered(_render_star, [(t, str(out)) for t in tasks])
+        pending = list(reversed(tasks))
+        in_hand = 0
+        while pending or in_hand:
+            # handed out one a worker, so that a stop leaves no queue of scenes behind
+            while pending and in_hand < jobs and not stop.asked.is_set():
+                pool.apply_async(
+                    _render_star,
+                    ((pending.pop(), str(out)),),
+                    callback=finished.put,
+                    error_callback=finished.put,
+                )
+                in_hand += 1
+            if not in_hand:
+                return
+            try:
+                got = finished.get(timeout=0.2)
+            except queue.Empty:
+                continue
+            in_hand -= 1
+            if isinstance(got, BaseException):
+                raise got
+            yield got
 
 
 def default_jobs(scenes: int, cpus: int | None = None) -> int:
@@ -216,6 +312,7 @@ def _worker_start(parent: int, jobs: int = 1) -> None:
     import threading
 
     os.environ.setdefault("LP_NUM_THREADS", str(rasteriser_threads(jobs)))
+    ignore_in_workers()
 
     try:
         libc = ctypes.CDLL(None, use_errno=True)

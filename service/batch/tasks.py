@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -43,10 +44,27 @@ def _confined(name: str, path: Path, root: Path) -> str | None:
     return None
 
 
+# a scene file larger than this is refused unread (the service's body limit is 32 MiB): a huge
+# one aborted the whole batch with MemoryError
+MAX_SCENE_BYTES = 64 << 20
+
+
 def _text(path: Path) -> tuple[str, str | None]:
-    """A scene file's text, or why it cannot be read (not UTF-8, unreadable)."""
+    """A scene file's text, or why it cannot be read (not a regular file, too large, not
+    UTF-8, unreadable). A FIFO among the scenes hung the batch forever: only regular files
+    are opened."""
     try:
+        info = path.stat()
+        if not stat.S_ISREG(info.st_mode):
+            return "", f"{path.name} is not a regular file"
+        if info.st_size > MAX_SCENE_BYTES:
+            return (
+                "",
+                f"{path.name} is {info.st_size:,} bytes; scenes are at most {MAX_SCENE_BYTES:,}",
+            )
         return path.read_bytes().decode("utf-8"), None
+    except MemoryError:
+        return "", f"{path.name} is too large to read here"
     except UnicodeDecodeError as e:
         return "", f"{path.name} is not UTF-8 text (byte {e.start}: {e.reason})"
     except OSError as e:
@@ -106,7 +124,7 @@ def _line_task(source: Path, n: int, line: str, top: Path) -> Task:
         refusal = _confined("the scene", path, top)
         if refusal is not None:
             return Task(tid, item, "", str(source.parent), str(top), refusal)
-        if not path.is_file():
+        if not path.exists():
             return Task(tid, item, "", str(source.parent), str(top), f"no scene file {item!r}")
         text, error = _text(path)
         return Task(tid, item, text, str(path.resolve().parent), str(top), error)
