@@ -46,5 +46,11 @@ def share(fn: Callable[[T], R], items: Sequence[T]) -> list[R]:
     helpers = [pool().submit(work) for _ in range(min(len(items) - 1, WORKERS))]
     work()
     for helper in helpers:
-        helper.result()  # re-raises a helper's error
+        # A helper still queued has nothing left to do: cancel it rather than wait for it. A
+        # share inside a shared item (each of a request's large PNGs deflated in bands) queued
+        # helpers behind the very pool thread that waited for them, and the service hung (it
+        # would not even exit on SIGTERM). A helper that started finishes its item and sees
+        # the list empty.
+        if not helper.cancel():
+            helper.result()  # re-raises a helper's error
     return out  # type: ignore[return-value]

@@ -122,3 +122,23 @@ def test_images_of_many_bands_join_into_one_stream(
     idat = banded[33 + 8 : -12 - 4]  # IDAT's body: after the signature and IHDR, before IEND
     scan = np.concatenate([np.zeros((37, 1), np.uint8), img.reshape(37, -1)], axis=1)
     assert zlib.decompress(idat) == scan.tobytes()
+
+
+def test_a_share_inside_a_shared_item_cannot_deadlock_the_pool() -> None:
+    """Several large PNGs encoded at once, each deflated in bands: the inner shares ran on
+    the pool's own threads and waited for helpers queued behind themselves."""
+    import threading
+
+    from renderer import workpool
+
+    results: list[list[list[int]]] = []
+
+    def outer() -> None:
+        items = list(range(2 * workpool.WORKERS + 3))
+        results.append(workpool.share(lambda x: workpool.share(lambda y: x * y, [1, 2, 3]), items))
+
+    t = threading.Thread(target=outer, daemon=True)
+    t.start()
+    t.join(20)
+    assert not t.is_alive(), "nested shares deadlocked the pool"
+    assert results[0] == [[x, 2 * x, 3 * x] for x in range(2 * workpool.WORKERS + 3)]
