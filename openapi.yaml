@@ -46,12 +46,6 @@ paths:
             ETag:
               schema:
                 type: string
-        '400':
-          description: Malformed body (JSON or multipart)
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
         '401':
           description: An API key is needed (TOONLIT_API_KEYS)
           content:
@@ -70,14 +64,26 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '400':
+          description: Malformed body, or a Host this service does not answer to
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '408':
           description: Headers or body too slow
           content:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '412':
+          description: 'If-None-Match: * (it cannot hold for a render)'
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '413':
-          description: Body, mesh, image or dump over a limit
+          description: Body, mesh, image, dump or the request's memory budget over a limit
           content:
             application/problem+json:
               schema:
@@ -102,6 +108,12 @@ paths:
                 $ref: '#/components/schemas/Problem'
         '503':
           description: Busy or timed out, with Retry-After
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '507':
+          description: No room for the decoder's temporary files (TOONLIT_TMPDIR)
           content:
             application/problem+json:
               schema:
@@ -174,12 +186,6 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ShaderAnswer'
-        '400':
-          description: Malformed body (JSON or multipart)
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
         '401':
           description: An API key is needed (TOONLIT_API_KEYS)
           content:
@@ -198,14 +204,26 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '400':
+          description: Malformed body, or a Host this service does not answer to
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '408':
           description: Headers or body too slow
           content:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '412':
+          description: 'If-None-Match: * (it cannot hold for a render)'
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '413':
-          description: Body, mesh, image or dump over a limit
+          description: Body, mesh, image, dump or the request's memory budget over a limit
           content:
             application/problem+json:
               schema:
@@ -230,6 +248,12 @@ paths:
                 $ref: '#/components/schemas/Problem'
         '503':
           description: Busy or timed out, with Retry-After
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '507':
+          description: No room for the decoder's temporary files (TOONLIT_TMPDIR)
           content:
             application/problem+json:
               schema:

@@ -71,11 +71,15 @@ def without_timings(manifest: dict[str, Any]) -> dict[str, Any]:
 
 
 def tree(out: Path) -> dict[str, bytes]:
-    """Every output file of a run, by relative path (records and manifests hold timings)."""
+    """Every output file of a run, by relative path (records and manifests hold timings, and
+    each shard's writer lock is named for its shard)."""
     return {
         p.relative_to(out).as_posix(): p.read_bytes()
         for p in sorted(out.rglob("*"))
-        if p.is_file() and p.name != "record.json" and not p.name.startswith("manifest")
+        if p.is_file()
+        and p.name != "record.json"
+        and not p.name.startswith("manifest")
+        and not (p.name.startswith(".toonlit-batch-") and p.suffix == ".lock")
     }
 
 
@@ -671,7 +675,7 @@ def test_ctrl_c_finishes_the_scenes_in_hand_and_writes_the_manifest(
     while time.time() < deadline and not list(out.glob("*/record.json")):
         time.sleep(0.05)
     os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C: the whole group
-    stdout, stderr = proc.communicate(120)
+    _, stderr = proc.communicate(120)
     assert proc.returncode == 130, stderr
     assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr
     m = re.search(r"interrupted: (\d+) done, (\d+) left; rerun to resume", stderr)

@@ -18,7 +18,7 @@ import yaml
 from fastapi.testclient import TestClient
 
 from service.http.app import create_app
-from service.settings import Settings
+from service.settings import Settings, env_name
 from tests.conftest import ROOT
 from tests.gltf_builder import TRI, Builder
 from tests.helpers import PNG_MAGIC, SMALL, post
@@ -796,3 +796,9 @@ def test_a_malformed_multipart_body_is_a_400_without_log_noise(
     assert r.status_code == 400 and r.headers["content-type"] == "application/problem+json"
     assert "cannot be parsed" in r.json()["detail"] and "boundary" in r.json()["detail"]
     assert [rec.getMessage() for rec in caplog.records if "multipart" in rec.name] == []
+
+
+def test_the_readme_names_every_setting() -> None:
+    readme = (ROOT / "README.md").read_text()
+    missing = [env_name(f) for f in Settings.model_fields if f"`{env_name(f)}`" not in readme]
+    assert not missing, f"README's settings table lacks {missing}"

@@ -415,7 +415,11 @@ async def render(
     if document.turntable is not None:
         frames = document.turntable.frames
     pixels = scene.image.width * scene.image.height * frames
-    trim = memory.is_large(pixels, scene.mesh.vertex_count * frames, len(content))
+    # decoded textures count too: a texture-heavy render leaves its images' heap behind
+    textures = {id(t): t.texels.nbytes for t in scene.textures}
+    textures |= {id(t): t.texels.nbytes for b in scene.batches for t in b.textures}
+    held = len(content) + sum(textures.values())
+    trim = memory.is_large(pixels, scene.mesh.vertex_count * frames, held)
     return Response(
         content,
         media_type=answer,

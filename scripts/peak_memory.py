@@ -1,0 +1,99 @@
+"""The server's peak resident memory for the largest requests the default limits accept (README,
+Memory): a real `toonlit serve` with the default settings, each request after its peak is reset
+(/proc/PID/clear_refs), the peak read from VmHWM. Run: .venv/bin/python scripts/peak_memory.py"""
+
+from __future__ import annotations
+
+import base64
+import json
+import os
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from service.readiness import free_port, wait_ready  # noqa: E402
+from tests import hostile_files as hostile  # noqa: E402
+from tests.test_abuse import _post_glb  # noqa: E402
+
+
+def status(pid: int, field: str) -> int:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith(field + ":"):
+            return int(line.split()[1]) * 1024
+    return 0
+
+
+def post(url: str, scene: dict[str, Any]) -> int:
+    req = urllib.request.Request(
+        url + "/v1/render",
+        data=json.dumps(scene).encode(),
+        headers={"Content-Type": "application/json", "Accept": "application/zip"},
+    )
+    try:
+        with urllib.request.urlopen(req, timeout=600) as r:
+            r.read()
+            return int(r.status)
+    except urllib.error.HTTPError as e:
+        return int(e.code)
+
+
+def main() -> None:
+    port = free_port()
+    url = f"http://127.0.0.1:{port}"
+    exe = str(Path(sys.executable).parent / "toonlit")
+    proc = subprocess.Popen(
+        [exe, "serve", "--host", "127.0.0.1", "--port", str(port)], cwd=ROOT, env=os.environ
+    )
+    try:
+        wait_ready(url, proc, timeout=60)
+        post(url, {"mesh": {"builtin": "cube"}, "image": {"width": 8, "height": 8}})
+        idle = status(proc.pid, "VmRSS")
+        print(f"idle: {idle / 2**20:.0f} MiB")
+        big = {
+            "mesh": {"builtin": "sphere", "detail": 5},
+            "image": {"width": 4096, "height": 4096},
+            "accuracy": "reference",
+            "lighting_rate": "pixel",
+            "outputs": {"images": ["final", "color0", "alpha0", "color1", "alpha1", "texcoord0", "texel0"]},
+        }
+        fan = hostile.one_image_many_entries(16, 4096)
+        fan_scene = {
+            "image": {"width": 512, "height": 512},
+            "textures": [{"material": "baseColor"}],
+            "texgens": [{"source": "uv0"}],
+        }
+        hardware = {**big, "accuracy": "hardware", "lighting_rate": "vertex"}
+        cases = [
+            ("4096x4096, hardware accuracy, every image (zip)", lambda: post(url, hardware)),
+            ("4096x4096, reference at the pixel rate, every image (zip)", lambda: post(url, big)),
+            ("16 image entries of one 4096x4096 WebP", lambda: _post_glb(url, fan, fan_scene, 600)),
+            (
+                "1,000 morph targets over 99,999 vertices (refused at the budget)",
+                lambda: _post_glb(url, hostile.morph_targets_over_meshopt(99_999, 1000), {}, 600),
+            ),
+        ]
+        for name, call in cases:
+            time.sleep(2)  # an abandoned render before may still be drawing: let it end
+            Path(f"/proc/{proc.pid}/clear_refs").write_text("5")
+            before = status(proc.pid, "VmRSS")
+            t0 = time.perf_counter()
+            code = call()
+            peak = status(proc.pid, "VmHWM")
+            print(
+                f"{name}: {code}, peak {peak / 2**20:.0f} MiB (+{(peak - before) / 2**20:.0f} "
+                f"from {before / 2**20:.0f}), {time.perf_counter() - t0:.1f} s",
+                flush=True,
+            )
+    finally:
+        proc.terminate()
+        proc.wait(30)
+
+
+if __name__ == "__main__":
+    main()
