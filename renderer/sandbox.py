@@ -25,6 +25,7 @@ import multiprocessing
 import threading
 from collections.abc import Callable
 from concurrent.futures import CancelledError
+from concurrent.futures.process import BrokenProcessPool
 from typing import Any, TypeVar
 
 from renderer import budget
@@ -48,15 +49,42 @@ class Sandbox:
     def __init__(self, workers: int = 2) -> None:
         import pebble
 
-        ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload(PRELOAD)
+        self.ctx = multiprocessing.get_context("forkserver")
+        self.ctx.set_forkserver_preload(PRELOAD)
         self.workers = workers
-        self.pool = pebble.ProcessPool(max_workers=workers, context=ctx)
+        self.pool = pebble.ProcessPool(max_workers=workers, context=self.ctx)
+        self._renewing = threading.Lock()
         self.crashes = 0
         self.timeouts = 0
+        self.renewed = 0
+
+    def _renew(self, broken: Any) -> None:
+        """A fresh pool for a broken one: pebble gives up on a pool whose worker died holding
+        no task (killed between tasks, say by the kernel's OOM killer), and every later call
+        would fail."""
+        import pebble
+
+        with self._renewing:
+            if self.pool is broken:
+                self.pool = pebble.ProcessPool(max_workers=self.workers, context=self.ctx)
+                self.renewed += 1
+        broken.stop()
 
     def run(self, fn: Callable[..., T], args: tuple[Any, ...], *, loc: Loc, what: str) -> T:
         """fn(*args) in a worker, under the running request's time left and remaining memory."""
+        for attempt in range(2):
+            pool = self.pool
+            try:
+                return self._run_in(pool, fn, args, loc=loc, what=what)
+            except BrokenProcessPool:
+                self._renew(pool)
+                if attempt:
+                    raise DecoderCrashed(f"{what}: the decoder's processes failed", loc) from None
+        raise AssertionError("unreachable")
+
+    def _run_in(
+        self, pool: Any, fn: Callable[..., T], args: tuple[Any, ...], *, loc: Loc, what: str
+    ) -> T:
         import pebble
 
         from renderer import sandbox_child
@@ -65,15 +93,18 @@ class Sandbox:
         remaining = b.remaining()
         allowance = None if remaining is None else remaining + SLACK_BYTES
         timeout = b.seconds_left()
-        future = self.pool.schedule(
-            sandbox_child.limited, args=(fn, allowance, *args), timeout=timeout
-        )
+        try:
+            future = pool.schedule(
+                sandbox_child.limited, args=(fn, allowance, *args), timeout=timeout
+            )
+        except RuntimeError as e:  # pebble's word for a pool in its error state
+            raise BrokenProcessPool(str(e)) from None
         try:
             # the task's own timeout starts when a worker takes it: wait no longer than the
             # request does either way
             result: T = future.result(timeout=None if timeout is None else timeout + 1.0)
         except TimeoutError:
-            future.cancel()  # type: ignore[no-untyped-call]  # its worker is replaced
+            future.cancel()  # its worker is stopped and replaced
             self.timeouts += 1
             raise TimeoutError(f"{what} passed the render timeout") from None
         except pebble.ProcessExpired as e:

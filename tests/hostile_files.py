@@ -12,29 +12,39 @@ import numpy as np
 from tests.gltf_builder import TRI, Builder
 
 
+def meshopt_view(
+    b: Builder, rows: np.ndarray, encoded: bytes | None = None, **extension: Any
+) -> int:
+    """A buffer view of `rows` (count x stride bytes) stored EXT_meshopt_compression-encoded
+    (ATTRIBUTES mode; `encoded` replaces the encoder's stream, e.g. a mutated one)."""
+    import meshoptimizer
+
+    count, stride = rows.shape[0], rows.nbytes // rows.shape[0]
+    if encoded is None:
+        encoded = bytes(meshoptimizer.encode_vertex_buffer(rows, count, stride))
+    src = b.view(encoded)
+    view = b.doc["bufferViews"][src]
+    view["extensions"] = {
+        "EXT_meshopt_compression": {
+            "buffer": 0,
+            "byteOffset": view["byteOffset"],
+            "byteLength": len(encoded),
+            "byteStride": stride,
+            "count": count,
+            "mode": "ATTRIBUTES",
+            **extension,
+        }
+    }
+    view.update(byteLength=count * stride, byteStride=stride)
+    return src
+
+
 def meshopt_quaternion_at_stride_4(count: int = 63) -> bytes:
     """POSITION (quantised: byte VEC3, 4 bytes a vertex) read from an EXT_meshopt_compression
     view with the QUATERNION filter at byteStride 4 (the filter needs 8: the decoder wrote
     count x 8 bytes into count x 4 and corrupted the heap)."""
-    import meshoptimizer
-
     b = Builder()
-    raw = np.zeros((count, 4), np.uint8)
-    encoded = bytes(meshoptimizer.encode_vertex_buffer(raw, count, 4))
-    src = b.view(encoded)
-    b.doc["bufferViews"][src]["extensions"] = {
-        "EXT_meshopt_compression": {
-            "buffer": 0,
-            "byteOffset": b.doc["bufferViews"][src]["byteOffset"],
-            "byteLength": len(encoded),
-            "byteStride": 4,
-            "count": count,
-            "mode": "ATTRIBUTES",
-            "filter": "QUATERNION",
-        }
-    }
-    b.doc["bufferViews"][src]["byteLength"] = count * 4
-    b.doc["bufferViews"][src]["byteStride"] = 4
+    src = meshopt_view(b, np.zeros((count, 4), np.uint8), filter="QUATERNION")
     b.doc["accessors"].append(
         {
             "bufferView": src,
@@ -193,23 +203,8 @@ def morph_targets_over_meshopt(vertices: int, targets: int) -> bytes:
     """POSITION of `vertices` constant vertices stored meshopt-encoded (a few KB), and
     `targets` morph targets of that count with no data, all weighted 1: each target read is
     vertices x 3 numbers."""
-    import meshoptimizer
-
     b = Builder()
-    raw = np.zeros((vertices, 3), np.float32)
-    encoded = bytes(meshoptimizer.encode_vertex_buffer(raw, vertices, 12))
-    src = b.view(encoded)
-    b.doc["bufferViews"][src]["extensions"] = {
-        "EXT_meshopt_compression": {
-            "buffer": 0,
-            "byteOffset": b.doc["bufferViews"][src]["byteOffset"],
-            "byteLength": len(encoded),
-            "byteStride": 12,
-            "count": vertices,
-            "mode": "ATTRIBUTES",
-        }
-    }
-    b.doc["bufferViews"][src]["byteLength"] = vertices * 12
+    src = meshopt_view(b, np.zeros((vertices, 3), np.float32))
     b.doc["accessors"].append(
         {"bufferView": src, "componentType": 5126, "count": vertices, "type": "VEC3"}
     )

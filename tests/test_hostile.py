@@ -219,21 +219,7 @@ def _meshopt_glb(encoded: bytes, n: int) -> bytes:
     from tests.gltf_builder import Builder
 
     b = Builder()
-    src = b.view(encoded)
-    b.doc["bufferViews"][src].update(
-        byteLength=n * 12,
-        byteStride=12,
-        extensions={
-            "EXT_meshopt_compression": {
-                "buffer": 0,
-                "byteOffset": b.doc["bufferViews"][src]["byteOffset"],
-                "byteLength": len(encoded),
-                "byteStride": 12,
-                "count": n,
-                "mode": "ATTRIBUTES",
-            }
-        },
-    )
+    src = hostile.meshopt_view(b, np.zeros((n, 3), np.float32), encoded)
     b.doc["accessors"].append(
         {"bufferView": src, "componentType": 5126, "count": n, "type": "VEC3"}
     )
@@ -253,7 +239,9 @@ def test_a_crashing_decoder_costs_its_request_only() -> None:
             deadline = time.time() + 20
             while time.time() < deadline:
                 for pid in _children(os.getpid()) - pids:
-                    if _state(pid) == "R":
+                    # a worker, forked by the forkserver (our child): never the forkserver
+                    # ... and one decoding: it has spent CPU time on this image
+                    if _parent(pid) != os.getpid() and _cpu_seconds(pid) > 0.3:
                         os.kill(pid, signal.SIGSEGV)
                         return
                 time.sleep(0.05)
@@ -269,6 +257,27 @@ def test_a_crashing_decoder_costs_its_request_only() -> None:
         assert box.crashes == 1
         small = hostile.progressive_jpeg(64, 4)
         assert decode_image(small, ("textures", 0, "png")).shape == (64, 64, 4)
+    finally:
+        sandbox.stop()
+
+
+def test_a_worker_that_dies_between_tasks_does_not_break_the_sandbox() -> None:
+    """pebble gives a pool up when a worker dies holding no task (the OOM killer's choice,
+    say): the sandbox starts a fresh pool and the next decode works."""
+    from renderer.images import decode_image
+
+    jpeg = hostile.progressive_jpeg(64, 4)
+    box = sandbox.start(1)
+    try:
+        assert decode_image(jpeg, ("textures", 0, "png")).shape == (64, 64, 4)
+        workers = [p for p in _children(os.getpid()) if _parent(p) != os.getpid()]
+        assert workers
+        for pid in workers:
+            os.kill(pid, signal.SIGKILL)
+        time.sleep(0.5)
+        again = hostile.progressive_jpeg(64, 5)  # another source: not from the budget's cache
+        assert decode_image(again, ("textures", 0, "png")).shape == (64, 64, 4)
+        assert box.renewed == 1  # the broken pool was replaced
     finally:
         sandbox.stop()
 
@@ -289,6 +298,21 @@ def _children(pid: int) -> set[int]:
         frontier = {c for c, p in parent.items() if p in frontier} - out
         out |= frontier
     return out
+
+
+def _cpu_seconds(pid: int) -> float:
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # utime + stime
+
+
+def _parent(pid: int) -> int:
+    try:
+        return int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1])
+    except OSError:
+        return 0
 
 
 def _state(pid: int) -> str:
