@@ -6,11 +6,8 @@ from __future__ import annotations
 import base64
 import binascii
 import json
-import math
 from collections.abc import Callable
 from pathlib import Path
-
-import numpy as np
 
 from renderer.errors import MeshError
 from renderer.gltf import GLB_MAGIC, GltfOptions, from_glb, from_gltf
@@ -78,8 +75,6 @@ def load_file(
 
 def frame(mesh: Mesh, fov_y_deg: float) -> tuple[F64, F64, float]:
     """Eye and target that fit the mesh's bounding sphere in fov_y (api.md: camera absent)."""
-    lo, hi = mesh.bounds()
-    center = (lo + hi) / 2
-    radius = float(np.linalg.norm(hi - lo) / 2) or 1.0
-    dist = radius / math.sin(math.radians(fov_y_deg) / 2)
-    return center + np.array([0.0, 0.0, dist]), center, radius
+    from renderer.framing import sphere_fit
+
+    return sphere_fit(mesh.bounds(), fov_y_deg)
