@@ -339,6 +339,29 @@ components:
           minimum: -1000000.0
           title: Time
           type: number
+        times:
+          anyOf:
+          - items:
+              maximum: 1000000.0
+              minimum: -1000000.0
+              type: number
+            maxItems: 64
+            minItems: 1
+            type: array
+          - type: 'null'
+          default: null
+          description: 'several times (seconds), one frame each: crossed with views or a turntable, one
+            request renders directions x times'
+          title: Times
+        frames:
+          anyOf:
+          - maximum: 64
+            minimum: 1
+            type: integer
+          - type: 'null'
+          default: null
+          description: N times evenly over the clip, its end left out (so that a loop loops)
+          title: Frames
       title: Animation
       type: object
     Camera:
@@ -1368,6 +1391,18 @@ components:
           - type: 'null'
           default: null
           description: frames around the model; `camera` may give the lens (fov_y, projection)
+        framing:
+          anyOf:
+          - enum:
+            - shared
+            - each
+            type: string
+          - type: 'null'
+          default: null
+          description: 'shared: one camera fit to the union of the model''s bounds over every frame (all
+            times, all directions), so that scale and ground line hold across a sheet; each: a fit per
+            view. Default: shared with several animation times, else each'
+          title: Framing
       required:
       - mesh
       title: Scene

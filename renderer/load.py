@@ -10,7 +10,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from renderer.errors import MeshError
-from renderer.gltf import GLB_MAGIC, GltfOptions, from_glb, from_gltf
+from renderer.gltf import GLB_MAGIC, Gltf, GltfOptions, from_glb, from_gltf
 from renderer.mesh import F64, Mesh, MeshLimits
 
 
@@ -47,6 +47,28 @@ def folder_resolver(folder: Path) -> Callable[[str], bytes]:
             ) from None
 
     return resolver
+
+
+def open_file(path: str, *, limits: MeshLimits | None = None) -> Gltf:
+    """The command line's `mesh.file` opened for several poses (renderer.gltf.poses)."""
+    from renderer.gltf import open_gltf, parse_glb
+
+    p = Path(path)
+    if not p.is_file():
+        raise MeshError(f"{path} is not a regular file", ("mesh", "file"))
+    try:
+        data = p.read_bytes()
+    except OSError as e:
+        raise MeshError(f"cannot read {path}: {e.strerror}", ("mesh", "file")) from None
+    resolver = folder_resolver(p.parent)
+    if data[:4] == GLB_MAGIC:
+        doc, binary = parse_glb(data)
+        return open_gltf(doc, binary, resolver=resolver, limits=limits, source="file")
+    try:
+        doc = json.loads(data.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as e:
+        raise MeshError(f"{path} is neither GLB nor glTF JSON: {e}", ("mesh", "file")) from None
+    return open_gltf(doc, resolver=resolver, limits=limits, source="file")
 
 
 def load_file(

@@ -155,6 +155,11 @@ class Scene:
     batches: tuple[Batch, ...] = ()
     alpha_cutoff: float | None = None  # alpha mode MASK: discard below it (a batch's view)
     outline: Outline | None = None
+    # which frame of a sheet this is: its direction (row) and animation time (None: the
+    # document's single time or none), and the box its camera framed; draws ignore it
+    direction: int = 0
+    time: float | None = None
+    framed: tuple[tuple[float, ...], tuple[float, ...]] | None = None
 
 
 def batch_scene(scene: Scene, batch: Batch) -> Scene:

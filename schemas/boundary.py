@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from renderer import builtins, gltf, load
+from renderer import builtins, framing, gltf, load
 from renderer import mesh as meshes
 from renderer.errors import SceneError
 from renderer.gx import presets
@@ -265,18 +265,98 @@ def to_render_scene(
     )
 
 
-def frame_scenes(base: RenderScene, document: doc.Scene) -> list[RenderScene]:
-    """One renderer scene a frame: the base scene (mesh, textures, batches decoded once) with
-    each frame's camera and its lights moved into that camera's eye space. One frame for a
-    request without views or turntable."""
-    cameras = frame_cameras(document, base.mesh)
+def frame_scenes(
+    base: RenderScene,
+    document: doc.Scene,
+    box: framing.Box | None = None,
+    time: float | None = None,
+) -> list[RenderScene]:
+    """One renderer scene a direction: the base scene (mesh, textures, batches decoded once)
+    with each direction's camera, fitted to `box` (default: the mesh's bounds), and its lights
+    moved into that camera's eye space. One frame for a request without views or turntable
+    (with `box`, its automatic camera fitted to the box)."""
+    cameras = frame_cameras(document, base.mesh, box)
     if cameras is None:
-        return [base]
+        if box is None:
+            return [replace(base, time=time, framed=_box(base.mesh.bounds()))]
+        img = document.image
+        cameras = [make_camera(document.camera, base.mesh, img.width, img.height, [], box)]
+    framed = _box(box if box is not None else base.mesh.bounds())
     return [
         replace(
             base,
             camera=cam,
             lights=tuple(make_light(i, light, cam.view) for i, light in enumerate(document.lights)),
+            direction=d,
+            time=time,
+            framed=framed,
         )
-        for cam in cameras
+        for d, cam in enumerate(cameras)
     ]
+
+
+def _box(box: framing.Box) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    return tuple(float(x) for x in box[0]), tuple(float(x) for x in box[1])
+
+
+def request_scenes(
+    document: doc.Scene,
+    *,
+    base_dir: Path | None = None,
+    limits: meshes.MeshLimits | None = None,
+    glb: bytes | None = None,
+    max_texture_size: int = DEFAULT_TEXTURE_SIZE,
+) -> list[RenderScene]:
+    """Every frame of the request: directions (views, a turntable, or the one camera) by
+    animation times, direction-major (a sheet's rows are directions, its columns times). With
+    several times the model is read and decoded once and posed once a time
+    (renderer.gltf.scene.poses); with shared framing every frame's camera fits the union of
+    the poses' bounds. `glb` is an uploaded model (a multipart part)."""
+    anim = document.animation
+    several_times = anim is not None and (anim.times is not None or anim.frames is not None)
+    if not several_times:
+        mesh = None
+        if glb is not None:
+            mesh = gltf.from_glb(glb, limits=limits, source="mesh", options=gltf_options(document))
+        base = to_render_scene(
+            document, base_dir=base_dir, limits=limits, mesh=mesh, max_texture_size=max_texture_size
+        )
+        box = base.mesh.bounds() if document.framing == "shared" else None
+        return frame_scenes(base, document, box, anim.time if anim is not None else None)
+    assert anim is not None
+    g = open_model(document.mesh, base_dir=base_dir, limits=limits, glb=glb)
+    posed, times = gltf.poses(
+        g, limits, gltf_options(document), times=anim.times, frames=anim.frames
+    )
+    bases = [
+        to_render_scene(document, limits=limits, mesh=m, max_texture_size=max_texture_size)
+        for m in posed
+    ]
+    box = framing.union([b.mesh.bounds() for b in bases]) if document.shared_framing() else None
+    per_time = [frame_scenes(b, document, box, t) for b, t in zip(bases, times, strict=True)]
+    return [per_time[j][d] for d in range(len(per_time[0])) for j in range(len(per_time))]
+
+
+def open_model(
+    m: doc.Mesh,
+    *,
+    base_dir: Path | None = None,
+    limits: meshes.MeshLimits | None = None,
+    glb: bytes | None = None,
+) -> gltf.Gltf:
+    """The glTF model of a mesh field (or the uploaded .glb), opened once for several poses."""
+    from renderer.gltf.container import parse_glb
+
+    if glb is not None:
+        doc_, binary = parse_glb(glb)
+        return gltf.open_gltf(doc_, binary, limits=limits, source="mesh")
+    if m.glb is not None:
+        doc_, binary = parse_glb(load.decode_base64(m.glb, ("mesh", "glb")))
+        return gltf.open_gltf(doc_, binary, limits=limits, source="glb")
+    if m.gltf is not None:
+        return gltf.open_gltf(m.gltf, limits=limits)
+    assert m.file is not None  # the schema allows animation on glTF meshes only
+    path = Path(m.file)
+    if base_dir is not None and not path.is_absolute():
+        path = base_dir / path
+    return load.open_file(str(path), limits=limits)

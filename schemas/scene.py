@@ -619,11 +619,42 @@ class Turntable(Model):
     )
 
 
+AnimationTime = Annotated[
+    float, Field(ge=-MAX_ANIMATION_TIME, le=MAX_ANIMATION_TIME, allow_inf_nan=False)
+]
+
+
 class Animation(Model):
     index: Annotated[int, Field(ge=0)] = 0
-    time: Annotated[
-        float, Field(ge=-MAX_ANIMATION_TIME, le=MAX_ANIMATION_TIME, allow_inf_nan=False)
-    ] = Field(default=0.0, description="seconds; clamped to the animation's range (a warning)")
+    time: AnimationTime = Field(
+        default=0.0, description="seconds; clamped to the animation's range (a warning)"
+    )
+    times: Annotated[list[AnimationTime], Field(min_length=1, max_length=MAX_FRAMES)] | None = (
+        Field(
+            default=None,
+            description="several times (seconds), one frame each: crossed with views or a "
+            "turntable, one request renders directions x times",
+        )
+    )
+    frames: Annotated[int, Field(ge=1, le=MAX_FRAMES)] | None = Field(
+        default=None,
+        description="N times evenly over the clip, its end left out (so that a loop loops)",
+    )
+
+    @model_validator(mode="after")
+    def _one_way(self) -> Animation:
+        given = [f for f in ("time", "times", "frames") if f in self.model_fields_set]
+        if len(given) > 1:
+            raise PydanticCustomError(
+                "animation_times", f"give one of time, times and frames, not {' and '.join(given)}"
+            )
+        return self
+
+    def sampled(self) -> int:
+        """How many times the animation is sampled (1 for `time`)."""
+        if self.times is not None:
+            return len(self.times)
+        return self.frames if self.frames is not None else 1
 
 
 class Scene(Model):
@@ -652,6 +683,35 @@ class Scene(Model):
         default=None,
         description="frames around the model; `camera` may give the lens (fov_y, projection)",
     )
+    framing: Literal["shared", "each"] | None = Field(
+        default=None,
+        description="shared: one camera fit to the union of the model's bounds over every frame "
+        "(all times, all directions), so that scale and ground line hold across a sheet; each: "
+        "a fit per view. Default: shared with several animation times, else each",
+    )
+
+    def directions(self) -> int:
+        """The request's directions: its views, its turntable's frames, or 1."""
+        if self.views is not None:
+            return len(self.views)
+        return self.turntable.frames if self.turntable is not None else 1
+
+    def frame_count(self) -> int:
+        """Directions x animation times."""
+        times = self.animation.sampled() if self.animation is not None else 1
+        return self.directions() * times
+
+    def several(self) -> bool:
+        """Whether the answer holds several frames (a sheet): views, a turntable or times."""
+        times = self.animation is not None and (
+            self.animation.times is not None or self.animation.frames is not None
+        )
+        return self.views is not None or self.turntable is not None or times
+
+    def shared_framing(self) -> bool:
+        if self.framing is not None:
+            return self.framing == "shared"
+        return self.animation is not None and self.animation.sampled() > 1
 
     @model_validator(mode="after")
     def _references(self) -> Scene:
@@ -664,6 +724,15 @@ class Scene(Model):
             self.mesh.builtin is not None or self.mesh.arrays is not None
         ):
             errors.append(_error(("animation",), "only applies to a glTF mesh"))
+        if self.frame_count() > MAX_FRAMES:
+            which = "times" if self.animation and self.animation.times else "frames"
+            errors.append(
+                _error(
+                    ("animation", which),
+                    f"{self.directions()} direction(s) x {self.animation.sampled() if self.animation else 1} "
+                    f"time(s) make {self.frame_count()} frames; a request renders at most {MAX_FRAMES}",
+                )
+            )
         n_lights = len(self.lights)
         for name in CHANNEL_NAMES:
             ch: Channel = getattr(self.channels, name)
@@ -709,6 +778,11 @@ class Scene(Model):
                     )
         if errors:
             raise ValidationError.from_exception_data("Scene", errors)
+        if self.several() and "vertices" not in self.outputs.model_fields_set:
+            # a sheet's answer carries the per-vertex dump only when asked: 9.4 MB of an
+            # 8-frame 128 px zip was dump, 40 KB the rest (api.md, sprite sheets)
+            outputs = self.outputs.model_copy(update={"vertices": False})
+            object.__setattr__(self, "outputs", outputs)  # frozen: set once, while validating
         return self
 
 

@@ -242,7 +242,7 @@ def python_path(repeat: int) -> dict[str, float]:
         document = parse_scene(body)
         check_limits(document, settings)
         entity_tag(document, None, "image/png", "bench")
-        return decode_scene(settings, document, None)
+        return decode_scene(settings, document, None)[0]
 
     renderer = GLRenderer()
     try:

@@ -36,7 +36,7 @@ def cmd_render(args: argparse.Namespace) -> int:
         return render_remote(args.server, path, Path(args.out))
     try:
         document = parse_scene(text, allow_file=True)
-        if document.views is not None or document.turntable is not None:
+        if document.several():
             from service.render import render_frames, write_frames
 
             results, frames = render_frames(document, base_dir=path.parent.resolve())

@@ -83,10 +83,13 @@ def render_document(
     return render_scene(scene, renderer or thread_renderer(), decode_ms)
 
 
-def sprite_sheet(images: list[np.ndarray]) -> tuple[np.ndarray, dict[str, int]]:
-    """The frames in a grid, row by row, as square as it goes; empty cells transparent."""
+def sprite_sheet(
+    images: list[np.ndarray], columns: int | None = None
+) -> tuple[np.ndarray, dict[str, int]]:
+    """The frames in a grid, row by row: `columns` a row (a request's times, so that its rows
+    are directions), else as square as it goes; empty cells transparent."""
     n = len(images)
-    columns = math.ceil(math.sqrt(n))
+    columns = columns or math.ceil(math.sqrt(n))
     rows = math.ceil(n / columns)
     h, w = images[0].shape[:2]
     sheet = np.zeros((rows * h, columns * w, 4), dtype=np.uint8)
@@ -102,11 +105,10 @@ def render_frames(
 ) -> tuple[list[RenderResult], list[Frame]]:
     """Every frame of a document with views or a turntable (one for a document without):
     the mesh and textures decoded once, the frames drawn on one context with one program."""
-    from schemas.boundary import frame_scenes
+    from schemas.boundary import request_scenes
 
     t0 = time.perf_counter()
-    base = to_render_scene(document, base_dir=base_dir)
-    scenes = frame_scenes(base, document)
+    scenes = request_scenes(document, base_dir=base_dir)
     decode_ms = (time.perf_counter() - t0) * 1e3
     r = renderer or thread_renderer()
     frames = [r.render(s) for s in scenes]
@@ -122,15 +124,32 @@ def sheet_and_frames(
 ) -> tuple[bytes, dict[str, Any]]:
     """The sprite sheet of the final images as PNG, and frames.json: the grid, and each
     frame's cell, view and projection."""
-    png, grid = sheet_png(frames)
-    return png, frames_meta([r.scene for r in results], grid)
+    scenes = [r.scene for r in results]
+    png, grid = sheet_png(frames, sheet_columns(scenes))
+    return png, frames_meta(scenes, grid)
 
 
-def sheet_png(frames: list[Frame]) -> tuple[bytes, dict[str, int]]:
+def sheet_columns(scenes: list[RenderScene]) -> int | None:
+    """A sheet's columns: the request's animation times when it has several (rows are then its
+    directions), else None (the square grid of views and turntables)."""
+    directions = max(s.direction for s in scenes) + 1
+    if len(scenes) > directions:
+        return len(scenes) // directions
+    return None
+
+
+def bounds_of(scene: RenderScene) -> dict[str, list[float]]:
+    """The box the frame's camera framed (the model's bounds, or with shared framing their
+    union over every frame), as answers report it."""
+    lo, hi = scene.framed if scene.framed is not None else scene.mesh.bounds()
+    return {"min": [float(x) for x in lo], "max": [float(x) for x in hi]}
+
+
+def sheet_png(frames: list[Frame], columns: int | None = None) -> tuple[bytes, dict[str, int]]:
     """The sprite sheet of the frames' final images, as PNG, and its grid."""
     from renderer.images import encode_png
 
-    sheet, grid = sprite_sheet([f.images["final"] for f in frames])
+    sheet, grid = sprite_sheet([f.images["final"] for f in frames], columns)
     return encode_png(sheet), grid
 
 
@@ -141,12 +160,15 @@ def frames_meta(scenes: list[RenderScene], grid: dict[str, int]) -> dict[str, An
             "index": i,
             "column": i % grid["columns"],
             "row": i // grid["columns"],
+            "direction": s.direction,
+            "time": s.time,
             "view": s.camera.view.tolist(),
             "projection": s.camera.projection.tolist(),
+            "bounds": bounds_of(s),
         }
         for i, s in enumerate(scenes)
     ]
-    return {"grid": grid, "frames": per_frame}
+    return {"grid": grid, "bounds": bounds_of(scenes[0]), "frames": per_frame}
 
 
 def animation_png(frames: list[Frame]) -> bytes:
@@ -163,7 +185,8 @@ def image_answer(
     PNG. Only that image is encoded (the frames' own PNGs would be thrown away); the result
     carries every stage's time summed over the frames."""
     t0 = time.perf_counter()
-    content = animation_png(frames) if animated else sheet_png(frames)[0]
+    columns = sheet_columns(scenes)
+    content = animation_png(frames) if animated else sheet_png(frames, columns)[0]
     timings = {k: sum(f.timings_ms.get(k, 0.0) for f in frames) for k in STAGES}
     timings["decode"] = decode_ms
     timings["encode"] = (time.perf_counter() - t0) * 1e3

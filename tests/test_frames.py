@@ -129,7 +129,12 @@ def test_the_turntable_circles_at_a_constant_distance(client: TestClient) -> Non
         az, el = math.radians(10 + 90 * k), math.radians(30)
         want = [math.sin(az) * math.cos(el), math.sin(el), math.cos(az) * math.cos(el)]
         np.testing.assert_allclose(back, want, atol=1e-9)
-        assert set(frame["images"]) == {"final"} and frame["vertices"] is not None
+        # several frames: the per-vertex dump only when asked (api.md, sprite sheets)
+        assert set(frame["images"]) == {"final"} and frame["vertices"] is None
+        assert frame["bounds"] == body["bounds"]
+    asked = {**doc, "outputs": {"vertices": True}}
+    body = client.post("/v1/render", json=asked, headers={"Accept": "application/json"}).json()
+    assert all(frame["vertices"] is not None for frame in body["frames"])
     from renderer import builtins
 
     lo, hi = builtins.builtin("knot", 2).bounds()
@@ -148,7 +153,7 @@ def test_one_program_serves_every_frame(client: TestClient) -> None:
 def test_dumps_of_many_frames_count_against_the_limit(client: TestClient) -> None:
     one = client.post("/v1/render", json=BASE, headers={"Accept": "application/json"})
     assert one.status_code == 200
-    many = {**BASE, "turntable": {"frames": 64}}
+    many = {**BASE, "turntable": {"frames": 64}, "outputs": {"vertices": True}}  # asked
     r = client.post("/v1/render", json=many, headers={"Accept": "application/json"})
     assert r.status_code == 413 and "outputs" in r.json()["errors"][0]["loc"]
 
@@ -189,3 +194,133 @@ def test_the_batch_runner_renders_every_frame(tmp_path: Path) -> None:
         "sprite_sheet.png",
         "animation.png",
     } <= files
+
+
+# ------------------------------------------------------- directions x animation times (issue 24)
+
+
+def _walker() -> dict[str, Any]:
+    """A skinned, animated model built in bytes: the two-joint arm of the skin tests, its
+    elbow swinging 0 -> 80 -> 0 degrees over one second while its root joint walks along +x
+    (root motion) and bobs up and down."""
+    from tests.gltf_builder import Builder  # noqa: F401  (the arm is built with it)
+    from tests.test_gltf_features import _bent_arm, _quat
+
+    b = _bent_arm(0.0)
+    times = np.array([0.0, 0.5, 1.0], dtype=np.float32)
+    swing = np.array([_quat((0, 0, 1), a) for a in (0.0, 80.0, 0.0)], dtype=np.float32)
+    walk = np.array([[0.0, 0.0, 0.0], [0.6, 0.2, 0.0], [1.2, 0.0, 0.0]], dtype=np.float32)
+    b.doc["animations"] = [
+        {
+            "samplers": [
+                {"input": b.accessor(times), "output": b.accessor(swing)},
+                {"input": b.accessor(times), "output": b.accessor(walk)},
+            ],
+            "channels": [
+                {"sampler": 0, "target": {"node": 2, "path": "rotation"}},
+                {"sampler": 1, "target": {"node": 1, "path": "translation"}},
+            ],
+        }
+    ]
+    return b.gltf()
+
+
+DIRECTIONS = [{"azimuth": a, "elevation": 10.0} for a in (0.0, 90.0, 180.0, 270.0)]
+
+
+def _sheet_doc(**extra: Any) -> dict[str, Any]:
+    """The walker on a transparent background, its body opaque (alpha from konst)."""
+    return {
+        "mesh": {"gltf": _walker()},
+        "image": {"width": 48, "height": 48, "background": [0, 0, 0, 0], "cull": "none"},
+        "stages": [
+            {
+                "preset": "passclr",
+                "raster": "pair0",
+                "alpha": {"a": "zero", "b": "zero", "c": "zero", "d": "konst"},
+                "konst": [0, 0, 0, 255],
+            }
+        ],
+        **extra,
+    }
+
+
+def test_directions_by_times_equal_the_single_renders_and_decode_once(
+    gl: Any, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from renderer.gltf import container
+    from schemas.parse import parse_scene
+    from service.render import render_frames
+
+    reads: dict[Any, int] = {}
+    real = container.Gltf._accessor
+
+    def counted(self: Any, i: Any, **kw: Any) -> Any:
+        reads[i] = reads.get(i, 0) + 1
+        return real(self, i, **kw)
+
+    monkeypatch.setattr(container.Gltf, "_accessor", counted)
+    many = _sheet_doc(views=DIRECTIONS, animation={"frames": 4}, framing="each")
+    results, _ = render_frames(parse_scene(many), renderer=gl)
+    assert len(results) == 16
+    assert reads and set(reads.values()) == {1}, reads  # every accessor decoded once
+    times = [0.0, 0.25, 0.5, 0.75]
+    for d, view in enumerate(DIRECTIONS):
+        for j, t in enumerate(times):
+            single = _sheet_doc(views=[view], animation={"time": t}, framing="each")
+            (alone,), _ = render_frames(parse_scene(single), renderer=gl)
+            frame = results[d * 4 + j]  # rows are directions, columns times
+            assert (frame.scene.direction, frame.scene.time) == (d, t)
+            assert frame.images["final"] == alone.images["final"], (d, t)
+
+
+def test_shared_framing_holds_the_camera_across_a_walk_cycle(gl: Any) -> None:
+    from renderer.images import decode_image as decode
+    from schemas.parse import parse_scene
+    from service.render import render_frames
+
+    doc = parse_scene(_sheet_doc(views=DIRECTIONS, animation={"frames": 8}))
+    assert doc.shared_framing()  # the default with several times
+    results, _ = render_frames(doc, renderer=gl)
+    for d in range(4):
+        row = [r.scene.camera for r in results[d * 8 : d * 8 + 8]]
+        for cam in row[1:]:
+            np.testing.assert_array_equal(cam.view, row[0].view)
+            np.testing.assert_array_equal(cam.projection, row[0].projection)
+    for r in results:
+        alpha = decode(r.images["final"], ("final",))[:, :, 3]
+        # the arm is a flat strip in the xy plane: seen from the side (90, 270) it is edge-on
+        assert alpha.any() or r.scene.direction in (1, 3), "the figure is in the frame"
+        border = np.concatenate([alpha[0], alpha[-1], alpha[:, 0], alpha[:, -1]])
+        assert not border.any(), "the figure touches the cell border"
+    # each frame fitted alone moves the camera as the figure walks: the default the sheet beats
+    each = parse_scene(_sheet_doc(views=DIRECTIONS[:1], animation={"frames": 8}, framing="each"))
+    alone, _ = render_frames(each, renderer=gl)
+    assert not np.array_equal(alone[0].scene.camera.view, alone[4].scene.camera.view)
+
+
+def test_a_sheet_of_times_lays_rows_by_direction(client: TestClient) -> None:
+    doc = _sheet_doc(views=DIRECTIONS[:2], animation={"times": [0.0, 0.3, 0.6]})
+    r = client.post("/v1/render", json=doc, headers={"Accept": "application/zip"})
+    assert r.status_code == 200, r.text
+    z = zipfile.ZipFile(io.BytesIO(r.content))
+    meta = json.loads(z.read("frames.json"))
+    assert meta["grid"]["columns"] == 3 and meta["grid"]["rows"] == 2
+    assert [(f["row"], f["column"], f["direction"], f["time"]) for f in meta["frames"]] == [
+        (d, j, d, t) for d in range(2) for j, t in enumerate([0.0, 0.3, 0.6])
+    ]
+    lo, hi = np.array(meta["bounds"]["min"]), np.array(meta["bounds"]["max"])
+    assert (hi >= lo).all() and (hi - lo)[:2].min() > 0  # the flat arm has no depth
+    assert "frames/000/vertices.json" not in z.namelist()  # the dump only when asked
+    sheet = decode_image(z.read("sprite_sheet.png"), ("sheet",))
+    assert sheet.shape[:2] == (2 * 48, 3 * 48)
+
+
+def test_too_many_directions_by_times_is_refused_naming_the_field(client: TestClient) -> None:
+    doc = _sheet_doc(turntable={"frames": 16}, animation={"frames": 8})
+    r = client.post("/v1/render", json=doc)
+    assert r.status_code == 422
+    assert r.json()["errors"][0]["loc"][-2:] == ["animation", "frames"]
+    assert "128 frames" in r.json()["detail"]
+    both = client.post("/v1/render", json=_sheet_doc(animation={"time": 0.5, "frames": 4}))
+    assert both.status_code == 422 and "time and frames" in both.json()["detail"]

@@ -196,3 +196,27 @@ def _morph_targets(g: Gltf, node: int) -> int:
         if isinstance(p, dict) and isinstance(p.get("targets"), list)
     ]
     return max(counts, default=0)
+
+
+def time_range(g: Gltf, index: int) -> tuple[float, float]:
+    """The first and last key time over the samplers of animation `index` (glTF 2.0 section
+    3.11: an animation runs over the union of its inputs)."""
+    animations = g.items("animations")
+    if not is_index(index, len(animations)):
+        raise SceneError(
+            ("animation", "index"),
+            f"the model has {len(animations)} animation(s); there is no animation {index}",
+        )
+    loc = g.loc("animations", index)
+    anim = as_object(animations[index], loc)
+    samplers = as_array(anim.get("samplers", []), (*loc, "samplers"))
+    starts, ends = [], []
+    for s_i, smp in enumerate(samplers):
+        smp = as_object(smp, (*loc, "samplers", s_i))
+        times = g.accessor(smp.get("input"), types=("SCALAR",), use="animation input").reshape(-1)
+        if times.size:
+            starts.append(float(times[0]))
+            ends.append(float(times[-1]))
+    if not starts:
+        raise MeshError("animation has no samplers", (*loc, "samplers"))
+    return min(starts), max(ends)

@@ -249,6 +249,9 @@ class Gltf:
             self.buffers.append(data)
         self.resolver = resolver
         self._decoded: dict[int, bytes] = {}
+        # set while the model is placed at several poses (scene.poses): decoded accessors and
+        # compressed primitives, kept so that each pose reads and decodes nothing again
+        self.memo: dict[Any, Any] | None = None
 
     @staticmethod
     def _meshopt_fallback(buf: dict[str, Any]) -> bool:
@@ -393,6 +396,25 @@ class Gltf:
         types: tuple[str, ...] | None = None,
         components: tuple[int, ...] | None = None,
         use: str = "",
+    ) -> NDArray[Any]:
+        if self.memo is None:
+            return self._accessor(i, as_float=as_float, types=types, components=components, use=use)
+        key = ("accessor", i if is_index(i, 1 << 62) else repr(i), as_float, types, components)
+        if key not in self.memo:
+            arr = self._accessor(i, as_float=as_float, types=types, components=components, use=use)
+            arr.flags.writeable = False  # shared by every pose
+            self.memo[key] = arr
+        kept: NDArray[Any] = self.memo[key]
+        return kept
+
+    def _accessor(
+        self,
+        i: Any,
+        *,
+        as_float: bool,
+        types: tuple[str, ...] | None,
+        components: tuple[int, ...] | None,
+        use: str,
     ) -> NDArray[Any]:
         acc = self.item("accessors", i)
         loc = self.loc("accessors", i)

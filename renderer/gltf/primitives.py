@@ -105,12 +105,18 @@ def read_primitive(g: Gltf, prim: dict[str, Any], where: Loc, max_vertices: int)
             n_idx = whole(
                 iacc.get("count"), (*g.loc("accessors", prim["indices"]), "count"), hi=g.max_count
             )
-        g.charge(n, 48, dloc)
-        g.charge(n_idx or 0, 4, dloc)
-        view, _ = g.buffer_view(draco.get("bufferView"))
-        dmesh, raw_indices = compression.decode_draco(
-            bytes(view), points=n, indices=n_idx, loc=dloc
-        )
+        memo_key = ("draco", *dloc)
+        if g.memo is not None and memo_key in g.memo:
+            dmesh, raw_indices = g.memo[memo_key]  # decoded for an earlier pose
+        else:
+            g.charge(n, 48, dloc)
+            g.charge(n_idx or 0, 4, dloc)
+            view, _ = g.buffer_view(draco.get("bufferView"))
+            dmesh, raw_indices = compression.decode_draco(
+                bytes(view), points=n, indices=n_idx, loc=dloc
+            )
+            if g.memo is not None:
+                g.memo[memo_key] = (dmesh, raw_indices)
         ids = as_object(draco.get("attributes", {}), (*dloc, "attributes"))
         for name, uid in ids.items():
             if name not in attrs:

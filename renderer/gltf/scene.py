@@ -6,12 +6,13 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from renderer import budget
 from renderer.errors import LimitError, MeshError
 from renderer.gltf import animation, cameras, deform, materials, primitives
 from renderer.gltf.container import (
@@ -59,9 +60,21 @@ def from_gltf(
     source: str = "gltf",
     options: GltfOptions | None = None,
 ) -> Mesh:
+    g = open_gltf(doc, binary, resolver=resolver, limits=limits, source=source)
+    return place(g, limits, options or GltfOptions())
+
+
+def open_gltf(
+    doc: dict[str, Any],
+    binary: bytes | None = None,
+    *,
+    resolver: Resolver | None = None,
+    limits: MeshLimits | None = None,
+    source: str = "gltf",
+) -> Gltf:
+    """The document's buffers, views and accessors, checked (container.Gltf)."""
     if not isinstance(doc, dict):
         raise MeshError("glTF must be a JSON object", ("mesh", source))
-    opts = options or GltfOptions()
     # no accessor can be longer than a mesh within the limits needs (its indices); without
     # limits (the command line's own files), the 32-bit index range
     max_count = (
@@ -72,7 +85,37 @@ def from_gltf(
     decode_limit = (
         48 * limits.max_vertices + 12 * limits.max_triangles if limits is not None else None
     )
-    g = Gltf(doc, binary, resolver, source, max_count, decode_limit)
+    return Gltf(doc, binary, resolver, source, max_count, decode_limit)
+
+
+def poses(
+    g: Gltf,
+    limits: MeshLimits | None,
+    options: GltfOptions,
+    times: list[float] | None = None,
+    frames: int | None = None,
+) -> tuple[list[Mesh], list[float]]:
+    """The model placed at several times of animation `options.animation[0]`: the given
+    `times`, or `frames` samples evenly over the clip with its end left out (so that a loop
+    loops). The file is read once: its accessors and compressed data are decoded once and
+    kept for every pose (Gltf.memo); only the placing is done again. Returns the meshes and
+    the times sampled."""
+    index = options.animation[0] if options.animation is not None else 0
+    g.memo = {}
+    if frames is not None:
+        start, end = animation.time_range(g, index)
+        times = [start + (end - start) * k / frames for k in range(frames)]
+    assert times is not None
+    meshes = []
+    for t in times:
+        budget.current().check_time("posing the model")
+        meshes.append(place(g, limits, replace(options, animation=(index, t))))
+    return meshes, times
+
+
+def place(g: Gltf, limits: MeshLimits | None, opts: GltfOptions) -> Mesh:
+    """The document's default scene, placed and concatenated, posed as `opts` says."""
+    doc, source = g.doc, g.source
     max_vertices = limits.max_vertices if limits is not None else 2**32 - 1
     max_triangles = limits.max_triangles if limits is not None else 2**32 - 1
     warnings: list[str] = []

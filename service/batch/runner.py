@@ -59,7 +59,7 @@ def render_task(task: Task, out: str) -> dict[str, Any]:
         if refusal is not None:
             return _failed(base, target, refusal)
         frames = None
-        if doc.views is not None or doc.turntable is not None:
+        if doc.several():
             from service.render import render_frames
 
             results, frames = render_frames(doc, base_dir=Path(task.base_dir))

@@ -12,7 +12,14 @@ import numpy as np
 
 from schemas import scene as doc
 from service.http.errors import Problem
-from service.render import STAGES, RenderResult, animation_png, json_bytes, sheet_and_frames
+from service.render import (
+    STAGES,
+    RenderResult,
+    animation_png,
+    bounds_of,
+    json_bytes,
+    sheet_and_frames,
+)
 
 # image/apng: the frames of views or a turntable as an animated PNG (one frame: the PNG)
 ANSWERS = ("image/png", "image/apng", "application/json", "application/zip")
@@ -112,6 +119,7 @@ def answer_bytes(result: RenderResult, document: doc.Scene, answer: str) -> byte
         "timings_ms": result.timings_ms,
         "warnings": list(result.scene.warnings),
         "camera": camera_used(result.scene),
+        "bounds": bounds_of(result.scene),
     }
     return json_bytes(body)
 
@@ -165,6 +173,7 @@ def frames_answer(
             for frame_meta, r in zip(meta["frames"], results, strict=True)
         ],
         "grid": meta["grid"],
+        "bounds": meta["bounds"],
         "sprite_sheet": base64.b64encode(sheet_png).decode(),
         "shader_key": results[0].shader_key,
         "timings_ms": total(results).timings_ms,

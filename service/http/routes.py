@@ -18,11 +18,10 @@ from starlette.background import BackgroundTask
 
 from renderer import budget, shadergen
 from renderer.gl.draw import Frame
-from renderer.gltf import from_glb
 from renderer.mesh import MeshLimits
 from renderer.scene import Scene as RenderScene
 from schemas import scene as doc
-from schemas.boundary import frame_scenes, gltf_options, to_render_scene
+from schemas.boundary import request_scenes
 from schemas.parse import parse_scene
 from service import memory
 from service.http.answers import answer_bytes, choose_answer, frames_answer, server_timing, total
@@ -112,9 +111,10 @@ REQUEST_BODY: dict[str, Any] = {
 
 def decode_scene(
     settings: Settings, document: doc.Scene, glb: bytes | None, deadline: float | None = None
-) -> RenderScene:
-    """The renderer's scene, with the uploaded .glb (a multipart part) as its mesh. Loading
-    stops at `deadline` (perf_counter seconds), freeing its thread for other requests."""
+) -> list[RenderScene]:
+    """The renderer's scenes, a frame each (schemas.boundary.request_scenes), with the
+    uploaded .glb (a multipart part) as the mesh. Loading stops at `deadline` (perf_counter
+    seconds), freeing its thread for other requests."""
     limits = MeshLimits(
         settings.max_vertices,
         settings.max_triangles,
@@ -126,13 +126,8 @@ def decode_scene(
     # one memory budget and one deadline for every decoder this request reaches
     with budget.scope(budget.Budget(settings.request_memory_bytes, deadline)) as spent:
         charge_frames(document, spent)
-        mesh = (
-            from_glb(glb, limits=limits, source="mesh", options=gltf_options(document))
-            if glb is not None
-            else None
-        )
-        return to_render_scene(
-            document, limits=limits, mesh=mesh, max_texture_size=settings.max_texture_size
+        return request_scenes(
+            document, limits=limits, glb=glb, max_texture_size=settings.max_texture_size
         )
 
 
@@ -144,12 +139,14 @@ FRAME_BYTES_A_PIXEL = 12
 def charge_frames(document: doc.Scene, spent: budget.Budget) -> None:
     """Frames times pixels, charged before anything is decoded: a 64-frame turntable at
     2048x2048 peaked at 2.3 GiB, and every frame's images are held until the answer is packed."""
-    frames = 1
+    frames = document.frame_count()
     field: tuple[str | int, ...] = ("image",)
-    if document.views is not None:
-        frames, field = len(document.views), ("views",)
+    if document.animation is not None and document.animation.sampled() > 1:
+        field = ("animation", "times" if document.animation.times else "frames")
+    elif document.views is not None:
+        field = ("views",)
     elif document.turntable is not None:
-        frames, field = document.turntable.frames, ("turntable", "frames")
+        field = ("turntable", "frames")
     pixels = document.image.width * document.image.height
     per_pixel = FRAME_BYTES_A_PIXEL + 4 * max(len(document.outputs.images) - 1, 0)
     spent.charge(
@@ -299,9 +296,8 @@ async def render(
 
     def decode(document: doc.Scene) -> list[RenderScene]:
         """Mesh decoding: one renderer scene a frame."""
-        scene = decode_scene(settings, document, glb, deadline)
-        scenes = frame_scenes(scene, document)
-        check_dump(scene, settings, frames=len(scenes))
+        scenes = decode_scene(settings, document, glb, deadline)
+        check_dump(scenes[0], settings, frames=len(scenes))
         return scenes
 
     def finish(
@@ -309,7 +305,7 @@ async def render(
     ) -> tuple[RenderResult, bytes]:
         """Encoding and the answer's bytes, in the CPU pool: a zip of a large dump deflates
         for a second, which neither the event loop nor the GL thread must wait out."""
-        many = document.views is not None or document.turntable is not None
+        many = document.several()
         if many and answer in ("image/png", "image/apng"):
             return image_answer(scenes, frames, decode_ms, animated=answer == "image/apng")
         results = [
@@ -411,9 +407,7 @@ async def render(
     headers["ETag"] = tag
     # after a large render, once the answer is sent, its freed heap goes back to the system
     # the whole answer's frames, not the first one's: every frame's images were held
-    frames = len(document.views) if document.views is not None else 1
-    if document.turntable is not None:
-        frames = document.turntable.frames
+    frames = document.frame_count()
     pixels = scene.image.width * scene.image.height * frames
     # decoded textures count too: a texture-heavy render leaves its images' heap behind
     textures = {id(t): t.texels.nbytes for t in scene.textures}
@@ -448,7 +442,7 @@ async def shader(
     document, glb = await parse_request(request, settings)
 
     def job() -> dict[str, Any]:  # generation touches no GL: the GL thread is not needed
-        scene = decode_scene(settings, document, glb, deadline)
+        scene = decode_scene(settings, document, glb, deadline)[0]
         key = shadergen.make_key(scene, uber=settings.ubershader)
         src = shadergen.generate(key)
         capture = shadergen.generate(
