@@ -220,13 +220,15 @@ def encode_pngs(images: Mapping[str, NDArray[np.uint8]]) -> dict[str, bytes]:
 APNG_FRAME_MS = 100
 
 
-def encode_apng(frames: list[NDArray[np.uint8]], frame_ms: int = APNG_FRAME_MS) -> bytes:
+def encode_apng(
+    frames: list[NDArray[np.uint8]], frame_ms: int | list[int] = APNG_FRAME_MS
+) -> bytes:
     """An animated PNG of RGBA frames, looping. Pillow writes it: OpenImageIO writes no APNG,
     and Pillow is the maintained Python imaging library whose PNG plug-in has written APNG
     (acTL, fcTL, fdAT) since 7.1; its output depends on its zlib alone (deterministic). Pillow
     stores a frame as the rectangle that changed from the one before, and merges identical
-    consecutive frames (their times add up). A viewer without APNG support shows the first
-    frame. One frame is a plain PNG."""
+    consecutive frames (their times add up). `frame_ms` is one time for every frame, or each
+    frame's. A viewer without APNG support shows the first frame. One frame is a plain PNG."""
     import io
 
     from PIL import Image

@@ -4,14 +4,12 @@ document -> frozen scene -> GL frame -> PNG bytes and the per-vertex dump."""
 from __future__ import annotations
 
 import json
-import math
 import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import orjson
 
 from renderer.gl import GLRenderer
@@ -22,6 +20,14 @@ from renderer.mesh import Mesh, MeshLimits
 from renderer.scene import Scene as RenderScene
 from schemas import scene as doc
 from schemas.boundary import to_render_scene
+from service.frames import (
+    animation_png,
+    direction_runs,
+    frames_meta,
+    sheet_columns,
+    sheet_json,
+    sheet_png,
+)
 
 STAGES = ("decode", "lighting", "raster", "readback", "encode")
 
@@ -83,23 +89,6 @@ def render_document(
     return render_scene(scene, renderer or thread_renderer(), decode_ms)
 
 
-def sprite_sheet(
-    images: list[np.ndarray], columns: int | None = None
-) -> tuple[np.ndarray, dict[str, int]]:
-    """The frames in a grid, row by row: `columns` a row (a request's times, so that its rows
-    are directions), else as square as it goes; empty cells transparent."""
-    n = len(images)
-    columns = columns or math.ceil(math.sqrt(n))
-    rows = math.ceil(n / columns)
-    h, w = images[0].shape[:2]
-    sheet = np.zeros((rows * h, columns * w, 4), dtype=np.uint8)
-    for i, img in enumerate(images):
-        r, c = divmod(i, columns)
-        sheet[r * h : (r + 1) * h, c * w : (c + 1) * w] = img
-    grid = {"columns": columns, "rows": rows, "cell_width": w, "cell_height": h, "frames": n}
-    return sheet, grid
-
-
 def render_frames(
     document: doc.Scene, *, base_dir: Path | None = None, renderer: GLRenderer | None = None
 ) -> tuple[list[RenderResult], list[Frame]]:
@@ -127,55 +116,6 @@ def sheet_and_frames(
     scenes = [r.scene for r in results]
     png, grid = sheet_png(frames, sheet_columns(scenes))
     return png, frames_meta(scenes, grid)
-
-
-def sheet_columns(scenes: list[RenderScene]) -> int | None:
-    """A sheet's columns: the request's animation times when it has several (rows are then its
-    directions), else None (the square grid of views and turntables)."""
-    directions = max(s.direction for s in scenes) + 1
-    if len(scenes) > directions:
-        return len(scenes) // directions
-    return None
-
-
-def bounds_of(scene: RenderScene) -> dict[str, list[float]]:
-    """The box the frame's camera framed (the model's bounds, or with shared framing their
-    union over every frame), as answers report it."""
-    lo, hi = scene.framed if scene.framed is not None else scene.mesh.bounds()
-    return {"min": [float(x) for x in lo], "max": [float(x) for x in hi]}
-
-
-def sheet_png(frames: list[Frame], columns: int | None = None) -> tuple[bytes, dict[str, int]]:
-    """The sprite sheet of the frames' final images, as PNG, and its grid."""
-    from renderer.images import encode_png
-
-    sheet, grid = sprite_sheet([f.images["final"] for f in frames], columns)
-    return encode_png(sheet), grid
-
-
-def frames_meta(scenes: list[RenderScene], grid: dict[str, int]) -> dict[str, Any]:
-    """frames.json: the sheet's grid, and each frame's cell, view and projection."""
-    per_frame = [
-        {
-            "index": i,
-            "column": i % grid["columns"],
-            "row": i // grid["columns"],
-            "direction": s.direction,
-            "time": s.time,
-            "view": s.camera.view.tolist(),
-            "projection": s.camera.projection.tolist(),
-            "bounds": bounds_of(s),
-        }
-        for i, s in enumerate(scenes)
-    ]
-    return {"grid": grid, "bounds": bounds_of(scenes[0]), "frames": per_frame}
-
-
-def animation_png(frames: list[Frame]) -> bytes:
-    """The frames' final images as an animated PNG (renderer.images.encode_apng)."""
-    from renderer.images import encode_apng
-
-    return encode_apng([f.images["final"] for f in frames])
 
 
 def image_answer(
@@ -211,7 +151,22 @@ def write_frames(results: list[RenderResult], frames: list[Frame], out: Path) ->
     (out / "sprite_sheet.png").write_bytes(sheet_png)
     (out / "animation.png").write_bytes(animation_png(frames))
     (out / "frames.json").write_text(json.dumps(meta, indent=1))
-    return [*written, "sprite_sheet.png", "animation.png", "frames.json"]
+    extra = sheet_files([r.scene for r in results], frames, meta["grid"])
+    for name, data in extra.items():
+        (out / name).write_bytes(data)
+    return [*written, "sprite_sheet.png", "animation.png", "frames.json", *extra]
+
+
+def sheet_files(
+    scenes: list[RenderScene], frames: list[Frame], grid: dict[str, int]
+) -> dict[str, bytes]:
+    """sheet.json (the Aseprite array layout) and, for a request of several animation times,
+    one animated PNG a direction at the clip's own timing (animation_NN.png)."""
+    out = {"sheet.json": json.dumps(sheet_json(scenes, grid), indent=1).encode()}
+    if sheet_columns(scenes) is not None:
+        for d, (first, last, ms) in enumerate(direction_runs(scenes)):
+            out[f"animation_{d:02d}.png"] = animation_png(frames[first : last + 1], ms)
+    return out
 
 
 def json_bytes(value: Any) -> bytes:

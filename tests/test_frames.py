@@ -324,3 +324,117 @@ def test_too_many_directions_by_times_is_refused_naming_the_field(client: TestCl
     assert "128 frames" in r.json()["detail"]
     both = client.post("/v1/render", json=_sheet_doc(animation={"time": 0.5, "frames": 4}))
     assert both.status_code == 422 and "time and frames" in both.json()["detail"]
+
+
+# The Aseprite / TexturePacker JSON-array layout, as its published description gives it (the
+# "--format json-array" export: frames[] of filename, frame, rotated, trimmed,
+# spriteSourceSize, sourceSize and duration in ms; meta with image, size, format, scale and
+# frameTags of name, from, to and direction), written here from that description.
+_RECT = {
+    "type": "object",
+    "required": ["x", "y", "w", "h"],
+    "properties": {k: {"type": "integer", "minimum": 0} for k in "xywh"},
+}
+_SIZE = {
+    "type": "object",
+    "required": ["w", "h"],
+    "properties": {k: {"type": "integer", "minimum": 1} for k in "wh"},
+}
+ASEPRITE_ARRAY = {
+    "type": "object",
+    "required": ["frames", "meta"],
+    "properties": {
+        "frames": {
+            "type": "array",
+            "minItems": 1,
+            "items": {
+                "type": "object",
+                "required": [
+                    "filename",
+                    "frame",
+                    "rotated",
+                    "trimmed",
+                    "spriteSourceSize",
+                    "sourceSize",
+                    "duration",
+                ],
+                "properties": {
+                    "filename": {"type": "string"},
+                    "frame": _RECT,
+                    "rotated": {"type": "boolean"},
+                    "trimmed": {"type": "boolean"},
+                    "spriteSourceSize": _RECT,
+                    "sourceSize": _SIZE,
+                    "duration": {"type": "integer", "minimum": 1},
+                },
+            },
+        },
+        "meta": {
+            "type": "object",
+            "required": ["image", "size", "format", "scale", "frameTags"],
+            "properties": {
+                "image": {"type": "string"},
+                "size": _SIZE,
+                "format": {"type": "string"},
+                "scale": {"type": "string"},
+                "frameTags": {
+                    "type": "array",
+                    "items": {
+                        "type": "object",
+                        "required": ["name", "from", "to", "direction"],
+                        "properties": {
+                            "name": {"type": "string"},
+                            "from": {"type": "integer", "minimum": 0},
+                            "to": {"type": "integer", "minimum": 0},
+                            "direction": {"enum": ["forward", "reverse", "pingpong"]},
+                        },
+                    },
+                },
+            },
+        },
+    },
+}
+
+
+def test_the_sheet_json_is_the_aseprite_array_layout_with_the_clips_timing(
+    client: TestClient,
+) -> None:
+    import jsonschema
+    from PIL import Image
+
+    # front and back: from the side the flat arm is edge-on, and its blank frames would merge
+    doc = _sheet_doc(views=DIRECTIONS[::2], animation={"times": [0.0, 0.3, 0.6, 0.7]})
+    r = client.post("/v1/render", json=doc, headers={"Accept": "application/zip"})
+    assert r.status_code == 200, r.text
+    z = zipfile.ZipFile(io.BytesIO(r.content))
+    sheet = json.loads(z.read("sheet.json"))
+    jsonschema.validate(sheet, ASEPRITE_ARRAY)
+    image = decode_image(z.read(sheet["meta"]["image"]), ("sheet",))
+    assert [image.shape[1], image.shape[0]] == [
+        sheet["meta"]["size"]["w"],
+        sheet["meta"]["size"]["h"],
+    ]
+    meta = json.loads(z.read("frames.json"))
+    for f, cell in zip(sheet["frames"], meta["frames"], strict=True):
+        rect = f["frame"]
+        assert (rect["x"], rect["y"]) == (cell["column"] * 48, cell["row"] * 48)
+        own = decode_image(z.read(f"frames/{cell['index']:03d}/final.png"), ("final",))
+        np.testing.assert_array_equal(
+            image[rect["y"] : rect["y"] + rect["h"], rect["x"] : rect["x"] + rect["w"]], own
+        )
+    # the clip's own timing: the gaps between the sampled times, the last one repeating
+    assert [f["duration"] for f in sheet["frames"]] == [300, 300, 100, 100] * 2
+    assert sheet["meta"]["frameTags"] == [
+        {"name": "direction_0", "from": 0, "to": 3, "direction": "forward"},
+        {"name": "direction_1", "from": 4, "to": 7, "direction": "forward"},
+    ]
+    for d in range(2):
+        apng = Image.open(io.BytesIO(z.read(f"animation_{d:02d}.png")))
+        assert apng.n_frames == 4
+        played = []
+        for k in range(apng.n_frames):
+            apng.seek(k)
+            played.append(apng.info["duration"])
+        assert played == [300, 300, 100, 100]
+    body = client.post("/v1/render", json=doc, headers={"Accept": "application/json"}).json()
+    assert body["sheet"] == sheet

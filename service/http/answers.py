@@ -11,15 +11,9 @@ from typing import Any
 import numpy as np
 
 from schemas import scene as doc
+from service.frames import animation_png, bounds_of, sheet_json
 from service.http.errors import Problem
-from service.render import (
-    STAGES,
-    RenderResult,
-    animation_png,
-    bounds_of,
-    json_bytes,
-    sheet_and_frames,
-)
+from service.render import STAGES, RenderResult, json_bytes, sheet_and_frames, sheet_files
 
 # image/apng: the frames of views or a turntable as an animated PNG (one frame: the PNG)
 ANSWERS = ("image/png", "image/apng", "application/json", "application/zip")
@@ -161,6 +155,8 @@ def frames_answer(
             z.writestr(zipfile.ZipInfo("sprite_sheet.png", ZIP_DATE), sheet_png)
             z.writestr(zipfile.ZipInfo("animation.png", ZIP_DATE), animation_png(frames))
             z.writestr(zipfile.ZipInfo("frames.json", ZIP_DATE), json.dumps(meta, indent=1))
+            for name, data in sheet_files([r.scene for r in results], frames, meta["grid"]).items():
+                z.writestr(zipfile.ZipInfo(name, ZIP_DATE), data)
             _document_members(z, document, warnings)
         return buf.getvalue()
     body = {
@@ -174,6 +170,7 @@ def frames_answer(
         ],
         "grid": meta["grid"],
         "bounds": meta["bounds"],
+        "sheet": sheet_json([r.scene for r in results], meta["grid"]),
         "sprite_sheet": base64.b64encode(sheet_png).decode(),
         "shader_key": results[0].shader_key,
         "timings_ms": total(results).timings_ms,

@@ -1,0 +1,114 @@
+"""What a request's frames report: frames.json (the grid, each frame's cell, direction, time,
+camera and bounds) and the box each frame framed."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from renderer.scene import Scene as RenderScene
+
+
+def bounds_of(scene: RenderScene) -> dict[str, list[float]]:
+    """The box the frame's camera framed (the model's bounds, or with shared framing their
+    union over every frame), as answers report it."""
+    lo, hi = scene.framed if scene.framed is not None else scene.mesh.bounds()
+    return {"min": [float(x) for x in lo], "max": [float(x) for x in hi]}
+
+
+def frames_meta(scenes: list[RenderScene], grid: dict[str, int]) -> dict[str, Any]:
+    """frames.json: the sheet's grid, and each frame's cell, view and projection."""
+    per_frame = [
+        {
+            "index": i,
+            "column": i % grid["columns"],
+            "row": i // grid["columns"],
+            "direction": s.direction,
+            "time": s.time,
+            "view": s.camera.view.tolist(),
+            "projection": s.camera.projection.tolist(),
+            "bounds": bounds_of(s),
+        }
+        for i, s in enumerate(scenes)
+    ]
+    return {"grid": grid, "bounds": bounds_of(scenes[0]), "frames": per_frame}
+
+
+# a frame's time on screen where the request names no spacing (one time, or views alone)
+DEFAULT_FRAME_MS = 100
+
+
+def durations_ms(scenes: list[RenderScene]) -> list[int]:
+    """Each frame's time on screen in milliseconds: the gap to its direction's next sampled
+    time (the last one's: the gap before it, which for `frames: N` closes the loop), else
+    100 ms (one time, or views alone)."""
+    out = []
+    for s in scenes:
+        row = [r for r in scenes if r.direction == s.direction]
+        j = next(n for n, r in enumerate(row) if r is s)
+        times = [r.time for r in row]
+        gap: float | None = None
+        if all(t is not None for t in times) and len(times) > 1:
+            ts = [float(t) for t in times if t is not None]
+            gap = ts[j + 1] - ts[j] if j + 1 < len(ts) else ts[j] - ts[j - 1]
+        out.append(max(1, round(gap * 1000)) if gap is not None and gap > 0 else DEFAULT_FRAME_MS)
+    return out
+
+
+def sheet_json(
+    scenes: list[RenderScene],
+    grid: dict[str, int],
+    image: str = "sprite_sheet.png",
+) -> dict[str, Any]:
+    """sheet.json in the Aseprite / TexturePacker JSON-array layout that engines and sprite
+    tools import (Phaser's load.aseprite, Godot and Unity importers, LibGDX): `frames[]` with
+    filename, frame, rotated, trimmed, spriteSourceSize, sourceSize and duration, and `meta`
+    with the image, its size, format, scale and one frame tag a direction."""
+    w, h, columns = grid["cell_width"], grid["cell_height"], grid["columns"]
+    durations = durations_ms(scenes)
+    frames = []
+    for i, (s, ms) in enumerate(zip(scenes, durations, strict=True)):
+        x, y = (i % columns) * w, (i // columns) * h
+        frames.append(
+            {
+                "filename": f"direction_{s.direction}/frame_{i:03d}",
+                "frame": {"x": x, "y": y, "w": w, "h": h},
+                "rotated": False,
+                "trimmed": False,
+                "spriteSourceSize": {"x": 0, "y": 0, "w": w, "h": h},
+                "sourceSize": {"w": w, "h": h},
+                "duration": ms,
+            }
+        )
+    tags = []
+    for d in sorted({s.direction for s in scenes}):
+        members = [i for i, s in enumerate(scenes) if s.direction == d]
+        tags.append(
+            {
+                "name": f"direction_{d}",
+                "from": members[0],
+                "to": members[-1],
+                "direction": "forward",
+            }
+        )
+    return {
+        "frames": frames,
+        "meta": {
+            "app": "toonlit",
+            "version": "1",
+            "image": image,
+            "format": "RGBA8888",
+            "size": {"w": columns * w, "h": grid["rows"] * h},
+            "scale": "1",
+            "frameTags": tags,
+        },
+    }
+
+
+def direction_runs(scenes: list[RenderScene]) -> list[tuple[int, int, list[int]]]:
+    """Each direction's frames: first and last index and their durations (ms)."""
+    durations = durations_ms(scenes)
+    runs = []
+    for d in sorted({s.direction for s in scenes}):
+        members = [i for i, s in enumerate(scenes) if s.direction == d]
+        runs.append((members[0], members[-1], [durations[i] for i in members]))
+    return runs
