@@ -46,6 +46,7 @@ def gltf_options(document: doc.Scene) -> gltf.GltfOptions:
     return gltf.GltfOptions(
         morph_weights={int(k): tuple(v) for k, v in weights.items()},
         animation=(anim.index, anim.time) if anim is not None else None,
+        hold_root_at=anim.time if anim is not None and anim.in_place else None,
         material_colors=any(
             getattr(document.channels, name).material_source == "gltf" for name in CHANNEL_NAMES
         ),

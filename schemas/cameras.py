@@ -19,13 +19,21 @@ from schemas import scene as doc
 F64 = NDArray[np.float64]
 
 
-def lens_of(c: doc.Camera) -> framing.Lens:
+def ortho_height(c: doc.Camera, image_height: int) -> float | None:
+    """The orthographic height given: ortho_height, or the image's height over
+    pixels_per_unit; None where the fit decides."""
+    if c.pixels_per_unit is not None:
+        return image_height / c.pixels_per_unit
+    return c.ortho_height if "ortho_height" in c.model_fields_set else None
+
+
+def lens_of(c: doc.Camera, image_height: int) -> framing.Lens:
     """The document's lens fields as the fit reads them: values not given are the fit's."""
     given = c.model_fields_set
     return framing.Lens(
         projection=c.projection,
         fov_y=c.fov_y,
-        ortho_height=c.ortho_height if "ortho_height" in given else None,
+        ortho_height=ortho_height(c, image_height),
         near=c.near if "near" in given else None,
         far=c.far if "far" in given else None,
     )
@@ -50,13 +58,13 @@ def make_camera(
         return _file_camera(c.gltf, mesh, aspect, warnings)
     if c.framed:
         azimuth, elevation = c.direction()
-        return framing.framed_camera(box, azimuth, elevation, lens_of(c), aspect)
+        return framing.framed_camera(box, azimuth, elevation, lens_of(c, height), aspect)
     eye, target, up = np.array(c.eye), np.array(c.target), np.array(c.up)
     view = look_at(eye, target, up)
     if c.projection == "perspective":
         proj = perspective(c.fov_y, aspect, c.near, c.far)
     else:
-        proj = orthographic(c.ortho_height, aspect, c.near, c.far)
+        proj = orthographic(ortho_height(c, height) or c.ortho_height, aspect, c.near, c.far)
     return Camera(view, proj, placed(eye, target, up))
 
 
@@ -105,7 +113,7 @@ def frame_cameras(
     t = document.turntable
     if t is None:
         return None
-    lens = lens_of(document.camera or doc.Camera())
+    lens = lens_of(document.camera or doc.Camera(), img.height)
     return framing.turntable_cameras(
         mesh.bounds() if box is None else box,
         t.frames,

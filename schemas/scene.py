@@ -244,6 +244,12 @@ class Camera(Model):
     # finite matrix
     fov_y: Annotated[float, Field(ge=1e-4, lt=180.0, allow_inf_nan=False)] = 45.0
     ortho_height: Annotated[float, Field(gt=0.0, le=MAX_CAMERA_COORD, allow_inf_nan=False)] = 2.0
+    pixels_per_unit: Annotated[float, Field(gt=0.0, le=1e6, allow_inf_nan=False)] | None = Field(
+        default=None,
+        description="orthographic: pixels a world unit spans (ortho_height is then the image's "
+        "height over it), so that characters of one game share one scale across requests and "
+        "models",
+    )
     near: Annotated[float, Field(gt=0.0, allow_inf_nan=False)] = 0.1
     far: Annotated[float, Field(gt=0.0, le=MAX_CAMERA_COORD * 10, allow_inf_nan=False)] = 100.0
     gltf: Annotated[int, Field(ge=0)] | None = Field(
@@ -296,6 +302,15 @@ class Camera(Model):
                         (direction[0],),
                         f"applies to the automatic camera only; this camera gives {', '.join(placed)}",
                     )
+                )
+        if self.pixels_per_unit is not None:
+            if self.projection != "orthographic":
+                errors.append(
+                    _error(("pixels_per_unit",), "applies to projection orthographic only")
+                )
+            if "ortho_height" in given:
+                errors.append(
+                    _error(("pixels_per_unit",), "give ortho_height or pixels_per_unit, not both")
                 )
         for name in ("eye", "target"):
             v = getattr(self, name)
@@ -639,6 +654,13 @@ class Animation(Model):
     frames: Annotated[int, Field(ge=1, le=MAX_FRAMES)] | None = Field(
         default=None,
         description="N times evenly over the clip, its end left out (so that a loop loops)",
+    )
+    in_place: bool = Field(
+        default=False,
+        description="remove root motion: the root's horizontal translation (x, z) is held at "
+        "its value at the first sampled time, so a walk walks on the spot; its height (a jump) "
+        "is kept. The root is the node nearest the scene's root whose translation the "
+        "animation drives",
     )
 
     @model_validator(mode="after")

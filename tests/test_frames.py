@@ -3,6 +3,7 @@ the sprite sheet's cells are the frames, and the whole request compiles one prog
 
 from __future__ import annotations
 
+import base64
 import io
 import json
 import math
@@ -438,3 +439,55 @@ def test_the_sheet_json_is_the_aseprite_array_layout_with_the_clips_timing(
         assert played == [300, 300, 100, 100]
     body = client.post("/v1/render", json=doc, headers={"Accept": "application/json"}).json()
     assert body["sheet"] == sheet
+
+
+def test_in_place_holds_the_roots_horizontal_position(gl: Any) -> None:
+    from schemas.parse import parse_scene
+    from service.render import render_frames
+
+    def feet(**animation: Any) -> np.ndarray:
+        doc = parse_scene(_sheet_doc(animation={"frames": 4, **animation}))
+        results, _ = render_frames(doc, renderer=gl)
+        return np.array([r.scene.mesh.positions[0] for r in results])  # the arm's foot
+
+    walking, still = feet(), feet(in_place=True)
+    assert np.ptp(walking[:, 0]) > 0.5  # root motion: 0 -> 0.6 -> 1.2 along x
+    np.testing.assert_array_equal(still[:, 0], still[0, 0])  # held
+    np.testing.assert_array_equal(still[:, 2], still[0, 2])
+    np.testing.assert_allclose(still[:, 1], walking[:, 1])  # the bob is kept
+    assert np.ptp(still[:, 1]) > 0.1
+
+
+def test_pixels_per_unit_fixes_the_scale_across_models(client: TestClient) -> None:
+    """An orthographic camera with pixels_per_unit: a world unit spans that many pixels
+    whatever the model's size, so that characters of one game share one scale."""
+    from schemas.parse import SceneInvalid, parse_scene
+
+    for name in ("cube", "sphere"):
+        doc = {
+            "mesh": {"builtin": name, "detail": 3},
+            "image": {"width": 64, "height": 64, "background": [0, 0, 0, 0]},
+            "camera": {"projection": "orthographic", "view": "front", "pixels_per_unit": 20.0},
+            "stages": [
+                {
+                    "preset": "passclr",
+                    "alpha": {"a": "zero", "b": "zero", "c": "zero", "d": "konst"},
+                    "konst": [0, 0, 0, 255],
+                }
+            ],
+            "outputs": {"vertices": False},
+        }
+        body = client.post("/v1/render", json=doc, headers={"Accept": "application/json"}).json()
+        assert body["camera"]["projection"][1][1] == pytest.approx(2 * 20.0 / 64)
+        alpha = decode_image(base64.b64decode(body["images"]["final"]), ("f",))[:, :, 3]
+        rows = np.flatnonzero(alpha.any(axis=1))
+        lo, hi = body["bounds"]["min"], body["bounds"]["max"]
+        # the model's height in pixels: 20 a unit, whatever the model
+        assert abs((rows[-1] - rows[0] + 1) - 20.0 * (hi[1] - lo[1])) <= 1.0, name
+    for bad in (
+        {"pixels_per_unit": 10.0},
+        {"projection": "orthographic", "pixels_per_unit": 10.0, "ortho_height": 3.0},
+    ):
+        with pytest.raises(SceneInvalid) as e:
+            parse_scene({"mesh": {"builtin": "cube"}, "camera": bad})
+        assert e.value.errors[0]["loc"][-1] == "pixels_per_unit"

@@ -220,3 +220,38 @@ def time_range(g: Gltf, index: int) -> tuple[float, float]:
     if not starts:
         raise MeshError("animation has no samplers", (*loc, "samplers"))
     return min(starts), max(ends)
+
+
+def root_node(g: Gltf, pose: Pose) -> int | None:
+    """The animation's root for `in_place`: of the nodes whose translation it drives, the one
+    nearest the scene's root (fewest ancestors; the first in node order on a tie). A walk's
+    root motion lives there (the skin's root joint, or the node above it)."""
+    parent: dict[int, int] = {}
+    for p, n in enumerate(g.items("nodes")):
+        kids = n.get("children", []) if isinstance(n, dict) else []
+        for c in kids if isinstance(kids, list) else []:
+            if isinstance(c, int):
+                parent.setdefault(c, p)
+
+    def depth(i: int) -> int:
+        d = 0
+        while i in parent and d <= 64:
+            i, d = parent[i], d + 1
+        return d
+
+    moved = sorted(i for i, trs in pose.trs.items() if "translation" in trs)
+    return min(moved, key=depth) if moved else None
+
+
+def hold_root(g: Gltf, pose: Pose, start: Pose, warnings: list[str]) -> None:
+    """Removes root motion (animation.in_place): the root's translation keeps its x and z
+    (glTF's horizontal plane, +y up) from `start`, the pose at the first sampled time; its y,
+    a jump or a bob, is kept as animated."""
+    root = root_node(g, pose)
+    if root is None or root not in start.trs or "translation" not in start.trs[root]:
+        warnings.append("animation.in_place: the animation moves no node's translation")
+        return
+    moved = pose.trs[root]["translation"].copy()
+    held = start.trs[root]["translation"]
+    moved[0], moved[2] = held[0], held[2]
+    pose.trs[root] = {**pose.trs[root], "translation": moved}

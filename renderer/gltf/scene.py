@@ -47,6 +47,8 @@ class GltfOptions:
 
     morph_weights: Mapping[int, tuple[float, ...]] = field(default_factory=dict)
     animation: tuple[int, float] | None = None
+    # animation.in_place: the root's horizontal translation held at its value at this time
+    hold_root_at: float | None = None
     material_colors: bool = False
     material_slots: frozenset[str] = frozenset()  # material textures asked for: their uvs
 
@@ -106,6 +108,8 @@ def poses(
         start, end = animation.time_range(g, index)
         times = [start + (end - start) * k / frames for k in range(frames)]
     assert times is not None
+    if options.hold_root_at is not None:
+        options = replace(options, hold_root_at=times[0])
     meshes = []
     for t in times:
         budget.current().check_time("posing the model")
@@ -134,6 +138,9 @@ def place(g: Gltf, limits: MeshLimits | None, opts: GltfOptions) -> Mesh:
     pose = None
     if opts.animation is not None:
         pose = animation.sample(g, opts.animation[0], opts.animation[1], warnings)
+        if opts.hold_root_at is not None:
+            start = animation.sample(g, opts.animation[0], opts.hold_root_at, [])
+            animation.hold_root(g, pose, start, warnings)
     elif g.items("animations"):
         n = len(g.items("animations"))
         warnings.append(f"the model has {n} animation(s), drawn at rest; `animation` samples one")
