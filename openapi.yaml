@@ -362,6 +362,13 @@ components:
           default: null
           description: N times evenly over the clip, its end left out (so that a loop loops)
           title: Frames
+        in_place:
+          default: false
+          description: 'remove root motion: the root''s horizontal translation (x, z) is held at its value
+            at the first sampled time, so a walk walks on the spot; its height (a jump) is kept. The root
+            is the node nearest the scene''s root whose translation the animation drives'
+          title: In Place
+          type: boolean
       title: Animation
       type: object
     Camera:
@@ -414,6 +421,16 @@ components:
           maximum: 10000000.0
           title: Ortho Height
           type: number
+        pixels_per_unit:
+          anyOf:
+          - exclusiveMinimum: 0.0
+            maximum: 1000000.0
+            type: number
+          - type: 'null'
+          default: null
+          description: 'orthographic: pixels a world unit spans (ortho_height is then the image''s height
+            over it), so that characters of one game share one scale across requests and models'
+          title: Pixels Per Unit
         near:
           default: 0.1
           exclusiveMinimum: 0.0
@@ -1000,6 +1017,54 @@ components:
           type: array
       title: Registers
       type: object
+    Sheet:
+      additionalProperties: false
+      description: 'The sprite sheet''s layout (several frames): rows are directions and columns times
+        by
+
+        default.'
+      properties:
+        columns:
+          anyOf:
+          - maximum: 64
+            minimum: 1
+            type: integer
+          - type: 'null'
+          default: null
+          description: 'cells a row; default: the request''s times, else a square grid'
+          title: Columns
+        padding:
+          default: 0
+          description: transparent pixels around and between cells
+          maximum: 64
+          minimum: 0
+          title: Padding
+          type: integer
+        trim:
+          default: false
+          description: crop every cell to the union of all cells' content, so that the pivot holds across
+            cells
+          title: Trim
+          type: boolean
+        pivot:
+          anyOf:
+          - enum:
+            - center
+            - bottom_center
+            type: string
+          - items:
+              maximum: 1.0
+              minimum: 0.0
+              type: number
+            maxItems: 2
+            minItems: 2
+            type: array
+          default: center
+          description: 'each cell''s pivot in sheet.json: center, bottom_center or [x, y] as fractions
+            of the cell from its top left'
+          title: Pivot
+      title: Sheet
+      type: object
     Spot:
       additionalProperties: false
       properties:
@@ -1391,6 +1456,12 @@ components:
           - type: 'null'
           default: null
           description: frames around the model; `camera` may give the lens (fov_y, projection)
+        sheet:
+          anyOf:
+          - $ref: '#/components/schemas/Sheet'
+          - type: 'null'
+          default: null
+          description: the sprite sheet's layout
         framing:
           anyOf:
           - enum:

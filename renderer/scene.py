@@ -160,6 +160,19 @@ class Scene:
     direction: int = 0
     time: float | None = None
     framed: tuple[tuple[float, ...], tuple[float, ...]] | None = None
+    sheet: SheetLayout | None = None  # how a request of several frames lays its sheet out
+
+
+@dataclass(frozen=True)
+class SheetLayout:
+    """A sprite sheet's layout: `columns` a row (None: the default grid), `padding` pixels
+    around and between cells, `trim` every cell to the union of the cells' content, and the
+    `pivot` each cell reports, as fractions of the cell from its top left."""
+
+    columns: int | None = None
+    padding: int = 0
+    trim: bool = False
+    pivot: tuple[float, float] = (0.5, 0.5)
 
 
 def batch_scene(scene: Scene, batch: Batch) -> Scene:

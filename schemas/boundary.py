@@ -23,6 +23,7 @@ from renderer.scene import (
     Light,
     Outline,
     Outputs,
+    SheetLayout,
     Stage,
     StageOp,
     Texgen,
@@ -230,7 +231,18 @@ def to_render_scene(
         Texgen(t.source, (_vec(t.matrix[0]), _vec(t.matrix[1]))) for t in document.texgens
     )
     out = document.outputs
+    sheet = None
+    if document.sheet is not None:
+        pivots = {"center": (0.5, 0.5), "bottom_center": (0.5, 1.0)}
+        p = document.sheet.pivot
+        sheet = SheetLayout(
+            document.sheet.columns,
+            document.sheet.padding,
+            document.sheet.trim,
+            pivots[p] if isinstance(p, str) else (p[0], p[1]),
+        )
     return RenderScene(
+        sheet=sheet,
         mesh=mesh,
         camera=camera,
         # "material" culls per batch; a mesh without materials has glTF's default (one-sided)

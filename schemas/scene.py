@@ -679,6 +679,34 @@ class Animation(Model):
         return self.frames if self.frames is not None else 1
 
 
+class Sheet(Model):
+    """The sprite sheet's layout (several frames): rows are directions and columns times by
+    default."""
+
+    columns: Annotated[int, Field(ge=1, le=MAX_FRAMES)] | None = Field(
+        default=None, description="cells a row; default: the request's times, else a square grid"
+    )
+    padding: Annotated[int, Field(ge=0, le=64)] = Field(
+        default=0, description="transparent pixels around and between cells"
+    )
+    trim: bool = Field(
+        default=False,
+        description="crop every cell to the union of all cells' content, so that the pivot "
+        "holds across cells",
+    )
+    pivot: (
+        Literal["center", "bottom_center"]
+        | Annotated[
+            list[Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)]],
+            Field(min_length=2, max_length=2),
+        ]
+    ) = Field(
+        default="center",
+        description="each cell's pivot in sheet.json: center, bottom_center or [x, y] as "
+        "fractions of the cell from its top left",
+    )
+
+
 class Scene(Model):
     mesh: Mesh
     camera: Camera | None = Field(default=None, description="absent: the view frames the mesh")
@@ -705,6 +733,7 @@ class Scene(Model):
         default=None,
         description="frames around the model; `camera` may give the lens (fov_y, projection)",
     )
+    sheet: Sheet | None = Field(default=None, description="the sprite sheet's layout")
     framing: Literal["shared", "each"] | None = Field(
         default=None,
         description="shared: one camera fit to the union of the model's bounds over every frame "

@@ -114,7 +114,7 @@ def sheet_and_frames(
     """The sprite sheet of the final images as PNG, and frames.json: the grid, and each
     frame's cell, view and projection."""
     scenes = [r.scene for r in results]
-    png, grid = sheet_png(frames, sheet_columns(scenes))
+    png, grid = sheet_png(frames, sheet_columns(scenes), scenes[0].sheet)
     return png, frames_meta(scenes, grid)
 
 
@@ -126,7 +126,7 @@ def image_answer(
     carries every stage's time summed over the frames."""
     t0 = time.perf_counter()
     columns = sheet_columns(scenes)
-    content = animation_png(frames) if animated else sheet_png(frames, columns)[0]
+    content = animation_png(frames) if animated else sheet_png(frames, columns, scenes[0].sheet)[0]
     timings = {k: sum(f.timings_ms.get(k, 0.0) for f in frames) for k in STAGES}
     timings["decode"] = decode_ms
     timings["encode"] = (time.perf_counter() - t0) * 1e3

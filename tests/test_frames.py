@@ -491,3 +491,37 @@ def test_pixels_per_unit_fixes_the_scale_across_models(client: TestClient) -> No
         with pytest.raises(SceneInvalid) as e:
             parse_scene({"mesh": {"builtin": "cube"}, "camera": bad})
         assert e.value.errors[0]["loc"][-1] == "pixels_per_unit"
+
+
+def test_sheet_columns_padding_trim_and_pivot(client: TestClient) -> None:
+    """The sheet laid out as asked, checked on pixels: every cell is its frame's final image
+    cropped to the union of all frames' content, at its padded place, and sheet.json says so."""
+    import jsonschema
+
+    base = _sheet_doc(views=DIRECTIONS[::2], animation={"times": [0.0, 0.4, 0.8]})
+    plain = client.post("/v1/render", json=base, headers={"Accept": "application/zip"})
+    laid = {**base, "sheet": {"columns": 2, "padding": 3, "trim": True, "pivot": "bottom_center"}}
+    r = client.post("/v1/render", json=laid, headers={"Accept": "application/zip"})
+    assert plain.status_code == 200 and r.status_code == 200, r.text
+    z0, z = zipfile.ZipFile(io.BytesIO(plain.content)), zipfile.ZipFile(io.BytesIO(r.content))
+    finals = [decode_image(z0.read(f"frames/{i:03d}/final.png"), ("f",)) for i in range(6)]
+    seen = np.zeros((48, 48), dtype=bool)
+    for img in finals:
+        seen |= img[:, :, 3] > 0
+    ys, xs = np.flatnonzero(seen.any(axis=1)), np.flatnonzero(seen.any(axis=0))
+    x0, y0, w, h = xs[0], ys[0], xs[-1] - xs[0] + 1, ys[-1] - ys[0] + 1
+    assert (w, h) != (48, 48)  # there is something to trim
+    sheet = json.loads(z.read("sheet.json"))
+    jsonschema.validate(sheet, ASEPRITE_ARRAY)
+    image = decode_image(z.read("sprite_sheet.png"), ("sheet",))
+    assert image.shape[:2] == (3 + 3 * (h + 3), 3 + 2 * (w + 3))  # 6 frames in 2 columns
+    for i, f in enumerate(sheet["frames"]):
+        rect = f["frame"]
+        assert (rect["x"], rect["y"]) == (3 + (i % 2) * (w + 3), 3 + (i // 2) * (h + 3))
+        assert f["trimmed"] is True and f["sourceSize"] == {"w": 48, "h": 48}
+        assert f["spriteSourceSize"] == {"x": x0, "y": y0, "w": w, "h": h}
+        assert f["pivot"] == {"x": 0.5, "y": 1.0}
+        cell = image[rect["y"] : rect["y"] + h, rect["x"] : rect["x"] + w]
+        np.testing.assert_array_equal(cell, finals[i][y0 : y0 + h, x0 : x0 + w])
+    # the padding is transparent
+    assert not image[:3].any() and not image[:, :3].any()

@@ -45,7 +45,7 @@ class Interruption:
 
 
 def ignore_in_workers() -> None:
-    """A worker process leaves signals to its run: Ctrl-C reaches the whole process group, and
-    each worker printed its own KeyboardInterrupt traceback."""
-    for sig in SIGNALS:
-        signal.signal(sig, signal.SIG_IGN)
+    """A worker process leaves Ctrl-C to its run: it reaches the whole process group, and each
+    worker printed its own KeyboardInterrupt traceback. SIGTERM keeps its default: the pool
+    stops its workers with it."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)

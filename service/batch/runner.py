@@ -268,7 +268,7 @@ def _render_all(
                 )
                 in_hand += 1
             if not in_hand:
-                return
+                break  # stopped, and the scenes in hand are done
             try:
                 got = finished.get(timeout=0.2)
             except queue.Empty:
@@ -277,6 +277,9 @@ def _render_all(
             if isinstance(got, BaseException):
                 raise got
             yield got
+        # nothing in hand: the workers leave as they would after their last task
+        pool.close()
+        pool.join()
 
 
 def default_jobs(scenes: int, cpus: int | None = None) -> int:

@@ -64,18 +64,24 @@ def sheet_json(
     filename, frame, rotated, trimmed, spriteSourceSize, sourceSize and duration, and `meta`
     with the image, its size, format, scale and one frame tag a direction."""
     w, h, columns = grid["cell_width"], grid["cell_height"], grid["columns"]
+    pad = grid.get("padding", 0)
+    src_w, src_h = grid.get("source_width", w), grid.get("source_height", h)
+    trim_x, trim_y = grid.get("trim_x", 0), grid.get("trim_y", 0)
+    layout = scenes[0].sheet
+    pivot = layout.pivot if layout is not None else (0.5, 0.5)
     durations = durations_ms(scenes)
     frames = []
     for i, (s, ms) in enumerate(zip(scenes, durations, strict=True)):
-        x, y = (i % columns) * w, (i // columns) * h
+        x, y = pad + (i % columns) * (w + pad), pad + (i // columns) * (h + pad)
         frames.append(
             {
                 "filename": f"direction_{s.direction}/frame_{i:03d}",
                 "frame": {"x": x, "y": y, "w": w, "h": h},
                 "rotated": False,
-                "trimmed": False,
-                "spriteSourceSize": {"x": 0, "y": 0, "w": w, "h": h},
-                "sourceSize": {"w": w, "h": h},
+                "trimmed": (w, h) != (src_w, src_h),
+                "spriteSourceSize": {"x": trim_x, "y": trim_y, "w": w, "h": h},
+                "sourceSize": {"w": src_w, "h": src_h},
+                "pivot": {"x": pivot[0], "y": pivot[1]},
                 "duration": ms,
             }
         )
@@ -97,7 +103,7 @@ def sheet_json(
             "version": "1",
             "image": image,
             "format": "RGBA8888",
-            "size": {"w": columns * w, "h": grid["rows"] * h},
+            "size": {"w": pad + columns * (w + pad), "h": pad + grid["rows"] * (h + pad)},
             "scale": "1",
             "frameTags": tags,
         },

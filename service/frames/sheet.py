@@ -9,22 +9,45 @@ import numpy as np
 
 from renderer.gl.draw import Frame
 from renderer.scene import Scene as RenderScene
+from renderer.scene import SheetLayout
 
 
 def sprite_sheet(
-    images: list[np.ndarray], columns: int | None = None
+    images: list[np.ndarray], columns: int | None = None, layout: SheetLayout | None = None
 ) -> tuple[np.ndarray, dict[str, int]]:
     """The frames in a grid, row by row: `columns` a row (a request's times, so that its rows
-    are directions), else as square as it goes; empty cells transparent."""
+    are directions), else as square as it goes; empty cells transparent. `layout` may set the
+    columns, pad the cells and trim each to the union of every cell's content (the grid then
+    names the trimmed rectangle of the source, `trim_x` and `trim_y`)."""
+    layout = layout or SheetLayout()
     n = len(images)
-    columns = columns or math.ceil(math.sqrt(n))
+    columns = layout.columns or columns or math.ceil(math.sqrt(n))
     rows = math.ceil(n / columns)
-    h, w = images[0].shape[:2]
-    sheet = np.zeros((rows * h, columns * w, 4), dtype=np.uint8)
+    src_h, src_w = images[0].shape[:2]
+    x0, y0, w, h = 0, 0, src_w, src_h
+    if layout.trim:
+        seen = np.zeros((src_h, src_w), dtype=bool)
+        for img in images:
+            seen |= img[:, :, 3] > 0
+        ys, xs = np.flatnonzero(seen.any(axis=1)), np.flatnonzero(seen.any(axis=0))
+        if ys.size:  # nothing drawn: nothing to trim to
+            x0, y0 = int(xs[0]), int(ys[0])
+            w, h = int(xs[-1]) - x0 + 1, int(ys[-1]) - y0 + 1
+    pad = layout.padding
+    sheet = np.zeros((pad + rows * (h + pad), pad + columns * (w + pad), 4), dtype=np.uint8)
     for i, img in enumerate(images):
         r, c = divmod(i, columns)
-        sheet[r * h : (r + 1) * h, c * w : (c + 1) * w] = img
+        y, x = pad + r * (h + pad), pad + c * (w + pad)
+        sheet[y : y + h, x : x + w] = img[y0 : y0 + h, x0 : x0 + w]
     grid = {"columns": columns, "rows": rows, "cell_width": w, "cell_height": h, "frames": n}
+    if layout != SheetLayout():
+        grid |= {
+            "padding": pad,
+            "source_width": src_w,
+            "source_height": src_h,
+            "trim_x": x0,
+            "trim_y": y0,
+        }
     return sheet, grid
 
 
@@ -37,11 +60,13 @@ def sheet_columns(scenes: list[RenderScene]) -> int | None:
     return None
 
 
-def sheet_png(frames: list[Frame], columns: int | None = None) -> tuple[bytes, dict[str, int]]:
+def sheet_png(
+    frames: list[Frame], columns: int | None = None, layout: SheetLayout | None = None
+) -> tuple[bytes, dict[str, int]]:
     """The sprite sheet of the frames' final images, as PNG, and its grid."""
     from renderer.images import encode_png
 
-    sheet, grid = sprite_sheet([f.images["final"] for f in frames], columns)
+    sheet, grid = sprite_sheet([f.images["final"] for f in frames], columns, layout)
     return encode_png(sheet), grid
 
 
