@@ -490,7 +490,7 @@ BENCHMARKS = {
 }
 # the benchmarks in modules of their own (service/bench_NAME.py): each has a function of the
 # benchmark's name and a format_report
-ELSEWHERE = ("http", "finish", "encode", "batch")
+ELSEWHERE = ("http", "finish", "encode", "batch", "frames")
 
 
 def _module(which: str) -> Any:

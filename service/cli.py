@@ -58,7 +58,14 @@ def cmd_render(args: argparse.Namespace) -> int:
     for warning in result.scene.warnings:
         print(f"toonlit: warning: {warning}", file=sys.stderr)
     written = write_outputs(result, Path(args.out))
-    for name in written:
+    # the camera the render used and the box it framed, as a JSON answer reports them, so that
+    # a client can place the next render (or a sprite's frame) by the same camera
+    from service.frames import bounds_of
+    from service.http.answers import camera_used
+
+    camera = {"camera": camera_used(result.scene), "bounds": bounds_of(result.scene)}
+    (Path(args.out) / "camera.json").write_text(json.dumps(camera, indent=1))
+    for name in [*written, "camera.json"]:
         print(Path(args.out) / name)
     return 0
 
@@ -140,6 +147,7 @@ BENCH_REPEAT = {
     "finish": 20,
     "encode": 20,
     "batch": 3,
+    "frames": 3,
     "accuracy": 5,
 }
 

@@ -135,7 +135,8 @@ def render_remote(url: str, scene_path: Path, out: Path, timeout: float = 300.0)
             parts = Path(name).parts
             unsafe = Path(name).is_absolute() or ".." in parts
             if unsafe or not (
-                name.endswith(".png") or parts[-1] in ("vertices.json", "frames.json")
+                name.endswith(".png")
+                or parts[-1] in ("vertices.json", "frames.json", "sheet.json", "camera.json")
             ):
                 continue  # the scene and warnings stay in the zip; no path leaves `out`
             target = out / name

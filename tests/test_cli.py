@@ -199,7 +199,7 @@ def test_the_jit_mode_changes_speed_not_output(tmp_path: Path, accuracy: str) ->
     assert outs["nopt"] == outs["optimising"]
 
 
-@pytest.mark.parametrize("which", ["finish", "encode", "batch"])
+@pytest.mark.parametrize("which", ["finish", "encode", "batch", "frames"])
 def test_the_newer_benchmarks_print_numbers(which: str) -> None:
     r = toonlit("bench", which, "--repeat", "1")
     assert r.returncode == 0, r.stderr
@@ -210,3 +210,25 @@ def test_the_newer_benchmarks_print_numbers(which: str) -> None:
         assert "OpenImageIO" in r.stdout and "fast" in r.stdout
     if which == "batch":
         assert "jobs 1" in r.stdout and "jobs 2" in r.stdout
+    if which == "frames":
+        assert "8 directions x 8 times" in r.stdout and "64 single requests" in r.stdout
+
+
+def test_a_single_render_writes_its_camera_and_bounds(tmp_path: Path) -> None:
+    """camera.json beside final.png: the camera the render used, as the JSON answer reports
+    it, and the box it framed."""
+    from schemas.boundary import to_render_scene
+    from schemas.parse import parse_scene
+
+    doc = {"mesh": {"builtin": "torus", "detail": 2}, "image": {"width": 24, "height": 16}}
+    scene = tmp_path / "s.json"
+    scene.write_text(json.dumps(doc))
+    r = toonlit("render", str(scene), "--out", str(tmp_path / "out"))
+    assert r.returncode == 0, r.stderr
+    written = json.loads((tmp_path / "out" / "camera.json").read_text())
+    want = to_render_scene(parse_scene(doc))
+    np.testing.assert_allclose(written["camera"]["view"], want.camera.view, rtol=0, atol=0)
+    np.testing.assert_allclose(written["camera"]["projection"], want.camera.projection, atol=0)
+    lo, hi = want.mesh.bounds()
+    assert written["bounds"] == {"min": lo.tolist(), "max": hi.tolist()}
+    assert str(tmp_path / "out" / "camera.json") in r.stdout

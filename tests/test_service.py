@@ -94,6 +94,7 @@ def test_zip_answer(client: TestClient) -> None:
     assert r.status_code == 200 and r.headers["content-type"] == "application/zip"
     z = zipfile.ZipFile(io.BytesIO(r.content))
     assert sorted(z.namelist()) == [
+        "camera.json",
         "color1.png",
         "final.png",
         "scene.json",

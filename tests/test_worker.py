@@ -105,7 +105,7 @@ def test_only_the_draw_runs_on_the_gl_thread(monkeypatch: pytest.MonkeyPatch) ->
 
         return wrapped
 
-    monkeypatch.setattr(app_module, "to_render_scene", spy("decode", app_module.to_render_scene))
+    monkeypatch.setattr(app_module, "request_scenes", spy("decode", app_module.request_scenes))
     monkeypatch.setattr(app_module, "finish_render", spy("encode", app_module.finish_render))
     with TestClient(create_app(Settings()), base_url="http://localhost") as c:
         r = post(c, SMALL)

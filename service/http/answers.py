@@ -96,8 +96,15 @@ def zip_answer(result: RenderResult, document: doc.Scene) -> bytes:
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
         _result_members(z, result)
+        z.writestr(zipfile.ZipInfo("camera.json", ZIP_DATE), camera_json(result.scene))
         _document_members(z, document, list(result.scene.warnings))
     return buf.getvalue()
+
+
+def camera_json(scene: Any) -> str:
+    """camera.json of a single frame: the camera the render used and the box it framed, as
+    the JSON answer reports them (the zip answer and `toonlit render` write it)."""
+    return json.dumps({"camera": camera_used(scene), "bounds": bounds_of(scene)}, indent=1)
 
 
 def answer_bytes(result: RenderResult, document: doc.Scene, answer: str) -> bytes:

@@ -1,0 +1,190 @@
+"""`toonlit bench frames`: what a sprite sheet of directions x animation times costs in one
+request against one request a frame, through the service's HTTP app in-process (routing,
+validation, decoding, the GL worker, encoding: all but the socket), on a skinned, animated
+figure built here (a tube of two joints, its upper half swinging while its root walks)."""
+
+from __future__ import annotations
+
+import base64
+import json
+import math
+import statistics
+import struct
+import time
+from typing import Any
+
+import numpy as np
+
+# issue 24's goal: the 8 x 8 sheet at 128 px against the 64 single requests
+GOAL_RATIO = 0.3
+
+
+def walker_glb(rings: int = 24, segments: int = 32) -> bytes:
+    """A GLB of a tube 2 units tall (rings x segments vertices), skinned to two joints at
+    y = 0 and y = 1, with one second of animation: the upper joint swings 0 -> 70 -> 0 degrees
+    about z while the root walks 1.2 units along +x."""
+    ys = np.linspace(0.0, 2.0, rings)
+    angles = np.linspace(0.0, 2 * math.pi, segments, endpoint=False)
+    pos = np.array(
+        [[0.2 * math.cos(a), y, 0.2 * math.sin(a)] for y in ys for a in angles], np.float32
+    )
+    nor = pos * np.array([1, 0, 1], np.float32)
+    nor /= np.linalg.norm(nor, axis=1, keepdims=True)
+    idx = []
+    for r in range(rings - 1):
+        for s in range(segments):
+            a, b = r * segments + s, r * segments + (s + 1) % segments
+            c, d = a + segments, b + segments
+            idx += [a, c, b, b, c, d]
+    joints = np.zeros((len(pos), 4), np.uint8)
+    weights = np.zeros((len(pos), 4), np.float32)
+    upper = np.clip((pos[:, 1] - 0.8) / 0.4, 0.0, 1.0)  # blended around the joint
+    joints[:, 1] = 1
+    weights[:, 0], weights[:, 1] = 1.0 - upper, upper
+    ibm = np.stack([np.eye(4), np.eye(4)]).astype(np.float32)
+    ibm[1, 3, 1] = -1.0  # column-major translate(0, -1, 0): [3][1] is column 3, row 1
+
+    def quat(deg: float) -> list[float]:
+        h = math.radians(deg) / 2
+        return [0.0, 0.0, math.sin(h), math.cos(h)]
+
+    times = np.array([0.0, 0.5, 1.0], np.float32)
+    swing = np.array([quat(0), quat(70), quat(0)], np.float32)
+    walk = np.array([[0, 0, 0], [0.6, 0.1, 0], [1.2, 0, 0]], np.float32)
+    blob = bytearray()
+    views: list[dict[str, Any]] = []
+    accessors: list[dict[str, Any]] = []
+
+    def add(arr: np.ndarray, kind: str, ctype: int, **extra: Any) -> int:
+        while len(blob) % 4:
+            blob.append(0)
+        views.append({"buffer": 0, "byteOffset": len(blob), "byteLength": arr.nbytes})
+        blob.extend(arr.tobytes())
+        accessors.append(
+            {"bufferView": len(views) - 1, "componentType": ctype, "count": len(arr), "type": kind}
+            | extra
+        )
+        return len(accessors) - 1
+
+    p = add(pos, "VEC3", 5126, min=pos.min(0).tolist(), max=pos.max(0).tolist())
+    n = add(nor, "VEC3", 5126)
+    i = add(np.array(idx, np.uint32), "SCALAR", 5125)
+    j = add(joints, "VEC4", 5121)
+    w = add(weights, "VEC4", 5126)
+    m = add(ibm.reshape(2, 16), "MAT4", 5126)
+    t = add(times, "SCALAR", 5126, min=[0.0], max=[1.0])
+    sw = add(swing, "VEC4", 5126)
+    wk = add(walk, "VEC3", 5126)
+    doc = {
+        "asset": {"version": "2.0"},
+        "scene": 0,
+        "scenes": [{"nodes": [0, 1]}],
+        "nodes": [
+            {"mesh": 0, "skin": 0},
+            {"children": [2]},
+            {"translation": [0.0, 1.0, 0.0]},
+        ],
+        "meshes": [
+            {
+                "primitives": [
+                    {
+                        "attributes": {"POSITION": p, "NORMAL": n, "JOINTS_0": j, "WEIGHTS_0": w},
+                        "indices": i,
+                    }
+                ]
+            }
+        ],
+        "skins": [{"joints": [1, 2], "inverseBindMatrices": m}],
+        "animations": [
+            {
+                "samplers": [{"input": t, "output": sw}, {"input": t, "output": wk}],
+                "channels": [
+                    {"sampler": 0, "target": {"node": 2, "path": "rotation"}},
+                    {"sampler": 1, "target": {"node": 1, "path": "translation"}},
+                ],
+            }
+        ],
+        "accessors": accessors,
+        "bufferViews": views,
+        "buffers": [{"byteLength": len(blob)}],
+    }
+    text = json.dumps(doc).encode()
+    text += b" " * (-len(text) % 4)
+    binary = bytes(blob) + b"\0" * (-len(blob) % 4)
+    body = struct.pack("<II", len(text), 0x4E4F534A) + text
+    body += struct.pack("<II", len(binary), 0x004E4942) + binary
+    return b"glTF" + struct.pack("<II", 2, 12 + len(body)) + body
+
+
+def frames(repeat: int) -> dict[str, Any]:
+    from fastapi.testclient import TestClient
+
+    from service.bench import machine
+    from service.http.app import create_app
+    from service.settings import Settings
+
+    glb = base64.b64encode(walker_glb()).decode()
+    directions, times, side = 8, 8, 128
+    base = {
+        "mesh": {"glb": glb},
+        "image": {"width": side, "height": side, "background": [0, 0, 0, 0]},
+    }
+    views = [{"azimuth": 360.0 * k / directions, "elevation": 15.0} for k in range(directions)]
+    sheet = {**base, "views": views, "animation": {"frames": times}}
+    singles = [
+        {**base, "views": [v], "animation": {"time": k / times}}
+        for v in views
+        for k in range(times)
+    ]
+    with TestClient(create_app(Settings()), base_url="http://localhost") as client:
+
+        def one() -> None:
+            r = client.post("/v1/render", json=sheet)
+            assert r.status_code == 200, r.text
+
+        def many() -> None:
+            for s in singles:
+                r = client.post("/v1/render", json=s)
+                assert r.status_code == 200, r.text
+
+        one()
+        many()  # warm: the programs, the caches
+        t_one: list[float] = []
+        t_many: list[float] = []
+        for _ in range(repeat):
+            for fn, acc in ((one, t_one), (many, t_many)):  # interleaved
+                t0 = time.perf_counter()
+                fn()
+                acc.append(time.perf_counter() - t0)
+        renderer = client.get("/readyz").json().get("gl_renderer", "?")
+    m_one, m_many = statistics.median(t_one), statistics.median(t_many)
+    return {
+        "benchmark": "frames",
+        "directions": directions,
+        "times": times,
+        "image": f"{side}x{side}",
+        "sheet_median_ms": m_one * 1e3,
+        "singles_median_ms": m_many * 1e3,
+        "ratio": m_one / m_many,
+        "goal_ratio": GOAL_RATIO,
+        "runs": repeat,
+        "gl_renderer": renderer,
+        **machine(),
+    }
+
+
+def format_report(r: dict[str, Any]) -> str:
+    from service.bench import _where
+
+    return "\n".join(
+        [
+            f"toonlit bench frames ({_where(r)})",
+            f"  a skinned, animated figure, {r['directions']} directions x {r['times']} times at "
+            f"{r['image']}, PNG sheet, median of {r['runs']} interleaved runs",
+            f"  one request (the sheet): {r['sheet_median_ms']:.1f} ms; "
+            f"{r['directions'] * r['times']} single requests: {r['singles_median_ms']:.1f} ms "
+            f"-> {r['ratio']:.3f}x (goal <= {r['goal_ratio']}x)",
+            "  a stored model's decode: not measured (the model store, POST /v1/models, is not "
+            "built yet)",
+        ]
+    )
