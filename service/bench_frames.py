@@ -136,7 +136,10 @@ def frames(repeat: int) -> dict[str, Any]:
         for v in views
         for k in range(times)
     ]
-    with TestClient(create_app(Settings()), base_url="http://localhost") as client:
+    # no answer cache: every repeat renders (a cached repeat is a lookup, not a render)
+    with TestClient(
+        create_app(Settings(answer_cache_bytes=0)), base_url="http://localhost"
+    ) as client:
 
         def one() -> None:
             r = client.post("/v1/render", json=sheet)
@@ -156,7 +159,7 @@ def frames(repeat: int) -> dict[str, Any]:
                 t0 = time.perf_counter()
                 fn()
                 acc.append(time.perf_counter() - t0)
-        renderer = client.get("/readyz").json().get("gl_renderer", "?")
+        ready = client.get("/readyz").json()
     m_one, m_many = statistics.median(t_one), statistics.median(t_many)
     return {
         "benchmark": "frames",
@@ -168,7 +171,8 @@ def frames(repeat: int) -> dict[str, Any]:
         "ratio": m_one / m_many,
         "goal_ratio": GOAL_RATIO,
         "runs": repeat,
-        "gl_renderer": renderer,
+        "gl_renderer": ready.get("gl_renderer", "?"),
+        "jit": ready.get("jit", "?"),
         **machine(),
     }
 
