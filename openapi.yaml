@@ -931,10 +931,13 @@ components:
           description: 'hull: back faces pushed out along the normal in clip space, the console technique
             (cheapest; needs smooth normals, its creases are the mesh''s edges); screen: a pass over eye-space
             position, face normal and material id (exact width, inner silhouettes and creases of any mesh,
-            at the cost of two full-screen passes)'
+            at the cost of two full-screen passes); silhouette: a ring `width` pixels thick (rounded)
+            outside the final image''s alpha mask, after any pixel_art downscale, with no ink inside the
+            figure: the clean line sprite art uses'
           enum:
           - hull
           - screen
+          - silhouette
           title: Method
           type: string
         crease_angle:
@@ -975,6 +978,36 @@ components:
           title: Vertex Detail
           type: boolean
       title: Outputs
+      type: object
+    PixelArt:
+      additionalProperties: false
+      description: 'A sprite''s finish: rendered `downscale` times larger and reduced by each block''s
+
+        majority colour (never a blur), alpha made binary, colours limited.'
+      properties:
+        downscale:
+          default: 1
+          description: 'render k times the image''s size, then keep each k x k block''s most frequent
+            colour (ties: the first in the block''s row-major order)'
+          maximum: 8
+          minimum: 1
+          title: Downscale
+          type: integer
+        alpha_threshold:
+          default: 128
+          description: alpha at or above it becomes 255, below it 0 (and clear)
+          maximum: 255
+          minimum: 0
+          title: Alpha Threshold
+          type: integer
+        palette:
+          default: 0
+          description: 'at most this many colours (Pillow''s median cut, dithering off); 0: no limit'
+          maximum: 256
+          minimum: 0
+          title: Palette
+          type: integer
+      title: PixelArt
       type: object
     Registers:
       additionalProperties: false
@@ -1462,6 +1495,12 @@ components:
           - type: 'null'
           default: null
           description: the sprite sheet's layout
+        pixel_art:
+          anyOf:
+          - $ref: '#/components/schemas/PixelArt'
+          - type: 'null'
+          default: null
+          description: 'a sprite''s finish: majority downscale, binary alpha, palette'
         framing:
           anyOf:
           - enum:

@@ -12,6 +12,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from renderer.finish import Finish
 from renderer.mesh import Mesh
 
 Accuracy = Literal["hardware", "reference", "fast"]
@@ -161,6 +162,7 @@ class Scene:
     time: float | None = None
     framed: tuple[tuple[float, ...], tuple[float, ...]] | None = None
     sheet: SheetLayout | None = None  # how a request of several frames lays its sheet out
+    finish: Finish | None = None  # pixel art and the silhouette outline, after the draw
 
 
 @dataclass(frozen=True)

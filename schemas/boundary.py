@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 from renderer import builtins, framing, gltf, load
 from renderer import mesh as meshes
 from renderer.errors import SceneError
+from renderer.finish import Finish
 from renderer.gx import presets
 from renderer.images import decode_image
 from renderer.scene import (
@@ -231,6 +232,8 @@ def to_render_scene(
         Texgen(t.source, (_vec(t.matrix[0]), _vec(t.matrix[1]))) for t in document.texgens
     )
     out = document.outputs
+    # pixel art draws `downscale` times larger and reduces after the draw (renderer.finish)
+    scale = document.pixel_art.downscale if document.pixel_art is not None else 1
     sheet = None
     if document.sheet is not None:
         pivots = {"center": (0.5, 0.5), "bottom_center": (0.5, 1.0)}
@@ -247,8 +250,8 @@ def to_render_scene(
         camera=camera,
         # "material" culls per batch; a mesh without materials has glTF's default (one-sided)
         image=ImageSettings(
-            img.width,
-            img.height,
+            img.width * scale,
+            img.height * scale,
             rgba(img.background),
             "back" if img.cull == "material" else img.cull,
             img.samples,
@@ -268,13 +271,32 @@ def to_render_scene(
         outline=(
             Outline(
                 rgba(document.outline.color),
-                document.outline.width,
+                document.outline.width * scale,  # the same width in the answer's pixels
                 document.outline.method,
                 document.outline.crease_angle,
             )
-            if document.outline is not None
+            if document.outline is not None and document.outline.method != "silhouette"
             else None
         ),
+        finish=finish_of(document),
+    )
+
+
+def finish_of(document: doc.Scene) -> Finish | None:
+    """The finish after the draw: pixel art's reduction, binary alpha and palette, and the
+    silhouette outline (drawn on the reduced image)."""
+    art, line = document.pixel_art, document.outline
+    ring = None
+    if line is not None and line.method == "silhouette":
+        c = line.color
+        ring = ((c[0], c[1], c[2], c[3]), max(1, round(line.width)))
+    if art is None and ring is None:
+        return None
+    return Finish(
+        downscale=art.downscale if art is not None else 1,
+        alpha_threshold=art.alpha_threshold if art is not None else None,
+        palette=art.palette if art is not None else 0,
+        silhouette=ring,
     )
 
 

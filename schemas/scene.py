@@ -609,18 +609,54 @@ class Outline(Model):
     width: Annotated[float, Field(gt=0.0, le=64.0, allow_inf_nan=False)] = Field(
         default=2.0, description="pixels"
     )
-    method: Literal["hull", "screen"] = Field(
+    method: Literal["hull", "screen", "silhouette"] = Field(
         default="hull",
         description="hull: back faces pushed out along the normal in clip space, the console "
         "technique (cheapest; needs smooth normals, its creases are the mesh's edges); screen: "
         "a pass over eye-space position, face normal and material id (exact width, inner "
-        "silhouettes and creases of any mesh, at the cost of two full-screen passes)",
+        "silhouettes and creases of any mesh, at the cost of two full-screen passes); "
+        "silhouette: a ring `width` pixels thick (rounded) outside the final image's alpha "
+        "mask, after any pixel_art downscale, with no ink inside the figure: the clean line "
+        "sprite art uses",
     )
     crease_angle: Annotated[float, Field(gt=0.0, lt=180.0, allow_inf_nan=False)] | None = Field(
         default=None,
         description="degrees: lines also where the surface bends by more than this, and where "
         "one material meets another; absent: the silhouette only",
     )
+
+    @model_validator(mode="after")
+    def _silhouette(self) -> Outline:
+        if self.method == "silhouette" and self.crease_angle is not None:
+            raise PydanticCustomError(
+                "silhouette_creases", "crease_angle: the silhouette method draws no creases"
+            )
+        return self
+
+
+class PixelArt(Model):
+    """A sprite's finish: rendered `downscale` times larger and reduced by each block's
+    majority colour (never a blur), alpha made binary, colours limited."""
+
+    downscale: Annotated[int, Field(ge=1, le=8)] = Field(
+        default=1,
+        description="render k times the image's size, then keep each k x k block's most "
+        "frequent colour (ties: the first in the block's row-major order)",
+    )
+    alpha_threshold: Annotated[int, Field(ge=0, le=255)] = Field(
+        default=128, description="alpha at or above it becomes 255, below it 0 (and clear)"
+    )
+    palette: Annotated[int, Field(ge=0, le=256)] = Field(
+        default=0,
+        description="at most this many colours (Pillow's median cut, dithering off); 0: no limit",
+    )
+
+    @field_validator("palette")
+    @classmethod
+    def _palette(cls, v: int) -> int:
+        if v == 1:
+            raise ValueError("a palette of 1 colour draws nothing: give 0 (no limit) or 2 to 256")
+        return v
 
 
 class Turntable(Model):
@@ -734,6 +770,9 @@ class Scene(Model):
         description="frames around the model; `camera` may give the lens (fov_y, projection)",
     )
     sheet: Sheet | None = Field(default=None, description="the sprite sheet's layout")
+    pixel_art: PixelArt | None = Field(
+        default=None, description="a sprite's finish: majority downscale, binary alpha, palette"
+    )
     framing: Literal["shared", "each"] | None = Field(
         default=None,
         description="shared: one camera fit to the union of the model's bounds over every frame "

@@ -84,8 +84,14 @@ class GLRenderer(ReferencePass):
         timings: dict[str, float] = {}
         with self._per_render() as owned:
             if scene.accuracy == "reference":
-                return self._render_reference(scene, key, capture, timings, owned)
-            return self._render_gpu(scene, key, capture, timings, owned)
+                frame = self._render_reference(scene, key, capture, timings, owned)
+            else:
+                frame = self._render_gpu(scene, key, capture, timings, owned)
+        if scene.finish is not None:  # pixel art, the silhouette outline (renderer.finish)
+            from renderer import finish
+
+            frame.images = finish.apply(frame.images, scene.finish)
+        return frame
 
 
 def probe_frame(renderer: GLRenderer) -> None:

@@ -186,12 +186,16 @@ async def read_request(
 
 
 def check_limits(document: doc.Scene, settings: Settings) -> None:
-    pixels = document.image.width * document.image.height
+    # pixel art draws downscale x downscale pixels for each pixel of the answer
+    k = document.pixel_art.downscale if document.pixel_art is not None else 1
+    pixels = document.image.width * document.image.height * k * k
     if pixels > settings.max_pixels:
         raise Problem(
             413,
             "Image too large",
-            f"image is {document.image.width}x{document.image.height} = {pixels} pixels; the limit is {settings.max_pixels}",
+            f"image is {document.image.width}x{document.image.height}"
+            + (f" drawn {k}x larger (pixel_art.downscale)" if k > 1 else "")
+            + f" = {pixels} pixels; the limit is {settings.max_pixels}",
             [{"loc": ["image"], "msg": f"more than {settings.max_pixels} pixels"}],
             slug="image-too-large",
         )

@@ -1,0 +1,112 @@
+"""Sprite finishes applied to a frame's images after the draw: the pixel-art reduction (render
+k times larger, then keep each k x k block's majority colour: never a blur), binary alpha, a
+limited palette, and the silhouette outline (a ring of ink outside the final alpha mask)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+RGBA = tuple[int, int, int, int]
+U8 = NDArray[np.uint8]
+
+
+@dataclass(frozen=True)
+class Finish:
+    """downscale: the render's size over the answer's (1: none); alpha_threshold: alpha at or
+    above it becomes 255, below it 0 (None: alpha as drawn); palette: at most this many
+    colours (0: no limit); silhouette: the ring's colour and width in final pixels."""
+
+    downscale: int = 1
+    alpha_threshold: int | None = None
+    palette: int = 0
+    silhouette: tuple[RGBA, int] | None = None
+
+
+def downscale_majority(image: U8, k: int) -> U8:
+    """Each k x k block becomes the colour (RGBA, all four channels) that fills most of its
+    pixels; of colours tied for most, the one met first in the block's row-major order. Hard
+    edges stay hard: no colour is made that the render did not draw."""
+    if k == 1:
+        return image
+    h, w = image.shape[0] // k, image.shape[1] // k
+    packed = np.ascontiguousarray(image[: h * k, : w * k]).view(np.uint32)[..., 0]
+    blocks = packed.reshape(h, k, w, k).transpose(0, 2, 1, 3).reshape(h * w, k * k)
+    winner = np.empty(h * w, dtype=np.uint32)
+    chunk = max(1, (16 << 20) // (k**4))  # about 16 MB of comparisons at a time
+    for at in range(0, h * w, chunk):
+        b = blocks[at : at + chunk]
+        # for each pixel of a block, how many of the block's pixels share its colour
+        counts = (b[:, :, None] == b[:, None, :]).sum(axis=2)
+        first_best = counts.argmax(axis=1)  # argmax takes the first of the tied
+        winner[at : at + chunk] = b[np.arange(b.shape[0]), first_best]
+    out: U8 = winner.reshape(h, w).view(np.uint8).reshape(h, w, 4).copy()
+    return out
+
+
+def threshold_alpha(image: U8, at: int) -> U8:
+    """Binary alpha: 255 at or above `at`, else 0, with the colour of a cleared pixel cleared
+    too (so that no hidden colour counts against the palette or leaks on resampling)."""
+    out = image.copy()
+    opaque = out[:, :, 3] >= at
+    out[:, :, 3] = np.where(opaque, 255, 0)
+    out[~opaque] = 0
+    return out
+
+
+def limit_palette(image: U8, colours: int) -> U8:
+    """At most `colours` colours over the opaque pixels, chosen by Pillow's median-cut
+    quantiser with dithering off; transparent pixels stay as they are."""
+    from PIL import Image
+
+    opaque = image[:, :, 3] > 0
+    if not opaque.any():
+        return image
+    rgb = Image.fromarray(np.ascontiguousarray(image[:, :, :3]), "RGB")
+    quantised = rgb.quantize(
+        colors=colours, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE
+    )
+    out = image.copy()
+    reduced = np.asarray(quantised.convert("RGB"))
+    out[opaque, :3] = reduced[opaque]
+    return out
+
+
+def silhouette(image: U8, colour: RGBA, width: int) -> U8:
+    """A ring of `colour` `width` pixels thick outside the alpha mask (the pixels within
+    `width` steps of it, diagonal steps included), and no ink inside the figure."""
+    mask = image[:, :, 3] > 0
+    grown = mask.copy()
+    for _ in range(width):
+        step = grown.copy()
+        step[1:] |= grown[:-1]
+        step[:-1] |= grown[1:]
+        step[:, 1:] |= grown[:, :-1]
+        step[:, :-1] |= grown[:, 1:]
+        step[1:, 1:] |= grown[:-1, :-1]
+        step[1:, :-1] |= grown[:-1, 1:]
+        step[:-1, 1:] |= grown[1:, :-1]
+        step[:-1, :-1] |= grown[1:, 1:]
+        grown = step
+    out = image.copy()
+    out[grown & ~mask] = colour
+    return out
+
+
+def apply(images: dict[str, U8], finish: Finish) -> dict[str, U8]:
+    """The finish on a frame's images: every image is reduced; the final one is also given its
+    silhouette, binary alpha and palette (the others are the pipeline's inputs, kept as
+    drawn)."""
+    out = {name: downscale_majority(img, finish.downscale) for name, img in images.items()}
+    if "final" in out:
+        final = out["final"]
+        if finish.alpha_threshold is not None:
+            final = threshold_alpha(final, finish.alpha_threshold)
+        if finish.silhouette is not None:
+            final = silhouette(final, *finish.silhouette)
+        if finish.palette:
+            final = limit_palette(final, finish.palette)
+        out["final"] = final
+    return out
