@@ -100,6 +100,12 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '404':
+          description: mesh.model names a model not stored (POST /v1/models)
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '429':
           description: Over the rate limit (TOONLIT_RATE_LIMIT), with Retry-After
           content:
@@ -240,6 +246,12 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '404':
+          description: mesh.model names a model not stored (POST /v1/models)
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '429':
           description: Over the rate limit (TOONLIT_RATE_LIMIT), with Retry-After
           content:
@@ -258,6 +270,42 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+  /v1/models:
+    post:
+      summary: Store a .glb, to render it by its id (mesh.model) without sending it again
+      operationId: store_model_v1_models_post
+      requestBody:
+        content:
+          model/gltf-binary:
+            schema:
+              type: string
+              format: binary
+          multipart/form-data:
+            schema:
+              properties:
+                mesh:
+                  type: string
+                  format: binary
+              type: object
+              required:
+              - mesh
+        required: true
+      responses:
+        '201':
+          description: 'stored: its id (sha256 of its bytes) and size'
+          content:
+            application/json:
+              schema: {}
+        '400':
+          description: Malformed multipart, or a Host this service does not answer to
+        '401':
+          description: An API key is needed (TOONLIT_API_KEYS)
+        '413':
+          description: Over the body limit or the model store's size
+        '415':
+          description: Not model/gltf-binary
+        '422':
+          description: Not a GLB this service can load, naming the glTF field
   /healthz:
     get:
       summary: The process is alive (touches no GL)
@@ -766,7 +814,7 @@ components:
       type: object
     Mesh:
       additionalProperties: false
-      description: Exactly one of glb, gltf, arrays, builtin (or file, on the command line only).
+      description: Exactly one of glb, gltf, arrays, builtin, model (or file, on the command line only).
       oneOf:
       - required:
         - glb
@@ -776,6 +824,8 @@ components:
         - arrays
       - required:
         - builtin
+      - required:
+        - model
       properties:
         glb:
           anyOf:
@@ -808,6 +858,15 @@ components:
           - type: 'null'
           default: null
           title: Builtin
+        model:
+          anyOf:
+          - pattern: ^sha256:[0-9a-f]{64}$
+            type: string
+          - type: 'null'
+          default: null
+          description: a .glb stored with POST /v1/models, by the id it answered; a 404 once the store
+            has let it go
+          title: Model
         detail:
           default: 3
           maximum: 8

@@ -65,6 +65,12 @@ def load_mesh(
 ) -> meshes.Mesh:
     if m.builtin is not None:
         return builtins.builtin(m.builtin, m.detail, limits)
+    if m.model is not None:
+        raise SceneError(
+            ("mesh", "model"),
+            "a stored model is rendered by the service that stored it: toonlit render --server "
+            "URL (or send the .glb itself)",
+        )
     if m.arrays is not None:
         a = m.arrays
         return meshes.from_arrays(a.positions, a.normals, a.colors, a.uvs, a.indices, limits)
@@ -340,6 +346,7 @@ def request_scenes(
     base_dir: Path | None = None,
     limits: meshes.MeshLimits | None = None,
     glb: bytes | None = None,
+    mesh: meshes.Mesh | None = None,
     max_texture_size: int = DEFAULT_TEXTURE_SIZE,
 ) -> list[RenderScene]:
     """Every frame of the request: directions (views, a turntable, or the one camera) by
@@ -350,8 +357,7 @@ def request_scenes(
     anim = document.animation
     several_times = anim is not None and (anim.times is not None or anim.frames is not None)
     if not several_times:
-        mesh = None
-        if glb is not None:
+        if mesh is None and glb is not None:
             mesh = gltf.from_glb(glb, limits=limits, source="mesh", options=gltf_options(document))
         base = to_render_scene(
             document, base_dir=base_dir, limits=limits, mesh=mesh, max_texture_size=max_texture_size

@@ -139,12 +139,12 @@ class MeshArrays(Model):
 
 
 class Mesh(Model):
-    """Exactly one of glb, gltf, arrays, builtin (or file, on the command line only)."""
+    """Exactly one of glb, gltf, arrays, builtin, model (or file, on the command line only)."""
 
     # "exactly one of", as the schema says it (the file form is the command line's only)
     model_config = ConfigDict(
         json_schema_extra={
-            "oneOf": [{"required": [k]} for k in ("glb", "gltf", "arrays", "builtin")]
+            "oneOf": [{"required": [k]} for k in ("glb", "gltf", "arrays", "builtin", "model")]
         }
     )
 
@@ -154,6 +154,11 @@ class Mesh(Model):
     )
     arrays: MeshArrays | None = None
     builtin: Literal["sphere", "torus", "knot", "cube"] | None = None
+    model: Annotated[str, Field(pattern=r"^sha256:[0-9a-f]{64}$")] | None = Field(
+        default=None,
+        description="a .glb stored with POST /v1/models, by the id it answered; a 404 once the "
+        "store has let it go",
+    )
     detail: Annotated[int, Field(ge=0, le=MAX_BUILTIN_DETAIL)] = 3
     file: str | None = Field(
         default=None, description="command line only: a .glb/.gltf path next to the scene file"
@@ -180,12 +185,14 @@ class Mesh(Model):
     @model_validator(mode="after")
     def _one_source(self, info: ValidationInfo) -> Mesh:
         given = [
-            k for k in ("glb", "gltf", "arrays", "builtin", "file") if getattr(self, k) is not None
+            k
+            for k in ("glb", "gltf", "arrays", "builtin", "model", "file")
+            if getattr(self, k) is not None
         ]
         if len(given) != 1:
             raise PydanticCustomError(
                 "value_error",
-                "give exactly one of glb, gltf, arrays, builtin; got {given}",
+                "give exactly one of glb, gltf, arrays, builtin, model; got {given}",
                 {"given": ", ".join(given) or "none"},
             )
         if self.morph_weights is not None and (self.builtin is not None or self.arrays is not None):

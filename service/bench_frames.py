@@ -17,6 +17,28 @@ import numpy as np
 
 # issue 24's goal: the 8 x 8 sheet at 128 px against the 64 single requests
 GOAL_RATIO = 0.3
+# and a request that names a stored model (mesh.model) spends at most this in decode
+GOAL_STORED_DECODE_MS = 5.0
+
+
+def _stored_decode_ms(client: Any, repeat: int) -> float:
+    """The decode stage (Server-Timing) of requests naming a stored model: the figure stored
+    once with POST /v1/models, then rendered by its id (the first render decodes and keeps the
+    mesh; the ones measured after it do not)."""
+    r = client.post(
+        "/v1/models", content=walker_glb(), headers={"Content-Type": "model/gltf-binary"}
+    )
+    assert r.status_code == 201, r.text
+    ident = r.json()["id"]
+    times = []
+    for k in range(max(3, repeat) + 1):
+        doc = {"mesh": {"model": ident}, "image": {"width": 128 + k, "height": 128}}
+        answer = client.post("/v1/render", json=doc)
+        assert answer.status_code == 200, answer.text
+        stages = dict(part.split(";dur=") for part in answer.headers["server-timing"].split(", "))
+        if k:  # the first decodes into the store
+            times.append(float(stages["decode"]))
+    return statistics.median(times)
 
 
 def walker_glb(rings: int = 24, segments: int = 32) -> bytes:
@@ -160,8 +182,11 @@ def frames(repeat: int) -> dict[str, Any]:
                 fn()
                 acc.append(time.perf_counter() - t0)
         ready = client.get("/readyz").json()
+        stored_ms = _stored_decode_ms(client, repeat)
     m_one, m_many = statistics.median(t_one), statistics.median(t_many)
     return {
+        "stored_decode_median_ms": stored_ms,
+        "goal_stored_decode_ms": GOAL_STORED_DECODE_MS,
         "benchmark": "frames",
         "directions": directions,
         "times": times,
@@ -188,7 +213,7 @@ def format_report(r: dict[str, Any]) -> str:
             f"  one request (the sheet): {r['sheet_median_ms']:.1f} ms; "
             f"{r['directions'] * r['times']} single requests: {r['singles_median_ms']:.1f} ms "
             f"-> {r['ratio']:.3f}x (goal <= {r['goal_ratio']}x)",
-            "  a stored model's decode: not measured (the model store, POST /v1/models, is not "
-            "built yet)",
+            f"  a request naming a stored model (mesh.model): decode {r['stored_decode_median_ms']:.2f} "
+            f"ms (goal <= {r['goal_stored_decode_ms']:g} ms)",
         ]
     )

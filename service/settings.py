@@ -156,6 +156,13 @@ class Settings(BaseModel):
         "the peer's own address is the client's",
     )
 
+    model_store_bytes: int = Field(
+        256 * 1024 * 1024,
+        ge=0,
+        description="models kept by POST /v1/models and their decoded meshes, bytes; least "
+        "recently used first out; 0: none kept (every mesh.model is a 404)",
+    )
+
     @field_validator("tmpdir")
     @classmethod
     def _tmpdir(cls, v: str) -> str:

@@ -212,6 +212,7 @@ def test_the_newer_benchmarks_print_numbers(which: str) -> None:
         assert "jobs 1" in r.stdout and "jobs 2" in r.stdout
     if which == "frames":
         assert "8 directions x 8 times" in r.stdout and "64 single requests" in r.stdout
+        assert "stored model" in r.stdout and "decode" in r.stdout
 
 
 def test_a_single_render_writes_its_camera_and_bounds(tmp_path: Path) -> None:

@@ -41,7 +41,7 @@ def test_the_service_keeps_its_contract(case: schemathesis.Case) -> None:
 def test_exactly_one_of_is_oneof_in_the_published_schema() -> None:
     components = APP.openapi()["components"]["schemas"]
     assert components["Mesh"]["oneOf"] == [
-        {"required": [k]} for k in ("glb", "gltf", "arrays", "builtin")
+        {"required": [k]} for k in ("glb", "gltf", "arrays", "builtin", "model")
     ]
     assert {"required": ["material"]} in components["Texture"]["oneOf"]
     # {"mesh": {}} matches none of them, and the service says which it needs

@@ -16,11 +16,12 @@ from starlette.middleware.cors import CORSMiddleware
 from renderer import sandbox
 from renderer.cpus import usable_cpus
 from renderer.images import decode_image, encode_png, set_png_mode, set_temp_root
-from service.http import errors, ops, routes
+from service.http import errors, ops, routes, store
 from service.http.cache import AnswerCache
 from service.http.metrics import Metrics, MetricsMiddleware
 from service.http.openapi import install_openapi
 from service.http.security import SecurityMiddleware
+from service.models import ModelStore
 from service.settings import Settings, get_settings, unknown_names
 from service.worker import RenderWorker
 
@@ -87,6 +88,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.settings = settings
     app.state.metrics = metrics
     app.state.answer_cache = answer_cache = AnswerCache(settings.answer_cache_bytes)
+    app.state.model_store = ModelStore(settings.model_store_bytes)
     errors.install(app)
     # outermost last: metrics see every answer, CORS answers allowed origins' preflights,
     # then keys, rate and origin checks, then the routes
@@ -133,6 +135,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         lambda: float(app.state.worker.contexts_created) if hasattr(app.state, "worker") else 0.0,
     )
     app.include_router(routes.router)
+    app.include_router(store.router)
     app.include_router(ops.router)
     install_openapi(app)
     return app

@@ -18,10 +18,10 @@ from starlette.background import BackgroundTask
 
 from renderer import budget, shadergen
 from renderer.gl.draw import Frame
-from renderer.mesh import MeshLimits
+from renderer.mesh import Mesh, MeshLimits
 from renderer.scene import Scene as RenderScene
 from schemas import scene as doc
-from schemas.boundary import request_scenes
+from schemas.boundary import gltf_options, request_scenes
 from schemas.parse import parse_scene
 from service import memory
 from service.http.answers import answer_bytes, choose_answer, frames_answer, server_timing, total
@@ -30,6 +30,7 @@ from service.http.deps import cache_of, metrics_of, settings_dependency, setting
 from service.http.errors import Problem
 from service.http.limits import check_dump, check_limits, parse_request, read_request
 from service.http.security import TENANT
+from service.models import ModelStore
 from service.render import RenderResult, finish_render, image_answer
 from service.settings import Settings
 from service.worker import Job, RenderWorker, WorkerStopped, cancels, fail, give, settle
@@ -70,6 +71,7 @@ PROBLEMS: dict[int | str, dict[str, Any]] = {
         (413, "Body, mesh, image, dump or the request's memory budget over a limit"),
         (415, "Wrong media type"),
         (422, "Invalid scene, naming the field"),
+        (404, "mesh.model names a model not stored (POST /v1/models)"),
         (429, "Over the rate limit (TOONLIT_RATE_LIMIT), with Retry-After"),
         (503, "Busy or timed out, with Retry-After"),
         (507, "No room for the decoder's temporary files (TOONLIT_TMPDIR)"),
@@ -110,7 +112,11 @@ REQUEST_BODY: dict[str, Any] = {
 
 
 def decode_scene(
-    settings: Settings, document: doc.Scene, glb: bytes | None, deadline: float | None = None
+    settings: Settings,
+    document: doc.Scene,
+    glb: bytes | None,
+    deadline: float | None = None,
+    store: ModelStore | None = None,
 ) -> list[RenderScene]:
     """The renderer's scenes, a frame each (schemas.boundary.request_scenes), with the
     uploaded .glb (a multipart part) as the mesh. Loading stops at `deadline` (perf_counter
@@ -126,9 +132,44 @@ def decode_scene(
     # one memory budget and one deadline for every decoder this request reaches
     with budget.scope(budget.Budget(settings.request_memory_bytes, deadline)) as spent:
         charge_frames(document, spent)
+        mesh = None
+        if document.mesh.model is not None:
+            glb, mesh = stored_model(document, limits, store)
         return request_scenes(
-            document, limits=limits, glb=glb, max_texture_size=settings.max_texture_size
+            document, limits=limits, glb=glb, mesh=mesh, max_texture_size=settings.max_texture_size
         )
+
+
+def stored_model(
+    document: doc.Scene, limits: MeshLimits, store: ModelStore | None
+) -> tuple[bytes, Mesh | None]:
+    """The stored .glb that `mesh.model` names, and for a single pose its decoded mesh (kept
+    in the store after the first request). 404 naming the field when it is not stored."""
+    from renderer.gltf import from_glb
+
+    ident = document.mesh.model
+    assert ident is not None
+    data = store.get(ident) if store is not None else None
+    if store is None or data is None:
+        raise Problem(
+            404,
+            "Model not stored",
+            f"no model {ident} is stored (never uploaded, or let go to keep "
+            "TOONLIT_MODEL_STORE_BYTES): POST it to /v1/models again",
+            [{"loc": ["mesh", "model"], "msg": "not stored"}],
+            slug="model-not-stored",
+        )
+    anim = document.animation
+    if anim is not None and (anim.times is not None or anim.frames is not None):
+        return data, None  # several poses: decoded once for the request (gltf.poses)
+    options = gltf_options(document)
+    # None if the store let it go meanwhile: the request decodes its bytes itself
+    mesh = store.mesh(
+        ident,
+        repr(options),
+        lambda glb: from_glb(glb, limits=limits, source="mesh", options=options),
+    )
+    return data, mesh
 
 
 # what a frame holds while a request is answered: its images as RGBA (the final and any other
@@ -297,7 +338,7 @@ async def render(
 
     def decode(document: doc.Scene) -> list[RenderScene]:
         """Mesh decoding: one renderer scene a frame."""
-        scenes = decode_scene(settings, document, glb, deadline)
+        scenes = decode_scene(settings, document, glb, deadline, store)
         check_dump(scenes[0], settings, frames=len(scenes))
         return scenes
 
@@ -322,6 +363,7 @@ async def render(
         return results[0], answer_bytes(results[0], document, answer)
 
     cache = cache_of(request)
+    store = request.app.state.model_store
     wanted = request.headers.get("if-none-match")
     tenant = getattr(request.state, TENANT, None) or ""
 
@@ -443,7 +485,7 @@ async def shader(
     document, glb = await parse_request(request, settings)
 
     def job() -> dict[str, Any]:  # generation touches no GL: the GL thread is not needed
-        scene = decode_scene(settings, document, glb, deadline)[0]
+        scene = decode_scene(settings, document, glb, deadline, request.app.state.model_store)[0]
         key = shadergen.make_key(scene, uber=settings.ubershader)
         src = shadergen.generate(key)
         capture = shadergen.generate(

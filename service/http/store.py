@@ -1,0 +1,141 @@
+"""POST /v1/models: a .glb stored once (service.models) and rendered by its id afterwards."""
+
+from __future__ import annotations
+
+import asyncio
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Depends, Request
+from fastapi.responses import JSONResponse
+from starlette.datastructures import UploadFile
+from starlette.formparsers import MultiPartParser
+
+from renderer import budget
+from renderer.errors import MeshError
+from renderer.mesh import MeshLimits
+from service.http.deps import settings_dependency
+from service.http.errors import Problem
+from service.http.limits import read_body
+from service.models import ModelStore
+from service.settings import Settings
+
+router = APIRouter()
+
+
+def check_glb(data: bytes, settings: Settings) -> None:
+    """The model is a GLB whose container, buffers and extensions load within the limits,
+    with only embedded data (refused as a 422 naming the glTF field); its meshes are decoded
+    by the first render that names it."""
+    from renderer.gltf import open_gltf, parse_glb
+
+    limits = MeshLimits(
+        settings.max_vertices,
+        settings.max_triangles,
+        max_nodes=settings.max_gltf_nodes,
+        max_primitives=settings.max_gltf_primitives,
+        max_accessors=settings.max_gltf_accessors,
+    )
+    with budget.scope(budget.Budget(settings.request_memory_bytes)):
+        doc, binary = parse_glb(data)
+        open_gltf(doc, binary, limits=limits, source="mesh")
+
+
+@router.post(
+    "/v1/models",
+    summary="Store a .glb, to render it by its id (mesh.model) without sending it again",
+    status_code=201,
+    responses={
+        201: {"description": "stored: its id (sha256 of its bytes) and size"},
+        400: {"description": "Malformed multipart, or a Host this service does not answer to"},
+        401: {"description": "An API key is needed (TOONLIT_API_KEYS)"},
+        413: {"description": "Over the body limit or the model store's size"},
+        415: {"description": "Not model/gltf-binary"},
+        422: {"description": "Not a GLB this service can load, naming the glTF field"},
+    },
+    openapi_extra={
+        "requestBody": {
+            "required": True,
+            "content": {
+                "model/gltf-binary": {"schema": {"type": "string", "format": "binary"}},
+                "multipart/form-data": {
+                    "schema": {
+                        "type": "object",
+                        "required": ["mesh"],
+                        "properties": {"mesh": {"type": "string", "format": "binary"}},
+                    }
+                },
+            },
+        }
+    },
+)
+async def store_model(
+    request: Request, settings: Annotated[Settings, Depends(settings_dependency)]
+) -> JSONResponse:
+    store: ModelStore = request.app.state.model_store
+    ctype = request.headers.get("content-type", "")
+    media = ctype.split(";")[0].strip().lower()
+    if media not in ("model/gltf-binary", "multipart/form-data"):
+        raise Problem(
+            415,
+            "Unsupported media type",
+            f"Content-Type {ctype or '(none)'!r}: send model/gltf-binary, or multipart/form-data "
+            "with a mesh part",
+            slug="unsupported-media-type",
+        )
+    body = await read_body(request, settings.body_limit, settings.body_timeout)
+    data = body if media == "model/gltf-binary" else await _mesh_part(request, body, settings)
+    if len(data) > store.budget:
+        raise Problem(
+            413,
+            "Model too large",
+            f"the model has {len(data)} bytes; the model store holds {store.budget} "
+            "(TOONLIT_MODEL_STORE_BYTES)",
+            [{"loc": ["mesh"], "msg": "larger than the model store"}],
+            slug="model-too-large",
+        )
+    pool = request.app.state.cpu_pool
+    try:
+        await asyncio.get_running_loop().run_in_executor(pool, check_glb, data, settings)
+    except MeshError as e:
+        raise Problem(
+            422,
+            "Invalid model",
+            str(e),
+            [{"loc": list(e.loc), "msg": e.msg}],
+            slug="invalid-model",
+        ) from None
+    ident = store.put(data)
+    return JSONResponse(
+        {"id": ident, "bytes": len(data)},
+        status_code=201,
+        headers={"Location": f"/v1/models/{ident}"},
+    )
+
+
+async def _mesh_part(request: Request, body: bytes, settings: Settings) -> bytes:
+    async def stream() -> Any:
+        yield body
+
+    parser = MultiPartParser(request.headers, stream(), max_part_size=settings.body_limit)
+    try:
+        form = await parser.parse()
+    except Exception as e:
+        raise Problem(
+            400,
+            "Malformed multipart",
+            f"the multipart body cannot be parsed ({e})",
+            slug="malformed-multipart",
+        ) from None
+    try:
+        part = form.get("mesh")
+        if not isinstance(part, UploadFile):
+            raise Problem(
+                422,
+                "Invalid request",
+                "multipart needs a 'mesh' part: the .glb (model/gltf-binary)",
+                [{"loc": ["mesh"], "msg": "missing"}],
+                slug="invalid-request",
+            )
+        return await part.read()
+    finally:
+        await form.close()
