@@ -1138,6 +1138,16 @@ components:
             cells
           title: Trim
           type: boolean
+        fps:
+          anyOf:
+          - exclusiveMinimum: 0.0
+            maximum: 1000.0
+            type: number
+          - type: 'null'
+          default: null
+          description: frames a second in sheet.json and the animated PNGs, overriding the clip's own
+            timing (the gaps between the sampled times)
+          title: Fps
         pivot:
           anyOf:
           - enum:

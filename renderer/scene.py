@@ -175,6 +175,7 @@ class SheetLayout:
     padding: int = 0
     trim: bool = False
     pivot: tuple[float, float] = (0.5, 0.5)
+    fps: float | None = None  # a frame's time on screen, overriding the sampled times' gaps
 
 
 def batch_scene(scene: Scene, batch: Batch) -> Scene:

@@ -249,6 +249,7 @@ def to_render_scene(
             document.sheet.padding,
             document.sheet.trim,
             pivots[p] if isinstance(p, str) else (p[0], p[1]),
+            document.sheet.fps,
         )
     return RenderScene(
         sheet=sheet,

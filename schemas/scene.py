@@ -737,6 +737,11 @@ class Sheet(Model):
         description="crop every cell to the union of all cells' content, so that the pivot "
         "holds across cells",
     )
+    fps: Annotated[float, Field(gt=0.0, le=1000.0, allow_inf_nan=False)] | None = Field(
+        default=None,
+        description="frames a second in sheet.json and the animated PNGs, overriding the "
+        "clip's own timing (the gaps between the sampled times)",
+    )
     pivot: (
         Literal["center", "bottom_center"]
         | Annotated[
@@ -875,6 +880,16 @@ class Scene(Model):
                     )
         if errors:
             raise ValidationError.from_exception_data("Scene", errors)
+        if (
+            self.outline is not None
+            and "method" not in self.outline.model_fields_set
+            and self.animation is not None
+            and self.animation.sampled() > 1
+        ):
+            # a sprite sheet's outline is the silhouette ring unless asked otherwise: the hull
+            # inks a blob where one part passes in front of another (README, Outlines)
+            line = self.outline.model_copy(update={"method": "silhouette"})
+            object.__setattr__(self, "outline", line)
         if self.several() and "vertices" not in self.outputs.model_fields_set:
             # a sheet's answer carries the per-vertex dump only when asked: 9.4 MB of an
             # 8-frame 128 px zip was dump, 40 KB the rest (api.md, sprite sheets)

@@ -23,6 +23,7 @@ from schemas.boundary import to_render_scene
 from service.frames import (
     animation_png,
     direction_runs,
+    durations_ms,
     frames_meta,
     sheet_columns,
     sheet_json,
@@ -126,7 +127,13 @@ def image_answer(
     carries every stage's time summed over the frames."""
     t0 = time.perf_counter()
     columns = sheet_columns(scenes)
-    content = animation_png(frames) if animated else sheet_png(frames, columns, scenes[0].sheet)[0]
+    if animated:
+        # the clip's own timing when the request samples times (or sheet.fps), else 10 fps
+        layout = scenes[0].sheet
+        timed = columns is not None or (layout is not None and layout.fps is not None)
+        content = animation_png(frames, durations_ms(scenes) if timed else None)
+    else:
+        content = sheet_png(frames, columns, scenes[0].sheet)[0]
     timings = {k: sum(f.timings_ms.get(k, 0.0) for f in frames) for k in STAGES}
     timings["decode"] = decode_ms
     timings["encode"] = (time.perf_counter() - t0) * 1e3

@@ -525,3 +525,63 @@ def test_sheet_columns_padding_trim_and_pivot(client: TestClient) -> None:
         np.testing.assert_array_equal(cell, finals[i][y0 : y0 + h, x0 : x0 + w])
     # the padding is transparent
     assert not image[:3].any() and not image[:, :3].any()
+
+
+@pytest.mark.parametrize(
+    ("patch", "loc"),
+    [
+        ({"animation": {"times": []}}, "animation"),
+        ({"animation": {"times": [0.0] * 65}}, "animation"),
+        ({"animation": {"times": ["0.5"]}}, "animation"),  # strict: a string is no number
+        ({"animation": {"frames": 0}}, "animation"),
+        ({"animation": {"frames": 65}}, "animation"),
+        ({"animation": {"frames": 2, "in_place": "yes"}}, "animation"),
+        ({"framing": "tight"}, "framing"),
+        ({"sheet": {"columns": 0}}, "sheet"),
+        ({"sheet": {"columns": 65}}, "sheet"),
+        ({"sheet": {"padding": 65}}, "sheet"),
+        ({"sheet": {"pivot": [1.5, 0.0]}}, "sheet"),
+        ({"sheet": {"pivot": "top"}}, "sheet"),
+        ({"sheet": {"fps": 0}}, "sheet"),
+        ({"camera": {"projection": "orthographic", "pixels_per_unit": 0}}, "camera"),
+        ({"mesh": {"model": "sha256:" + "0" * 63}}, "mesh"),
+    ],
+)
+def test_new_fields_at_their_extremes_are_a_4xx_naming_the_field(
+    client: TestClient, patch: dict[str, Any], loc: str
+) -> None:
+    r = client.post("/v1/render", json={**_sheet_doc(), **patch})
+    assert 400 <= r.status_code < 500, r.text
+    assert r.json()["errors"][0]["loc"][0] == loc
+
+
+@pytest.mark.parametrize(
+    "patch",
+    [
+        {"animation": {"times": [-1e6, 1e6]}, "views": DIRECTIONS[:1]},  # clamped, warned
+        {"animation": {"frames": 64}},
+        {"animation": {"frames": 1, "in_place": True}},
+        {"sheet": {"columns": 64, "padding": 64, "trim": True, "pivot": [1.0, 0.0]}},
+        {"sheet": {"fps": 1000}, "animation": {"frames": 2}},
+        {"framing": "shared", "views": DIRECTIONS},
+        {"pixel_art": {"downscale": 8, "palette": 256, "alpha_threshold": 0}},
+    ],
+)
+def test_new_fields_at_their_extremes_render(client: TestClient, patch: dict[str, Any]) -> None:
+    r = client.post("/v1/render", json={**_sheet_doc(), **patch})
+    assert r.status_code == 200, r.text
+
+
+def test_a_sheets_outline_defaults_to_the_silhouette_and_fps_overrides_the_clip(
+    client: TestClient,
+) -> None:
+    from schemas.parse import parse_scene
+
+    doc = _sheet_doc(animation={"frames": 4}, outline={"width": 1.0}, sheet={"fps": 8})
+    assert parse_scene(doc).outline.method == "silhouette"  # type: ignore[union-attr]
+    assert parse_scene({**doc, "animation": {"time": 0.2}}).outline.method == "hull"  # type: ignore[union-attr]
+    kept = {**doc, "outline": {"width": 1.0, "method": "hull"}}
+    assert parse_scene(kept).outline.method == "hull"  # type: ignore[union-attr]
+    r = client.post("/v1/render", json=doc, headers={"Accept": "application/zip"})
+    sheet = json.loads(zipfile.ZipFile(io.BytesIO(r.content)).read("sheet.json"))
+    assert {f["duration"] for f in sheet["frames"]} == {125}

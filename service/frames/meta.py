@@ -38,9 +38,12 @@ DEFAULT_FRAME_MS = 100
 
 
 def durations_ms(scenes: list[RenderScene]) -> list[int]:
-    """Each frame's time on screen in milliseconds: the gap to its direction's next sampled
-    time (the last one's: the gap before it, which for `frames: N` closes the loop), else
-    100 ms (one time, or views alone)."""
+    """Each frame's time on screen in milliseconds: 1000 / sheet.fps when given; else the gap
+    to its direction's next sampled time (the last one's: the gap before it, which for
+    `frames: N` closes the loop), else 100 ms (one time, or views alone)."""
+    layout = scenes[0].sheet if scenes else None
+    if layout is not None and layout.fps is not None:
+        return [max(1, round(1000.0 / layout.fps))] * len(scenes)
     out = []
     for s in scenes:
         row = [r for r in scenes if r.direction == s.direction]
