@@ -22,6 +22,9 @@ APP = create_app(
         allowed_hosts="testserver,localhost",
     )
 )
+# POST /v1/models takes a raw .glb: the generated body is sent as the bytes schemathesis makes
+# for a binary string, as application/octet-stream would be
+schemathesis.serializer.alias("model/gltf-binary", "application/octet-stream")
 # Schemathesis calls the app through Starlette's test client, which runs the app's lifespan
 # (the GL worker, the CPU pool) around each call
 schema = schemathesis.openapi.from_asgi("/openapi.json", APP)

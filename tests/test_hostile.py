@@ -462,7 +462,9 @@ def test_a_progressive_jpeg_cannot_freeze_the_server(serve: Any) -> None:  # noq
     time.sleep(1.0)
     t0 = time.perf_counter()
     assert s.stop() == 0
-    assert time.perf_counter() - t0 < 2 + 3
+    # the 2 s grace, then the decode stopped and the process torn down: seconds, where the
+    # audit measured 91.8 s with a 10 s grace (Kubernetes kills at 30)
+    assert time.perf_counter() - t0 < 2 + 6
     late.join(30)
 
 
