@@ -27,6 +27,29 @@ def machine() -> dict[str, Any]:
     }
 
 
+def one_against_many(
+    post: Any, one: dict[str, Any], many: list[dict[str, Any]], repeat: int
+) -> tuple[float, float]:
+    """Median seconds of posting `one` scene against posting each of `many`, in interleaved
+    rounds after one warm round of each (programs compiled, caches filled)."""
+
+    def run(docs: list[dict[str, Any]]) -> None:
+        for d in docs:
+            r = post("/v1/render", json=d)
+            assert r.status_code == 200, r.text
+
+    run([one])
+    run(many)
+    t_one: list[float] = []
+    t_many: list[float] = []
+    for _ in range(repeat):
+        for docs, acc in (([one], t_one), (many, t_many)):  # interleaved: drift hits both
+            t0 = time.perf_counter()
+            run(docs)
+            acc.append(time.perf_counter() - t0)
+    return statistics.median(t_one), statistics.median(t_many)
+
+
 def _median_time(fn: Any, repeat: int) -> tuple[float, list[float]]:
     fn()  # warm
     times = []

@@ -51,27 +51,12 @@ def _frames(repeat: int, base: dict[str, Any], frames: int = 8) -> dict[str, Any
     singles = [
         {**doc, "camera": {"azimuth": 360.0 * k / frames, "elevation": 20.0}} for k in range(frames)
     ]
-    with TestClient(create_app(Settings()), base_url="http://localhost") as client:
+    from service.bench import one_against_many
 
-        def one() -> None:
-            r = client.post("/v1/render", json=turntable)
-            assert r.status_code == 200, r.text
-
-        def many() -> None:
-            for s in singles:
-                r = client.post("/v1/render", json=s)
-                assert r.status_code == 200, r.text
-
-        one()
-        many()
-        t_one: list[float] = []
-        t_many: list[float] = []
-        for _ in range(repeat):
-            for fn, acc in ((one, t_one), (many, t_many)):
-                t0 = time.perf_counter()
-                fn()
-                acc.append(time.perf_counter() - t0)
-    m_one, m_many = statistics.median(t_one), statistics.median(t_many)
+    # no answer cache: with it, every timed round was a cache hit on both sides
+    settings = Settings(answer_cache_bytes=0)
+    with TestClient(create_app(settings), base_url="http://localhost") as client:
+        m_one, m_many = one_against_many(client.post, turntable, singles, repeat)
     return {
         "frames": frames,
         "one_request_median_ms": m_one * 1e3,

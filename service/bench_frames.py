@@ -10,7 +10,6 @@ import json
 import math
 import statistics
 import struct
-import time
 from typing import Any
 
 import numpy as np
@@ -141,7 +140,7 @@ def walker_glb(rings: int = 24, segments: int = 32) -> bytes:
 def frames(repeat: int) -> dict[str, Any]:
     from fastapi.testclient import TestClient
 
-    from service.bench import machine
+    from service.bench import machine, one_against_many
     from service.http.app import create_app
     from service.settings import Settings
 
@@ -162,28 +161,9 @@ def frames(repeat: int) -> dict[str, Any]:
     with TestClient(
         create_app(Settings(answer_cache_bytes=0)), base_url="http://localhost"
     ) as client:
-
-        def one() -> None:
-            r = client.post("/v1/render", json=sheet)
-            assert r.status_code == 200, r.text
-
-        def many() -> None:
-            for s in singles:
-                r = client.post("/v1/render", json=s)
-                assert r.status_code == 200, r.text
-
-        one()
-        many()  # warm: the programs, the caches
-        t_one: list[float] = []
-        t_many: list[float] = []
-        for _ in range(repeat):
-            for fn, acc in ((one, t_one), (many, t_many)):  # interleaved
-                t0 = time.perf_counter()
-                fn()
-                acc.append(time.perf_counter() - t0)
+        m_one, m_many = one_against_many(client.post, sheet, singles, repeat)
         ready = client.get("/readyz").json()
         stored_ms = _stored_decode_ms(client, repeat)
-    m_one, m_many = statistics.median(t_one), statistics.median(t_many)
     return {
         "stored_decode_median_ms": stored_ms,
         "goal_stored_decode_ms": GOAL_STORED_DECODE_MS,

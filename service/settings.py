@@ -13,6 +13,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from renderer.envflags import EnvError, env_flag, parse_flag
 from renderer.gl.context import JIT_OPTIMISE_ENV
+from renderer.mesh import MeshLimits
 
 PREFIX = "TOONLIT_"
 # TOONLIT_ variables that are not Settings fields: read by the driver set-up (every command),
@@ -216,6 +217,18 @@ class Settings(BaseModel):
         if problems:
             raise EnvError("; ".join(problems))
         return settings
+
+
+def mesh_limits(settings: Settings, deadline: float | None = None) -> MeshLimits:
+    """The loader's limits these settings give (the mesh, and the glTF work before it)."""
+    return MeshLimits(
+        settings.max_vertices,
+        settings.max_triangles,
+        max_nodes=settings.max_gltf_nodes,
+        max_primitives=settings.max_gltf_primitives,
+        max_accessors=settings.max_gltf_accessors,
+        deadline=deadline,
+    )
 
 
 def env_name(field: str) -> str:

@@ -6,12 +6,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from renderer import budget
 from renderer.errors import MeshError, SceneError
-from renderer.gltf.container import Gltf, as_array, as_object, is_index
+from renderer.gltf.container import Gltf, Loc, as_array, as_object, is_index
 from renderer.mesh import F64
 
 PATHS = {"translation": 3, "rotation": 4, "scale": 3}
@@ -77,7 +78,8 @@ def _interpolate(times: F64, values: F64, interpolation: str, t: float, path: st
     return out
 
 
-def sample(g: Gltf, index: int, time: float, warnings: list[str]) -> Pose:
+def _animation(g: Gltf, index: int) -> tuple[dict[str, Any], Loc]:
+    """Animation `index` and its location, or the scene's error naming animation.index."""
     animations = g.items("animations")
     if not is_index(index, len(animations)):
         raise SceneError(
@@ -85,7 +87,11 @@ def sample(g: Gltf, index: int, time: float, warnings: list[str]) -> Pose:
             f"the model has {len(animations)} animation(s); there is no animation {index}",
         )
     loc = g.loc("animations", index)
-    anim = as_object(animations[index], loc)
+    return as_object(animations[index], loc), loc
+
+
+def sample(g: Gltf, index: int, time: float, warnings: list[str]) -> Pose:
+    anim, loc = _animation(g, index)
     samplers = as_array(anim.get("samplers", []), (*loc, "samplers"))
     channels = as_array(anim.get("channels", []), (*loc, "channels"))
     # the range of every input the channels use: the animation's range
@@ -201,14 +207,7 @@ def _morph_targets(g: Gltf, node: int) -> int:
 def time_range(g: Gltf, index: int) -> tuple[float, float]:
     """The first and last key time over the samplers of animation `index` (glTF 2.0 section
     3.11: an animation runs over the union of its inputs)."""
-    animations = g.items("animations")
-    if not is_index(index, len(animations)):
-        raise SceneError(
-            ("animation", "index"),
-            f"the model has {len(animations)} animation(s); there is no animation {index}",
-        )
-    loc = g.loc("animations", index)
-    anim = as_object(animations[index], loc)
+    anim, loc = _animation(g, index)
     samplers = as_array(anim.get("samplers", []), (*loc, "samplers"))
     starts, ends = [], []
     for s_i, smp in enumerate(samplers):

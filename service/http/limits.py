@@ -9,7 +9,7 @@ from collections.abc import AsyncGenerator
 from typing import Any
 
 from fastapi import Request
-from starlette.datastructures import UploadFile
+from starlette.datastructures import FormData, UploadFile
 from starlette.formparsers import MultiPartParser
 
 from renderer.gx.evaluate import dump_values
@@ -107,21 +107,7 @@ async def read_request(
     if media == "application/json":
         return body, None
 
-    async def stream() -> AsyncGenerator[bytes, None]:
-        yield body
-
-    parser = MultiPartParser(request.headers, stream(), max_part_size=settings.body_limit)
-    try:
-        form = await parser.parse()
-    except Exception as e:
-        raise Problem(
-            400,
-            "Malformed multipart",
-            f"the multipart body cannot be parsed ({e}): each part must open with '--' and "
-            "the boundary that the Content-Type names, and the body end with that boundary "
-            "and '--'",
-            slug="malformed-multipart",
-        ) from None
+    form = await parse_form(request, body, settings)
     try:
         scene_part = form.get("scene")
         mesh_part = form.get("mesh")
@@ -183,6 +169,26 @@ async def read_request(
                 ]
             )
     return data, glb
+
+
+async def parse_form(request: Request, body: bytes, settings: Settings) -> FormData:
+    """A multipart body read whole (read_body), as its form; 400 when it is malformed."""
+
+    async def stream() -> AsyncGenerator[bytes, None]:
+        yield body
+
+    parser = MultiPartParser(request.headers, stream(), max_part_size=settings.body_limit)
+    try:
+        return await parser.parse()
+    except Exception as e:
+        raise Problem(
+            400,
+            "Malformed multipart",
+            f"the multipart body cannot be parsed ({e}): each part must open with '--' and "
+            "the boundary that the Content-Type names, and the body end with that boundary "
+            "and '--'",
+            slug="malformed-multipart",
+        ) from None
 
 
 def check_limits(document: doc.Scene, settings: Settings) -> None:

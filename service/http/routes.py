@@ -32,7 +32,7 @@ from service.http.limits import check_dump, check_limits, parse_request, read_re
 from service.http.security import TENANT
 from service.models import ModelStore
 from service.render import RenderResult, finish_render, image_answer
-from service.settings import Settings
+from service.settings import Settings, mesh_limits
 from service.worker import Job, RenderWorker, WorkerStopped, cancels, fail, give, settle
 
 router = APIRouter()
@@ -121,14 +121,7 @@ def decode_scene(
     """The renderer's scenes, a frame each (schemas.boundary.request_scenes), with the
     uploaded .glb (a multipart part) as the mesh. Loading stops at `deadline` (perf_counter
     seconds), freeing its thread for other requests."""
-    limits = MeshLimits(
-        settings.max_vertices,
-        settings.max_triangles,
-        max_nodes=settings.max_gltf_nodes,
-        max_primitives=settings.max_gltf_primitives,
-        max_accessors=settings.max_gltf_accessors,
-        deadline=deadline,
-    )
+    limits = mesh_limits(settings, deadline)
     # one memory budget and one deadline for every decoder this request reaches
     with budget.scope(budget.Budget(settings.request_memory_bytes, deadline)) as spent:
         charge_frames(document, spent)

@@ -3,21 +3,19 @@
 from __future__ import annotations
 
 import asyncio
-from typing import Annotated, Any
+from typing import Annotated
 
 from fastapi import APIRouter, Depends, Request
 from fastapi.responses import JSONResponse
 from starlette.datastructures import UploadFile
-from starlette.formparsers import MultiPartParser
 
 from renderer import budget
 from renderer.errors import MeshError
-from renderer.mesh import MeshLimits
 from service.http.deps import settings_dependency
 from service.http.errors import Problem
-from service.http.limits import read_body
+from service.http.limits import parse_form, read_body
 from service.models import ModelStore
-from service.settings import Settings
+from service.settings import Settings, mesh_limits
 
 router = APIRouter()
 
@@ -28,13 +26,7 @@ def check_glb(data: bytes, settings: Settings) -> None:
     by the first render that names it."""
     from renderer.gltf import open_gltf, parse_glb
 
-    limits = MeshLimits(
-        settings.max_vertices,
-        settings.max_triangles,
-        max_nodes=settings.max_gltf_nodes,
-        max_primitives=settings.max_gltf_primitives,
-        max_accessors=settings.max_gltf_accessors,
-    )
+    limits = mesh_limits(settings)
     with budget.scope(budget.Budget(settings.request_memory_bytes)):
         doc, binary = parse_glb(data)
         open_gltf(doc, binary, limits=limits, source="mesh")
@@ -113,19 +105,7 @@ async def store_model(
 
 
 async def _mesh_part(request: Request, body: bytes, settings: Settings) -> bytes:
-    async def stream() -> Any:
-        yield body
-
-    parser = MultiPartParser(request.headers, stream(), max_part_size=settings.body_limit)
-    try:
-        form = await parser.parse()
-    except Exception as e:
-        raise Problem(
-            400,
-            "Malformed multipart",
-            f"the multipart body cannot be parsed ({e})",
-            slug="malformed-multipart",
-        ) from None
+    form = await parse_form(request, body, settings)
     try:
         part = form.get("mesh")
         if not isinstance(part, UploadFile):
