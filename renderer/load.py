@@ -10,8 +10,8 @@ from collections.abc import Callable
 from pathlib import Path
 
 from renderer.errors import MeshError
-from renderer.gltf import GLB_MAGIC, Gltf, GltfOptions, from_glb, from_gltf
-from renderer.mesh import F64, Mesh, MeshLimits
+from renderer.gltf import GLB_MAGIC, Gltf, GltfOptions
+from renderer.mesh import Mesh, MeshLimits
 
 
 def decode_base64(text: str, loc: tuple[str | int, ...]) -> bytes:
@@ -50,7 +50,9 @@ def folder_resolver(folder: Path) -> Callable[[str], bytes]:
 
 
 def open_file(path: str, *, limits: MeshLimits | None = None) -> Gltf:
-    """The command line's `mesh.file` opened for several poses (renderer.gltf.poses)."""
+    """The command line's `mesh.file` opened (renderer.gltf.open_gltf), its own files read by
+    folder_resolver; only a regular file is read (a FIFO or a device would block the read,
+    or never end)."""
     from renderer.gltf import open_gltf, parse_glb
 
     p = Path(path)
@@ -76,27 +78,6 @@ def load_file(
 ) -> Mesh:
     """The command line's `mesh.file`: a .glb or .gltf on disk, whose own relative files
     (buffers, images) are read from beside it."""
-    from pathlib import Path
+    from renderer.gltf import place
 
-    p = Path(path)
-    try:
-        if not p.is_file():  # a FIFO or a device would block the read (or never end)
-            raise MeshError(f"{path} is not a regular file", ("mesh", "file"))
-        data = p.read_bytes()
-    except OSError as e:
-        raise MeshError(f"cannot read {path}: {e.strerror}", ("mesh", "file")) from None
-    resolver = folder_resolver(p.parent)
-    if data[:4] == GLB_MAGIC:
-        return from_glb(data, resolver=resolver, limits=limits, source="file", options=options)
-    try:
-        doc = json.loads(data.decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as e:
-        raise MeshError(f"{path} is neither GLB nor glTF JSON: {e}", ("mesh", "file")) from None
-    return from_gltf(doc, resolver=resolver, limits=limits, source="file", options=options)
-
-
-def frame(mesh: Mesh, fov_y_deg: float) -> tuple[F64, F64, float]:
-    """Eye and target that fit the mesh's bounding sphere in fov_y (api.md: camera absent)."""
-    from renderer.framing import sphere_fit
-
-    return sphere_fit(mesh.bounds(), fov_y_deg)
+    return place(open_file(path, limits=limits), limits, options or GltfOptions())

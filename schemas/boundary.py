@@ -48,7 +48,9 @@ def gltf_options(document: doc.Scene) -> gltf.GltfOptions:
     return gltf.GltfOptions(
         morph_weights={int(k): tuple(v) for k, v in weights.items()},
         animation=(anim.index, anim.time) if anim is not None else None,
-        hold_root_at=anim.time if anim is not None and anim.in_place else None,
+        # in place holds the root at the first sampled time (gltf.poses sets it); one time
+        # alone is already where it is held
+        hold_root_at=anim.time if anim is not None and anim.in_place and anim.sampling() else None,
         material_colors=any(
             getattr(document.channels, name).material_source == "gltf" for name in CHANNEL_NAMES
         ),
@@ -79,11 +81,7 @@ def load_mesh(
         return gltf.from_glb(data, limits=limits, options=options)
     if m.gltf is not None:
         return gltf.from_gltf(m.gltf, limits=limits, options=options)
-    assert m.file is not None
-    path = Path(m.file)
-    if base_dir is not None and not path.is_absolute():
-        path = base_dir / path
-    return load.load_file(str(path), limits=limits, options=options)
+    return load.load_file(_model_file(m, base_dir), limits=limits, options=options)
 
 
 def _vec(v: F64 | list[float]) -> tuple[float, float, float]:
@@ -356,8 +354,7 @@ def request_scenes(
     (renderer.gltf.scene.poses); with shared framing every frame's camera fits the union of
     the poses' bounds. `glb` is an uploaded model (a multipart part)."""
     anim = document.animation
-    several_times = anim is not None and (anim.times is not None or anim.frames is not None)
-    if not several_times:
+    if anim is None or not anim.sampling():
         if mesh is None and glb is not None:
             mesh = gltf.from_glb(glb, limits=limits, source="mesh", options=gltf_options(document))
         base = to_render_scene(
@@ -365,7 +362,6 @@ def request_scenes(
         )
         box = base.mesh.bounds() if document.framing == "shared" else None
         return frame_scenes(base, document, box, anim.time if anim is not None else None)
-    assert anim is not None
     g = open_model(document.mesh, base_dir=base_dir, limits=limits, glb=glb)
     posed, times = gltf.poses(
         g, limits, gltf_options(document), times=anim.times, frames=anim.frames
@@ -397,8 +393,13 @@ def open_model(
         return gltf.open_gltf(doc_, binary, limits=limits, source="glb")
     if m.gltf is not None:
         return gltf.open_gltf(m.gltf, limits=limits)
-    assert m.file is not None  # the schema allows animation on glTF meshes only
+    return load.open_file(_model_file(m, base_dir), limits=limits)
+
+
+def _model_file(m: doc.Mesh, base_dir: Path | None) -> str:
+    """The command line's `mesh.file`, relative to the scene file's folder."""
+    assert m.file is not None  # the one mesh source left
     path = Path(m.file)
     if base_dir is not None and not path.is_absolute():
         path = base_dir / path
-    return load.open_file(str(path), limits=limits)
+    return str(path)

@@ -715,6 +715,10 @@ class Animation(Model):
             )
         return self
 
+    def sampling(self) -> bool:
+        """Whether several times are asked for (times or frames): frames over time."""
+        return self.times is not None or self.frames is not None
+
     def sampled(self) -> int:
         """How many times the animation is sampled (1 for `time`)."""
         if self.times is not None:
@@ -805,9 +809,7 @@ class Scene(Model):
 
     def several(self) -> bool:
         """Whether the answer holds several frames (a sheet): views, a turntable or times."""
-        times = self.animation is not None and (
-            self.animation.times is not None or self.animation.frames is not None
-        )
+        times = self.animation is not None and self.animation.sampling()
         return self.views is not None or self.turntable is not None or times
 
     def shared_framing(self) -> bool:

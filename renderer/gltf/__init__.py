@@ -1,7 +1,7 @@
 """glTF 2.0 loading: container and accessors, nodes, the scene's primitives."""
 
 from renderer.gltf.container import GLB_MAGIC, SUPPORTED_EXTENSIONS, Gltf, Resolver, parse_glb
-from renderer.gltf.scene import GltfOptions, from_glb, from_gltf, open_gltf, poses
+from renderer.gltf.scene import GltfOptions, from_glb, from_gltf, open_gltf, place, poses
 
 __all__ = [
     "GLB_MAGIC",
@@ -13,5 +13,6 @@ __all__ = [
     "from_gltf",
     "open_gltf",
     "parse_glb",
+    "place",
     "poses",
 ]

@@ -37,6 +37,14 @@ def frames_meta(scenes: list[RenderScene], grid: dict[str, int]) -> dict[str, An
 DEFAULT_FRAME_MS = 100
 
 
+def _rows(scenes: list[RenderScene]) -> dict[int, list[int]]:
+    """Each direction's frame indices, in frame order (a sheet's rows), by direction."""
+    rows: dict[int, list[int]] = {}
+    for i, s in enumerate(scenes):
+        rows.setdefault(s.direction, []).append(i)
+    return dict(sorted(rows.items()))
+
+
 def durations_ms(scenes: list[RenderScene]) -> list[int]:
     """Each frame's time on screen in milliseconds: 1000 / sheet.fps when given; else the gap
     to its direction's next sampled time (the last one's: the gap before it, which for
@@ -44,16 +52,16 @@ def durations_ms(scenes: list[RenderScene]) -> list[int]:
     layout = scenes[0].sheet if scenes else None
     if layout is not None and layout.fps is not None:
         return [max(1, round(1000.0 / layout.fps))] * len(scenes)
-    out = []
-    for s in scenes:
-        row = [r for r in scenes if r.direction == s.direction]
-        j = next(n for n, r in enumerate(row) if r is s)
-        times = [r.time for r in row]
-        gap: float | None = None
-        if all(t is not None for t in times) and len(times) > 1:
-            ts = [float(t) for t in times if t is not None]
+    out = [DEFAULT_FRAME_MS] * len(scenes)
+    for members in _rows(scenes).values():
+        times = [scenes[i].time for i in members]
+        if len(times) < 2 or any(t is None for t in times):
+            continue
+        ts = [float(t) for t in times if t is not None]
+        for j, i in enumerate(members):
             gap = ts[j + 1] - ts[j] if j + 1 < len(ts) else ts[j] - ts[j - 1]
-        out.append(max(1, round(gap * 1000)) if gap is not None and gap > 0 else DEFAULT_FRAME_MS)
+            if gap > 0:
+                out[i] = max(1, round(gap * 1000))
     return out
 
 
@@ -88,17 +96,12 @@ def sheet_json(
                 "duration": ms,
             }
         )
-    tags = []
-    for d in sorted({s.direction for s in scenes}):
-        members = [i for i, s in enumerate(scenes) if s.direction == d]
-        tags.append(
-            {
-                "name": f"direction_{d}",
-                "from": members[0],
-                "to": members[-1],
-                "direction": "forward",
-            }
+    tags = [
+        {"name": f"direction_{d}", "from": first, "to": last, "direction": "forward"}
+        for d, (first, last, _) in zip(
+            _rows(scenes), direction_runs(scenes, durations), strict=True
         )
+    ]
     return {
         "frames": frames,
         "meta": {
@@ -113,11 +116,13 @@ def sheet_json(
     }
 
 
-def direction_runs(scenes: list[RenderScene]) -> list[tuple[int, int, list[int]]]:
-    """Each direction's frames: first and last index and their durations (ms)."""
-    durations = durations_ms(scenes)
-    runs = []
-    for d in sorted({s.direction for s in scenes}):
-        members = [i for i, s in enumerate(scenes) if s.direction == d]
-        runs.append((members[0], members[-1], [durations[i] for i in members]))
-    return runs
+def direction_runs(
+    scenes: list[RenderScene], durations: list[int] | None = None
+) -> list[tuple[int, int, list[int]]]:
+    """Each direction's frames: first and last index and their durations (ms; computed when
+    not given)."""
+    durations = durations_ms(scenes) if durations is None else durations
+    return [
+        (members[0], members[-1], [durations[i] for i in members])
+        for members in _rows(scenes).values()
+    ]

@@ -153,7 +153,7 @@ def stored_model(
             slug="model-not-stored",
         )
     anim = document.animation
-    if anim is not None and (anim.times is not None or anim.frames is not None):
+    if anim is not None and anim.sampling():
         return data, None  # several poses: decoded once for the request (gltf.poses)
     options = gltf_options(document)
     # None if the store let it go meanwhile: the request decodes its bytes itself
