@@ -237,7 +237,7 @@ def to_render_scene(
     )
     out = document.outputs
     # pixel art draws `downscale` times larger and reduces after the draw (renderer.finish)
-    scale = document.pixel_art.downscale if document.pixel_art is not None else 1
+    scale = document.downscale()
     sheet = None
     if document.sheet is not None:
         pivots = {"center": (0.5, 0.5), "bottom_center": (0.5, 1.0)}

@@ -812,6 +812,10 @@ class Scene(Model):
         times = self.animation is not None and self.animation.sampling()
         return self.views is not None or self.turntable is not None or times
 
+    def downscale(self) -> int:
+        """How many times larger than the image it is drawn (pixel_art.downscale, else 1)."""
+        return self.pixel_art.downscale if self.pixel_art is not None else 1
+
     def shared_framing(self) -> bool:
         if self.framing is not None:
             return self.framing == "shared"

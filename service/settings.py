@@ -219,6 +219,11 @@ class Settings(BaseModel):
         return settings
 
 
+def comma_list(text: str) -> list[str]:
+    """A comma-separated setting's entries, trimmed, empty ones left out."""
+    return [part.strip() for part in text.split(",") if part.strip()]
+
+
 def mesh_limits(settings: Settings, deadline: float | None = None) -> MeshLimits:
     """The loader's limits these settings give (the mesh, and the glTF work before it)."""
     return MeshLimits(

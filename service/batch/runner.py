@@ -133,29 +133,22 @@ def run(
         return _run(source, out, jobs=jobs, shard=shard, root=root, stream=stream)
 
 
-def writer_lock(out: Path, shard: tuple[int, int], stream: TextIO) -> Any:
+@contextlib.contextmanager
+def writer_lock(out: Path, shard: tuple[int, int], stream: TextIO) -> Iterator[None]:
     """One writer for each shard of an output folder: a second batch into the same folder
     and shard (a replacement pod starting while the old one stops) waits for the first to
     finish, then resumes from its records. Both used to abort, each on the other's
     `.partial` folder. Shards of one run write disjoint scenes, so they do not wait."""
     import fcntl
 
-    lock = (out / f".toonlit-batch-{shard[0]}-of-{shard[1]}.lock").open("a")
-
-    @contextlib.contextmanager
-    def held() -> Iterator[None]:
+    with (out / f".toonlit-batch-{shard[0]}-of-{shard[1]}.lock").open("a") as lock:
         try:
-            try:
-                fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                stream.write(f"waiting for the batch already writing to {out}\n")
-                stream.flush()
-                fcntl.flock(lock, fcntl.LOCK_EX)
-            yield
-        finally:
-            lock.close()  # releases the lock
-
-    return held()
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            stream.write(f"waiting for the batch already writing to {out}\n")
+            stream.flush()
+            fcntl.flock(lock, fcntl.LOCK_EX)
+        yield  # closing the file releases the lock
 
 
 def _run(

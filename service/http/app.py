@@ -22,7 +22,7 @@ from service.http.metrics import Metrics, MetricsMiddleware
 from service.http.openapi import install_openapi
 from service.http.security import SecurityMiddleware
 from service.models import ModelStore
-from service.settings import Settings, get_settings, unknown_names
+from service.settings import Settings, comma_list, get_settings, unknown_names
 from service.worker import RenderWorker
 
 log = logging.getLogger("toonlit.app")
@@ -93,7 +93,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     # outermost last: metrics see every answer, CORS answers allowed origins' preflights,
     # then keys, rate and origin checks, then the routes
     app.add_middleware(SecurityMiddleware, settings=settings)
-    origins = [o.strip() for o in settings.cors_origins.split(",") if o.strip()]
+    origins = comma_list(settings.cors_origins)
     if origins:
         app.add_middleware(
             CORSMiddleware,

@@ -193,7 +193,7 @@ async def parse_form(request: Request, body: bytes, settings: Settings) -> FormD
 
 def check_limits(document: doc.Scene, settings: Settings) -> None:
     # pixel art draws downscale x downscale pixels for each pixel of the answer
-    k = document.pixel_art.downscale if document.pixel_art is not None else 1
+    k = document.downscale()
     pixels = document.image.width * document.image.height * k * k
     if pixels > settings.max_pixels:
         raise Problem(

@@ -181,8 +181,7 @@ def charge_frames(document: doc.Scene, spent: budget.Budget) -> None:
         field = ("views",)
     elif document.turntable is not None:
         field = ("turntable", "frames")
-    k = document.pixel_art.downscale if document.pixel_art is not None else 1
-    pixels = document.image.width * document.image.height * k * k
+    pixels = document.image.width * document.image.height * document.downscale() ** 2
     per_pixel = FRAME_BYTES_A_PIXEL + 4 * max(len(document.outputs.images) - 1, 0)
     spent.charge(
         frames * pixels * per_pixel,

@@ -18,7 +18,7 @@ from limits.storage import MemoryStorage
 from limits.strategies import MovingWindowRateLimiter
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from service.settings import Settings
+from service.settings import Settings, comma_list
 
 log = logging.getLogger("toonlit.security")
 # open without a key: probes, and the page's own files (its API calls still need a key)
@@ -42,7 +42,7 @@ TENANT = "toonlit_tenant"
 
 
 def allowed_hosts(setting: str) -> list[str]:
-    return [h.strip().lower() for h in setting.split(",") if h.strip()]
+    return [h.lower() for h in comma_list(setting)]
 
 
 def host_name(host: str) -> str:
@@ -74,7 +74,7 @@ HEADERS = [
 
 
 def load_keys(settings: Settings) -> list[bytes]:
-    keys = [k.strip() for k in settings.api_keys.split(",") if k.strip()]
+    keys = comma_list(settings.api_keys)
     if settings.api_key_file:
         lines = Path(settings.api_key_file).read_text().splitlines()
         keys += [k.strip() for k in lines if k.strip() and not k.lstrip().startswith("#")]
@@ -98,9 +98,7 @@ class SecurityMiddleware:
         self.app = app
         self.keys = load_keys(settings)
         self.metrics_need_key = settings.metrics_require_key
-        self.origins = {
-            o.strip().rstrip("/") for o in settings.cors_origins.split(",") if o.strip()
-        }
+        self.origins = {o.rstrip("/") for o in comma_list(settings.cors_origins)}
         self.limit: RateLimitItem | None = (
             parse(settings.rate_limit) if settings.rate_limit else None
         )
