@@ -59,7 +59,6 @@ class DracoHeader:
     """What a Draco stream says of itself before any decoding (Draco bitstream spec 2.2,
     DracoHeader and the connectivity header that follows it)."""
 
-    version: tuple[int, int]
     point_cloud: bool
     faces: int | None  # None where the header is not read this far (metadata, older versions)
     points: int | None  # the sequential method's point count
@@ -90,23 +89,22 @@ def draco_header(data: bytes, loc: Loc) -> DracoHeader:
         raise MeshError(f"{DRACO} stream is shorter than its header", loc)
     major, minor, encoder_type, method = data[5], data[6], data[7], data[8]
     flags = int.from_bytes(data[9:11], "little")
-    version = (major, minor)
     if encoder_type == 0:
-        return DracoHeader(version, True, None, None, None)
+        return DracoHeader(True, None, None, None)
     if encoder_type != 1:
         raise MeshError(f"{DRACO} stream has unknown encoder type {encoder_type}", loc)
-    if flags & 0x8000 or version < (2, 2):
+    if flags & 0x8000 or (major, minor) < (2, 2):
         # metadata comes first, or fixed-width counts: the sandbox's limits bound the decode
-        return DracoHeader(version, False, None, None, None)
+        return DracoHeader(False, None, None, None)
     try:
         if method == 0:  # sequential: num_faces, num_points
             faces, at = _varint(data, 11)
             points, _ = _varint(data, at)
-            return DracoHeader(version, False, faces, points, None)
+            return DracoHeader(False, faces, points, None)
         if method == 1:  # edgebreaker: traversal type, num_encoded_vertices, num_faces
             vertices, at = _varint(data, 12)
             faces, _ = _varint(data, at)
-            return DracoHeader(version, False, faces, None, vertices)
+            return DracoHeader(False, faces, None, vertices)
     except ValueError:
         raise MeshError(f"{DRACO} stream's header is truncated", loc) from None
     raise MeshError(f"{DRACO} stream has unknown encoder method {method}", loc)
