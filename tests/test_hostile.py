@@ -326,15 +326,11 @@ def _state(pid: int) -> str:
 
 
 def _post_json(url: str, scene: dict[str, Any], timeout: float = 120) -> tuple[int, bytes]:
-    req = urllib.request.Request(
-        url + "/v1/render",
-        data=json.dumps(scene).encode(),
-        headers={"Content-Type": "application/json"},
-        method="POST",
-    )
+    """conftest.post_scene's answer as (status, body), a refusal included."""
+    from tests.conftest import post_scene
+
     try:
-        with urllib.request.urlopen(req, timeout=timeout) as r:
-            return int(r.status), r.read()
+        return 200, post_scene(url, scene, timeout)[0]
     except urllib.error.HTTPError as e:
         return int(e.code), e.read()
 
