@@ -32,9 +32,10 @@ from renderer.scene import (
 )
 from renderer.scene import Scene as RenderScene
 from schemas import scene as doc
+from schemas.base import CHANNEL_NAMES, MAX_COEFFICIENT
 from schemas.cameras import frame_cameras, make_camera
 from schemas.materials import make_batches, material_mesh, material_uvs
-from schemas.scene import CHANNEL_NAMES, MAX_COEFFICIENT, stage_ops, stage_uses_texture
+from schemas.scene import stage_ops, stage_uses_texture
 
 F64 = NDArray[np.float64]
 WHITE_TEXEL = np.full((1, 1, 4), 255, dtype=np.uint8)

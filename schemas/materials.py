@@ -19,7 +19,8 @@ from renderer.scene import (
     Texture,
 )
 from schemas import scene as doc
-from schemas.scene import CHANNEL_NAMES, stage_uses_texture
+from schemas.base import CHANNEL_NAMES
+from schemas.scene import stage_uses_texture
 
 F64 = NDArray[np.float64]
 

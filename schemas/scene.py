@@ -2,16 +2,16 @@
 
 Defaults and bounds follow the spec (semantics.md section 9 for the bounds). Unknown fields are
 refused everywhere, so a typo never passes silently. Cross-field rules are model validators that
-raise with the location of the offending field.
+raise with the location of the offending field. The shared bounds, value types and base model
+are in schemas/base.py; frames over time and sprite finishes (animation, turntable, sheet,
+pixel art, outline) in schemas/frames.py.
 """
 
 from __future__ import annotations
 
-import math
 from typing import Annotated, Any, Literal
 
 from pydantic import (
-    BaseModel,
     ConfigDict,
     Field,
     ValidationInfo,
@@ -20,70 +20,35 @@ from pydantic import (
 )
 from pydantic_core import InitErrorDetails, PydanticCustomError, ValidationError
 
-MAX_LIGHTS = 8
-MAX_TEXGENS = 8
-MAX_TEXTURES = 8
-MAX_STAGES = 8
-MAX_IMAGE_SIZE = 4096
-MAX_TEXTURE_SIZE = 1024
-MAX_MESH_COORD = 1e6
-MAX_LIGHT_POSITION = 1e7
-MAX_COEFFICIENT = 1e6
-MAX_BUILTIN_DETAIL = 8
-MAX_CAMERA_COORD = 1e7
-MAX_MORPH_TARGETS = 1024
-MAX_MORPH_WEIGHT = 1e3
-MAX_ANIMATION_TIME = 1e6
-MAX_FRAMES = 64
-
-Byte = Annotated[int, Field(ge=0, le=255)]
-Finite = Annotated[float, Field(allow_inf_nan=False)]
-RGBA8 = Annotated[list[Byte], Field(min_length=4, max_length=4)]
-Vec3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
-Vec2 = Annotated[list[Finite], Field(min_length=2, max_length=2)]
-Coefficients = Annotated[
-    list[Annotated[float, Field(allow_inf_nan=False, ge=-MAX_COEFFICIENT, le=MAX_COEFFICIENT)]],
-    Field(min_length=3, max_length=3),
-]
-
-LightIndex = Annotated[int, Field(ge=0, le=MAX_LIGHTS - 1)]
-ChannelName = Literal["color0", "alpha0", "color1", "alpha1"]
-CHANNEL_NAMES: tuple[ChannelName, ...] = ("color0", "alpha0", "color1", "alpha1")
-ImageName = Literal["final", "color0", "alpha0", "color1", "alpha1", "texcoord0", "texel0"]
-StageInput = Literal[
-    "prev",
-    "texture",
-    "raster",
-    "konst",
-    "one",
-    "half",
-    "zero",
-    # Colour-op only: the alpha of an input broadcast to RGB (the TEV's *_ALPHA colour inputs),
-    # e.g. to add a specular ALPHA0 channel onto the colour (seed [0077]).
-    "prev_alpha",
-    "texture_alpha",
-    "raster_alpha",
-    "konst_alpha",
-]
-ALPHA_ONLY_INVALID = ("prev_alpha", "texture_alpha", "raster_alpha", "konst_alpha")
-
-
-class Model(BaseModel):
-    # strict: "1" is not a number and 1.5 is not a colour; floats still accept integers.
-    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
-
-
-def _error(loc: tuple[str | int, ...], msg: str, value: Any = None) -> InitErrorDetails:
-    return {
-        "type": PydanticCustomError("value_error", "{msg}", {"msg": msg}),
-        "loc": loc,
-        "input": value,
-    }
-
-
-def _norm(v: list[float]) -> float:
-    return math.sqrt(sum(x * x for x in v))
-
+from schemas.base import (
+    ALPHA_ONLY_INVALID,
+    CHANNEL_NAMES,
+    MAX_BUILTIN_DETAIL,
+    MAX_CAMERA_COORD,
+    MAX_COEFFICIENT,
+    MAX_FRAMES,
+    MAX_IMAGE_SIZE,
+    MAX_LIGHT_POSITION,
+    MAX_LIGHTS,
+    MAX_MESH_COORD,
+    MAX_MORPH_TARGETS,
+    MAX_MORPH_WEIGHT,
+    MAX_STAGES,
+    MAX_TEXGENS,
+    MAX_TEXTURE_SIZE,
+    MAX_TEXTURES,
+    RGBA8,
+    Coefficients,
+    ImageName,
+    LightIndex,
+    Model,
+    StageInput,
+    Vec2,
+    Vec3,
+    _error,
+    _norm,
+)
+from schemas.frames import Animation, Outline, PixelArt, Sheet, Turntable
 
 # ----------------------------------------------------------------------------------------- mesh
 
@@ -606,157 +571,6 @@ class Outputs(Model):
 
 
 # ------------------------------------------------------------------------------------------ scene
-
-
-class Outline(Model):
-    """An ink line around the silhouette, and with `crease_angle` along creases and material
-    boundaries, of a constant width in pixels at any distance."""
-
-    color: RGBA8 = Field(default_factory=lambda: [0, 0, 0, 255])
-    width: Annotated[float, Field(gt=0.0, le=64.0, allow_inf_nan=False)] = Field(
-        default=2.0, description="pixels"
-    )
-    method: Literal["hull", "screen", "silhouette"] = Field(
-        default="hull",
-        description="hull: back faces pushed out along the normal in clip space, the console "
-        "technique (cheapest; needs smooth normals, its creases are the mesh's edges); screen: "
-        "a pass over eye-space position, face normal and material id (exact width, inner "
-        "silhouettes and creases of any mesh, at the cost of two full-screen passes); "
-        "silhouette: a ring `width` pixels thick (rounded) outside the final image's alpha "
-        "mask, after any pixel_art downscale, with no ink inside the figure: the clean line "
-        "sprite art uses",
-    )
-    crease_angle: Annotated[float, Field(gt=0.0, lt=180.0, allow_inf_nan=False)] | None = Field(
-        default=None,
-        description="degrees: lines also where the surface bends by more than this, and where "
-        "one material meets another; absent: the silhouette only",
-    )
-
-    @model_validator(mode="after")
-    def _silhouette(self) -> Outline:
-        if self.method == "silhouette" and self.crease_angle is not None:
-            raise PydanticCustomError(
-                "silhouette_creases", "crease_angle: the silhouette method draws no creases"
-            )
-        return self
-
-
-class PixelArt(Model):
-    """A sprite's finish: rendered `downscale` times larger and reduced by each block's
-    majority colour (never a blur), alpha made binary, colours limited."""
-
-    downscale: Annotated[int, Field(ge=1, le=8)] = Field(
-        default=1,
-        description="render k times the image's size, then keep each k x k block's most "
-        "frequent colour (ties: the first in the block's row-major order)",
-    )
-    alpha_threshold: Annotated[int, Field(ge=0, le=255)] = Field(
-        default=128, description="alpha at or above it becomes 255, below it 0 (and clear)"
-    )
-    palette: Annotated[int, Field(ge=0, le=256)] = Field(
-        default=0,
-        description="at most this many colours (Pillow's median cut, dithering off); 0: no limit",
-    )
-
-    @field_validator("palette")
-    @classmethod
-    def _palette(cls, v: int) -> int:
-        if v == 1:
-            raise ValueError("a palette of 1 colour draws nothing: give 0 (no limit) or 2 to 256")
-        return v
-
-
-class Turntable(Model):
-    """Frames around the vertical axis through the model's centre, at a constant distance (the
-    bounding sphere's fit), from `azimuth` on in equal steps."""
-
-    frames: Annotated[int, Field(ge=1, le=MAX_FRAMES)] = 8
-    elevation: Annotated[float, Field(ge=-89.0, le=89.0, allow_inf_nan=False)] = 20.0
-    azimuth: Annotated[float, Field(ge=-360.0, le=360.0, allow_inf_nan=False)] = Field(
-        default=0.0, description="degrees of the first frame, about +y from +z towards +x"
-    )
-
-
-AnimationTime = Annotated[
-    float, Field(ge=-MAX_ANIMATION_TIME, le=MAX_ANIMATION_TIME, allow_inf_nan=False)
-]
-
-
-class Animation(Model):
-    index: Annotated[int, Field(ge=0)] = 0
-    time: AnimationTime = Field(
-        default=0.0, description="seconds; clamped to the animation's range (a warning)"
-    )
-    times: Annotated[list[AnimationTime], Field(min_length=1, max_length=MAX_FRAMES)] | None = (
-        Field(
-            default=None,
-            description="several times (seconds), one frame each: crossed with views or a "
-            "turntable, one request renders directions x times",
-        )
-    )
-    frames: Annotated[int, Field(ge=1, le=MAX_FRAMES)] | None = Field(
-        default=None,
-        description="N times evenly over the clip, its end left out (so that a loop loops)",
-    )
-    in_place: bool = Field(
-        default=False,
-        description="remove root motion: the root's horizontal translation (x, z) is held at "
-        "its value at the first sampled time, so a walk walks on the spot; its height (a jump) "
-        "is kept. The root is the node nearest the scene's root whose translation the "
-        "animation drives",
-    )
-
-    @model_validator(mode="after")
-    def _one_way(self) -> Animation:
-        given = [f for f in ("time", "times", "frames") if f in self.model_fields_set]
-        if len(given) > 1:
-            raise PydanticCustomError(
-                "animation_times", f"give one of time, times and frames, not {' and '.join(given)}"
-            )
-        return self
-
-    def sampling(self) -> bool:
-        """Whether several times are asked for (times or frames): frames over time."""
-        return self.times is not None or self.frames is not None
-
-    def sampled(self) -> int:
-        """How many times the animation is sampled (1 for `time`)."""
-        if self.times is not None:
-            return len(self.times)
-        return self.frames if self.frames is not None else 1
-
-
-class Sheet(Model):
-    """The sprite sheet's layout (several frames): rows are directions and columns times by
-    default."""
-
-    columns: Annotated[int, Field(ge=1, le=MAX_FRAMES)] | None = Field(
-        default=None, description="cells a row; default: the request's times, else a square grid"
-    )
-    padding: Annotated[int, Field(ge=0, le=64)] = Field(
-        default=0, description="transparent pixels around and between cells"
-    )
-    trim: bool = Field(
-        default=False,
-        description="crop every cell to the union of all cells' content, so that the pivot "
-        "holds across cells",
-    )
-    fps: Annotated[float, Field(gt=0.0, le=1000.0, allow_inf_nan=False)] | None = Field(
-        default=None,
-        description="frames a second in sheet.json and the animated PNGs, overriding the "
-        "clip's own timing (the gaps between the sampled times)",
-    )
-    pivot: (
-        Literal["center", "bottom_center"]
-        | Annotated[
-            list[Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)]],
-            Field(min_length=2, max_length=2),
-        ]
-    ) = Field(
-        default="center",
-        description="each cell's pivot in sheet.json: center, bottom_center or [x, y] as "
-        "fractions of the cell from its top left",
-    )
 
 
 class Scene(Model):
