@@ -1,6 +1,6 @@
 """Framing: the cameras of a request, fitted to the box they frame (api.md, "camera absent",
 views and turntables). Plain inputs only (bounds, directions, a lens): the scene document's
-fields are turned into these by schemas/cameras.py, once.
+fields are turned into these by schemas/cameras.py, once; renderer/assemble.py calls the fits.
 
 Every fit takes the box (lo, hi) it frames rather than a mesh, so that one box can frame many
 frames: `framing: "shared"` fits every frame of a request to the union of their boxes, and the

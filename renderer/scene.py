@@ -1,4 +1,5 @@
-"""The renderer's frozen scene: what `schemas.boundary` builds from a validated document.
+"""The renderer's frozen scene: what `renderer.assemble` builds from the inputs that
+`schemas.boundary` makes of a document.
 
 Registers are already filled from the presets (semantics.md section 5) and every vector is in
 eye space, so the GX reference and the shaders read the same state.

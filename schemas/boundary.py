@@ -1,24 +1,25 @@
-"""The one boundary: a validated scene document becomes the renderer's frozen scene.
+"""The one boundary: a validated scene document becomes the renderer's plain inputs
+(renderer.assemble.Inputs), once; renderer/assemble.py then loads the mesh, fits every frame's
+camera and builds the frozen scenes, so the request goes down once.
 
-Loads the mesh, fills the light registers from the presets (semantics.md section 5), moves
-lights into eye space, resolves defaults (camera framing, channel masks, the default stage) and
-checks the bounds that need resolved values (coefficients from presets, mesh extent).
+Here the light registers are filled from the presets (semantics.md section 5), defaults are
+resolved (the camera asked for, channel masks, the default stage) and the bounds that need
+resolved values are checked (coefficients from presets).
 """
 
 from __future__ import annotations
 
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
 
-from renderer import builtins, framing, gltf, load
+from renderer import assemble, gltf, load
 from renderer import mesh as meshes
+from renderer.assemble import DEFAULT_TEXTURE_SIZE, Inputs, LightInput, Source, TextureInput
 from renderer.errors import SceneError
 from renderer.finish import Finish
 from renderer.gx import presets
-from renderer.images import decode_image
 from renderer.scene import (
     ImageSettings,
     Light,
@@ -28,18 +29,18 @@ from renderer.scene import (
     Stage,
     StageOp,
     Texgen,
-    Texture,
 )
 from renderer.scene import Scene as RenderScene
 from schemas import scene as doc
 from schemas.base import CHANNEL_NAMES, MAX_COEFFICIENT
-from schemas.cameras import frame_cameras, make_camera
-from schemas.materials import make_batches, material_mesh, material_uvs
+from schemas.cameras import camera_input, direction_inputs
+from schemas.materials import channels_of, uv_slots
 from schemas.scene import stage_ops, stage_uses_texture
 
-F64 = NDArray[np.float64]
-WHITE_TEXEL = np.full((1, 1, 4), 255, dtype=np.uint8)
-DEFAULT_TEXTURE_SIZE = 4096  # TOONLIT_MAX_TEXTURE_SIZE: the Milk Truck and Damaged Helmet use 2048
+__all__ = ["DEFAULT_TEXTURE_SIZE", "inputs_of", "request_scenes", "to_render_scene"]
+
+Vec3 = tuple[float, float, float]
+RGBA = tuple[int, int, int, int]
 
 
 def gltf_options(document: doc.Scene) -> gltf.GltfOptions:
@@ -59,15 +60,22 @@ def gltf_options(document: doc.Scene) -> gltf.GltfOptions:
     )
 
 
-def load_mesh(
+def mesh_source(
     m: doc.Mesh,
+    options: gltf.GltfOptions,
     *,
     base_dir: Path | None = None,
-    limits: meshes.MeshLimits | None = None,
-    options: gltf.GltfOptions | None = None,
-) -> meshes.Mesh:
+    glb: bytes | None = None,
+    mesh: meshes.Mesh | None = None,
+) -> Source:
+    """Where the mesh comes from: the field's, or an uploaded .glb (a multipart part or a
+    stored model's bytes), or a mesh decoded already."""
+    if mesh is not None:
+        return Source(mesh=mesh, options=options)
+    if glb is not None:
+        return Source(glb=glb, glb_field="mesh", options=options)
     if m.builtin is not None:
-        return builtins.builtin(m.builtin, m.detail, limits)
+        return Source(builtin=m.builtin, detail=m.detail, options=options)
     if m.model is not None:
         raise SceneError(
             ("mesh", "model"),
@@ -76,34 +84,32 @@ def load_mesh(
         )
     if m.arrays is not None:
         a = m.arrays
-        return meshes.from_arrays(a.positions, a.normals, a.colors, a.uvs, a.indices, limits)
+        return Source(arrays=(a.positions, a.normals, a.colors, a.uvs, a.indices), options=options)
     if m.glb is not None:
-        data = load.decode_base64(m.glb, ("mesh", "glb"))
-        return gltf.from_glb(data, limits=limits, options=options)
+        return Source(glb=load.decode_base64(m.glb, ("mesh", "glb")), options=options)
     if m.gltf is not None:
-        return gltf.from_gltf(m.gltf, limits=limits, options=options)
-    return load.load_file(_model_file(m, base_dir), limits=limits, options=options)
+        return Source(gltf=m.gltf, options=options)
+    return Source(file=_model_file(m, base_dir), options=options)
 
 
-def _vec(v: F64 | list[float]) -> tuple[float, float, float]:
+def load_mesh(
+    m: doc.Mesh,
+    *,
+    base_dir: Path | None = None,
+    limits: meshes.MeshLimits | None = None,
+    options: gltf.GltfOptions | None = None,
+) -> meshes.Mesh:
+    source = mesh_source(m, options or gltf.GltfOptions(), base_dir=base_dir)
+    return assemble.load_mesh(source, limits)
+
+
+def _vec(v: list[float]) -> Vec3:
     return (float(v[0]), float(v[1]), float(v[2]))
 
 
-def make_light(i: int, light: doc.Light, view: F64) -> Light:
-    pos = None if light.position is None else np.array(light.position, dtype=np.float64)
-    direction = None if light.direction is None else np.array(light.direction, dtype=np.float64)
-    if light.space == "world":
-        # Lights are given in world space and moved by V: position as a point, direction as a
-        # vector (semantics.md section 2).
-        if pos is not None:
-            pos = view[:3, :3] @ pos + view[:3, 3]
-        if direction is not None:
-            direction = view[:3, :3] @ direction
-    P, D = presets.position_and_direction(
-        light.kind,
-        None if pos is None else _vec(pos),
-        None if direction is None else _vec(direction),
-    )
+def light_input(i: int, light: doc.Light) -> LightInput:
+    """The light with its coefficients from the presets (or given), checked against the bound
+    on |a_i| and |k_i| (semantics.md section 9)."""
     if light.kind == "spot":
         a = presets.spot_coefficients(light.spot.fn, light.spot.cutoff)
         k = presets.distance_coefficients(
@@ -138,7 +144,20 @@ def make_light(i: int, light: doc.Light, view: F64) -> Light:
                 f"{MAX_COEFFICIENT:g} on |{name}_i|",
             )
     color = (light.color[0], light.color[1], light.color[2], light.color[3])
-    return Light(light.kind, color, P, D, a, k)
+    return LightInput(
+        light.kind,
+        color,
+        None if light.position is None else _vec(light.position),
+        None if light.direction is None else _vec(light.direction),
+        light.space == "world",
+        a,
+        k,
+    )
+
+
+def make_light(i: int, light: doc.Light, view: NDArray[np.float64]) -> Light:
+    """The light's registers in the eye space of `view`."""
+    return assemble.eye_light(light_input(i, light), view)
 
 
 def _stage(stage: doc.Stage) -> Stage:
@@ -165,77 +184,54 @@ def default_stages(document: doc.Scene) -> list[doc.Stage]:
     return [doc.Stage(preset="passclr", raster="pair0")]
 
 
-def make_texture(
-    t: int, tex: doc.Texture, mesh: meshes.Mesh, max_size: int = DEFAULT_TEXTURE_SIZE
-) -> Texture:
-    if tex.material is not None:
-        # each batch brings its own image for this slot (make_batches); white where none
-        return Texture(WHITE_TEXEL, tex.filter, tex.wrap, tex.texel_rule)
-    if tex.rows is not None:
-        texels = np.array(tex.rows, dtype=np.uint8)
-    elif tex.png is not None:
-        texels = decode_image(
-            load.decode_base64(tex.png, ("textures", t, "png")), ("textures", t, "png")
-        )
-    else:
-        assert tex.mesh_image is not None
-        if tex.mesh_image >= len(mesh.images) or not mesh.images[tex.mesh_image]:
-            raise SceneError(
-                ("textures", t, "mesh_image"),
-                f"the mesh has no embedded image {tex.mesh_image} (it has {len(mesh.images)})",
-            )
-        texels = decode_image(mesh.images[tex.mesh_image], ("textures", t, "mesh_image"), max_size)
-    return Texture(np.ascontiguousarray(texels), tex.filter, tex.wrap, tex.texel_rule)
+def texture_input(t: int, tex: doc.Texture) -> TextureInput:
+    png = None if tex.png is None else load.decode_base64(tex.png, ("textures", t, "png"))
+    return TextureInput(
+        tex.filter,
+        tex.wrap,
+        tex.texel_rule,
+        rows=None if tex.rows is None else np.array(tex.rows, dtype=np.uint8),
+        png=png,
+        mesh_image=tex.mesh_image,
+        material=tex.material,
+    )
 
 
-def to_render_scene(
-    document: doc.Scene,
-    *,
-    base_dir: Path | None = None,
-    limits: meshes.MeshLimits | None = None,
-    mesh: meshes.Mesh | None = None,
-    max_texture_size: int = DEFAULT_TEXTURE_SIZE,
-) -> RenderScene:
-    """The frozen renderer scene. `mesh` may be passed when the caller loaded it already (a
-    multipart upload, with `gltf_options(document)`); `base_dir` resolves the command line's
-    `mesh.file`."""
-    if mesh is None:
-        mesh = load_mesh(
-            document.mesh, base_dir=base_dir, limits=limits, options=gltf_options(document)
-        )
-    warnings = list(mesh.warnings)
-    img = document.image
-    camera = make_camera(document.camera, mesh, img.width, img.height, warnings)
-    if mesh.cameras and (document.camera is None or document.camera.gltf is None):
-        warnings.append(
-            f'the model has {len(mesh.cameras)} camera(s), not used; camera: {{"gltf": N}} uses one'
-        )
-    if (
-        document.outline is not None
-        and document.accuracy == "reference"
-        and document.lighting_rate == "pixel"
-    ):
-        warnings.append("outline is not drawn at the reference pixel rate (a CPU-shaded frame)")
-    if img.samples > 1 and document.accuracy == "reference" and document.lighting_rate == "pixel":
-        warnings.append(
+def _notes(document: doc.Scene) -> tuple[str, ...]:
+    """The warnings the document alone gives."""
+    notes = []
+    shades_nearest = document.accuracy == "reference" and document.lighting_rate == "pixel"
+    if document.outline is not None and shades_nearest:
+        notes.append("outline is not drawn at the reference pixel rate (a CPU-shaded frame)")
+    if document.image.samples > 1 and shades_nearest:
+        notes.append(
             "image.samples is not applied at the reference pixel rate (the CPU shades one "
             "point a pixel)"
         )
-    lights = tuple(make_light(i, light, camera.view) for i, light in enumerate(document.lights))
-    textures = tuple(
-        make_texture(t, tex, mesh, max_texture_size) for t, tex in enumerate(document.textures)
-    )
-    mesh, channels = material_mesh(document, mesh)
-    mesh = material_uvs(document, mesh, default_stages(document))
-    batches = make_batches(document, mesh, textures, max_texture_size, warnings)
+    return tuple(notes)
+
+
+def _rgba(v: list[int]) -> RGBA:
+    return (v[0], v[1], v[2], v[3])
+
+
+def inputs_of(
+    document: doc.Scene,
+    *,
+    base_dir: Path | None = None,
+    glb: bytes | None = None,
+    mesh: meshes.Mesh | None = None,
+    max_texture_size: int = DEFAULT_TEXTURE_SIZE,
+) -> Inputs:
+    """The document as the renderer's plain inputs. `glb` is an uploaded model (a multipart
+    part), `mesh` one decoded already (with `gltf_options(document)`); `base_dir` resolves the
+    command line's `mesh.file`."""
+    img = document.image
+    stages = default_stages(document)
+    channels, gltf_pairs = channels_of(document)
+    slots = uv_slots(document, stages)
+    views, turntable = direction_inputs(document)
     r = document.registers
-
-    def rgba(v: list[int]) -> tuple[int, int, int, int]:
-        return (v[0], v[1], v[2], v[3])
-
-    texgens = tuple(
-        Texgen(t.source, (_vec(t.matrix[0]), _vec(t.matrix[1]))) for t in document.texgens
-    )
     out = document.outputs
     # pixel art draws `downscale` times larger and reduces after the draw (renderer.finish)
     scale = document.downscale()
@@ -250,33 +246,45 @@ def to_render_scene(
             pivots[p] if isinstance(p, str) else (p[0], p[1]),
             document.sheet.fps,
         )
-    return RenderScene(
-        sheet=sheet,
-        mesh=mesh,
-        camera=camera,
+    anim = document.animation
+    times = assemble.Times()
+    if anim is not None:
+        times = assemble.Times(
+            anim.time, tuple(anim.times) if anim.times is not None else None, anim.frames
+        )
+    return Inputs(
+        source=mesh_source(
+            document.mesh, gltf_options(document), base_dir=base_dir, glb=glb, mesh=mesh
+        ),
         # "material" culls per batch; a mesh without materials has glTF's default (one-sided)
         image=ImageSettings(
             img.width * scale,
             img.height * scale,
-            rgba(img.background),
+            _rgba(img.background),
             "back" if img.cull == "material" else img.cull,
             img.samples,
         ),
-        lights=lights,
+        cull=img.cull,
+        camera=camera_input(document.camera, img.height),
+        views=views,
+        turntable=turntable,
+        lights=tuple(light_input(i, light) for i, light in enumerate(document.lights)),
         channels=(channels[0], channels[1], channels[2], channels[3]),
-        material=(rgba(r.material0), rgba(r.material1)),
-        ambient=(rgba(r.ambient0), rgba(r.ambient1)),
-        texgens=texgens,
-        textures=textures,
-        stages=tuple(_stage(s) for s in default_stages(document)),
+        gltf_pairs=gltf_pairs,
+        uv_slots=slots,
+        material=(_rgba(r.material0), _rgba(r.material1)),
+        ambient=(_rgba(r.ambient0), _rgba(r.ambient1)),
+        texgens=tuple(
+            Texgen(t.source, (_vec(t.matrix[0]), _vec(t.matrix[1]))) for t in document.texgens
+        ),
+        textures=tuple(texture_input(t, tex) for t, tex in enumerate(document.textures)),
+        stages=tuple(_stage(s) for s in stages),
         accuracy=document.accuracy,
         lighting_rate=document.lighting_rate,
         outputs=Outputs(tuple(out.images), out.vertices, out.vertex_detail),
-        warnings=tuple(warnings),
-        batches=batches,
         outline=(
             Outline(
-                rgba(document.outline.color),
+                _rgba(document.outline.color),
                 document.outline.width * scale,  # the same width in the answer's pixels
                 document.outline.method,
                 document.outline.crease_angle,
@@ -285,7 +293,25 @@ def to_render_scene(
             else None
         ),
         finish=finish_of(document),
+        sheet=sheet,
+        notes=_notes(document),
+        times=times,
+        shared=document.shared_framing(),
+        max_texture_size=max_texture_size,
     )
+
+
+def to_render_scene(
+    document: doc.Scene,
+    *,
+    base_dir: Path | None = None,
+    limits: meshes.MeshLimits | None = None,
+    mesh: meshes.Mesh | None = None,
+    max_texture_size: int = DEFAULT_TEXTURE_SIZE,
+) -> RenderScene:
+    """The frozen renderer scene of the document's one pose at its own camera."""
+    inputs = inputs_of(document, base_dir=base_dir, mesh=mesh, max_texture_size=max_texture_size)
+    return assemble.scene(inputs, assemble.load_mesh(inputs.source, limits))
 
 
 def finish_of(document: doc.Scene) -> Finish | None:
@@ -306,40 +332,6 @@ def finish_of(document: doc.Scene) -> Finish | None:
     )
 
 
-def frame_scenes(
-    base: RenderScene,
-    document: doc.Scene,
-    box: framing.Box | None = None,
-    time: float | None = None,
-) -> list[RenderScene]:
-    """One renderer scene a direction: the base scene (mesh, textures, batches decoded once)
-    with each direction's camera, fitted to `box` (default: the mesh's bounds), and its lights
-    moved into that camera's eye space. One frame for a request without views or turntable
-    (with `box`, its automatic camera fitted to the box)."""
-    cameras = frame_cameras(document, base.mesh, box)
-    if cameras is None:
-        if box is None:
-            return [replace(base, time=time, framed=_box(base.mesh.bounds()))]
-        img = document.image
-        cameras = [make_camera(document.camera, base.mesh, img.width, img.height, [], box)]
-    framed = _box(box if box is not None else base.mesh.bounds())
-    return [
-        replace(
-            base,
-            camera=cam,
-            lights=tuple(make_light(i, light, cam.view) for i, light in enumerate(document.lights)),
-            direction=d,
-            time=time,
-            framed=framed,
-        )
-        for d, cam in enumerate(cameras)
-    ]
-
-
-def _box(box: framing.Box) -> tuple[tuple[float, ...], tuple[float, ...]]:
-    return tuple(float(x) for x in box[0]), tuple(float(x) for x in box[1])
-
-
 def request_scenes(
     document: doc.Scene,
     *,
@@ -349,52 +341,12 @@ def request_scenes(
     mesh: meshes.Mesh | None = None,
     max_texture_size: int = DEFAULT_TEXTURE_SIZE,
 ) -> list[RenderScene]:
-    """Every frame of the request: directions (views, a turntable, or the one camera) by
-    animation times, direction-major (a sheet's rows are directions, its columns times). With
-    several times the model is read and decoded once and posed once a time
-    (renderer.gltf.scene.poses); with shared framing every frame's camera fits the union of
-    the poses' bounds. `glb` is an uploaded model (a multipart part)."""
-    anim = document.animation
-    if anim is None or not anim.sampling():
-        if mesh is None and glb is not None:
-            mesh = gltf.from_glb(glb, limits=limits, source="mesh", options=gltf_options(document))
-        base = to_render_scene(
-            document, base_dir=base_dir, limits=limits, mesh=mesh, max_texture_size=max_texture_size
-        )
-        box = base.mesh.bounds() if document.framing == "shared" else None
-        return frame_scenes(base, document, box, anim.time if anim is not None else None)
-    g = open_model(document.mesh, base_dir=base_dir, limits=limits, glb=glb)
-    posed, times = gltf.poses(
-        g, limits, gltf_options(document), times=anim.times, frames=anim.frames
+    """Every frame of the request (renderer.assemble.frames): directions by animation times,
+    direction-major. `glb` is an uploaded model (a multipart part)."""
+    inputs = inputs_of(
+        document, base_dir=base_dir, glb=glb, mesh=mesh, max_texture_size=max_texture_size
     )
-    bases = [
-        to_render_scene(document, limits=limits, mesh=m, max_texture_size=max_texture_size)
-        for m in posed
-    ]
-    box = framing.union([b.mesh.bounds() for b in bases]) if document.shared_framing() else None
-    per_time = [frame_scenes(b, document, box, t) for b, t in zip(bases, times, strict=True)]
-    return [per_time[j][d] for d in range(len(per_time[0])) for j in range(len(per_time))]
-
-
-def open_model(
-    m: doc.Mesh,
-    *,
-    base_dir: Path | None = None,
-    limits: meshes.MeshLimits | None = None,
-    glb: bytes | None = None,
-) -> gltf.Gltf:
-    """The glTF model of a mesh field (or the uploaded .glb), opened once for several poses."""
-    from renderer.gltf.container import parse_glb
-
-    if glb is not None:
-        doc_, binary = parse_glb(glb)
-        return gltf.open_gltf(doc_, binary, limits=limits, source="mesh")
-    if m.glb is not None:
-        doc_, binary = parse_glb(load.decode_base64(m.glb, ("mesh", "glb")))
-        return gltf.open_gltf(doc_, binary, limits=limits, source="glb")
-    if m.gltf is not None:
-        return gltf.open_gltf(m.gltf, limits=limits)
-    return load.open_file(_model_file(m, base_dir), limits=limits)
+    return assemble.frames(inputs, limits)
 
 
 def _model_file(m: doc.Mesh, base_dir: Path | None) -> str:

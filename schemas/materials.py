@@ -1,35 +1,21 @@
-"""glTF material inputs for the renderer's scene: material colours in a pair's vertex colour,
-each material slot's texture coordinates, and the batches of consecutive primitives of one
-material (their textures, culling and alpha mode)."""
+"""What the document asks of glTF materials, resolved and checked before the mesh is read:
+each channel's inputs (material_source "gltf" reads the pair's vertex colour, which the
+renderer fills with the material colours, renderer/materials.py), and which coordinate set
+serves which material slot. Conflicting demands are refused by name here."""
 
 from __future__ import annotations
 
-from dataclasses import replace
-from typing import Any
-
-import numpy as np
-from numpy.typing import NDArray
-
-from renderer import mesh as meshes
 from renderer.errors import SceneError
-from renderer.images import decode_image
-from renderer.scene import (
-    Batch,
-    Channel,
-    Texture,
-)
+from renderer.scene import Channel
 from schemas import scene as doc
 from schemas.base import CHANNEL_NAMES
 from schemas.scene import stage_uses_texture
 
-F64 = NDArray[np.float64]
 
-
-def material_mesh(document: doc.Scene, mesh: meshes.Mesh) -> tuple[meshes.Mesh, list[Channel]]:
-    """material_source "gltf": the pair's vertex colour input becomes the primitives' glTF
-    material colours, and the channel reads it as a vertex colour, so the shader, the CPU
-    reference and the dump all see one per-vertex value. A pair that also reads its vertex
-    colour (COLOR_0 / COLOR_1) in another field cannot have both: that is refused by name."""
+def channels_of(document: doc.Scene) -> tuple[list[Channel], frozenset[int]]:
+    """The four channels, and the pairs whose material colour is the glTF material's. A pair
+    that also reads its vertex colour (COLOR_0 / COLOR_1) in another field cannot have both:
+    that is refused by name."""
     n_lights = len(document.lights)
     channels: list[Channel] = []
     gltf_pairs: set[int] = set()
@@ -43,8 +29,6 @@ def material_mesh(document: doc.Scene, mesh: meshes.Mesh) -> tuple[meshes.Mesh, 
         channels.append(
             Channel(ch.lighting, source, ch.ambient_source, mask, ch.diffuse, ch.attenuation)
         )
-    if not gltf_pairs:
-        return mesh, channels
     for c, name in enumerate(CHANNEL_NAMES):
         ch = getattr(document.channels, name)
         if c // 2 not in gltf_pairs:
@@ -56,38 +40,24 @@ def material_mesh(document: doc.Scene, mesh: meshes.Mesh) -> tuple[meshes.Mesh, 
                     f"reads pair {c // 2}'s vertex colour, which material_source gltf replaces "
                     "with the glTF material colour in this pair",
                 )
-    n = mesh.vertex_count
-    white = np.full((n, 4), 255, np.uint8)
-    # no glTF materials (a builtin, arrays): glTF's default material, white, times the colours
-    matcol = mesh.material_colors
-    if matcol is None:
-        matcol = mesh.colors0 if mesh.colors0 is not None else white
-    original1 = mesh.colors1 if mesh.colors1 is not None else mesh.colors0
-    colors0 = matcol if 0 in gltf_pairs else mesh.colors0
-    # pair 1 falls back to COLOR_0 (semantics.md section 2): keep what it read before
-    colors1 = matcol if 1 in gltf_pairs else original1
-    return replace(mesh, colors0=colors0, colors1=colors1), channels
+    return channels, frozenset(gltf_pairs)
 
 
-def _sampled_pairs(stages: list[doc.Stage]) -> list[tuple[int, int]]:
-    """(texgen, texture) of every stage that samples a texture."""
-    return [(s.texgen, s.texture) for s in stages if stage_uses_texture(s)]
-
-
-def material_uvs(document: doc.Scene, mesh: meshes.Mesh, stages: list[doc.Stage]) -> meshes.Mesh:
-    """A texgen reading uv0 / uv1 for a material texture reads, instead, each primitive's own
-    coordinates for that slot's texture (TEXCOORD_n and KHR_texture_transform, from the
-    loader). uv0 or uv1 can serve one slot, or plain coordinates, in one scene: two demands on
-    one set are refused by name."""
+def uv_slots(document: doc.Scene, stages: list[doc.Stage]) -> dict[str, str]:
+    """uv0 / uv1 -> the material slot whose coordinates it reads instead (a texgen reading it
+    for a material texture). uv0 or uv1 can serve one slot, or plain coordinates, in one scene:
+    two demands on one set are refused by name."""
     slots = {t: tex.material for t, tex in enumerate(document.textures) if tex.material}
     if not slots:
-        return mesh
+        return {}
     demands: dict[str, dict[str | None, int]] = {}
-    for tg, t in _sampled_pairs(stages):
-        source = document.texgens[tg].source
+    for s in stages:
+        if not stage_uses_texture(s):
+            continue
+        source = document.texgens[s.texgen].source
         if source in ("uv0", "uv1"):
-            demands.setdefault(source, {}).setdefault(slots.get(t), tg)
-    changes: dict[str, Any] = {}
+            demands.setdefault(source, {}).setdefault(slots.get(s.texture), s.texgen)
+    out: dict[str, str] = {}
     for src, wanted in demands.items():
         if len(wanted) > 1:
             tg = max(wanted.values())
@@ -97,85 +67,6 @@ def material_uvs(document: doc.Scene, mesh: meshes.Mesh, stages: list[doc.Stage]
                 f"{src} would serve {names}; give each material slot a texgen of its own set",
             )
         (slot,) = wanted
-        if slot is None:
-            continue
-        uv = dict(mesh.material_uv).get(slot)
-        changes[src] = uv if uv is not None else np.zeros((mesh.vertex_count, 2))
-    return replace(mesh, **changes) if changes else mesh
-
-
-def make_batches(
-    document: doc.Scene,
-    mesh: meshes.Mesh,
-    textures: tuple[Texture, ...],
-    max_size: int,
-    warnings: list[str],
-) -> tuple[Batch, ...]:
-    """Consecutive primitives of one material become one batch with that material's textures
-    in the scene's material slots, its culling (image.cull "material") and its alpha mode.
-    Nothing to batch (no glTF primitives, or nothing that differs by material): ()."""
-    if not mesh.primitives:
-        return ()
-    slots = {t: tex.material for t, tex in enumerate(document.textures) if tex.material}
-    cull = document.image.cull
-    materials = mesh.materials
-
-    def material(i: int | None) -> meshes.Material:
-        return materials[i] if i is not None else meshes.DEFAULT_MATERIAL
-
-    used = {p.material for p in mesh.primitives}
-    alpha = any(material(i).alpha_mode != "OPAQUE" for i in used)
-    if not slots and cull != "material" and not alpha:
-        return ()
-    if alpha and document.accuracy == "reference" and document.lighting_rate == "pixel":
-        warnings.append(
-            "reference accuracy at the pixel rate shades the nearest surface only: BLEND "
-            "materials are drawn opaque, and MASK pixels below the cutoff show the background"
-        )
-    decoded: dict[tuple[int, str, str, int], Texture] = {}
-    kept: list[object] = []  # the arrays whose ids key `decoded`, alive while it is
-
-    def slot_texture(t: int, mat: meshes.Material) -> Texture:
-        ref = mat.texture(slots[t])
-        if ref is None:
-            return textures[t]  # white
-        tex = document.textures[t]
-        loc = ("textures", t, "material")
-        if ref.image >= len(mesh.images) or not mesh.images[ref.image]:
-            raise SceneError(loc, f"the model's image {ref.image} is not embedded")
-        # decoded once per source within the request (renderer.images), and one Texture per
-        # decoded source: the GL upload goes by Texture, so 16 image entries of one 4096x4096
-        # source are one 64 MiB upload, not 16
-        texels = decode_image(mesh.images[ref.image], loc, max_size)
-        kept.append(texels)
-        ident = (id(texels), ref.filter, ref.wrap, t)
-        if ident not in decoded:
-            decoded[ident] = Texture(
-                np.ascontiguousarray(texels), ref.filter or tex.filter, ref.wrap, tex.texel_rule
-            )
-        return decoded[ident]
-
-    batches: list[Batch] = []
-    groups: list[list[meshes.Primitive]] = []
-    for prim in mesh.primitives:
-        if groups and groups[-1][-1].material == prim.material:
-            groups[-1].append(prim)
-        else:
-            groups.append([prim])
-    for group in groups:
-        mat = material(group[0].material)
-        first, last = group[0], group[-1]
-        own = tuple(slot_texture(t, mat) if t in slots else tex for t, tex in enumerate(textures))
-        batches.append(
-            Batch(
-                first_triangle=first.first_triangle,
-                triangle_count=last.first_triangle + last.triangle_count - first.first_triangle,
-                first_vertex=first.first_vertex,
-                vertex_count=last.first_vertex + last.vertex_count - first.first_vertex,
-                textures=own,
-                cull=("none" if mat.double_sided else "back") if cull == "material" else cull,
-                alpha=mat.alpha_mode.lower(),  # type: ignore[arg-type]
-                cutoff=mat.alpha_cutoff,
-            )
-        )
-    return tuple(batches)
+        if slot is not None:
+            out[src] = slot
+    return out
