@@ -76,7 +76,7 @@ def make_batches(
             "reference accuracy at the pixel rate shades the nearest surface only: BLEND "
             "materials are drawn opaque, and MASK pixels below the cutoff show the background"
         )
-    decoded: dict[tuple[int, str, str, int], Texture] = {}
+    decoded: dict[tuple[int, str, str, int, bool], Texture] = {}
     kept: list[object] = []  # the arrays whose ids key `decoded`, alive while it is
 
     def slot_texture(t: int, mat: meshes.Material) -> Texture:
@@ -92,8 +92,14 @@ def make_batches(
         # source are one 64 MiB upload, not 16
         texels = decode_image(mesh.images[ref.image], loc, max_size)
         kept.append(texels)
-        ident = (id(texels), ref.filter, ref.wrap, t)
+        opaque = mat.alpha_mode == "OPAQUE"
+        ident = (id(texels), ref.filter, ref.wrap, t, opaque)
         if ident not in decoded:
+            if opaque and texels.shape[2] == 4 and not (texels[..., 3] == 255).all():
+                # glTF 2.0 section 3.9.4: an OPAQUE material ignores its texture's alpha
+                texels = texels.copy()
+                texels[..., 3] = 255
+                kept.append(texels)
             decoded[ident] = Texture(
                 np.ascontiguousarray(texels), ref.filter or tex.filter, ref.wrap, tex.texel_rule
             )

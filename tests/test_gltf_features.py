@@ -40,11 +40,14 @@ def _quat(axis: tuple[float, float, float], degrees: float) -> list[float]:
 # ----------------------------------------------------------------------------------- materials
 
 
-def _two_materials() -> Builder:
+def _two_materials(second_alpha: str = "OPAQUE") -> Builder:
     b = Builder()
     b.doc["materials"] = [
         {"pbrMetallicRoughness": {"baseColorFactor": [1.0, 0.2, 0.0, 1.0]}},
-        {"pbrMetallicRoughness": {"baseColorFactor": [0.0, 0.5, 1.0, 0.5]}},
+        {
+            "pbrMetallicRoughness": {"baseColorFactor": [0.0, 0.5, 1.0, 0.5]},
+            "alphaMode": second_alpha,
+        },
     ]
     left = b.accessor(SQUARE - np.float32([1.2, 0.5, 0]))
     right = b.accessor(SQUARE + np.float32([0.2, -0.5, 0]))
@@ -71,7 +74,7 @@ def _material_scene(mesh: dict[str, Any], **extra: Any) -> dict[str, Any]:
 
 
 def test_each_primitive_gets_its_material_colour_srgb_encoded() -> None:
-    b = _two_materials()
+    b = _two_materials("BLEND")  # which keeps the factor's alpha
     scene = to_render_scene(parse_scene(_material_scene({"gltf": b.gltf()})))
     colours = scene.mesh.colors0
     assert colours is not None
@@ -84,7 +87,9 @@ def test_each_primitive_gets_its_material_colour_srgb_encoded() -> None:
 
 def test_material_colours_times_color0() -> None:
     b = Builder()
-    b.doc["materials"] = [{"pbrMetallicRoughness": {"baseColorFactor": [0.5, 1.0, 1.0, 1.0]}}]
+    b.doc["materials"] = [
+        {"pbrMetallicRoughness": {"baseColorFactor": [0.5, 1.0, 1.0, 1.0]}, "alphaMode": "MASK"}
+    ]
     col = np.array([[0.5, 0.25, 1.0, 0.5]] * 3, dtype=np.float32)
     b.mesh(
         [{"attributes": {"POSITION": b.accessor(TRI), "COLOR_0": b.accessor(col)}, "material": 0}]
@@ -93,6 +98,28 @@ def test_material_colours_times_color0() -> None:
     expected = [byte(srgb(0.25)), byte(srgb(0.25)), byte(srgb(1.0)), byte(0.5)]
     assert scene.mesh.colors0 is not None
     assert scene.mesh.colors0.tolist() == [expected] * 3
+
+
+def test_an_opaque_material_ignores_its_alpha() -> None:
+    """glTF 2.0 section 3.9.4: OPAQUE ignores the factor's, COLOR_0's and the texture's alpha;
+    MASK and BLEND keep them (so one scene routes material alpha for those only)."""
+    for mode, want in (("OPAQUE", 255), ("BLEND", byte(0.25))):
+        b = Builder()
+        b.doc["materials"] = [
+            {"pbrMetallicRoughness": {"baseColorFactor": [1.0, 1.0, 1.0, 0.5]}, "alphaMode": mode}
+        ]
+        col = np.array([[1.0, 1.0, 1.0, 0.5]] * 3, dtype=np.float32)
+        b.mesh(
+            [
+                {
+                    "attributes": {"POSITION": b.accessor(TRI), "COLOR_0": b.accessor(col)},
+                    "material": 0,
+                }
+            ]
+        )
+        scene = to_render_scene(parse_scene(_material_scene({"gltf": b.gltf()})))
+        assert scene.mesh.colors0 is not None
+        assert scene.mesh.colors0[:, 3].tolist() == [want] * 3, mode
 
 
 def test_material_colours_render_per_primitive(gl: Any) -> None:
@@ -938,13 +965,16 @@ def _png(rgba: list[int], size: int = 2) -> bytes:
 
 
 def _textured_quads(
-    alpha: tuple[str, str] = ("OPAQUE", "OPAQUE"), double_sided: tuple[bool, bool] = (False, False)
+    alpha: tuple[str, str] = ("OPAQUE", "OPAQUE"),
+    double_sided: tuple[bool, bool] = (False, False),
+    texel_alpha: int = 255,
 ) -> Builder:
     """Two quads side by side, each with a material of its own image (red 2x2, blue 4x4)."""
     b = Builder()
     uv = np.array([[0, 1], [1, 1], [1, 0], [0, 0]], dtype=np.float32)
     images = []
-    for k, (rgba, size) in enumerate((([255, 0, 0, 255], 2), ([0, 0, 255, 255], 4))):
+    a = texel_alpha
+    for k, (rgba, size) in enumerate((([255, 0, 0, a], 2), ([0, 0, 255, a], 4))):
         data = _png(rgba, size)
         images.append({"bufferView": b.view(data), "mimeType": "image/png"})
         del k
@@ -1090,6 +1120,14 @@ def test_cull_material_follows_double_sided(gl: Any) -> None:
     # seen from behind (x is mirrored): the double-sided red quad stays, the blue one is culled
     assert img[16, 52].tolist() == [255, 0, 0, 255]
     assert img[16, 12].tolist() == [0, 0, 0, 0]
+
+
+def test_an_opaque_material_ignores_its_texture_alpha() -> None:
+    b = _textured_quads(alpha=("OPAQUE", "BLEND"), texel_alpha=128)
+    scene = to_render_scene(parse_scene(_slot_scene({"gltf": b.gltf()})))
+    opaque, blend = scene.batches
+    assert (opaque.textures[0].texels[..., 3] == 255).all()
+    assert (blend.textures[0].texels[..., 3] == 128).all()
 
 
 def test_alpha_mask_discards_below_the_cutoff(gl: Any) -> None:

@@ -208,6 +208,9 @@ def place(g: Gltf, limits: MeshLimits | None, opts: GltfOptions) -> Mesh:
             if opts.material_colors:
                 factor = materials.base_color_factor(g, prim, where)
                 matcol = materials.material_colors(factor, geo.color0, n)
+                if "material" not in prim or mats[prim["material"]].alpha_mode == "OPAQUE":
+                    # glTF 2.0 section 3.9.4: OPAQUE ignores alpha (the factor's and COLOR_0's)
+                    matcol[:, 3] = 255
             material = prim.get("material")
             if material is not None:
                 g.item("materials", material)  # named: it must exist
