@@ -812,6 +812,78 @@ components:
           type: string
       title: LitChannel
       type: object
+    Look:
+      additionalProperties: false
+      properties:
+        kind:
+          const: cel
+          default: cel
+          title: Kind
+          type: string
+        color:
+          anyOf:
+          - enum:
+            - material
+            - ramp
+            type: string
+          - items:
+              maximum: 255
+              minimum: 0
+              type: integer
+            maxItems: 4
+            minItems: 4
+            type: array
+          default: material
+          description: 'material: the model''s own glTF colours and base-colour texture; an RGBA: one
+            flat colour; ramp: the bands'' colours are the colours'
+          title: Color
+        bands:
+          anyOf:
+          - $ref: '#/components/schemas/Ramp'
+          - type: 'null'
+          default: null
+          description: 'the light ramp, s = lit value / 255; default: shadow below 0.5, white from 0.5
+            (with color ramp: four colours from dark to light)'
+        shadow:
+          description: the shadow band's colour when bands are not given (it multiplies)
+          items:
+            maximum: 255
+            minimum: 0
+            type: integer
+          maxItems: 4
+          minItems: 4
+          title: Shadow
+          type: array
+        ambient:
+          default: 0
+          description: the lit value where no light reaches, 0-255
+          maximum: 255
+          minimum: 0
+          title: Ambient
+          type: integer
+        light:
+          anyOf:
+          - items:
+              type: number
+            maxItems: 3
+            minItems: 3
+            type: array
+          - type: 'null'
+          default: null
+          description: 'one white directional light along this world direction (as a directional light''s
+            `direction`); default: the scene''s lights where it gives them, else along [0.6, -0.7, -0.9],
+            from the upper left in front'
+          title: Light
+        filter:
+          default: nearest
+          description: 'the bands'' filter: nearest for hard bands'
+          enum:
+          - nearest
+          - linear
+          title: Filter
+          type: string
+      title: Look
+      type: object
     Mesh:
       additionalProperties: false
       description: Exactly one of glb, gltf, arrays, builtin, model (or file, on the command line only).
@@ -1067,6 +1139,38 @@ components:
           title: Palette
           type: integer
       title: PixelArt
+      type: object
+    Ramp:
+      additionalProperties: false
+      description: 'Stops in any order (a stop listed later wins a tie); below the first stop the first
+
+        colour holds, from the last the last. `constant`: each stop''s colour holds until the next;
+
+        `linear`: colours blend between neighbouring stops, rounded to 8 bits.'
+      properties:
+        stops:
+          items:
+            $ref: '#/components/schemas/Stop'
+          maxItems: 1024
+          minItems: 1
+          title: Stops
+          type: array
+        interpolation:
+          default: constant
+          enum:
+          - constant
+          - linear
+          title: Interpolation
+          type: string
+        size:
+          default: 256
+          maximum: 1024
+          minimum: 1
+          title: Size
+          type: integer
+      required:
+      - stops
+      title: Ramp
       type: object
     Registers:
       additionalProperties: false
@@ -1334,6 +1438,28 @@ components:
           title: Scale
       title: StageOp
       type: object
+    Stop:
+      additionalProperties: false
+      properties:
+        at:
+          maximum: 1.0
+          minimum: 0.0
+          title: At
+          type: number
+        color:
+          items:
+            maximum: 255
+            minimum: 0
+            type: integer
+          maxItems: 4
+          minItems: 4
+          title: Color
+          type: array
+      required:
+      - at
+      - color
+      title: Stop
+      type: object
     Texgen:
       additionalProperties: false
       properties:
@@ -1371,6 +1497,8 @@ components:
         - mesh_image
       - required:
         - material
+      - required:
+        - ramp
       properties:
         rows:
           anyOf:
@@ -1419,6 +1547,13 @@ components:
             (filter, wrap) and KHR_texture_transform; white where a primitive has none. filter and wrap
             here apply where the glTF sampler does not say
           title: Material
+        ramp:
+          anyOf:
+          - $ref: '#/components/schemas/Ramp'
+          - type: 'null'
+          default: null
+          description: 'a ramp by stops: becomes `rows` (one row of `size` texels) that switch where the
+            stops say under this texture''s texel_rule and filter; scene.json shows the rows'
         filter:
           default: nearest
           enum:
@@ -1570,6 +1705,14 @@ components:
           - type: 'null'
           default: null
           description: 'a sprite''s finish: majority downscale, binary alpha, palette'
+        look:
+          anyOf:
+          - $ref: '#/components/schemas/Look'
+          - type: 'null'
+          default: null
+          description: artist-level sugar (schemas/looks.py), expanded into channels, registers, texgens,
+            textures and stages (and lights, with look.light) before validation; giving one of those too
+            is refused
         framing:
           anyOf:
           - enum:

@@ -49,6 +49,8 @@ from schemas.base import (
     _norm,
 )
 from schemas.frames import Animation, Outline, PixelArt, Sheet, Turntable
+from schemas.looks import Look, expand_document
+from schemas.ramps import Ramp, ramp_rows
 
 # ----------------------------------------------------------------------------------------- mesh
 
@@ -443,7 +445,7 @@ class Texgen(Model):
 class Texture(Model):
     model_config = ConfigDict(
         json_schema_extra={
-            "oneOf": [{"required": [k]} for k in ("rows", "png", "mesh_image", "material")]
+            "oneOf": [{"required": [k]} for k in ("rows", "png", "mesh_image", "material", "ramp")]
         }
     )
     rows: (
@@ -463,6 +465,11 @@ class Texture(Model):
         "texCoord, sampler (filter, wrap) and KHR_texture_transform; white where a primitive "
         "has none. filter and wrap here apply where the glTF sampler does not say",
     )
+    ramp: Ramp | None = Field(
+        default=None,
+        description="a ramp by stops: becomes `rows` (one row of `size` texels) that switch "
+        "where the stops say under this texture's texel_rule and filter; scene.json shows the rows",
+    )
     filter: Literal["nearest", "linear"] = "nearest"
     wrap: Literal["clamp", "repeat", "mirror"] = "clamp"
     texel_rule: Literal["seed", "gl"] = "seed"
@@ -470,14 +477,23 @@ class Texture(Model):
     @model_validator(mode="after")
     def _one_source(self) -> Texture:
         given = [
-            k for k in ("rows", "png", "mesh_image", "material") if getattr(self, k) is not None
+            k
+            for k in ("rows", "png", "mesh_image", "material", "ramp")
+            if getattr(self, k) is not None
         ]
         if len(given) != 1:
             raise PydanticCustomError(
                 "value_error",
-                "give exactly one of rows, png, mesh_image, material; got {given}",
+                "give exactly one of rows, png, mesh_image, material, ramp; got {given}",
                 {"given": ", ".join(given) or "none"},
             )
+        if self.ramp is not None:
+            # the rows replace the ramp (a new instance: the model is frozen), so that
+            # scene.json shows what is sampled
+            values = {k: getattr(self, k) for k in type(self).model_fields}
+            values.update(rows=ramp_rows(self.ramp, self.texel_rule, self.filter), ramp=None)
+            made = (self.model_fields_set - {"ramp"}) | {"rows"}
+            return type(self).model_construct(_fields_set=made, **values)
         if self.rows is not None:
             width = len(self.rows[0])
             for j, row in enumerate(self.rows):
@@ -603,6 +619,13 @@ class Scene(Model):
     pixel_art: PixelArt | None = Field(
         default=None, description="a sprite's finish: majority downscale, binary alpha, palette"
     )
+    look: Look | None = Field(
+        default=None,
+        exclude=True,  # dumps show the expansion (scene.json), which is the scene itself
+        description="artist-level sugar (schemas/looks.py), expanded into channels, registers, "
+        "texgens, textures and stages (and lights, with look.light) before validation; giving "
+        "one of those too is refused",
+    )
     framing: Literal["shared", "each"] | None = Field(
         default=None,
         description="shared: one camera fit to the union of the model's bounds over every frame "
@@ -629,6 +652,30 @@ class Scene(Model):
     def downscale(self) -> int:
         """How many times larger than the image it is drawn (pixel_art.downscale, else 1)."""
         return self.pixel_art.downscale if self.pixel_art is not None else 1
+
+    @model_validator(mode="before")
+    @classmethod
+    def _expand_look(cls, data: Any) -> Any:
+        """A look becomes ordinary fields before anything else is validated."""
+        if not isinstance(data, dict) or data.get("look") is None:
+            return data
+        try:
+            look = Look.model_validate(data["look"])
+        except ValidationError as e:
+            raise ValidationError.from_exception_data(
+                "Scene", [_error(("look", *x["loc"]), x["msg"]) for x in e.errors()]
+            ) from None
+        expanded, conflicts = expand_document(data, look)
+        if conflicts:
+            raise ValidationError.from_exception_data(
+                "Scene", [_error(loc, msg) for loc, msg in conflicts]
+            )
+        return expanded
+
+    def as_given(self) -> dict[str, Any]:
+        """The document as it was given, with a look expanded and ramps made rows: the fields
+        set, no defaults filled in, so it validates again as an ordinary scene."""
+        return self.model_dump(mode="json", exclude_unset=True, exclude_none=True)
 
     def shared_framing(self) -> bool:
         if self.framing is not None:

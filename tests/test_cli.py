@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from schemas.parse import parse_scene
 from tests.conftest import EXAMPLES, ROOT
 from tests.helpers import toonlit
 
@@ -34,7 +35,8 @@ def test_every_example_renders_its_dump(path: Path, tmp_path: Path) -> None:
     assert n > 0
     for key in ("position_eye", "normal_eye", "color0", "alpha0", "color1", "alpha1"):
         assert len(dump[key]) == n, key
-    assert len(dump["texcoords"]) == len(scene.get("texgens", []))
+    # a look's texgens are in its expansion
+    assert len(dump["texcoords"]) == len(parse_scene(path.read_text(), allow_file=True).texgens)
     if scene.get("outputs", {}).get("vertex_detail"):
         assert dump["detail"], "vertex_detail asked for but no detail written"
     if scene.get("accuracy", "hardware") != "fast":

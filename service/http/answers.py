@@ -85,8 +85,14 @@ def _result_members(z: zipfile.ZipFile, result: RenderResult, prefix: str = "") 
 
 
 def _document_members(z: zipfile.ZipFile, document: doc.Scene, warnings: list[str]) -> None:
-    """scene.json (the defaults filled in) and, when there are any, warnings.json."""
-    filled = document.model_dump(mode="json", exclude_none=True)
+    """scene.json (the defaults filled in; a look's expansion as given) and, when there are
+    any, warnings.json."""
+    # a look's scene is its expansion as given, which posts again as an ordinary scene
+    filled = (
+        document.as_given()
+        if document.look is not None
+        else document.model_dump(mode="json", exclude_none=True)
+    )
     z.writestr(zipfile.ZipInfo("scene.json", ZIP_DATE), json.dumps(filled, indent=1))
     if warnings:
         z.writestr(zipfile.ZipInfo("warnings.json", ZIP_DATE), json.dumps(warnings, indent=1))
@@ -121,8 +127,17 @@ def answer_bytes(result: RenderResult, document: doc.Scene, answer: str) -> byte
         "warnings": list(result.scene.warnings),
         "camera": camera_used(result.scene),
         "bounds": bounds_of(result.scene),
+        **expansion(document),
     }
     return json_bytes(body)
+
+
+def expansion(document: doc.Scene) -> dict[str, Any]:
+    """A scene given by a look answers what it expanded to (`scene`), so that the artist can go
+    from the look to the registers; other scenes are answered without it."""
+    if document.look is None:
+        return {}
+    return {"scene": document.as_given()}
 
 
 def camera_used(scene: Any) -> dict[str, Any]:
@@ -182,5 +197,6 @@ def frames_answer(
         "shader_key": results[0].shader_key,
         "timings_ms": total(results).timings_ms,
         "warnings": warnings,
+        **expansion(document),
     }
     return json_bytes(body)

@@ -1,0 +1,164 @@
+"""Looks: artist-level sugar, expanded into ordinary scene fields before validation.
+
+`look: {"kind": "cel", ...}` becomes channels, registers, texgens, textures and stages (and,
+with `light`, the lights), so a look is exactly the scene it expands to: answers return the
+expansion (`scene.json`, `scene`), and it validates and renders as an ordinary scene.
+
+The cel look lights COLOR1 with clamped diffuse and no attenuation by the look's `light` (one
+white directional light), else the scene's lights, else one from the upper left in front; from
+a white material register and an ambient of `ambient`, its lit red, R/255, is s into a ramp by
+stops (the `bands`, default: `shadow` below 0.5 and white from 0.5). Then by `color`:
+
+* `material` (default): the model in its own glTF materials: pair 0 carries each primitive's
+  base colour times COLOR_0 (material_source gltf, colour and alpha), a stage multiplies it by
+  the base-colour texture (the `baseColor` material slot, uv0), and the next by the band. The
+  alpha is the material's, as its alphaMode says, so the body stays opaque on a transparent
+  background and MASK / BLEND materials keep theirs.
+* an RGBA colour: a flat-colour model, the colour times the band.
+* `ramp`: the band's colour is the colour (the demo's colour-from-light ramp), alpha from the
+  material.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import Field
+
+from schemas.base import RGBA8, Byte, Model, Vec3
+from schemas.ramps import Ramp
+
+# what a look writes: giving one of these beside a look is refused, naming both
+LOOK_FIELDS = ("channels", "registers", "texgens", "textures", "stages")
+DEFAULT_SHADOW = [170, 150, 200, 255]
+# from the upper left, in front: about half of a three-quarter view in shadow
+DEFAULT_LIGHT = [0.6, -0.7, -0.9]
+# the demo scene's four colours, from shadow to highlight
+DEMO_COLOURS = ([38, 28, 70, 255], [98, 62, 140, 255], [214, 120, 150, 255], [255, 214, 170, 255])
+
+
+class Look(Model):
+    kind: Literal["cel"] = "cel"
+    color: Literal["material", "ramp"] | RGBA8 = Field(
+        default="material",
+        description="material: the model's own glTF colours and base-colour texture; an RGBA: "
+        "one flat colour; ramp: the bands' colours are the colours",
+    )
+    bands: Ramp | None = Field(
+        default=None,
+        description="the light ramp, s = lit value / 255; default: shadow below 0.5, white "
+        "from 0.5 (with color ramp: four colours from dark to light)",
+    )
+    shadow: RGBA8 = Field(
+        default_factory=lambda: list(DEFAULT_SHADOW),
+        description="the shadow band's colour when bands are not given (it multiplies)",
+    )
+    ambient: Byte = Field(default=0, description="the lit value where no light reaches, 0-255")
+    light: Vec3 | None = Field(
+        default=None,
+        description="one white directional light along this world direction (as a directional "
+        "light's `direction`); default: the scene's lights where it gives them, else along "
+        "[0.6, -0.7, -0.9], from the upper left in front",
+    )
+    filter: Literal["nearest", "linear"] = Field(
+        default="nearest", description="the bands' filter: nearest for hard bands"
+    )
+
+
+def _bands(look: Look) -> dict[str, Any]:
+    if look.bands is not None:
+        return look.bands.model_dump(mode="json")
+    if look.color == "ramp":
+        stops = [{"at": k / 4, "color": list(c)} for k, c in enumerate(DEMO_COLOURS)]
+    else:
+        stops = [{"at": 0.0, "color": list(look.shadow)}, {"at": 0.5, "color": [255] * 4}]
+    return {"stops": stops, "interpolation": "constant", "size": 256}
+
+
+def expand(look: Look) -> dict[str, Any]:
+    """The scene fields a look stands for."""
+    a = look.ambient
+    lit = {"lighting": True, "diffuse": "clamp", "attenuation": "none"}
+    unlit_material = {"lighting": False, "material_source": "gltf"}
+    band_texture = {"ramp": _bands(look), "filter": look.filter, "texel_rule": "seed"}
+    out: dict[str, Any] = {
+        "registers": {
+            "material0": [255, 255, 255, 255],
+            "ambient0": [0, 0, 0, 255],
+            "material1": [255, 255, 255, 255],
+            "ambient1": [a, a, a, 255],
+        },
+        "texgens": [{"source": "color1"}],
+        "textures": [band_texture],
+    }
+    times_band = {"a": "zero", "b": "prev", "c": "texture", "d": "zero"}
+    keep_alpha = {"a": "zero", "b": "zero", "c": "zero", "d": "prev"}
+    if look.color == "material":
+        out["channels"] = {
+            "color0": unlit_material,
+            "alpha0": unlit_material,
+            "color1": lit,
+            "alpha1": {"lighting": False},
+        }
+        out["texgens"].append({"source": "uv0"})
+        out["textures"].append({"material": "baseColor", "filter": "linear", "wrap": "repeat"})
+        out["stages"] = [
+            # base colour x its texture (glTF's base colour), then x the band
+            {"texgen": 1, "texture": 1, "raster": "pair0", "preset": "modulate"},
+            {"texgen": 0, "texture": 0, "raster": "none", "color": times_band, "alpha": keep_alpha},
+        ]
+    elif look.color == "ramp":
+        out["channels"] = {
+            "color0": {"lighting": False},
+            "alpha0": unlit_material,
+            "color1": lit,
+            "alpha1": {"lighting": False},
+        }
+        out["stages"] = [
+            {
+                "texgen": 0,
+                "texture": 0,
+                "raster": "pair0",
+                "color": {"a": "zero", "b": "zero", "c": "zero", "d": "texture"},
+                "alpha": {"a": "zero", "b": "zero", "c": "zero", "d": "raster"},
+            }
+        ]
+    else:
+        out["registers"]["material0"] = list(look.color)
+        out["channels"] = {
+            "color0": {"lighting": False},
+            "alpha0": {"lighting": False},
+            "color1": lit,
+            "alpha1": {"lighting": False},
+        }
+        out["stages"] = [{"texgen": 0, "texture": 0, "raster": "pair0", "preset": "modulate"}]
+    if look.light is not None:
+        out["lights"] = [{"kind": "directional", "direction": list(look.light)}]
+    return out
+
+
+def _light_default(data: dict[str, Any], look: Look) -> Look:
+    """The look's light where neither it nor the scene gives one."""
+    if look.light is None and "lights" not in data:
+        return look.model_copy(update={"light": list(DEFAULT_LIGHT)})
+    return look
+
+
+Expanded = tuple[dict[str, Any], list[tuple[tuple[str | int, ...], str]]]
+
+
+def expand_document(data: dict[str, Any], look: Look) -> Expanded:
+    """The document with the look's fields filled in, and the conflicts: a field the look
+    writes that the document gives too (each named at both places)."""
+    fields = expand(_light_default(data, look))
+    conflicts: list[tuple[tuple[str | int, ...], str]] = []
+    for name in fields:
+        if name in data:
+            conflicts.append(
+                (("look",), f"the look sets {name}, which the scene gives too: leave one out")
+            )
+            conflicts.append(((name,), "the look sets this field too: leave one out"))
+    return {**data, **fields}, conflicts
+
+
+__all__ = ["LOOK_FIELDS", "Look", "expand", "expand_document"]

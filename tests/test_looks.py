@@ -1,0 +1,268 @@
+"""An artist's toon look: ramps by stops and `look`, through validation, the renderer and the
+HTTP app. The ramp's switch points are checked with a sampler written here from semantics.md
+section 7, not the renderer's."""
+
+from __future__ import annotations
+
+import base64
+import io
+import json
+import math
+import zipfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+from PIL import Image
+
+from schemas.parse import SceneInvalid, parse_scene
+from service.http.app import create_app
+from service.render import render_document
+from service.settings import Settings
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+
+
+# ----------------------------------------------------------------------------- ramps by stops
+
+
+def spec_lookup(row: list[list[int]], s: float, rule: str, filter: str) -> list[int]:
+    """semantics.md section 7, one row, clamp wrap: the texel value at s."""
+    w = len(row)
+
+    def texel(i: int) -> list[int]:
+        return row[min(max(i, 0), w - 1)]
+
+    u = s * w
+    if filter == "nearest":
+        return texel(math.floor(u + 0.5) if rule == "seed" else math.floor(u))
+    u -= 0.5
+    i0 = math.floor(u)
+    f = u - i0
+    a, b = texel(i0), texel(i0 + 1)
+    return [math.floor(x + (y - x) * f + 0.5) for x, y in zip(a, b, strict=True)]
+
+
+def ramp_rows(stops: list[float], size: int, rule: str, filter: str) -> list[list[list[int]]]:
+    grey = [round(255 * k / len(stops)) for k in range(len(stops))]
+    doc = {
+        "mesh": {"builtin": "cube"},
+        "texgens": [{}],
+        "textures": [
+            {
+                "ramp": {
+                    "stops": [
+                        {"at": at, "color": [g, g, g, 255]}
+                        for at, g in zip(stops, grey, strict=True)
+                    ],
+                    "size": size,
+                },
+                "texel_rule": rule,
+                "filter": filter,
+            }
+        ],
+    }
+    rows = parse_scene(doc).textures[0].rows
+    assert rows is not None
+    return rows
+
+
+@pytest.mark.parametrize("rule", ["seed", "gl"])
+@pytest.mark.parametrize("filter", ["nearest", "linear"])
+@pytest.mark.parametrize(
+    "stops",
+    [[0.0, 0.5], [0.0, 0.3, 0.7], [0.0, 0.13, 0.4, 0.61, 0.95]],
+    ids=["2 stops", "3 stops", "5 stops"],
+)
+@pytest.mark.parametrize("size", [256, 64, 16])
+def test_a_constant_ramp_switches_within_one_texel_of_each_stop(
+    rule: str, filter: str, stops: list[float], size: int
+) -> None:
+    """(Under seed nearest the last texel serves 1.5 texels of s, so a stop closer than that to
+    the end of a small ramp cannot be met within one: 0.95 needs W >= 16.)"""
+    row = ramp_rows(stops, size, rule, filter)[0]
+    assert len(row) == size
+    grey = [round(255 * k / len(stops)) for k in range(len(stops))]
+    samples = np.linspace(0.0, 1.0, 40_001)
+    values = np.array([spec_lookup(row, float(s), rule, filter)[0] for s in samples])
+    for k in range(1, len(stops)):
+        # where the lookup first reaches halfway between band k-1 and band k
+        halfway = (grey[k - 1] + grey[k]) / 2
+        switch = float(samples[np.argmax(values >= halfway)])
+        assert abs(switch - stops[k]) <= 1 / size, (k, switch)
+        # and the bands hold away from the stops
+        inside = (samples > stops[k - 1] + 1 / size) & (samples < stops[k] - 1 / size)
+        assert (values[inside] == grey[k - 1]).all()
+
+
+def test_a_two_stop_ramp_splits_the_8_bit_lit_value_at_half_under_both_rules() -> None:
+    """The lit value is 8-bit: s = L/255. L 127 is the first band and 128 the second."""
+    for rule in ("seed", "gl"):
+        row = ramp_rows([0.0, 0.5], 256, rule, "nearest")[0]
+        assert spec_lookup(row, 127 / 255, rule, "nearest")[0] == 0
+        assert spec_lookup(row, 128 / 255, rule, "nearest")[0] == 128
+
+
+def test_a_linear_ramp_blends_between_stops_and_holds_the_ends() -> None:
+    doc = {
+        "mesh": {"builtin": "cube"},
+        "texgens": [{}],
+        "textures": [
+            {
+                "ramp": {
+                    "stops": [
+                        {"at": 0.75, "color": [200, 100, 0, 255]},
+                        {"at": 0.25, "color": [0, 0, 0, 255]},  # any order
+                    ],
+                    "interpolation": "linear",
+                    "size": 8,
+                },
+                "texel_rule": "gl",
+            }
+        ],
+    }
+    row = parse_scene(doc).textures[0].rows[0]  # type: ignore[index]
+    # texel i takes the colour at (i + 0.5) / 8 under gl
+    for i, texel in enumerate(row):
+        s = (i + 0.5) / 8
+        f = min(max((s - 0.25) / 0.5, 0.0), 1.0)
+        assert texel == [math.floor(200 * f + 0.5), math.floor(100 * f + 0.5), 0, 255], i
+
+
+@pytest.mark.parametrize(
+    ("ramp", "loc"),
+    [
+        ({"stops": []}, ["textures", 0, "ramp", "stops"]),
+        ({"stops": [{"at": 1.5, "color": [0, 0, 0, 255]}]}, ["textures", 0, "ramp", "stops", 0, "at"]),
+        ({"stops": [{"at": 0, "color": [0, 0, 0, 255]}], "size": 4096}, ["textures", 0, "ramp", "size"]),
+        ({"stops": [{"at": 0, "color": [0, 0, 0]}]}, ["textures", 0, "ramp", "stops", 0, "color"]),
+        ({"stops": [{"at": 0, "color": [0, 0, 0, 255]}], "interpolation": "cubic"},
+         ["textures", 0, "ramp", "interpolation"]),
+    ],
+)  # fmt: skip
+def test_a_bad_ramp_is_refused_naming_the_field(ramp: dict[str, Any], loc: list[Any]) -> None:
+    with pytest.raises(SceneInvalid) as exc:
+        parse_scene({"mesh": {"builtin": "cube"}, "texgens": [{}], "textures": [{"ramp": ramp}]})
+    assert exc.value.errors[0]["loc"][: len(loc)] == loc
+
+
+# -------------------------------------------------------------------------------------- looks
+
+
+def look_scene(model: str, **look: Any) -> dict[str, Any]:
+    return {
+        "mesh": {"file": f"models/{model}"},
+        "image": {"width": 160, "height": 160, "background": [0, 0, 0, 0], "cull": "material"},
+        "camera": {"view": "three_quarter"},
+        "look": {"kind": "cel", **look},
+    }
+
+
+def render(doc: dict[str, Any]) -> tuple[np.ndarray, Any]:
+    document = parse_scene(json.dumps(doc), allow_file=True)
+    r = render_document(document, base_dir=EXAMPLES)
+    return np.asarray(Image.open(io.BytesIO(r.images["final"]))), (document, r)
+
+
+@pytest.mark.parametrize("model", ["Duck.glb", "CesiumMilkTruck.glb"])
+def test_a_cel_look_renders_a_model_opaque_in_its_own_colours_with_two_bands(model: str) -> None:
+    img, (document, result) = render(look_scene(model))
+    alpha = img[..., 3]
+    body = alpha > 0
+    # opaque on a transparent background: the body's alpha is the OPAQUE material's, 255
+    assert set(np.unique(alpha).tolist()) == {0, 255}
+    assert 0.1 < body.mean() < 0.9
+    # its own colours: with white bands the look is the model's base colour x texture
+    plain, _ = render(
+        look_scene(model, bands={"stops": [{"at": 0.0, "color": [255, 255, 255, 255]}]})
+    )
+    lit = (img[..., :3] == plain[..., :3]).all(axis=2) & body
+    shadow = body & ~lit
+    # at least two bands: the lit one and the shadow, each a real share of the body
+    assert lit.sum() > 0.15 * body.sum()
+    assert shadow.sum() > 0.15 * body.sum()
+    # in shadow, the colour is the plain one times the shadow colour (170, 150, 200 default)
+    sh = np.array([170, 150, 200])
+    want = np.floor(plain[shadow][:, :3].astype(np.float64) * sh / 255 + 0.5)
+    assert np.abs(img[shadow][:, :3] - want).max() <= 2
+    if model == "Duck.glb":  # a yellow duck
+        r, g, b = plain[body][:, :3].mean(axis=0)
+        assert r > 180 and g > 140 and b < 60
+    # the expansion is an ordinary scene that renders the same bytes
+    expanded = document.as_given()
+    assert "look" not in expanded
+    again = render_document(parse_scene(json.dumps(expanded), allow_file=True), base_dir=EXAMPLES)
+    assert again.images["final"] == result.images["final"]
+
+
+def test_a_flat_colour_look_and_the_demo_ramp_look() -> None:
+    flat, _ = render(look_scene("Duck.glb", color=[40, 200, 90, 255]))
+    body = flat[..., 3] > 0
+    colours = {tuple(c) for c in flat[body][:, :3].tolist()}
+    # the colour and the colour in shadow, nothing else (nearest bands, one flat colour)
+    # hardware accuracy: the modulate stage's 8-bit product, rounded (170, 150, 200 shadow)
+    assert colours == {(40, 200, 90), (27, 118, 71)}
+    ramp, _ = render(look_scene("Duck.glb", color="ramp"))
+    demo = {(38, 28, 70), (98, 62, 140), (214, 120, 150), (255, 214, 170)}
+    got = {tuple(c) for c in ramp[ramp[..., 3] > 0][:, :3].tolist()}
+    assert got <= demo and len(got) >= 3
+
+
+def test_a_look_beside_a_field_it_sets_is_refused_naming_both() -> None:
+    for field, value in (("stages", []), ("textures", []), ("channels", {})):
+        with pytest.raises(SceneInvalid) as exc:
+            parse_scene({"mesh": {"builtin": "cube"}, "look": {"kind": "cel"}, field: value})
+        assert [e["loc"] for e in exc.value.errors] == [["look"], [field]]
+    # lights: only when the look names its own light
+    doc = {
+        "mesh": {"builtin": "cube"},
+        "lights": [{"kind": "directional", "direction": [0, 0, -1]}],
+    }
+    assert len(parse_scene({**doc, "look": {}}).lights) == 1
+    with pytest.raises(SceneInvalid) as exc:
+        parse_scene({**doc, "look": {"light": [1, 0, 0]}})
+    assert [e["loc"] for e in exc.value.errors] == [["look"], ["lights"]]
+    with pytest.raises(SceneInvalid) as exc:
+        parse_scene({"mesh": {"builtin": "cube"}, "look": {"kind": "toon", "ambient": 300}})
+    assert [e["loc"] for e in exc.value.errors] == [["look", "kind"], ["look", "ambient"]]
+
+
+@pytest.fixture(scope="module")
+def client() -> Iterator[TestClient]:
+    with TestClient(create_app(Settings()), base_url="http://localhost") as c:
+        yield c
+
+
+def _glb_scene(**look: Any) -> dict[str, Any]:
+    glb = base64.b64encode((EXAMPLES / "models" / "Duck.glb").read_bytes()).decode()
+    return {
+        "mesh": {"glb": glb},
+        "image": {"width": 64, "height": 64, "background": [0, 0, 0, 0]},
+        "look": {"kind": "cel", **look},
+    }
+
+
+def test_the_http_answers_return_the_expansion(client: TestClient) -> None:
+    doc = _glb_scene()
+    js = client.post("/v1/render", json=doc, headers={"Accept": "application/json"})
+    assert js.status_code == 200, js.text
+    scene = js.json()["scene"]
+    assert "look" not in scene and scene["stages"][1]["color"]["c"] == "texture"
+    assert len(scene["textures"][0]["rows"][0]) == 256  # the ramp's rows, not the ramp
+    z = client.post("/v1/render", json=doc, headers={"Accept": "application/zip"})
+    assert z.status_code == 200
+    with zipfile.ZipFile(io.BytesIO(z.content)) as f:
+        assert json.loads(f.read("scene.json")) == scene
+    # an ordinary scene is answered without it
+    plain = client.post(
+        "/v1/render", json={"mesh": {"builtin": "cube"}}, headers={"Accept": "application/json"}
+    )
+    assert "scene" not in plain.json()
+    bad = client.post("/v1/render", json={**doc, "stages": []})
+    assert bad.status_code == 422
+    assert bad.headers["content-type"].startswith("application/problem+json")
+    locs = [e["loc"] for e in bad.json()["errors"]]
+    assert ["look"] in locs and ["stages"] in locs
