@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 SRC := renderer schemas service
 
-.PHONY: setup system test lint run openapi goldens glsl-snapshots container-smoke lock clean
+.PHONY: setup system test lint run openapi reference docs goldens glsl-snapshots container-smoke lock clean
 
 $(STAMP): pyproject.toml requirements.lock scripts/setup.sh scripts/setup-system.sh
 	VENV=$(VENV) bash scripts/setup.sh --dev
@@ -34,6 +34,15 @@ lock: setup
 openapi: setup
 	$(BIN)/python -m service.http.openapi
 
+# docs/reference.md from the scene models, and docs/index.md from the README (tests compare both)
+reference: setup
+	$(BIN)/python -m schemas.reference
+	$(BIN)/python scripts/docs_index.py
+
+# the documentation as a static site in site/, offline (mkdocs.yml), every link checked
+docs: reference
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict
+
 goldens: setup
 	$(BIN)/python -m tests.golden
 
@@ -49,4 +58,4 @@ container-smoke:
 	python3 scripts/container_smoke.py
 
 clean:
-	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache .hypothesis
+	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache .hypothesis site

@@ -1611,6 +1611,7 @@ components:
       properties:
         mesh:
           $ref: '#/components/schemas/Mesh'
+          description: 'the model: a builtin, arrays, a .glb or glTF JSON, a stored model'
         camera:
           anyOf:
           - $ref: '#/components/schemas/Camera'
@@ -1619,7 +1620,9 @@ components:
           description: 'absent: the view frames the mesh'
         image:
           $ref: '#/components/schemas/Image'
+          description: size, background, culling, anti-aliasing samples
         lights:
+          description: up to 8 lights; default one white directional light along (-1, -1, -1)
           items:
             $ref: '#/components/schemas/Light'
           maxItems: 8
@@ -1627,21 +1630,27 @@ components:
           type: array
         channels:
           $ref: '#/components/schemas/Channels'
+          description: 'COLOR0, ALPHA0, COLOR1, ALPHA1: which lights each sums and how'
         registers:
           $ref: '#/components/schemas/Registers'
+          description: the material and ambient colours of each pair
         texgens:
+          description: 'texture coordinates: from a lit colour (s = R/255) or from uv0 / uv1'
           items:
             $ref: '#/components/schemas/Texgen'
           maxItems: 8
           title: Texgens
           type: array
         textures:
+          description: ramps and images the stages sample
           items:
             $ref: '#/components/schemas/Texture'
           maxItems: 8
           title: Textures
           type: array
         stages:
+          description: 'combine stages (the TEV form); default: modulate of texture 0 and pair 0 when
+            a texture exists, else pair 0''s colour'
           items:
             $ref: '#/components/schemas/Stage'
           maxItems: 8
@@ -1649,6 +1658,8 @@ components:
           type: array
         accuracy:
           default: hardware
+          description: 'hardware: the console''s 8-bit arithmetic on the GPU; reference: the CPU in float64;
+            fast: float lighting, the GPU''s sampler'
           enum:
           - hardware
           - reference
@@ -1657,6 +1668,7 @@ components:
           type: string
         lighting_rate:
           default: vertex
+          description: lighting per vertex (the console's) or per fragment
           enum:
           - vertex
           - pixel
@@ -1664,6 +1676,7 @@ components:
           type: string
         outputs:
           $ref: '#/components/schemas/Outputs'
+          description: which images, and the per-vertex dump
         animation:
           anyOf:
           - $ref: '#/components/schemas/Animation'

@@ -1,7 +1,7 @@
 # toonlit: the service by default, `batch` by command.
 #   docker build -f docker/Dockerfile -t toonlit:0.1.0 .
 #   docker run -p 8000:8000 toonlit:0.1.0                       # toonlit serve (Mesa llvmpipe, CPU)
-#   docker run -v $PWD/scenes:/data toonlit:0.1.0 batch /data/in --out /data/out
+#   docker run -v $PWD/data:/data toonlit:0.1.0 batch /data/in --out /data/out   (scenes in ./data/in)
 # NVIDIA GPUs: the NVIDIA Container Toolkit mounts the driver's EGL vendor library when the
 # `graphics` capability is asked for; libglvnd then picks it over Mesa:
 #   docker run --gpus all -e NVIDIA_DRIVER_CAPABILITIES=graphics,compute,utility -p 8000:8000 toonlit:0.1.0

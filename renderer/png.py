@@ -8,7 +8,7 @@ maintained deflate. Two modes (TOONLIT_PNG):
 
 Rows are unfiltered: a toon image is flat bands, which deflate packs well as they are; the Sub
 and Up filters made the standard scene's image larger at every ISA-L level and slower (bench
-notes in the README). OpenImageIO, which wrote every PNG before, still reads every texture and
+notes in docs/accuracy-tiers.md). OpenImageIO, which wrote every PNG before, still reads every texture and
 writes nothing else here; it is no longer on the answer's path because it encodes through a
 temporary file and libpng's zlib."""
 

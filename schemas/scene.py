@@ -590,20 +590,47 @@ class Outputs(Model):
 
 
 class Scene(Model):
-    mesh: Mesh
-    camera: Camera | None = Field(default=None, description="absent: the view frames the mesh")
-    image: Image = Field(default_factory=Image)
-    lights: Annotated[list[Light], Field(max_length=MAX_LIGHTS)] = Field(
-        default_factory=_default_light
+    mesh: Mesh = Field(
+        description="the model: a builtin, arrays, a .glb or glTF JSON, a stored model"
     )
-    channels: Channels = Field(default_factory=Channels)
-    registers: Registers = Field(default_factory=Registers)
-    texgens: Annotated[list[Texgen], Field(max_length=MAX_TEXGENS)] = Field(default_factory=list)
-    textures: Annotated[list[Texture], Field(max_length=MAX_TEXTURES)] = Field(default_factory=list)
-    stages: Annotated[list[Stage], Field(max_length=MAX_STAGES)] = Field(default_factory=list)
-    accuracy: Literal["hardware", "reference", "fast"] = "hardware"
-    lighting_rate: Literal["vertex", "pixel"] = "vertex"
-    outputs: Outputs = Field(default_factory=Outputs)
+    camera: Camera | None = Field(default=None, description="absent: the view frames the mesh")
+    image: Image = Field(
+        default_factory=Image, description="size, background, culling, anti-aliasing samples"
+    )
+    lights: Annotated[list[Light], Field(max_length=MAX_LIGHTS)] = Field(
+        default_factory=_default_light,
+        description="up to 8 lights; default one white directional light along (-1, -1, -1)",
+    )
+    channels: Channels = Field(
+        default_factory=Channels,
+        description="COLOR0, ALPHA0, COLOR1, ALPHA1: which lights each sums and how",
+    )
+    registers: Registers = Field(
+        default_factory=Registers, description="the material and ambient colours of each pair"
+    )
+    texgens: Annotated[list[Texgen], Field(max_length=MAX_TEXGENS)] = Field(
+        default_factory=list,
+        description="texture coordinates: from a lit colour (s = R/255) or from uv0 / uv1",
+    )
+    textures: Annotated[list[Texture], Field(max_length=MAX_TEXTURES)] = Field(
+        default_factory=list, description="ramps and images the stages sample"
+    )
+    stages: Annotated[list[Stage], Field(max_length=MAX_STAGES)] = Field(
+        default_factory=list,
+        description="combine stages (the TEV form); default: modulate of texture 0 and pair "
+        "0 when a texture exists, else pair 0's colour",
+    )
+    accuracy: Literal["hardware", "reference", "fast"] = Field(
+        default="hardware",
+        description="hardware: the console's 8-bit arithmetic on the GPU; reference: the CPU "
+        "in float64; fast: float lighting, the GPU's sampler",
+    )
+    lighting_rate: Literal["vertex", "pixel"] = Field(
+        default="vertex", description="lighting per vertex (the console's) or per fragment"
+    )
+    outputs: Outputs = Field(
+        default_factory=Outputs, description="which images, and the per-vertex dump"
+    )
     animation: Animation | None = Field(
         default=None, description="glTF meshes: pose the model at one sample of an animation"
     )
@@ -754,7 +781,7 @@ class Scene(Model):
             and self.animation.sampled() > 1
         ):
             # a sprite sheet's outline is the silhouette ring unless asked otherwise: the hull
-            # inks a blob where one part passes in front of another (README, Outlines)
+            # inks a blob where one part passes in front of another (docs/finish.md, Outlines)
             line = self.outline.model_copy(update={"method": "silhouette"})
             object.__setattr__(self, "outline", line)
         if self.several() and "vertices" not in self.outputs.model_fields_set:

@@ -1,6 +1,6 @@
-"""The server's peak resident memory for the largest requests the default limits accept (README,
-Memory): a real `toonlit serve` with the default settings, each request after its peak is reset
-(/proc/PID/clear_refs), the peak read from VmHWM. Run: .venv/bin/python scripts/peak_memory.py"""
+"""The server's peak resident memory for the largest requests the default limits accept
+(docs/service.md, Hostile input and memory): a real `toonlit serve` with the default settings,
+each request after its peak is reset (/proc/PID/clear_refs), the peak read from VmHWM. Run: .venv/bin/python scripts/peak_memory.py"""
 
 from __future__ import annotations
 

@@ -144,7 +144,7 @@ def _served(
 
 def gl_worker_counts(cores: int) -> list[int]:
     """The TOONLIT_GL_WORKERS settings `bench http` compares: 1, 2, one a pair of cores and
-    one a core and one more (README, Sizing), within the setting's 16."""
+    one a core and one more (docs/batch.md, Sizing), within the setting's 16."""
     return sorted({1, 2, max(1, cores // 2), min(cores + 1, 16)})
 
 

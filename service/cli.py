@@ -100,7 +100,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
     if "GALLIVM_PERF" not in os.environ:
         # A batch renders each key many times: llvmpipe's optimising JIT rendered the accuracy
         # table's scenes in 0.83x the time (0.86x with two processes at once) for about 27 ms
-        # more a cache miss (README, Benchmarks). The service keeps the quick-compiling default.
+        # more a cache miss (docs/accuracy-tiers.md, Benchmarks). The service keeps the quick-compiling default.
         from renderer.gl.context import JIT_OPTIMISE_ENV
 
         os.environ.setdefault(JIT_OPTIMISE_ENV, "1")
@@ -193,7 +193,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=int,
         default=None,
         help="render in N processes, the cores split between their rasterisers (default: 1 "
-        "up to 2 cores, else one for every 2 cores and every 8 scenes; README, Sizing)",
+        "up to 2 cores, else one for every 2 cores and every 8 scenes; docs/batch.md, Sizing)",
     )
     bt.add_argument(
         "--shard",

@@ -109,7 +109,7 @@ class Settings(BaseModel):
         ge=1,
         le=16,
         description="GL worker threads, each with its own GL context, taking renders from one "
-        "queue (see README, Sizing)",
+        "queue (see docs/batch.md, Sizing)",
     )
     frame_cache_bytes: int = Field(
         32 * 1024 * 1024,
@@ -129,7 +129,7 @@ class Settings(BaseModel):
         description="memory one request's decoding may take, bytes: every count in a model that "
         "sizes an allocation (accessors, Draco and meshopt output, images by decoded size, "
         "frames x pixels) is charged against it before the allocation, and a request past "
-        "it is a 413 naming the field (see README, Memory)",
+        "it is a 413 naming the field (see docs/service.md, Hostile input and memory)",
     )
     decode_workers: int = Field(
         2,

@@ -150,7 +150,7 @@ def compare(name: str, actual: np.ndarray) -> tuple[bool, str]:
 
 
 def readme_picture(renderer: Any) -> None:
-    """docs/milk_truck.png, the README's real-model render (hardware accuracy)."""
+    """docs/milk_truck.png, the glTF guide's real-model render (hardware accuracy)."""
     from renderer.images import encode_png
 
     doc = {**milk_truck({"width": 512, "height": 384}), "accuracy": "hardware"}

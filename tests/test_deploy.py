@@ -184,7 +184,7 @@ def test_the_gpu_variant_asks_for_a_gpu() -> None:
 def test_the_service_pods_drain_within_their_grace_and_fit_their_budget() -> None:
     """preStop keeps a stopping pod serving while its endpoint goes; its pause and the
     shutdown grace fit the termination grace; the memory limit holds one request's budget
-    beside the largest render (README, Memory); the allowed hosts name the Service."""
+    beside the largest render (docs/service.md, Hostile input and memory); the allowed hosts name the Service."""
     for name in ("service.yaml", "service-gpu.yaml"):
         deploy = next(
             d for d in yaml.safe_load_all((K8S / name).read_text()) if d["kind"] == "Deployment"

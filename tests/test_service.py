@@ -799,7 +799,7 @@ def test_a_malformed_multipart_body_is_a_400_without_log_noise(
     assert [rec.getMessage() for rec in caplog.records if "multipart" in rec.name] == []
 
 
-def test_the_readme_names_every_setting() -> None:
-    readme = (ROOT / "README.md").read_text()
-    missing = [env_name(f) for f in Settings.model_fields if f"`{env_name(f)}`" not in readme]
-    assert not missing, f"README's settings table lacks {missing}"
+def test_the_service_guide_names_every_setting() -> None:
+    guide = (ROOT / "docs" / "service.md").read_text()
+    missing = [env_name(f) for f in Settings.model_fields if f"`{env_name(f)}`" not in guide]
+    assert not missing, f"docs/service.md's settings table lacks {missing}"

@@ -34,7 +34,7 @@ spec:
             - {name: TOONLIT_QUEUE_SIZE, value: "32"}
             - {name: TOONLIT_RENDER_TIMEOUT, value: "60"}
             - {name: TOONLIT_SHUTDOWN_GRACE, value: "10"}
-            # one request's decoding (see resources below and README, Memory)
+            # one request's decoding (see resources below and docs/service.md, Hostile input and memory)
             - {name: TOONLIT_REQUEST_MEMORY_BYTES, value: "1073741824"}
             # the decoder's temporary files go to the /tmp volume, never /dev/shm (64 MiB)
             - {name: TOONLIT_TMPDIR, value: /tmp}
@@ -75,7 +75,7 @@ spec:
             # Memory: idle about 250 MiB with the two decode processes; one request's
             # decoding is held to TOONLIT_REQUEST_MEMORY_BYTES (1 GiB) before it allocates,
             # and the largest render the default limits allow (4096x4096, every image) peaks
-            # at about 1.6 GiB (README, Memory); the next request decodes while the previous
+            # at about 1.6 GiB (docs/service.md, Hostile input and memory); the next request decodes while the previous
             # one draws, and the answer cache holds 64 MiB: hence 4 GiB
             requests: {cpu: "2", memory: 1Gi}
             limits: {cpu: "2", memory: 4Gi}

@@ -19,7 +19,7 @@ def configure_driver(environ: Any = None) -> None:
     the GLSL compiler's NIR passes, which do most of the optimising, still run. Measured on
     llvmpipe (LLVM 15, Mesa 22.3, 2 cores): a cache miss drops from about 51 to 24 ms, while
     renders take about 4% longer (0.86x-1.19x over the accuracy benchmark's GPU rows) and a
-    million-vertex vertex stage 15-35% longer (README, Benchmarks). `TOONLIT_JIT_OPTIMISE=1`
+    million-vertex vertex stage 15-35% longer (docs/accuracy-tiers.md, Benchmarks). `TOONLIT_JIT_OPTIMISE=1`
     keeps the driver's optimising default, as does an explicit GALLIVM_PERF. Other drivers (a
     GPU's EGL) ignore the variable. A value that is not yes or no raises EnvError."""
     env = os.environ if environ is None else environ

@@ -281,7 +281,7 @@ def default_jobs(scenes: int, cpus: int | None = None) -> int:
     start-up, 1-3 s, is not paid back), 16 heavy ones (1024x1024, reference, pixel rate) about
     the same either way. So: one job up to 2 cores; above, a job for every 2 cores (each with 2
     rasteriser threads) but no more than one for every 8 scenes to render, so that a worker's
-    start-up is shared by enough renders. Not measured on more cores here: the README says so.
+    start-up is shared by enough renders. Not measured on more cores here: docs/batch.md says so.
     Cores are the ones this process may use: the affinity mask and the cgroup's CPU quota
     (renderer.cpus), not the node's."""
     cores = cpus or usable_cpus()

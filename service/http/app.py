@@ -40,7 +40,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     # that message in its 400 problem, and a stream of bad bodies should not flood the log
     logging.getLogger("python_multipart").setLevel(logging.ERROR)
     for name in unknown_names():
-        log.warning("ignoring %s: no setting has that name (see README, Settings)", name)
+        log.warning("ignoring %s: no setting has that name (see docs/service.md, Settings)", name)
     metrics = Metrics()
 
     @asynccontextmanager

@@ -318,8 +318,8 @@ async def render(
         document = parse_scene(data)
         if answer in ("image/png", "image/apng"):
             # the answer holds the final image alone: neither the other images nor the
-            # per-vertex dump are drawn, captured or encoded (the dump cost the README's
-            # knot about 5 of 20 ms)
+            # per-vertex dump are drawn, captured or encoded (the dump cost the opening
+            # curl's knot about 5 of 20 ms)
             outputs = document.outputs.model_copy(
                 update={"images": ["final"], "vertices": False, "vertex_detail": False}
             )
