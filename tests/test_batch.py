@@ -21,10 +21,11 @@ from service.render import STAGES
 from tests.conftest import EXAMPLES, ROOT, TOONLIT
 
 VARIATIONS = 14
+SCENES = len(list(EXAMPLES.glob("*.json"))) + VARIATIONS  # what make_source writes
 
 
 def make_source(root: Path) -> Path:
-    """The examples and generated variations of a small toon scene: 22 scenes."""
+    """The examples and generated variations of a small toon scene: SCENES scenes."""
     src = root / "scenes"
     shutil.copytree(EXAMPLES, src, ignore=shutil.ignore_patterns("README.md"))
     for i in range(VARIATIONS):
@@ -96,9 +97,11 @@ def reference_run(source: Path, tmp_path_factory: pytest.TempPathFactory) -> Pat
     return out
 
 
-def test_batch_over_22_scenes_writes_a_manifest_whose_hashes_match(reference_run: Path) -> None:
+def test_batch_over_the_examples_and_variations_writes_a_manifest_whose_hashes_match(
+    reference_run: Path,
+) -> None:
     manifest = json.loads((reference_run / "manifest.json").read_text())
-    assert manifest["summary"] == {"scenes": 22, "done": 22, "failed": 0}
+    assert manifest["summary"] == {"scenes": SCENES, "done": SCENES, "failed": 0}
     for scene in manifest["scenes"]:
         assert scene["status"] == "done" and "final.png" in {o["file"] for o in scene["outputs"]}
         assert set(scene["timings_ms"]) >= {*STAGES, "total"}
@@ -139,12 +142,13 @@ def test_a_killed_run_resumes_and_matches_an_uninterrupted_one(
     finished = [
         p for p in out.glob("*/record.json") if json.loads(p.read_text())["status"] == "done"
     ]
-    assert 3 <= len(finished) < 22
+    assert 3 <= len(finished) < SCENES
     assert not (out / "manifest.json").exists()
     r = batch(str(source), "--out", str(out))
     assert r.returncode == 0, r.stderr
     assert (
-        f"22 scenes: {22 - len(finished)} rendered, 0 failed, {len(finished)} skipped" in r.stdout
+        f"{SCENES} scenes: {SCENES - len(finished)} rendered, 0 failed, {len(finished)} skipped"
+        in r.stdout
     )
     assert tree(out) == tree(reference_run)  # byte for byte
     assert without_timings(json.loads((out / "manifest.json").read_text())) == without_timings(
@@ -183,10 +187,10 @@ def test_three_shards_cover_every_scene_once(
         assert p.returncode == 0
     parts = [json.loads((out / f"manifest.part-{i}-of-3.json").read_text()) for i in range(3)]
     ids = [s["id"] for part in parts for s in part["scenes"]]
-    assert len(ids) == len(set(ids)) == 22
+    assert len(ids) == len(set(ids)) == SCENES
     assert all(part["scenes"] for part in parts)  # every shard got work
     r = batch("--merge", str(out))
-    assert r.returncode == 0 and "merged 22 scenes: 22 done, 0 failed" in r.stdout
+    assert r.returncode == 0 and f"merged {SCENES} scenes: {SCENES} done, 0 failed" in r.stdout
     merged = json.loads((out / "manifest.json").read_text())
     unsharded = json.loads((reference_run / "manifest.json").read_text())
     assert without_timings(merged) == without_timings(unsharded)
