@@ -222,7 +222,7 @@ def test_a_pasted_scene_reproduces_the_direct_api_image(page: Any, live_server: 
 def test_copy_as_curl_and_download(page: Any, live_server: str, tmp_path: Path) -> None:
     page.click("#copy-curl")
     curl = page.evaluate("document.body.dataset.curl")
-    assert curl.startswith(f"curl -s -X POST {live_server}/v1/render") and "-d '" in curl
+    assert curl.startswith(f"curl --fail -s -X POST {live_server}/v1/render") and "-d '" in curl
     with page.expect_download() as info:
         page.click("#download-json")
     path = tmp_path / "scene.json"
@@ -521,6 +521,11 @@ def test_mesh_image_textures_and_gltf_uploads(page: Any, assets: Path, tmp_path:
     seq = page.evaluate("Number(document.body.dataset.rendered)")
     page.set_input_files("input[type=file]", str(assets / "Duck.glb"))
     seq = wait_rendered(page, seq)
+    # an upload is drawn through the cel look; its registers are one click away
+    assert page.locator("#add-mesh-image").is_disabled()
+    page.click("#look-to-registers")
+    seq = wait_rendered(page, seq)
+    assert page.evaluate("window.toonlit.state.scene.look") is None
     page.click("#add-mesh-image")
     seq = wait_rendered(page, seq)
     scene = page.evaluate("window.toonlit.state.scene")
@@ -558,4 +563,351 @@ def test_the_layout_fits_from_a_phone_up(browser: Any, live_server: str, width: 
     assert outside == []
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     pg.screenshot(path=str(ARTIFACTS / f"preview-{width}.png"), full_page=True)
+    # the artist's page: a model in its look, the Look panel first
+    pg.set_input_files("input[type=file]", str(ROOT / "examples" / "models" / "Duck.glb"))
+    wait_rendered(pg, 1)
+    assert pg.evaluate("document.documentElement.scrollWidth - window.innerWidth") <= 0
+    assert (
+        pg.evaluate(
+            """() => [...document.querySelectorAll('#look-panel input, #look-panel select, #look-panel button, #look-panel canvas')]
+            .filter(e => e.offsetParent !== null)
+            .filter(e => { const r = e.getBoundingClientRect(); return r.right > window.innerWidth + 1 || r.left < -1; })
+            .length"""
+        )
+        == 0
+    )
+    pg.screenshot(path=str(ARTIFACTS / f"preview-look-{width}.png"), full_page=True)
     pg.close()
+
+
+# ------------------------------------------------------------------------- the artist's page
+
+EXAMPLE_MODELS = ROOT / "examples" / "models"
+
+
+def _set_value(pg: Any, selector: str, value: str, event: str = "input") -> None:
+    pg.locator(selector).evaluate(
+        f"(e, v) => {{ e.value = v; e.dispatchEvent(new Event('{event}', {{bubbles: true}})); }}",
+        value,
+    )
+
+
+def _body(pixels: np.ndarray) -> np.ndarray:
+    return np.any(pixels != pixels[0, 0], axis=2)
+
+
+def test_the_artist_flow(page: Any) -> None:
+    """Upload the Duck: its own colours; drag a band stop: the band moves; the view presets; an
+    animation's time and its frames played in place; a 64 px sprite zoomed with hard pixels."""
+    seq = page.evaluate("Number(document.body.dataset.rendered)")
+    page.set_input_files("input[type=file]", str(EXAMPLE_MODELS / "Duck.glb"))
+    seq = wait_rendered(page, seq)
+    scene = page.evaluate("window.toonlit.state.scene")
+    assert scene["look"] == {"kind": "cel"} and "stages" not in scene
+    duck = final_pixels(page)
+    body = _body(duck)
+    r, g, b = duck[body][:, :3].astype(float).mean(axis=0)
+    assert r > 150 and g > 110 and b < 90, (r, g, b)  # a yellow duck, not the demo's ramp
+    # the GX panels show what the look expands to, read-only
+    assert page.locator("#advanced-fields").get_attribute("disabled") is not None
+    assert page.locator("#stages-panel select").first.is_disabled()
+    assert page.locator("#stages-panel fieldset").count() == 2
+
+    def shadow_share() -> float:
+        px = final_pixels(page)
+        lum = px[..., :3].astype(float).sum(axis=2)
+        inside = _body(px)
+        return float((lum[inside] < 400).mean())
+
+    before = shadow_share()
+    handle = page.locator(".stop-handle[data-stop='1']")
+    bar = page.locator(".ramp-bar").bounding_box()
+    box = handle.bounding_box()
+    page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+    page.mouse.down()
+    page.mouse.move(bar["x"] + 0.85 * bar["width"], box["y"] + box["height"] / 2, steps=6)
+    page.mouse.up()
+    seq = wait_rendered(page, seq)
+    at = page.evaluate("window.toonlit.state.scene.look.bands.stops[1].at")
+    assert 0.8 <= at <= 0.9, at
+    after = shadow_share()
+    assert after > before + 0.1, (before, after)  # the shadow band grew towards the light
+
+    page.get_by_label("View", exact=True).select_option("right")
+    seq = wait_rendered(page, seq)
+    assert page.evaluate("window.toonlit.state.scene.camera") == {"view": "right"}
+    assert np.any(final_pixels(page) != duck, axis=2).mean() > 0.05
+
+    # an animated model: its animation picked, a time scrubbed, its frames played in place
+    page.set_input_files("input[type=file]", str(EXAMPLE_MODELS / "walker.glb"))
+    seq = wait_rendered(page, seq)
+    page.get_by_label("Animation", exact=True).select_option("0")
+    seq = wait_rendered(page, seq)
+    rest = final_pixels(page)
+    _set_value(page, "input[type=range][data-loc='animation.time']", "0.5")
+    seq = wait_rendered(page, seq)
+    assert page.evaluate("window.toonlit.state.scene.animation") == {"index": 0, "time": 0.5}
+    assert np.any(final_pixels(page) != rest, axis=2).mean() > 0.001
+    page.click("#play-animation")
+    page.wait_for_selector("#turntable:not([hidden])", timeout=60_000)
+    assert page.evaluate("window.toonlit.state.turntable.frameCount") == 8
+    assert page.locator("figure.main").is_hidden()  # played in place of the image
+    assert "t = " in page.inner_text("#turntable-caption")
+    page.click("#stop-turntable")
+
+    # a 64 px sprite: shown at a whole multiple, its pixels hard
+    page.locator("details", has_text="Image, accuracy and rate").locator("summary").click()
+    page.get_by_label("Width", exact=True).fill("64")
+    page.get_by_label("Height", exact=True).fill("64")
+    seq = wait_rendered(page, seq)
+    final = page.locator("#final")
+    zoom = int(final.get_attribute("data-zoom") or "0")
+    assert zoom >= 2
+    assert final.evaluate("(e) => getComputedStyle(e).imageRendering") == "pixelated"
+    shown = final.bounding_box()
+    assert abs(shown["width"] - 64 * zoom) < 1.5
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    page.screenshot(path=str(ARTIFACTS / "preview-artist.png"))
+
+
+# every field of the document set away from its default: a register scene, and a look with
+# several frames (views x animation times), a sheet and a pixel-art finish
+def _full_scenes() -> list[dict[str, Any]]:
+    walker = base64.b64encode((EXAMPLE_MODELS / "walker.glb").read_bytes()).decode()
+    registers = {
+        "mesh": {"builtin": "torus", "detail": 4},
+        "camera": {
+            "eye": [1.0, 2.0, 3.0],
+            "target": [0.0, 0.5, 0.0],
+            "up": [0.0, 1.0, 0.0],
+            "projection": "orthographic",
+            "fov_y": 50.0,
+            "ortho_height": 3.0,
+            "near": 0.2,
+            "far": 50.0,
+        },
+        "image": {
+            "width": 96,
+            "height": 80,
+            "background": [10, 20, 30, 0],
+            "cull": "back",
+            "samples": 2,
+        },
+        "lights": [
+            {
+                "kind": "spot",
+                "space": "view",
+                "color": [200, 100, 50, 255],
+                "position": [1.0, 2.0, 3.0],
+                "direction": [-1.0, -2.0, -3.0],
+                "spot": {"cutoff": 40.0, "fn": "cos2"},
+                "distance": {"ref_distance": 2.0, "ref_brightness": 0.25, "fn": "medium"},
+            },
+            {
+                "kind": "specular",
+                "direction": [0.0, 0.0, -1.0],
+                "shininess": 30.0,
+                "color": [255, 255, 255, 128],
+            },
+            {
+                "kind": "point",
+                "position": [0.0, 3.0, 0.0],
+                "a": [1.0, 0.0, 0.0],
+                "k": [1.0, 0.1, 0.0],
+            },
+        ],
+        "channels": {
+            "color0": {
+                "lighting": True,
+                "material_source": "vertex",
+                "ambient_source": "vertex",
+                "lights": [0, 2],
+                "diffuse": "signed",
+                "attenuation": "spot",
+            },
+            "alpha0": {
+                "lighting": True,
+                "lights": [1],
+                "diffuse": "none",
+                "attenuation": "specular",
+            },
+            "color1": {"lighting": True, "lights": [0], "diffuse": "clamp", "attenuation": "none"},
+            "alpha1": {"lighting": False, "material_source": "register"},
+        },
+        "registers": {
+            "material0": [250, 240, 230, 255],
+            "ambient0": [10, 20, 30, 255],
+            "material1": [255, 0, 255, 255],
+            "ambient1": [40, 255, 0, 255],
+        },
+        "texgens": [
+            {"source": "color1"},
+            {"source": "uv0", "matrix": [[2.0, 0.0, 0.5], [0.0, 2.0, 0.25]]},
+        ],
+        "textures": [
+            {
+                "rows": [[[10, 20, 30, 255], [200, 100, 50, 255]]],
+                "filter": "linear",
+                "wrap": "mirror",
+                "texel_rule": "gl",
+            },
+            {
+                "ramp": {
+                    "stops": [
+                        {"at": 0.0, "color": [0, 0, 0, 255]},
+                        {"at": 0.4, "color": [255, 255, 255, 255]},
+                    ],
+                    "interpolation": "linear",
+                    "size": 64,
+                }
+            },
+        ],
+        "stages": [
+            {"texgen": 0, "texture": 0, "raster": "pair1", "preset": "replace"},
+            {
+                "texgen": 1,
+                "texture": 1,
+                "raster": "pair0",
+                "preset": "modulate",
+                "konst": [1, 2, 3, 4],
+                "color": {
+                    "a": "prev",
+                    "b": "texture",
+                    "c": "raster_alpha",
+                    "d": "zero",
+                    "bias": 0.5,
+                    "scale": 2.0,
+                },
+                "alpha": {"d": "konst"},
+            },
+        ],
+        "accuracy": "fast",
+        "lighting_rate": "pixel",
+        "outline": {
+            "color": [5, 6, 7, 255],
+            "width": 3.0,
+            "method": "screen",
+            "crease_angle": 40.0,
+        },
+        "framing": "each",
+    }
+    look = {
+        "mesh": {"glb": walker, "morph_weights": {}},
+        "image": {"width": 48, "height": 48, "background": [0, 0, 0, 0], "cull": "material"},
+        "look": {"kind": "cel", "color": [200, 120, 90, 255], "shadow": [90, 60, 120, 255],
+                 "ambient": 30, "light": [0.5, -0.5, -0.7], "filter": "linear"},
+        "animation": {"index": 0, "times": [0.0, 0.5], "in_place": True},
+        "views": [{"view": "front"}, {"azimuth": 90.0, "elevation": 10.0, "projection": "orthographic", "pixels_per_unit": 20.0}],
+        "framing": "shared",
+        "sheet": {"columns": 2, "padding": 2, "trim": True, "pivot": "bottom_center", "fps": 12.0},
+        "pixel_art": {"downscale": 2, "alpha_threshold": 100, "palette": 16},
+        "outline": {"color": [20, 10, 30, 255], "width": 1.0, "method": "silhouette"},
+        "outputs": {"images": ["final"], "vertices": False},
+    }  # fmt: skip
+    return [registers, look]
+
+
+def _controls_show(pg: Any, scene: dict[str, Any]) -> list[str]:
+    """Every select and number, text or checkbox control naming a field (data-loc) that the
+    scene sets: the ones whose shown value is not the scene's."""
+    controls = pg.evaluate(
+        """() => [...document.querySelectorAll('select[data-loc], input[data-loc]')]
+            .filter(e => !['color', 'file', 'range'].includes(e.type))
+            .filter(e => !e.closest('#advanced-fields[disabled]'))
+            .map(e => [e.dataset.loc, e.type === 'checkbox' ? e.checked : e.value])"""
+    )
+    wrong = []
+    for loc, shown in controls:
+        value: Any = scene
+        for part in loc.split("."):
+            key: Any = int(part) if part.isdigit() and isinstance(value, list) else part
+            try:
+                value = value[key]
+            except (KeyError, IndexError, TypeError):
+                value = None
+                break
+        if value is None or isinstance(value, (dict, list)):
+            continue
+        if isinstance(value, bool):
+            ok = shown is value
+        elif isinstance(value, (int, float)):
+            ok = shown != "" and float(shown) == float(value)
+        else:
+            ok = shown == value
+        if not ok:
+            wrong.append(f"{loc}: shows {shown!r}, the scene has {value!r}")
+    return wrong
+
+
+@pytest.mark.parametrize("which", [0, 1], ids=["registers", "look with frames"])
+def test_every_field_round_trips_through_the_page(page: Any, which: int, tmp_path: Path) -> None:
+    from schemas.parse import parse_scene
+
+    scene = _full_scenes()[which]
+    parse_scene(scene)  # a valid scene
+    seq = page.evaluate("Number(document.body.dataset.rendered)")
+    page.locator("details", has_text="Scene JSON").locator("summary").click()
+    page.fill("#scene-json", json.dumps(scene))
+    page.click("#apply-json")
+    wait_rendered(page, seq)
+    assert page.locator("#errors").inner_text() == ""
+    wrong = _controls_show(page, scene)
+    assert not wrong, wrong
+    with page.expect_download() as info:
+        page.click("#download-json")
+    path = tmp_path / "scene.json"
+    info.value.save_as(path)
+    saved = json.loads(path.read_text())
+    # the same document, defaults aside
+    assert parse_scene(saved).model_dump() == parse_scene(scene).model_dump()
+    assert parse_scene(saved).look == parse_scene(scene).look
+
+
+def test_the_api_key_is_kept_for_the_tab_and_left_out_of_curl(browser: Any, tmp_path: Path) -> None:
+    import os
+    import subprocess
+
+    from service.readiness import free_port, wait_ready
+    from tests.conftest import TOONLIT
+
+    port = free_port()
+    key = "artist-key-0123456789"
+    proc = subprocess.Popen(
+        [TOONLIT, "serve", "--host", "127.0.0.1", "--port", str(port), "--log-level", "warning"],
+        env={**os.environ, "TOONLIT_API_KEYS": key},
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    url = f"http://127.0.0.1:{port}"
+    try:
+        assert wait_ready(url, proc, timeout=60) is not None
+        pg = browser.new_page(viewport={"width": 1400, "height": 1000}, bypass_csp=True)
+        pg.goto(url + "/")
+        pg.wait_for_selector("body[data-needs-key]", timeout=30_000)
+        assert "API key" in pg.inner_text("#status")
+        pg.fill("#api-key", key)
+        pg.press("#api-key", "Enter")
+        wait_rendered(pg, 0)
+        assert "rendered" in pg.inner_text("#status")
+        assert pg.evaluate("sessionStorage.getItem('toonlit-api-key')") == key
+        assert key not in pg.evaluate("window.toonlit.curlCommand()")
+        pg.check("#curl-key")
+        curl = pg.evaluate("window.toonlit.curlCommand()")
+        assert f"Authorization: Bearer {key}" in curl
+        # the command works as given
+        r = subprocess.run(["bash", "-c", curl], cwd=tmp_path, timeout=120)
+        assert r.returncode == 0 and (tmp_path / "final.png").read_bytes().startswith(b"\x89PNG")
+        # kept for the tab: a reload renders without asking again
+        pg.reload()
+        wait_rendered(pg, 0)
+        assert pg.input_value("#api-key") == key
+        pg.close()
+        # another tab (a new context) has no key
+        ctx = browser.new_context()
+        other = ctx.new_page()
+        other.goto(url + "/")
+        other.wait_for_selector("body[data-needs-key]", timeout=30_000)
+        ctx.close()
+    finally:
+        proc.terminate()
+        proc.wait(20)

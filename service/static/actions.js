@@ -1,21 +1,27 @@
 // Copy as curl, download the scene, paste a scene.
 
 import { state } from "./state.js";
+import { glbJson, gltfInfo } from "./panel-mesh.js";
 import { el, hooks } from "./dom.js";
 import { orbitFromScene } from "./camera.js";
 import { render, setStatus } from "./preview.js";
 
 function shellQuote(text) { return `'${text.replace(/'/g, "'\\''")}'`; }
 
+/** The scene as a curl command (--fail: an error is an exit status, not a PNG-named problem).
+ * The API key goes in only when "in curl" is ticked: a copied command is often pasted where
+ * others read it. */
 export function curlCommand() {
   const scene = JSON.stringify(state.scene);
   const url = `${location.origin}/v1/render`;
+  const withKey = state.apiKey && document.getElementById("curl-key")?.checked;
+  const auth = withKey ? ` -H ${shellQuote(`Authorization: Bearer ${state.apiKey}`)}` : "";
   if (state.meshFile) {
     // run it beside the .glb; --form-string passes the JSON literally (no @ or ; parsing)
     const mesh = shellQuote(`mesh=@${state.meshFile.name};type=model/gltf-binary`);
-    return `curl -s -X POST ${url} -H 'Accept: image/png' --form-string ${shellQuote(`scene=${scene}`)} -F ${mesh} -o final.png`;
+    return `curl --fail -s -X POST ${url}${auth} -H 'Accept: image/png' --form-string ${shellQuote(`scene=${scene}`)} -F ${mesh} -o final.png`;
   }
-  return `curl -s -X POST ${url} -H 'Content-Type: application/json' -H 'Accept: image/png' -d ${shellQuote(scene)} -o final.png`;
+  return `curl --fail -s -X POST ${url}${auth} -H 'Content-Type: application/json' -H 'Accept: image/png' -d ${shellQuote(scene)} -o final.png`;
 }
 
 function sceneForDownload() {
@@ -43,6 +49,19 @@ export function downloadJson() {
   a.remove();
 }
 
+/** What the page reads of a scene's own glTF (its animations), or null. */
+function modelOf(mesh) {
+  try {
+    if (mesh.gltf) return gltfInfo(mesh.gltf);
+    if (mesh.glb) {
+      const bytes = Uint8Array.from(atob(mesh.glb), (c) => c.charCodeAt(0));
+      const doc = glbJson(bytes.buffer);
+      return doc ? gltfInfo(doc) : null;
+    }
+  } catch { /* not readable here: the service says what is wrong */ }
+  return null;
+}
+
 export function applyJson() {
   const box = document.querySelector('[data-error-for="(document)"]');
   box.textContent = "";
@@ -50,7 +69,10 @@ export function applyJson() {
     const scene = JSON.parse(document.getElementById("scene-json").value);
     if (typeof scene !== "object" || scene === null || Array.isArray(scene)) throw new Error("a scene is a JSON object");
     state.scene = scene;
-    if (scene.mesh) state.meshFile = state.meshBase64 = null; // the pasted scene names its mesh
+    if (scene.mesh) {
+      state.meshFile = state.meshBase64 = null; // the pasted scene names its mesh
+      state.model = modelOf(scene.mesh);
+    }
   } catch (err) {
     box.textContent = `not a scene: ${err.message}`;
     return;

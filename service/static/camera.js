@@ -21,7 +21,10 @@ function applyOrbit() {
   o.el = Math.max(-1.45, Math.min(1.45, o.el));
   const t = getAt(state.scene, ["camera", "target"]) || o.target;
   const eye = [t[0] + o.dist * Math.cos(o.el) * Math.sin(o.az), t[1] + o.dist * Math.sin(o.el), t[2] + o.dist * Math.cos(o.el) * Math.cos(o.az)];
-  state.scene.camera = { ...(state.scene.camera || {}), eye: eye.map((x) => Math.round(x * 1e4) / 1e4), target: t, up: [0, 1, 0] };
+  const cam = { ...(state.scene.camera || {}) };
+  // a placed camera: the automatic camera's direction fields do not apply to it
+  for (const k of ["view", "azimuth", "elevation", "gltf"]) delete cam[k];
+  state.scene.camera = { ...cam, eye: eye.map((x) => Math.round(x * 1e4) / 1e4), target: t, up: [0, 1, 0] };
   schedule();
 }
 

@@ -1,11 +1,19 @@
 // The render client: a scene as JSON or multipart, ETag reuse of the page's own answers.
 
-import { ANSWERS_KEPT, DEBUG_IMAGES, state } from "./state.js";
+import { ANSWERS_KEPT, DEBUG_IMAGES, severalFrames, state } from "./state.js";
 
 export function requestScene() {
   const scene = JSON.parse(JSON.stringify(state.scene));
-  scene.outputs = { images: ["final", ...DEBUG_IMAGES], vertices: true, vertex_detail: false };
+  // several frames: the final images (a sheet) alone; one frame: every debug image and the dump
+  scene.outputs = severalFrames(scene)
+    ? { images: ["final"], vertices: false }
+    : { images: ["final", ...DEBUG_IMAGES], vertices: true, vertex_detail: false };
   return scene;
+}
+
+/** Headers every call to the service carries: the API key, when one is given. */
+export function authHeaders() {
+  return state.apiKey ? { Authorization: `Bearer ${state.apiKey}` } : {};
 }
 
 /** POST a scene for JSON, with the uploaded model as its own multipart part when there is one.
@@ -14,7 +22,7 @@ export function requestScene() {
 export function postScene(scene, signal) {
   let body = JSON.stringify(scene);
   const memo = answerKey(body);
-  const headers = { Accept: "application/json" };
+  const headers = { Accept: "application/json", ...authHeaders() };
   const known = state.answers.get(memo);
   if (known) headers["If-None-Match"] = known.etag;
   if (state.meshFile) {

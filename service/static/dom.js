@@ -4,7 +4,7 @@
 import { deleteAt, getAt, locKey, setAt, state } from "./state.js";
 
 /** What a change calls: set by app.js (rebuild the controls, schedule a render). */
-export const hooks = { rebuild: () => {}, schedule: () => {} };
+export const hooks = { rebuild: () => {}, schedule: () => {}, advanced: () => {} };
 
 let uid = 0;
 

@@ -10,7 +10,7 @@ export function buildImage() {
   panel.append(row("Width", numberInput(["image", "width"], 512, { int: true, step: 1 }), ["image", "width"]));
   panel.append(row("Height", numberInput(["image", "height"], 512, { int: true, step: 1 }), ["image", "height"]));
   panel.append(colourInput(["image", "background"], [0, 0, 0, 0], "Background"));
-  panel.append(row("Cull", selectInput(["image", "cull"], ["none", "back", "front"], "none"), ["image", "cull"]));
+  panel.append(row("Cull", selectInput(["image", "cull"], ["none", "back", "front", "material"], "none"), ["image", "cull"]));
   panel.append(row("Accuracy", selectInput(["accuracy"], ["hardware", "reference", "fast"], "hardware"), ["accuracy"]));
   panel.append(row("Lighting rate", selectInput(["lighting_rate"], ["vertex", "pixel"], "vertex"), ["lighting_rate"]));
   panel.append(el("span", { class: "error", "data-error-for": "image" }));
@@ -28,23 +28,28 @@ function samplesInput() {
   } } }, ...[1, 2, 4, 8].map((n) => el("option", { value: String(n), text: String(n), selected: n === v })));
 }
 
-export function buildFinish() {
-  const panel = document.getElementById("finish-panel");
-  panel.replaceChildren();
-  panel.append(row("Samples (anti-aliasing)", samplesInput(), ["image", "samples"]));
+/** Samples and the outline: shown in the Look panel, with or without a look. */
+export function finishControls() {
+  const out = [row("Samples (anti-aliasing)", samplesInput(), ["image", "samples"])];
   const on = !!state.scene.outline;
   const toggle = el("input", { type: "checkbox", checked: on, "data-loc": "outline", on: { change: (e) => {
     if (e.target.checked) state.scene.outline = JSON.parse(JSON.stringify(OUTLINE_DEFAULT)); else delete state.scene.outline;
     changed(true);
   } } });
-  panel.append(row("Outline", toggle, ["outline"]));
+  out.push(row("Outline", toggle, ["outline"]));
   if (on) {
-    panel.append(colourInput(["outline", "color"], OUTLINE_DEFAULT.color, "Outline"));
-    panel.append(row("Outline width (px)", numberInput(["outline", "width"], 2.0, { step: 0.5 }), ["outline", "width"]));
-    panel.append(row("Outline method", selectInput(["outline", "method"], ["hull", "screen"], "hull"), ["outline", "method"]));
+    out.push(colourInput(["outline", "color"], OUTLINE_DEFAULT.color, "Outline"));
+    out.push(row("Outline width (px)", numberInput(["outline", "width"], 2.0, { step: 0.5 }), ["outline", "width"]));
+    out.push(row("Outline method", selectInput(["outline", "method"], ["hull", "screen", "silhouette"], "hull"), ["outline", "method"]));
     // empty: the silhouette only (the field is left out)
-    panel.append(row("Crease angle (°, empty: silhouette only)", numberInput(["outline", "crease_angle"], ""), ["outline", "crease_angle"]));
+    out.push(row("Crease angle (°, empty: silhouette only)", numberInput(["outline", "crease_angle"], ""), ["outline", "crease_angle"]));
   }
+  return out;
+}
+
+export function buildFinish() {
+  const panel = document.getElementById("finish-panel");
+  panel.replaceChildren();
   const frames = el("input", { type: "number", min: 2, max: 64, step: 1, value: state.turntable.frames,
     on: { input: (e) => { state.turntable.frames = parseInt(e.target.value || "8", 10); } } });
   const elevation = el("input", { type: "number", min: -89, max: 89, step: "any", value: state.turntable.elevation,
@@ -52,4 +57,5 @@ export function buildFinish() {
   panel.append(row("Turntable frames", frames, ["turntable", "frames"]));
   panel.append(row("Turntable elevation (°)", elevation, ["turntable", "elevation"]));
   panel.append(button("Play turntable", playTurntable, { id: "play-turntable" }));
+  panel.append(el("p", { class: "hint", text: "A scene with several frames (views, a turntable, animation times) shows its sheet and plays its frames in place of the image." }));
 }

@@ -74,7 +74,7 @@ export function buildChannels() {
     const ch = getAt(state.scene, p) || {};
     const fs = el("fieldset", { class: "channel" }, el("legend", { text: name.toUpperCase() }));
     fs.append(row("Lighting", checkbox([...p, "lighting"], name === "color0", true), [...p, "lighting"]));
-    fs.append(row("Material source", selectInput([...p, "material_source"], ["register", "vertex"], "register"), [...p, "material_source"]));
+    fs.append(row("Material source", selectInput([...p, "material_source"], ["register", "vertex", "gltf"], "register"), [...p, "material_source"]));
     if ((ch.lighting ?? name === "color0")) {
       fs.append(row("Ambient source", selectInput([...p, "ambient_source"], ["register", "vertex"], "register"), [...p, "ambient_source"]));
       fs.append(row("Diffuse", selectInput([...p, "diffuse"], ["clamp", "signed", "none"], "clamp"), [...p, "diffuse"]));

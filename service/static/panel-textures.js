@@ -56,6 +56,17 @@ function textureEditor(tex, t) {
     classic.id = nextId();
     fs.append(row("Classic ramps", classic, [...p, "classic"]));
     tex.rows.forEach((r, j) => {
+      if (r.length > 16) {
+        // a long row (a ramp by stops, 256 texels) is shown as the strip it is, not as swatches
+        const strip = el("canvas", { width: r.length, height: 1, class: "texel-strip", "aria-label": `texture ${t} row ${j}: ${r.length} texels` });
+        const g = strip.getContext("2d");
+        const img = g.createImageData(r.length, 1);
+        r.forEach((c, i) => img.data.set([c[0], c[1], c[2], 255], i * 4));
+        g.putImageData(img, 0, 0);
+        strip.id = nextId();
+        fs.append(row(`Row ${j} (t = ${j})`, strip, [...p, "rows", j]));
+        return;
+      }
       const stops = el("span", { class: "stops" });
       r.forEach((c, i) => {
         stops.append(el("input", { type: "color", value: toHex(c), "aria-label": `texture ${t} row ${j} stop ${i}`, "data-loc": locKey([...p, "rows", j, i]),
@@ -68,6 +79,14 @@ function textureEditor(tex, t) {
     });
     fs.append(button("Add row", () => { tex.rows.push(tex.rows[tex.rows.length - 1].map((c) => [...c])); changed(true); }));
     if (tex.rows.length > 1) fs.append(button("Remove last row", () => { tex.rows.pop(); changed(true); }));
+  } else if (tex.ramp !== undefined) {
+    // a ramp by stops: the service makes its rows (scene.json shows them)
+    fs.append(el("p", { class: "hint", text: `A ramp by stops (${(tex.ramp.stops || []).length} stops), made into rows by the service.` }));
+    fs.append(row("Interpolation", selectInput([...p, "ramp", "interpolation"], ["constant", "linear"], "constant"), [...p, "ramp", "interpolation"]));
+    fs.append(row("Size (texels)", numberInput([...p, "ramp", "size"], 256, { int: true, step: 1 }), [...p, "ramp", "size"]));
+  } else if (tex.material !== undefined) {
+    // each glTF primitive's own texture in this slot (its sampler and uv set)
+    fs.append(row("Material slot", selectInput([...p, "material"], ["baseColor", "emissive"], "baseColor"), [...p, "material"]));
   } else if (tex.png !== undefined) {
     fs.append(el("p", { class: "hint", text: "A PNG texture (kept as given)." }));
   } else {

@@ -41,32 +41,70 @@ export function stopTurntable() {
 }
 
 /** One request of the scene as a turntable (final images only), its frames played in turn in
- * the page; the scene itself is left as it is. */
+ * place of the image; the scene itself is left as it is. */
 export async function playTurntable() {
-  stopTurntable();
   const scene = JSON.parse(JSON.stringify(state.scene));
   const lens = scene.camera ? Object.fromEntries(Object.entries(scene.camera).filter(([k]) => ["fov_y", "projection", "ortho_height", "near", "far"].includes(k))) : null;
   if (lens && Object.keys(lens).length) scene.camera = lens; else delete scene.camera;
+  delete scene.views;
   scene.turntable = { frames: state.turntable.frames, elevation: state.turntable.elevation };
+  return playFrames(scene, "turntable");
+}
+
+/** Render a scene of several frames (final images only) and play its frames in place. */
+export async function playFrames(scene, what) {
+  stopTurntable();
   scene.outputs = { images: ["final"], vertices: false };
-  setStatus("rendering the turntable…");
+  setStatus(`rendering the ${what}…`);
   const { answer, ok, status } = await readAnswer(await postScene(scene));
   if (!ok) { showProblem(answer); setStatus(`${status} ${answer.title}`); return; }
-  const frames = answer.frames.map((f) => `data:image/png;base64,${f.images.final}`);
+  startPlayer(answer.frames, false);
+  setStatus(`${what}: ${answer.frames.length} frames`);
+}
+
+/** Play an answer's frames in turn where the image was, TURNTABLE_FRAME_MS a frame. `auto`:
+ * the scene's own frames (a later one-frame answer stops it), not a play the user asked for. */
+function startPlayer(answerFrames, auto) {
+  stopTurntable();
+  const frames = answerFrames.map((f) => `data:image/png;base64,${f.images.final}`);
   const img = document.getElementById("turntable-frame");
   const caption = document.getElementById("turntable-caption");
   let k = 0;
   const show = () => {
     img.src = frames[k];
-    caption.textContent = `frame ${k + 1} of ${frames.length}`;
+    const f = answerFrames[k];
+    const when = f.time !== undefined && f.time !== null ? `, t = ${Number(f.time).toFixed(2)} s` : "";
+    caption.textContent = `frame ${k + 1} of ${frames.length}${when}`;
     document.body.dataset.turntable = String(k);
     k = (k + 1) % frames.length;
   };
+  img.onload = () => fitPixels(img);
   document.getElementById("turntable").hidden = false;
   show();
   state.turntable.frameCount = frames.length;
+  state.turntable.auto = auto;
   state.turntable.timer = setInterval(show, TURNTABLE_FRAME_MS);
-  setStatus(`turntable: ${frames.length} frames`);
+}
+
+/** A small image (a sprite) is shown at a whole multiple of its size with hard pixels, as
+ * large as its box allows; larger ones fill the box as before. */
+export function fitPixels(img) {
+  const w = img.naturalWidth, h = img.naturalHeight;
+  const box = img.closest("section") || document.body;
+  const room = Math.min(512, box.clientWidth || 512);
+  const k = w ? Math.floor(room / Math.max(w, h)) : 0;
+  if (k >= 2) {
+    img.classList.add("pixelated");
+    img.style.width = `${w * k}px`;
+    img.style.height = `${h * k}px`;
+    img.dataset.zoom = String(k);
+  } else {
+    img.classList.remove("pixelated");
+    img.style.width = img.style.height = "";
+    delete img.dataset.zoom;
+  }
+  const note = document.getElementById("zoom-note");
+  if (note && img.id === "final") note.textContent = k >= 2 ? `shown at ${k}x, pixels kept hard` : "";
 }
 
 export async function render() {
@@ -96,7 +134,8 @@ export async function render() {
     if (seq !== state.seq) return;
     if (!got.ok) {
       showProblem(answer);
-      setStatus(`${got.status} ${answer.title}`);
+      setStatus(got.status === 401 ? "this service needs an API key: enter it above" : `${got.status} ${answer.title}`);
+      if (got.status === 401) document.body.dataset.needsKey = "1";
       if (got.status === 422) {
         state.refused = (answer.errors || []).filter((e) => Array.isArray(e.loc) && e.loc.length)
           .map((e) => ({ path: e.loc, value: JSON.stringify(getAt(state.scene, e.loc)) }))
@@ -105,25 +144,39 @@ export async function render() {
       return;
     }
     clearErrors();
+    delete document.body.dataset.needsKey;
     if (state.droppedNotice) {
       document.getElementById("errors").append(el("p", { class: "notice", text: state.droppedNotice }));
       state.droppedNotice = null;
     }
     if (notice) document.getElementById("errors").append(el("p", { class: "notice", text: notice }));
-    showImages(answer.images);
+    state.expanded = answer.scene || null;
+    if (answer.frames) {
+      // several frames: the sheet in place of the image, and its frames played there
+      showImages({ final: answer.sprite_sheet });
+      startPlayer(answer.frames, true);
+    } else {
+      if (state.turntable.auto) stopTurntable(); // a sheet's player gives way to one frame
+      showImages(answer.images);
+    }
     state.lastCamera = answer.camera || null;
     if (answer.camera && answer.camera.eye && !(state.scene.camera && state.scene.camera.eye)) {
       // the service framed the model: orbit and zoom around the camera it used
       orbitFrom(answer.camera.eye, answer.camera.target);
     }
-    state.lastVertices = answer.vertices;
+    state.lastVertices = answer.vertices ?? null;
     drawHistogram(answer.vertices);
     document.getElementById("shader-key").textContent = JSON.stringify(JSON.parse(answer.shader_key), null, 1);
     showTimings(timing, answer, got.origin);
     document.body.dataset.answerOrigin = got.origin || "rendered";
+    if (state.scene.look) { // the GX panels show the look's expansion
+      hooks.advanced();
+      const to = document.getElementById("look-to-registers");
+      if (to) to.disabled = !state.expanded;
+    }
     const text = JSON.stringify(state.scene, null, 1);
     if (text.length < 200000) document.getElementById("scene-json").value = text;
-    setStatus(`rendered ${answer.vertices ? answer.vertices.count + " vertices" : ""}`);
+    setStatus(answer.frames ? `rendered ${answer.frames.length} frames` : `rendered ${answer.vertices ? answer.vertices.count + " vertices" : ""}`);
     document.body.dataset.rendered = String(seq);
   } catch (err) {
     if (err.name === "AbortError") return;
@@ -135,7 +188,9 @@ export async function render() {
 
 function showImages(images) {
   state.lastImages = images;
-  document.getElementById("final").src = `data:image/png;base64,${images.final}`;
+  const final = document.getElementById("final");
+  final.onload = () => fitPixels(final);
+  final.src = `data:image/png;base64,${images.final}`;
   const box = document.getElementById("debug-images");
   box.replaceChildren(...DEBUG_IMAGES.filter((n) => images[n]).map((n) =>
     el("figure", {}, el("img", { src: `data:image/png;base64,${images[n]}`, alt: `${n} debug image`, "data-image": n }), el("figcaption", { text: n }))));

@@ -37,6 +37,15 @@ export const TURNTABLE_FRAME_MS = 125;
 
 export const ANSWERS_KEPT = 16; // answers the page keeps to reuse on a 304
 
+// the automatic camera's named directions (schemas/scene.py VIEWS)
+export const VIEWS = ["front", "three_quarter", "right", "left", "back", "top", "bottom"];
+
+/** Whether a scene asks for several frames (views, a turntable, animation times). */
+export function severalFrames(scene) {
+  const anim = scene.animation || {};
+  return !!(scene.views || scene.turntable || anim.times || anim.frames);
+}
+
 export const state = {
   scene: null,
   orbit: { az: 0, el: 0, dist: 3, target: [0, 0, 0] },
@@ -53,6 +62,9 @@ export const state = {
   turntable: { frames: 8, elevation: 20, timer: null, frameCount: 0 },
   answers: new Map(), // request -> {etag, answer}: the page's copies, oldest first
   lastCamera: null, // the camera the last answer reports: a framed model is orbited around it
+  expanded: null, // a look's expansion, as the last answer reports it (`scene`)
+  model: null, // what the page read of the model: {animations: [{name, duration}]}
+  apiKey: "", // kept for the tab only (sessionStorage), sent as a bearer token
   refused: [], // after a 422: [{path, value}] of the fields the service refused
   droppedNotice: null,
 };

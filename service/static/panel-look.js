@@ -1,0 +1,259 @@
+// The Look panel: an artist's controls over `look` (schemas/looks.py) — the bands as stops on a
+// gradient bar, the light dragged on a sphere, the shadow colour, ambient, outline and samples.
+// The GX panels below show what the look expands to (the last answer's `scene`), read-only,
+// until "Edit as GX registers" makes that expansion the scene.
+
+import { state } from "./state.js";
+import { button, changed, colourInput, el, fromHex, nextId, numberInput, row, selectInput, toHex } from "./dom.js";
+import { finishControls } from "./panel-image.js";
+
+export const DEFAULT_SHADOW = [170, 150, 200, 255];
+export const DEFAULT_LIGHT = [0.6, -0.7, -0.9];
+const WHITE = [255, 255, 255, 255];
+const DEMO_COLOURS = [[38, 28, 70, 255], [98, 62, 140, 255], [214, 120, 150, 255], [255, 214, 170, 255]];
+// what a look writes: a scene that gives them and a look is refused, so they go
+export const LOOK_FIELDS = ["channels", "registers", "texgens", "textures", "stages"];
+
+/** The bands the look uses: its own, or the defaults it expands to (schemas/looks.py). */
+export function bandsOf(look) {
+  if (look.bands) return look.bands;
+  if (look.color === "ramp") return { stops: DEMO_COLOURS.map((c, k) => ({ at: k / 4, color: [...c] })), interpolation: "constant" };
+  return { stops: [{ at: 0, color: [...(look.shadow || DEFAULT_SHADOW)] }, { at: 0.5, color: [...WHITE] }], interpolation: "constant" };
+}
+
+/** The band colour at s (constant: the last stop at or below s; linear: blended). */
+export function bandAt(bands, s) {
+  const stops = [...bands.stops].sort((a, b) => a.at - b.at);
+  if (s < stops[0].at) return stops[0].color;
+  if ((bands.interpolation || "constant") === "constant") return stops.filter((st) => st.at <= s).pop().color;
+  for (let k = 0; k + 1 < stops.length; k++) {
+    const lo = stops[k], hi = stops[k + 1];
+    if (lo.at <= s && s < hi.at) {
+      const f = (s - lo.at) / (hi.at - lo.at);
+      return lo.color.map((c, i) => Math.floor(c + (hi.color[i] - c) * f + 0.5));
+    }
+  }
+  return stops[stops.length - 1].color;
+}
+
+/** Make the look's bands its own (a copy of the defaults) before an edit. */
+function ownBands(look) {
+  if (!look.bands) look.bands = JSON.parse(JSON.stringify(bandsOf(look)));
+  return look.bands;
+}
+
+/** Turn the scene into a look: the fields the look writes go, and so do the scene's lights
+ * (the look's own light, which the sphere moves, lights it). */
+export function useLook() {
+  for (const f of [...LOOK_FIELDS, "lights"]) delete state.scene[f];
+  state.scene.look = { kind: "cel" };
+  const mesh = state.scene.mesh || {};
+  if (state.meshFile || mesh.glb || mesh.gltf || mesh.model) state.scene.image = { ...(state.scene.image || {}), cull: "material" };
+  changed(true);
+}
+
+/** The look's expansion becomes the scene, for register-level editing. */
+function toRegisters() {
+  if (!state.expanded) return;
+  const scene = JSON.parse(JSON.stringify(state.expanded));
+  if (state.meshFile) delete scene.mesh; // the upload stays its own multipart part
+  state.scene = scene;
+  changed(true);
+}
+
+function gradientCss(bands) {
+  const stops = [...bands.stops].sort((a, b) => a.at - b.at);
+  const rgb = (c) => `rgb(${c[0]}, ${c[1]}, ${c[2]})`;
+  if ((bands.interpolation || "constant") === "linear") {
+    return `linear-gradient(to right, ${stops.map((st) => `${rgb(st.color)} ${(st.at * 100).toFixed(2)}%`).join(", ")})`;
+  }
+  const parts = [`${rgb(stops[0].color)} 0%`];
+  stops.forEach((st, k) => {
+    const end = k + 1 < stops.length ? stops[k + 1].at : 1;
+    parts.push(`${rgb(st.color)} ${(st.at * 100).toFixed(2)}%`, `${rgb(st.color)} ${(end * 100).toFixed(2)}%`);
+  });
+  return `linear-gradient(to right, ${parts.join(", ")})`;
+}
+
+function bandsEditor(look) {
+  const bands = bandsOf(look);
+  const box = el("div", { class: "bands", "data-loc": "look.bands" });
+  const bar = el("div", { class: "ramp-bar", role: "group", "aria-label": "bands: drag a stop along the brightness" });
+  const gradient = el("div", { class: "ramp-gradient", style: { background: gradientCss(bands) } });
+  bar.append(gradient);
+  const refresh = () => {
+    gradient.style.background = gradientCss(look.bands || bands);
+    drawSphere();
+  };
+  bands.stops.forEach((stop, k) => {
+    const handle = el("button", { type: "button", class: "stop-handle", "data-stop": k,
+      "aria-label": `band stop ${k} at ${stop.at.toFixed(2)}; arrow keys move it`,
+      style: { left: `${stop.at * 100}%`, background: toHex(stop.color) } });
+    const moveTo = (at) => {
+      const own = ownBands(look);
+      own.stops[k].at = Math.round(Math.max(0, Math.min(1, at)) * 1000) / 1000;
+      handle.style.left = `${own.stops[k].at * 100}%`;
+      handle.setAttribute("aria-label", `band stop ${k} at ${own.stops[k].at.toFixed(2)}; arrow keys move it`);
+      const num = box.querySelector(`[data-stop-at="${k}"]`);
+      if (num) num.value = String(own.stops[k].at);
+      refresh();
+      changed();
+    };
+    handle.addEventListener("pointerdown", (e) => { handle.setPointerCapture(e.pointerId); handle.dataset.dragging = "1"; });
+    handle.addEventListener("pointermove", (e) => {
+      if (!handle.dataset.dragging) return;
+      const r = bar.getBoundingClientRect();
+      moveTo((e.clientX - r.left) / r.width);
+    });
+    handle.addEventListener("pointerup", () => { delete handle.dataset.dragging; });
+    handle.addEventListener("keydown", (e) => {
+      const step = { ArrowLeft: -0.01, ArrowRight: 0.01 }[e.key];
+      if (step) { e.preventDefault(); moveTo((look.bands || bands).stops[k].at + step); }
+    });
+    bar.append(handle);
+  });
+  box.append(bar);
+  bands.stops.forEach((stop, k) => {
+    const colour = el("input", { type: "color", value: toHex(stop.color), "aria-label": `band ${k} colour`,
+      on: { input: (e) => { const own = ownBands(look); own.stops[k].color = [...fromHex(e.target.value), own.stops[k].color[3]]; refresh(); changed(); } } });
+    const at = el("input", { type: "number", min: 0, max: 1, step: 0.01, value: stop.at, "data-stop-at": k, "aria-label": `band ${k} starts at`,
+      on: { change: (e) => { const own = ownBands(look); own.stops[k].at = Math.max(0, Math.min(1, parseFloat(e.target.value || "0"))); changed(true); } } });
+    const remove = button("−", () => { const own = ownBands(look); own.stops.splice(k, 1); changed(true); },
+      { "aria-label": `remove band ${k}`, disabled: bands.stops.length <= 1 });
+    const line = el("span", { class: "stop-line" }, colour, at, remove);
+    line.id = nextId();
+    box.append(row(`Band ${k} from`, line, ["look", "bands", "stops", k]));
+  });
+  box.append(button("Add band", () => {
+    const own = ownBands(look);
+    const sorted = [...own.stops].sort((a, b) => a.at - b.at);
+    let best = { gap: -1, at: 0.5 };
+    sorted.forEach((st, k) => {
+      const end = k + 1 < sorted.length ? sorted[k + 1].at : 1;
+      if (end - st.at > best.gap) best = { gap: end - st.at, at: (st.at + end) / 2 };
+    });
+    own.stops.push({ at: Math.round(best.at * 1000) / 1000, color: [...bandAt(own, best.at)] });
+    changed(true);
+  }, { id: "add-band", disabled: bands.stops.length >= 16 }));
+  const interp = el("select", { "data-loc": "look.bands.interpolation", on: { change: (e) => { ownBands(look).interpolation = e.target.value; changed(true); } } },
+    ...["constant", "linear"].map((o) => el("option", { value: o, text: o, selected: o === (bands.interpolation || "constant") })));
+  box.append(row("Between bands", interp, ["look", "bands", "interpolation"]));
+  if (look.bands) box.append(button("Default bands", () => { delete look.bands; changed(true); }));
+  box.append(el("span", { class: "error", "data-error-for": "look.bands" }));
+  return box;
+}
+
+// ---------------------------------------------------------------------------- the light sphere
+
+let sphere = null; // the canvas of the panel now shown
+
+/** The unit vector toward the light (where it comes from) for the look's light direction. */
+function towardLight(look) {
+  const d = look.light || DEFAULT_LIGHT;
+  const n = Math.hypot(...d) || 1;
+  return [-d[0] / n, -d[1] / n, -d[2] / n];
+}
+
+/** The sphere lit as the look would light it: each pixel's brightness through the bands. */
+function drawSphere() {
+  if (!sphere || !state.scene.look) return;
+  const look = state.scene.look;
+  const g = sphere.getContext("2d");
+  const size = sphere.width;
+  const r = size / 2 - 3;
+  const img = g.createImageData(size, size);
+  const p = towardLight(look);
+  const bands = bandsOf(look);
+  const ambient = (look.ambient || 0) / 255;
+  const flat = Array.isArray(look.color) ? look.color : WHITE;
+  for (let y = 0; y < size; y++) {
+    for (let x = 0; x < size; x++) {
+      const nx = (x + 0.5 - size / 2) / r, ny = -(y + 0.5 - size / 2) / r;
+      const q = nx * nx + ny * ny;
+      if (q > 1) continue;
+      const nz = Math.sqrt(1 - q);
+      const lit = Math.min(1, ambient + Math.max(0, nx * p[0] + ny * p[1] + nz * p[2]));
+      const band = bandAt(bands, Math.floor(lit * 255) / 255);
+      const base = look.color === "ramp" ? WHITE : flat;
+      const o = (y * size + x) * 4;
+      for (let i = 0; i < 3; i++) img.data[o + i] = Math.round((band[i] * base[i]) / 255);
+      img.data[o + 3] = 255;
+    }
+  }
+  g.putImageData(img, 0, 0);
+  // the dot where the light comes from (hollow when it is behind)
+  g.beginPath();
+  g.arc(size / 2 + p[0] * r, size / 2 - p[1] * r, 5, 0, 2 * Math.PI);
+  g.lineWidth = 2;
+  g.strokeStyle = "#222";
+  if (p[2] >= 0) { g.fillStyle = "#ffd54a"; g.fill(); }
+  g.stroke();
+}
+
+function lightControl(look) {
+  sphere = el("canvas", { width: 112, height: 112, class: "light-sphere", tabindex: "0", "data-loc": "look.light",
+    "aria-label": "light direction: drag on the sphere to where the light comes from; arrow keys move it" });
+  const setFrom = (x, y) => {
+    const q = x * x + y * y;
+    const s = q > 1 ? 1 / Math.sqrt(q) : 1;
+    const px = x * s, py = y * s, pz = Math.sqrt(Math.max(0, 1 - (px * px + py * py)));
+    look.light = [-px, -py, -pz].map((v) => Math.round(v * 1000) / 1000 || 0);
+    drawSphere();
+    changed();
+  };
+  const fromEvent = (e) => {
+    const b = sphere.getBoundingClientRect();
+    const r = b.width / 2 - 3;
+    setFrom((e.clientX - b.left - b.width / 2) / r, -(e.clientY - b.top - b.height / 2) / r);
+  };
+  sphere.addEventListener("pointerdown", (e) => { sphere.setPointerCapture(e.pointerId); sphere.dataset.dragging = "1"; fromEvent(e); });
+  sphere.addEventListener("pointermove", (e) => { if (sphere.dataset.dragging) fromEvent(e); });
+  sphere.addEventListener("pointerup", () => { delete sphere.dataset.dragging; });
+  sphere.addEventListener("keydown", (e) => {
+    const step = { ArrowLeft: [-0.1, 0], ArrowRight: [0.1, 0], ArrowUp: [0, 0.1], ArrowDown: [0, -0.1] }[e.key];
+    if (!step) return;
+    e.preventDefault();
+    const p = towardLight(look);
+    setFrom(p[0] + step[0], p[1] + step[1]);
+  });
+  const wrap = el("span", { class: "light-control" }, sphere,
+    el("span", { class: "hint", text: look.light ? `direction ${look.light.map((v) => v.toFixed(2)).join(", ")}` : "default: from the upper left, in front" }));
+  wrap.id = sphere.id = nextId();
+  return wrap;
+}
+
+// ---------------------------------------------------------------------------- the panel
+
+export function buildLook() {
+  const panel = document.getElementById("look-panel");
+  panel.replaceChildren();
+  sphere = null;
+  const look = state.scene.look;
+  if (!look) {
+    panel.append(el("p", { class: "hint", text: "This scene sets its GX registers itself (Advanced, below). A look draws a model in its own colours with banded light, no register named." }));
+    panel.append(button("Use a cel look", useLook, { id: "use-look" }));
+    panel.append(...finishControls());
+    return;
+  }
+  const mode = Array.isArray(look.color) ? "flat" : look.color || "material";
+  const source = el("select", { "data-loc": "look.color", on: { change: (e) => {
+    if (e.target.value === "flat") look.color = [200, 120, 90, 255];
+    else if (e.target.value === "material") delete look.color;
+    else look.color = e.target.value;
+    changed(true);
+  } } }, ...[["material", "the model's own materials"], ["flat", "one flat colour"], ["ramp", "the bands' colours"]]
+    .map(([v, t]) => el("option", { value: v, text: t, selected: v === mode })));
+  panel.append(row("Colour from", source, ["look", "color"]));
+  if (mode === "flat") panel.append(colourInput(["look", "color"], [200, 120, 90, 255], "Flat colour"));
+  panel.append(bandsEditor(look));
+  if (!look.bands && mode !== "ramp") panel.append(colourInput(["look", "shadow"], DEFAULT_SHADOW, "Shadow colour"));
+  panel.append(row("Light", lightControl(look), ["look", "light"]));
+  if (state.scene.lights && !look.light) panel.append(el("p", { class: "hint", text: "Lit by the scene's own lights; drag the sphere to use one light instead." }));
+  panel.append(row("Ambient (0-255)", numberInput(["look", "ambient"], 0, { int: true, step: 1 }), ["look", "ambient"]));
+  panel.append(row("Band edges", selectInput(["look", "filter"], ["nearest", "linear"], "nearest"), ["look", "filter"]));
+  panel.append(...finishControls());
+  panel.append(button("Edit as GX registers", toRegisters, { id: "look-to-registers", disabled: !state.expanded }));
+  panel.append(el("span", { class: "error", "data-error-for": "look" }));
+  drawSphere();
+}
+
