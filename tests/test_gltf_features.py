@@ -644,6 +644,36 @@ def test_a_draco_model_equals_its_uncompressed_twin(gl: Any) -> None:
     assert dump({"gltf": doc}) == dump({"gltf": _plain_twin(pos, nor, idx)})
 
 
+def test_a_quantised_draco_model_is_de_normalised_like_its_plain_twin(gl: Any) -> None:
+    """KHR_mesh_quantization inside Draco: SHORT positions, normalized, mean q / 32767 (glTF
+    2.0 section 3.11, accessors) whether the values come from a buffer or a Draco stream."""
+    pos, nor, idx = _twin_source()
+    q = np.round(pos * 32767).astype(np.int16)
+    stream = _draco_stream(q.astype(np.float32), nor, idx)
+    doc = _draco_doc(stream, pos.shape[0], idx.size)
+    doc["accessors"][0].update(componentType=5122, normalized=True)
+    ext = doc["meshes"][0]["primitives"][0]["extensions"]["KHR_draco_mesh_compression"]
+    ext["attributes"] = _draco_ids(stream)
+    doc["extensionsUsed"].append("KHR_mesh_quantization")
+    b = Builder()
+    b.mesh(
+        [
+            {
+                "attributes": {
+                    "POSITION": b.accessor(q, normalized=True),
+                    "NORMAL": b.accessor(nor),
+                },
+                "indices": b.accessor(idx),
+            }
+        ]
+    )
+    b.doc["extensionsUsed"] = ["KHR_mesh_quantization"]
+    draco, plain = gltf.from_gltf(doc), gltf.from_gltf(b.gltf())
+    np.testing.assert_array_equal(draco.positions, np.maximum(q / 32767.0, -1.0))
+    np.testing.assert_array_equal(draco.positions, plain.positions)
+    assert np.abs(draco.positions).max() <= 1.0  # not 32767
+
+
 def test_draco_claiming_more_vertices_than_the_limits_is_refused_before_decoding() -> None:
     pos, nor, idx = _twin_source()
     stream = _draco_stream(pos, nor, idx)

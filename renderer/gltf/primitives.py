@@ -143,10 +143,16 @@ def read_primitive(g: Gltf, prim: dict[str, Any], where: Loc, max_vertices: int)
                     f"accessor says {acc.get('count')!r}",
                     (*dloc, "attributes", name),
                 )
-            scale = _DTYPE_SCALE.get(data.dtype)
+            # the accessor says what the decoded values are (KHR_mesh_quantization: SHORT
+            # positions, normalized or not); DracoPy hands them over as floats of the integers
+            ctype = acc.get("componentType")
+            comp = COMPONENTS.get(ctype) if isinstance(ctype, int) else None
+            scale = comp[1] if comp is not None else _DTYPE_SCALE.get(data.dtype)
             values = data.astype(np.float64)
             if acc.get("normalized") and scale is not None:
                 values = values / scale
+                if ctype in (5120, 5122):
+                    values = np.maximum(values, -1.0)  # glTF: signed normalised values clamp
             if not np.isfinite(values).all():
                 raise MeshError("decodes to a NaN or infinite value", (*dloc, "attributes", name))
             decoded[name] = values
