@@ -762,6 +762,31 @@ def test_a_meshopt_model_equals_its_uncompressed_twin() -> None:
         np.testing.assert_array_equal(getattr(packed, name), getattr(plain, name))
 
 
+def test_a_meshopt_placeholder_buffer_needs_no_fallback_flag() -> None:
+    """EXT_meshopt_compression: the buffer the decoded views point into may be a placeholder
+    with only byteLength, with or without `fallback`, in a .gltf or beside a .glb's BIN chunk."""
+    import base64
+
+    from tests.gltf_builder import pack_glb
+
+    pos, nor, idx = _twin_source()
+    plain = gltf.from_gltf(_plain_twin(pos, nor, idx))
+    doc = _meshopt_doc(pos, nor, idx)
+    doc["buffers"][1] = {"byteLength": 10**6}  # no uri, no fallback flag
+    packed = gltf.from_gltf(doc)
+    np.testing.assert_array_equal(packed.positions, plain.positions)
+    # as a .glb: buffer 0 is the BIN chunk, buffer 1 the placeholder
+    blob = base64.b64decode(doc["buffers"][0]["uri"].split(",", 1)[1])
+    glb_doc = {**doc, "buffers": [{"byteLength": len(blob)}, {"byteLength": 10**6}]}
+    from_glb = gltf.from_glb(pack_glb(glb_doc, blob))
+    np.testing.assert_array_equal(from_glb.indices, plain.indices)
+    # a uri-less buffer that a plain view reads is still an error, named
+    doc["bufferViews"][0]["buffer"] = 1
+    with pytest.raises(MeshError, match="no uri") as exc:
+        gltf.from_gltf(doc)
+    assert exc.value.loc[-2:] == ("buffers", 1)
+
+
 def test_meshopt_claiming_more_than_the_limits_is_refused() -> None:
     pos, nor, idx = _twin_source()
     doc = _meshopt_doc(pos, nor, idx, count=10**8)

@@ -224,17 +224,27 @@ class Gltf:
             )
         check_uris(doc, resolver, source)
         self.buffers: list[bytes] = []
+        decoded_only = self._meshopt_targets()
         for i, buf in enumerate(self.items("buffers")):
             loc = self.loc("buffers", i)
             buf = as_object(buf, loc)
             uri = buf.get("uri")
-            if uri is None and self._meshopt_fallback(buf):
-                # a placeholder: every view into it is decoded from EXT_meshopt_compression
+            glb_chunk = i == 0 and binary is not None  # glTF 2.0 section 4.4.3.3: buffer 0
+            if uri is None and (
+                self._meshopt_fallback(buf) or (not glb_chunk and i in decoded_only)
+            ):
+                # a placeholder (EXT_meshopt_compression allows one with only byteLength, with
+                # or without the fallback flag): every view into it is decoded from the extension
                 self.buffers.append(b"")
                 continue
             if uri is None:
-                if binary is None:
-                    raise MeshError("buffer has no uri and there is no GLB binary chunk", loc)
+                if not glb_chunk or binary is None:
+                    raise MeshError(
+                        "buffer has no uri and is not the GLB binary chunk (buffer 0 of a .glb)"
+                        if binary is not None
+                        else "buffer has no uri and there is no GLB binary chunk",
+                        loc,
+                    )
                 data = binary
             elif uri.startswith("data:"):
                 data = decode_data_uri(uri, f"buffers[{i}]")
@@ -252,6 +262,24 @@ class Gltf:
         # set while the model is placed at several poses (scene.poses): decoded accessors and
         # compressed primitives, kept so that each pose reads and decodes nothing again
         self.memo: dict[Any, Any] | None = None
+
+    def _meshopt_targets(self) -> set[int]:
+        """The buffers that only EXT_meshopt_compression views point into: placeholders for the
+        decoded data, which need no bytes of their own."""
+        from renderer.gltf.compression import MESHOPT_NAMES
+
+        decoded: set[int] = set()
+        plain: set[int] = set()
+        views = self.doc.get("bufferViews")
+        for view in views if isinstance(views, list) else []:
+            if not isinstance(view, dict) or not isinstance(view.get("buffer"), int):
+                continue
+            ext = view.get("extensions")
+            meshopt = isinstance(ext, dict) and any(
+                isinstance(ext.get(n), dict) for n in MESHOPT_NAMES
+            )
+            (decoded if meshopt else plain).add(view["buffer"])
+        return decoded - plain
 
     @staticmethod
     def _meshopt_fallback(buf: dict[str, Any]) -> bool:
