@@ -1162,9 +1162,10 @@ def test_texture_transform_and_tex_coord_feed_the_material_uvs() -> None:
     uv = scene.mesh.uv0
     assert uv is not None
     np.testing.assert_allclose(uv[:4], [[0, 1], [1, 1], [1, 0], [0, 0]])
-    # T R S (0.5, 0.5): scale (1, 1), rotate 90 degrees by the extension's matrix
-    # [[cos, -sin], [sin, cos]] -> (-1, 1), then offset (0.25, 0) -> (-0.75, 1)
-    np.testing.assert_allclose(uv[4:], [[-0.75, 1.0]] * 4, atol=1e-12)
+    # T R S (0.5, 0.5): scale -> (1, 1); rotate by 90 degrees as viewers do, counter-clockwise
+    # with v down: u' = cos u + sin v = 1, v' = -sin u + cos v = -1 (not the extension's GLSL
+    # listing, an erratum); then offset (0.25, 0) -> (1.25, -1)
+    np.testing.assert_allclose(uv[4:], [[1.25, -1.0]] * 4, atol=1e-12)
 
 
 def test_cull_material_follows_double_sided(gl: Any) -> None:

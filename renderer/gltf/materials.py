@@ -170,8 +170,11 @@ def texture_transform(g: Gltf, prim: dict[str, Any], slot: str, loc: Loc) -> F64
     (rotation,) = numbers([ext.get("rotation", 0.0)], 1, (*eloc, "rotation"))
     c, s = np.cos(rotation), np.sin(rotation)
     t = np.array([[1, 0, offset[0]], [0, 1, offset[1]], [0, 0, 1]])
-    # the extension's GLSL: mat3(cos, sin, 0, -sin, cos, 0, 0, 0, 1), column-major
-    r = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    # the extension's prose rotates uv by `rotation` radians counter-clockwise as its texture
+    # appears (v down): u' = c u + s v, v' = -s u + c v, as viewers (three.js's setUvTransform)
+    # do. Its GLSL listing, mat3(cos, sin, 0, -sin, cos, 0, ...) taken column-major, is the
+    # other way round: a known erratum of that text, not what files are authored against.
+    r = np.array([[c, s, 0], [-s, c, 0], [0, 0, 1]])
     sc = np.array([[scale[0], 0, 0], [0, scale[1], 0], [0, 0, 1]])
     out: F64 = (t @ r @ sc)[:2]
     return out
