@@ -44,6 +44,7 @@ class MaterialTexture:
     tex_coord: int
     filter: Literal["nearest", "linear", ""]  # "": the sampler does not say
     wrap: Literal["clamp", "repeat", "mirror"]
+    wrap_t: Literal["clamp", "repeat", "mirror"] | None = None  # where t wraps otherwise
 
 
 @dataclass(frozen=True)

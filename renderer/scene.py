@@ -56,6 +56,13 @@ class Texture:
     filter: Literal["nearest", "linear"]
     wrap: Literal["clamp", "repeat", "mirror"]
     texel_rule: Literal["seed", "gl"]
+    # t's wrap where it differs from s's (a glTF sampler's wrapT); None: t wraps as s
+    wrap_t: Literal["clamp", "repeat", "mirror"] | None = None
+
+    @property
+    def wraps(self) -> tuple[str, str]:
+        """(s's wrap, t's wrap)."""
+        return self.wrap, self.wrap_t or self.wrap
 
     @property
     def width(self) -> int:

@@ -123,7 +123,8 @@ def make_key(
         TextureKey(
             t,
             scene.textures[t].filter,
-            scene.textures[t].wrap,
+            # "s" or, where t wraps otherwise (a glTF sampler's wrapT), "s,t"
+            ",".join(dict.fromkeys(scene.textures[t].wraps)),
             "" if fast else scene.textures[t].texel_rule,
         )
         for t in sampled
@@ -239,7 +240,7 @@ WRAP_HELPERS = {
 
 def _wrap_helpers(key: ShaderKey) -> list[str]:
     """Only the wrap functions the key's textures use (semantics.md section 7)."""
-    wraps = {t.wrap for t in key.textures}
+    wraps = {w for t in key.textures for w in t.wrap.split(",")}
     names = (["imod"] if wraps & {"repeat", "mirror"} else []) + [
         w for w in ("clamp", "repeat", "mirror") if w in wraps
     ]
@@ -489,6 +490,12 @@ def vertex_source(key: ShaderKey) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _wraps(t: TextureKey) -> tuple[str, str]:
+    """(s's wrap, t's wrap) of a key's texture ("s" or "s,t")."""
+    parts = t.wrap.split(",")
+    return parts[0], parts[-1]
+
+
 def _sample_function(key: ShaderKey, t: TextureKey) -> str:
     name = f"sample{t.index}"
     if key.accuracy == "fast":
@@ -496,16 +503,22 @@ def _sample_function(key: ShaderKey, t: TextureKey) -> str:
         # moderngl has no mirrored wrap: fold the coordinate and clamp. Without mipmaps that is
         # GL's mirrored repeat exactly, linear filtering included, as both repeat the edge
         # texel at a fold (tests/test_gl.py::test_fast_mirror_wrap_is_gls_mirrored_repeat)
-        if t.wrap == "mirror":
+        ws, wt = _wraps(t)
+        if ws == wt == "mirror":
             return f"vec4 {name}(vec2 st) {{ return texture(u_tex{t.index}, 1.0 - abs(mod(st, 2.0) - 1.0)); }}\n"
+        if "mirror" in (ws, wt):
+            fold = "1.0 - abs(mod(st.{0}, 2.0) - 1.0)"
+            sx = fold.format("x") if ws == "mirror" else "st.x"
+            sy = fold.format("y") if wt == "mirror" else "st.y"
+            return f"vec4 {name}(vec2 st) {{ return texture(u_tex{t.index}, vec2({sx}, {sy})); }}\n"
         return f"vec4 {name}(vec2 st) {{ return texture(u_tex{t.index}, st); }}\n"
-    wrap = f"wrap_{t.wrap}"
+    ws, wt = _wraps(t)
     lines = [
         f"vec4 {name}(vec2 st) {{",
         f"    ivec2 size = textureSize(u_tex{t.index}, 0);",
         "    vec2 u = st * vec2(size);",
     ]
-    fetch = f"texelFetch(u_tex{t.index}, ivec2({wrap}(%s, size.x), {wrap}(%s, size.y)), 0) * 255.0"
+    fetch = f"texelFetch(u_tex{t.index}, ivec2(wrap_{ws}(%s, size.x), wrap_{wt}(%s, size.y)), 0) * 255.0"
     if t.filter == "nearest":
         # semantics.md section 7: seed i = floor(u + 0.5); gl i = floor(u)
         idx = "floor(u + 0.5)" if t.texel_rule == "seed" else "floor(u)"

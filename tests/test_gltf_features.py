@@ -1168,6 +1168,53 @@ def test_texture_transform_and_tex_coord_feed_the_material_uvs() -> None:
     np.testing.assert_allclose(uv[4:], [[1.25, -1.0]] * 4, atol=1e-12)
 
 
+def _wrapped_quad(wrap_t: int) -> dict[str, Any]:
+    """A quad over [-1, 1]^2 with uv = (x + 1, y + 1), textured by a 2x2 image (row 0 red,
+    green; row 1 blue, white) through a sampler repeating s and wrapping t by `wrap_t`."""
+    from renderer.images import encode_png
+
+    b = Builder()
+    texels = np.array([[[255, 0, 0, 255], [0, 255, 0, 255]], [[0, 0, 255, 255], [255] * 4]])
+    png = encode_png(texels.astype(np.uint8))
+    b.doc["images"] = [{"bufferView": b.view(png), "mimeType": "image/png"}]
+    b.doc["samplers"] = [{"magFilter": 9728, "wrapS": 10497, "wrapT": wrap_t}]
+    b.doc["textures"] = [{"source": 0, "sampler": 0}]
+    b.doc["materials"] = [{"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}}]
+    quad = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], dtype=np.float32)
+    uv = (quad[:, :2] + 1).astype(np.float32)
+    b.mesh(
+        [
+            {
+                "attributes": {"POSITION": b.accessor(quad), "TEXCOORD_0": b.accessor(uv)},
+                "indices": b.accessor(np.array([0, 1, 2, 0, 2, 3], dtype=np.uint32)),
+                "material": 0,
+            }
+        ]
+    )
+    return _slot_scene(
+        {"gltf": b.gltf()},
+        camera={"eye": [0, 0, 3], "projection": "orthographic", "ortho_height": 2.0},
+        image={"width": 64, "height": 64},
+    )
+
+
+def test_a_samplers_wrap_t_applies_to_t(gl: Any) -> None:
+    """wrapT CLAMP_TO_EDGE beside wrapS REPEAT (glTF 2.0 section 3.8.4). Where v is in (0.8,
+    1.2) the seed rule's nearest index floor(2v + 0.5) is 2: clamped to row 1 (blue, white),
+    repeated to row 0 (red, green); s repeats either way, so both columns show."""
+    rows = {"clamp": {(0, 0, 255), (255, 255, 255)}, "repeat": {(255, 0, 0), (0, 255, 0)}}
+    for code, name in ((33071, "clamp"), (10497, "repeat")):
+        scene = to_render_scene(parse_scene(_wrapped_quad(code)))
+        assert scene.batches[0].textures[0].wraps == ("repeat", name)
+        img = np.asarray(gl.render(scene).images["final"])
+        # image row r shows y = 1 - (r + 0.5) / 32, so v = 2 - (r + 0.5) / 32
+        band = img[26:38, 2:62, :3].reshape(-1, 3)
+        assert {tuple(c) for c in band.tolist()} == rows[name], name
+        # the CPU reference agrees
+        ref = to_render_scene(parse_scene({**_wrapped_quad(code), "accuracy": "reference"}))
+        assert np.array_equal(np.asarray(gl.render(ref).images["final"]), img), name
+
+
 def test_cull_material_follows_double_sided(gl: Any) -> None:
     b = _textured_quads(double_sided=(True, False))
     doc = _slot_scene({"gltf": b.gltf()}, image={"width": 64, "height": 32, "cull": "material"})

@@ -116,7 +116,9 @@ class RendererBase(Targets):
                 gl_tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
             # hardware accuracy fetches texels itself; fast uses the sampler (mirror: the shader
             # folds the coordinate onto a clamped sampler, see shadergen._sample_function)
-            gl_tex.repeat_x = gl_tex.repeat_y = fast and tk.wrap == "repeat"
+            ws, wt = tk.wrap.split(",")[0], tk.wrap.split(",")[-1]  # "s" or "s,t"
+            gl_tex.repeat_x = fast and ws == "repeat"
+            gl_tex.repeat_y = fast and wt == "repeat"
             gl_tex.use(unit)
             set_uniform(prog, f"u_tex{tk.index}", unit)
 

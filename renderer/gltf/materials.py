@@ -130,6 +130,7 @@ def _texture_ref(
         raise MeshError("must be a whole number from 0 to 7", (*loc, "texCoord"))
     filt: Literal["nearest", "linear", ""] = ""  # glTF: no sampler, filtering left to the viewer
     wrap: Literal["clamp", "repeat", "mirror"] = "repeat"  # and repeat
+    wrap_t: Literal["clamp", "repeat", "mirror"] | None = None
     if "sampler" in tex:
         smp = g.item("samplers", tex["sampler"])
         sloc = g.loc("samplers", tex["sampler"])
@@ -142,12 +143,8 @@ def _texture_ref(
         if ws not in _WRAP or wt not in _WRAP:
             raise MeshError("wrapS and wrapT must be 33071, 33648 or 10497", sloc)
         wrap = _WRAP[ws]
-        if wt != ws:
-            warnings.append(
-                f"samplers[{tex['sampler']}] wraps s and t differently; toonlit wraps both as s "
-                f"({wrap})"
-            )
-    return MaterialTexture(int(source), tex_coord, filt, wrap)
+        wrap_t = _WRAP[wt] if wt != ws else None
+    return MaterialTexture(int(source), tex_coord, filt, wrap, wrap_t)
 
 
 def texture_transform(g: Gltf, prim: dict[str, Any], slot: str, loc: Loc) -> F64 | None:

@@ -59,9 +59,8 @@ def selected_texel(texture: Texture, st: F64, fast: bool) -> I64:
         i, j = nearest_index(u, rule), nearest_index(v, rule)
     else:
         i, j = linear_indices(u)[0], linear_indices(v)[0]
-    return np.stack(
-        [wrap(i, texture.width, texture.wrap), wrap(j, texture.height, texture.wrap)], -1
-    )
+    ws, wt = texture.wraps
+    return np.stack([wrap(i, texture.width, ws), wrap(j, texture.height, wt)], -1)
 
 
 def sample(texture: Texture, st: F64, fast: bool) -> F64:
@@ -70,15 +69,16 @@ def sample(texture: Texture, st: F64, fast: bool) -> F64:
     tex = texture.texels.astype(np.float64)
     w, h = texture.width, texture.height
     u, v = st[:, 0] * w, st[:, 1] * h
+    ws, wt = texture.wraps
     if texture.filter == "nearest":
         rule = "gl" if fast else texture.texel_rule
-        i = wrap(nearest_index(u, rule), w, texture.wrap)
-        j = wrap(nearest_index(v, rule), h, texture.wrap)
+        i = wrap(nearest_index(u, rule), w, ws)
+        j = wrap(nearest_index(v, rule), h, wt)
         return tex[j, i]
     i0, i1, fu = linear_indices(u)
     j0, j1, fv = linear_indices(v)
-    i0, i1 = wrap(i0, w, texture.wrap), wrap(i1, w, texture.wrap)
-    j0, j1 = wrap(j0, h, texture.wrap), wrap(j1, h, texture.wrap)
+    i0, i1 = wrap(i0, w, ws), wrap(i1, w, ws)
+    j0, j1 = wrap(j0, h, wt), wrap(j1, h, wt)
     fu, fv = fu[:, None], fv[:, None]
     out = (tex[j0, i0] * (1 - fu) + tex[j0, i1] * fu) * (1 - fv) + (
         tex[j1, i0] * (1 - fu) + tex[j1, i1] * fu
