@@ -279,6 +279,33 @@ def test_skinned_normals_follow_the_joint() -> None:
     np.testing.assert_allclose(m.normals[ys <= 1], [[1, 0, 0]] * int((ys <= 1).sum()), atol=1e-6)
 
 
+def test_skin_weights_summing_to_half_are_renormalised_as_viewers_do() -> None:
+    """Weights summing to 0.5 (a validator error common in published files): divided by their
+    sum on load, so the arm bends as with weights of 1, with a warning naming the primitive;
+    all-zero weights follow the skin's first joint."""
+    want = gltf.from_gltf(_bent_arm().gltf()).positions
+    b = _bent_arm()
+    prim = b.doc["meshes"][0]["primitives"][0]
+    half = np.zeros((10, 4), dtype=np.float32)
+    half[:, 0] = half[:, 1] = 0.25  # twice the vertex's own joint, a quarter each
+    joints = np.zeros((10, 4), dtype=np.uint8)
+    joints[3:5, :2] = 1
+    joints[8:, :2] = 1
+    prim["attributes"]["JOINTS_0"] = b.accessor(joints)
+    prim["attributes"]["WEIGHTS_0"] = b.accessor(half)
+    m = gltf.from_gltf(b.gltf())
+    np.testing.assert_allclose(m.positions, want, atol=1e-6)
+    assert any("renormalised" in w and "meshes.0.primitives.0" in w for w in m.warnings)
+    # all zero: the first joint (the root, at rest here), so the vertex stays where it is
+    zero = np.zeros((10, 4), dtype=np.float32)
+    zero[:, 0] = 1.0
+    zero[9] = 0.0
+    prim["attributes"]["WEIGHTS_0"] = b.accessor(zero)
+    m = gltf.from_gltf(b.gltf())
+    np.testing.assert_allclose(m.positions[9], [0.1, 2.0, 0.0], atol=1e-6)
+    assert any("bound to the skin's first joint" in w for w in m.warnings)
+
+
 def test_a_skin_joint_index_beyond_the_skin_is_named() -> None:
     b = _bent_arm()
     b.doc["skins"][0]["joints"] = [1]

@@ -115,13 +115,19 @@ def skin(
     pos: F64,
     nor: F64 | None,
     loc: Loc,
+    warnings: list[str] | None = None,
 ) -> tuple[F64, F64 | None, NDArray[np.bool_]]:
     """Positions and normals under sum(w_k * joint_matrix[j_k]) for every JOINTS_n/WEIGHTS_n
     set. Normals go by the cofactor matrix (det x inverse transpose, so the same direction
-    after normalising, signed by det); returns which vertices' matrices mirror (det < 0)."""
+    after normalising, signed by det); returns which vertices' matrices mirror (det < 0).
+
+    Weights that do not sum to 1 (a validator error, but published files have sums as low as
+    0.18) are divided by their sum, as viewers do on load, with a warning; a vertex whose
+    weights are all zero follows the skin's first joint (joints[0], the root of the skins we
+    know), also with a warning."""
     n = pos.shape[0]
-    m = np.zeros((n, 4, 4))
-    sets = 0
+    sets_j: list[NDArray[np.int64]] = []
+    sets_w: list[F64] = []
     for s in range(4):
         jn, wn = f"JOINTS_{s}", f"WEIGHTS_{s}"
         if jn not in attrs and wn not in attrs:
@@ -140,10 +146,34 @@ def skin(
                 f"names joint {int(j.max())} of a skin with {joints.shape[0]}",
                 (*loc, "attributes", jn),
             )
-        m += np.einsum("nk,nkij->nij", w, joints[j])
-        sets += 1
-    if sets == 0:
+        sets_j.append(j)
+        sets_w.append(w)
+    if not sets_j:
         raise MeshError("a skinned primitive needs JOINTS_0 and WEIGHTS_0", (*loc, "attributes"))
+    total = np.sum([w.sum(axis=1) for w in sets_w], axis=0)
+    # glTF 2.0 section 3.7.3.3 asks for sums of 1 within what the component type resolves:
+    # 1e-3 covers 8-bit normalised weights (1/255 a step, over up to 4 rounded values)
+    off = np.abs(total - 1.0) > 1e-3
+    if off.any():
+        zero = total <= 0.0
+        scale = np.where(zero | ~off, 1.0, 1.0 / np.where(zero, 1.0, total))
+        sets_w = [w * scale[:, None] for w in sets_w]
+        if zero.any():
+            # all-zero weights: the skin's first joint, with full weight
+            sets_w[0] = sets_w[0].copy()
+            sets_w[0][zero] = (1.0, 0.0, 0.0, 0.0)
+            sets_j[0] = sets_j[0].copy()
+            sets_j[0][zero] = 0
+        if warnings is not None:
+            where = ".".join(str(p) for p in loc)
+            renorm = int((off & ~zero).sum())
+            msg = f"{where}: {renorm} vertex weight sum(s) not 1 (as low as {float(total[off].min()):.3g}): renormalised"
+            if zero.any():
+                msg += f"; {int(zero.sum())} all-zero weight set(s) bound to the skin's first joint"
+            warnings.append(msg)
+    m = np.zeros((n, 4, 4))
+    for j, w in zip(sets_j, sets_w, strict=True):
+        m += np.einsum("nk,nkij->nij", w, joints[j])
     out_pos = np.einsum("nij,nj->ni", m[:, :3, :3], pos) + m[:, :3, 3]
     a, b, c = m[:, :3, 0], m[:, :3, 1], m[:, :3, 2]
     det = np.einsum("ni,ni->n", a, np.cross(b, c))

@@ -199,7 +199,7 @@ def place(g: Gltf, limits: MeshLimits | None, opts: GltfOptions) -> Mesh:
             mirrored_v = None
             if joints is not None:
                 attrs = as_object(prim.get("attributes", {}), (*where, "attributes"))
-                pos, nor, mirrored_v = deform.skin(g, attrs, joints, pos, nor, where)
+                pos, nor, mirrored_v = deform.skin(g, attrs, joints, pos, nor, where, warnings)
             if mode < 4 and nor is None:
                 # glTF gives points and lines no computed normals: without NORMAL they are
                 # lit by the zero normal (semantics.md section 4: ambient, no diffuse)
