@@ -557,6 +557,30 @@ def test_a_model_of_points_only_renders(gl: Any) -> None:
     assert 1 <= int((img[..., 3] > 0).sum()) <= 16
 
 
+def test_a_textured_point_cloud_samples_its_base_colour_texture(gl: Any) -> None:
+    """Points of a material with a base-colour texture take its colour (here a 2x2 red image)
+    like triangles do, not the white of the material slot's placeholder."""
+    b = _textured_quads()
+    uv = np.array([[0.5, 0.5]] * 4, dtype=np.float32)
+    b.doc["meshes"][0]["primitives"] = [
+        {
+            "attributes": {
+                "POSITION": b.accessor(SQUARE * np.float32([0.8, 0.8, 1])),
+                "TEXCOORD_0": b.accessor(uv),
+            },
+            "mode": 0,
+            "material": 0,
+        }
+    ]
+    scene = to_render_scene(
+        parse_scene(_slot_scene({"gltf": b.gltf()}, image={"width": 32, "height": 32}))
+    )
+    img = np.asarray(gl.render(scene).images["final"])
+    drawn = img[..., 3] > 0
+    assert 1 <= int(drawn.sum()) <= 16
+    assert {tuple(c) for c in img[drawn][:, :3].tolist()} == {(255, 0, 0)}
+
+
 def test_a_position_accessor_without_data_is_named() -> None:
     b = Builder()
     b.mesh([{"attributes": {"POSITION": b.accessor(TRI)}}])

@@ -48,11 +48,27 @@ class LitPass(OutlinePass):
                 plans.append((batch, view, bkey, self.cache.get(bkey, "draw")))
         elif ibo is not None:
             plans.append((None, scene, key, self.cache.get(key, "draw")))
-        elements = [
-            (mode, self._buffer(owned, arr, np.uint32))
+        raw = [
+            (mode, arr)
             for mode, arr in ((moderngl.LINES, mesh.lines), (moderngl.POINTS, mesh.points))
             if arr is not None and arr.size
         ]
+        elements = [(mode, self._buffer(owned, arr, np.uint32)) for mode, arr in raw]
+        # with batches, each batch's points and lines are drawn with its own material inputs
+        # (a textured point cloud samples its base-colour texture, not the white placeholder)
+        batch_elements: list[tuple[Batch, Scene, ShaderKey, Any, int, Any]] = []
+        if scene.batches and raw:
+            for plan_batch, view, bkey, prog in plans:
+                assert plan_batch is not None
+                batch = plan_batch
+                lo, hi = batch.first_vertex, batch.first_vertex + batch.vertex_count
+                for mode, arr in raw:
+                    first = arr.reshape(len(arr), -1)[:, 0]
+                    mine = arr[(first >= lo) & (first < hi)]
+                    if mine.size:
+                        buf = self._buffer(owned, np.ascontiguousarray(mine), np.uint32)
+                        batch_elements.append((batch, view, bkey, prog, mode, buf))
+            elements = []
         vaos: dict[tuple[int, int], Any] = {}
 
         def vao_for(prog: Any, index: Any) -> Any:
@@ -97,6 +113,11 @@ class LitPass(OutlinePass):
                 setup(prog, scene, key)
                 for mode, index in elements:
                     released.draw(vao_for(prog, index), mode)
+            for batch, view, bkey, prog, mode, index in batch_elements:
+                setup(prog, view, bkey)
+                if batch.alpha == "mask":
+                    set_uniform(prog, "u_alpha_cutoff", batch.cutoff)
+                released.draw(vao_for(prog, index), mode)
 
         return render
 
