@@ -945,6 +945,16 @@ components:
           minimum: 0
           title: Detail
           type: integer
+        scene:
+          anyOf:
+          - maximum: 1024
+            minimum: 0
+            type: integer
+          - type: 'null'
+          default: null
+          description: 'glTF meshes: which of the file''s scenes is drawn (default: the file''s `scene`,
+            else scene 0)'
+          title: Scene
         file:
           anyOf:
           - type: string

@@ -57,6 +57,7 @@ def gltf_options(document: doc.Scene) -> gltf.GltfOptions:
             getattr(document.channels, name).material_source == "gltf" for name in CHANNEL_NAMES
         ),
         material_slots=frozenset(t.material for t in document.textures if t.material),
+        scene=document.mesh.scene,
     )
 
 

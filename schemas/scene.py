@@ -127,6 +127,11 @@ class Mesh(Model):
         "store has let it go",
     )
     detail: Annotated[int, Field(ge=0, le=MAX_BUILTIN_DETAIL)] = 3
+    scene: Annotated[int, Field(ge=0, le=MAX_MORPH_TARGETS)] | None = Field(
+        default=None,
+        description="glTF meshes: which of the file's scenes is drawn (default: the file's "
+        "`scene`, else scene 0)",
+    )
     file: str | None = Field(
         default=None, description="command line only: a .glb/.gltf path next to the scene file"
     )
@@ -162,11 +167,12 @@ class Mesh(Model):
                 "give exactly one of glb, gltf, arrays, builtin, model; got {given}",
                 {"given": ", ".join(given) or "none"},
             )
-        if self.morph_weights is not None and (self.builtin is not None or self.arrays is not None):
-            raise ValidationError.from_exception_data(
-                "Mesh",
-                [_error(("morph_weights",), "only applies to a glTF mesh", self.morph_weights)],
-            )
+        for name in ("morph_weights", "scene"):
+            value = getattr(self, name)
+            if value is not None and (self.builtin is not None or self.arrays is not None):
+                raise ValidationError.from_exception_data(
+                    "Mesh", [_error((name,), "only applies to a glTF mesh", value)]
+                )
         if "detail" in self.model_fields_set and self.builtin is None:
             raise ValidationError.from_exception_data(
                 "Mesh", [_error(("detail",), "only applies to a builtin mesh", self.detail)]

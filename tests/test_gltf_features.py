@@ -581,6 +581,35 @@ def test_a_textured_point_cloud_samples_its_base_colour_texture(gl: Any) -> None
     assert {tuple(c) for c in img[drawn][:, :3].tolist()} == {(255, 0, 0)}
 
 
+def test_mesh_scene_picks_which_of_the_files_scenes_is_drawn() -> None:
+    """glTF 2.0 section 3.5.2: a file may hold several scenes; `scene` names the default one.
+    mesh.scene draws another; absent, the file's own."""
+    b = Builder()
+    b.mesh([{"attributes": {"POSITION": b.accessor(TRI)}}])  # node 0, in scene 0
+    b.doc["meshes"].append({"primitives": [{"attributes": {"POSITION": b.accessor(TRI)}}]})
+    b.doc["nodes"].append({"mesh": 1, "translation": [5.0, 0.0, 0.0]})
+    b.doc["scenes"].append({"nodes": [1]})
+    b.doc["scene"] = 1
+    doc = b.gltf()
+
+    def xs(mesh: dict[str, Any]) -> list[float]:
+        scene = to_render_scene(parse_scene({"mesh": mesh}))
+        return sorted({round(float(x), 6) for x in scene.mesh.positions[:, 0]})
+
+    tri_x = sorted({float(x) for x in TRI[:, 0]})
+    assert xs({"gltf": doc}) == [x + 5.0 for x in tri_x]  # the file's default, scene 1
+    assert xs({"gltf": doc, "scene": 0}) == tri_x
+    assert xs({"gltf": doc, "scene": 1}) == [x + 5.0 for x in tri_x]
+    with pytest.raises(SceneError) as exc:
+        to_render_scene(parse_scene({"mesh": {"gltf": doc, "scene": 2}}))
+    assert exc.value.loc == ("mesh", "scene")
+    from schemas.parse import SceneInvalid
+
+    with pytest.raises(SceneInvalid) as bad:
+        parse_scene({"mesh": {"builtin": "cube", "scene": 0}})
+    assert bad.value.errors[0]["loc"] == ["mesh", "scene"]
+
+
 def test_a_position_accessor_without_data_is_named() -> None:
     b = Builder()
     b.mesh([{"attributes": {"POSITION": b.accessor(TRI)}}])

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from renderer.errors import MeshError
+from renderer.errors import MeshError, SceneError
 from renderer.gltf.animation import Pose
 from renderer.gltf.container import Gltf, Loc, as_array, as_object, is_index, numbers
 from renderer.mesh import F64
@@ -20,9 +20,10 @@ class Hierarchy:
     """The nodes of one document under one pose: the scene's traversal order, and the world
     matrix of any node (skins name joints that need not lie under the mesh's node)."""
 
-    def __init__(self, g: Gltf, pose: Pose | None = None) -> None:
+    def __init__(self, g: Gltf, pose: Pose | None = None, scene: int | None = None) -> None:
         self.g = g
         self.pose = pose or Pose()
+        self.scene = scene  # which of the file's scenes (None: its `scene`, else scene 0)
         self._world: dict[int, F64] = {}
         self._parent: dict[int, int] | None = None
 
@@ -37,7 +38,15 @@ class Hierarchy:
         g = self.g
         nodes = g.items("nodes")
         scenes = g.items("scenes")
-        if scenes:
+        if self.scene is not None:
+            if self.scene >= len(scenes):
+                raise SceneError(
+                    ("mesh", "scene"),
+                    f"the model has {len(scenes)} scene(s); there is no scene {self.scene}",
+                )
+            s = self.scene
+            roots = as_array(g.item("scenes", s).get("nodes", []), g.loc("scenes", s, "nodes"))
+        elif scenes:
             s = g.doc.get("scene", 0)
             roots = as_array(g.item("scenes", s).get("nodes", []), g.loc("scenes", s, "nodes"))
         else:

@@ -51,6 +51,7 @@ class GltfOptions:
     hold_root_at: float | None = None
     material_colors: bool = False
     material_slots: frozenset[str] = frozenset()  # material textures asked for: their uvs
+    scene: int | None = None  # mesh.scene: which of the file's scenes (None: the file's own)
 
 
 def from_gltf(
@@ -144,7 +145,7 @@ def place(g: Gltf, limits: MeshLimits | None, opts: GltfOptions) -> Mesh:
     elif g.items("animations"):
         n = len(g.items("animations"))
         warnings.append(f"the model has {n} animation(s), drawn at rest; `animation` samples one")
-    hier = Hierarchy(g, pose)
+    hier = Hierarchy(g, pose, opts.scene)
     deadline = limits.deadline if limits is not None else None
     if limits is not None:
         check_work(g, limits)

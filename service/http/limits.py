@@ -156,7 +156,7 @@ async def read_request(
     if glb is not None:
         options = data.get("mesh", {})
         # the scene's mesh may still carry the loader's options for the uploaded model
-        if isinstance(options, dict) and set(options) <= {"morph_weights"}:
+        if isinstance(options, dict) and set(options) <= {"morph_weights", "scene"}:
             data = {**data, "mesh": {**options, "glb": ""}}  # the uploaded part replaces glb
             return data, glb
         if "mesh" in data:
