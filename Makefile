@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 SRC := renderer schemas service
 
-.PHONY: setup system test lint run openapi reference docs goldens glsl-snapshots container-smoke lock clean
+.PHONY: setup system test test-explore lint run openapi reference docs goldens glsl-snapshots container-smoke lock clean
 
 $(STAMP): pyproject.toml requirements.lock scripts/setup.sh scripts/setup-system.sh
 	VENV=$(VENV) bash scripts/setup.sh --dev
@@ -25,6 +25,10 @@ lint: setup
 test: setup lint
 	@TOONLIT_OPTIONAL_PACKAGES="chromium fonts-dejavu-core" bash scripts/setup-system.sh
 	$(BIN)/python -m pytest
+
+# the property tests with fresh random examples each run (make test always draws the same)
+test-explore: setup
+	TOONLIT_EXPLORE=1 $(BIN)/python -m pytest tests/test_properties.py tests/test_gl.py tests/test_service_properties.py
 
 # the runtime dependencies pinned with their hashes for Linux x86-64, Python 3.11 (the image's)
 lock: setup

@@ -14,11 +14,12 @@ from hypothesis import settings
 
 from service.readiness import free_port, wait_ready
 
-# CI runs the same examples every time (a red run must be reproducible); a developer's run
-# explores new ones.
-settings.register_profile("ci", derandomize=True, database=None)
-settings.register_profile("dev")
-settings.load_profile("ci" if os.environ.get("CI") else "dev")
+# `make test` runs the same examples for everyone, CI or not (a fresh clone's run failed on an
+# example CI never drew: issue 27); exploring new ones is asked for, `make test-explore`
+# (TOONLIT_EXPLORE=1), and what it finds is kept as an explicit @example.
+settings.register_profile("fixed", derandomize=True, database=None)
+settings.register_profile("explore")
+settings.load_profile("explore" if os.environ.get("TOONLIT_EXPLORE") else "fixed")
 
 ROOT = Path(__file__).resolve().parent.parent
 
