@@ -1736,6 +1736,13 @@ components:
           description: artist-level sugar (schemas/looks.py), expanded into channels, registers, texgens,
             textures and stages (and lights, with look.light) before validation; giving one of those too
             is refused
+        gltf_lights:
+          default: false
+          description: 'glTF meshes: the file''s KHR_lights_punctual lights, placed by their nodes, as
+            GX lights (the first 8; renderer/gltf/lights.py says how each is fitted); `lights` beside
+            it is refused'
+          title: Gltf Lights
+          type: boolean
         framing:
           anyOf:
           - enum:

@@ -23,6 +23,7 @@ from renderer.errors import SceneError
 from renderer.finish import Finish
 from renderer.framing import look_at, orthographic, perspective, placed
 from renderer.gltf import GltfOptions
+from renderer.gltf import lights as file_lights
 from renderer.gx import presets
 from renderer.images import decode_image
 from renderer.scene import (
@@ -40,6 +41,7 @@ from renderer.scene import (
 )
 
 F64 = NDArray[np.float64]
+CHANNEL_KEYS = ("color0", "alpha0", "color1", "alpha1")
 Vec3 = tuple[float, float, float]
 RGBA = tuple[int, int, int, int]
 WHITE_TEXEL = np.full((1, 1, 4), 255, dtype=np.uint8)
@@ -156,6 +158,10 @@ class Inputs:
     sheet: SheetLayout | None
     notes: tuple[str, ...]  # warnings the document alone gives
     times: Times = field(default_factory=Times)
+    # the file's lights (KHR_lights_punctual) instead of `lights`; the channels whose mask was
+    # not given take every one of them
+    gltf_lights: bool = False
+    open_masks: tuple[bool, ...] = (True, True, True, True)
     shared: bool = False  # one framing for every frame (the union of the poses' bounds)
     max_texture_size: int = DEFAULT_TEXTURE_SIZE
 
@@ -299,6 +305,38 @@ def make_texture(t: int, tex: TextureInput, mesh: meshes.Mesh, max_size: int) ->
     return Texture(np.ascontiguousarray(texels), tex.filter, tex.wrap, tex.texel_rule)
 
 
+def scene_lights(inputs: Inputs, mesh: meshes.Mesh, warnings: list[str]) -> tuple[LightInput, ...]:
+    """The request's lights: its own, or with gltf_lights the file's (renderer/gltf/lights.py)."""
+    if not inputs.gltf_lights:
+        return inputs.lights
+    lo, hi = mesh.bounds()
+    gx = file_lights.to_gx(mesh.lights, (lo + hi) / 2, warnings)
+    if not gx:
+        warnings.append("gltf_lights: the model places no KHR_lights_punctual light")
+    return tuple(
+        LightInput(g.kind, g.color, g.position, g.direction, True, g.a, g.k)  # type: ignore[arg-type]
+        for g in gx
+    )
+
+
+def _masks(inputs: Inputs, n: int) -> tuple[Channel, Channel, Channel, Channel]:
+    """The channels with the file's n lights: open masks take all, given ones are checked."""
+    if not inputs.gltf_lights:
+        return inputs.channels
+    out = []
+    for c, (ch, open_) in enumerate(zip(inputs.channels, inputs.open_masks, strict=True)):
+        if open_:
+            ch = replace(ch, lights=tuple(range(n)))
+        for k, i in enumerate(ch.lights):
+            if i >= n:
+                raise SceneError(
+                    ("channels", CHANNEL_KEYS[c], "lights", k),
+                    f"light {i} is not among the model's {n} light(s) (gltf_lights)",
+                )
+        out.append(ch)
+    return (out[0], out[1], out[2], out[3])
+
+
 def scene(inputs: Inputs, mesh: meshes.Mesh) -> Scene:
     """The frozen scene of one pose, at the request's own camera (fitted to the mesh)."""
     warnings = list(mesh.warnings)
@@ -309,7 +347,13 @@ def scene(inputs: Inputs, mesh: meshes.Mesh) -> Scene:
             f'the model has {len(mesh.cameras)} camera(s), not used; camera: {{"gltf": N}} uses one'
         )
     warnings.extend(inputs.notes)
-    lights = tuple(eye_light(light, camera.view) for light in inputs.lights)
+    if mesh.lights and not inputs.gltf_lights:
+        warnings.append(
+            f"the model has {len(mesh.lights)} light(s), not used; gltf_lights: true uses them"
+        )
+    light_inputs = scene_lights(inputs, mesh, warnings)
+    channels = _masks(inputs, len(light_inputs))
+    lights = tuple(eye_light(light, camera.view) for light in light_inputs)
     size = inputs.max_texture_size
     textures = tuple(make_texture(t, tex, mesh, size) for t, tex in enumerate(inputs.textures))
     mesh = materials.material_colors(mesh, inputs.gltf_pairs)
@@ -325,7 +369,7 @@ def scene(inputs: Inputs, mesh: meshes.Mesh) -> Scene:
         camera=camera,
         image=inputs.image,
         lights=lights,
-        channels=inputs.channels,
+        channels=channels,
         material=inputs.material,
         ambient=inputs.ambient,
         texgens=inputs.texgens,
@@ -359,7 +403,9 @@ def directions(
         replace(
             base,
             camera=cam,
-            lights=tuple(eye_light(light, cam.view) for light in inputs.lights),
+            lights=tuple(
+                eye_light(light, cam.view) for light in scene_lights(inputs, base.mesh, [])
+            ),
             direction=d,
             time=time,
             framed=_box(fit),

@@ -21,6 +21,21 @@ F64 = NDArray[np.float64]
 MAX_COORD = 1e6  # semantics.md section 9
 
 
+@dataclass(frozen=True)
+class FileLight:
+    """A light the model's file places (KHR_lights_punctual at a node), in world space."""
+
+    kind: str  # "directional", "point" or "spot"
+    color: tuple[float, float, float]
+    intensity: float
+    range: float | None
+    inner: float  # radians
+    outer: float
+    position: tuple[float, float, float]
+    direction: tuple[float, float, float]  # where it shines: the node's -Z, normalised
+    name: str
+
+
 @dataclass(frozen=True, eq=False)
 class FileCamera:
     """A camera the model's file places (glTF `cameras` at a node): what `camera.gltf` uses."""
@@ -95,6 +110,7 @@ class Mesh:
     # texture in that slot (TEXCOORD_n with KHR_texture_transform applied; 0 where none)
     material_uv: tuple[tuple[str, F64], ...] = ()
     cameras: tuple[FileCamera | None, ...] = ()  # by glTF camera index; None: no node places it
+    lights: tuple[FileLight, ...] = ()  # KHR_lights_punctual, in the scene's node order
     warnings: tuple[str, ...] = ()  # what the loader ignored or decided
 
     @property

@@ -269,7 +269,11 @@ def inputs_of(
         camera=camera_input(document.camera, img.height),
         views=views,
         turntable=turntable,
-        lights=tuple(light_input(i, light) for i, light in enumerate(document.lights)),
+        lights=()
+        if document.gltf_lights
+        else tuple(light_input(i, light) for i, light in enumerate(document.lights)),
+        gltf_lights=document.gltf_lights,
+        open_masks=tuple(getattr(document.channels, name).lights is None for name in CHANNEL_NAMES),
         channels=(channels[0], channels[1], channels[2], channels[3]),
         gltf_pairs=gltf_pairs,
         uv_slots=slots,

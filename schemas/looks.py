@@ -75,10 +75,11 @@ def _bands(look: Look) -> dict[str, Any]:
     return {"stops": stops, "interpolation": "constant", "size": 256}
 
 
-def expand(look: Look) -> dict[str, Any]:
-    """The scene fields a look stands for."""
+def expand(look: Look, file_lights: bool = False) -> dict[str, Any]:
+    """The scene fields a look stands for. With `file_lights` (gltf_lights) the lit channel
+    attenuates by distance and cone, as the file's point and spot lights ask."""
     a = look.ambient
-    lit = {"lighting": True, "diffuse": "clamp", "attenuation": "none"}
+    lit = {"lighting": True, "diffuse": "clamp", "attenuation": "spot" if file_lights else "none"}
     unlit_material = {"lighting": False, "material_source": "gltf"}
     band_texture = {"ramp": _bands(look), "filter": look.filter, "texel_rule": "seed"}
     out: dict[str, Any] = {
@@ -139,7 +140,7 @@ def expand(look: Look) -> dict[str, Any]:
 
 def _light_default(data: dict[str, Any], look: Look) -> Look:
     """The look's light where neither it nor the scene gives one."""
-    if look.light is None and "lights" not in data:
+    if look.light is None and "lights" not in data and not data.get("gltf_lights"):
         return look.model_copy(update={"light": list(DEFAULT_LIGHT)})
     return look
 
@@ -150,7 +151,7 @@ Expanded = tuple[dict[str, Any], list[tuple[tuple[str | int, ...], str]]]
 def expand_document(data: dict[str, Any], look: Look) -> Expanded:
     """The document with the look's fields filled in, and the conflicts: a field the look
     writes that the document gives too (each named at both places)."""
-    fields = expand(_light_default(data, look))
+    fields = expand(_light_default(data, look), bool(data.get("gltf_lights")))
     conflicts: list[tuple[tuple[str | int, ...], str]] = []
     for name in fields:
         if name in data:

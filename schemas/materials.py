@@ -15,8 +15,9 @@ from schemas.scene import stage_uses_texture
 def channels_of(document: doc.Scene) -> tuple[list[Channel], frozenset[int]]:
     """The four channels, and the pairs whose material colour is the glTF material's. A pair
     that also reads its vertex colour (COLOR_0 / COLOR_1) in another field cannot have both:
-    that is refused by name."""
-    n_lights = len(document.lights)
+    that is refused by name. With gltf_lights, a channel without a mask takes every light of
+    the file once it is read (renderer.assemble): its mask is left empty here."""
+    n_lights = 0 if document.gltf_lights else len(document.lights)
     channels: list[Channel] = []
     gltf_pairs: set[int] = set()
     for c, name in enumerate(CHANNEL_NAMES):

@@ -659,6 +659,12 @@ class Scene(Model):
         "texgens, textures and stages (and lights, with look.light) before validation; giving "
         "one of those too is refused",
     )
+    gltf_lights: bool = Field(
+        default=False,
+        description="glTF meshes: the file's KHR_lights_punctual lights, placed by their nodes, "
+        "as GX lights (the first 8; renderer/gltf/lights.py says how each is fitted); "
+        "`lights` beside it is refused",
+    )
     framing: Literal["shared", "each"] | None = Field(
         default=None,
         description="shared: one camera fit to the union of the model's bounds over every frame "
@@ -735,7 +741,16 @@ class Scene(Model):
                     f"time(s) make {self.frame_count()} frames; a request renders at most {MAX_FRAMES}",
                 )
             )
-        n_lights = len(self.lights)
+        if self.gltf_lights:
+            if "lights" in self.model_fields_set:
+                for loc in (("gltf_lights",), ("lights",)):
+                    errors.append(
+                        _error(loc, "give lights or gltf_lights (the file's lights), not both")
+                    )
+            if self.mesh.builtin is not None or self.mesh.arrays is not None:
+                errors.append(_error(("gltf_lights",), "only applies to a glTF mesh"))
+        # the file's lights are counted once it is read (renderer.assemble)
+        n_lights = MAX_LIGHTS if self.gltf_lights else len(self.lights)
         for name in CHANNEL_NAMES:
             ch: Channel = getattr(self.channels, name)
             for k, i in enumerate(ch.lights or []):

@@ -29,6 +29,7 @@ SUPPORTED_EXTENSIONS = frozenset(
         "EXT_mesh_gpu_instancing",
         "KHR_texture_transform",
         "EXT_texture_webp",
+        "KHR_lights_punctual",  # gltf_lights (renderer/gltf/lights.py)
     }
 )
 Resolver = Callable[[str], bytes]

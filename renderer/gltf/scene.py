@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 
 from renderer import budget
 from renderer.errors import LimitError, MeshError
-from renderer.gltf import animation, cameras, deform, materials, primitives
+from renderer.gltf import animation, cameras, deform, lights, materials, primitives
 from renderer.gltf.container import (
     SUPPORTED_EXTENSIONS,
     Gltf,
@@ -30,6 +30,7 @@ from renderer.gltf.primitives import EXTRA
 from renderer.mesh import (
     F64,
     FileCamera,
+    FileLight,
     Mesh,
     MeshLimits,
     Primitive,
@@ -152,12 +153,17 @@ def place(g: Gltf, limits: MeshLimits | None, opts: GltfOptions) -> Mesh:
     mats = materials.read_materials(g, warnings)
     parts = _Parts(sorted(opts.material_slots))
     at_nodes: dict[int, FileCamera] = {}
+    file_lights: list[FileLight] = []
     for visited, (node_i, node, world) in enumerate(hier.order()):
         if deadline is not None and visited % 256 == 0 and time.perf_counter() > deadline:
             # past the request's deadline nobody waits for this: free the thread
             raise TimeoutError("loading the model passed the render timeout")
         if "camera" in node and node["camera"] not in at_nodes:
             at_nodes[node["camera"]] = cameras.file_camera(g, node["camera"], world)
+        node_ext = node.get("extensions")
+        if isinstance(node_ext, dict) and isinstance(node_ext.get(lights.EXTENSION), dict):
+            index = node_ext[lights.EXTENSION].get("light")
+            file_lights.append(lights.file_light(g, index, world, g.loc("nodes", node_i)))
         if "mesh" not in node:
             continue
         mesh_i = node["mesh"]
@@ -230,6 +236,7 @@ def place(g: Gltf, limits: MeshLimits | None, opts: GltfOptions) -> Mesh:
             images=g.images(),
             materials=mats,
             cameras=placed,
+            lights=tuple(file_lights),
             warnings=tuple(warnings),
         ),
         limits,
