@@ -208,15 +208,16 @@ float safe_div(float num, float den) {
 """
 
 HARDWARE_CHANNEL = """
-// semantics.md section 3: S8 = floor(S*255 + 0.5), Lq = clamp(A + S8), (M*(Lq+(Lq>>7)))>>8.
+// semantics.md section 3: T is the light sum in units of 1/255 (never divided first),
+// S8 = floor(clamp(T, -255, 255) + 0.5), Lq = clamp(A + S8), (M*(Lq+(Lq>>7)))>>8.
 // In float, exactly: M, A and Lq are whole numbers, M*(Lq+1) <= 65280 < 2^24, Lq >> 7 is
 // step(128, Lq) and >> 8 is floor(x / 256) (a power of two). Float keeps the compile short.
 vec3 channel3(vec3 M, vec3 A, vec3 total) {
-    vec3 Lq = clamp(A + floor(clamp(total, -1.0, 1.0) * 255.0 + 0.5), 0.0, 255.0);
+    vec3 Lq = clamp(A + floor(clamp(total, -255.0, 255.0) + 0.5), 0.0, 255.0);
     return floor(M * (Lq + step(128.0, Lq)) / 256.0);
 }
 float channel1(float M, float A, float total) {
-    float Lq = clamp(A + floor(clamp(total, -1.0, 1.0) * 255.0 + 0.5), 0.0, 255.0);
+    float Lq = clamp(A + floor(clamp(total, -255.0, 255.0) + 0.5), 0.0, 255.0);
     return floor(M * (Lq + step(128.0, Lq)) / 256.0);
 }
 """
@@ -315,7 +316,7 @@ def lighting_function(key: ShaderKey) -> str:
             lines.append(
                 "    { "
                 + " ".join(att_lines)
-                + f" sum_{name} += att * {dif} * u_C{i}{sw} / 255.0; }}"
+                + f" sum_{name} += att * {dif} * u_C{i}{sw}{'' if hw else ' / 255.0'}; }}"
             )
         fn = "channel1" if alpha else "channel3"
         lines.append(f"    {target} = {fn}({msrc}, {asrc}, sum_{name});")
@@ -348,7 +349,7 @@ vec4 light_sum(int c, vec3 v, vec3 N) {
             att = safe_div(max(u_LA[i].x + u_LA[i].y * x + u_LA[i].z * x * x, 0.0),
                            u_LK[i].x + u_LK[i].y * x + u_LK[i].z * x * x);
         }
-        total += att * dif * u_LC[i] / 255.0;
+        total += att * dif * u_LC[i] TSCALE;
     }
     return total;
 }
@@ -375,7 +376,9 @@ void lighting(vec3 v, vec3 N, vec4 vc0, vec4 vc1, out vec4 pair0, out vec4 pair1
 
 def lighting_source(key: ShaderKey) -> str:
     if key.uber:
-        return UBER_LIGHTING.replace("SCALE", "" if key.accuracy != "fast" else "/ 255.0")
+        # hardware and reference sum T in units of 1/255 (semantics.md section 3); fast in 0-1
+        scale = "" if key.accuracy != "fast" else "/ 255.0"
+        return UBER_LIGHTING.replace("TSCALE", scale).replace("SCALE", scale)
     return lighting_function(key)
 
 

@@ -5,10 +5,13 @@ The scenes are tests/scenes.HARD_CASES, which the GPU parity tests render too.""
 from __future__ import annotations
 
 import math
+from fractions import Fraction
+from typing import Any
 
 import numpy as np
 import pytest
 
+from schemas.parse import parse_scene
 from tests.helpers import lit, triangle_at, vertex0, view_light
 from tests.scenes import HARD_CASES
 
@@ -223,3 +226,69 @@ def test_the_cameras_cross_product_is_numpys_bit_for_bit() -> None:
             ), (x, y)
     f32 = np.array([0.1, 0.2, 0.3], np.float32)
     assert cross3(f32, f32[::-1]).dtype == np.float32  # other types: numpy's own arithmetic
+
+
+# ------------------------------------------------------------------- ties, exactly (section 3)
+
+
+def _exact_out(M: int, A: int, terms: list[tuple[Fraction, int]]) -> int:
+    """semantics.md section 3 in exact rational arithmetic: T = sum(att x colour) in units of
+    1/255, S8 = floor(clamp(T, -255, 255) + 1/2), Lq = clamp(A + S8, 0, 255), out = the
+    console's multiply (M * (Lq + (Lq >> 7))) >> 8."""
+    T = sum((att * c for att, c in terms), Fraction(0))
+    S8 = math.floor(min(max(T, Fraction(-255)), Fraction(255)) + Fraction(1, 2))
+    Lq = min(max(A + S8, 0), 255)
+    return (M * (Lq + (Lq >> 7))) >> 8
+
+
+def _tie_scene(terms: list[tuple[float, int]], M: int, A: int, accuracy: str) -> dict[str, Any]:
+    """Point lights in view space, each with a = (att, 0, 0), k = (1, 0, 0), diffuse none: its
+    attenuation is exactly att (the point light's D = 0, so x = 0), its colour c in red."""
+    return {
+        "mesh": triangle_at([0.0, 0.0, 0.0], [0.0, 0.0, 1.0]),
+        "lights": [
+            view_light(kind="point", position=[0.0, 0.0, 5.0 + k], color=[c, 0, 0, 255], a=[att, 0.0, 0.0], k=[1.0, 0.0, 0.0])
+            for k, (att, c) in enumerate(terms)
+        ],
+        "channels": lit(diffuse="none", attenuation="spot"),
+        "registers": {"material0": [M, M, M, 255], "ambient0": [A, 0, 0, 255]},
+        "accuracy": accuracy,
+    }  # fmt: skip
+
+
+# every colour under each dyadic attenuation whose product ends in exactly one half, and
+# several lights whose products sum to a half
+TIES = [
+    *[([(att, c)], 255, 111) for att in (0.75, 0.25, 0.375, 0.625) for c in range(1, 256, 2)],
+    ([(0.25, 2), (0.25, 4)], 200, 40),  # 0.5 + 1.0 = 1.5
+    ([(0.125, 4), (0.125, 8), (0.5, 3)], 255, 100),  # 0.5 + 1 + 1.5 = 3
+    ([(0.75, 22)], 255, 111),  # the issue's smallest case: 16.5 -> 17, Lq 128, out 128
+    ([(0.375, 3), (0.375, 1)], 131, 127),  # 1.125 + 0.375 = 1.5: S8 2, Lq 129
+]
+
+
+def test_the_reference_tier_rounds_every_crafted_tie_as_exact_arithmetic_does() -> None:
+    wrong = []
+    for terms, M, A in TIES:
+        r = vertex0(_tie_scene(terms, M, A, "reference"), detail=False)
+        got = int(r.channels["color0"].out[0][0])
+        want = _exact_out(M, A, [(Fraction(att), c) for att, c in terms])
+        if got != want:
+            wrong.append((terms, M, A, got, want))
+    assert not wrong, wrong[:5]
+    # the smallest case, by its numbers
+    r = vertex0(_tie_scene([(0.75, 22)], 255, 111, "reference"), detail=False)
+    assert int(r.channels["color0"].out[0][0]) == 128
+
+
+def test_the_hardware_tier_rounds_the_crafted_ties_as_the_reference_does(gl: Any) -> None:
+    """float32 holds these products and sums exactly, so the GPU meets them too."""
+    from service.render import render_document
+
+    for terms, M, A in TIES[-4:] + TIES[:: len(TIES) // 12]:
+        doc = _tie_scene(terms, M, A, "hardware")
+        doc["camera"] = {"eye": [0.0, 0.0, 3.0]}
+        doc["outputs"] = {"images": ["final"], "vertices": True}
+        dump = render_document(parse_scene(doc), renderer=gl).vertices
+        want = _exact_out(M, A, [(Fraction(att), c) for att, c in terms])
+        assert dump is not None and int(dump["color0"][0][0]) == want, (terms, M, A)

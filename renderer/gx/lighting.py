@@ -129,18 +129,27 @@ def evaluate_channel(
     if not channel.lighting:
         # The material passes through untouched (seed [0075]); one copy, nothing else.
         return ChannelResult(material / 255.0 if fast else material.copy())
-    total = np.zeros_like(material)
     used: dict[int, tuple[F64, F64]] = {}
+    if fast:
+        total = np.zeros_like(material)
+        for i in channel.lights:  # ascending
+            att, dif = cache.factors(i, channel.diffuse, channel.attenuation)
+            colour = np.asarray(cache.lights[i].color[components], dtype=np.float64) / 255.0
+            total += (att * dif)[:, None] * colour[None, :]
+            used[i] = (att, dif)
+        S = np.clip(total, -1.0, 1.0)  # seed [0076]: the light sum is clamped to [-1, 1]
+        out = material / 255.0 * np.clip(ambient / 255.0 + S, 0.0, 1.0)
+        return ChannelResult(out, total, used)
+    # semantics.md section 3: T in units of 1/255, never divided before S8, so that a sum that
+    # is exactly an integer and a half (att 0.75 x colour 22 = 16.5) rounds up as the formula
+    # says; dividing by 255 first lands such ties just below the half in float64
+    T = np.zeros_like(material)
     for i in channel.lights:  # ascending
         att, dif = cache.factors(i, channel.diffuse, channel.attenuation)
-        colour = np.asarray(cache.lights[i].color[components], dtype=np.float64) / 255.0
-        total += (att * dif)[:, None] * colour[None, :]
+        colour = np.asarray(cache.lights[i].color[components], dtype=np.float64)
+        T += (att * dif)[:, None] * colour[None, :]
         used[i] = (att, dif)
-    S = np.clip(total, -1.0, 1.0)  # seed [0076]: the light sum is clamped to [-1, 1]
-    if fast:
-        out = material / 255.0 * np.clip(ambient / 255.0 + S, 0.0, 1.0)
-    else:
-        S8 = np.floor(S * 255.0 + 0.5).astype(np.int64)
-        Lq = np.clip(ambient.astype(np.int64) + S8, 0, 255)
-        out = hardware_multiply(material.astype(np.int64), Lq).astype(np.float64)
-    return ChannelResult(out, total, used)
+    S8 = np.floor(np.clip(T, -255.0, 255.0) + 0.5).astype(np.int64)
+    Lq = np.clip(ambient.astype(np.int64) + S8, 0, 255)
+    out = hardware_multiply(material.astype(np.int64), Lq).astype(np.float64)
+    return ChannelResult(out, T / 255.0, used)

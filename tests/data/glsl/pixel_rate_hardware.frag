@@ -11,15 +11,16 @@ float safe_div(float num, float den) {
 }
 
 
-// semantics.md section 3: S8 = floor(S*255 + 0.5), Lq = clamp(A + S8), (M*(Lq+(Lq>>7)))>>8.
+// semantics.md section 3: T is the light sum in units of 1/255 (never divided first),
+// S8 = floor(clamp(T, -255, 255) + 0.5), Lq = clamp(A + S8), (M*(Lq+(Lq>>7)))>>8.
 // In float, exactly: M, A and Lq are whole numbers, M*(Lq+1) <= 65280 < 2^24, Lq >> 7 is
 // step(128, Lq) and >> 8 is floor(x / 256) (a power of two). Float keeps the compile short.
 vec3 channel3(vec3 M, vec3 A, vec3 total) {
-    vec3 Lq = clamp(A + floor(clamp(total, -1.0, 1.0) * 255.0 + 0.5), 0.0, 255.0);
+    vec3 Lq = clamp(A + floor(clamp(total, -255.0, 255.0) + 0.5), 0.0, 255.0);
     return floor(M * (Lq + step(128.0, Lq)) / 256.0);
 }
 float channel1(float M, float A, float total) {
-    float Lq = clamp(A + floor(clamp(total, -1.0, 1.0) * 255.0 + 0.5), 0.0, 255.0);
+    float Lq = clamp(A + floor(clamp(total, -255.0, 255.0) + 0.5), 0.0, 255.0);
     return floor(M * (Lq + step(128.0, Lq)) / 256.0);
 }
 
@@ -30,7 +31,7 @@ void lighting(vec3 v, vec3 N, vec4 vc0, vec4 vc1, out vec4 pair0, out vec4 pair1
     float NL0 = dot(N, L0);
     // COLOR0: lights [0], diffuse clamp, attenuation spot
     vec3 sum_color0 = vec3(0.0);
-    { float x = max(dot(L0, u_D0), 0.0); float att = safe_div(max(u_A0.x + u_A0.y * x + u_A0.z * x * x, 0.0), u_K0.x + u_K0.y * d0 + u_K0.z * d0 * d0); sum_color0 += att * max(NL0, 0.0) * u_C0.rgb / 255.0; }
+    { float x = max(dot(L0, u_D0), 0.0); float att = safe_div(max(u_A0.x + u_A0.y * x + u_A0.z * x * x, 0.0), u_K0.x + u_K0.y * d0 + u_K0.z * d0 * d0); sum_color0 += att * max(NL0, 0.0) * u_C0.rgb; }
     pair0.rgb = channel3(u_material0.rgb, u_ambient0.rgb, sum_color0);
     // ALPHA0: lighting off
     pair0.a = u_material0.a;
