@@ -48,11 +48,24 @@ def cross3(a: F64, b: F64) -> F64:
     return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
+def unit(v: F64) -> F64:
+    """v / |v|, scale-safe (semantics.md section 4): where |v| overflows, v is first divided by
+    its largest absolute component (others take the direct quotient, as they always did)."""
+    with np.errstate(over="ignore"):
+        n = np.linalg.norm(v)
+    if not np.isfinite(n):
+        v = v / np.max(np.abs(v))
+        n = np.linalg.norm(v)
+    out: F64 = v / n
+    return out
+
+
 def look_at(eye: F64, target: F64, up: F64) -> F64:
-    f = target - eye
-    f = f / np.linalg.norm(f)
-    s = cross3(f, up)
-    s = s / np.linalg.norm(s)
+    f = unit(target - eye)
+    # a huge but finite up (1e200) would overflow the cross product: only its direction counts
+    if np.max(np.abs(up)) > 1e150:
+        up = unit(up)
+    s = unit(cross3(f, up))
     u = cross3(s, f)
     m = np.eye(4)
     m[0, :3], m[1, :3], m[2, :3] = s, u, -f

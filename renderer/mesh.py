@@ -184,11 +184,21 @@ def as_float32(data: NDArray[Any]) -> NDArray[np.float32]:
 
 
 def normalize_rows(v: F64) -> F64:
-    """Unit rows; a row shorter than 1e-12 becomes 0 (the zero guard of semantics.md section 4)."""
-    sq = np.einsum("ij,ij->i", v, v)
+    """Unit rows; a row shorter than 1e-12 becomes 0 (the zero guard of semantics.md section 4).
+    Scale-safe (section 4): a row whose squared length overflows (a normal of (0, 0, 1e200))
+    is first divided by its largest absolute component, so every finite row normalises. Rows
+    that do not overflow take the direct quotient, bit for bit what they always did."""
+    with np.errstate(over="ignore"):
+        sq = np.einsum("ij,ij->i", v, v)
     ok = sq >= 1e-24
     out = np.zeros_like(v)
+    big = np.isinf(sq)
+    ok &= ~big
     out[ok] = v[ok] / np.sqrt(sq[ok])[:, None]
+    if big.any():
+        m = np.max(np.abs(v[big]), axis=1)
+        w = v[big] / m[:, None]
+        out[big] = w / np.sqrt(np.einsum("ij,ij->i", w, w))[:, None]
     return out
 
 

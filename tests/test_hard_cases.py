@@ -292,3 +292,56 @@ def test_the_hardware_tier_rounds_the_crafted_ties_as_the_reference_does(gl: Any
         dump = render_document(parse_scene(doc), renderer=gl).vertices
         want = _exact_out(M, A, [(Fraction(att), c) for att, c in terms])
         assert dump is not None and int(dump["color0"][0][0]) == want, (terms, M, A)
+
+
+# ------------------------------------------------------------- scale-safe vectors (section 4)
+
+HUGE_AND_TINY = [
+    ([0.0, 0.0, 1e200], 1.0),  # overflows |n|^2: still (0, 0, 1)
+    ([1e200, 0.0, 1e200], math.sqrt(0.5)),  # (1/sqrt 2, 0, 1/sqrt 2): N.L = 1/sqrt 2
+    ([1e200, 0.0, 1.0], 1.0 / 1e200),  # mixed scales: (1, 0, 1e-200), N.L = 1e-200
+    ([0.0, 0.0, 1e-200], 0.0),  # |n| < 1e-12: the zero normal, every N-dot term 0
+    ([0.0, 0.0, 5e-324], 0.0),  # a denormal: the zero normal too
+]
+
+
+@pytest.mark.parametrize(("normal", "nl"), HUGE_AND_TINY)
+def test_huge_and_tiny_normals_normalise_scale_safely(normal: list[float], nl: float) -> None:
+    """A view-space directional light shining along -z (L = +z): signed diffuse N.L is the
+    normal's z over its length, computed here exactly."""
+    r = run(
+        triangle_at([0.0, 0.0, 0.0], normal),
+        [{"kind": "directional", "direction": [0.0, 0.0, -1.0]}],
+        {"diffuse": "signed", "attenuation": "none"},
+    )
+    _, dif = r.channels["color0"].lights[0]
+    assert dif[0] == pytest.approx(nl, rel=1e-15, abs=0.0)
+    assert np.isfinite(r.channels["color0"].out).all()
+
+
+@pytest.mark.parametrize("scale", [1e155, 1e200])  # a tiny one is refused as zero
+def test_a_huge_or_tiny_light_direction_lights_as_its_unit_direction(scale: float) -> None:
+    mesh = triangle_at([0.0, 0.0, 0.0], [1.0, 0.0, 0.0])
+    channel = {"diffuse": "clamp", "attenuation": "none"}
+    unit = run(mesh, [{"kind": "directional", "direction": [-1.0, 0.0, 0.0]}], channel)
+    scaled = run(mesh, [{"kind": "directional", "direction": [-scale, 0.0, 0.0]}], channel)
+    assert unit.channels["color0"].lights[0][1][0] == 1.0
+    assert scaled.channels["color0"].lights[0][1][0] == 1.0
+    assert scaled.channels["color0"].out.tolist() == unit.channels["color0"].out.tolist()
+    # a specular light along it: its half-angle vector is a unit vector, not zero or NaN
+    spec = run(
+        mesh,
+        [{"kind": "specular", "direction": [-scale, 0.0, -scale], "shininess": 8.0}],
+        {"diffuse": "clamp", "attenuation": "specular"},
+    )
+    assert np.isfinite(spec.channels["color0"].out).all()
+
+
+def test_a_huge_up_vector_places_the_camera_as_its_direction() -> None:
+    from renderer.framing import look_at
+
+    eye, target = np.array([1.0, 2.0, 3.0]), np.zeros(3)
+    np.testing.assert_array_equal(
+        look_at(eye, target, np.array([0.0, 1e200, 0.0])),
+        look_at(eye, target, np.array([0.0, 1.0, 0.0])),
+    )

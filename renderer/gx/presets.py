@@ -62,7 +62,17 @@ def shininess_coefficients(s: float) -> tuple[Vec3, Vec3]:
 
 
 def _normalize(v: Vec3) -> Vec3:
-    n = math.sqrt(sum(x * x for x in v))
+    """Scale-safe (semantics.md section 4): a vector whose squared length overflows or
+    underflows is first divided by its largest absolute component, so a direction of
+    (1e155, 0, 0) is (1, 0, 0), not a zero vector; others take the direct quotient."""
+    sq = sum(x * x for x in v)
+    if not (1e-290 < sq < math.inf):
+        m = max(abs(x) for x in v)
+        if m == 0.0:
+            return (0.0, 0.0, 0.0)
+        v = (v[0] / m, v[1] / m, v[2] / m)
+        sq = sum(x * x for x in v)
+    n = math.sqrt(sq)
     return (v[0] / n, v[1] / n, v[2] / n)
 
 
