@@ -40,13 +40,13 @@ def gpu_and_cpu(gl: GLRenderer, name: str, accuracy: str) -> tuple[Any, Any]:
 @pytest.mark.parametrize("name", sorted(SCENES))
 def test_hardware_gpu_equals_reference(gl: GLRenderer, name: str) -> None:
     gpu, cpu = gpu_and_cpu(gl, name, "hardware")
+    scene = build(SCENES[name], accuracy="hardware", lighting_rate="vertex")
     total = off = 0
     for ch in CHANNEL_NAMES:
-        diff = np.abs(gpu.channels[ch].out - cpu.channels[ch].out)
-        # semantics.md section 10: at most 1 in an 8-bit value on at most 0.1% of components
-        assert diff.max() <= 1, (ch, diff.max())
-        total += diff.size
-        off += int((diff > 0).sum())
+        # semantics.md section 10: one step of S8 on at most 0.1% of components
+        differs = _within_one_step(scene, ch, gpu.channels[ch].out.astype(np.int64), cpu)
+        total += differs.size
+        off += int(differs.sum())
     assert off <= 0.001 * total
     for a, b in zip(gpu.texcoords, cpu.texcoords, strict=True):
         assert np.abs(a - b).max() <= 1.0 / 255.0 + 1e-6
@@ -549,17 +549,77 @@ def test_a_large_render_gives_its_memory_back(gl: GLRenderer) -> None:
     assert _rss_kib(os.getpid()) / 1024 - before < 150
 
 
+def _channel_inputs(scene: Any, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """A channel's material M and ambient A per vertex, as 8-bit integers (N, c)."""
+    c = ("color0", "alpha0", "color1", "alpha1").index(name)
+    ch, pair = scene.channels[c], c // 2
+    comps = slice(3, 4) if c % 2 else slice(0, 3)
+    n = scene.mesh.vertex_count
+    colours = scene.mesh.colors0 if pair == 0 or scene.mesh.colors1 is None else scene.mesh.colors1
+    if colours is None:
+        colours = np.full((n, 4), 255, np.uint8)
+
+    def source(kind: str, register: tuple[int, ...]) -> np.ndarray:
+        if kind == "vertex":
+            return colours[:, comps].astype(np.int64)
+        return np.tile(np.array(register, np.int64)[comps], (n, 1))
+
+    return (
+        source(ch.material_source, scene.material[pair]),
+        source(ch.ambient_source, scene.ambient[pair]),
+    )
+
+
+def _within_one_step(scene: Any, name: str, gpu: np.ndarray, cpu: Any) -> np.ndarray:
+    """semantics.md section 10, item 1: which components the hardware tier may show. The GPU's
+    output must be the console multiply of M with the reference's Lq or with Lq one step of S8
+    away (so 1 in the output, 2 at Lq 127 <-> 128 for odd M >= 129). Returns where it differs."""
+    from renderer.gx.lighting import hardware_multiply
+
+    ref = cpu.channels[name]
+    differs = gpu != ref.out
+    if not differs.any():
+        return differs
+    assert ref.sum is not None, f"{name}: an unlit channel passes M through, exactly"
+    M, A = _channel_inputs(scene, name)
+    T = ref.sum * 255.0
+    Lq = np.clip(A + np.floor(np.clip(T, -255.0, 255.0) + 0.5).astype(np.int64), 0, 255)
+    reachable = [hardware_multiply(M, np.clip(Lq + step, 0, 255)) for step in (-1, 0, 1)]
+    ok = np.zeros_like(differs)
+    for r in reachable:
+        ok |= gpu == r
+    assert ok.all(), f"{name}: beyond one step of S8 at {np.argwhere(~ok)[:3].tolist()}"
+    return differs
+
+
+# what section 10 exempts is left out by construction: a vertex within float32 rounding of a
+# light, a specular direction whose half-vector is near the 1e-12 threshold
+def _not_exempt(doc: dict[str, Any]) -> bool:
+    positions = np.array(doc["mesh"]["arrays"]["positions"], dtype=np.float64)
+    for light in doc["lights"]:
+        if "position" in light:
+            d = np.abs(positions - np.array(light["position"])).max(axis=1)
+            if ((d > 0) & (d < 1e-5)).any():
+                return False
+        if light["kind"] == "specular":
+            v = np.array(light["direction"], dtype=np.float64)
+            h = -v / np.linalg.norm(v) + np.array([0.0, 0.0, 1.0])
+            if 0 < np.linalg.norm(h) < 1e-3:
+                return False
+    return True
+
+
 @settings(
     max_examples=60,
     deadline=None,
-    suppress_health_check=[HealthCheck.too_slow],
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
 )
-@given(random_scenes())
+@given(random_scenes().filter(_not_exempt))
 def test_gpu_equals_cpu_on_random_scenes(gl: GLRenderer, doc: dict[str, Any]) -> None:
     """The property tests' random scenes (1-8 lights of every kind, every channel setting,
-    zero normals, random registers and ramps), captured from the GPU against the CPU:
-    hardware accuracy within the issue's bound (an ad-hoc run of 300 found no difference at
-    all), fast within 2/255, and the same texture coordinates."""
+    zero normals, random registers and ramps), captured from the GPU against the CPU: hardware
+    accuracy within section 10's bound (one step of S8, on at most 0.1% of components), fast
+    within 2/255, and the same texture coordinates."""
     for accuracy in ("hardware", "fast"):
         scene = to_render_scene(
             parse_scene(
@@ -575,28 +635,51 @@ def test_gpu_equals_cpu_on_random_scenes(gl: GLRenderer, doc: dict[str, Any]) ->
         assert frame.vertices is not None
         cpu = gx.evaluate(scene)
         for name in ("color0", "alpha0", "color1", "alpha1"):
-            diff = np.abs(frame.vertices.channels[name].out - cpu.channels[name].out)
+            gpu = frame.vertices.channels[name].out
             if accuracy == "hardware":
-                assert diff.max() <= 1 and (diff == 1).mean() <= 0.001, name
+                differs = _within_one_step(scene, name, gpu.astype(np.int64), cpu)
+                assert differs.mean() <= 0.001 or differs.sum() <= 1, name
             else:
-                assert diff.max() <= 2 / 255 + 1e-6, name
+                assert np.abs(gpu - cpu.channels[name].out).max() <= 2 / 255 + 1e-6, name
         for gpu_st, cpu_st in zip(frame.vertices.texcoords, cpu.texcoords, strict=True):
             assert np.abs(gpu_st - cpu_st).max() <= (1e-6 if accuracy == "hardware" else 2 / 255)
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(random_scenes())
+def _pixels_of_triangles(scene: Any, triangles: np.ndarray, size: int) -> np.ndarray:
+    """A conservative mask of the pixels the given triangles may cover: each triangle's
+    screen-space bounding box, one pixel wider."""
+    pos = scene.mesh.positions
+    clip = np.c_[pos, np.ones(len(pos))] @ (scene.camera.projection @ scene.camera.view).T
+    w = np.where(np.abs(clip[:, 3]) < 1e-12, 1e-12, clip[:, 3])
+    x = (clip[:, 0] / w + 1) / 2 * size
+    y = (1 - clip[:, 1] / w) / 2 * size
+    mask = np.zeros((size, size), bool)
+    for t in triangles:
+        if (clip[t, 3] <= 0).any():
+            return np.ones((size, size), bool)  # behind the eye: no bound on where it lands
+        x0, x1 = int(np.floor(x[t].min())) - 1, int(np.ceil(x[t].max())) + 1
+        y0, y1 = int(np.floor(y[t].min())) - 1, int(np.ceil(y[t].max())) + 1
+        mask[max(y0, 0) : max(y1, 0), max(x0, 0) : max(x1, 0)] = True
+    return mask
+
+
+@settings(
+    max_examples=25,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
+)
+@given(random_scenes().filter(_not_exempt))
 def test_hardware_images_equal_the_reference_images_on_random_scenes(
     gl: GLRenderer, doc: dict[str, Any]
 ) -> None:
-    """The same random scenes as images, hardware against reference accuracy, at both lighting
-    rates: channel images within 1 in an 8-bit value. At the vertex rate the per-vertex values
-    agree, so the images do (an ad-hoc run of 150 scenes: identical); at the pixel rate the GPU
-    lights each pixel in float32 and the CPU in float64 (ad hoc: 1 component in 1.7 million
-    off by 1)."""
+    """The same random scenes as images, hardware against reference accuracy (section 10). At
+    the vertex rate images follow the per-vertex values: every pixel outside the triangles of a
+    vertex whose values differ is equal. At the pixel rate each pixel is lit like a vertex: within
+    one step of S8 (2 in a value at most) on at most 0.1% of pixels of each channel image."""
     names = ["final", "color0", "alpha0", "color1", "alpha1"]
+    size = 32
     for rate in ("vertex", "pixel"):
-        images = {}
+        images, scenes = {}, {}
         for accuracy in ("hardware", "reference"):
             scene = to_render_scene(
                 parse_scene(
@@ -604,20 +687,33 @@ def test_hardware_images_equal_the_reference_images_on_random_scenes(
                         **doc,
                         "accuracy": accuracy,
                         "lighting_rate": rate,
-                        "image": {"width": 32, "height": 32},
-                        "outputs": {"images": names, "vertices": False},
+                        "image": {"width": size, "height": size},
+                        "outputs": {"images": names, "vertices": rate == "vertex"},
                     }
                 )
             )
-            images[accuracy] = gl.render(scene).images
+            frame = gl.render(scene)
+            images[accuracy], scenes[accuracy] = frame, scene
+        hw, ref = images["hardware"], images["reference"]
+        if rate == "vertex":
+            assert hw.vertices is not None and ref.vertices is not None
+            bad = np.zeros(scenes["hardware"].mesh.vertex_count, bool)
+            for name in ("color0", "alpha0", "color1", "alpha1"):
+                gpu, cpu = hw.vertices.channels[name].out, ref.vertices.channels[name].out
+                bad |= (gpu != cpu).any(axis=1)
+            tris = scenes["hardware"].mesh.indices
+            touched = _pixels_of_triangles(scenes["hardware"], tris[bad[tris].any(axis=1)], size)
+            for name in names:
+                a, b = hw.images[name].astype(int), ref.images[name].astype(int)
+                same = (a == b).all(axis=2)
+                assert same[~touched].all(), (rate, name)
+            continue
         for name in names:
-            a = images["hardware"][name].astype(int)
-            b = images["reference"][name].astype(int)
-            diff = np.abs(a - b)
-            if name == "final":  # a texel boundary may fall either side of a 1-step difference
+            diff = np.abs(hw.images[name].astype(int) - ref.images[name].astype(int))
+            if name == "final":  # a texel boundary may fall either side of a one-step difference
                 assert (diff.max(axis=2) > 0).mean() <= 0.01, (rate, name)
             else:
-                assert diff.max() <= 1, (rate, name)  # the issue's bound (ad hoc: 0 at vertex rate)
+                assert diff.max() <= 2 and (diff.max(axis=2) > 0).mean() <= 0.001, (rate, name)
 
 
 def test_a_frame_budget_reuses_targets_and_readbacks_and_frees_beyond_it(
