@@ -149,6 +149,7 @@ BENCH_REPEAT = {
     "batch": 3,
     "frames": 3,
     "accuracy": 5,
+    "stability": 40,  # scenes a class
 }
 
 

@@ -217,6 +217,46 @@ def test_the_newer_benchmarks_print_numbers(which: str) -> None:
         assert "stored model" in r.stdout and "decode" in r.stdout
 
 
+def test_bench_stability_prints_the_table_and_the_reference_is_exact() -> None:
+    r = toonlit("bench", "stability", "--repeat", "3", "--json")
+    assert r.returncode == 0, r.stderr
+    report = json.loads(r.stdout)
+    rows = {row["class"]: row for row in report["rows"]}
+    assert set(rows) == {
+        "ties", "near-degenerate vectors", "lights at vertices", "thresholds",
+        "ill-conditioned coefficients", "extreme coordinates",
+    }  # fmt: skip
+    for row in rows.values():
+        assert row["scenes"] == 3 and row["components"] > 0
+        # the reference equals the 60-digit evaluation on every class
+        assert row["max_diff"]["reference"] == 0, row
+    for name in ("ties", "near-degenerate vectors", "thresholds"):  # none of them exempt
+        assert rows[name]["beyond_bound"]["hardware"] == 0.0, rows[name]
+    text = toonlit("bench", "stability", "--repeat", "1").stdout
+    assert "| ties | 1 |" in text and "GL renderer" in text
+
+
+def test_the_stability_oracle_rounds_a_tie_up() -> None:
+    """The bench's decimal evaluation on the issue's smallest case: 0.75 x 22 = 16.5 -> 128."""
+    import numpy as np
+
+    from schemas.boundary import to_render_scene
+    from schemas.parse import parse_scene
+    from service.bench_stability import oracle_channel
+
+    doc = {
+        "mesh": {"arrays": {"positions": [[0, 0, -3], [1, 0, -3], [0, 1, -3]], "normals": [[0, 0, 1]] * 3}},
+        "camera": {"eye": [0.0, 0.0, 0.0], "target": [0.0, 0.0, -1.0]},
+        "lights": [{"kind": "point", "space": "view", "position": [0, 0, 2], "color": [22, 0, 0, 255], "a": [0.75, 0, 0], "k": [1, 0, 0]}],
+        "channels": {"color0": {"lighting": True, "diffuse": "none", "attenuation": "spot"}},
+        "registers": {"material0": [255, 255, 255, 255], "ambient0": [111, 0, 0, 255]},
+    }  # fmt: skip
+    scene = to_render_scene(parse_scene(doc))
+    pos = np.array(doc["mesh"]["arrays"]["positions"], dtype=float)
+    nor = np.array(doc["mesh"]["arrays"]["normals"], dtype=float)
+    assert oracle_channel(scene, 0, pos, nor)[0][0] == 128
+
+
 def test_a_single_render_writes_its_camera_and_bounds(tmp_path: Path) -> None:
     """camera.json beside final.png: the camera the render used, as the JSON answer reports
     it, and the box it framed."""

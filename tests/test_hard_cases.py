@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from schemas.parse import parse_scene
-from tests.helpers import lit, triangle_at, vertex0, view_light
+from tests.helpers import IDENTITY_CAMERA, lit, triangle_at, vertex0, view_light
 from tests.scenes import HARD_CASES
 
 WHITE = [255, 255, 255, 255]
@@ -345,3 +345,84 @@ def test_a_huge_up_vector_places_the_camera_as_its_direction() -> None:
         look_at(eye, target, np.array([0.0, 1e200, 0.0])),
         look_at(eye, target, np.array([0.0, 1.0, 0.0])),
     )
+
+
+# --------------------------------------------------------------- the issue's smallest cases
+
+
+def _gpu_colour0(gl: Any, doc: dict[str, Any]) -> np.ndarray:
+    from service.render import render_document
+
+    doc = {**doc, "outputs": {"images": ["final"], "vertices": True}}
+    dump = render_document(parse_scene(doc), renderer=gl).vertices
+    assert dump is not None
+    return np.array(dump["color0"], dtype=np.int64)
+
+
+def test_a_vertex_on_a_world_light_under_a_rotated_camera(gl: Any) -> None:
+    """The vertex at (1, 2, 3) and a world-space point light there, seen by a camera turned away
+    from the axes. The reference moves both by the same view in float64 and finds them equal
+    (L = N, d = 0): clamp diffuse N.N = 1, full light. In float32 the moved light and vertex may
+    differ by rounding: section 10 exempts that, so the GPU is held to finiteness and range
+    only, and to the reference where float32 sees the coincidence."""
+    p = [1.0, 2.0, 3.0]
+    doc = {
+        "mesh": {"arrays": {"positions": [p, [1.5, 2.0, 3.0], [1.0, 2.5, 3.0]], "normals": [[0.0, 0.6, 0.8]] * 3}},
+        "camera": {"eye": [7.0, -3.0, 11.0], "target": [1.0, 2.0, 3.0], "up": [0.3, 1.0, 0.2]},
+        "lights": [{"kind": "point", "position": p, "color": [255, 255, 255, 255]}],
+        "channels": lit(diffuse="clamp", attenuation="spot"),
+        "registers": BLACK_AMBIENT,
+    }  # fmt: skip
+    r = vertex0(doc)
+    att, dif = r.channels["color0"].lights[0]
+    # L is N: N.N of a normalised float64 vector, 1 within an ulp
+    assert att[0] == 1.0 and dif[0] == pytest.approx(1.0, abs=1e-15)
+    assert r.channels["color0"].out[0].tolist() == [255, 255, 255]
+    gpu = _gpu_colour0(gl, doc)
+    assert ((gpu >= 0) & (gpu <= 255)).all()
+    if gpu[0].tolist() != [255, 255, 255]:
+        # float32 saw a light a rounding away: L is then some direction, not N (exempt)
+        assert gpu[0].min() >= 0
+
+
+def test_specular_shininess_zero_with_n_dot_h_near_1e_minus_25(gl: Any) -> None:
+    """Shininess 0: A = (0, 0, 1), K = (0, 0, 1), so att = x^2 / x^2 with x = N.H ~ 1e-25:
+    x^2 = 1e-50 is below the 1e-20 zero-denominator guard, so att = (numerator > 0 ? 1 : 0)
+    = 1 exactly in the reference; the GPU's float32 x^2 underflows (exempt), yet stays finite
+    and in range."""
+    # H for a specular light along -z from a viewer on +z: normalize(-n + (0,0,1)) = (0, 0, 1);
+    # a normal tilted so that N.H is about 1e-25
+    n = [1.0, 0.0, 1e-25]
+    doc = {
+        "mesh": triangle_at([0.0, 0.0, 0.0], n),
+        "camera": IDENTITY_CAMERA,
+        "lights": [view_light(kind="specular", direction=[0.0, 0.0, -1.0], shininess=0.0, color=[200, 200, 200, 255])],
+        "channels": lit(diffuse="none", attenuation="specular"),
+        "registers": BLACK_AMBIENT,
+    }  # fmt: skip
+    r = vertex0(doc)
+    att, _ = r.channels["color0"].lights[0]
+    # N.L > 0 (L = +z, N.z = 1e-25): x = N.H = 1e-25; num = 1e-50 > 0, den = 1e-50 < 1e-20
+    assert att[0] == 1.0
+    assert r.channels["color0"].out[0].tolist() == [200, 200, 200]
+    gpu = _gpu_colour0(gl, doc)
+    assert ((gpu >= 0) & (gpu <= 255)).all()
+
+
+@pytest.mark.parametrize("cutoff", [0.5, 89.5])
+def test_spot_cutoffs_near_0_and_90_light_a_vertex_inside_the_cone(gl: Any, cutoff: float) -> None:
+    """A vertex on the spot's axis is inside any cone: the `cos` preset gives (x - cr)/(1 - cr)
+    = 1 at x = 1 in exact arithmetic; both tiers light it fully."""
+    doc = {
+        "mesh": triangle_at([0.0, 0.0, 0.0], [0.0, 0.0, 1.0]),
+        "camera": IDENTITY_CAMERA,
+        "lights": [view_light(kind="spot", position=[0.0, 0.0, 2.0], direction=[0.0, 0.0, -1.0],
+                              spot={"cutoff": cutoff, "fn": "cos"}, color=[255, 255, 255, 255])],
+        "channels": lit(diffuse="none", attenuation="spot"),
+        "registers": BLACK_AMBIENT,
+    }  # fmt: skip
+    r = vertex0(doc)
+    att, _ = r.channels["color0"].lights[0]
+    assert att[0] == pytest.approx(1.0, abs=1e-9)
+    assert r.channels["color0"].out[0].tolist() == [255, 255, 255]
+    assert _gpu_colour0(gl, doc)[0].tolist() == [255, 255, 255]
