@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 SRC := renderer schemas service
 
-.PHONY: setup system test test-explore lint run openapi reference docs goldens glsl-snapshots container-smoke lock clean
+.PHONY: setup system test test-explore lint run openapi reference docs gpu-kit goldens glsl-snapshots container-smoke lock clean
 
 $(STAMP): pyproject.toml requirements.lock scripts/setup.sh scripts/setup-system.sh
 	VENV=$(VENV) bash scripts/setup.sh --dev
@@ -47,6 +47,10 @@ reference: setup
 docs: reference
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict
 
+# the wheels a GPU machine without network needs for scripts/gpu-bench.sh (scripts/gpu_kit.py)
+gpu-kit: setup
+	$(BIN)/python scripts/gpu_kit.py --out gpu-kit
+
 goldens: setup
 	$(BIN)/python -m tests.golden
 
@@ -62,4 +66,4 @@ container-smoke:
 	python3 scripts/container_smoke.py
 
 clean:
-	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache .hypothesis site
+	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache .hypothesis site gpu-kit .gpu-kit-cache

@@ -29,6 +29,7 @@ nav:
       - The command line: cli.md
       - Batch, containers and Kubernetes: batch.md
       - Accuracy tiers and what they cost: accuracy-tiers.md
+      - GPU figures, the kit and the script: gpu.md
   - Scene reference: reference.md
   - Accuracy table: accuracy.md
   - Developing toonlit: development.md

@@ -60,7 +60,9 @@ def main() -> None:
             "image": {"width": 4096, "height": 4096},
             "accuracy": "reference",
             "lighting_rate": "pixel",
-            "outputs": {"images": ["final", "color0", "alpha0", "color1", "alpha1", "texcoord0", "texel0"]},
+            "outputs": {
+                "images": ["final", "color0", "alpha0", "color1", "alpha1", "texcoord0", "texel0"]
+            },
         }
         fan = hostile.one_image_many_entries(16, 4096)
         fan_scene = {

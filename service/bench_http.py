@@ -16,7 +16,9 @@ from schemas.parse import parse_scene
 from service.bench import _rss_kib, _where, machine, preview_scene_doc, standard_scene_doc
 
 
-def http(repeat: int, requests: int = 1000, clients: int = 8) -> dict[str, Any]:
+def http(
+    repeat: int, requests: int = 1000, clients: int = 8, workers: list[int] | None = None
+) -> dict[str, Any]:
     """The standard scene end to end over HTTP (a `toonlit serve` process on loopback) against
     the in-process render in the same run; then `clients` concurrent clients for `requests`
     requests: throughput, p50/p99, errors, and the server's resident memory."""
@@ -72,7 +74,9 @@ def http(repeat: int, requests: int = 1000, clients: int = 8) -> dict[str, Any]:
             port, preview_body, preview_headers, clients, 15 * clients
         )
     repeat_client, repeat_server = _cached_repeat(serve, port, body, headers, repeat)
-    outside, by_workers = _workers_and_overhead(serve, port, body, headers, repeat, clients)
+    outside, by_workers = _workers_and_overhead(
+        serve, port, body, headers, repeat, clients, workers
+    )
     before_draw = python_path(repeat)
     one = by_workers["1 worker"]["1 client"]
     best = max(by_workers, key=lambda k: by_workers[k][f"{clients} clients"])
@@ -149,16 +153,22 @@ def gl_worker_counts(cores: int) -> list[int]:
 
 
 def _workers_and_overhead(
-    serve: list[str], port: int, body: bytes, headers: dict[str, str], repeat: int, clients: int
+    serve: list[str],
+    port: int,
+    body: bytes,
+    headers: dict[str, str],
+    repeat: int,
+    clients: int,
+    workers_list: list[int] | None = None,
 ) -> tuple[float, dict[str, dict[str, float]]]:
     """Per request, the time a client waits beyond the draw and the encode (the round trip less
     Server-Timing's lighting, raster, readback and encode: decoding, validation, routing, the
     HTTP stack), one client in a process of its own, median in ms; then, for each GL worker count
     (gl_worker_counts), the throughput (req/s) of one client and of `clients` clients (no
-    answer cache)."""
+    answer cache). `workers_list` names the counts instead (scripts/gpu_bench.py: 1, 2, 4)."""
     outside: list[float] = []
     by_workers: dict[str, dict[str, float]] = {}
-    for workers in gl_worker_counts(os.cpu_count() or 1):
+    for workers in workers_list or gl_worker_counts(os.cpu_count() or 1):
         env = {"TOONLIT_ANSWER_CACHE_BYTES": "0", "TOONLIT_GL_WORKERS": str(workers)}
         with _served(serve, port, env):
             if workers == 1:

@@ -3,7 +3,6 @@ from __future__ import annotations
 import json
 import os
 import subprocess
-import sys
 import urllib.request
 from collections.abc import Iterator
 from pathlib import Path
@@ -21,32 +20,9 @@ settings.register_profile("fixed", derandomize=True, database=None)
 settings.register_profile("explore")
 settings.load_profile("explore" if os.environ.get("TOONLIT_EXPLORE") else "fixed")
 
-ROOT = Path(__file__).resolve().parent.parent
+from tests.paths import ASSETS, EXAMPLES, ROOT, SHARED, TOONLIT  # noqa: E402
 
-
-def _find_shared() -> Path:
-    """The project's shared folder (spec, assets): TOONLIT_SHARED if set, else ../shared beside
-    this checkout (as CI lays it out), else beside the local repository this checkout was
-    cloned from (a clone in a temporary folder has no ../shared of its own)."""
-    if os.environ.get("TOONLIT_SHARED"):
-        return Path(os.environ["TOONLIT_SHARED"])
-    beside = ROOT.parent / "shared"
-    if beside.is_dir():
-        return beside
-    origin = subprocess.run(
-        ["git", "-C", str(ROOT), "remote", "get-url", "origin"], capture_output=True, text=True
-    ).stdout.strip()
-    if origin and Path(origin).is_absolute():
-        cloned_from = Path(origin).resolve().parent / "shared"
-        if cloned_from.is_dir():
-            return cloned_from
-    return beside
-
-
-SHARED = _find_shared()
-ASSETS = SHARED / "assets"
-EXAMPLES = ROOT / "examples"
-TOONLIT = str(Path(sys.executable).parent / "toonlit")
+__all__ = ["ASSETS", "EXAMPLES", "ROOT", "SHARED", "TOONLIT"]
 
 
 @pytest.fixture(scope="session")

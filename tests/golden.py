@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from tests.conftest import ASSETS, EXAMPLES, ROOT
+from tests.paths import ASSETS, EXAMPLES, ROOT
 
 GOLDEN_DIR = ROOT / "tests" / "data" / "golden"
 ARTIFACTS = ROOT / "tests" / "artifacts" / "golden"
