@@ -24,6 +24,7 @@ lint: setup
 # the browser tests drive Debian's Chromium; `make test` installs it (root) or names it
 test: setup lint
 	@TOONLIT_OPTIONAL_PACKAGES="chromium fonts-dejavu-core" bash scripts/setup-system.sh
+	@$(BIN)/python scripts/fetch_three.py  # three.js for the viewer reference test, once
 	$(BIN)/python -m pytest
 
 # the property tests with fresh random examples each run (make test always draws the same)

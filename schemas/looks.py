@@ -102,7 +102,10 @@ def expand(look: Look, file_lights: bool = False) -> dict[str, Any]:
             "alpha1": {"lighting": False},
         }
         out["texgens"].append({"source": "uv0"})
-        out["textures"].append({"material": "baseColor", "filter": "linear", "wrap": "repeat"})
+        # sampled as viewers sample glTF textures (GL's convention; the seed rule is for ramps)
+        out["textures"].append(
+            {"material": "baseColor", "filter": "linear", "wrap": "repeat", "texel_rule": "gl"}
+        )
         out["stages"] = [
             # base colour x its texture (glTF's base colour), then x the band
             {"texgen": 1, "texture": 1, "raster": "pair0", "preset": "modulate"},

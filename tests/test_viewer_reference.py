@@ -1,0 +1,317 @@
+"""A viewer reference: glTF files drawn unlit by toonlit and by three.js r187 (its GLTFLoader, in
+headless Chromium's WebGL) through the camera toonlit reports, compared by silhouette and by
+colour (issue 26's thresholds: IoU >= 0.97, mean sRGB difference <= 8 where both draw).
+
+three.js comes from `make test`'s set-up (scripts/fetch_three.py, into tests/.three); the page
+and its modules are served to the browser from disk through Playwright routes, so nothing here
+reaches the network."""
+
+from __future__ import annotations
+
+import base64
+import io
+import math
+import shutil
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from renderer.images import encode_png
+from schemas.parse import parse_scene
+from service.render import render_document
+from tests.conftest import ASSETS, ROOT
+from tests.gltf_builder import Builder
+
+THREE = ROOT / "tests" / ".three"
+CHROMIUM = "/usr/bin/chromium"
+SIZE = 128
+IOU_MIN, MEAN_MAX = 0.97, 8.0
+ORIGIN = "http://viewer.test"
+
+PAGE = """<!doctype html><html><head><meta charset="utf-8">
+<script type="importmap">{"imports": {"three": "/three/build/three.module.js",
+  "three/addons/": "/three/jsm/"}}</script></head>
+<body><canvas id="c"></canvas>
+<script type="module">
+import * as THREE from 'three';
+import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
+window.draw = async (url, view, proj, w, h) => {
+  const buf = await (await fetch(url)).arrayBuffer();
+  const gltf = await new GLTFLoader().parseAsync(buf, '');
+  const scene = gltf.scene;
+  // unlit: base colour x base-colour texture (x vertex colours), as glTF's unlit extension
+  scene.traverse((o) => {
+    if (!o.isMesh) return;
+    const unlit = (m) => new THREE.MeshBasicMaterial({ color: m.color, map: m.map,
+      vertexColors: m.vertexColors, side: m.side, transparent: m.transparent,
+      alphaTest: m.alphaTest, opacity: m.opacity, depthWrite: m.depthWrite });
+    o.material = Array.isArray(o.material) ? o.material.map(unlit) : unlit(o.material);
+  });
+  const cam = new THREE.Camera();
+  cam.matrixAutoUpdate = false;
+  const V = new THREE.Matrix4().fromArray(view).transpose();  // row-major in, column-major here
+  cam.matrix.copy(V).invert();
+  cam.matrixWorld.copy(cam.matrix);
+  cam.matrixWorldInverse.copy(V);
+  cam.projectionMatrix.fromArray(proj).transpose();
+  cam.projectionMatrixInverse.copy(cam.projectionMatrix).invert();
+  const canvas = document.getElementById('c');
+  const renderer = new THREE.WebGLRenderer({ canvas, antialias: false, alpha: true,
+    preserveDrawingBuffer: true });
+  renderer.setPixelRatio(1);
+  renderer.setSize(w, h, false);
+  renderer.setClearColor(0x000000, 0);
+  renderer.render(scene, cam);
+  const out = canvas.toDataURL('image/png');
+  renderer.dispose();
+  return out;
+};
+window.ready = true;
+</script></body></html>"""
+
+
+def _missing() -> str | None:
+    if not (THREE / "build" / "three.module.js").is_file():
+        return "three.js in tests/.three (make test fetches it: python3 scripts/fetch_three.py)"
+    if not Path(CHROMIUM).exists() and not shutil.which("chromium"):
+        return f"Debian's Chromium at {CHROMIUM}"
+    return None
+
+
+@pytest.fixture(scope="module")
+def viewer() -> Iterator[Any]:
+    missing = _missing()
+    if missing is not None:
+        pytest.fail(f"the viewer reference needs {missing}")
+    from playwright.sync_api import sync_playwright
+
+    models: dict[str, bytes] = {}
+
+    def route(r: Any) -> None:
+        path = r.request.url.removeprefix(ORIGIN)
+        if path == "/":
+            r.fulfill(status=200, content_type="text/html", body=PAGE)
+        elif path.startswith("/three/"):
+            f = THREE / path.removeprefix("/three/")
+            r.fulfill(status=200, content_type="text/javascript", body=f.read_bytes())
+        elif path.startswith("/model/"):
+            r.fulfill(status=200, content_type="model/gltf-binary", body=models[path])
+        else:
+            r.fulfill(status=404, body="")
+
+    with sync_playwright() as p:
+        browser = p.chromium.launch(
+            executable_path=CHROMIUM,
+            args=["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking"],
+        )
+        page = browser.new_page()
+        page.route(f"{ORIGIN}/**", route)
+        page.goto(ORIGIN + "/")
+        page.wait_for_function("window.ready === true", timeout=30_000)
+        yield page, models
+        browser.close()
+
+
+def unlit_scene(glb: bytes) -> dict[str, Any]:
+    """toonlit's unlit drawing: pair 0 is the material colour (base colour x COLOR_0), times the
+    base-colour texture; the automatic three-quarter camera."""
+    return {
+        "mesh": {"glb": base64.b64encode(glb).decode()},
+        "camera": {"view": "three_quarter"},
+        "image": {"width": SIZE, "height": SIZE, "background": [0, 0, 0, 0], "cull": "material"},
+        "channels": {
+            "color0": {"lighting": False, "material_source": "gltf"},
+            "alpha0": {"lighting": False, "material_source": "gltf"},
+        },
+        "texgens": [{"source": "uv0"}],
+        # viewers sample material textures by GL's convention (the seed rule is the console's,
+        # for ramps)
+        "textures": [
+            {"material": "baseColor", "filter": "linear", "wrap": "repeat", "texel_rule": "gl"}
+        ],
+        "stages": [{"texgen": 0, "texture": 0, "raster": "pair0", "preset": "modulate"}],
+        "outputs": {"images": ["final"], "vertices": False},
+    }
+
+
+def compare(viewer: Any, name: str, glb: bytes, gl: Any) -> tuple[float, float]:
+    """(silhouette IoU, mean sRGB difference where both draw), with both images kept as test
+    artefacts."""
+    page, models = viewer
+    result = render_document(parse_scene(unlit_scene(glb)), renderer=gl)
+    ours = np.asarray(Image.open(io.BytesIO(result.images["final"])).convert("RGBA"))
+    cam = result.scene.camera
+    models[f"/model/{name}"] = glb
+    url = page.evaluate(
+        "([u, v, p, s]) => window.draw(u, v, p, s, s)",
+        [
+            f"/model/{name}",
+            cam.view.reshape(-1).tolist(),
+            cam.projection.reshape(-1).tolist(),
+            SIZE,
+        ],
+    )
+    theirs = np.asarray(
+        Image.open(io.BytesIO(base64.b64decode(url.split(",", 1)[1]))).convert("RGBA")
+    )
+    art = ROOT / "tests" / "artifacts" / "viewer"
+    art.mkdir(parents=True, exist_ok=True)
+    (art / f"{name}.toonlit.png").write_bytes(result.images["final"])
+    (art / f"{name}.three.png").write_bytes(encode_png(np.ascontiguousarray(theirs)))
+    a, b = ours[..., 3] > 0, theirs[..., 3] > 0
+    union = (a | b).sum()
+    iou = float((a & b).sum() / union) if union else 1.0
+    both = a & b
+    mean = (
+        float(np.abs(ours[both][:, :3].astype(int) - theirs[both][:, :3].astype(int)).mean())
+        if both.any()
+        else 0.0
+    )
+    return iou, mean
+
+
+# the shared models the service can read (embedded data only: TestScene and
+# Mesh_PrimitiveMode_04 name external .bin files, which the service never opens)
+SHARED = [
+    "BoxInterleaved.glb", "BoxTextured.glb", "CesiumMilkTruck.glb", "Duck.glb", "boolean.glb",
+    "monkey.glb", "nested.glb", "no_indices_3storybuilding.glb", "pins.glb", "simple_pole.glb",
+    "testplate.glb", "cubevc.glb",
+]  # fmt: skip
+# what toonlit still draws otherwise than viewers, and why (issue 26, items 5 and 6): strict,
+# so that each is noticed the day it agrees
+KNOWN = {
+    "CesiumMilkTruck.glb": "textures filtered on their sRGB values and without mipmaps "
+    "(items 5 and 6): a mean difference of 9.2",
+    "checkerboard_far": "no mipmaps: a texture repeated 30 times aliases (item 6)",
+}
+
+
+def _shared_params() -> list[Any]:
+    return [
+        pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=KNOWN[n])) if n in KNOWN else n
+        for n in SHARED
+    ]
+
+
+@pytest.mark.parametrize("name", _shared_params())
+def test_a_shared_model_looks_as_three_js_draws_it(viewer: Any, gl: Any, name: str) -> None:
+    glb = (ASSETS / name).read_bytes()
+    iou, mean = compare(viewer, name, glb, gl)
+    assert iou >= IOU_MIN and mean <= MEAN_MAX, (iou, mean)
+
+
+# ------------------------------------------------------------ byte-built files for the fixes
+
+
+def _textured_quad(
+    sampler: dict[str, Any], transform: dict[str, Any] | None = None, uv_scale: float = 1.0
+) -> bytes:
+    """A quad facing +z with a 4x4 texture of distinct colours."""
+    b = Builder()
+    rng = np.random.default_rng(3)
+    texels = rng.integers(0, 256, (4, 4, 4), dtype=np.uint8)
+    texels[..., 3] = 255
+    png = encode_png(texels)
+    b.doc["images"] = [{"bufferView": b.view(png), "mimeType": "image/png"}]
+    b.doc["samplers"] = [sampler]
+    info: dict[str, Any] = {"index": 0}
+    if transform is not None:
+        info["extensions"] = {"KHR_texture_transform": transform}
+        b.doc["extensionsUsed"] = ["KHR_texture_transform"]
+    b.doc["textures"] = [{"source": 0, "sampler": 0}]
+    b.doc["materials"] = [{"pbrMetallicRoughness": {"baseColorTexture": info}}]
+    quad = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], dtype=np.float32)
+    uv = (np.array([[0, 1], [1, 1], [1, 0], [0, 0]], dtype=np.float32) * uv_scale).astype(
+        np.float32
+    )
+    b.mesh([{"attributes": {"POSITION": b.accessor(quad), "TEXCOORD_0": b.accessor(uv)},
+             "indices": b.accessor(np.array([0, 1, 2, 0, 2, 3], dtype=np.uint16)), "material": 0}])  # fmt: skip
+    return b.glb()
+
+
+def _built() -> dict[str, bytes]:
+    nearest = {"magFilter": 9728, "minFilter": 9728}
+    out = {
+        "texture_transform_rotated": _textured_quad(
+            {**nearest, "wrapS": 10497, "wrapT": 10497},
+            {"rotation": math.pi / 6, "offset": [0.1, 0.2], "scale": [1.5, 1.0]},
+        ),
+        "wrap_t_unlike_s": _textured_quad(
+            {**nearest, "wrapS": 10497, "wrapT": 33071}, uv_scale=2.0
+        ),
+    }
+    # an OPAQUE material whose COLOR_0 alpha is 0.5: drawn opaque
+    b = Builder()
+    quad = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], dtype=np.float32)
+    col = np.array([[0.8, 0.3, 0.1, 0.5]] * 4, dtype=np.float32)
+    b.doc["materials"] = [
+        {"pbrMetallicRoughness": {"baseColorFactor": [1, 1, 1, 1]}, "alphaMode": "OPAQUE"}
+    ]
+    b.mesh([{"attributes": {"POSITION": b.accessor(quad), "COLOR_0": b.accessor(col)},
+             "indices": b.accessor(np.array([0, 1, 2, 0, 2, 3], dtype=np.uint16)), "material": 0}])  # fmt: skip
+    out["opaque_with_vertex_alpha"] = b.glb()
+    # a checkerboard repeated 30 times, seen from afar: a viewer's mipmaps average it (item 6)
+    b = Builder()
+    board = np.zeros((8, 8, 4), dtype=np.uint8)
+    board[..., 3] = 255
+    board[(np.add.outer(np.arange(8), np.arange(8)) % 2) == 0, :3] = 255
+    b.doc["images"] = [{"bufferView": b.view(encode_png(board)), "mimeType": "image/png"}]
+    b.doc["samplers"] = [{"magFilter": 9728, "wrapS": 10497, "wrapT": 10497}]
+    b.doc["textures"] = [{"source": 0, "sampler": 0}]
+    b.doc["materials"] = [{"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}}]
+    uv = np.array([[0, 30], [30, 30], [30, 0], [0, 0]], dtype=np.float32)
+    b.mesh([{"attributes": {"POSITION": b.accessor(quad), "TEXCOORD_0": b.accessor(uv)},
+             "indices": b.accessor(np.array([0, 1, 2, 0, 2, 3], dtype=np.uint16)), "material": 0}])  # fmt: skip
+    out["checkerboard_far"] = b.glb()
+    return out
+
+
+BUILT = _built()
+
+
+@pytest.mark.parametrize(
+    "name",
+    [
+        pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=KNOWN[n])) if n in KNOWN else n
+        for n in BUILT
+    ],
+)
+def test_a_byte_built_case_looks_as_three_js_draws_it(viewer: Any, gl: Any, name: str) -> None:
+    iou, mean = compare(viewer, name, BUILT[name], gl)
+    assert iou >= IOU_MIN and mean <= MEAN_MAX, (iou, mean)
+
+
+def test_the_comparison_tells_a_wrong_rotation_from_the_right_one(viewer: Any, gl: Any) -> None:
+    """The comparison can fail: the rotated texture drawn with the old (erratum) sign differs
+    from three.js by far more than the threshold."""
+    page, models = viewer
+    glb = BUILT["texture_transform_rotated"]
+    flipped = _textured_quad(
+        {"magFilter": 9728, "minFilter": 9728, "wrapS": 10497, "wrapT": 10497},
+        {"rotation": -math.pi / 6, "offset": [0.1, 0.2], "scale": [1.5, 1.0]},
+    )
+    _, right = compare(viewer, "rotation_right", glb, gl)
+    # toonlit's drawing of the opposite rotation against three.js's drawing of the file
+    result = render_document(parse_scene(unlit_scene(flipped)), renderer=gl)
+    ours = np.asarray(Image.open(io.BytesIO(result.images["final"])).convert("RGBA"))
+    cam = result.scene.camera
+    models["/model/rotation_file"] = glb
+    url = page.evaluate(
+        "([u, v, p, s]) => window.draw(u, v, p, s, s)",
+        [
+            "/model/rotation_file",
+            cam.view.reshape(-1).tolist(),
+            cam.projection.reshape(-1).tolist(),
+            SIZE,
+        ],
+    )
+    theirs = np.asarray(
+        Image.open(io.BytesIO(base64.b64decode(url.split(",", 1)[1]))).convert("RGBA")
+    )
+    both = (ours[..., 3] > 0) & (theirs[..., 3] > 0)
+    wrong = float(np.abs(ours[both][:, :3].astype(int) - theirs[both][:, :3].astype(int)).mean())
+    assert right <= MEAN_MAX < wrong, (right, wrong)
