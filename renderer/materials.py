@@ -93,7 +93,7 @@ def make_batches(
         texels = decode_image(mesh.images[ref.image], loc, max_size)
         kept.append(texels)
         opaque = mat.alpha_mode == "OPAQUE"
-        ident = (id(texels), ref.filter, f"{ref.wrap},{ref.wrap_t}", t, opaque)
+        ident = (id(texels), ref.filter, f"{ref.wrap},{ref.wrap_t},{ref.min_filter}", t, opaque)
         if ident not in decoded:
             if opaque and texels.shape[2] == 4 and not (texels[..., 3] == 255).all():
                 # glTF 2.0 section 3.9.4: an OPAQUE material ignores its texture's alpha
@@ -106,6 +106,7 @@ def make_batches(
                 ref.wrap,
                 tex.texel_rule,
                 ref.wrap_t,
+                ref.min_filter,
             )
         return decoded[ident]
 

@@ -60,6 +60,9 @@ class MaterialTexture:
     filter: Literal["nearest", "linear", ""]  # "": the sampler does not say
     wrap: Literal["clamp", "repeat", "mirror"]
     wrap_t: Literal["clamp", "repeat", "mirror"] | None = None  # where t wraps otherwise
+    # the sampler's minFilter (a GL enum); glTF leaves it to the viewer where the file is
+    # silent, and viewers take LINEAR_MIPMAP_LINEAR
+    min_filter: int = 9987
 
 
 @dataclass(frozen=True)

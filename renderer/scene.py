@@ -58,6 +58,10 @@ class Texture:
     texel_rule: Literal["seed", "gl"]
     # t's wrap where it differs from s's (a glTF sampler's wrapT); None: t wraps as s
     wrap_t: Literal["clamp", "repeat", "mirror"] | None = None
+    # a glTF material texture: sampled as glTF says, decoded from sRGB before filtering, with
+    # mipmaps as its sampler's minFilter (a GL enum) says; None (ramps, PNGs, rows, mesh
+    # images): fetched texel by texel under the texel rule, exactly
+    min_filter: int | None = None
 
     @property
     def wraps(self) -> tuple[str, str]:

@@ -122,7 +122,9 @@ def make_key(
     textures = tuple(
         TextureKey(
             t,
-            scene.textures[t].filter,
+            # "+srgb": a glTF material texture, sampled by the GPU from an sRGB texture with
+            # mipmaps (renderer.scene.Texture.min_filter)
+            scene.textures[t].filter + ("+srgb" if scene.textures[t].min_filter else ""),
             # "s" or, where t wraps otherwise (a glTF sampler's wrapT), "s,t"
             ",".join(dict.fromkeys(scene.textures[t].wraps)),
             "" if fast else scene.textures[t].texel_rule,
@@ -499,8 +501,33 @@ def _wraps(t: TextureKey) -> tuple[str, str]:
     return parts[0], parts[-1]
 
 
+def _folded(t: TextureKey) -> str:
+    """The coordinate a GPU sampler reads: mirror wraps folded onto a clamped sampler."""
+    ws, wt = _wraps(t)
+    fold = "1.0 - abs(mod(st.{0}, 2.0) - 1.0)"
+    sx = fold.format("x") if ws == "mirror" else "st.x"
+    sy = fold.format("y") if wt == "mirror" else "st.y"
+    return "st" if "mirror" not in (ws, wt) else f"vec2({sx}, {sy})"
+
+
+SRGB_ENCODE = """
+// glTF colour: a material texture is decoded from sRGB (the sRGB texture format, before the
+// sampler filters and mipmaps it) and the 8-bit value a stage sees is its sRGB encoding
+vec4 srgb_encode(vec4 c) {
+    vec3 lo = c.rgb * 12.92;
+    vec3 hi = 1.055 * pow(max(c.rgb, vec3(0.0)), vec3(1.0 / 2.4)) - 0.055;
+    return vec4(mix(hi, lo, vec3(lessThanEqual(c.rgb, vec3(0.0031308)))), c.a);
+}
+"""
+
+
 def _sample_function(key: ShaderKey, t: TextureKey) -> str:
     name = f"sample{t.index}"
+    if t.filter.endswith("+srgb"):
+        got = f"srgb_encode(texture(u_tex{t.index}, {_folded(t)}))"
+        if key.accuracy == "fast":
+            return f"vec4 {name}(vec2 st) {{ return {got}; }}\n"
+        return f"vec4 {name}(vec2 st) {{ return floor({got} * 255.0 + 0.5) / 255.0; }}  // 8 bits\n"
     if key.accuracy == "fast":
         # the GPU's own sampler (filter and wrap set on the sampler object)
         # moderngl has no mirrored wrap: fold the coordinate and clamp. Without mipmaps that is
@@ -595,6 +622,8 @@ def fragment_source(key: ShaderKey) -> str:
         lines.append(f"layout(location = {loc}) out vec4 o_{img};")
     if hw and key.textures:
         lines += _wrap_helpers(key)
+    if any(t.filter.endswith("+srgb") for t in key.textures):
+        lines.append(SRGB_ENCODE)
     for t in key.textures:
         lines.append(_sample_function(key, t))
     lines.append("void main() {")

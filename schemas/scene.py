@@ -468,8 +468,11 @@ class Texture(Model):
     material: Literal["baseColor", "emissive"] | None = Field(
         default=None,
         description="each glTF primitive's own texture in this material slot, with its "
-        "texCoord, sampler (filter, wrap) and KHR_texture_transform; white where a primitive "
-        "has none. filter and wrap here apply where the glTF sampler does not say",
+        "texCoord, sampler (filter, wrap, minFilter's mipmaps) and KHR_texture_transform; white "
+        "where a primitive has none. Sampled as glTF says: decoded from sRGB before it is "
+        "filtered and mipmapped (LINEAR_MIPMAP_LINEAR where the file is silent), the stage "
+        "seeing the sRGB encoding of the result in 8 bits. filter and wrap here apply where the "
+        "glTF sampler does not say",
     )
     ramp: Ramp | None = Field(
         default=None,

@@ -4,12 +4,14 @@ value is computed in the test from the glTF 2.0 rules, not read back from the lo
 
 from __future__ import annotations
 
+import io
 import math
 import tracemalloc
 from typing import Any
 
 import numpy as np
 import pytest
+from PIL import Image
 
 from renderer import gltf
 from renderer import mesh as meshes
@@ -1187,7 +1189,11 @@ def test_each_primitive_samples_its_own_material_texture(gl: Any, accuracy: str,
         assert texels[:4].max() == 1 and texels[4:].max() == 3
 
 
-def test_the_batch_path_equals_the_mesh_image_path_on_the_duck(gl: Any, assets: Any) -> None:
+def test_the_batch_path_follows_the_mesh_image_path_on_the_duck(gl: Any, assets: Any) -> None:
+    """The same texture through a material slot and as a mesh image: the per-vertex values are
+    identical; the images differ only as glTF sampling (decoded from sRGB before filtering,
+    mipmapped) differs from the exact texel fetch of a mesh image, a few levels on average. The
+    CPU reference at the pixel rate fetches level 0 texel by texel in both."""
     from service.render import json_bytes, render_document
 
     base = {
@@ -1209,8 +1215,16 @@ def test_the_batch_path_equals_the_mesh_image_path_on_the_duck(gl: Any, assets: 
                 render_document(parse_scene(d, allow_file=True), renderer=gl) for d in docs
             )
             assert batched.scene.batches and not plain.scene.batches
-            assert batched.images["final"] == plain.images["final"], (accuracy, rate)
             assert json_bytes(batched.vertices) == json_bytes(plain.vertices)
+            a = np.asarray(Image.open(io.BytesIO(batched.images["final"]))).astype(int)
+            p = np.asarray(Image.open(io.BytesIO(plain.images["final"]))).astype(int)
+            assert (a[..., 3] == p[..., 3]).all()  # the same silhouette
+            if accuracy == "reference" and rate == "pixel":
+                assert (a == p).all()
+            else:
+                drawn = p[..., 3] > 0
+                mean = np.abs(a[drawn][:, :3] - p[drawn][:, :3]).mean()
+                assert 0 < mean <= 6, (accuracy, rate, mean)
 
 
 def test_a_primitive_without_the_slots_texture_samples_white(gl: Any) -> None:
@@ -1279,16 +1293,17 @@ def _wrapped_quad(wrap_t: int) -> dict[str, Any]:
 
 
 def test_a_samplers_wrap_t_applies_to_t(gl: Any) -> None:
-    """wrapT CLAMP_TO_EDGE beside wrapS REPEAT (glTF 2.0 section 3.8.4). Where v is in (0.8,
-    1.2) the seed rule's nearest index floor(2v + 0.5) is 2: clamped to row 1 (blue, white),
-    repeated to row 0 (red, green); s repeats either way, so both columns show."""
+    """wrapT CLAMP_TO_EDGE beside wrapS REPEAT (glTF 2.0 section 3.8.4). A material texture is
+    sampled as glTF says (GL's nearest, i = floor(2v)): where v is in (1.05, 1.45) that is row
+    2, clamped to row 1 (blue, white), repeated to row 0 (red, green); s repeats either way, so
+    both columns show."""
     rows = {"clamp": {(0, 0, 255), (255, 255, 255)}, "repeat": {(255, 0, 0), (0, 255, 0)}}
     for code, name in ((33071, "clamp"), (10497, "repeat")):
         scene = to_render_scene(parse_scene(_wrapped_quad(code)))
         assert scene.batches[0].textures[0].wraps == ("repeat", name)
         img = np.asarray(gl.render(scene).images["final"])
         # image row r shows y = 1 - (r + 0.5) / 32, so v = 2 - (r + 0.5) / 32
-        band = img[26:38, 2:62, :3].reshape(-1, 3)
+        band = img[18:30, 2:62, :3].reshape(-1, 3)
         assert {tuple(c) for c in band.tolist()} == rows[name], name
         # the CPU reference agrees
         ref = to_render_scene(parse_scene({**_wrapped_quad(code), "accuracy": "reference"}))

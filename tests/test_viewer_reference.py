@@ -183,11 +183,7 @@ SHARED = [
 ]  # fmt: skip
 # what toonlit still draws otherwise than viewers, and why (issue 26, items 5 and 6): strict,
 # so that each is noticed the day it agrees
-KNOWN = {
-    "CesiumMilkTruck.glb": "textures filtered on their sRGB values and without mipmaps "
-    "(items 5 and 6): a mean difference of 9.2",
-    "checkerboard_far": "no mipmaps: a texture repeated 30 times aliases (item 6)",
-}
+KNOWN: dict[str, str] = {}
 
 
 def _shared_params() -> list[Any]:

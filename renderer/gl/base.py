@@ -22,6 +22,9 @@ from renderer.mesh import as_float32
 from renderer.scene import Batch, Scene
 from renderer.shadergen import ShaderKey
 
+SRGB8_ALPHA8 = 0x8C43  # GL's sRGB texture format: decoded to linear by the sampler
+MIPMAPPED = frozenset({0x2700, 0x2701, 0x2702, 0x2703})  # the four *_MIPMAP_* minFilters
+
 
 @dataclass
 class Frame:
@@ -105,11 +108,29 @@ class RendererBase(Targets):
         for unit, tk in enumerate(key.textures):
             tex = scene.textures[tk.index]
             gl_tex = uploaded.get(id(tex)) if uploaded is not None else None
+            srgb = tex.min_filter is not None
             if gl_tex is None:
-                gl_tex = self.ctx.texture((tex.width, tex.height), 4, tex.texels.tobytes())
+                gl_tex = self.ctx.texture(
+                    (tex.width, tex.height),
+                    4,
+                    tex.texels.tobytes(),
+                    # a glTF material texture: decoded from sRGB by the sampler, before it
+                    # filters and mipmaps (shadergen.SRGB_ENCODE encodes the result again)
+                    internal_format=SRGB8_ALPHA8 if srgb else None,
+                )
+                if srgb and tex.min_filter in MIPMAPPED:
+                    gl_tex.build_mipmaps()
                 owned.append(gl_tex)
                 if uploaded is not None:
                     uploaded[id(tex)] = gl_tex
+            if srgb:
+                ws, wt = tk.wrap.split(",")[0], tk.wrap.split(",")[-1]
+                mag = moderngl.LINEAR if tk.filter.startswith("linear") else moderngl.NEAREST
+                gl_tex.filter = (tex.min_filter, mag)
+                gl_tex.repeat_x, gl_tex.repeat_y = ws == "repeat", wt == "repeat"
+                gl_tex.use(unit)
+                set_uniform(prog, f"u_tex{tk.index}", unit)
+                continue
             if fast and tk.filter == "linear":
                 gl_tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
             else:

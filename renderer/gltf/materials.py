@@ -131,6 +131,7 @@ def _texture_ref(
     filt: Literal["nearest", "linear", ""] = ""  # glTF: no sampler, filtering left to the viewer
     wrap: Literal["clamp", "repeat", "mirror"] = "repeat"  # and repeat
     wrap_t: Literal["clamp", "repeat", "mirror"] | None = None
+    min_filter = 9987  # LINEAR_MIPMAP_LINEAR, as viewers take a silent sampler
     if "sampler" in tex:
         smp = g.item("samplers", tex["sampler"])
         sloc = g.loc("samplers", tex["sampler"])
@@ -144,7 +145,11 @@ def _texture_ref(
             raise MeshError("wrapS and wrapT must be 33071, 33648 or 10497", sloc)
         wrap = _WRAP[ws]
         wrap_t = _WRAP[wt] if wt != ws else None
-    return MaterialTexture(int(source), tex_coord, filt, wrap, wrap_t)
+        minf = smp.get("minFilter", 9987)
+        if minf not in _NEAREST | _LINEAR:
+            raise MeshError("minFilter must be 9728, 9729 or 9984-9987", sloc)
+        min_filter = int(minf)
+    return MaterialTexture(int(source), tex_coord, filt, wrap, wrap_t, min_filter)
 
 
 def texture_transform(g: Gltf, prim: dict[str, Any], slot: str, loc: Loc) -> F64 | None:
