@@ -542,8 +542,9 @@ components:
           type: boolean
         material_source:
           default: register
-          description: 'gltf: each primitive''s glTF baseColorFactor (x COLOR_0), sRGB-encoded to 8 bits;
-            replaces the pair''s vertex colour'
+          description: 'gltf: each primitive''s glTF baseColorFactor (x COLOR_0), formed in linear light
+            and sRGB-encoded to 8 bits per vertex, then (at the vertex rate) interpolated in linear light
+            and encoded again per fragment, as glTF says; replaces the pair''s vertex colour'
           enum:
           - register
           - vertex
@@ -767,8 +768,9 @@ components:
           type: boolean
         material_source:
           default: register
-          description: 'gltf: each primitive''s glTF baseColorFactor (x COLOR_0), sRGB-encoded to 8 bits;
-            replaces the pair''s vertex colour'
+          description: 'gltf: each primitive''s glTF baseColorFactor (x COLOR_0), formed in linear light
+            and sRGB-encoded to 8 bits per vertex, then (at the vertex rate) interpolated in linear light
+            and encoded again per fragment, as glTF says; replaces the pair''s vertex colour'
           enum:
           - register
           - vertex

@@ -382,6 +382,7 @@ def scene(inputs: Inputs, mesh: meshes.Mesh) -> Scene:
         batches=batches,
         outline=inputs.outline,
         finish=inputs.finish,
+        linear_pairs=tuple(sorted(inputs.gltf_pairs)),
     )
 
 

@@ -175,6 +175,9 @@ class Scene:
     framed: tuple[tuple[float, ...], tuple[float, ...]] | None = None
     sheet: SheetLayout | None = None  # how a request of several frames lays its sheet out
     finish: Finish | None = None  # pixel art and the silhouette outline, after the draw
+    # pairs whose colour is the glTF material's: interpolated in linear light between vertices
+    # (decoded from sRGB per vertex, encoded again per fragment), as glTF asks
+    linear_pairs: tuple[int, ...] = ()
 
 
 @dataclass(frozen=True)

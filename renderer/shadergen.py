@@ -60,11 +60,12 @@ class ShaderKey:
     images: tuple[str, ...]
     alpha_test: bool = False  # glTF alphaMode MASK: discard below u_alpha_cutoff
     outline: bool = False  # the final image's pass draws the inverted hull after the scene
+    linear_pairs: tuple[int, ...] = ()  # pairs interpolated in linear light (glTF colour)
 
     @functools.lru_cache(maxsize=256)  # noqa: B019 - keys are small, frozen and few
     def canonical(self) -> str:
         fields = asdict(self)
-        for name in ("alpha_test", "outline"):
+        for name in ("alpha_test", "outline", "linear_pairs"):
             if not fields[name]:
                 del fields[name]  # keys without them read as they always have
         return json.dumps(fields, sort_keys=True, separators=(",", ":"))
@@ -183,6 +184,8 @@ def make_key(
         lighting_rate=rate,
         attributes=tuple(attributes),
         images=wanted,
+        # at the vertex rate; the pixel rate lights each fragment from interpolated inputs
+        linear_pairs=scene.linear_pairs if rate == "vertex" and not uber else (),
         alpha_test=scene.alpha_cutoff is not None and bool(wanted),
         # the hull writes the final image only: it is drawn in that image's own pass
         outline=(
@@ -457,10 +460,12 @@ def vertex_source(key: ShaderKey) -> str:
         lines += [f"in vec2 in_tc{k};" for k in tgs]
         lines.append("out vec4 v_pair0; out vec4 v_pair1;")
         lines += [f"out vec2 v_tc{k};" for k in tgs]
+        lines += _linear_out(key)
         lines.append("void main() {")
         lines.append("    gl_Position = u_projection * (u_modelview * vec4(in_position, 1.0));")
         lines.append("    v_pair0 = in_pair0; v_pair1 = in_pair1;")
         lines += [f"    v_tc{k} = in_tc{k};" for k in tgs]
+        lines += _linear_assign(key)
         lines.append("}")
         return "\n".join(lines) + "\n"
     lines.append("in vec3 in_position; in vec3 in_normal;")
@@ -474,6 +479,7 @@ def vertex_source(key: ShaderKey) -> str:
     else:
         lines.append("out vec4 v_pair0; out vec4 v_pair1;")
         lines += [f"out vec2 v_tc{k};" for k in tgs]
+        lines += _linear_out(key)
         lines += lighting_declarations(key)
     lines.append("void main() {")
     lines.append("    vec4 eye = u_modelview * vec4(in_position, 1.0);")
@@ -491,8 +497,21 @@ def vertex_source(key: ShaderKey) -> str:
         uv = {a: f"in_{a}" for a in key.attributes if a.startswith("uv")}
         for k in tgs:
             lines.append(f"    v_tc{k} = {_texgen_expr(key, k, ('v_pair0', 'v_pair1'), uv)};")
+        lines += _linear_assign(key)
     lines.append("}")
     return "\n".join(lines) + "\n"
+
+
+def _linear_out(key: ShaderKey) -> list[str]:
+    """The linear-light copies of the glTF-coloured pairs (ShaderKey.linear_pairs)."""
+    if not key.linear_pairs:
+        return []
+    return [SRGB_DECODE] + [f"out vec3 v_lin{p};" for p in key.linear_pairs]
+
+
+def _linear_assign(key: ShaderKey) -> list[str]:
+    scale = " / 255.0" if key.accuracy != "fast" else ""
+    return [f"    v_lin{p} = srgb_decode(v_pair{p}.rgb{scale});" for p in key.linear_pairs]
 
 
 def _wraps(t: TextureKey) -> tuple[str, str]:
@@ -509,6 +528,13 @@ def _folded(t: TextureKey) -> str:
     sy = fold.format("y") if wt == "mirror" else "st.y"
     return "st" if "mirror" not in (ws, wt) else f"vec2({sx}, {sy})"
 
+
+SRGB_DECODE = """
+// glTF colour: a pair's 8-bit colour is sRGB-encoded; it is interpolated in linear light
+vec3 srgb_decode(vec3 c) {
+    return mix(pow((c + 0.055) / 1.055, vec3(2.4)), c / 12.92, vec3(lessThanEqual(c, vec3(0.04045))));
+}
+"""
 
 SRGB_ENCODE = """
 // glTF colour: a material texture is decoded from sRGB (the sRGB texture format, before the
@@ -612,6 +638,7 @@ def fragment_source(key: ShaderKey) -> str:
     else:
         lines.append("in vec4 v_pair0; in vec4 v_pair1;")
         lines += [f"in vec2 v_tc{k};" for k in tgs]
+        lines += [f"in vec3 v_lin{p};" for p in key.linear_pairs]
     for t in key.textures:
         lines.append(f"uniform sampler2D u_tex{t.index};")
     for s in range(len(key.stages)):
@@ -622,7 +649,7 @@ def fragment_source(key: ShaderKey) -> str:
         lines.append(f"layout(location = {loc}) out vec4 o_{img};")
     if hw and key.textures:
         lines += _wrap_helpers(key)
-    if any(t.filter.endswith("+srgb") for t in key.textures):
+    if key.linear_pairs or any(t.filter.endswith("+srgb") for t in key.textures):
         lines.append(SRGB_ENCODE)
     for t in key.textures:
         lines.append(_sample_function(key, t))
@@ -650,6 +677,14 @@ def fragment_source(key: ShaderKey) -> str:
         )
     else:
         lines.append(f"    vec4 ras0 = {p0}; vec4 ras1 = {p1};")
+    for p in key.linear_pairs:
+        # glTF colour: the pair interpolated in linear light, encoded again (8 bits if exact)
+        enc = f"srgb_encode(vec4(v_lin{p}, 1.0)).rgb"
+        lines.append(
+            f"    ras{p}.rgb = floor({enc} * 255.0 + 0.5) / 255.0;"
+            if hw
+            else f"    ras{p}.rgb = {enc};"
+        )
     lines.append("    vec4 prev = vec4(0.0);")
     sampled: dict[
         tuple[int, int], str

@@ -401,8 +401,10 @@ class Channel(Model):
     lighting: bool = False
     material_source: Literal["register", "vertex", "gltf"] = Field(
         default="register",
-        description="gltf: each primitive's glTF baseColorFactor (x COLOR_0), sRGB-encoded to "
-        "8 bits; replaces the pair's vertex colour",
+        description="gltf: each primitive's glTF baseColorFactor (x COLOR_0), formed in linear "
+        "light and sRGB-encoded to 8 bits per vertex, then (at the vertex rate) interpolated in "
+        "linear light and encoded again per fragment, as glTF says; replaces the pair's vertex "
+        "colour",
     )
     ambient_source: Literal["register", "vertex"] = "register"
     lights: Annotated[list[LightIndex], Field(max_length=MAX_LIGHTS)] | None = Field(

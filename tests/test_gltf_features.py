@@ -124,6 +124,26 @@ def test_an_opaque_material_ignores_its_alpha() -> None:
         assert scene.mesh.colors0[:, 3].tolist() == [want] * 3, mode
 
 
+def test_material_colours_are_interpolated_in_linear_light(gl: Any) -> None:
+    """glTF interpolates vertex colours in linear light: halfway between a red and a green
+    vertex the colour is the sRGB encoding of (0.5, 0.5, 0) in linear light, 188 each, not the
+    128 of interpolating the encoded values."""
+    b = Builder()
+    line = np.array([[-1, -0.1, 0], [1, -0.1, 0], [1, 0.1, 0], [-1, 0.1, 0]], dtype=np.float32)
+    col = np.array([[1, 0, 0, 1], [0, 1, 0, 1], [0, 1, 0, 1], [1, 0, 0, 1]], dtype=np.float32)
+    b.mesh([{"attributes": {"POSITION": b.accessor(line), "COLOR_0": b.accessor(col)},
+             "indices": b.accessor(np.array([0, 1, 2, 0, 2, 3], dtype=np.uint32))}])  # fmt: skip
+    doc = _material_scene(
+        {"gltf": b.gltf()},
+        camera={"eye": [0, 0, 3], "projection": "orthographic", "ortho_height": 0.25},
+        image={"width": 65, "height": 9, "background": [0, 0, 0, 255]},
+    )
+    img = np.asarray(gl.render(to_render_scene(parse_scene(doc))).images["final"]).astype(int)
+    mid = img[4, 32, :3]
+    want = byte(srgb(0.5))
+    assert abs(mid[0] - want) <= 2 and abs(mid[1] - want) <= 2 and mid[2] == 0, mid.tolist()
+
+
 def test_material_colours_render_per_primitive(gl: Any) -> None:
     b = _two_materials()
     scene = to_render_scene(

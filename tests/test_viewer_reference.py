@@ -250,6 +250,13 @@ def _built() -> dict[str, bytes]:
     b.mesh([{"attributes": {"POSITION": b.accessor(quad), "COLOR_0": b.accessor(col)},
              "indices": b.accessor(np.array([0, 1, 2, 0, 2, 3], dtype=np.uint16)), "material": 0}])  # fmt: skip
     out["opaque_with_vertex_alpha"] = b.glb()
+    # strongly varying vertex colours: viewers interpolate them in linear light (item 5)
+    b = Builder()
+    corners = np.array([[1, 0, 0, 1], [0, 1, 0, 1], [0, 0, 1, 1], [1, 1, 1, 1]], dtype=np.float32)
+    b.doc["materials"] = [{"pbrMetallicRoughness": {"baseColorFactor": [1, 1, 1, 1]}}]
+    b.mesh([{"attributes": {"POSITION": b.accessor(quad), "COLOR_0": b.accessor(corners)},
+             "indices": b.accessor(np.array([0, 1, 2, 0, 2, 3], dtype=np.uint16)), "material": 0}])  # fmt: skip
+    out["vertex_colours_gradient"] = b.glb()
     # a checkerboard repeated 30 times, seen from afar: a viewer's mipmaps average it (item 6)
     b = Builder()
     board = np.zeros((8, 8, 4), dtype=np.uint8)
