@@ -513,7 +513,7 @@ BENCHMARKS = {
 }
 # the benchmarks in modules of their own (service/bench_NAME.py): each has a function of the
 # benchmark's name and a format_report
-ELSEWHERE = ("http", "finish", "encode", "batch", "frames", "stability")
+ELSEWHERE = ("http", "finish", "encode", "batch", "frames", "stability", "placement")
 
 
 def _module(which: str) -> Any:

@@ -150,6 +150,7 @@ BENCH_REPEAT = {
     "frames": 3,
     "accuracy": 5,
     "stability": 40,  # scenes a class
+    "placement": 5,
 }
 
 

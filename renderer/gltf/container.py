@@ -101,13 +101,13 @@ def as_array(value: Any, loc: Loc) -> list[Any]:
 
 def numbers(value: Any, n: int, loc: Loc) -> F64:
     """A list of n finite JSON numbers."""
-    if (
-        not isinstance(value, list)
-        or len(value) != n
-        or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
-        or not all(math.isfinite(v) for v in value)
-    ):
+    if not isinstance(value, list) or len(value) != n:
         raise MeshError(f"must be a list of {n} finite numbers", loc)
+    for v in value:  # one pass: this runs for every node of a large file
+        if type(v) is not float and (type(v) is bool or not isinstance(v, (int, float))):
+            raise MeshError(f"must be a list of {n} finite numbers", loc)
+        if not math.isfinite(v):
+            raise MeshError(f"must be a list of {n} finite numbers", loc)
     return np.asarray(value, dtype=np.float64)
 
 

@@ -183,6 +183,12 @@ def local_matrix(node: dict[str, Any], loc: Loc, override: dict[str, F64] | None
     s = override.get("scale")
     if s is None:
         s = numbers(node.get("scale", [1, 1, 1]), 3, (*loc, "scale"))
+    if not ("rotation" in node or "scale" in node or "rotation" in override or "scale" in override):
+        # a translation alone (most nodes of a large file): the formula below gives exactly
+        # the identity here, so skip it
+        m = np.eye(4)
+        m[:3, 3] = t
+        return m
     x, y, z, w = (float(v) for v in q)
     r = np.array(
         [

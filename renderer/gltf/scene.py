@@ -154,6 +154,7 @@ def place(g: Gltf, limits: MeshLimits | None, opts: GltfOptions) -> Mesh:
     parts = _Parts(sorted(opts.material_slots))
     at_nodes: dict[int, FileCamera] = {}
     file_lights: list[FileLight] = []
+    read: dict[tuple[Any, int], primitives.Geometry] = {}
     for visited, (node_i, node, world) in enumerate(hier.order()):
         if deadline is not None and visited % 256 == 0 and time.perf_counter() > deadline:
             # past the request's deadline nobody waits for this: free the thread
@@ -183,7 +184,11 @@ def place(g: Gltf, limits: MeshLimits | None, opts: GltfOptions) -> Mesh:
             if deadline is not None and p % 64 == 63 and time.perf_counter() > deadline:
                 raise TimeoutError("loading the model passed the render timeout")
             mode = whole(prim.get("mode", 4), (*where, "mode"), hi=6)
-            geo = primitives.read_primitive(g, prim, where, max_vertices)
+            # a mesh placed at many nodes is read once (its geometry does not depend on the
+            # node; morphs and skins make new arrays from it)
+            geo = read.get((mesh_i, p))
+            if geo is None:
+                geo = read[(mesh_i, p)] = primitives.read_primitive(g, prim, where, max_vertices)
             pos, nor = geo.pos, geo.nor
             n = pos.shape[0]
             if parts.vertices + n * len(placements) > max_vertices:
@@ -302,6 +307,9 @@ class _Parts:
         self.matcol: list[Any] = []
         self.vertices = 0
         self.triangles = 0
+        self._linear: dict[bytes, tuple[float, F64]] = {}
+        self._normals: dict[tuple[int, bytes], F64] = {}
+        self._kept: list[F64] = []
 
     def add(
         self,
@@ -315,15 +323,25 @@ class _Parts:
         material: int | None,
         matuv: dict[str, F64 | None],
     ) -> None:
+        linear = world[:3, :3]
+        lkey = linear.tobytes()
+        known = self._linear.get(lkey)
         with np.errstate(over="ignore", invalid="ignore"):
-            # a huge scale overflows the determinant; check_coordinates refuses its vertices
-            det = np.linalg.det(world[:3, :3])
-            normal_m = (
-                np.linalg.inv(world[:3, :3]).T
-                if math.isfinite(det) and abs(det) > 1e-300
-                else np.zeros((3, 3))
-            )
-            world_pos = pos @ world[:3, :3].T + world[:3, 3]
+            if known is None:
+                # a huge scale overflows the determinant; check_coordinates refuses its vertices
+                d = float(np.linalg.det(linear))
+                inv: F64 = np.asarray(
+                    np.linalg.inv(linear).T
+                    if math.isfinite(d) and abs(d) > 1e-300
+                    else np.zeros((3, 3)),
+                    dtype=np.float64,
+                )
+                # nodes that only translate share one linear part: computed once, the same
+                # values bit for bit
+                known = (d, inv)
+                self._linear[lkey] = known
+            det, normal_m = known
+            world_pos = pos @ linear.T + world[:3, 3]
         check_coordinates(world_pos, self.vertices)  # before smooth normals square them
         # A mirroring transform (det < 0) turns every triangle's winding: swap two corners so
         # that front faces stay front (cull: back) and computed normals point outwards.
@@ -334,7 +352,11 @@ class _Parts:
             tris = tris.copy()
             tris[flip] = tris[flip][:, [0, 2, 1]]
         if nor is not None:
-            nor_w = normalize_rows(nor @ normal_m.T)
+            nkey = (id(nor), lkey)
+            nor_w = self._normals.get(nkey)
+            if nor_w is None:
+                nor_w = self._normals[nkey] = normalize_rows(nor @ normal_m.T)
+                self._kept.append(nor)  # keeps id(nor) from being reused while it is a key
         else:
             nor_w = smooth_normals(world_pos, tris.astype(np.uint32))
         self.pos.append(world_pos)
