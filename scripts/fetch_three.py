@@ -38,7 +38,10 @@ def main() -> int:
         meta = json.load(urllib.request.urlopen(url, timeout=60))
         data = urllib.request.urlopen(meta["dist"]["tarball"], timeout=120).read()
     except OSError as e:
-        print(f"fetch_three: cannot reach the npm registry ({e}); the viewer test needs it once", file=sys.stderr)
+        print(
+            f"fetch_three: cannot reach the npm registry ({e}); the viewer test needs it once",
+            file=sys.stderr,
+        )
         return 1
     algo, _, want = meta["dist"]["integrity"].partition("-")
     got = base64.b64encode(hashlib.new(algo, data).digest()).decode()

@@ -105,6 +105,7 @@ def http(quick: bool) -> dict[str, Any]:
         requests=16 if quick else 500,
         clients=8,
         workers=[1] if quick else [1, 2, 4],
+        per_client=2 if quick else 40,
     )
     report["text"] = benches.format_report(report)
     return report

@@ -17,7 +17,11 @@ from service.bench import _rss_kib, _where, machine, preview_scene_doc, standard
 
 
 def http(
-    repeat: int, requests: int = 1000, clients: int = 8, workers: list[int] | None = None
+    repeat: int,
+    requests: int = 1000,
+    clients: int = 8,
+    workers: list[int] | None = None,
+    per_client: int = 40,
 ) -> dict[str, Any]:
     """The standard scene end to end over HTTP (a `toonlit serve` process on loopback) against
     the in-process render in the same run; then `clients` concurrent clients for `requests`
@@ -75,7 +79,7 @@ def http(
         )
     repeat_client, repeat_server = _cached_repeat(serve, port, body, headers, repeat)
     outside, by_workers = _workers_and_overhead(
-        serve, port, body, headers, repeat, clients, workers
+        serve, port, body, headers, repeat, clients, workers, per_client
     )
     before_draw = python_path(repeat)
     one = by_workers["1 worker"]["1 client"]
@@ -160,6 +164,7 @@ def _workers_and_overhead(
     repeat: int,
     clients: int,
     workers_list: list[int] | None = None,
+    per_client: int = 40,
 ) -> tuple[float, dict[str, dict[str, float]]]:
     """Per request, the time a client waits beyond the draw and the encode (the round trip less
     Server-Timing's lighting, raster, readback and encode: decoding, validation, routing, the
@@ -176,7 +181,7 @@ def _workers_and_overhead(
             _load(port, body, headers, clients, 4 * clients)  # warm
             rates = {}
             for n in (1, clients):
-                lat, _, wall_s = _load(port, body, headers, n, 40 * clients)
+                lat, _, wall_s = _load(port, body, headers, n, per_client * clients)
                 rates[f"{n} client{'s' if n > 1 else ''}"] = len(lat) / wall_s
             by_workers[f"{workers} worker{'s' if workers > 1 else ''}"] = rates
     return statistics.median(outside), by_workers
