@@ -889,6 +889,51 @@ def test_a_meshopt_placeholder_buffer_needs_no_fallback_flag() -> None:
     assert exc.value.loc[-2:] == ("buffers", 1)
 
 
+def _meshopt_filtered(
+    words: np.ndarray, stride: int, filt: str, acc: dict[str, Any]
+) -> dict[str, Any]:
+    """A triangle whose POSITION view is one EXT_meshopt_compression ATTRIBUTES stream of
+    `words` (stride bytes a vertex) under `filt`, read through accessor fields `acc`; the
+    decoded data goes to a placeholder buffer with only byteLength."""
+    import meshoptimizer
+
+    b = Builder()
+    n = words.shape[0]
+    blob = bytes(meshoptimizer.encode_vertex_buffer(words, n, stride))
+    view = b.view(blob)
+    b.doc["bufferViews"].append(
+        {
+            "buffer": 1,
+            "byteLength": n * stride,
+            "byteStride": stride,
+            "extensions": {
+                "EXT_meshopt_compression": {
+                    "buffer": 0, "byteOffset": b.doc["bufferViews"][view]["byteOffset"],
+                    "byteLength": len(blob), "byteStride": stride, "count": n,
+                    "mode": "ATTRIBUTES", "filter": filt,
+                }
+            },
+        }
+    )  # fmt: skip
+    b.doc["accessors"] = [{"bufferView": len(b.doc["bufferViews"]) - 1, "count": n, **acc}]
+    b.mesh([{"attributes": {"POSITION": 0}}])
+    b.doc["extensionsUsed"] = b.doc["extensionsRequired"] = ["EXT_meshopt_compression"]
+    doc = b.gltf()
+    doc["buffers"].append({"byteLength": n * stride})
+    return doc
+
+
+def test_the_meshopt_exponential_filter_decodes_as_the_extension_says() -> None:
+    """EXPONENTIAL: each 32-bit word holds a signed 8-bit exponent e above a signed 24-bit
+    mantissa m, and decodes to m * 2^e (the extension's filter section)."""
+    m = np.array([[3, -5, 7], [1 << 20, -(1 << 22), 0], [12345, 2, -1]], dtype=np.int64)
+    e = np.array([[-2, 0, 1], [-20, -22, 0], [-10, 3, -1]], dtype=np.int64)
+    words = ((e & 0xFF) << 24 | (m & 0xFFFFFF)).astype(np.uint32)
+    doc = _meshopt_filtered(words, 12, "EXPONENTIAL", {"componentType": 5126, "type": "VEC3"})
+    got = gltf.from_gltf(doc).positions
+    np.testing.assert_array_equal(got, m * np.power(2.0, e))
+
+
 def test_meshopt_claiming_more_than_the_limits_is_refused() -> None:
     pos, nor, idx = _twin_source()
     doc = _meshopt_doc(pos, nor, idx, count=10**8)
