@@ -339,6 +339,12 @@ def _masks(inputs: Inputs, n: int) -> tuple[Channel, Channel, Channel, Channel]:
 
 def scene(inputs: Inputs, mesh: meshes.Mesh) -> Scene:
     """The frozen scene of one pose, at the request's own camera (fitted to the mesh)."""
+    return _posed(inputs, mesh)[0]
+
+
+def _posed(inputs: Inputs, mesh: meshes.Mesh) -> tuple[Scene, tuple[LightInput, ...]]:
+    """scene(), and the pose's lights before the move into eye space: with gltf_lights their
+    fits are made here once and serve every direction of the pose."""
     warnings = list(mesh.warnings)
     aspect = inputs.image.width / inputs.image.height
     camera = make_camera(inputs.camera, mesh, aspect, warnings, mesh.bounds())
@@ -363,7 +369,7 @@ def scene(inputs: Inputs, mesh: meshes.Mesh) -> Scene:
     batches = materials.make_batches(
         mesh, textures, slots, inputs.cull, shades_nearest, size, warnings
     )
-    return Scene(
+    built = Scene(
         sheet=inputs.sheet,
         mesh=mesh,
         camera=camera,
@@ -384,14 +390,19 @@ def scene(inputs: Inputs, mesh: meshes.Mesh) -> Scene:
         finish=inputs.finish,
         linear_pairs=tuple(sorted(inputs.gltf_pairs)),
     )
+    return built, light_inputs
 
 
 def directions(
-    inputs: Inputs, base: Scene, box: framing.Box | None = None, time: float | None = None
+    inputs: Inputs,
+    base: Scene,
+    lights: tuple[LightInput, ...],
+    box: framing.Box | None = None,
+    time: float | None = None,
 ) -> list[Scene]:
     """One scene a direction: the base scene (mesh, textures, batches built once) with each
-    direction's camera, fitted to `box` (default: the mesh's bounds), and its lights moved into
-    that camera's eye space. One frame for a request without views or turntable (with `box`,
+    direction's camera, fitted to `box` (default: the mesh's bounds), and its `lights` moved
+    into that camera's eye space. One frame for a request without views or turntable (with `box`,
     its own camera fitted to the box)."""
     fit = box if box is not None else base.mesh.bounds()
     cameras = direction_cameras(inputs, base.mesh, fit)
@@ -404,9 +415,7 @@ def directions(
         replace(
             base,
             camera=cam,
-            lights=tuple(
-                eye_light(light, cam.view) for light in scene_lights(inputs, base.mesh, [])
-            ),
+            lights=tuple(eye_light(light, cam.view) for light in lights),
             direction=d,
             time=time,
             framed=_box(fit),
@@ -427,8 +436,9 @@ def frames(inputs: Inputs, limits: meshes.MeshLimits | None = None) -> list[Scen
     poses' bounds."""
     t = inputs.times
     if not t.several():
-        base = scene(inputs, load_mesh(inputs.source, limits))
-        return directions(inputs, base, base.mesh.bounds() if inputs.shared else None, t.time)
+        base, lights = _posed(inputs, load_mesh(inputs.source, limits))
+        box = base.mesh.bounds() if inputs.shared else None
+        return directions(inputs, base, lights, box, t.time)
     g = open_model(inputs.source, limits)
     posed, times = gltf.poses(
         g,
@@ -437,7 +447,9 @@ def frames(inputs: Inputs, limits: meshes.MeshLimits | None = None) -> list[Scen
         times=list(t.times) if t.times is not None else None,
         frames=t.frames,
     )
-    bases = [scene(inputs, m) for m in posed]
-    box = framing.union([b.mesh.bounds() for b in bases]) if inputs.shared else None
-    per_time = [directions(inputs, b, box, s) for b, s in zip(bases, times, strict=True)]
+    bases = [_posed(inputs, m) for m in posed]
+    box = framing.union([b.mesh.bounds() for b, _ in bases]) if inputs.shared else None
+    per_time = [
+        directions(inputs, b, lights, box, s) for (b, lights), s in zip(bases, times, strict=True)
+    ]
     return [per_time[j][d] for d in range(len(per_time[0])) for j in range(len(per_time))]
