@@ -246,9 +246,9 @@ WRAP_HELPERS = {
 
 def _wrap_helpers(key: ShaderKey) -> list[str]:
     """Only the wrap functions the key's textures use (semantics.md section 7)."""
-    wraps = {w for t in key.textures for w in t.wrap.split(",")}
-    names = (["imod"] if wraps & {"repeat", "mirror"} else []) + [
-        w for w in ("clamp", "repeat", "mirror") if w in wraps
+    used = {w for t in key.textures for w in wraps(t)}
+    names = (["imod"] if used & {"repeat", "mirror"} else []) + [
+        w for w in ("clamp", "repeat", "mirror") if w in used
     ]
     return [WRAP_HELPERS[n] for n in names]
 
@@ -514,7 +514,7 @@ def _linear_assign(key: ShaderKey) -> list[str]:
     return [f"    v_lin{p} = srgb_decode(v_pair{p}.rgb{scale});" for p in key.linear_pairs]
 
 
-def _wraps(t: TextureKey) -> tuple[str, str]:
+def wraps(t: TextureKey) -> tuple[str, str]:
     """(s's wrap, t's wrap) of a key's texture ("s" or "s,t")."""
     parts = t.wrap.split(",")
     return parts[0], parts[-1]
@@ -522,7 +522,9 @@ def _wraps(t: TextureKey) -> tuple[str, str]:
 
 def _folded(t: TextureKey) -> str:
     """The coordinate a GPU sampler reads: mirror wraps folded onto a clamped sampler."""
-    ws, wt = _wraps(t)
+    ws, wt = wraps(t)
+    if ws == wt == "mirror":
+        return "1.0 - abs(mod(st, 2.0) - 1.0)"
     fold = "1.0 - abs(mod(st.{0}, 2.0) - 1.0)"
     sx = fold.format("x") if ws == "mirror" else "st.x"
     sy = fold.format("y") if wt == "mirror" else "st.y"
@@ -559,16 +561,8 @@ def _sample_function(key: ShaderKey, t: TextureKey) -> str:
         # moderngl has no mirrored wrap: fold the coordinate and clamp. Without mipmaps that is
         # GL's mirrored repeat exactly, linear filtering included, as both repeat the edge
         # texel at a fold (tests/test_gl.py::test_fast_mirror_wrap_is_gls_mirrored_repeat)
-        ws, wt = _wraps(t)
-        if ws == wt == "mirror":
-            return f"vec4 {name}(vec2 st) {{ return texture(u_tex{t.index}, 1.0 - abs(mod(st, 2.0) - 1.0)); }}\n"
-        if "mirror" in (ws, wt):
-            fold = "1.0 - abs(mod(st.{0}, 2.0) - 1.0)"
-            sx = fold.format("x") if ws == "mirror" else "st.x"
-            sy = fold.format("y") if wt == "mirror" else "st.y"
-            return f"vec4 {name}(vec2 st) {{ return texture(u_tex{t.index}, vec2({sx}, {sy})); }}\n"
-        return f"vec4 {name}(vec2 st) {{ return texture(u_tex{t.index}, st); }}\n"
-    ws, wt = _wraps(t)
+        return f"vec4 {name}(vec2 st) {{ return texture(u_tex{t.index}, {_folded(t)}); }}\n"
+    ws, wt = wraps(t)
     lines = [
         f"vec4 {name}(vec2 st) {{",
         f"    ivec2 size = textureSize(u_tex{t.index}, 0);",

@@ -123,8 +123,8 @@ class RendererBase(Targets):
                 owned.append(gl_tex)
                 if uploaded is not None:
                     uploaded[id(tex)] = gl_tex
+            ws, wt = shadergen.wraps(tk)
             if srgb:
-                ws, wt = tk.wrap.split(",")[0], tk.wrap.split(",")[-1]
                 mag = moderngl.LINEAR if tk.filter.startswith("linear") else moderngl.NEAREST
                 gl_tex.filter = (tex.min_filter, mag)
                 gl_tex.repeat_x, gl_tex.repeat_y = ws == "repeat", wt == "repeat"
@@ -137,7 +137,6 @@ class RendererBase(Targets):
                 gl_tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
             # hardware accuracy fetches texels itself; fast uses the sampler (mirror: the shader
             # folds the coordinate onto a clamped sampler, see shadergen._sample_function)
-            ws, wt = tk.wrap.split(",")[0], tk.wrap.split(",")[-1]  # "s" or "s,t"
             gl_tex.repeat_x = fast and ws == "repeat"
             gl_tex.repeat_y = fast and wt == "repeat"
             gl_tex.use(unit)
