@@ -89,20 +89,30 @@ async def parse_request(request: Request, settings: Settings) -> tuple[doc.Scene
     return await asyncio.to_thread(parse_scene, data), glb
 
 
+def media_type(request: Request, allowed: tuple[str, ...], send: str) -> str:
+    """The request's media type, one of `allowed`; else a 415 saying what to `send`."""
+    ctype = request.headers.get("content-type", "")
+    media = ctype.split(";")[0].strip().lower()
+    if media not in allowed:
+        raise Problem(
+            415,
+            "Unsupported media type",
+            f"Content-Type {ctype or '(none)'!r}: send {send}",
+            slug="unsupported-media-type",
+        )
+    return media
+
+
 async def read_request(
     request: Request, settings: Settings
 ) -> tuple[bytes | dict[str, Any], bytes | None]:
     """The scene as sent (JSON bytes, or the multipart scene part's object) and, for multipart
     requests, the uploaded .glb bytes; validation is the caller's (parse_scene)."""
-    ctype = request.headers.get("content-type", "")
-    media = ctype.split(";")[0].strip().lower()
-    if media not in ("application/json", "multipart/form-data"):
-        raise Problem(
-            415,
-            "Unsupported media type",
-            f"Content-Type {ctype or '(none)'!r}: send application/json or multipart/form-data",
-            slug="unsupported-media-type",
-        )
+    media = media_type(
+        request,
+        ("application/json", "multipart/form-data"),
+        "application/json or multipart/form-data",
+    )
     body = await read_body(request, settings.body_limit, settings.body_timeout)
     if media == "application/json":
         return body, None

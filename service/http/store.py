@@ -13,7 +13,7 @@ from renderer import budget
 from renderer.errors import MeshError
 from service.http.deps import settings_dependency
 from service.http.errors import Problem
-from service.http.limits import parse_form, read_body
+from service.http.limits import media_type, parse_form, read_body
 from service.models import ModelStore
 from service.settings import Settings, mesh_limits
 
@@ -64,16 +64,11 @@ async def store_model(
     request: Request, settings: Annotated[Settings, Depends(settings_dependency)]
 ) -> JSONResponse:
     store: ModelStore = request.app.state.model_store
-    ctype = request.headers.get("content-type", "")
-    media = ctype.split(";")[0].strip().lower()
-    if media not in ("model/gltf-binary", "multipart/form-data"):
-        raise Problem(
-            415,
-            "Unsupported media type",
-            f"Content-Type {ctype or '(none)'!r}: send model/gltf-binary, or multipart/form-data "
-            "with a mesh part",
-            slug="unsupported-media-type",
-        )
+    media = media_type(
+        request,
+        ("model/gltf-binary", "multipart/form-data"),
+        "model/gltf-binary, or multipart/form-data with a mesh part",
+    )
     body = await read_body(request, settings.body_limit, settings.body_timeout)
     data = body if media == "model/gltf-binary" else await _mesh_part(request, body, settings)
     if len(data) > store.budget:
