@@ -12,7 +12,7 @@ export const DEFAULT_LIGHT = [0.6, -0.7, -0.9];
 const WHITE = [255, 255, 255, 255];
 const DEMO_COLOURS = [[38, 28, 70, 255], [98, 62, 140, 255], [214, 120, 150, 255], [255, 214, 170, 255]];
 // what a look writes: a scene that gives them and a look is refused, so they go
-export const LOOK_FIELDS = ["channels", "registers", "texgens", "textures", "stages"];
+const LOOK_FIELDS = ["channels", "registers", "texgens", "textures", "stages"];
 
 /** The bands the look uses: its own, or the defaults it expands to (schemas/looks.py). */
 export function bandsOf(look) {
@@ -45,11 +45,17 @@ function ownBands(look) {
 /** Turn the scene into a look: the fields the look writes go, and so do the scene's lights
  * (the look's own light, which the sphere moves, lights it). */
 export function useLook() {
+  const mesh = state.scene.mesh || {};
+  setLook(!!(state.meshFile || mesh.glb || mesh.gltf || mesh.model));
+  changed(true);
+}
+
+/** The scene as the cel look: the fields the look writes and the scene's lights go;
+ * `materialCull`: a glTF model, culled as its materials say. */
+export function setLook(materialCull) {
   for (const f of [...LOOK_FIELDS, "lights"]) delete state.scene[f];
   state.scene.look = { kind: "cel" };
-  const mesh = state.scene.mesh || {};
-  if (state.meshFile || mesh.glb || mesh.gltf || mesh.model) state.scene.image = { ...(state.scene.image || {}), cull: "material" };
-  changed(true);
+  if (materialCull) state.scene.image = { ...(state.scene.image || {}), cull: "material" };
 }
 
 /** The look's expansion becomes the scene, for register-level editing. */

@@ -5,7 +5,7 @@
 import { BUILTINS, VIEWS, state } from "./state.js";
 import { button, changed, el, nextId, numberInput, row, selectInput, vec3Input } from "./dom.js";
 import { playFrames, setStatus } from "./preview.js";
-import { LOOK_FIELDS } from "./panel-look.js";
+import { setLook } from "./panel-look.js";
 
 /** What the page reads of a glTF document: its animations and their lengths (an animation
  * sampler's input accessor carries its max, glTF 2.0 section 3.11). */
@@ -149,8 +149,7 @@ function uploadGlb(e) {
  * service framing it, at rest. */
 function newModel(doc) {
   state.model = gltfInfo(doc);
-  for (const f of [...LOOK_FIELDS, "lights", "animation"]) delete state.scene[f];
-  state.scene.look = { kind: "cel" };
-  state.scene.image = { ...(state.scene.image || {}), cull: "material" };
+  setLook(true);
+  delete state.scene.animation;
   state.scene.camera = { view: "three_quarter" };
 }
