@@ -13,7 +13,20 @@ from pathlib import Path
 from tests.conftest import ROOT
 
 CACHE = ROOT / ".gpu-kit-cache"  # the downloaded wheels, kept between runs (gitignored)
-PLATFORMS = ["manylinux_2_28_x86_64", "manylinux_2_17_x86_64", "manylinux2014_x86_64"]
+
+
+def _kit_platforms() -> list[str]:
+    """The wheel platforms the kit builder downloads for (scripts/gpu_kit.py)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("gpu_kit", ROOT / "scripts" / "gpu_kit.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return list(module.PLATFORMS)
+
+
+PLATFORMS = _kit_platforms()
 
 
 def _pip(*args: str) -> subprocess.CompletedProcess[str]:
@@ -60,11 +73,11 @@ def test_the_gpu_kit_fits_and_installs_into_an_empty_target_with_no_index(tmp_pa
     )  # fmt: skip
     assert got.returncode == 0, got.stderr
     target = tmp_path / "target"
-    platforms = [f"--platform={p}" for p in (*PLATFORMS, "manylinux_2_24_x86_64", "manylinux_2_27_x86_64", "manylinux_2_5_x86_64", "manylinux1_x86_64")]  # fmt: skip
     installed = _pip(
         "install", "-q", "--no-index", "--find-links", str(kit / "wheels"),
         "--find-links", str(machine), "--target", str(target), "--python-version", "3.12",
-        "--implementation", "cp", *platforms, "--only-binary=:all:", "toonlit",
+        "--implementation", "cp", *[f"--platform={p}" for p in PLATFORMS],
+        "--only-binary=:all:", "toonlit",
     )  # fmt: skip
     assert installed.returncode == 0, installed.stderr
     for package in ("renderer", "service", "schemas", "moderngl", "OpenImageIO", "fastapi"):

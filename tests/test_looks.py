@@ -46,28 +46,28 @@ def spec_lookup(row: list[list[int]], s: float, rule: str, filter: str) -> list[
     return [math.floor(x + (y - x) * f + 0.5) for x, y in zip(a, b, strict=True)]
 
 
-def ramp_rows(stops: list[float], size: int, rule: str, filter: str) -> list[list[list[int]]]:
-    grey = [round(255 * k / len(stops)) for k in range(len(stops))]
-    doc = {
-        "mesh": {"builtin": "cube"},
-        "texgens": [{}],
-        "textures": [
-            {
-                "ramp": {
-                    "stops": [
-                        {"at": at, "color": [g, g, g, 255]}
-                        for at, g in zip(stops, grey, strict=True)
-                    ],
-                    "size": size,
-                },
-                "texel_rule": rule,
-                "filter": filter,
-            }
-        ],
-    }
+def greys(n: int) -> list[int]:
+    """The band colours of an n-stop test ramp, dark to light."""
+    return [round(255 * k / n) for k in range(n)]
+
+
+def rows_of(ramp: dict[str, Any], **texture: Any) -> list[list[list[int]]]:
+    """The rows the validated scene makes of a ramp texture."""
+    doc = {"mesh": {"builtin": "cube"}, "texgens": [{}], "textures": [{"ramp": ramp, **texture}]}
     rows = parse_scene(doc).textures[0].rows
     assert rows is not None
     return rows
+
+
+def ramp_rows(stops: list[float], size: int, rule: str, filter: str) -> list[list[list[int]]]:
+    ramp = {
+        "stops": [
+            {"at": at, "color": [g, g, g, 255]}
+            for at, g in zip(stops, greys(len(stops)), strict=True)
+        ],
+        "size": size,
+    }
+    return rows_of(ramp, texel_rule=rule, filter=filter)
 
 
 @pytest.mark.parametrize("rule", ["seed", "gl"])
@@ -85,7 +85,7 @@ def test_a_constant_ramp_switches_within_one_texel_of_each_stop(
     the end of a small ramp cannot be met within one: 0.95 needs W >= 16.)"""
     row = ramp_rows(stops, size, rule, filter)[0]
     assert len(row) == size
-    grey = [round(255 * k / len(stops)) for k in range(len(stops))]
+    grey = greys(len(stops))
     samples = np.linspace(0.0, 1.0, 40_001)
     values = np.array([spec_lookup(row, float(s), rule, filter)[0] for s in samples])
     for k in range(1, len(stops)):
@@ -107,24 +107,15 @@ def test_a_two_stop_ramp_splits_the_8_bit_lit_value_at_half_under_both_rules() -
 
 
 def test_a_linear_ramp_blends_between_stops_and_holds_the_ends() -> None:
-    doc = {
-        "mesh": {"builtin": "cube"},
-        "texgens": [{}],
-        "textures": [
-            {
-                "ramp": {
-                    "stops": [
-                        {"at": 0.75, "color": [200, 100, 0, 255]},
-                        {"at": 0.25, "color": [0, 0, 0, 255]},  # any order
-                    ],
-                    "interpolation": "linear",
-                    "size": 8,
-                },
-                "texel_rule": "gl",
-            }
+    ramp = {
+        "stops": [
+            {"at": 0.75, "color": [200, 100, 0, 255]},
+            {"at": 0.25, "color": [0, 0, 0, 255]},  # any order
         ],
+        "interpolation": "linear",
+        "size": 8,
     }
-    row = parse_scene(doc).textures[0].rows[0]  # type: ignore[index]
+    row = rows_of(ramp, texel_rule="gl")[0]
     # texel i takes the colour at (i + 0.5) / 8 under gl
     for i, texel in enumerate(row):
         s = (i + 0.5) / 8

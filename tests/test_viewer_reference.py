@@ -138,13 +138,9 @@ def unlit_scene(glb: bytes) -> dict[str, Any]:
     }
 
 
-def compare(viewer: Any, name: str, glb: bytes, gl: Any) -> tuple[float, float]:
-    """(silhouette IoU, mean sRGB difference where both draw), with both images kept as test
-    artefacts."""
+def three_draws(viewer: Any, name: str, glb: bytes, cam: Any) -> np.ndarray:
+    """The file as three.js draws it through toonlit's camera `cam`, as RGBA pixels."""
     page, models = viewer
-    result = render_document(parse_scene(unlit_scene(glb)), renderer=gl)
-    ours = np.asarray(Image.open(io.BytesIO(result.images["final"])).convert("RGBA"))
-    cam = result.scene.camera
     models[f"/model/{name}"] = glb
     url = page.evaluate(
         "([u, v, p, s]) => window.draw(u, v, p, s, s)",
@@ -155,9 +151,16 @@ def compare(viewer: Any, name: str, glb: bytes, gl: Any) -> tuple[float, float]:
             SIZE,
         ],
     )
-    theirs = np.asarray(
-        Image.open(io.BytesIO(base64.b64decode(url.split(",", 1)[1]))).convert("RGBA")
-    )
+    png = base64.b64decode(url.split(",", 1)[1])
+    return np.asarray(Image.open(io.BytesIO(png)).convert("RGBA"))
+
+
+def compare(viewer: Any, name: str, glb: bytes, gl: Any) -> tuple[float, float]:
+    """(silhouette IoU, mean sRGB difference where both draw), with both images kept as test
+    artefacts."""
+    result = render_document(parse_scene(unlit_scene(glb)), renderer=gl)
+    ours = np.asarray(Image.open(io.BytesIO(result.images["final"])).convert("RGBA"))
+    theirs = three_draws(viewer, name, glb, result.scene.camera)
     art = ROOT / "tests" / "artifacts" / "viewer"
     art.mkdir(parents=True, exist_ok=True)
     (art / f"{name}.toonlit.png").write_bytes(result.images["final"])
@@ -291,7 +294,6 @@ def test_a_byte_built_case_looks_as_three_js_draws_it(viewer: Any, gl: Any, name
 def test_the_comparison_tells_a_wrong_rotation_from_the_right_one(viewer: Any, gl: Any) -> None:
     """The comparison can fail: the rotated texture drawn with the old (erratum) sign differs
     from three.js by far more than the threshold."""
-    page, models = viewer
     glb = BUILT["texture_transform_rotated"]
     flipped = _textured_quad(
         {"magFilter": 9728, "minFilter": 9728, "wrapS": 10497, "wrapT": 10497},
@@ -301,20 +303,7 @@ def test_the_comparison_tells_a_wrong_rotation_from_the_right_one(viewer: Any, g
     # toonlit's drawing of the opposite rotation against three.js's drawing of the file
     result = render_document(parse_scene(unlit_scene(flipped)), renderer=gl)
     ours = np.asarray(Image.open(io.BytesIO(result.images["final"])).convert("RGBA"))
-    cam = result.scene.camera
-    models["/model/rotation_file"] = glb
-    url = page.evaluate(
-        "([u, v, p, s]) => window.draw(u, v, p, s, s)",
-        [
-            "/model/rotation_file",
-            cam.view.reshape(-1).tolist(),
-            cam.projection.reshape(-1).tolist(),
-            SIZE,
-        ],
-    )
-    theirs = np.asarray(
-        Image.open(io.BytesIO(base64.b64decode(url.split(",", 1)[1]))).convert("RGBA")
-    )
+    theirs = three_draws(viewer, "rotation_file", glb, result.scene.camera)
     both = (ours[..., 3] > 0) & (theirs[..., 3] > 0)
     wrong = float(np.abs(ours[both][:, :3].astype(int) - theirs[both][:, :3].astype(int)).mean())
     assert right <= MEAN_MAX < wrong, (right, wrong)
