@@ -93,17 +93,6 @@ def mesh_source(
     return Source(file=_model_file(m, base_dir), options=options)
 
 
-def load_mesh(
-    m: doc.Mesh,
-    *,
-    base_dir: Path | None = None,
-    limits: meshes.MeshLimits | None = None,
-    options: gltf.GltfOptions | None = None,
-) -> meshes.Mesh:
-    source = mesh_source(m, options or gltf.GltfOptions(), base_dir=base_dir)
-    return assemble.load_mesh(source, limits)
-
-
 def _vec(v: list[float]) -> Vec3:
     return (float(v[0]), float(v[1]), float(v[2]))
 
