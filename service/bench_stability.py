@@ -233,33 +233,27 @@ def stability(repeat: int) -> dict[str, Any]:
                 arrays = doc["mesh"]["arrays"]
                 pos = np.array(arrays["positions"], dtype=np.float64)
                 nor = np.array(arrays["normals"], dtype=np.float64)
-                exact = None
-                for tier in ("reference", "hardware"):
-                    scene = to_render_scene(base.model_copy(update={"accuracy": tier}))
-                    assert np.array_equal(scene.camera.view, np.eye(4))
-                    if exact is None:
-                        exact = np.array(oracle_channel(scene, 0, pos, nor), dtype=np.int64)
-                        M = np.array(scene.material[0][:3], dtype=np.int64)[None, :]
-                    if tier == "reference":
-                        got = gx.evaluate(scene).channels["color0"].out.astype(np.int64)
-                    else:
-                        frame = gl.render(scene, images=())
-                        assert frame.vertices is not None
-                        raw = frame.vertices.channels["color0"].out
-                        if not np.isfinite(raw).all():
-                            nonfinite += 1
-                            continue
-                        got = raw.astype(np.int64)
-                    diff = np.abs(got - exact)
-                    worst[tier] = max(worst[tier], int(diff.max()))
-                    if tier == "reference":
-                        beyond[tier] += int((diff > 0).sum())
-                        comps += diff.size
-                    else:
-                        # one step of S8: 1 in the output, 2 only at Lq 127 <-> 128 for odd
-                        # M >= 129 (section 10)
-                        two_ok = (diff == 2) & (M % 2 == 1) & (M >= 129)
-                        beyond[tier] += int(((diff > 1) & ~two_ok).sum())
+                ref = to_render_scene(base.model_copy(update={"accuracy": "reference"}))
+                assert np.array_equal(ref.camera.view, np.eye(4))
+                exact = np.array(oracle_channel(ref, 0, pos, nor), dtype=np.int64)
+                M = np.array(ref.material[0][:3], dtype=np.int64)[None, :]
+                diff = np.abs(gx.evaluate(ref).channels["color0"].out.astype(np.int64) - exact)
+                worst["reference"] = max(worst["reference"], int(diff.max()))
+                beyond["reference"] += int((diff > 0).sum())
+                comps += diff.size
+                hw = to_render_scene(base.model_copy(update={"accuracy": "hardware"}))
+                frame = gl.render(hw, images=())
+                assert frame.vertices is not None
+                raw = frame.vertices.channels["color0"].out
+                if not np.isfinite(raw).all():
+                    nonfinite += 1
+                    continue
+                diff = np.abs(raw.astype(np.int64) - exact)
+                worst["hardware"] = max(worst["hardware"], int(diff.max()))
+                # one step of S8: 1 in the output, 2 only at Lq 127 <-> 128 for odd M >= 129
+                # (section 10)
+                two_ok = (diff == 2) & (M % 2 == 1) & (M >= 129)
+                beyond["hardware"] += int(((diff > 1) & ~two_ok).sum())
             rows.append(
                 {
                     "class": name,
