@@ -147,3 +147,13 @@ def test_lights_beside_gltf_lights_are_refused_naming_both() -> None:
     looked = parse_scene({"mesh": {"gltf": doc}, "gltf_lights": True, "look": {"kind": "cel"}})
     assert looked.channels.color1.attenuation == "spot"
     assert len(to_render_scene(looked).lights) == 1
+
+
+def test_a_cone_narrower_than_the_fits_grid_is_fitted_not_a_500() -> None:
+    """outerConeAngle 1e-6 (a cone far narrower than the fit's 1/1000 samples): still fitted,
+    and the light renders with a warning about its error, never an internal error."""
+    doc = _lit_file("spot", spot={"outerConeAngle": 1e-6, "innerConeAngle": 0.0}, range=1e-9)
+    scene = to_render_scene(parse_scene({"mesh": {"gltf": doc}, "gltf_lights": True}))
+    (light,) = scene.lights
+    assert all(math.isfinite(x) for x in light.a)
+    assert any("GX fit differs" in w for w in scene.warnings)

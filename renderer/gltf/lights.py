@@ -146,8 +146,23 @@ def gltf_spot(x: F64, inner: float, outer: float) -> F64:
 
 def spot_fit(inner: float, outer: float) -> tuple[tuple[float, float, float], float]:
     """(a0, a1, a2) for max(0, a0 + a1 x + a2 x^2) fitted to the glTF cone, and the largest
-    error over x in [0, 1]."""
-    xs = np.linspace(0.0, 1.0, 1001)
+    error over x in [0, 1] (the samples the fit was made on)."""
+    co = math.cos(outer)
+    width = max(math.cos(inner) - co, 1e-3)
+    fit = _spot_fit(np.linspace(0.0, 1.0, 1001), inner, outer)
+    if fit is None:
+        # a cone narrower than the grid's step (outer near 0): samples dense across it too
+        dense = np.linspace(max(co - width, 0.0), 1.0, 501)
+        fit = _spot_fit(
+            np.unique(np.concatenate([np.linspace(0.0, 1.0, 1001), dense])), inner, outer
+        )
+    assert fit is not None  # the dense samples put hundreds above every root tried
+    return fit
+
+
+def _spot_fit(
+    xs: F64, inner: float, outer: float
+) -> tuple[tuple[float, float, float], float] | None:
     want = gltf_spot(xs, inner, outer)
     co, ci = math.cos(outer), math.cos(inner)
     width = max(ci - co, 1e-3)
@@ -165,7 +180,6 @@ def spot_fit(inner: float, outer: float) -> tuple[tuple[float, float, float], fl
         err = float(np.abs(got - want).max())
         if best is None or err < best[1]:
             best = ((float(a[0]), float(a[1]), float(a[2])), err)
-    assert best is not None
     return best
 
 
