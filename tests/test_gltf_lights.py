@@ -157,3 +157,17 @@ def test_a_cone_narrower_than_the_fits_grid_is_fitted_not_a_500() -> None:
     (light,) = scene.lights
     assert all(math.isfinite(x) for x in light.a)
     assert any("GX fit differs" in w for w in scene.warnings)
+
+
+@pytest.mark.parametrize(
+    "root",
+    [{"lights": {"0": {}}}, {"lights": "no"}, "no", {"lights": [{"type": "area"}]}, {"lights": []}],
+)
+def test_a_malformed_lights_extension_is_a_422_naming_it(root: Any) -> None:
+    from renderer.errors import MeshError
+
+    doc = _lit_file()
+    doc["extensions"]["KHR_lights_punctual"] = root
+    with pytest.raises(MeshError) as exc:
+        to_render_scene(parse_scene({"mesh": {"gltf": doc}, "gltf_lights": True}))
+    assert "KHR_lights_punctual" in exc.value.loc

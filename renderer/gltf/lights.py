@@ -47,7 +47,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from renderer.errors import MeshError
-from renderer.gltf.container import Gltf, as_object
+from renderer.gltf.container import Gltf, as_array, as_object
 from renderer.mesh import FileLight
 
 F64 = NDArray[np.float64]
@@ -79,9 +79,8 @@ def _number(v: Any, loc: tuple[str | int, ...], lo: float, hi: float = math.inf)
 def file_light(g: Gltf, index: Any, world: F64, node_loc: tuple[str | int, ...]) -> FileLight:
     """The file's light `index` as the node with world matrix `world` places it."""
     ext = as_object(g.doc.get("extensions", {}), ("mesh", "extensions"))
-    lights = (
-        ext.get(EXTENSION, {}).get("lights", []) if isinstance(ext.get(EXTENSION), dict) else []
-    )
+    root = as_object(ext.get(EXTENSION, {}), ("mesh", "extensions", EXTENSION))
+    lights = as_array(root.get("lights", []), ("mesh", "extensions", EXTENSION, "lights"))
     if not isinstance(index, int) or isinstance(index, bool) or not 0 <= index < len(lights):
         raise MeshError(
             f"names light {index!r}; the file has {len(lights)}",
