@@ -205,21 +205,33 @@ def normalize_rows(v: F64) -> F64:
     return out
 
 
-def weld(positions: F64) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+def weld(
+    positions: F64, groups: NDArray[np.int64] | None = None
+) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
     """Vertices at the same position, as np.unique(positions, axis=0) groups them: the first
     vertex of each distinct position and each vertex's group. Rows are compared as 24-byte
     strings (one sort of N keys instead of numpy's row-wise unique), -0.0 made 0.0 first so
-    that the bytes agree where the numbers do."""
+    that the bytes agree where the numbers do. With `groups` (a number a vertex), vertices
+    weld only within their group: many placed primitives are welded in one sort."""
     pos = np.ascontiguousarray(positions, np.float64) + 0.0
+    if groups is not None:
+        keyed = np.empty((pos.shape[0], 4))
+        keyed[:, 0] = np.asarray(groups, dtype=np.int64).view(np.float64)  # its bytes only
+        keyed[:, 1:] = pos
+        pos = keyed
     rows = pos.view(np.dtype((np.void, pos.dtype.itemsize * pos.shape[1]))).ravel()
     _, first, group = np.unique(rows, return_index=True, return_inverse=True)
     return first, group.reshape(-1)
 
 
-def smooth_normals(positions: F64, indices: NDArray[np.uint32]) -> F64:
+def smooth_normals(
+    positions: F64, indices: NDArray[np.uint32], groups: NDArray[np.int64] | None = None
+) -> F64:
     """Area-weighted face normals summed over every vertex at the same position, so split
-    vertices (seams, unindexed triangles) still get one smooth normal. Order is unchanged."""
-    _, key = weld(positions)
+    vertices (seams, unindexed triangles) still get one smooth normal. Order is unchanged.
+    `groups` (see weld) keeps placed primitives apart: each vertex gets, bit for bit, what
+    its own group alone would give it (its faces are summed in the same order)."""
+    _, key = weld(positions, groups)
     tri = positions[indices]
     face = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     acc = np.zeros((int(key.max()) + 1 if key.size else 0, 3))

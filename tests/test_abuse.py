@@ -19,7 +19,7 @@ from tests.gltf_builder import TRI, Builder
 
 
 def _meshed_nodes(n: int) -> bytes:
-    """n nodes sharing one small mesh: a 0.3 MB file that takes seconds to place."""
+    """n nodes sharing one small mesh: a 0.3 MB file with as many placements."""
     b = Builder()
     b.mesh([{"attributes": {"POSITION": b.accessor(TRI)}}])
     b.doc["nodes"] += [{"mesh": 0} for _ in range(n)]
@@ -63,10 +63,16 @@ def test_instances_count_towards_the_primitive_limit() -> None:
 
 def test_loading_stops_at_the_deadline() -> None:
     data = _meshed_nodes(15_000)
+    limits = meshes.MeshLimits()
+    t0 = time.perf_counter()
+    whole = gltf.from_glb(data, limits=limits)
+    took = time.perf_counter() - t0
+    assert whole.vertex_count == 3 * 15_001
     t0 = time.perf_counter()
     with pytest.raises(TimeoutError):
-        gltf.from_glb(data, limits=meshes.MeshLimits(deadline=time.perf_counter() + 0.2))
-    assert time.perf_counter() - t0 < 1.5  # placing all of it takes several seconds
+        # a deadline well inside the time placing it whole takes (about 0.2 s here)
+        gltf.from_glb(data, limits=meshes.MeshLimits(deadline=time.perf_counter() + took / 10))
+    assert time.perf_counter() - t0 < took + 1.0
 
 
 def _post_glb(url: str, glb: bytes, scene: dict[str, Any], timeout: float = 120) -> int:

@@ -8,6 +8,7 @@ import binascii
 import json
 import math
 import struct
+import sys
 from collections.abc import Callable
 from typing import Any, TypeGuard
 
@@ -106,7 +107,8 @@ def numbers(value: Any, n: int, loc: Loc) -> F64:
     for v in value:  # one pass: this runs for every node of a large file
         if type(v) is not float and (type(v) is bool or not isinstance(v, (int, float))):
             raise MeshError(f"must be a list of {n} finite numbers", loc)
-        if not math.isfinite(v):
+        # an integer beyond any double is not finite either (math.isfinite would raise)
+        if not (math.isfinite(v) if type(v) is float else abs(v) <= sys.float_info.max):
             raise MeshError(f"must be a list of {n} finite numbers", loc)
     return np.asarray(value, dtype=np.float64)
 

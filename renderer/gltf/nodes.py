@@ -3,7 +3,6 @@ animation's pose applied, and the per-instance matrices of EXT_mesh_gpu_instanci
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -26,17 +25,62 @@ class Hierarchy:
         self.scene = scene  # which of the file's scenes (None: its `scene`, else scene 0)
         self._world: dict[int, F64] = {}
         self._parent: dict[int, int] | None = None
+        self._index: dict[int, int] = {}  # node -> its place in walk()'s order
+        self._worlds: F64 = np.zeros((0, 4, 4))
 
     def local(self, i: int) -> F64:
         node = self.g.item("nodes", i)
         return local_matrix(node, self.g.loc("nodes", i), self.pose.trs.get(i))
 
-    def order(self) -> Iterator[tuple[int, dict[str, Any], F64]]:
-        """Nodes with their world matrices, depth first in the order the scene lists them.
-        glTF nodes form trees (section 3.5.1): a node reached twice, through a cycle or two
-        parents, is refused, which also bounds the walk by the node count."""
+    def walk(self) -> tuple[list[int], F64]:
+        """The scene's nodes in traversal order (depth first, in the order the scene lists
+        them) and their world matrices, (M, 4, 4). glTF nodes form trees (section 3.5.1): a
+        node reached twice, through a cycle or two parents, is refused, which also bounds the
+        walk by the node count. The local matrices are built as arrays and composed a tree
+        level at a time (one stacked matmul a level, the same products bit for bit as one by
+        one): a 15,000-node file is placed in a fraction of the time a node-by-node walk took."""
         g = self.g
         nodes = g.items("nodes")
+        order: list[int] = []
+        parent: list[int] = []  # position in `order` of each node's parent, -1 for roots
+        depth: list[int] = []
+        seen: set[int] = set()
+        stack = [(r, -1, 0) for r in reversed(self._roots())]
+        while stack:
+            i, up, d = stack.pop()
+            if d > 64:
+                raise MeshError("node hierarchy deeper than 64", g.loc("nodes"))
+            node = nodes[i] if type(i) is int and 0 <= i < len(nodes) else None
+            if type(node) is not dict:
+                node = g.item("nodes", i)  # names what is wrong
+            if i in seen:
+                raise MeshError(
+                    f"nodes[{i}] is reached twice (a cycle, or two parents): glTF nodes form trees",
+                    g.loc("nodes", i),
+                )
+            seen.add(i)
+            here = len(order)
+            order.append(i)
+            parent.append(up)
+            depth.append(d)
+            kids = node.get("children")
+            if kids is not None:
+                for c in reversed(as_array(kids, g.loc("nodes", i, "children"))):
+                    stack.append((c, here, d + 1))
+        self._index = {n: k for k, n in enumerate(order)}
+        local = self._locals([nodes[i] for i in order], order)
+        world = np.empty_like(local)
+        ups = np.asarray(parent, dtype=np.int64)
+        levels = np.asarray(depth, dtype=np.int64)
+        for d in range(int(levels.max()) + 1 if order else 0):
+            at = np.flatnonzero(levels == d)
+            above = np.broadcast_to(np.eye(4), local[at].shape) if d == 0 else world[ups[at]]
+            world[at] = np.matmul(above, local[at])
+        self._worlds = world
+        return order, world
+
+    def _roots(self) -> list[Any]:
+        g = self.g
         scenes = g.items("scenes")
         if self.scene is not None:
             if self.scene >= len(scenes):
@@ -45,37 +89,80 @@ class Hierarchy:
                     f"the model has {len(scenes)} scene(s); there is no scene {self.scene}",
                 )
             s = self.scene
-            roots = as_array(g.item("scenes", s).get("nodes", []), g.loc("scenes", s, "nodes"))
         elif scenes:
             s = g.doc.get("scene", 0)
-            roots = as_array(g.item("scenes", s).get("nodes", []), g.loc("scenes", s, "nodes"))
         else:
+            nodes = g.items("nodes")
             children: set[Any] = set()
             for i, n in enumerate(nodes):
                 kids = as_object(n, g.loc("nodes", i)).get("children", [])
                 children.update(
                     c for c in as_array(kids, g.loc("nodes", i, "children")) if isinstance(c, int)
                 )
-            roots = [i for i in range(len(nodes)) if i not in children]
-        seen: set[int] = set()
-        stack = [(r, np.eye(4), 0) for r in reversed(roots)]
-        while stack:
-            i, parent, depth = stack.pop()
-            if depth > 64:
-                raise MeshError("node hierarchy deeper than 64", g.loc("nodes"))
-            node = g.item("nodes", i)
-            if i in seen:
-                raise MeshError(
-                    f"nodes[{i}] is reached twice (a cycle, or two parents): glTF nodes form trees",
-                    g.loc("nodes", i),
-                )
-            seen.add(i)
-            world = parent @ self.local(i)
-            self._world[i] = world
-            yield i, node, world
-            kids = as_array(node.get("children", []), g.loc("nodes", i, "children"))
-            for c in reversed(kids):
-                stack.append((c, world, depth + 1))
+            return [i for i in range(len(nodes)) if i not in children]
+        return as_array(g.item("scenes", s).get("nodes", []), g.loc("scenes", s, "nodes"))
+
+    def _locals(self, nodes: list[dict[str, Any]], order: list[int]) -> F64:
+        """(M, 4, 4) local matrices of these nodes, by local_matrix's formulas as arrays."""
+        g = self.g
+        m = len(nodes)
+        t = np.zeros((m, 3))
+        q = np.zeros((m, 4))
+        q[:, 3] = 1.0
+        s = np.ones((m, 3))
+        turned = np.zeros(m, dtype=bool)  # a rotation or scale: the full formula
+        given: dict[str, tuple[list[int], list[Any]]] = {
+            k: ([], []) for k in ("translation", "rotation", "scale", "matrix")
+        }
+        for k, node in enumerate(nodes):
+            for key in node.keys() & _PLACING:
+                rows, values = given[key]
+                rows.append(k)
+                values.append(node[key])
+        for key, width, out in (("translation", 3, t), ("rotation", 4, q), ("scale", 3, s)):
+            rows, values = given[key]
+            if rows:
+                out[rows] = _numbers_at(values, width, rows, order, key, g)
+                if key != "translation":
+                    turned[rows] = True
+        for i, trs in self.pose.trs.items():
+            at = self._index.get(i)
+            if at is None:
+                continue  # an animated node outside the scene's trees
+            for key, out in (("translation", t), ("rotation", q), ("scale", s)):
+                if key in trs:
+                    out[at] = trs[key]
+                    turned[at] |= key != "translation"
+        local = np.zeros((m, 4, 4))
+        local[:, 0, 0] = local[:, 1, 1] = local[:, 2, 2] = 1.0
+        if turned.any():
+            x, y, z, w = (q[turned, c] for c in range(4))
+            r = np.stack(
+                [
+                    np.stack(
+                        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1
+                    ),
+                    np.stack(
+                        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1
+                    ),
+                    np.stack(
+                        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1
+                    ),
+                ],
+                axis=1,
+            )
+            local[turned, :3, :3] = r * s[turned][:, None, :]
+        local[:, :3, 3] = t
+        local[:, 3, 3] = 1.0
+        rows, values = given["matrix"]
+        if rows:
+            # a matrix wins over TRS and over the animation (column-major)
+            local[rows] = (
+                _numbers_at(values, 16, rows, order, "matrix", g)
+                .reshape(-1, 4, 4)
+                .transpose(0, 2, 1)
+            )
+        return local
 
     def world(self, i: int, loc: Loc) -> F64:
         """Any node's world matrix, through its parents (a joint outside the scene's trees
@@ -83,6 +170,9 @@ class Hierarchy:
         g = self.g
         if not is_index(i, len(g.items("nodes"))):
             raise MeshError(f"names a missing node {i!r}", loc)
+        if i in self._index:
+            known: F64 = self._worlds[self._index[i]]
+            return known
         if i in self._world:
             return self._world[i]
         if self._parent is None:
@@ -97,17 +187,20 @@ class Hierarchy:
                     if isinstance(c, int):
                         self._parent[c] = p
         chain = [i]
-        while chain[-1] in self._parent and chain[-1] not in self._world:
+        while chain[-1] in self._parent and not self._known(chain[-1]):
             chain.append(self._parent[chain[-1]])
             if len(chain) > 66:
                 raise MeshError("node hierarchy deeper than 64 (or a cycle)", g.loc("nodes"))
         top = chain[-1]
-        world = self._world.get(top)
+        world = self._worlds[self._index[top]] if top in self._index else self._world.get(top)
         if world is None:
             world = self._world[top] = self.local(top)
         for n in reversed(chain[:-1]):
             world = self._world[n] = world @ self.local(n)
         return world
+
+    def _known(self, i: int) -> bool:
+        return i in self._index or i in self._world
 
     def instances(self, i: int, node: dict[str, Any], limit: int) -> F64 | None:
         """EXT_mesh_gpu_instancing: (K, 4, 4) local instance matrices (T * R * S), or None.
@@ -155,6 +248,32 @@ class Hierarchy:
         out[:, :3, 3] = t
         out[:, 3, 3] = 1.0
         return out
+
+
+_PLACING = frozenset(("translation", "rotation", "scale", "matrix"))
+_NUMBER = (int, float)  # not bool: type() is exact
+
+
+def _numbers_at(
+    values: list[Any], width: int, rows: list[int], order: list[int], key: str, g: Gltf
+) -> F64:
+    """(len(values), width) floats of the nodes' `key` lists, checked at once; where one is not
+    `width` finite numbers, numbers() names the first such node."""
+    ok = all(
+        type(v) is list and len(v) == width and all(type(x) in _NUMBER for x in v) for v in values
+    )
+    if ok:
+        try:
+            out = np.array(values, dtype=np.float64)
+        except OverflowError:  # an integer beyond any double
+            ok = False
+        else:
+            ok = bool(np.isfinite(out).all())
+    if ok:
+        return out
+    for v, k in zip(values, rows, strict=True):
+        numbers(v, width, g.loc("nodes", order[k], key))
+    raise AssertionError("numbers() refuses what the fast check refused")
 
 
 def _rotations(q: F64) -> F64:

@@ -26,7 +26,6 @@ from renderer.gltf.container import (
     whole,
 )
 from renderer.gltf.nodes import Hierarchy
-from renderer.gltf.primitives import EXTRA
 from renderer.mesh import (
     F64,
     FileCamera,
@@ -155,85 +154,95 @@ def place(g: Gltf, limits: MeshLimits | None, opts: GltfOptions) -> Mesh:
     at_nodes: dict[int, FileCamera] = {}
     file_lights: list[FileLight] = []
     read: dict[tuple[Any, int], primitives.Geometry] = {}
-    for visited, (node_i, node, world) in enumerate(hier.order()):
+    # what an unmorphed primitive of an unskinned node draws does not depend on the node:
+    # made once, placed at every node that names its mesh
+    shared: dict[tuple[Any, int], _Variant] = {}
+    order, worlds = hier.walk()
+    nodes = g.items("nodes")
+    known: dict[Any, dict[str, Any]] = {}  # meshes by index, each checked once
+    for visited, node_i in enumerate(order):
         if deadline is not None and visited % 256 == 0 and time.perf_counter() > deadline:
             # past the request's deadline nobody waits for this: free the thread
             raise TimeoutError("loading the model passed the render timeout")
+        node = nodes[node_i]
         if "camera" in node and node["camera"] not in at_nodes:
-            at_nodes[node["camera"]] = cameras.file_camera(g, node["camera"], world)
+            at_nodes[node["camera"]] = cameras.file_camera(g, node["camera"], worlds[visited])
         node_ext = node.get("extensions")
         if isinstance(node_ext, dict) and isinstance(node_ext.get(lights.EXTENSION), dict):
             index = node_ext[lights.EXTENSION].get("light")
-            file_lights.append(lights.file_light(g, index, world, g.loc("nodes", node_i)))
+            file_lights.append(lights.file_light(g, index, worlds[visited], g.loc("nodes", node_i)))
         if "mesh" not in node:
             continue
         mesh_i = node["mesh"]
-        mesh = g.item("meshes", mesh_i)
+        mesh = known.get(mesh_i) if type(mesh_i) is int else None
+        if mesh is None:
+            mesh = known[mesh_i] = g.item("meshes", mesh_i)
         mesh_loc = g.loc("meshes", mesh_i)
         joints = None
         if "skin" in node:
             joints = deform.joint_matrices(g, node["skin"], hier.world)
-        inst = hier.instances(node_i, node, max_vertices)
+        inst = hier.instances(node_i, node, max_vertices) if node_ext is not None else None
         # a skinned mesh is placed by its joints alone: its node's transform is ignored
         # (glTF 2.0 section 3.7.3.3)
-        base = np.eye(4) if joints is not None else world
+        base = np.eye(4) if joints is not None else worlds[visited]
         placements = [base] if inst is None else list(base @ inst)
         for p, prim in enumerate(as_array(mesh.get("primitives", []), (*mesh_loc, "primitives"))):
-            where = (*mesh_loc, "primitives", p)
-            prim = as_object(prim, where)
             if deadline is not None and p % 64 == 63 and time.perf_counter() > deadline:
                 raise TimeoutError("loading the model passed the render timeout")
-            mode = whole(prim.get("mode", 4), (*where, "mode"), hi=6)
-            # a mesh placed at many nodes is read once (its geometry does not depend on the
-            # node; morphs and skins make new arrays from it)
-            geo = read.get((mesh_i, p))
-            if geo is None:
-                geo = read[(mesh_i, p)] = primitives.read_primitive(g, prim, where, max_vertices)
-            pos, nor = geo.pos, geo.nor
-            n = pos.shape[0]
-            if parts.vertices + n * len(placements) > max_vertices:
-                raise LimitError(("mesh",), f"has more than {max_vertices} vertices (the limit)")
-            tris, segments, points = primitives.elements(mode, geo.indices, where)
-            if parts.triangles + tris.shape[0] * len(placements) > max_triangles:
-                raise LimitError(("mesh",), f"has more than {max_triangles} triangles (the limit)")
-            targets = as_array(prim.get("targets", []), (*where, "targets"))
-            if targets:
-                weights = deform.morph_weights(
-                    len(targets),
-                    mesh,
-                    node,
-                    pose.weights.get(node_i) if pose is not None else None,
-                    opts.morph_weights.get(mesh_i),
-                    where,
-                    ("mesh", "morph_weights", str(mesh_i)),
+            variant = shared.get((mesh_i, p)) if joints is None else None
+            if variant is None:
+                where = (*mesh_loc, "primitives", p)
+                prim = as_object(prim, where)
+                mode = whole(prim.get("mode", 4), (*where, "mode"), hi=6)
+                # a mesh placed at many nodes is read once (morphs and skins make new arrays)
+                geo = read.get((mesh_i, p))
+                if geo is None:
+                    geo = read[(mesh_i, p)] = primitives.read_primitive(
+                        g, prim, where, max_vertices
+                    )
+                tris, segments, points = primitives.elements(mode, geo.indices, where)
+                # the limits before any morph or skin works on the vertices
+                parts.room(
+                    geo.pos.shape[0], tris.shape[0], len(placements), max_vertices, max_triangles
                 )
-                pos, nor = deform.morph(g, targets, weights, pos, nor, where)
-            mirrored_v = None
-            if joints is not None:
-                attrs = as_object(prim.get("attributes", {}), (*where, "attributes"))
-                pos, nor, mirrored_v = deform.skin(g, attrs, joints, pos, nor, where, warnings)
-            if mode < 4 and nor is None:
-                # glTF gives points and lines no computed normals: without NORMAL they are
-                # lit by the zero normal (semantics.md section 4: ambient, no diffuse)
-                nor = np.zeros_like(pos)
-            matcol = None
-            if opts.material_colors:
-                factor = materials.base_color_factor(g, prim, where)
-                matcol = materials.material_colors(factor, geo.color0, n)
-                if "material" not in prim or mats[prim["material"]].alpha_mode == "OPAQUE":
-                    # glTF 2.0 section 3.9.4: OPAQUE ignores alpha (the factor's and COLOR_0's)
-                    matcol[:, 3] = 255
-            material = prim.get("material")
-            if material is not None:
-                g.item("materials", material)  # named: it must exist
-            matuv = {
-                slot: primitives.material_uv(g, prim, mats, slot, geo, where)
-                for slot in parts.slots
-            }
+                variant = _Variant(geo.pos, geo.nor, tris, segments, points)
+                targets = as_array(prim.get("targets", []), (*where, "targets"))
+                if targets:
+                    weights = deform.morph_weights(
+                        len(targets),
+                        mesh,
+                        node,
+                        pose.weights.get(node_i) if pose is not None else None,
+                        opts.morph_weights.get(mesh_i),
+                        where,
+                        ("mesh", "morph_weights", str(mesh_i)),
+                    )
+                    variant.pos, variant.nor = deform.morph(
+                        g, targets, weights, variant.pos, variant.nor, where
+                    )
+                if joints is not None:
+                    attrs = as_object(prim.get("attributes", {}), (*where, "attributes"))
+                    variant.pos, variant.nor, variant.mirrored_v = deform.skin(
+                        g, attrs, joints, variant.pos, variant.nor, where, warnings
+                    )
+                if mode < 4 and variant.nor is None:
+                    # glTF gives points and lines no computed normals: without NORMAL they are
+                    # lit by the zero normal (semantics.md section 4: ambient, no diffuse)
+                    variant.nor = np.zeros_like(variant.pos)
+                _dress(variant, g, prim, where, geo, mats, opts, parts.slots)
+                if joints is None and not targets:
+                    shared[(mesh_i, p)] = variant
+            else:
+                parts.room(
+                    variant.pos.shape[0],
+                    variant.tris.shape[0],
+                    len(placements),
+                    max_vertices,
+                    max_triangles,
+                )
             for m in placements:
-                parts.add(m, pos, nor, tris, mirrored_v, geo.extra, matcol, material, matuv)
-                parts.add_elements(segments, points)
-    if not parts.pos:
+                parts.add(m, variant)
+    if not parts.primitives:
         raise MeshError("contains no primitives in its scene", ("mesh", source))
     placed = tuple(at_nodes.get(i) for i in range(len(g.items("cameras"))))
     return check_mesh(
@@ -265,12 +274,18 @@ def check_work(g: Gltf, limits: MeshLimits) -> None:
             )
     meshes = g.items("meshes")
     accessors = g.items("accessors")
+    # primitives a mesh has (a broken reference is named where the traversal meets it)
+    prims = [
+        len(m["primitives"]) if isinstance(m, dict) and isinstance(m.get("primitives"), list) else 0
+        for m in meshes
+    ]
     placed = 0
     for node in nodes:
-        if not isinstance(node, dict) or not is_index(node.get("mesh"), len(meshes)):
-            continue  # a broken reference is named where the traversal meets it
-        mesh = meshes[node["mesh"]]
-        prims = mesh.get("primitives") if isinstance(mesh, dict) else None
+        if type(node) is not dict:
+            continue
+        mesh = node.get("mesh")
+        if type(mesh) is not int or not 0 <= mesh < len(prims):
+            continue
         copies = 1
         ext = node.get("extensions")
         inst = ext.get(INSTANCING) if isinstance(ext, dict) else None
@@ -282,7 +297,7 @@ def check_work(g: Gltf, limits: MeshLimits) -> None:
                 if is_index(a, len(accessors)) and isinstance(accessors[a], dict)
             ]
             copies = max((c for c in counts if isinstance(c, int)), default=1)
-        placed += (len(prims) if isinstance(prims, list) else 0) * max(copies, 1)
+        placed += prims[mesh] * max(copies, 1)
         if placed > limits.max_primitives:
             raise LimitError(
                 ("mesh",),
@@ -291,129 +306,192 @@ def check_work(g: Gltf, limits: MeshLimits) -> None:
             )
 
 
+@dataclass(eq=False)
+class _Variant:
+    """What one placed primitive draws, in its mesh's own space, before any node's transform:
+    one for every placement of an unmorphed primitive of unskinned nodes, one a node
+    otherwise."""
+
+    pos: F64
+    nor: F64 | None
+    tris: NDArray[np.int64]
+    segments: NDArray[np.int64] | None
+    points: NDArray[np.int64] | None
+    mirrored_v: NDArray[np.bool_] | None = None  # skinned vertices whose joints mirror
+    extra: dict[str, Any] = field(default_factory=dict)
+    matcol: Any = None
+    material: int | None = None
+    matuv: dict[str, F64 | None] = field(default_factory=dict)
+    number: int = -1  # its place in _Parts.variants
+
+
+def _dress(
+    v: _Variant,
+    g: Gltf,
+    prim: dict[str, Any],
+    where: tuple[Any, ...],
+    geo: primitives.Geometry,
+    mats: tuple[Any, ...],
+    opts: GltfOptions,
+    slots: list[str],
+) -> None:
+    """The variant's colours, material and material uvs, which no node changes."""
+    v.extra = geo.extra
+    if opts.material_colors:
+        factor = materials.base_color_factor(g, prim, where)
+        v.matcol = materials.material_colors(factor, geo.color0, v.pos.shape[0])
+        if "material" not in prim or mats[prim["material"]].alpha_mode == "OPAQUE":
+            # glTF 2.0 section 3.9.4: OPAQUE ignores alpha (the factor's and COLOR_0's)
+            v.matcol[:, 3] = 255
+    v.material = prim.get("material")
+    if v.material is not None:
+        g.item("materials", v.material)  # named: it must exist
+    v.matuv = {slot: primitives.material_uv(g, prim, mats, slot, geo, where) for slot in slots}
+
+
 class _Parts:
-    """Placed primitives, concatenated in glTF order."""
+    """Placed primitives in glTF order: a record a placement while the nodes are walked, and
+    the world-space arrays made at the end, a variant at a time with stacked array
+    operations (the same arithmetic, bit for bit, as placing each record alone)."""
 
     def __init__(self, slots: list[str]) -> None:
         self.slots = slots
-        self.matuv: dict[str, list[Any]] = {k: [] for k in slots}
+        self.variants: list[_Variant] = []
+        self.placed: list[int] = []  # each record's variant
+        self.matrices: list[F64] = []  # each record's world matrix
+        self.primitives: list[Primitive] = []
         self.lines: list[NDArray[np.int64]] = []
         self.points: list[NDArray[np.int64]] = []
-        self.primitives: list[Primitive] = []
-        self.pos: list[F64] = []
-        self.nor: list[F64] = []
-        self.idx: list[NDArray[np.int64]] = []
-        self.extra: dict[str, list[Any]] = {k: [] for k in EXTRA}
-        self.matcol: list[Any] = []
         self.vertices = 0
         self.triangles = 0
-        self._linear: dict[bytes, tuple[float, F64]] = {}
-        self._normals: dict[tuple[int, bytes], F64] = {}
-        self._kept: list[F64] = []
 
-    def add(
-        self,
-        world: F64,
-        pos: F64,
-        nor: F64 | None,
-        tris: NDArray[np.int64],
-        mirrored_v: NDArray[np.bool_] | None,
-        extra: dict[str, Any],
-        matcol: Any,
-        material: int | None,
-        matuv: dict[str, F64 | None],
-    ) -> None:
-        linear = world[:3, :3]
-        lkey = linear.tobytes()
-        known = self._linear.get(lkey)
-        with np.errstate(over="ignore", invalid="ignore"):
-            if known is None:
-                # a huge scale overflows the determinant; check_coordinates refuses its vertices
-                d = float(np.linalg.det(linear))
-                inv: F64 = np.asarray(
-                    np.linalg.inv(linear).T
-                    if math.isfinite(d) and abs(d) > 1e-300
-                    else np.zeros((3, 3)),
-                    dtype=np.float64,
-                )
-                # nodes that only translate share one linear part: computed once, the same
-                # values bit for bit
-                known = (d, inv)
-                self._linear[lkey] = known
-            det, normal_m = known
-            world_pos = pos @ linear.T + world[:3, 3]
-        check_coordinates(world_pos, self.vertices)  # before smooth normals square them
-        # A mirroring transform (det < 0) turns every triangle's winding: swap two corners so
-        # that front faces stay front (cull: back) and computed normals point outwards.
-        flip = np.full(tris.shape[0], bool(det < 0))
-        if mirrored_v is not None and tris.size:
-            flip ^= mirrored_v[tris[:, 0]]
-        if flip.any():
-            tris = tris.copy()
-            tris[flip] = tris[flip][:, [0, 2, 1]]
-        if nor is not None:
-            nkey = (id(nor), lkey)
-            nor_w = self._normals.get(nkey)
-            if nor_w is None:
-                nor_w = self._normals[nkey] = normalize_rows(nor @ normal_m.T)
-                self._kept.append(nor)  # keeps id(nor) from being reused while it is a key
-        else:
-            nor_w = smooth_normals(world_pos, tris.astype(np.uint32))
-        self.pos.append(world_pos)
-        self.nor.append(nor_w)
-        self.idx.append(tris + self.vertices)
-        for name, parts in self.extra.items():
-            parts.append(extra[name])
-        self.matcol.append(matcol)
-        for slot, uv in matuv.items():
-            self.matuv[slot].append(uv)
-        self.primitives.append(
-            Primitive(self.vertices, pos.shape[0], self.triangles, tris.shape[0], material)
-        )
-        self.vertices += pos.shape[0]
-        self.triangles += tris.shape[0]
+    def room(self, n: int, t: int, copies: int, max_vertices: int, max_triangles: int) -> None:
+        if self.vertices + n * copies > max_vertices:
+            raise LimitError(("mesh",), f"has more than {max_vertices} vertices (the limit)")
+        if self.triangles + t * copies > max_triangles:
+            raise LimitError(("mesh",), f"has more than {max_triangles} triangles (the limit)")
 
-    def add_elements(
-        self, segments: NDArray[np.int64] | None, points: NDArray[np.int64] | None
-    ) -> None:
-        """The last added primitive's lines and points (it was added with no triangles)."""
-        base = self.primitives[-1].first_vertex
-        if segments is not None:
-            self.lines.append(segments + base)
-        if points is not None:
-            self.points.append(points + base)
+    def add(self, world: F64, v: _Variant) -> None:
+        if v.number < 0:
+            v.number = len(self.variants)
+            self.variants.append(v)
+        n, t = v.pos.shape[0], v.tris.shape[0]
+        base = self.vertices
+        self.placed.append(v.number)
+        self.matrices.append(world)
+        self.primitives.append(Primitive(base, n, self.triangles, t, v.material))
+        if v.segments is not None:
+            self.lines.append(v.segments + base)
+        if v.points is not None:
+            self.points.append(v.points + base)
+        self.vertices += n
+        self.triangles += t
 
     def mesh(self, **kwargs: Any) -> Mesh:
-        sizes = [p.shape[0] for p in self.pos]
+        records = len(self.placed)
+        world = np.stack(self.matrices)
+        first_v = np.fromiter((p.first_vertex for p in self.primitives), np.int64, records)
+        first_t = np.fromiter((p.first_triangle for p in self.primitives), np.int64, records)
+        # records sharing a linear part share its determinant and normal matrix
+        linear = np.ascontiguousarray(world[:, :3, :3]).reshape(records, 9)
+        keys = linear.view(np.dtype((np.void, 72))).ravel()
+        _, first_of, which = np.unique(keys, return_index=True, return_inverse=True)
+        with np.errstate(over="ignore", invalid="ignore"):
+            normal_of = [_normal_matrix(world[k, :3, :3]) for k in first_of]
+        by_variant = np.argsort(np.asarray(self.placed, dtype=np.int64), kind="stable")
+        bounds = np.searchsorted(
+            np.asarray(self.placed, dtype=np.int64)[by_variant], np.arange(len(self.variants) + 1)
+        )
+        groups = [by_variant[bounds[k] : bounds[k + 1]] for k in range(len(self.variants))]
+        pos = np.empty((self.vertices, 3))
+        for v, js in zip(self.variants, groups, strict=True):
+            with np.errstate(over="ignore", invalid="ignore"):
+                wp = np.matmul(v.pos[None], world[js, :3, :3].transpose(0, 2, 1))
+                wp += world[js, None, :3, 3]
+            pos[_rows(first_v[js], v.pos.shape[0])] = wp.reshape(-1, 3)
+        check_coordinates(pos)  # before smooth normals square them
+        nor = np.empty((self.vertices, 3))
+        idx = np.empty((self.triangles, 3), dtype=np.int64)
+        for v, js in zip(self.variants, groups, strict=True):
+            n = v.pos.shape[0]
+            for u in np.unique(which[js]):
+                sel = js[which[js] == u]
+                det, normal_m = normal_of[u]
+                # A mirroring transform (det < 0) turns every triangle's winding: swap two
+                # corners so that front faces stay front (cull: back) and computed normals
+                # point outwards.
+                tris = v.tris
+                flip = np.full(tris.shape[0], bool(det < 0))
+                if v.mirrored_v is not None and tris.size:
+                    flip ^= v.mirrored_v[tris[:, 0]]
+                if flip.any():
+                    tris = tris.copy()
+                    tris[flip] = tris[flip][:, [0, 2, 1]]
+                if tris.size:
+                    at = _rows(first_t[sel], tris.shape[0])
+                    idx[at] = (tris[None] + first_v[sel][:, None, None]).reshape(-1, 3)
+                if v.nor is not None:
+                    with np.errstate(over="ignore", invalid="ignore"):
+                        nor_w = normalize_rows(v.nor @ normal_m.T)
+                    nor[_rows(first_v[sel], n)] = np.broadcast_to(nor_w, (len(sel), n, 3)).reshape(
+                        -1, 3
+                    )
+                else:
+                    # each record welded alone, all in one sort (smooth_normals' groups)
+                    rows = _rows(first_v[sel], n)
+                    local = (tris[None] + (np.arange(len(sel)) * n)[:, None, None]).reshape(-1, 3)
+                    nor[rows] = smooth_normals(
+                        pos[rows], local.astype(np.uint32), np.repeat(np.arange(len(sel)), n)
+                    )
 
-        def join(parts: list[Any], width: int, fill: float, dtype: Any) -> Any:
-            if all(x is None for x in parts):
+        def join(pick: Any, width: int, fill: float, dtype: Any) -> Any:
+            values = [pick(v) for v in self.variants]
+            if all(x is None for x in values):
                 return None
-            return np.concatenate(
-                [
-                    x if x is not None else np.full((s, width), fill, dtype=dtype)
-                    for x, s in zip(parts, sizes, strict=True)
-                ]
-            ).astype(dtype)
+            out = np.full((self.vertices, width), fill, dtype=dtype)
+            for x, v, js in zip(values, self.variants, groups, strict=True):
+                if x is not None:
+                    n = v.pos.shape[0]
+                    out[_rows(first_v[js], n)] = np.broadcast_to(x, (len(js), n, width)).reshape(
+                        -1, width
+                    )
+            return out
 
         return Mesh(
-            positions=np.concatenate(self.pos),
-            normals=np.concatenate(self.nor),
-            indices=np.concatenate(self.idx).astype(np.uint32),
+            positions=pos,
+            normals=nor,
+            indices=idx.astype(np.uint32),
             # absent colours: opaque white (semantics.md section 2)
-            colors0=join(self.extra["COLOR_0"], 4, 255, np.uint8),
-            colors1=join(self.extra["COLOR_1"], 4, 255, np.uint8),
-            uv0=join(self.extra["TEXCOORD_0"], 2, 0.0, np.float64),
-            uv1=join(self.extra["TEXCOORD_1"], 2, 0.0, np.float64),
-            material_colors=join(self.matcol, 4, 255, np.uint8),
+            colors0=join(lambda v: v.extra["COLOR_0"], 4, 255, np.uint8),
+            colors1=join(lambda v: v.extra["COLOR_1"], 4, 255, np.uint8),
+            uv0=join(lambda v: v.extra["TEXCOORD_0"], 2, 0.0, np.float64),
+            uv1=join(lambda v: v.extra["TEXCOORD_1"], 2, 0.0, np.float64),
+            material_colors=join(lambda v: v.matcol, 4, 255, np.uint8),
             primitives=tuple(self.primitives),
             lines=np.concatenate(self.lines).astype(np.uint32) if self.lines else None,
             points=np.concatenate(self.points).astype(np.uint32) if self.points else None,
             material_uv=tuple(
-                (slot, join(uvs, 2, 0.0, np.float64)) for slot, uvs in self.matuv.items()
+                (slot, join(lambda v, s=slot: v.matuv[s], 2, 0.0, np.float64))
+                for slot in self.slots
             ),
             **kwargs,
         )
+
+
+def _normal_matrix(linear: F64) -> tuple[float, F64]:
+    """The determinant and the normal matrix (inverse transpose) of a node's linear part; a
+    huge scale overflows the determinant, and check_coordinates refuses its vertices."""
+    d = float(np.linalg.det(linear))
+    inv: F64 = np.asarray(
+        np.linalg.inv(linear).T if math.isfinite(d) and abs(d) > 1e-300 else np.zeros((3, 3)),
+        dtype=np.float64,
+    )
+    return d, inv
+
+
+def _rows(first: NDArray[np.int64], n: int) -> NDArray[np.int64]:
+    """The rows of records starting at `first`, n rows each, in record order."""
+    return (first[:, None] + np.arange(n)).ravel()
 
 
 def from_glb(
