@@ -142,10 +142,11 @@ class Mesh:
 class MeshLimits:
     max_vertices: int = 2_000_000
     max_triangles: int = 4_000_000
-    # glTF work bounded before any traversal: a 0.4 MB file of 20,000 meshed nodes took 4.3 s
-    # to place, a 16 MB one of a million empty nodes over 20 s (2-core machine)
+    # glTF work bounded before any traversal: a 16 MB file of a million empty nodes took over
+    # 20 s to walk (2-core machine). Placing costs about 11 us and 1.4 KB a primitive (placed
+    # in arrays): the 100,000 allowed take 1.1 s and 140 MB at most
     max_nodes: int = 50_000
-    max_primitives: int = 20_000  # primitives placed: each mesh node's, times its instances
+    max_primitives: int = 100_000  # primitives placed: each mesh node's, times its instances
     max_accessors: int = 100_000
     deadline: float | None = None  # time.perf_counter() by which loading must end
 

@@ -37,7 +37,7 @@ class Settings(BaseModel):
         50_000, gt=0, description="most nodes in a glTF model, checked before any traversal"
     )
     max_gltf_primitives: int = Field(
-        20_000,
+        100_000,
         gt=0,
         description="most primitives a glTF model places (each mesh node's primitives, times "
         "its instances), checked before any traversal",

@@ -18,10 +18,11 @@ from renderer.errors import LimitError
 from tests.gltf_builder import TRI, Builder
 
 
-def _meshed_nodes(n: int) -> bytes:
-    """n nodes sharing one small mesh: a 0.3 MB file with as many placements."""
+def _meshed_nodes(n: int, primitives: int = 1) -> bytes:
+    """n nodes sharing one small mesh: a 0.3 MB file with as many placements (times the
+    mesh's primitives)."""
     b = Builder()
-    b.mesh([{"attributes": {"POSITION": b.accessor(TRI)}}])
+    b.mesh([{"attributes": {"POSITION": b.accessor(TRI)}}] * primitives)
     b.doc["nodes"] += [{"mesh": 0} for _ in range(n)]
     b.doc["scenes"][0]["nodes"] += list(range(1, n + 1))
     return b.glb()
@@ -42,7 +43,7 @@ def test_node_and_primitive_counts_are_refused_before_any_traversal() -> None:
     assert time.perf_counter() - t0 < 3  # the count alone: no walk over a million nodes
     b = Builder()
     acc = b.accessor(TRI)
-    b.mesh([{"attributes": {"POSITION": acc}}] * 30_000)
+    b.mesh([{"attributes": {"POSITION": acc}}] * 110_000)
     with pytest.raises(LimitError, match="TOONLIT_MAX_GLTF_PRIMITIVES"):
         gltf.from_glb(b.glb(), limits=meshes.MeshLimits())
 
@@ -103,7 +104,7 @@ def _post_glb(url: str, glb: bytes, scene: dict[str, Any], timeout: float = 120)
 
 
 def test_a_small_render_answers_while_two_hostile_uploads_decode(live_server: str) -> None:
-    hostile = _meshed_nodes(15_000)  # within the limits: seconds of placing each
+    hostile = _meshed_nodes(49_999, primitives=2)  # within the limits: a second of placing each
     scene = {"image": {"width": 16, "height": 16}}
     statuses: list[int] = []
     threads = [

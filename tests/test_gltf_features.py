@@ -1458,3 +1458,104 @@ def test_the_command_line_prints_warnings_and_batch_records_keep_them(tmp_path: 
     record = render_task(task, str(tmp_path / "batch"))
     assert record["status"] == "done"
     assert any("animation" in w for w in record["warnings"])
+
+
+# ------------------------------------------------------------------------------- placement
+
+
+def _spec_rotation(q: Any) -> Any:
+    """The rotation of unit quaternion (x, y, z, w), as glTF defines it (section 3.5.2), by
+    rotating each basis vector: v' = v + 2w (u x v) + 2 u x (u x v)."""
+    u, w = np.asarray(q[:3], float), float(q[3])
+    cols = []
+    for v in np.eye(3):
+        c = np.cross(u, v)
+        cols.append(v + 2 * w * c + 2 * np.cross(u, c))
+    return np.stack(cols, axis=1)
+
+
+# the two triangles' normals of the quad below, in the file's space
+OBJECT_FACES = np.array([[0.0, 0.0, 1.0], [-0.5, -0.5, 1.0]])
+
+
+def test_a_large_mixed_tree_is_placed_as_the_spec_composes_it_node_by_node() -> None:
+    """Placement is done in arrays (a tree level at a time, one stacked product per mesh
+    primitive); this composes every node's world matrix one at a time from the spec's TRS and
+    column-major matrices, and checks every vertex, normal and winding, in traversal order."""
+    rng = np.random.default_rng(26)
+    b = Builder()
+    quad = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0.5]], np.float32)
+    p, i = b.accessor(quad), b.accessor(np.array([0, 1, 2, 1, 3, 2], np.uint16))
+    nrm = b.accessor(np.tile(np.array([[0, 0, 1]], np.float32), (4, 1)))
+    b.doc["meshes"] = [
+        {"primitives": [{"attributes": {"POSITION": p, "NORMAL": nrm}, "indices": i}]},
+        {"primitives": [{"attributes": {"POSITION": p}, "indices": i}] * 2},  # smooth normals
+    ]
+    nodes: list[dict[str, Any]] = []
+    local = []
+    for k in range(600):
+        node: dict[str, Any] = {"mesh": int(k % 3 == 0)} if k % 4 else {}
+        kind = k % 5
+        m = np.eye(4)
+        if kind == 1:
+            node["translation"] = rng.normal(size=3).tolist()
+            m[:3, 3] = node["translation"]
+        elif kind == 2:
+            q = rng.normal(size=4)
+            q /= np.linalg.norm(q)
+            s = rng.choice([-1.0, 1.0], 3) * rng.uniform(0.5, 2, 3)  # some mirror
+            node |= {"rotation": q.tolist(), "scale": s.tolist(), "translation": [1.0, -2.0, 0.5]}
+            m[:3, :3] = _spec_rotation(q) @ np.diag(s)
+            m[:3, 3] = node["translation"]
+        elif kind == 3:
+            m[:3, :3] = rng.normal(size=(3, 3))
+            m[:3, 3] = rng.normal(size=3)
+            node["matrix"] = m.T.ravel().tolist()  # column-major
+        nodes.append(node)
+        local.append(m)
+    parent: dict[int, int] = {}
+    roots = []
+    for k in range(600):
+        if k % 7 == 0:
+            roots.append(k)
+        else:
+            up = int(rng.integers(max(0, k - 9), k))  # a forest about 60 levels deep
+            nodes[up].setdefault("children", []).append(k)
+            parent[k] = up
+    b.doc["nodes"], b.doc["scenes"] = nodes, [{"nodes": roots}]
+    mesh = gltf.from_gltf(b.gltf())
+
+    def world(k: int) -> Any:
+        return local[k] if k not in parent else world(parent[k]) @ local[k]
+
+    visit: list[int] = []
+    stack = list(reversed(roots))
+    while stack:
+        k = stack.pop()
+        visit.append(k)
+        stack.extend(reversed(nodes[k].get("children", [])))
+    placed = []
+    for k in visit:
+        if "mesh" in nodes[k]:
+            placed += [k] * len(b.doc["meshes"][nodes[k]["mesh"]]["primitives"])
+    assert len(mesh.primitives) == len(placed) > 300
+    for prim, k in zip(mesh.primitives, placed, strict=True):
+        w = world(k)
+        at = slice(prim.first_vertex, prim.first_vertex + prim.vertex_count)
+        np.testing.assert_allclose(mesh.positions[at], quad @ w[:3, :3].T + w[:3, 3], atol=1e-9)
+        tris = mesh.indices[prim.first_triangle : prim.first_triangle + prim.triangle_count]
+        corners = mesh.positions[tris.astype(np.int64) + 0]
+        facing = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+        # front faces stay front, mirrored or not: cross(La, Lb) = det(L) L^-T cross(a, b),
+        # so the placed winding must face along L^-T of the file's face normal
+        inv_t = np.linalg.inv(w[:3, :3]).T
+        assert (np.einsum("ij,ij->i", facing, OBJECT_FACES @ inv_t.T) > 0).all()
+        if nodes[k]["mesh"] == 0:
+            n = inv_t @ [0.0, 0.0, 1.0]
+            want = np.tile(n / np.linalg.norm(n), (4, 1))
+        else:  # computed: the area-weighted face normals summed where faces meet
+            sums = np.zeros((4, 3))
+            for tri, f in zip(tris.astype(np.int64) - prim.first_vertex, facing, strict=True):
+                sums[tri] += f
+            want = sums / np.linalg.norm(sums, axis=1, keepdims=True)
+        np.testing.assert_allclose(mesh.normals[at], want, atol=1e-9)
