@@ -890,14 +890,16 @@ def test_a_meshopt_placeholder_buffer_needs_no_fallback_flag() -> None:
 
 
 def _meshopt_filtered(
-    words: np.ndarray, stride: int, filt: str, acc: dict[str, Any]
+    words: np.ndarray, stride: int, filt: str, acc: dict[str, Any], b: Builder | None = None
 ) -> dict[str, Any]:
     """A triangle whose POSITION view is one EXT_meshopt_compression ATTRIBUTES stream of
     `words` (stride bytes a vertex) under `filt`, read through accessor fields `acc`; the
-    decoded data goes to a placeholder buffer with only byteLength."""
+    decoded data goes to a placeholder buffer with only byteLength. Given a builder `b`, the
+    accessor is appended to its own and `b` makes the rest of the file."""
     import meshoptimizer
 
-    b = Builder()
+    given = b is not None
+    b = b or Builder()
     n = words.shape[0]
     blob = bytes(meshoptimizer.encode_vertex_buffer(words, n, stride))
     view = b.view(blob)
@@ -915,8 +917,9 @@ def _meshopt_filtered(
             },
         }
     )  # fmt: skip
-    b.doc["accessors"] = [{"bufferView": len(b.doc["bufferViews"]) - 1, "count": n, **acc}]
-    b.mesh([{"attributes": {"POSITION": 0}}])
+    b.doc["accessors"].append({"bufferView": len(b.doc["bufferViews"]) - 1, "count": n, **acc})
+    if not given:
+        b.mesh([{"attributes": {"POSITION": 0}}])
     b.doc["extensionsUsed"] = b.doc["extensionsRequired"] = ["EXT_meshopt_compression"]
     doc = b.gltf()
     doc["buffers"].append({"byteLength": n * stride})
@@ -932,6 +935,102 @@ def test_the_meshopt_exponential_filter_decodes_as_the_extension_says() -> None:
     doc = _meshopt_filtered(words, 12, "EXPONENTIAL", {"componentType": 5126, "type": "VEC3"})
     got = gltf.from_gltf(doc).positions
     np.testing.assert_array_equal(got, m * np.power(2.0, e))
+
+
+def _octahedral(v: np.ndarray, k: int) -> np.ndarray:
+    """Unit vectors in the octahedral encoding the filter expects: x, y as signed normalised
+    k-bit integers, then 1.0 as one (the extension's filter 1 input), then 0."""
+    one = (1 << (k - 1)) - 1
+    p = v / np.abs(v).sum(axis=1, keepdims=True)
+    x, y = p[:, 0].copy(), p[:, 1].copy()
+    under = p[:, 2] < 0  # the lower hemisphere folds out over the diagonals
+    x[under], y[under] = (
+        (1 - np.abs(p[under, 1])) * np.sign(p[under, 0]),
+        (1 - np.abs(p[under, 0])) * np.sign(p[under, 1]),
+    )
+    return np.stack([np.round(x * one), np.round(y * one), np.full(len(v), one), 0 * x], 1)
+
+
+def _octahedral_decoded(words: np.ndarray, top: float) -> np.ndarray:
+    """The extension's filter 1 decode, as its listing writes it, then read as glTF
+    normalised integers (c / top)."""
+    one = words[:, 2].astype(float)
+    x, y = words[:, 0] / one, words[:, 1] / one
+    z = 1.0 - np.abs(x) - np.abs(y)
+    t = np.minimum(z, 0.0)
+    x, y = x - np.copysign(t, x), y - np.copysign(t, y)
+    length = np.sqrt(x * x + y * y + z * z)
+    return np.round(np.stack([x, y, z], 1) / length[:, None] * top) / top
+
+
+@pytest.mark.parametrize(("stride", "k"), [(4, 8), (8, 12), (8, 16)])
+def test_the_meshopt_octahedral_filter_decodes_normals_as_the_extension_says(
+    stride: int, k: int
+) -> None:
+    """OCTAHEDRAL on NORMAL (KHR_mesh_quantization's normalized BYTE or SHORT normals), both
+    hemispheres, K below the component size included; the spec allows one unit in the last
+    place of the decoded integers."""
+    rng = np.random.default_rng(k)
+    v = rng.normal(size=(6, 3))
+    v[:3, 2] = -np.abs(v[:3, 2])  # three in the lower hemisphere
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    dtype, ctype, top = (np.int8, 5120, 127.0) if stride == 4 else (np.int16, 5122, 32767.0)
+    words = _octahedral(v, k).astype(dtype)
+    b = Builder()
+    b.accessor(rng.normal(size=(6, 3)).astype(np.float32))  # accessor 0: POSITION
+    ref = {"componentType": ctype, "normalized": True, "type": "VEC3"}
+    doc = _meshopt_filtered(words, stride, "OCTAHEDRAL", ref, b)
+    doc["meshes"] = [{"primitives": [{"attributes": {"POSITION": 0, "NORMAL": 1}}]}]
+    doc["nodes"] = [{"mesh": 0}]
+    doc["scenes"] = [{"nodes": [0]}]
+    doc["extensionsUsed"].append("KHR_mesh_quantization")
+    got = gltf.from_gltf(doc).normals
+    want = _octahedral_decoded(words, top)
+    want /= np.linalg.norm(want, axis=1, keepdims=True)  # the loader renormalises normals
+    np.testing.assert_allclose(got, want, atol=1.5 / top)
+    # and the encoding was faithful: the normals are the vectors encoded, to its precision
+    np.testing.assert_allclose(got, v, atol=4.0 / (1 << (k - 1)))
+
+
+def test_the_meshopt_quaternion_filter_decodes_instance_rotations_as_the_extension_says() -> None:
+    """QUATERNION on EXT_mesh_gpu_instancing's ROTATION (normalized SHORT VEC4): three
+    components scaled by sqrt(2), the largest left out and named by the last component's low
+    two bits, which with `| 3` also encode 1.0 (the extension's filter 2)."""
+    rng = np.random.default_rng(2)
+    q = rng.normal(size=(5, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    big = np.argmax(np.abs(q), axis=1)
+    q *= np.sign(q[np.arange(5), big])[:, None]  # the largest positive (double cover)
+    k = 12
+    one = (1 << (k - 1)) - 1
+    words = np.zeros((5, 4), np.int16)
+    for i in range(5):
+        rest = [q[i, (big[i] + j) % 4] for j in (1, 2, 3)]
+        words[i, :3] = np.round(np.asarray(rest) * math.sqrt(2) * one)
+        words[i, 3] = (one & ~3) | big[i]
+    # the spec's decode, as its listing writes it, then read as normalised shorts
+    decoded = np.zeros((5, 4))
+    for i, w in enumerate(words.astype(int)):
+        scale = 1 / math.sqrt(2) / (w[3] | 3)
+        x, y, z = w[0] * scale, w[1] * scale, w[2] * scale
+        r = math.sqrt(max(0.0, 1 - x * x - y * y - z * z))
+        m = w[3] & 3
+        for j, c in ((1, x), (2, y), (3, z), (0, r)):
+            decoded[i, (m + j) % 4] = round(c * 32767) / 32767
+    np.testing.assert_allclose(decoded, q, atol=2.0 / one)  # the encoding is faithful
+    b = Builder()
+    b.accessor(TRI)  # accessor 0: the triangle
+    ref = {"componentType": 5122, "normalized": True, "type": "VEC4"}
+    doc = _meshopt_filtered(words, 8, "QUATERNION", ref, b)
+    inst = {"EXT_mesh_gpu_instancing": {"attributes": {"ROTATION": 1}}}
+    doc["meshes"] = [{"primitives": [{"attributes": {"POSITION": 0}}]}]
+    doc["nodes"] = [{"mesh": 0, "extensions": inst}]
+    doc["scenes"] = [{"nodes": [0]}]
+    doc["extensionsUsed"] += ["KHR_mesh_quantization", "EXT_mesh_gpu_instancing"]
+    got = gltf.from_gltf(doc).positions.reshape(5, 3, 3)
+    for i in range(5):
+        want = TRI.astype(float) @ _spec_rotation(decoded[i]).T
+        np.testing.assert_allclose(got[i], want, atol=3.0 / 32767)
 
 
 def test_meshopt_claiming_more_than_the_limits_is_refused() -> None:
