@@ -26,12 +26,20 @@ KEEP = (
     "package/examples/jsm/loaders/GLTFLoader.js",
     "package/examples/jsm/utils/BufferGeometryUtils.js",
     "package/examples/jsm/utils/SkeletonUtils.js",
+    # the decoders of compressed files (KHR_draco_mesh_compression, EXT_meshopt_compression)
+    "package/examples/jsm/loaders/DRACOLoader.js",
+    "package/examples/jsm/libs/draco/gltf/draco_decoder.js",
+    "package/examples/jsm/libs/draco/gltf/draco_wasm_wrapper.js",
+    "package/examples/jsm/libs/draco/gltf/draco_decoder.wasm",
+    "package/examples/jsm/libs/meshopt_decoder.module.js",
 )
+OPTIONAL = ("package/build/three.core.js",)  # exists from r171 on
 
 
 def main() -> int:
     stamp = DEST / "VERSION"
-    if stamp.is_file() and stamp.read_text().strip() == VERSION:
+    kept = [DEST / _relative(n) for n in KEEP if n not in OPTIONAL]
+    if stamp.is_file() and stamp.read_text().strip() == VERSION and all(f.is_file() for f in kept):
         return 0
     url = f"https://registry.npmjs.org/three/{VERSION}"
     try:
@@ -51,17 +59,26 @@ def main() -> int:
     DEST.mkdir(parents=True, exist_ok=True)
     with tarfile.open(fileobj=io.BytesIO(data), mode="r:gz") as tar:
         for name in KEEP:
-            member = tar.extractfile(name)
+            try:
+                member = tar.extractfile(name)
+            except KeyError:
+                member = None
             if member is None:
-                continue  # three.core.js exists from r171 on
-            # build/ and jsm/ as the package lays them out: the loader imports ../utils/
-            rel = name.removeprefix("package/").removeprefix("examples/")
-            out = DEST / rel
+                if name in OPTIONAL:
+                    continue
+                print(f"fetch_three: three {VERSION} has no {name}", file=sys.stderr)
+                return 1
+            out = DEST / _relative(name)
             out.parent.mkdir(parents=True, exist_ok=True)
             out.write_bytes(member.read())
     stamp.write_text(VERSION + "\n")
     print(f"fetch_three: three.js {VERSION} in {DEST}")
     return 0
+
+
+def _relative(name: str) -> str:
+    # build/ and jsm/ as the package lays them out: the loader imports ../utils/
+    return name.removeprefix("package/").removeprefix("examples/")
 
 
 if __name__ == "__main__":

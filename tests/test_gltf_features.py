@@ -18,6 +18,7 @@ from renderer import mesh as meshes
 from renderer.errors import LimitError, MeshError, SceneError
 from schemas.boundary import to_render_scene
 from schemas.parse import parse_scene
+from tests.conftest import ROOT
 from tests.gltf_builder import TRI, Builder
 from tests.helpers import toonlit
 
@@ -774,6 +775,30 @@ def test_a_quantised_draco_model_is_de_normalised_like_its_plain_twin(gl: Any) -
     np.testing.assert_array_equal(draco.positions, np.maximum(q / 32767.0, -1.0))
     np.testing.assert_array_equal(draco.positions, plain.positions)
     assert np.abs(draco.positions).max() <= 1.0  # not 32767
+
+
+def quantised_draco_doc() -> dict[str, Any]:
+    """The twin sphere as Draco encoders write KHR_mesh_quantization: POSITION stored in the
+    stream as 16-bit integers behind a normalized SHORT accessor with its bounds (made once
+    by scripts/make_draco_fixture.py with Google's encoder; DracoPy stores floats only)."""
+    pos, _, idx = _twin_source()
+    stream = (ROOT / "tests" / "data" / "draco" / "sphere_int16.drc").read_bytes()
+    doc = _draco_doc(stream, pos.shape[0], idx.size)
+    q = np.round(pos * 32767)
+    bounds = {"min": q.min(axis=0).tolist(), "max": q.max(axis=0).tolist()}
+    doc["accessors"][0].update(componentType=5122, normalized=True, **bounds)
+    ext = doc["meshes"][0]["primitives"][0]["extensions"]["KHR_draco_mesh_compression"]
+    ext["attributes"] = {"POSITION": 0, "NORMAL": 1}  # the fixture's unique ids
+    doc["extensionsUsed"].append("KHR_mesh_quantization")
+    return doc
+
+
+def test_a_draco_stream_of_16_bit_positions_is_de_normalised_like_its_plain_twin() -> None:
+    pos, _, idx = _twin_source()
+    q = np.round(pos * 32767).astype(np.int16)
+    draco = gltf.from_gltf(quantised_draco_doc())
+    np.testing.assert_array_equal(draco.positions, np.maximum(q / 32767.0, -1.0))
+    np.testing.assert_array_equal(draco.indices.reshape(-1), idx)
 
 
 def test_draco_claiming_more_vertices_than_the_limits_is_refused_before_decoding() -> None:

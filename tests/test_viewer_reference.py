@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import base64
 import io
+import json
 import math
 import shutil
 from collections.abc import Iterator
@@ -24,7 +25,8 @@ from renderer.images import encode_png
 from schemas.parse import parse_scene
 from service.render import render_document
 from tests.conftest import ASSETS, ROOT
-from tests.gltf_builder import Builder
+from tests.gltf_builder import Builder, pack_glb
+from tests.test_gltf_features import _meshopt_doc, _twin_source, quantised_draco_doc
 
 THREE = ROOT / "tests" / ".three"
 CHROMIUM = "/usr/bin/chromium"
@@ -39,9 +41,13 @@ PAGE = """<!doctype html><html><head><meta charset="utf-8">
 <script type="module">
 import * as THREE from 'three';
 import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
+import { DRACOLoader } from 'three/addons/loaders/DRACOLoader.js';
+import { MeshoptDecoder } from 'three/addons/libs/meshopt_decoder.module.js';
+const draco = new DRACOLoader().setDecoderPath('/three/jsm/libs/draco/gltf/');
 window.draw = async (url, view, proj, w, h) => {
   const buf = await (await fetch(url)).arrayBuffer();
-  const gltf = await new GLTFLoader().parseAsync(buf, '');
+  const loader = new GLTFLoader().setDRACOLoader(draco).setMeshoptDecoder(MeshoptDecoder);
+  const gltf = await loader.parseAsync(buf, '');
   const scene = gltf.scene;
   // unlit: base colour x base-colour texture (x vertex colours), as glTF's unlit extension
   scene.traverse((o) => {
@@ -97,7 +103,8 @@ def viewer() -> Iterator[Any]:
             r.fulfill(status=200, content_type="text/html", body=PAGE)
         elif path.startswith("/three/"):
             f = THREE / path.removeprefix("/three/")
-            r.fulfill(status=200, content_type="text/javascript", body=f.read_bytes())
+            kind = "application/wasm" if f.suffix == ".wasm" else "text/javascript"
+            r.fulfill(status=200, content_type=kind, body=f.read_bytes())
         elif path.startswith("/model/"):
             r.fulfill(status=200, content_type="model/gltf-binary", body=models[path])
         else:
@@ -273,6 +280,98 @@ def _built() -> dict[str, bytes]:
     b.mesh([{"attributes": {"POSITION": b.accessor(quad), "TEXCOORD_0": b.accessor(uv)},
              "indices": b.accessor(np.array([0, 1, 2, 0, 2, 3], dtype=np.uint16)), "material": 0}])  # fmt: skip
     out["checkerboard_far"] = b.glb()
+    out.update(_compressed())
+    out.update(_instanced_points_and_skin())
+    return out
+
+
+def _as_glb(doc: dict[str, Any]) -> bytes:
+    """A .gltf whose buffer 0 is a data URI, as a .glb with that buffer as its BIN chunk
+    (other buffers, such as meshopt's placeholders, stay as they are)."""
+    doc = json.loads(json.dumps(doc))
+    blob = base64.b64decode(doc["buffers"][0].pop("uri").split(",", 1)[1])
+    return pack_glb(doc, blob)
+
+
+def _compressed() -> dict[str, bytes]:
+    """Items 1 and 2: a Draco sphere with KHR_mesh_quantization's normalized SHORT positions,
+    stored as 16-bit integers as Draco encoders store them (toonlit once drew it 32,767 times
+    too large), and a meshopt sphere whose decoded views
+    point into a placeholder buffer with only byteLength (toonlit once refused it)."""
+    pos, nor, idx = _twin_source()
+    doc = quantised_draco_doc()
+    prim = doc["meshes"][0]["primitives"][0]
+    prim["material"] = 0
+    doc["materials"] = [{"pbrMetallicRoughness": {"baseColorFactor": [0.9, 0.5, 0.2, 1.0]}}]
+    doc["nodes"][0]["scale"] = [1.5, 0.75, 1.0]
+    doc["extensionsUsed"].append("KHR_mesh_quantization")
+    draco = _as_glb(doc)
+    doc = _meshopt_doc(pos, nor, idx)
+    doc["buffers"][1].pop("extensions")  # a placeholder without the fallback flag
+    doc["meshes"][0]["primitives"][0]["material"] = 0
+    doc["materials"] = [{"pbrMetallicRoughness": {"baseColorFactor": [0.2, 0.6, 0.9, 1.0]}}]
+    return {"draco_quantised": draco, "meshopt_placeholder": _as_glb(doc)}
+
+
+def _instanced_points_and_skin() -> dict[str, bytes]:
+    """EXT_mesh_gpu_instancing with turned and scaled instances; item 8, a dense cloud of
+    points sampling a gradient texture; item 9, a skin whose weights sum to 0.5 on a turned
+    joint (viewers renormalise: drawn unrenormalised, the quad would be half its size)."""
+    out = {}
+    rng = np.random.default_rng(26)
+    b = Builder()
+    box = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], np.float32)
+    faces = [[0, 1, 3, 0, 3, 2], [4, 6, 7, 4, 7, 5], [0, 4, 5, 0, 5, 1],
+             [2, 3, 7, 2, 7, 6], [0, 2, 6, 0, 6, 4], [1, 5, 7, 1, 7, 3]]  # fmt: skip
+    col = rng.uniform(0.1, 1.0, (8, 4)).astype(np.float32)
+    col[:, 3] = 1.0
+    t = np.array([[x * 3.0, 0.0, z * 3.0] for x in range(4) for z in range(3)], np.float32)
+    q = rng.normal(size=(12, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    s = rng.uniform(0.4, 1.2, (12, 3)).astype(np.float32)
+    inst = {"TRANSLATION": b.accessor(t), "ROTATION": b.accessor(q.astype(np.float32)),
+            "SCALE": b.accessor(s)}  # fmt: skip
+    b.doc["materials"] = [{"pbrMetallicRoughness": {"baseColorFactor": [1, 1, 1, 1]}}]
+    b.mesh(
+        [{"attributes": {"POSITION": b.accessor(box), "COLOR_0": b.accessor(col)},
+          "indices": b.accessor(np.array(faces, np.uint16).ravel()), "material": 0}],
+        node={"extensions": {"EXT_mesh_gpu_instancing": {"attributes": inst}}},
+    )  # fmt: skip
+    b.doc["extensionsUsed"] = ["EXT_mesh_gpu_instancing"]
+    out["instanced_boxes"] = b.glb()
+    # 200 x 200 points over a square: denser than the pixels it covers, so both fill it
+    b = Builder()
+    grad = np.zeros((8, 8, 4), np.uint8)
+    grad[..., 0] = np.linspace(30, 240, 8, dtype=np.uint8)[None, :]
+    grad[..., 1] = np.linspace(200, 40, 8, dtype=np.uint8)[:, None]
+    grad[..., 2], grad[..., 3] = 90, 255
+    b.doc["images"] = [{"bufferView": b.view(encode_png(grad)), "mimeType": "image/png"}]
+    b.doc["samplers"] = [{"magFilter": 9729, "minFilter": 9729}]
+    b.doc["textures"] = [{"source": 0, "sampler": 0}]
+    b.doc["materials"] = [{"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}}]
+    u = (np.arange(200) + 0.5) / 200
+    uu, vv = np.meshgrid(u, u)
+    uv = np.stack([uu.ravel(), vv.ravel()], 1).astype(np.float32)
+    pts = np.stack([uv[:, 0] * 2 - 1, 1 - uv[:, 1] * 2, np.zeros(len(uv))], 1).astype(np.float32)
+    b.mesh([{"attributes": {"POSITION": b.accessor(pts), "TEXCOORD_0": b.accessor(uv)},
+             "mode": 0, "material": 0}])  # fmt: skip
+    out["textured_points"] = b.glb()
+    # a quad bound wholly to one joint with weight 0.5: the joint turns it 40 degrees and lifts it
+    b = Builder()
+    quad = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], dtype=np.float32)
+    b.doc["materials"] = [{"pbrMetallicRoughness": {"baseColorFactor": [0.3, 0.8, 0.4, 1]}}]
+    b.mesh([{"attributes": {"POSITION": b.accessor(quad),
+                            "JOINTS_0": b.accessor(np.zeros((4, 4), np.uint8)),
+                            "WEIGHTS_0": b.accessor(np.array([[0.5, 0, 0, 0]] * 4, np.float32))},
+             "indices": b.accessor(np.array([0, 1, 2, 0, 2, 3], np.uint16)), "material": 0}],
+           node={"skin": 0})  # fmt: skip
+    h = math.radians(40) / 2
+    b.doc["nodes"].append(
+        {"translation": [0.5, 2.0, 0.0], "rotation": [0, 0, math.sin(h), math.cos(h)]}
+    )
+    b.doc["scenes"][0]["nodes"].append(len(b.doc["nodes"]) - 1)
+    b.doc["skins"] = [{"joints": [len(b.doc["nodes"]) - 1]}]
+    out["skin_weights_half"] = b.glb()
     return out
 
 
