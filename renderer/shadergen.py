@@ -184,8 +184,9 @@ def make_key(
         lighting_rate=rate,
         attributes=tuple(attributes),
         images=wanted,
-        # at the vertex rate; the pixel rate lights each fragment from interpolated inputs
-        linear_pairs=scene.linear_pairs if rate == "vertex" and not uber else (),
+        # the vertex rate interpolates the lit pair, the pixel rate the material colour that
+        # each fragment is lit with
+        linear_pairs=scene.linear_pairs if not uber else (),
         alpha_test=scene.alpha_cutoff is not None and bool(wanted),
         # the hull writes the final image only: it is drawn in that image's own pass
         outline=(
@@ -434,6 +435,14 @@ def _vertex_colour_exprs(key: ShaderKey, source: str) -> tuple[str, str]:
     def expr(name: str) -> str:
         if name not in key.attributes:
             return "vec4(255.0)"
+        if source == "v_" and int(name[-1]) in key.linear_pairs:
+            # glTF colour at the pixel rate: the material colour was interpolated in linear
+            # light (vertex_source); each fragment is lit with its sRGB encoding, rounded to
+            # 8 bits in the rounding tiers
+            enc = f"srgb_encode(vec4({source}{name}.rgb, 1.0)).rgb * 255.0"
+            if key.accuracy != "fast":
+                return f"vec4(floor({enc} + 0.5), floor({source}{name}.a + 0.5))"
+            return f"vec4({enc}, {source}{name}.a)"
         if source == "v_" and key.accuracy != "fast":
             return f"floor({source}{name} + 0.5)"
         return f"{source}{name}"
@@ -476,6 +485,8 @@ def vertex_source(key: ShaderKey) -> str:
     if pixel:
         for a in key.attributes:
             lines.append(f"out {'vec4' if a.startswith('color') else 'vec2'} v_{a};")
+        if _pixel_linear(key):
+            lines.append(SRGB_DECODE)
     else:
         lines.append("out vec4 v_pair0; out vec4 v_pair1;")
         lines += [f"out vec2 v_tc{k};" for k in tgs]
@@ -490,7 +501,11 @@ def vertex_source(key: ShaderKey) -> str:
     lines.append("    v_position = eye.xyz; v_normal = N;")
     if pixel:
         for a in key.attributes:
-            lines.append(f"    v_{a} = in_{a};")
+            if a in _pixel_linear(key):
+                # glTF colour: the material colour is interpolated in linear light
+                lines.append(f"    v_{a} = vec4(srgb_decode(in_{a}.rgb / 255.0), in_{a}.a);")
+            else:
+                lines.append(f"    v_{a} = in_{a};")
     else:
         vc0, vc1 = _vertex_colour_exprs(key, "in_")
         lines.append(f"    lighting(eye.xyz, N, {vc0}, {vc1}, v_pair0, v_pair1);")
@@ -502,14 +517,24 @@ def vertex_source(key: ShaderKey) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _pixel_linear(key: ShaderKey) -> list[str]:
+    """At the pixel rate, the vertex colour attributes that carry a glTF material colour."""
+    if key.lighting_rate != "pixel":
+        return []
+    return [f"color{p}" for p in key.linear_pairs if f"color{p}" in key.attributes]
+
+
 def _linear_out(key: ShaderKey) -> list[str]:
-    """The linear-light copies of the glTF-coloured pairs (ShaderKey.linear_pairs)."""
-    if not key.linear_pairs:
+    """The linear-light copies of the glTF-coloured pairs (ShaderKey.linear_pairs), at the
+    vertex rate."""
+    if not key.linear_pairs or key.lighting_rate == "pixel":
         return []
     return [SRGB_DECODE] + [f"out vec3 v_lin{p};" for p in key.linear_pairs]
 
 
 def _linear_assign(key: ShaderKey) -> list[str]:
+    if key.lighting_rate == "pixel":
+        return []
     scale = " / 255.0" if key.accuracy != "fast" else ""
     return [f"    v_lin{p} = srgb_decode(v_pair{p}.rgb{scale});" for p in key.linear_pairs]
 
@@ -671,7 +696,7 @@ def fragment_source(key: ShaderKey) -> str:
         )
     else:
         lines.append(f"    vec4 ras0 = {p0}; vec4 ras1 = {p1};")
-    for p in key.linear_pairs:
+    for p in key.linear_pairs if not pixel else ():
         # glTF colour: the pair interpolated in linear light, encoded again (8 bits if exact)
         enc = f"srgb_encode(vec4(v_lin{p}, 1.0)).rgb"
         lines.append(

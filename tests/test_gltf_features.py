@@ -145,6 +145,40 @@ def test_material_colours_are_interpolated_in_linear_light(gl: Any) -> None:
     assert abs(mid[0] - want) <= 2 and abs(mid[1] - want) <= 2 and mid[2] == 0, mid.tolist()
 
 
+@pytest.mark.parametrize("accuracy", ["hardware", "reference", "fast"])
+def test_material_colours_are_interpolated_in_linear_light_at_the_pixel_rate(
+    gl: Any, accuracy: str
+) -> None:
+    """The pixel rate lights each fragment with the material colour interpolated in linear
+    light too (its sRGB encoding, 8 bits in the rounding tiers), in every tier: lit by an
+    ambient of white, halfway between red and green it is 188, 188, 0."""
+    b = Builder()
+    line = np.array([[-1, -0.1, 0], [1, -0.1, 0], [1, 0.1, 0], [-1, 0.1, 0]], dtype=np.float32)
+    col = np.array([[1, 0, 0, 1], [0, 1, 0, 1], [0, 1, 0, 1], [1, 0, 0, 1]], dtype=np.float32)
+    b.mesh([{"attributes": {"POSITION": b.accessor(line), "COLOR_0": b.accessor(col)},
+             "indices": b.accessor(np.array([0, 1, 2, 0, 2, 3], dtype=np.uint32))}])  # fmt: skip
+    doc = _material_scene(
+        {"gltf": b.gltf()},
+        camera={"eye": [0, 0, 3], "projection": "orthographic", "ortho_height": 0.25},
+        image={"width": 65, "height": 9, "background": [0, 0, 0, 255]},
+        accuracy=accuracy,
+        lighting_rate="pixel",
+    )
+    # lit: no lights, an ambient of white, so the channel's colour is the material's
+    doc["channels"]["color0"] = {"lighting": True, "material_source": "gltf", "lights": []}
+    doc["registers"] = {"ambient0": [255, 255, 255, 255]}
+    img = np.asarray(gl.render(to_render_scene(parse_scene(doc))).images["final"]).astype(int)
+    row = img[4, :, :3]
+    want = byte(srgb(0.5))
+    assert abs(row[32, 0] - want) <= 2 and abs(row[32, 1] - want) <= 2, row[32].tolist()
+    assert row[32, 2] == 0
+    # every pixel along the line encodes a linear mix (1 - t, t, 0): decoded, R + G = 1
+    # (interpolating the encoded values instead gives 0.43 halfway)
+    inner = row[4:-4, :2] / 255.0
+    linear = np.where(inner <= 0.04045, inner / 12.92, ((inner + 0.055) / 1.055) ** 2.4)
+    assert np.abs(linear.sum(axis=1) - 1.0).max() < 0.03, linear.sum(axis=1).round(3).tolist()
+
+
 def test_material_colours_render_per_primitive(gl: Any) -> None:
     b = _two_materials()
     scene = to_render_scene(
@@ -1381,8 +1415,9 @@ def test_each_primitive_samples_its_own_material_texture(gl: Any, accuracy: str,
 def test_the_batch_path_follows_the_mesh_image_path_on_the_duck(gl: Any, assets: Any) -> None:
     """The same texture through a material slot and as a mesh image: the per-vertex values are
     identical; the images differ only as glTF sampling (decoded from sRGB before filtering,
-    mipmapped) differs from the exact texel fetch of a mesh image, a few levels on average. The
-    CPU reference at the pixel rate fetches level 0 texel by texel in both."""
+    mipmapped) differs from the exact texel fetch of a mesh image, a few levels on average, in
+    every tier and at both rates (the CPU reference at the pixel rate samples as glTF says
+    too, and agrees with the GPU's pixel rate within a level or two on average)."""
     from service.render import json_bytes, render_document
 
     base = {
@@ -1391,6 +1426,7 @@ def test_the_batch_path_follows_the_mesh_image_path_on_the_duck(gl: Any, assets:
         "texgens": [{"source": "uv0"}],
         "stages": [{"preset": "modulate", "texgen": 0, "texture": 0, "raster": "pair0"}],
     }
+    batched_at: dict[str, Any] = {}
     for accuracy in ("hardware", "reference"):
         for rate in ("vertex", "pixel"):
             docs = [
@@ -1408,12 +1444,14 @@ def test_the_batch_path_follows_the_mesh_image_path_on_the_duck(gl: Any, assets:
             a = np.asarray(Image.open(io.BytesIO(batched.images["final"]))).astype(int)
             p = np.asarray(Image.open(io.BytesIO(plain.images["final"]))).astype(int)
             assert (a[..., 3] == p[..., 3]).all()  # the same silhouette
-            if accuracy == "reference" and rate == "pixel":
-                assert (a == p).all()
-            else:
-                drawn = p[..., 3] > 0
-                mean = np.abs(a[drawn][:, :3] - p[drawn][:, :3]).mean()
-                assert 0 < mean <= 6, (accuracy, rate, mean)
+            drawn = p[..., 3] > 0
+            mean = np.abs(a[drawn][:, :3] - p[drawn][:, :3]).mean()
+            assert 0 < mean <= 6, (accuracy, rate, mean)
+            if rate == "pixel":
+                batched_at[accuracy] = a
+    gpu, cpu = batched_at["hardware"], batched_at["reference"]
+    drawn = gpu[..., 3] > 0
+    assert np.abs(gpu[drawn][:, :3] - cpu[drawn][:, :3]).mean() <= 2.0
 
 
 def test_a_primitive_without_the_slots_texture_samples_white(gl: Any) -> None:
@@ -1683,3 +1721,40 @@ def test_a_large_mixed_tree_is_placed_as_the_spec_composes_it_node_by_node() -> 
                 sums[tri] += f
             want = sums / np.linalg.norm(sums, axis=1, keepdims=True)
         np.testing.assert_allclose(mesh.normals[at], want, atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    ("accuracy", "rate"), [("hardware", "vertex"), ("hardware", "pixel"), ("reference", "pixel")]
+)
+def test_a_far_checkerboard_averages_through_its_mipmaps_in_every_path(
+    gl: Any, accuracy: str, rate: str
+) -> None:
+    """glTF sampling minifies through mipmaps made in linear light: a black and white
+    checkerboard repeated 30 times over 32 pixels averages to the encoding of linear 0.5 (188),
+    where level 0 alone aliases into black and white. The GPU does it in its sampler, the CPU
+    reference at the pixel rate from the rasterised uv derivatives."""
+    from renderer.images import encode_png
+
+    b = Builder()
+    board = np.zeros((8, 8, 4), dtype=np.uint8)
+    board[..., 3] = 255
+    board[(np.add.outer(np.arange(8), np.arange(8)) % 2) == 0, :3] = 255
+    b.doc["images"] = [{"bufferView": b.view(encode_png(board)), "mimeType": "image/png"}]
+    b.doc["samplers"] = [{"magFilter": 9728, "wrapS": 10497, "wrapT": 10497}]  # minFilter: default
+    b.doc["textures"] = [{"source": 0, "sampler": 0}]
+    b.doc["materials"] = [{"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}}]
+    quad = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], dtype=np.float32)
+    uv = np.array([[0, 30], [30, 30], [30, 0], [0, 0]], dtype=np.float32)
+    b.mesh([{"attributes": {"POSITION": b.accessor(quad), "TEXCOORD_0": b.accessor(uv)},
+             "indices": b.accessor(np.array([0, 1, 2, 0, 2, 3], dtype=np.uint16)), "material": 0}])  # fmt: skip
+    doc = _slot_scene(
+        {"gltf": b.gltf()},
+        camera={"eye": [0, 0, 3], "projection": "orthographic", "ortho_height": 2.0},
+        image={"width": 32, "height": 32},
+        accuracy=accuracy,
+        lighting_rate=rate,
+    )
+    img = np.asarray(gl.render(to_render_scene(parse_scene(doc))).images["final"]).astype(float)
+    inner = img[4:-4, 4:-4, :3]
+    assert abs(inner.mean() - byte(srgb(0.5))) <= 6, inner.mean()
+    assert inner.std() <= 8, inner.std()

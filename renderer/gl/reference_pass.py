@@ -14,6 +14,7 @@ from renderer import gx, workpool
 from renderer.gl import released
 from renderer.gl.base import Frame
 from renderer.gl.lit_pass import LitPass
+from renderer.gltf.materials import srgb_decode, srgb_encode
 from renderer.gx.combine import combine
 from renderer.gx.evaluate import VertexResult, vertex_colours
 from renderer.gx.sampling import sample
@@ -92,9 +93,19 @@ class ReferencePass(LitPass):
             layout += ("uv",)
         if scene.batches:
             layout += ("batch",)  # which batch's textures and alpha mode shade the pixel
+        if _mipmapped(scene) and (mesh.uv0 is not None or mesh.uv1 is not None):
+            # the uvs' screen derivatives: a glTF material texture's mipmap level
+            layout += ("duv0", "duv1")
         prog = self._gbuffer_program(layout)
         self._matrices(prog, scene)
-        vc0, vc1 = vertex_colours(scene)
+        vc = list(vertex_colours(scene))
+        for p in scene.linear_pairs:
+            # glTF colour: the material colour is interpolated in linear light, and each
+            # pixel is lit with its sRGB encoding rounded to 8 bits (semantics as at the
+            # vertex rate; the hardware tier's pixel path does the same in GLSL)
+            vc[p] = vc[p].copy()
+            vc[p][:, :3] = srgb_decode(vc[p][:, :3] / 255.0)
+        vc0, vc1 = vc
         zeros2 = np.zeros((mesh.vertex_count, 2))
         batch_of = np.full(mesh.vertex_count, -1.0)  # -1: no batch (points, lines)
         for b, batch in enumerate(scene.batches):
@@ -170,15 +181,19 @@ class ReferencePass(LitPass):
                 nor = normalize_rows(c["normal"][:, :3])
                 white = np.full((n, 4), 255.0)  # semantics.md section 2: no colours, white
                 vcols = (
-                    (np.floor(c["color0"] + 0.5), np.floor(c["color1"] + 0.5))
+                    (
+                        _rounded(c["color0"], 0 in scene.linear_pairs),
+                        _rounded(c["color1"], 1 in scene.linear_pairs),
+                    )
                     if "color0" in c
                     else (white, white)
                 )
                 uvs = c["uv"] if "uv" in c else np.zeros((n, 4))
                 uv = (uvs[:, :2], uvs[:, 2:4])
+                duv = (c["duv0"], c["duv1"]) if "duv0" in c else None
                 top = h - y0 - rows  # the band's first row, counted from the image's top
                 if not scene.batches:
-                    rgba = _lit_points(scene, key.images, pos, nor, vcols, uv)
+                    rgba = _lit_points(scene, key.images, pos, nor, vcols, uv, duv)
                     for name, img in out.items():
                         img[top : top + rows][covered] = rgba[name]
                 ids = (
@@ -197,6 +212,7 @@ class ReferencePass(LitPass):
                         nor[sel],
                         (vcols[0][sel], vcols[1][sel]),
                         (uv[0][sel], uv[1][sel]),
+                        (duv[0][sel], duv[1][sel]) if duv is not None else None,
                     )
                     keep = np.ones(int(sel.sum()), dtype=bool)
                     if chosen is not None and chosen.alpha == "mask":
@@ -242,6 +258,8 @@ GBUFFER_OUTPUTS = {
     "color1": "v_color1",
     "uv": "v_uv",
     "batch": "vec4(v_batch, 0.0, 0.0, 1.0)",
+    "duv0": "vec4(dFdx(v_uv.xy), dFdy(v_uv.xy))",
+    "duv1": "vec4(dFdx(v_uv.zw), dFdy(v_uv.zw))",
 }
 
 
@@ -272,8 +290,11 @@ def _lit_points(
     nor: NDArray[np.float64],
     vcols: tuple[NDArray[np.float64], NDArray[np.float64]],
     uv: tuple[NDArray[np.float64], NDArray[np.float64]],
+    duv: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
 ) -> dict[str, NDArray[np.uint8]]:
-    """Sections 3-8 at every covered pixel, in float64, chunk by chunk in parallel."""
+    """Sections 3-8 at every covered pixel, in float64, chunk by chunk in parallel. `duv`:
+    each pixel's uv0 and uv1 screen derivatives (du/dx, dv/dx, du/dy, dv/dy), where a glTF
+    material texture needs its mipmap level."""
     n = pos.shape[0]
     step = REFERENCE_CHUNK_PIXELS
 
@@ -282,7 +303,7 @@ def _lit_points(
         res = gx.evaluate_points(
             scene, pos[s], nor[s], (vcols[0][s], vcols[1][s]), (uv[0][s], uv[1][s])
         )
-        return _shade_points(scene, res, images)
+        return _shade_points(scene, res, images, (duv[0][s], duv[1][s]) if duv else None)
 
     parts = workpool.share(one, list(range(0, n, step)))
     if len(parts) == 1:
@@ -291,7 +312,10 @@ def _lit_points(
 
 
 def _shade_points(
-    scene: Scene, res: VertexResult, images: tuple[str, ...] = ()
+    scene: Scene,
+    res: VertexResult,
+    images: tuple[str, ...] = (),
+    duv: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
 ) -> dict[str, NDArray[np.uint8]]:
     """Sections 7-8 on the CPU for evaluated points (reference accuracy, pixel rate): the final
     image and the debug images named in `images`."""
@@ -302,9 +326,9 @@ def _shade_points(
         if stage.texture is None or stage.texgen is None:
             sampled.append(None)
         else:
-            sampled.append(
-                sample(scene.textures[stage.texture], res.texcoords[stage.texgen], False) / 255.0
-            )
+            texture = scene.textures[stage.texture]
+            footprint = _footprint(scene, stage.texgen, duv) if texture.min_filter else None
+            sampled.append(sample(texture, res.texcoords[stage.texgen], False, footprint) / 255.0)
 
     def u8(x: NDArray[np.float64]) -> NDArray[np.uint8]:
         return np.clip(np.floor(x * 255.0 + 0.5), 0, 255).astype(np.uint8)
@@ -331,3 +355,32 @@ def _shade_points(
     }
     # the final image always: a MASK batch's cutoff reads its alpha
     return {name: u8(makers[name]()) for name in dict.fromkeys(("final", *images))}
+
+
+def _rounded(colour: NDArray[np.float64], linear: bool) -> NDArray[np.float64]:
+    """A pixel's interpolated vertex colour as the 8-bit values the channel works on; a glTF
+    material colour was interpolated in linear light and is encoded to sRGB first."""
+    if not linear:
+        return np.floor(colour + 0.5)
+    out = np.floor(colour + 0.5)
+    out[:, :3] = np.floor(srgb_encode(colour[:, :3]) * 255.0 + 0.5)
+    return out
+
+
+def _mipmapped(scene: Scene) -> bool:
+    """Whether a glTF material texture of the scene or its batches may be minified."""
+    textures = [*scene.textures, *(t for b in scene.batches for t in b.textures)]
+    return any(t.min_filter is not None for t in textures)
+
+
+def _footprint(
+    scene: Scene, texgen: int, duv: tuple[NDArray[np.float64], NDArray[np.float64]] | None
+) -> NDArray[np.float64] | None:
+    """(ds/dx, dt/dx, ds/dy, dt/dy) of a uv texgen at each pixel: its 2x3 matrix's linear part
+    times the rasterised uv derivatives (None: no derivatives, or a colour texgen)."""
+    tg = scene.texgens[texgen]
+    if duv is None or tg.source not in ("uv0", "uv1"):
+        return None
+    d = duv[0 if tg.source == "uv0" else 1]
+    m = np.asarray(tg.matrix, dtype=np.float64)[:, :2]  # rows s and t, columns u and v
+    return np.concatenate([d[:, 0:2] @ m.T, d[:, 2:4] @ m.T], axis=1)

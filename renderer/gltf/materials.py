@@ -43,6 +43,13 @@ def srgb_encode(linear: F64) -> F64:
     return out
 
 
+def srgb_decode(encoded: F64) -> F64:
+    """IEC 61966-2-1: an sRGB-encoded value in [0, 1] to linear light."""
+    x = np.clip(encoded, 0.0, 1.0)
+    out: F64 = np.where(x <= 0.04045, x / 12.92, np.power((x + 0.055) / 1.055, 2.4))
+    return out
+
+
 def to_byte(x: F64) -> NDArray[np.uint8]:
     """semantics.md section 2's rule for a vertex colour: round(x * 255)."""
     return np.floor(np.clip(x, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)

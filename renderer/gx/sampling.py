@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -63,14 +65,22 @@ def selected_texel(texture: Texture, st: F64, fast: bool) -> I64:
     return np.stack([wrap(i, texture.width, ws), wrap(j, texture.height, wt)], -1)
 
 
-def sample(texture: Texture, st: F64, fast: bool) -> F64:
+def sample(texture: Texture, st: F64, fast: bool, footprint: F64 | None = None) -> F64:
     """RGBA in 0-255 per coordinate. Hardware/reference accuracy round a linear blend to 8 bits;
-    fast accuracy follows the GL sampler (the `gl` rule, no rounding)."""
-    tex = texture.texels.astype(np.float64)
-    w, h = texture.width, texture.height
+    fast accuracy follows the GL sampler (the `gl` rule, no rounding). A glTF material texture
+    (min_filter set) is sampled as glTF says (see _sample_material); `footprint` is each
+    coordinate's (ds/dx, dt/dx, ds/dy, dt/dy), which picks its mipmap level."""
+    if texture.min_filter is not None:
+        return _sample_material(texture, st, fast, footprint)
+    return _filtered(texture.texels.astype(np.float64), texture, st, texture.filter, fast)
+
+
+def _filtered(tex: F64, texture: Texture, st: F64, filt: str, fast: bool) -> F64:
+    """One level's texels `tex` (H, W, 4) sampled at st with `filt` under the texture's wraps."""
+    h, w = tex.shape[:2]
     u, v = st[:, 0] * w, st[:, 1] * h
     ws, wt = texture.wraps
-    if texture.filter == "nearest":
+    if filt == "nearest":
         rule = "gl" if fast else texture.texel_rule
         i = wrap(nearest_index(u, rule), w, ws)
         j = wrap(nearest_index(v, rule), h, wt)
@@ -84,3 +94,92 @@ def sample(texture: Texture, st: F64, fast: bool) -> F64:
         tex[j1, i0] * (1 - fu) + tex[j1, i1] * fu
     ) * fv
     return out if fast else np.floor(out + 0.5)
+
+
+# GL's minFilter enums (glTF samplers): NEAREST, LINEAR, then the four mipmapped ones
+_MIN_FILTERS = {
+    9728: ("nearest", None),
+    9729: ("linear", None),
+    9984: ("nearest", "nearest"),
+    9985: ("linear", "nearest"),
+    9986: ("nearest", "linear"),
+    9987: ("linear", "linear"),
+}
+
+
+def _sample_material(texture: Texture, st: F64, fast: bool, footprint: F64 | None) -> F64:
+    """A glTF material texture as glTF and GL sample it (the GPU does this with an sRGB texture
+    format and mipmaps; this is the CPU reference's copy): texels decoded from sRGB to linear
+    light before filtering, the level of detail from the coordinate's footprint (GL 4.5
+    section 8.14: lambda = log2 of the larger screen-axis extent in texels), magnification by
+    the sampler's magFilter (`filter`) where lambda <= 0, minification by its minFilter over a
+    pyramid of 2x2 means in linear light, and the result encoded to sRGB again (8 bits unless
+    fast)."""
+    levels = _pyramid(texture)
+    n = st.shape[0]
+    lam = np.full(n, -np.inf)
+    if footprint is not None:
+        size = np.array([texture.width, texture.height], dtype=np.float64)
+        ext_x = np.hypot(*(footprint[:, 0:2] * size).T)
+        ext_y = np.hypot(*(footprint[:, 2:4] * size).T)
+        with np.errstate(divide="ignore"):
+            lam = np.log2(np.maximum(ext_x, ext_y))
+    within, between = _MIN_FILTERS.get(texture.min_filter or 9987, ("linear", "linear"))
+    top = len(levels) - 1
+    out = np.empty((n, 4))
+    mag = ~(lam > 0)  # NaN-safe: a degenerate footprint magnifies
+    if mag.any():
+        out[mag] = _filtered(levels[0], texture, st[mag], texture.filter, True)
+    mini = np.flatnonzero(~mag)
+    if mini.size:
+        lm = lam[mini]
+        if between is None:
+            d0, d1, frac = np.zeros_like(mini), np.zeros_like(mini), np.zeros(mini.size)
+        elif between == "nearest":
+            d0 = np.clip(np.ceil(lm + 0.5) - 1, 0, top).astype(np.int64)
+            d1, frac = d0, np.zeros(mini.size)
+        else:
+            base = np.floor(lm)
+            d0 = np.clip(base, 0, top).astype(np.int64)
+            d1 = np.minimum(d0 + 1, top)
+            frac = np.where(lm >= top, 0.0, lm - base)
+        got = np.zeros((mini.size, 4))
+        for d in np.unique(np.concatenate([d0, d1])):
+            for pick, weight in ((d0 == d, 1 - frac), (d1 == d, frac)):
+                if pick.any():
+                    part = _filtered(levels[int(d)], texture, st[mini[pick]], within, True)
+                    got[pick] += part * weight[pick][:, None]
+        out[mini] = got
+    rgb = _srgb_encode(out[:, :3])
+    encoded = np.concatenate([rgb, out[:, 3:4]], axis=1) * 255.0
+    return encoded if fast else np.floor(encoded + 0.5)
+
+
+@functools.lru_cache(maxsize=16)
+def _pyramid(texture: Texture) -> list[F64]:
+    """The texture's mipmap levels in linear light: level 0 decoded from sRGB (alpha as it
+    is), each next level floor(size / 2) on each axis (GL's sizes), a texel the mean of the two
+    (or 2x2) texels of the level before that it covers, down to 1x1: a box filter, as
+    glGenerateMipmap makes them for an sRGB texture (GL leaves the filter to the driver)."""
+    tex = texture.texels.astype(np.float64) / 255.0
+    tex[..., :3] = _srgb_decode(tex[..., :3])
+    levels = [tex]
+    while tex.shape[0] > 1 or tex.shape[1] > 1:
+        h, w = tex.shape[:2]
+        if h > 1:
+            tex = (tex[0 : 2 * (h // 2) : 2] + tex[1 : 2 * (h // 2) : 2]) / 2.0
+        if w > 1:
+            tex = (tex[:, 0 : 2 * (w // 2) : 2] + tex[:, 1 : 2 * (w // 2) : 2]) / 2.0
+        levels.append(tex)
+    return levels
+
+
+def _srgb_decode(c: F64) -> F64:
+    out: F64 = np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+    return out
+
+
+def _srgb_encode(c: F64) -> F64:
+    x = np.clip(c, 0.0, 1.0)
+    out: F64 = np.where(x <= 0.0031308, 12.92 * x, 1.055 * x ** (1 / 2.4) - 0.055)
+    return out
