@@ -543,8 +543,9 @@ components:
         material_source:
           default: register
           description: 'gltf: each primitive''s glTF baseColorFactor (x COLOR_0), formed in linear light
-            and sRGB-encoded to 8 bits per vertex, then (at the vertex rate) interpolated in linear light
-            and encoded again per fragment, as glTF says; replaces the pair''s vertex colour'
+            and sRGB-encoded to 8 bits per vertex, then interpolated in linear light and encoded again
+            per fragment, as glTF says (at the vertex rate the lit pair, at the pixel rate the material
+            colour each fragment is lit with); replaces the pair''s vertex colour'
           enum:
           - register
           - vertex
@@ -769,8 +770,9 @@ components:
         material_source:
           default: register
           description: 'gltf: each primitive''s glTF baseColorFactor (x COLOR_0), formed in linear light
-            and sRGB-encoded to 8 bits per vertex, then (at the vertex rate) interpolated in linear light
-            and encoded again per fragment, as glTF says; replaces the pair''s vertex colour'
+            and sRGB-encoded to 8 bits per vertex, then interpolated in linear light and encoded again
+            per fragment, as glTF says (at the vertex rate the lit pair, at the pixel rate the material
+            colour each fragment is lit with); replaces the pair''s vertex colour'
           enum:
           - register
           - vertex

@@ -402,8 +402,9 @@ class Channel(Model):
     material_source: Literal["register", "vertex", "gltf"] = Field(
         default="register",
         description="gltf: each primitive's glTF baseColorFactor (x COLOR_0), formed in linear "
-        "light and sRGB-encoded to 8 bits per vertex, then (at the vertex rate) interpolated in "
-        "linear light and encoded again per fragment, as glTF says; replaces the pair's vertex "
+        "light and sRGB-encoded to 8 bits per vertex, then interpolated in linear light and "
+        "encoded again per fragment, as glTF says (at the vertex rate the lit pair, at the "
+        "pixel rate the material colour each fragment is lit with); replaces the pair's vertex "
         "colour",
     )
     ambient_source: Literal["register", "vertex"] = "register"
