@@ -47,7 +47,8 @@ const draco = new DRACOLoader().setDecoderPath('/three/jsm/libs/draco/gltf/');
 window.draw = async (url, view, proj, w, h) => {
   const buf = await (await fetch(url)).arrayBuffer();
   const loader = new GLTFLoader().setDRACOLoader(draco).setMeshoptDecoder(MeshoptDecoder);
-  const gltf = await loader.parseAsync(buf, '');
+  // a .gltf's external buffers resolve beside it, under /model/
+  const gltf = await loader.parseAsync(buf, url.substring(0, url.lastIndexOf('/') + 1));
   const scene = gltf.scene;
   // unlit: base colour x base-colour texture (x vertex colours), as glTF's unlit extension
   scene.traverse((o) => {
@@ -123,11 +124,12 @@ def viewer() -> Iterator[Any]:
         browser.close()
 
 
-def unlit_scene(glb: bytes) -> dict[str, Any]:
+def unlit_scene(glb: bytes, mesh: dict[str, Any] | None = None) -> dict[str, Any]:
     """toonlit's unlit drawing: pair 0 is the material colour (base colour x COLOR_0), times the
-    base-colour texture; the automatic three-quarter camera."""
+    base-colour texture; the automatic three-quarter camera. `mesh` (a file path, for a .gltf
+    beside its .bin) replaces the embedded GLB."""
     return {
-        "mesh": {"glb": base64.b64encode(glb).decode()},
+        "mesh": mesh or {"glb": base64.b64encode(glb).decode()},
         "camera": {"view": "three_quarter"},
         "image": {"width": SIZE, "height": SIZE, "background": [0, 0, 0, 0], "cull": "material"},
         "channels": {
@@ -162,10 +164,15 @@ def three_draws(viewer: Any, name: str, glb: bytes, cam: Any) -> np.ndarray:
     return np.asarray(Image.open(io.BytesIO(png)).convert("RGBA"))
 
 
-def compare(viewer: Any, name: str, glb: bytes, gl: Any) -> tuple[float, float]:
+def compare(
+    viewer: Any, name: str, glb: bytes, gl: Any, path: Path | None = None
+) -> tuple[float, float]:
     """(silhouette IoU, mean sRGB difference where both draw), with both images kept as test
-    artefacts."""
-    result = render_document(parse_scene(unlit_scene(glb)), renderer=gl)
+    artefacts. `path`: the file on disk (a .gltf with external buffers, which toonlit's
+    command line reads and three.js fetches beside it)."""
+    mesh = {"file": str(path)} if path is not None else None
+    doc = parse_scene(unlit_scene(glb, mesh), allow_file=path is not None)
+    result = render_document(doc, renderer=gl)
     ours = np.asarray(Image.open(io.BytesIO(result.images["final"])).convert("RGBA"))
     theirs = three_draws(viewer, name, glb, result.scene.camera)
     art = ROOT / "tests" / "artifacts" / "viewer"
@@ -173,6 +180,8 @@ def compare(viewer: Any, name: str, glb: bytes, gl: Any) -> tuple[float, float]:
     (art / f"{name}.toonlit.png").write_bytes(result.images["final"])
     (art / f"{name}.three.png").write_bytes(encode_png(np.ascontiguousarray(theirs)))
     a, b = ours[..., 3] > 0, theirs[..., 3] > 0
+    # two blank images would agree: each must draw a fair part of the frame
+    assert a.mean() > 0.01 and b.mean() > 0.01, (name, a.mean(), b.mean())
     union = (a | b).sum()
     iou = float((a & b).sum() / union) if union else 1.0
     both = a & b
@@ -184,12 +193,13 @@ def compare(viewer: Any, name: str, glb: bytes, gl: Any) -> tuple[float, float]:
     return iou, mean
 
 
-# the shared models the service can read (embedded data only: TestScene and
-# Mesh_PrimitiveMode_04 name external .bin files, which the service never opens)
+# every model in ../shared/assets; TestScene and Mesh_PrimitiveMode_04 name external .bin
+# files, which the service never opens but the command line reads (as here)
 SHARED = [
     "BoxInterleaved.glb", "BoxTextured.glb", "CesiumMilkTruck.glb", "Duck.glb", "boolean.glb",
     "monkey.glb", "nested.glb", "no_indices_3storybuilding.glb", "pins.glb", "simple_pole.glb",
-    "testplate.glb", "cubevc.glb",
+    "testplate.glb", "cubevc.glb", "rgb_cube_with_primitives.gltf", "TestScene.gltf",
+    "Mesh_PrimitiveMode_04.gltf",
 ]  # fmt: skip
 # what toonlit still draws otherwise than viewers, and why (issue 26, items 5 and 6): strict,
 # so that each is noticed the day it agrees
@@ -205,8 +215,22 @@ def _shared_params() -> list[Any]:
 
 @pytest.mark.parametrize("name", _shared_params())
 def test_a_shared_model_looks_as_three_js_draws_it(viewer: Any, gl: Any, name: str) -> None:
-    glb = (ASSETS / name).read_bytes()
-    iou, mean = compare(viewer, name, glb, gl)
+    data = (ASSETS / name).read_bytes()
+    path = None
+    if name.endswith(".gltf"):
+        path = ASSETS / name
+        for buf in json.loads(data).get("buffers", []):
+            uri = buf.get("uri", "")
+            if uri and not uri.startswith("data:"):  # served beside the file to three.js
+                viewer[1][f"/model/{uri}"] = (ASSETS / uri).read_bytes()
+    iou, mean = compare(viewer, name, data, gl, path)
+    assert iou >= IOU_MIN and mean <= MEAN_MAX, (iou, mean)
+
+
+def test_the_shipped_walker_looks_as_three_js_draws_it_at_rest(viewer: Any, gl: Any) -> None:
+    """examples/models/walker.glb, skinned and animated, drawn at rest by both."""
+    glb = (ROOT / "examples" / "models" / "walker.glb").read_bytes()
+    iou, mean = compare(viewer, "walker", glb, gl)
     assert iou >= IOU_MIN and mean <= MEAN_MAX, (iou, mean)
 
 
