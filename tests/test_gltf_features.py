@@ -125,10 +125,9 @@ def test_an_opaque_material_ignores_its_alpha() -> None:
         assert scene.mesh.colors0[:, 3].tolist() == [want] * 3, mode
 
 
-def test_material_colours_are_interpolated_in_linear_light(gl: Any) -> None:
-    """glTF interpolates vertex colours in linear light: halfway between a red and a green
-    vertex the colour is the sRGB encoding of (0.5, 0.5, 0) in linear light, 188 each, not the
-    128 of interpolating the encoded values."""
+def _red_to_green_line(**extra: Any) -> dict[str, Any]:
+    """A thin quad red at its left end and green at its right (COLOR_0), seen whole across 65
+    pixels, its material colour routed to pair 0."""
     b = Builder()
     line = np.array([[-1, -0.1, 0], [1, -0.1, 0], [1, 0.1, 0], [-1, 0.1, 0]], dtype=np.float32)
     col = np.array([[1, 0, 0, 1], [0, 1, 0, 1], [0, 1, 0, 1], [1, 0, 0, 1]], dtype=np.float32)
@@ -138,7 +137,16 @@ def test_material_colours_are_interpolated_in_linear_light(gl: Any) -> None:
         {"gltf": b.gltf()},
         camera={"eye": [0, 0, 3], "projection": "orthographic", "ortho_height": 0.25},
         image={"width": 65, "height": 9, "background": [0, 0, 0, 255]},
+        **extra,
     )
+    return doc
+
+
+def test_material_colours_are_interpolated_in_linear_light(gl: Any) -> None:
+    """glTF interpolates vertex colours in linear light: halfway between a red and a green
+    vertex the colour is the sRGB encoding of (0.5, 0.5, 0) in linear light, 188 each, not the
+    128 of interpolating the encoded values."""
+    doc = _red_to_green_line()
     img = np.asarray(gl.render(to_render_scene(parse_scene(doc))).images["final"]).astype(int)
     mid = img[4, 32, :3]
     want = byte(srgb(0.5))
@@ -152,18 +160,7 @@ def test_material_colours_are_interpolated_in_linear_light_at_the_pixel_rate(
     """The pixel rate lights each fragment with the material colour interpolated in linear
     light too (its sRGB encoding, 8 bits in the rounding tiers), in every tier: lit by an
     ambient of white, halfway between red and green it is 188, 188, 0."""
-    b = Builder()
-    line = np.array([[-1, -0.1, 0], [1, -0.1, 0], [1, 0.1, 0], [-1, 0.1, 0]], dtype=np.float32)
-    col = np.array([[1, 0, 0, 1], [0, 1, 0, 1], [0, 1, 0, 1], [1, 0, 0, 1]], dtype=np.float32)
-    b.mesh([{"attributes": {"POSITION": b.accessor(line), "COLOR_0": b.accessor(col)},
-             "indices": b.accessor(np.array([0, 1, 2, 0, 2, 3], dtype=np.uint32))}])  # fmt: skip
-    doc = _material_scene(
-        {"gltf": b.gltf()},
-        camera={"eye": [0, 0, 3], "projection": "orthographic", "ortho_height": 0.25},
-        image={"width": 65, "height": 9, "background": [0, 0, 0, 255]},
-        accuracy=accuracy,
-        lighting_rate="pixel",
-    )
+    doc = _red_to_green_line(accuracy=accuracy, lighting_rate="pixel")
     # lit: no lights, an ambient of white, so the channel's colour is the material's
     doc["channels"]["color0"] = {"lighting": True, "material_source": "gltf", "lights": []}
     doc["registers"] = {"ambient0": [255, 255, 255, 255]}
