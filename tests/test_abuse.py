@@ -43,9 +43,10 @@ def test_node_and_primitive_counts_are_refused_before_any_traversal() -> None:
     assert time.perf_counter() - t0 < 3  # the count alone: no walk over a million nodes
     b = Builder()
     acc = b.accessor(TRI)
-    b.mesh([{"attributes": {"POSITION": acc}}] * 110_000)
+    b.mesh([{"attributes": {"POSITION": acc}}] * 30_000)
     with pytest.raises(LimitError, match="TOONLIT_MAX_GLTF_PRIMITIVES"):
-        gltf.from_glb(b.glb(), limits=meshes.MeshLimits())
+        # a lower limit than the default 100,000 keeps the file small; the check is the same
+        gltf.from_glb(b.glb(), limits=meshes.MeshLimits(max_primitives=20_000))
 
 
 def test_instances_count_towards_the_primitive_limit() -> None:
