@@ -1,11 +1,13 @@
 """`toonlit bench placement`: placing a large glTF node tree (issue 26's goal: a legal
 15,000-node file placed in at most 0.3 s). The file is built here: 15,000 nodes, each a
 translation of one shared triangle mesh with normals, as an instanced scene exported without
-EXT_mesh_gpu_instancing looks."""
+EXT_mesh_gpu_instancing looks; and its twin whose every node also turns by its own rotation
+(each node its own normal matrix)."""
 
 from __future__ import annotations
 
 import base64
+import gc
 import json
 import platform
 import statistics
@@ -42,18 +44,28 @@ def placement(repeat: int) -> dict[str, Any]:
     from renderer.mesh import MeshLimits
 
     doc = json.loads(json.dumps(_document(NODES)))
+    turned = json.loads(json.dumps(doc))
+    rng = np.random.default_rng(0)
+    for node in turned["nodes"]:
+        q = rng.normal(size=4)
+        node["rotation"] = (q / np.linalg.norm(q)).tolist()
     limits = MeshLimits(max_vertices=3 * NODES, max_triangles=NODES)
-    times = []
-    for _ in range(repeat + 1):  # the first warms the imports and caches
-        t0 = time.perf_counter()
-        mesh = gltf.from_gltf(doc, limits=limits)
-        times.append(time.perf_counter() - t0)
+    medians = {}
+    for name, d in (("translated", doc), ("turned", turned)):
+        times = []
+        for _ in range(repeat + 1):  # the first warms the imports and caches
+            gc.collect()  # each run from a swept heap: the last one's garbage is not its cost
+            t0 = time.perf_counter()
+            mesh = gltf.from_gltf(d, limits=limits)
+            times.append(time.perf_counter() - t0)
+        medians[name] = statistics.median(times[1:])
     return {
         "benchmark": "placement",
         "machine": f"{platform.machine()}, {platform.python_implementation()} {platform.python_version()}",
         "nodes": NODES,
         "vertices": mesh.vertex_count,
-        "median_s": statistics.median(times[1:]),
+        "median_s": medians["translated"],
+        "turned_median_s": medians["turned"],
         "runs": repeat,
         "goal_s": GOAL_S,
     }
@@ -63,5 +75,6 @@ def format_report(r: dict[str, Any]) -> str:
     return (
         f"toonlit bench placement ({r['machine']})\n"
         f"  a {r['nodes']}-node glTF file ({r['vertices']} vertices) placed in "
-        f"{r['median_s']:.3f} s, median of {r['runs']} runs (goal <= {r['goal_s']} s)"
+        f"{r['median_s']:.3f} s, median of {r['runs']} runs (goal <= {r['goal_s']} s)\n"
+        f"  the same with every node turned by its own rotation: {r['turned_median_s']:.3f} s"
     )

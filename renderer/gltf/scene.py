@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
@@ -396,8 +395,7 @@ class _Parts:
         linear = np.ascontiguousarray(world[:, :3, :3]).reshape(records, 9)
         keys = linear.view(np.dtype((np.void, 72))).ravel()
         _, first_of, which = np.unique(keys, return_index=True, return_inverse=True)
-        with np.errstate(over="ignore", invalid="ignore"):
-            normal_of = [_normal_matrix(world[k, :3, :3]) for k in first_of]
+        dets, inverses = _normal_matrices(world[first_of, :3, :3])
         by_variant = np.argsort(np.asarray(self.placed, dtype=np.int64), kind="stable")
         bounds = np.searchsorted(
             np.asarray(self.placed, dtype=np.int64)[by_variant], np.arange(len(self.variants) + 1)
@@ -414,14 +412,18 @@ class _Parts:
         idx = np.empty((self.triangles, 3), dtype=np.int64)
         for v, js in zip(self.variants, groups, strict=True):
             n = v.pos.shape[0]
-            for u in np.unique(which[js]):
-                sel = js[which[js] == u]
-                det, normal_m = normal_of[u]
-                # A mirroring transform (det < 0) turns every triangle's winding: swap two
-                # corners so that front faces stay front (cull: back) and computed normals
-                # point outwards.
+            # A mirroring transform (det < 0) turns every triangle's winding: swap two corners
+            # so that front faces stay front (cull: back) and computed normals point outwards.
+            mirrors = dets[which[js]] < 0
+            if v.mirrored_v is None:
+                sets = [(js[~mirrors], False), (js[mirrors], True)]
+            else:  # skinned: a triangle turns where its joints mirror too, record by record
+                sets = [(js[k : k + 1], bool(mirrors[k])) for k in range(len(js))]
+            for sel, mirrored in sets:
+                if not sel.size:
+                    continue
                 tris = v.tris
-                flip = np.full(tris.shape[0], bool(det < 0))
+                flip = np.full(tris.shape[0], mirrored)
                 if v.mirrored_v is not None and tris.size:
                     flip ^= v.mirrored_v[tris[:, 0]]
                 if flip.any():
@@ -430,15 +432,16 @@ class _Parts:
                 if tris.size:
                     at = _rows(first_t[sel], tris.shape[0])
                     idx[at] = (tris[None] + first_v[sel][:, None, None]).reshape(-1, 3)
+                rows = _rows(first_v[sel], n)
                 if v.nor is not None:
+                    # one set of normals a distinct linear part, gathered to its records
+                    linears, of = np.unique(which[sel], return_inverse=True)
                     with np.errstate(over="ignore", invalid="ignore"):
-                        nor_w = normalize_rows(v.nor @ normal_m.T)
-                    nor[_rows(first_v[sel], n)] = np.broadcast_to(nor_w, (len(sel), n, 3)).reshape(
-                        -1, 3
-                    )
+                        placed = np.matmul(v.nor[None], inverses[linears])
+                        unit = normalize_rows(placed.reshape(-1, 3)).reshape(-1, n, 3)
+                    nor[rows] = unit[of.reshape(-1)].reshape(-1, 3)
                 else:
                     # each record welded alone, all in one sort (smooth_normals' groups)
-                    rows = _rows(first_v[sel], n)
                     local = (tris[None] + (np.arange(len(sel)) * n)[:, None, None]).reshape(-1, 3)
                     nor[rows] = smooth_normals(
                         pos[rows], local.astype(np.uint32), np.repeat(np.arange(len(sel)), n)
@@ -478,15 +481,19 @@ class _Parts:
         )
 
 
-def _normal_matrix(linear: F64) -> tuple[float, F64]:
-    """The determinant and the normal matrix (inverse transpose) of a node's linear part; a
-    huge scale overflows the determinant, and check_coordinates refuses its vertices."""
-    d = float(np.linalg.det(linear))
-    inv: F64 = np.asarray(
-        np.linalg.inv(linear).T if math.isfinite(d) and abs(d) > 1e-300 else np.zeros((3, 3)),
-        dtype=np.float64,
-    )
-    return d, inv
+def _normal_matrices(linear: F64) -> tuple[F64, F64]:
+    """The determinants (U,) and inverses (U, 3, 3) of node linear parts: normals are placed
+    by the inverse transpose (n @ inverse). A huge scale overflows the determinant, and a
+    singular or overflowing part places normals at zero (check_coordinates refuses the
+    vertices of the first). Stacked, numpy runs the same LAPACK call on each matrix as it would
+    alone, so the values are those of placing one at a time."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        dets = np.linalg.det(linear)
+    ok = np.isfinite(dets) & (np.abs(dets) > 1e-300)
+    inverses = np.zeros_like(linear)
+    if ok.any():
+        inverses[ok] = np.linalg.inv(linear[ok])
+    return dets, inverses
 
 
 def _rows(first: NDArray[np.int64], n: int) -> NDArray[np.int64]:
