@@ -722,6 +722,29 @@ class Scene(Model):
         set, no defaults filled in, so it validates again as an ordinary scene."""
         return self.model_dump(mode="json", exclude_unset=True, exclude_none=True)
 
+    def filled(self) -> dict[str, Any]:
+        """The document with its defaults filled in (a zip answer's scene.json), less the
+        defaults that do not apply to it and that a scene may not carry beside what it gives
+        (mesh.detail for a file, camera.view beside an eye): so it validates again, to the
+        same scene. Found by validating: a refused field that the document did not give is a
+        default, and is left out."""
+        given = self.as_given()
+        out = self.model_dump(mode="json", exclude_none=True)
+        for _ in range(16):  # each turn leaves out at least one field
+            try:
+                Scene.model_validate(out, context={"allow_file": True})
+            except ValidationError as e:
+                dropped = False
+                for err in e.errors():
+                    loc = tuple(err["loc"])
+                    if loc and not _holds(given, loc) and _drop(out, loc):
+                        dropped = True
+                if not dropped:
+                    return given
+            else:
+                return out
+        return given
+
     def shared_framing(self) -> bool:
         if self.framing is not None:
             return self.framing == "shared"
@@ -880,3 +903,31 @@ def stage_uses_texture(stage: Stage) -> bool:
     colour, alpha = stage_ops(stage)
     inputs = {op[n] for op in (colour, alpha) for n in ("a", "b", "c", "d")}
     return bool(inputs & {"texture", "texture_alpha"})
+
+
+def _member(data: Any, part: Any) -> bool:
+    """Whether `part` names a member of the JSON object or an item of the JSON list `data`."""
+    if isinstance(data, dict):
+        return part in data
+    return isinstance(data, list) and isinstance(part, int) and 0 <= part < len(data)
+
+
+def _holds(data: Any, loc: tuple[Any, ...]) -> bool:
+    """Whether the JSON value `data` has something at path `loc`."""
+    for part in loc:
+        if not _member(data, part):
+            return False
+        data = data[part]
+    return True
+
+
+def _drop(data: Any, loc: tuple[Any, ...]) -> bool:
+    """Removes the object member at path `loc` (list items are kept); whether it was there."""
+    if not _holds(data, loc[:-1]):
+        return False
+    for part in loc[:-1]:
+        data = data[part]
+    if isinstance(data, dict) and loc[-1] in data:
+        del data[loc[-1]]
+        return True
+    return False

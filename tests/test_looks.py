@@ -257,3 +257,38 @@ def test_the_http_answers_return_the_expansion(client: TestClient) -> None:
     assert bad.headers["content-type"].startswith("application/problem+json")
     locs = [e["loc"] for e in bad.json()["errors"]]
     assert ["look"] in locs and ["stages"] in locs
+
+
+def _embedded(doc: dict[str, Any]) -> dict[str, Any]:
+    """An example as a client posts it: a mesh.file becomes the embedded GLB."""
+    mesh = dict(doc["mesh"])
+    if "file" in mesh:
+        mesh["glb"] = base64.b64encode((EXAMPLES / mesh.pop("file")).read_bytes()).decode()
+    return {**doc, "mesh": mesh}
+
+
+@pytest.mark.parametrize("name", sorted(p.stem for p in EXAMPLES.glob("*.json")))
+def test_every_examples_filled_scene_validates_again_to_the_same_scene(name: str) -> None:
+    """scene.json (defaults filled in) of every example, look or not, is an ordinary scene
+    that validates to the same document; defaults that do not apply (mesh.detail for a file,
+    camera.view beside an eye) are the only fields left out."""
+    document = parse_scene((EXAMPLES / f"{name}.json").read_text(), allow_file=True)
+    filled = document.as_given() if document.look is not None else document.filled()
+    again = parse_scene(json.dumps(filled), allow_file=True)
+    if document.look is None:
+        assert again.model_dump(mode="json") == document.model_dump(mode="json")
+        full = document.model_dump(mode="json", exclude_none=True)
+        assert set(full) == set(filled)  # every top-level field is there, defaults included
+
+
+def test_a_zip_answers_scene_json_posts_again_to_the_same_image(client: TestClient) -> None:
+    """Through the service: a glTF scene with a file camera's defaults about it."""
+    doc = _embedded(json.loads((EXAMPLES / "textured_duck.json").read_text()))
+    first = client.post("/v1/render", json=doc, headers={"Accept": "application/zip"})
+    assert first.status_code == 200, first.text
+    with zipfile.ZipFile(io.BytesIO(first.content)) as f:
+        scene, final = json.loads(f.read("scene.json")), f.read("final.png")
+    assert "detail" not in scene["mesh"] and scene["image"]["width"] > 0  # defaults are there
+    again = client.post("/v1/render", json=scene, headers={"Accept": "image/png"})
+    assert again.status_code == 200, again.text
+    assert again.content == final

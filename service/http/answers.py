@@ -86,13 +86,8 @@ def _result_members(z: zipfile.ZipFile, result: RenderResult, prefix: str = "") 
 
 def _document_members(z: zipfile.ZipFile, document: doc.Scene, warnings: list[str]) -> None:
     """scene.json (the defaults filled in; a look's expansion as given) and, when there are
-    any, warnings.json."""
-    # a look's scene is its expansion as given, which posts again as an ordinary scene
-    filled = (
-        document.as_given()
-        if document.look is not None
-        else document.model_dump(mode="json", exclude_none=True)
-    )
+    any, warnings.json. Either posts again as an ordinary scene."""
+    filled = document.as_given() if document.look is not None else document.filled()
     z.writestr(zipfile.ZipInfo("scene.json", ZIP_DATE), json.dumps(filled, indent=1))
     if warnings:
         z.writestr(zipfile.ZipInfo("warnings.json", ZIP_DATE), json.dumps(warnings, indent=1))
