@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-import functools
+import threading
+import weakref
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -75,7 +77,7 @@ def sample(texture: Texture, st: F64, fast: bool, footprint: F64 | None = None) 
     return _filtered(texture.texels.astype(np.float64), texture, st, texture.filter, fast)
 
 
-def _filtered(tex: F64, texture: Texture, st: F64, filt: str, fast: bool) -> F64:
+def _filtered(tex: NDArray[Any], texture: Texture, st: F64, filt: str, fast: bool) -> F64:
     """One level's texels `tex` (H, W, 4) sampled at st with `filt` under the texture's wraps."""
     h, w = tex.shape[:2]
     u, v = st[:, 0] * w, st[:, 1] * h
@@ -155,23 +157,37 @@ def _sample_material(texture: Texture, st: F64, fast: bool, footprint: F64 | Non
     return encoded if fast else np.floor(encoded + 0.5)
 
 
-@functools.lru_cache(maxsize=16)
-def _pyramid(texture: Texture) -> list[F64]:
+# each material texture's pyramid while its Texture lives (a scene's chunks share it across
+# threads; a weak key, so a finished render's pyramids go with its textures)
+_PYRAMIDS: weakref.WeakKeyDictionary[Texture, list[NDArray[np.float32]]] = (
+    weakref.WeakKeyDictionary()
+)
+_PYRAMIDS_LOCK = threading.Lock()
+
+
+def _pyramid(texture: Texture) -> list[NDArray[np.float32]]:
     """The texture's mipmap levels in linear light: level 0 decoded from sRGB (alpha as it
     is), each next level floor(size / 2) on each axis (GL's sizes), a texel the mean of the two
     (or 2x2) texels of the level before that it covers, down to 1x1: a box filter, as
-    glGenerateMipmap makes them for an sRGB texture (GL leaves the filter to the driver)."""
-    tex = texture.texels.astype(np.float64) / 255.0
-    tex[..., :3] = _srgb_decode(tex[..., :3])
-    levels = [tex]
-    while tex.shape[0] > 1 or tex.shape[1] > 1:
-        h, w = tex.shape[:2]
-        if h > 1:
-            tex = (tex[0 : 2 * (h // 2) : 2] + tex[1 : 2 * (h // 2) : 2]) / 2.0
-        if w > 1:
-            tex = (tex[:, 0 : 2 * (w // 2) : 2] + tex[:, 1 : 2 * (w // 2) : 2]) / 2.0
-        levels.append(tex)
-    return levels
+    glGenerateMipmap makes them for an sRGB texture (GL leaves the filter to the driver).
+    Kept as float32, as the GPU keeps an sRGB texture's decoded texels at most: 4 bytes a
+    component, not 8 (a 4096 x 4096 texture's pyramid is 358 MB so)."""
+    with _PYRAMIDS_LOCK:
+        known = _PYRAMIDS.get(texture)
+        if known is not None:
+            return known
+        tex = texture.texels.astype(np.float64) / 255.0
+        tex[..., :3] = _srgb_decode(tex[..., :3])
+        levels = [tex.astype(np.float32)]
+        while tex.shape[0] > 1 or tex.shape[1] > 1:
+            h, w = tex.shape[:2]
+            if h > 1:
+                tex = (tex[0 : 2 * (h // 2) : 2] + tex[1 : 2 * (h // 2) : 2]) / 2.0
+            if w > 1:
+                tex = (tex[:, 0 : 2 * (w // 2) : 2] + tex[:, 1 : 2 * (w // 2) : 2]) / 2.0
+            levels.append(tex.astype(np.float32))
+        _PYRAMIDS[texture] = levels
+        return levels
 
 
 def _srgb_decode(c: F64) -> F64:
