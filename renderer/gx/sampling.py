@@ -129,6 +129,9 @@ def _sample_material(texture: Texture, st: F64, fast: bool, footprint: F64 | Non
     within, between = _MIN_FILTERS.get(texture.min_filter or 9987, ("linear", "linear"))
     top = len(levels) - 1
     out = np.empty((n, 4))
+    # GL switches to minification at lambda > c, c = 0.5 for a LINEAR magFilter with a
+    # NEAREST_MIPMAP_* minFilter (GL 4.5 section 8.15); c = 0 here for all, a sub-texel
+    # difference at the switch only
     mag = ~(lam > 0)  # NaN-safe: a degenerate footprint magnifies
     if mag.any():
         out[mag] = _filtered(levels[0], texture, st[mag], texture.filter, True)
