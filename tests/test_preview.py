@@ -911,3 +911,43 @@ def test_the_api_key_is_kept_for_the_tab_and_left_out_of_curl(browser: Any, tmp_
     finally:
         proc.terminate()
         proc.wait(20)
+
+
+def test_the_look_panels_defaults_and_band_rule_are_the_schemas(page: Any) -> None:
+    """The Look panel draws its gradient bar and light sphere in the browser, with no request
+    a drag, so it keeps copies of schemas/looks.py's defaults and of schemas/ramps.colour_at:
+    here the copies are held to the originals, on random bands (constant and linear, ties,
+    stops out of order) at random and boundary values of s."""
+    from schemas import looks, ramps
+
+    rng = np.random.default_rng(25)
+    cases = []
+    for k in range(60):
+        n = int(rng.integers(1, 6))
+        at = np.round(rng.uniform(0, 1, n), 2).tolist()
+        if n > 1 and k % 3 == 0:
+            at[1] = at[0]  # a tie: the later stop wins
+        stops = [{"at": a, "color": rng.integers(0, 256, 4).tolist()} for a in at]
+        bands = {"stops": stops, "interpolation": "linear" if k % 2 else "constant"}
+        for s in [*rng.uniform(0, 1, 5).round(4).tolist(), *at, 0.0, 1.0]:
+            cases.append((bands, s))
+    got = page.evaluate(
+        """async (cases) => {
+            const m = await import('/static/panel-look.js');
+            return { shadow: m.DEFAULT_SHADOW, light: m.DEFAULT_LIGHT, plain: m.bandsOf({}),
+                     ramp: m.bandsOf({ color: 'ramp' }),
+                     shaded: m.bandsOf({ shadow: [1, 2, 3, 255] }),
+                     at: cases.map(([bands, s]) => m.bandAt(bands, s)) };
+        }""",
+        cases,
+    )
+    assert got["shadow"] == looks.DEFAULT_SHADOW and got["light"] == looks.DEFAULT_LIGHT
+    for js, look in (
+        (got["plain"], looks.Look()),
+        (got["ramp"], looks.Look(color="ramp")),
+        (got["shaded"], looks.Look(shadow=[1, 2, 3, 255])),
+    ):
+        want = looks._bands(look)
+        assert js["stops"] == want["stops"] and js["interpolation"] == want["interpolation"]
+    want_at = [ramps.colour_at(ramps.Ramp.model_validate(b), s) for b, s in cases]
+    assert got["at"] == want_at
