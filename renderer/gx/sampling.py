@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from renderer.gltf.materials import srgb_decode, srgb_encode
 from renderer.scene import Texgen, Texture
 
 F64 = NDArray[np.float64]
@@ -118,6 +119,8 @@ def _sample_material(texture: Texture, st: F64, fast: bool, footprint: F64 | Non
     pyramid of 2x2 means in linear light, and the result encoded to sRGB again (8 bits unless
     fast)."""
     levels = _pyramid(texture)
+    # each level is sampled as the GPU's sampler samples it (_filtered's fast: GL's texel
+    # rule, unrounded); the encoded result is rounded once, at the end
     n = st.shape[0]
     lam = np.full(n, -np.inf)
     if footprint is not None:
@@ -155,7 +158,7 @@ def _sample_material(texture: Texture, st: F64, fast: bool, footprint: F64 | Non
                     part = _filtered(levels[int(d)], texture, st[mini[pick]], within, True)
                     got[pick] += part * weight[pick][:, None]
         out[mini] = got
-    rgb = _srgb_encode(out[:, :3])
+    rgb = srgb_encode(out[:, :3])
     encoded = np.concatenate([rgb, out[:, 3:4]], axis=1) * 255.0
     return encoded if fast else np.floor(encoded + 0.5)
 
@@ -180,7 +183,7 @@ def _pyramid(texture: Texture) -> list[NDArray[np.float32]]:
         if known is not None:
             return known
         tex = texture.texels.astype(np.float64) / 255.0
-        tex[..., :3] = _srgb_decode(tex[..., :3])
+        tex[..., :3] = srgb_decode(tex[..., :3])
         levels = [tex.astype(np.float32)]
         while tex.shape[0] > 1 or tex.shape[1] > 1:
             h, w = tex.shape[:2]
@@ -191,14 +194,3 @@ def _pyramid(texture: Texture) -> list[NDArray[np.float32]]:
             levels.append(tex.astype(np.float32))
         _PYRAMIDS[texture] = levels
         return levels
-
-
-def _srgb_decode(c: F64) -> F64:
-    out: F64 = np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
-    return out
-
-
-def _srgb_encode(c: F64) -> F64:
-    x = np.clip(c, 0.0, 1.0)
-    out: F64 = np.where(x <= 0.0031308, 12.92 * x, 1.055 * x ** (1 / 2.4) - 0.055)
-    return out
