@@ -136,22 +136,7 @@ class Hierarchy:
         local = np.zeros((m, 4, 4))
         local[:, 0, 0] = local[:, 1, 1] = local[:, 2, 2] = 1.0
         if turned.any():
-            x, y, z, w = (q[turned, c] for c in range(4))
-            r = np.stack(
-                [
-                    np.stack(
-                        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1
-                    ),
-                    np.stack(
-                        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1
-                    ),
-                    np.stack(
-                        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1
-                    ),
-                ],
-                axis=1,
-            )
-            local[turned, :3, :3] = r * s[turned][:, None, :]
+            local[turned, :3, :3] = _rotations(q[turned]) * s[turned][:, None, :]
         local[:, :3, 3] = t
         local[:, 3, 3] = 1.0
         rows, values = given["matrix"]

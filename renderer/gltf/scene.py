@@ -149,7 +149,7 @@ def place(g: Gltf, limits: MeshLimits | None, opts: GltfOptions) -> Mesh:
     if limits is not None:
         check_work(g, limits)
     mats = materials.read_materials(g, warnings)
-    parts = _Parts(sorted(opts.material_slots))
+    parts = _Parts(sorted(opts.material_slots), max_vertices, max_triangles)
     at_nodes: dict[int, FileCamera] = {}
     file_lights: list[FileLight] = []
     read: dict[tuple[Any, int], primitives.Geometry] = {}
@@ -201,9 +201,7 @@ def place(g: Gltf, limits: MeshLimits | None, opts: GltfOptions) -> Mesh:
                     )
                 tris, segments, points = primitives.elements(mode, geo.indices, where)
                 # the limits before any morph or skin works on the vertices
-                parts.room(
-                    geo.pos.shape[0], tris.shape[0], len(placements), max_vertices, max_triangles
-                )
+                parts.room(geo.pos.shape[0], tris.shape[0], len(placements))
                 variant = _Variant(geo.pos, geo.nor, tris, segments, points)
                 targets = as_array(prim.get("targets", []), (*where, "targets"))
                 if targets:
@@ -232,13 +230,7 @@ def place(g: Gltf, limits: MeshLimits | None, opts: GltfOptions) -> Mesh:
                 if joints is None and not targets:
                     shared[(mesh_i, p)] = variant
             else:
-                parts.room(
-                    variant.pos.shape[0],
-                    variant.tris.shape[0],
-                    len(placements),
-                    max_vertices,
-                    max_triangles,
-                )
+                parts.room(variant.pos.shape[0], variant.tris.shape[0], len(placements))
             for m in placements:
                 parts.add(m, variant)
     if not parts.primitives:
@@ -353,8 +345,9 @@ class _Parts:
     the world-space arrays made at the end, a variant at a time with stacked array
     operations (the same arithmetic, bit for bit, as placing each record alone)."""
 
-    def __init__(self, slots: list[str]) -> None:
+    def __init__(self, slots: list[str], max_vertices: int, max_triangles: int) -> None:
         self.slots = slots
+        self.max_vertices, self.max_triangles = max_vertices, max_triangles
         self.variants: list[_Variant] = []
         self.placed: list[int] = []  # each record's variant
         self.matrices: list[F64] = []  # each record's world matrix
@@ -364,11 +357,12 @@ class _Parts:
         self.vertices = 0
         self.triangles = 0
 
-    def room(self, n: int, t: int, copies: int, max_vertices: int, max_triangles: int) -> None:
-        if self.vertices + n * copies > max_vertices:
-            raise LimitError(("mesh",), f"has more than {max_vertices} vertices (the limit)")
-        if self.triangles + t * copies > max_triangles:
-            raise LimitError(("mesh",), f"has more than {max_triangles} triangles (the limit)")
+    def room(self, n: int, t: int, copies: int) -> None:
+        """Refuses `copies` placements of n vertices and t triangles beyond the limits."""
+        if self.vertices + n * copies > self.max_vertices:
+            raise LimitError(("mesh",), f"has more than {self.max_vertices} vertices (the limit)")
+        if self.triangles + t * copies > self.max_triangles:
+            raise LimitError(("mesh",), f"has more than {self.max_triangles} triangles (the limit)")
 
     def add(self, world: F64, v: _Variant) -> None:
         if v.number < 0:
@@ -396,10 +390,9 @@ class _Parts:
         keys = linear.view(np.dtype((np.void, 72))).ravel()
         _, first_of, which = np.unique(keys, return_index=True, return_inverse=True)
         dets, inverses = _normal_matrices(world[first_of, :3, :3])
-        by_variant = np.argsort(np.asarray(self.placed, dtype=np.int64), kind="stable")
-        bounds = np.searchsorted(
-            np.asarray(self.placed, dtype=np.int64)[by_variant], np.arange(len(self.variants) + 1)
-        )
+        placed = np.asarray(self.placed, dtype=np.int64)
+        by_variant = np.argsort(placed, kind="stable")
+        bounds = np.searchsorted(placed[by_variant], np.arange(len(self.variants) + 1))
         groups = [by_variant[bounds[k] : bounds[k + 1]] for k in range(len(self.variants))]
         pos = np.empty((self.vertices, 3))
         for v, js in zip(self.variants, groups, strict=True):
@@ -437,8 +430,8 @@ class _Parts:
                     # one set of normals a distinct linear part, gathered to its records
                     linears, of = np.unique(which[sel], return_inverse=True)
                     with np.errstate(over="ignore", invalid="ignore"):
-                        placed = np.matmul(v.nor[None], inverses[linears])
-                        unit = normalize_rows(placed.reshape(-1, 3)).reshape(-1, n, 3)
+                        turned = np.matmul(v.nor[None], inverses[linears])
+                        unit = normalize_rows(turned.reshape(-1, 3)).reshape(-1, n, 3)
                     nor[rows] = unit[of.reshape(-1)].reshape(-1, 3)
                 else:
                     # each record welded alone, all in one sort (smooth_normals' groups)
