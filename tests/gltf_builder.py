@@ -91,3 +91,14 @@ def pack_glb(doc: dict[str, Any], blob: bytes) -> bytes:
 
 
 TRI = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], dtype=np.float32)
+
+
+def spec_rotation(q: Any) -> np.ndarray:
+    """The rotation of unit quaternion (x, y, z, w), as glTF defines it (section 3.5.2), by
+    rotating each basis vector: v' = v + 2w (u x v) + 2 u x (u x v)."""
+    u, w = np.asarray(q[:3], float), float(q[3])
+    cols = []
+    for v in np.eye(3):
+        c = np.cross(u, v)
+        cols.append(v + 2 * w * c + 2 * np.cross(u, c))
+    return np.stack(cols, axis=1)

@@ -110,7 +110,7 @@ def test_one_source_behind_many_image_entries_is_decoded_once() -> None:
 
 
 def _draco_twin() -> tuple[bytes, dict[str, Any]]:
-    from tests.test_gltf_features import _draco_doc, _draco_ids, _draco_stream, _twin_source
+    from tests.test_gltf_compression import _draco_doc, _draco_ids, _draco_stream, _twin_source
 
     pos, nor, idx = _twin_source()
     stream = _draco_stream(pos, nor, idx)

@@ -26,7 +26,7 @@ from schemas.parse import parse_scene
 from service.render import render_document
 from tests.conftest import ASSETS, ROOT
 from tests.gltf_builder import Builder, pack_glb
-from tests.test_gltf_features import _meshopt_doc, _twin_source, quantised_draco_doc
+from tests.test_gltf_compression import _meshopt_doc, _twin_source, quantised_draco_doc
 
 THREE = ROOT / "tests" / ".three"
 CHROMIUM = "/usr/bin/chromium"
