@@ -7,7 +7,7 @@ SRC := renderer schemas service
 
 .PHONY: setup system test test-explore lint run openapi reference docs gpu-kit goldens glsl-snapshots container-smoke lock clean
 
-$(STAMP): pyproject.toml requirements.lock scripts/setup.sh scripts/setup-system.sh
+$(STAMP): pyproject.toml requirements.lock requirements-build.lock requirements-dev.lock scripts/setup.sh scripts/setup-system.sh
 	VENV=$(VENV) bash scripts/setup.sh --dev
 	@touch $(STAMP)
 
@@ -31,10 +31,17 @@ test: setup lint
 test-explore: setup
 	TOONLIT_EXPLORE=1 $(BIN)/python -m pytest tests/test_properties.py tests/test_gl.py tests/test_service_properties.py
 
-# the runtime dependencies pinned with their hashes for Linux x86-64, Python 3.11 (the image's)
+# every package the venv and the image install, pinned with their hashes for Linux x86-64,
+# Python 3.11 (the image's): requirements.lock the runtime, requirements-build.lock the installer
+# and build backends, requirements-dev.lock the test and lint tools. Each later lock is
+# constrained by the earlier ones, so a package has one version in all three (a test checks)
+UV_COMPILE = $(BIN)/uv pip compile pyproject.toml --python-version 3.11 \
+  --python-platform x86_64-manylinux_2_28 --generate-hashes --no-header
 lock: setup
-	$(BIN)/uv pip compile pyproject.toml --python-version 3.11 \
-	  --python-platform x86_64-manylinux_2_28 --generate-hashes --no-header -o requirements.lock
+	$(UV_COMPILE) -o requirements.lock
+	$(UV_COMPILE) --extra build -c requirements.lock -o requirements-build.lock
+	$(UV_COMPILE) --extra test -c requirements.lock -c requirements-build.lock \
+	  -o requirements-dev.lock
 
 openapi: setup
 	$(BIN)/python -m service.http.openapi

@@ -14,7 +14,7 @@ ENV DEBIAN_FRONTEND=noninteractive \
     NVIDIA_DRIVER_CAPABILITIES=graphics,compute,utility
 
 WORKDIR /opt/toonlit/src
-COPY pyproject.toml requirements.lock README.md ./
+COPY pyproject.toml requirements.lock requirements-build.lock README.md ./
 COPY scripts ./scripts
 COPY renderer ./renderer
 COPY schemas ./schemas

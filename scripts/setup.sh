@@ -36,13 +36,17 @@ fi
 
 bash scripts/setup-system.sh
 "$python" -m venv "$venv"
-"$venv/bin/python" -m pip install -q --upgrade pip
-# the runtime dependencies at the versions of requirements.lock (hash-checked), then the
-# project: the image and the test venv run the same versions (`make lock` writes the file)
-"$venv/bin/python" -m pip install -q --require-hashes -r requirements.lock
+pip=("$venv/bin/python" -m pip install -q --require-hashes --no-build-isolation)
+# every package comes from a hash-checked lock (`make lock` writes them), so a fresh clone gets
+# the versions CI ran, whatever is released next: first the installer and the build backends
+# (which build toonlit, and meshoptimizer from its sdist, without fetching anything unpinned),
+# then the runtime, as the image has it, then (--dev) the test and lint tools
+"${pip[@]}" -r requirements-build.lock
+"${pip[@]}" -r requirements.lock
 if [[ $dev -eq 1 ]]; then
-  "$venv/bin/python" -m pip install -q -e '.[test]'
+  "${pip[@]}" -r requirements-dev.lock
+  "$venv/bin/python" -m pip install -q --no-deps --no-build-isolation -e .
 else
-  "$venv/bin/python" -m pip install -q --no-deps .
+  "$venv/bin/python" -m pip install -q --no-deps --no-build-isolation .
 fi
 echo "setup: toonlit installed in $venv"

@@ -264,32 +264,7 @@ def test_the_build_context_leaves_out_the_environment() -> None:
     copied = re.findall(r"^COPY (.+) \S+$", _dockerfile()["text"], re.M)
     sources = {p for line in copied for p in line.split()}
     assert not sources & ignored  # everything the Dockerfile copies is sent
-    assert "requirements.lock" in sources
-
-
-def test_the_lock_pins_every_runtime_dependency_within_its_range() -> None:
-    import tomllib
-
-    from packaging.requirements import Requirement
-
-    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
-    pins: dict[str, str] = {}
-    for line in (ROOT / "requirements.lock").read_text().splitlines():
-        m = re.match(r"^([A-Za-z0-9_.-]+)==([^\s;\\]+)", line)
-        if m:
-            pins[m.group(1).lower().replace("_", "-")] = m.group(2)
-    assert "--hash=sha256:" in (ROOT / "requirements.lock").read_text()
-    for spec in project["dependencies"]:
-        req = Requirement(spec)
-        if req.marker is not None and not req.marker.evaluate({"sys_platform": "linux"}):
-            continue
-        name = req.name.lower().replace("_", "-")
-        assert name in pins, f"{name} is not in requirements.lock: run make lock"
-        assert req.specifier.contains(pins[name], prereleases=True), (name, pins[name])
-    # the bench extra stays out of the image
-    assert "matplotlib" not in pins
-    assert any("matplotlib" in d for d in project["optional-dependencies"]["bench"])
-    assert "requirements.lock" in (ROOT / "scripts" / "setup.sh").read_text()
+    assert {"requirements.lock", "requirements-build.lock"} <= sources
 
 
 def _smoke_module() -> Any:

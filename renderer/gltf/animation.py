@@ -66,16 +66,18 @@ def _interpolate(times: F64, values: F64, interpolation: str, t: float, path: st
     v0, b0 = values[k, 1], values[k, 2]
     v1, a1 = values[k + 1, 1], values[k + 1, 0]
     s2, s3 = s * s, s * s * s
-    out = (
+    hermite: F64 = (
         (2 * s3 - 3 * s2 + 1) * v0
         + (s3 - 2 * s2 + s) * dt * b0
         + (-2 * s3 + 3 * s2) * v1
         + (s3 - s2) * dt * a1
     )
     if path == "rotation":
-        n = float(np.linalg.norm(out))
-        out = out / n if n > 0 else out
-    return out
+        n = float(np.linalg.norm(hermite))
+        if n > 0:
+            unit: F64 = hermite / n
+            return unit
+    return hermite
 
 
 def _animation(g: Gltf, index: int) -> tuple[dict[str, Any], Loc]:

@@ -96,7 +96,9 @@ def _filtered(tex: NDArray[Any], texture: Texture, st: F64, filt: str, fast: boo
     out = (tex[j0, i0] * (1 - fu) + tex[j0, i1] * fu) * (1 - fv) + (
         tex[j1, i0] * (1 - fu) + tex[j1, i1] * fu
     ) * fv
-    return out if fast else np.floor(out + 0.5)
+    # the rounding tiers keep whole texel levels; the fast tier keeps GL's filtered value
+    texel: F64 = out if fast else np.floor(out + 0.5)
+    return texel
 
 
 # GL's minFilter enums (glTF samplers): NEAREST, LINEAR, then the four mipmapped ones
