@@ -98,7 +98,7 @@ def bench(which: str, repeat: int) -> dict[str, Any]:
 
 def http(quick: bool) -> dict[str, Any]:
     from service import bench as benches
-    from service.bench_http import http as run_http
+    from service.bench.http import run as run_http
 
     report = run_http(
         repeat=2 if quick else 20,
@@ -114,7 +114,7 @@ def http(quick: bool) -> dict[str, Any]:
 def big_render(repeat: int) -> dict[str, Any]:
     from renderer.gl import GLRenderer
     from schemas.parse import parse_scene
-    from service.bench import standard_scene_doc
+    from service.bench.scenes import standard_scene_doc
     from service.render import render_document
 
     doc = {**standard_scene_doc(), "image": {"width": 4096, "height": 4096}}

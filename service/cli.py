@@ -159,7 +159,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
     repeat = BENCH_REPEAT[args.which] if args.repeat is None else args.repeat
     if args.which == "accuracy":
-        from service import bench_accuracy
+        from service.bench import accuracy as bench_accuracy
 
         out = Path(args.out)
         report = bench_accuracy.run(repeat=repeat, tiny=args.tiny, out=out)

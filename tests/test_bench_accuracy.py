@@ -6,7 +6,7 @@ import json
 import math
 from pathlib import Path
 
-from service import bench_accuracy
+from service.bench import accuracy as bench_accuracy
 from service.render import STAGES
 
 

@@ -136,9 +136,10 @@ def test_bench_reference_prints_numbers() -> None:
 def test_bench_http_measures_a_real_server() -> None:
     """A shortened `bench http`: a `toonlit serve` process, the standard scene and the
     preview request, every request answered."""
-    from service import bench, bench_http
+    from service import bench
+    from service.bench import http as bench_http
 
-    report = bench_http.http(repeat=2, requests=16, clients=2)
+    report = bench_http.run(repeat=2, requests=16, clients=2)
     assert report["requests"] == 16 and report["errors"] == 0
     assert report["preview_requests"] == 30 and report["preview_errors"] == 0
     assert report["single_http_median_ms"] > 0 and report["preview_single_median_ms"] > 0
@@ -147,7 +148,7 @@ def test_bench_http_measures_a_real_server() -> None:
     assert "llvmpipe" in text or "NVIDIA" in text
     assert "preview request (demo knot, all 7 images and the dump, JSON)" in text
     # throughput for one client and for all of them, each GL worker count, and their ratio
-    from service.bench_http import gl_worker_counts
+    from service.bench.http import gl_worker_counts
 
     assert gl_worker_counts(2) == [1, 2, 3] and gl_worker_counts(16) == [1, 2, 8, 16]
     assert set(report["throughput_by_gl_workers"]) >= {"1 worker", "2 workers"}
@@ -244,7 +245,7 @@ def test_the_stability_oracle_rounds_a_tie_up() -> None:
 
     from schemas.boundary import to_render_scene
     from schemas.parse import parse_scene
-    from service.bench_stability import oracle_channel
+    from service.bench.stability import oracle_channel
 
     doc = {
         "mesh": {"arrays": {"positions": [[0, 0, -3], [1, 0, -3], [0, 1, -3]], "normals": [[0, 0, 1]] * 3}},

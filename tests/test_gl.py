@@ -16,7 +16,7 @@ from renderer.gx.evaluate import dump
 from renderer.images import encode_png
 from schemas.boundary import to_render_scene
 from schemas.parse import parse_scene
-from service import bench_hooks
+from service.bench import hooks as bench_hooks
 from tests.conftest import EXAMPLES
 from tests.scenes import HARD_CASES, examples
 from tests.test_properties import scenes as random_scenes
@@ -533,7 +533,7 @@ def test_a_large_render_gives_its_memory_back(gl: GLRenderer) -> None:
     small = build(SCENES["example_textured_duck"], image={"width": 64, "height": 64})
     import os
 
-    from service.bench import _rss_kib
+    from service.bench.timing import rss_kib as _rss_kib
 
     gl.render(small, capture=False)  # frees whatever an earlier test left to llvmpipe
     before = _rss_kib(os.getpid()) / 1024

@@ -38,7 +38,7 @@ def oiio_png(pixels: NDArray[np.uint8]) -> bytes:
 
 def _images() -> dict[str, NDArray[np.uint8]]:
     from renderer.gl import GLRenderer
-    from service.bench import preview_scene_doc, standard_scene_doc
+    from service.bench.scenes import preview_scene_doc, standard_scene_doc
 
     renderer = GLRenderer()
     out = {}
@@ -58,9 +58,9 @@ def _images() -> dict[str, NDArray[np.uint8]]:
     return out
 
 
-def encode(repeat: int) -> dict[str, Any]:
+def run(repeat: int) -> dict[str, Any]:
     from renderer import png
-    from service.bench import machine
+    from service.bench.timing import machine
 
     def fast(p: NDArray[np.uint8]) -> bytes:
         return png.encode(p, "fast")

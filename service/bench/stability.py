@@ -208,7 +208,7 @@ CLASSES = {
 }
 
 
-def stability(repeat: int) -> dict[str, Any]:
+def run(repeat: int) -> dict[str, Any]:
     """`repeat` scenes a class (seeded: the same scenes every run)."""
     from renderer.gl import GLRenderer
 
@@ -298,4 +298,4 @@ def format_report(r: dict[str, Any]) -> str:
     return "toonlit bench stability\n" + markdown(r)
 
 
-__all__ = ["CLASSES", "format_report", "markdown", "oracle_channel", "stability"]
+__all__ = ["CLASSES", "format_report", "markdown", "oracle_channel", "run"]

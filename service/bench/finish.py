@@ -51,7 +51,7 @@ def _frames(repeat: int, base: dict[str, Any], frames: int = 8) -> dict[str, Any
     singles = [
         {**doc, "camera": {"azimuth": 360.0 * k / frames, "elevation": 20.0}} for k in range(frames)
     ]
-    from service.bench import one_against_many
+    from service.bench.timing import one_against_many
 
     # no answer cache: with it, every timed round was a cache hit on both sides
     settings = Settings(answer_cache_bytes=0)
@@ -65,10 +65,11 @@ def _frames(repeat: int, base: dict[str, Any], frames: int = 8) -> dict[str, Any
     }
 
 
-def finish(repeat: int) -> dict[str, Any]:
+def run(repeat: int) -> dict[str, Any]:
     from renderer.gl import GLRenderer
     from renderer.images import encode_png
-    from service.bench import gl_info, machine, standard_scene_doc
+    from service.bench.scenes import standard_scene_doc
+    from service.bench.timing import gl_info, machine
 
     renderer = GLRenderer()
     base = standard_scene_doc()
@@ -108,10 +109,10 @@ def finish(repeat: int) -> dict[str, Any]:
 
 
 def format_report(r: dict[str, Any]) -> str:
-    from service.bench import _where
+    from service.bench.timing import where
 
     lines = [
-        f"toonlit bench finish ({_where(r)})",
+        f"toonlit bench finish ({where(r)})",
         f"  standard scene ({r['vertices']} vertices, {r['image']}) to PNG, median of {r['runs']} "
         f"interleaved runs; the context offers up to {r['max_samples']} samples",
     ]

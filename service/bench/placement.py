@@ -39,7 +39,7 @@ def _document(nodes: int) -> dict[str, Any]:
     }  # fmt: skip
 
 
-def placement(repeat: int) -> dict[str, Any]:
+def run(repeat: int) -> dict[str, Any]:
     from renderer import gltf
     from renderer.mesh import MeshLimits
 

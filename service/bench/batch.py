@@ -15,9 +15,10 @@ from pathlib import Path
 from typing import Any
 
 
-def batch(repeat: int, scenes: int = 40) -> dict[str, Any]:
+def run(repeat: int, scenes: int = 40) -> dict[str, Any]:
     from service.batch import default_jobs
-    from service.bench import machine, standard_scene_doc
+    from service.bench.scenes import standard_scene_doc
+    from service.bench.timing import machine
 
     work = Path(tempfile.mkdtemp(prefix="toonlit-bench-batch-"))
     try:

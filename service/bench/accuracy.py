@@ -25,7 +25,8 @@ from renderer.gl import GLRenderer
 from renderer.scene import CHANNELS
 from schemas.boundary import to_render_scene
 from schemas.parse import parse_scene
-from service.bench import gl_info, machine, standard_scene_doc
+from service.bench.scenes import standard_scene_doc
+from service.bench.timing import gl_info, machine
 from service.render import STAGES, render_scene
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"

@@ -137,10 +137,10 @@ def walker_glb(rings: int = 24, segments: int = 32) -> bytes:
     return b"glTF" + struct.pack("<II", 2, 12 + len(body)) + body
 
 
-def frames(repeat: int) -> dict[str, Any]:
+def run(repeat: int) -> dict[str, Any]:
     from fastapi.testclient import TestClient
 
-    from service.bench import machine, one_against_many
+    from service.bench.timing import machine, one_against_many
     from service.http.app import create_app
     from service.settings import Settings
 
@@ -183,11 +183,11 @@ def frames(repeat: int) -> dict[str, Any]:
 
 
 def format_report(r: dict[str, Any]) -> str:
-    from service.bench import _where
+    from service.bench.timing import where
 
     return "\n".join(
         [
-            f"toonlit bench frames ({_where(r)})",
+            f"toonlit bench frames ({where(r)})",
             f"  a skinned, animated figure, {r['directions']} directions x {r['times']} times at "
             f"{r['image']}, PNG sheet, median of {r['runs']} interleaved runs",
             f"  one request (the sheet): {r['sheet_median_ms']:.1f} ms; "

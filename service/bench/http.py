@@ -13,10 +13,11 @@ from contextlib import contextmanager
 from typing import Any
 
 from schemas.parse import parse_scene
-from service.bench import _rss_kib, _where, machine, preview_scene_doc, standard_scene_doc
+from service.bench.scenes import preview_scene_doc, standard_scene_doc
+from service.bench.timing import machine, rss_kib, where
 
 
-def http(
+def run(
     repeat: int,
     requests: int = 1000,
     clients: int = 8,
@@ -61,10 +62,10 @@ def http(
             t_local.append(time.perf_counter() - t0)
         renderer.release()
         conn.close()
-        rss_warm = _rss_kib(proc.pid)
+        rss_warm = rss_kib(proc.pid)
 
         lat, errors, wall = _load(port, body, headers, clients, requests)
-        rss_end = _rss_kib(proc.pid)
+        rss_end = rss_kib(proc.pid)
 
         # the preview page's request: the demo knot with every debug image and the dump, as
         # JSON (after the RSS reading, which is about the standard scene's plateau)
@@ -195,7 +196,7 @@ def _beyond_in_fresh_client(port: int, body: bytes, repeat: int) -> list[float]:
     import sys
 
     code = (
-        "import sys; from service.bench_http import beyond_draw_and_encode as b; "
+        "import sys; from service.bench.http import beyond_draw_and_encode as b; "
         "b(int(sys.argv[1]), sys.stdin.buffer.read(), int(sys.argv[2]))"
     )
     done = subprocess.run(
@@ -361,7 +362,7 @@ def _load(
 
 def format_report(r: dict[str, Any]) -> str:
     return (
-        f"toonlit bench http ({_where(r)}; "
+        f"toonlit bench http ({where(r)}; "
         "server and clients on loopback)\n"
         f"  standard scene, one client: HTTP median {r['single_http_median_ms']:.2f} ms, in-process "
         f"{r['single_inprocess_median_ms']:.2f} ms -> overhead {r['overhead_ms']:.2f} ms "
