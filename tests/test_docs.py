@@ -134,3 +134,58 @@ def test_every_curl_in_the_docs_runs(
             assert data.startswith(b"PK"), f
         elif f.endswith(".json"):
             assert data.lstrip().startswith(b"{"), f
+
+
+def _bench_scene_vertices() -> dict[str, int]:
+    """The vertex count of each benchmark's scene, from the benchmark's own scene builder."""
+    import base64
+
+    from schemas.boundary import to_render_scene
+    from schemas.parse import parse_scene
+    from service.bench import reference
+    from service.bench.frames import walker_glb
+    from service.bench.scenes import standard_scene_doc
+
+    walker = {"mesh": {"glb": base64.b64encode(walker_glb()).decode()}}
+    return {
+        "render": to_render_scene(parse_scene(standard_scene_doc())).mesh.vertex_count,
+        "reference": to_render_scene(reference.document()).mesh.vertex_count,
+        "frames": to_render_scene(parse_scene(walker)).mesh.vertex_count,
+    }
+
+
+def test_every_figure_the_readme_quotes_names_its_benchmark_and_scene() -> None:
+    """Each row of the README's performance table cites `toonlit bench NAME` and the vertex
+    count of that benchmark's own scene; the render row names the standard scene's mesh."""
+    from service import bench
+
+    text = (ROOT / "README.md").read_text()
+    section = text[
+        text.index("## Performance") : text.index("\n## ", text.index("## Performance") + 1)
+    ]
+    rows = [
+        line for line in section.splitlines() if line.startswith("| ") and "`toonlit bench" in line
+    ]
+    assert len(rows) >= 3, section
+    vertices = _bench_scene_vertices()
+    cited = set()
+    for row in rows:
+        names = re.findall(r"`toonlit bench (\w+)`", row)
+        assert len(names) == 1, row
+        name = names[0]
+        assert name in bench.NAMES, row
+        counts = [int(n.replace(",", "")) for n in re.findall(r"([\d,]+) vertices", row)]
+        assert counts == [vertices[name]], (row, vertices[name])
+        cited.add(name)
+    assert {"render", "reference", "frames"} <= cited
+    render_row = next(r for r in rows if "`toonlit bench render`" in r)
+    assert "icosphere of detail 5" in render_row and "512 x 512" in render_row
+    from service.bench.scenes import standard_scene_doc
+
+    doc = standard_scene_doc()
+    assert doc["mesh"] == {"builtin": "sphere", "detail": 5}
+    assert doc["image"] == {"width": 512, "height": 512}
+    # every benchmark the command line offers has its module, and the other way round
+    from service.cli import BENCH_REPEAT
+
+    assert set(BENCH_REPEAT) == {*bench.NAMES, "accuracy"}
