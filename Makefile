@@ -42,6 +42,9 @@ lock: setup
 	$(UV_COMPILE) --extra build -c requirements.lock -o requirements-build.lock
 	$(UV_COMPILE) --extra test -c requirements.lock -c requirements-build.lock \
 	  -o requirements-dev.lock
+	$(BIN)/uv pip compile tests/data/gpu-machine.in --python-version 3.12 \
+	  --python-platform x86_64-manylinux_2_28 --generate-hashes --no-header \
+	  -o tests/data/gpu-machine.lock
 
 openapi: setup
 	$(BIN)/python -m service.http.openapi

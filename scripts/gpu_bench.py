@@ -53,6 +53,64 @@ def step(report: dict[str, Any], name: str, fn: Any) -> Any:
         return None
 
 
+def egl_devices() -> dict[str, Any]:
+    """The EGL devices the loader enumerates (EGL_EXT_device_enumeration), each with what it says
+    of itself, and the settings that pick one: printed before any figure, so a run on the wrong
+    device (or on llvmpipe beside the GPU) says so at once."""
+    import ctypes
+
+    from renderer.gl.context import DEVICE_INDEX_ENV
+
+    info: dict[str, Any] = {
+        "device_index": os.environ.get(DEVICE_INDEX_ENV, "0 (default)"),
+        "vendor_files": os.environ.get("__EGL_VENDOR_LIBRARY_FILENAMES", "(the loader's own)"),
+        "devices": [],
+    }
+    try:
+        egl = ctypes.CDLL("libEGL.so.1")
+    except OSError as e:
+        info["error"] = f"libEGL.so.1: {e}"
+        return info
+    egl.eglGetProcAddress.restype = ctypes.c_void_p
+    egl.eglGetProcAddress.argtypes = [ctypes.c_char_p]
+    query_devices = egl.eglGetProcAddress(b"eglQueryDevicesEXT")
+    query_string = egl.eglGetProcAddress(b"eglQueryDeviceStringEXT")
+    if not query_devices or not query_string:
+        info["error"] = "no EGL_EXT_device_enumeration"
+        return info
+    devices_fn = ctypes.CFUNCTYPE(
+        ctypes.c_uint, ctypes.c_int, ctypes.POINTER(ctypes.c_void_p), ctypes.POINTER(ctypes.c_int)
+    )(query_devices)
+    string_fn = ctypes.CFUNCTYPE(ctypes.c_char_p, ctypes.c_void_p, ctypes.c_int)(query_string)
+    count = ctypes.c_int(0)
+    devices_fn(0, None, ctypes.byref(count))
+    devices = (ctypes.c_void_p * max(count.value, 1))()
+    devices_fn(count.value, devices, ctypes.byref(count))
+    # EGL_EXTENSIONS, EGL_VENDOR; EGL_RENDERER_EXT (EXT_device_query_name), EGL_DRM_DEVICE_FILE_EXT
+    names = {"extensions": 0x3055, "vendor": 0x3053, "renderer": 0x335F, "drm_file": 0x3233}
+    for k in range(count.value):
+        entry = {}
+        for key, enum in names.items():
+            value = string_fn(devices[k], enum)
+            if value:
+                entry[key] = value.decode(errors="replace")
+        info["devices"].append(entry)
+    return info
+
+
+def describe_egl(info: dict[str, Any]) -> list[str]:
+    lines = [
+        f"EGL device index {info['device_index']}; vendor files {info['vendor_files']}; "
+        f"{len(info['devices'])} EGL devices" + (f" ({info['error']})" if "error" in info else "")
+    ]
+    for k, d in enumerate(info["devices"]):
+        what = ", ".join(d[key] for key in ("vendor", "renderer", "drm_file") if key in d) or d.get(
+            "extensions", "?"
+        )
+        lines.append(f"EGL device {k}: {what}")
+    return lines
+
+
 def goldens() -> dict[str, Any]:
     import numpy as np
 
@@ -139,6 +197,7 @@ def big_render(repeat: int) -> dict[str, Any]:
 def markdown(report: dict[str, Any]) -> str:
     s = report["steps"]
     rows = [("GL renderer", report["gl_renderer"])]
+    rows += [("EGL", line) for line in describe_egl(report["egl"])]
 
     def result(name: str) -> Any:
         return s.get(name, {}).get("result") if s.get(name, {}).get("ok") else None
@@ -203,6 +262,9 @@ def main() -> int:
         os.environ["TOONLIT_SHARED"] = str(kit.parent)  # the kit carries the goldens' models
     from renderer.gl.context import create_context, renderer_name
 
+    egl = egl_devices()
+    for line in describe_egl(egl):
+        print(f"gpu-bench: {line}", flush=True)
     ctx = create_context()
     name = renderer_name(ctx)
     ctx.release()
@@ -215,6 +277,7 @@ def main() -> int:
         "machine": f"{platform.machine()}, {os.cpu_count()} CPUs",
         "python": platform.python_version(),
         "gl_renderer": name,
+        "egl": egl,
         "when": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
         "quick": args.quick,
         "steps": {},

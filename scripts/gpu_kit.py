@@ -1,11 +1,14 @@
 """make gpu-kit: the wheels a GPU machine needs to run scripts/gpu-bench.sh, built here.
 
-The GPU machine that may be lent reaches no network, runs Python 3.12 with numpy, Pillow,
-prometheus-client, httpx, tqdm and pytest, and takes at most 64 MiB of files with the working
-tree. So the kit holds x86-64 CPython 3.12 wheels of every other runtime dependency, at the
-versions requirements.lock pins (the image's), plus the project's own wheel and the shared test
-models the golden scenes read, within KIT_LIMIT. What does not fit, or has no such wheel, is
-left out and named in kit.json, with the figures that need it; gpu-bench.sh reads that.
+The GPU machine that may be lent reaches no network, runs Python 3.12 (itself a virtualenv) with
+numpy, Pillow, prometheus-client, httpx, tqdm and pytest, may lack the EGL loader libraries
+(libglvnd, libEGL, libGL: the device guide says to bring them), and takes at most 64 MiB of files
+with the working tree. So the kit holds x86-64 CPython 3.12 wheels of every other runtime
+dependency, at the versions requirements.lock pins (the image's), the project's own wheel, the
+loader packages as Debian .debs for amd64 (debs/, unpacked by gpu-bench.sh only where the GL
+library is missing), and the shared test models the golden scenes read, within KIT_LIMIT. What
+does not fit, or could not be had, is left out and named in kit.json, with the figures that need
+it; gpu-bench.sh reads that.
 
 Run: .venv/bin/python scripts/gpu_kit.py [--out gpu-kit] [--cache .gpu-kit-cache]
 """
@@ -33,11 +36,19 @@ PLATFORMS = [
     "manylinux_2_5_x86_64",
     "manylinux1_x86_64",
 ]
+# the EGL and GL loaders (libglvnd) that the device guide names; glcontext opens libEGL.so.1 and
+# libGL.so.1 (renderer/gl/context.py), and libglvnd finds NVIDIA's vendor library through them
+EGL_DEBS = ["libglvnd0", "libegl1", "libgl1", "libglx0", "libopengl0", "libgles2"]
 # what each optional part is needed for, should it be left out
 NEEDED_FOR = {
     "openimageio": "texture decoding: the golden scenes with textures (duck, truck) and bench "
     "finish and frames' textured models; bench render, encode and http do not need it",
     "dracopy": "Draco-compressed models (none of the benchmarks)",
+    **{
+        n: "a machine without the EGL/GL loader libraries (every figure); one that has them "
+        "needs nothing from debs/"
+        for n in EGL_DEBS
+    },
 }
 # the shared test models the golden scenes read (tests/golden.py)
 ASSETS = ["rgb_cube_with_primitives.gltf", "CesiumMilkTruck.glb"]
@@ -60,6 +71,32 @@ def download(specs: list[str], dest: Path) -> None:
     for p in PLATFORMS:
         cmd += ["--platform", p]
     subprocess.run([*cmd, *specs], check=True)
+
+
+def download_debs(names: list[str], cache: Path) -> dict[str, str]:
+    """The amd64 .debs of `names` into cache/debs, with their own package lists (so neither the
+    system's lists nor its architecture matter); returns name -> why for those that failed."""
+    debs = cache / "debs"
+    have = {p.name.split("_")[0] for p in debs.glob("*.deb")}
+    wanted = [n for n in names if n not in have]
+    if not wanted:
+        return {}
+    lists = cache / "apt-lists"
+    (lists / "partial").mkdir(parents=True, exist_ok=True)
+    debs.mkdir(parents=True, exist_ok=True)
+    opts = ["-qq", "-oAPT::Architecture=amd64", "-oAPT::Architectures=amd64",
+            f"-oDir::State::Lists={lists}"]  # fmt: skip
+    why = "apt-get download failed"
+    try:
+        subprocess.run(["apt-get", *opts, "update"], check=True, capture_output=True, timeout=300)
+        subprocess.run(
+            ["apt-get", *opts, "download", *wanted],
+            check=True, capture_output=True, timeout=300, cwd=debs,
+        )  # fmt: skip
+    except (OSError, subprocess.SubprocessError) as e:
+        why = f"apt-get download failed ({type(e).__name__}: {str(e)[:200]})"
+    have = {p.name.split("_")[0] for p in debs.glob("*.deb")}
+    return {n: why for n in names if n not in have}
 
 
 def wheel_name(path: Path) -> str:
@@ -85,6 +122,11 @@ def build(out: Path, cache: Path) -> dict[str, object]:
     for n in wanted:
         if n in have:
             shutil.copy2(have[n], wheels / have[n].name)
+    failed_debs = download_debs(EGL_DEBS, cache)
+    (out / "debs").mkdir()
+    for deb in sorted((cache / "debs").glob("*.deb")):
+        if deb.name.split("_")[0] in EGL_DEBS:
+            shutil.copy2(deb, out / "debs" / deb.name)
     assets = out / "assets"
     assets.mkdir()
     shared = ROOT.parent / "shared" / "assets"
@@ -98,6 +140,7 @@ def build(out: Path, cache: Path) -> dict[str, object]:
         return sum(p.stat().st_size for p in out.rglob("*") if p.is_file())
 
     left_out: dict[str, str] = {n: why for n, why in missing.items()}
+    left_out |= failed_debs
     # over the limit: the largest optional wheels go first, each named with what needs it
     for name in ("openimageio", "dracopy"):
         if size() <= KIT_LIMIT:
@@ -112,6 +155,7 @@ def build(out: Path, cache: Path) -> dict[str, object]:
         "bytes": size(),
         "limit": KIT_LIMIT,
         "wheels": sorted(p.name for p in wheels.glob("*.whl")),
+        "debs": sorted(p.name for p in (out / "debs").glob("*.deb")),
         "assets": sorted(p.name for p in assets.iterdir()),
         "on_the_machine": sorted(ON_THE_MACHINE),
         "left_out": left_out,

@@ -29,7 +29,6 @@ def run(
     requests: throughput, p50/p99, errors, and the server's resident memory."""
     import http.client
     import sys
-    from pathlib import Path
 
     from renderer.gl import GLRenderer
     from service.readiness import free_port
@@ -38,8 +37,10 @@ def run(
     body = json.dumps(standard_scene_doc()).encode()
     headers = {"Content-Type": "application/json", "Accept": "image/png"}
     port = free_port()
-    exe = str(Path(sys.executable).parent / "toonlit")
-    serve = [exe, "serve", "--host", "127.0.0.1", "--port", str(port), "--log-level", "error"]
+    # the command line through this interpreter, not the `toonlit` script beside it: an install
+    # into a folder on PYTHONPATH (scripts/gpu-bench.sh on the GPU machine) has no scripts
+    cli = [sys.executable, "-m", "service.cli"]
+    serve = [*cli, "serve", "--host", "127.0.0.1", "--port", str(port), "--log-level", "error"]
     # no answer cache: every request below is rendered (the cached repeat is measured after)
     with _served(serve, port, {"TOONLIT_ANSWER_CACHE_BYTES": "0"}) as (proc, info):
         gl_renderer, jit = info.get("gl_renderer", "?"), info.get("jit", "?")
