@@ -102,3 +102,23 @@ def test_the_venv_runs_the_versions_the_locks_pin() -> None:
     for lock in LOCKS:
         for name, version in _pins(lock).items():
             assert metadata.version(name) == version, (lock, name)
+
+
+def test_the_gpu_machine_lock_holds_what_the_kit_leaves_to_that_machine() -> None:
+    """tests/data/gpu-machine.lock builds the GPU machine's python3 for tests/test_gpu_kit.py:
+    exactly the packages the kit counts on finding there, pinned with hashes."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("gpu_kit", ROOT / "scripts" / "gpu_kit.py")
+    assert spec is not None and spec.loader is not None
+    gpu_kit = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(gpu_kit)
+    wanted = {
+        _norm(Requirement(line).name)
+        for line in (ROOT / "tests" / "data" / "gpu-machine.in").read_text().splitlines()
+        if line.strip() and not line.startswith("#")
+    }
+    assert wanted == set(gpu_kit.ON_THE_MACHINE)
+    pins = _pins("tests/data/gpu-machine.lock")
+    assert wanted <= set(pins)
+    assert pins["numpy"] == "2.5.2"  # what that machine was seen to have
