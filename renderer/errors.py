@@ -34,6 +34,11 @@ class LimitError(SceneError):
     """Input over one of the service's size limits (vertices, triangles, pixels)."""
 
 
+class MemoryBusy(Exception):
+    """The process's memory is held by work in flight: this request's charge does not fit
+    beside it now, though alone it would (503 with Retry-After; renderer.budget)."""
+
+
 class StorageFull(OSError):
     """The temporary folder (TOONLIT_TMPDIR) has no room for a decoder's file: the service's
     fault, not the request's (507)."""

@@ -4,6 +4,7 @@ document -> frozen scene -> GL frame -> PNG bytes and the per-vertex dump."""
 from __future__ import annotations
 
 import json
+import math
 import threading
 import time
 from dataclasses import dataclass, field
@@ -12,6 +13,7 @@ from typing import Any
 
 import orjson
 
+from renderer import budget
 from renderer.gl import GLRenderer
 from renderer.gl.draw import Frame
 from renderer.gx.evaluate import dump_arrays
@@ -193,3 +195,65 @@ def write_outputs(result: RenderResult, out: Path) -> list[str]:
         (out / "vertices.json").write_bytes(json_bytes(result.vertices))
         written.append("vertices.json")
     return written
+
+
+# what a frame holds while a request is answered: its images as RGBA (the final and any other
+# asked for) and its PNG, with room for the multisampled and outline targets of the draw
+FRAME_BYTES_A_PIXEL = 12
+# what the answer's bytes add a pixel of every image it carries, beyond the frames: PNG and zip
+# members at worst as large as RGBA (deflate's stored blocks), APNG the same, and JSON the PNG's
+# base64 (4/3) beside the PNG it was made from; a sheet adds its own RGBA (sheet_bytes)
+ANSWER_BYTES_A_PIXEL = {
+    "image/png": 4,
+    "image/apng": 4,
+    "application/zip": 4,
+    "application/json": 10,
+}
+
+
+def charge_frames(
+    document: doc.Scene, spent: budget.Budget, answer: str = "application/json"
+) -> None:
+    """Frames times pixels, charged before anything is decoded: a 64-frame turntable at
+    2048x2048 peaked at 2.3 GiB, and every frame's images are held until the answer is packed;
+    then the answer's own bytes, the sheet's included (sized by its frames, never `columns`)."""
+    frames = document.frame_count()
+    field: tuple[str | int, ...] = ("image",)
+    if document.animation is not None and document.animation.sampled() > 1:
+        field = ("animation", "times" if document.animation.times else "frames")
+    elif document.views is not None:
+        field = ("views",)
+    elif document.turntable is not None:
+        field = ("turntable", "frames")
+    pixels = document.image.width * document.image.height * document.downscale() ** 2
+    images = max(len(document.outputs.images), 1)
+    per_pixel = FRAME_BYTES_A_PIXEL + 4 * (images - 1)
+    spent.charge(
+        frames * pixels * per_pixel,
+        field,
+        f"{frames} frame(s) of {document.image.width}x{document.image.height}",
+    )
+    out_pixels = document.image.width * document.image.height
+    answer_images = 1 if answer in ("image/png", "image/apng") else images
+    spent.charge(
+        frames * out_pixels * answer_images * ANSWER_BYTES_A_PIXEL.get(answer, 10)
+        + (sheet_bytes(document) if document.several() else 0),
+        field,
+        f"the {answer} answer of {frames} frame(s)",
+    )
+
+
+def sheet_bytes(document: doc.Scene) -> int:
+    """The sprite sheet's RGBA: its cells (frames, `columns` a row, never more than the frames:
+    service.frames.sheet.sprite_sheet) with their padding."""
+    n = document.frame_count()
+    times = document.animation.sampled() if document.animation is not None else 1
+    layout = document.sheet
+    columns = (layout.columns if layout is not None else None) or (
+        times if times > 1 else math.ceil(math.sqrt(n))
+    )
+    columns = min(columns, n)
+    rows = math.ceil(n / columns)
+    pad = layout.padding if layout is not None else 0
+    w, h = document.image.width, document.image.height
+    return 4 * (pad + columns * (w + pad)) * (pad + rows * (h + pad))

@@ -11,6 +11,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
+from renderer.budget import default_process_bytes
 from renderer.envflags import EnvError, env_flag, parse_flag
 from renderer.gl.context import JIT_OPTIMISE_ENV
 from renderer.mesh import MeshLimits
@@ -24,6 +25,7 @@ OTHER_NAMES = (
     "TOONLIT_BENCH_CHILD",
     "TOONLIT_OPTIONAL_PACKAGES",
     "TOONLIT_FUZZ",  # the hostile-input fuzz test's mutation count
+    "TOONLIT_BATCH_JOBS",  # set by batch in its workers (service.batch.runner.scene_memory)
 )
 
 
@@ -131,6 +133,15 @@ class Settings(BaseModel):
         "frames x pixels) is charged against it before the allocation, and a request past "
         "it is a 413 naming the field (see docs/service.md, Hostile input and memory)",
     )
+    memory_bytes: int = Field(
+        default_factory=default_process_bytes,
+        gt=0,
+        description="memory the whole process grants to work in flight, bytes: every request's "
+        "charges (frames, poses, textures, answers), batch scenes and the model store's decoded "
+        "meshes together; a charge that does not fit beside the others is a 503 with "
+        "Retry-After. Default: the cgroup's memory limit (a pod's) less a quarter (at least "
+        "512 MiB), else 3 GiB (docs/service.md, The process budget)",
+    )
     decode_workers: int = Field(
         2,
         ge=1,
@@ -138,6 +149,14 @@ class Settings(BaseModel):
         description="processes that decode Draco streams and JPEG, WebP and large PNG images, "
         "each decode under the request's time left and remaining memory budget; a decoder that "
         "crashes costs its request a 422, never the server",
+    )
+    decode_timeout: float = Field(
+        10.0,
+        gt=0,
+        description="seconds one image or Draco decode may take in a decoder process, well "
+        "below the render timeout: past it the request is a 422 naming the field and the "
+        "process is replaced. Each client (API key, else address) uses at most all the "
+        "decoder processes but one, so a slow image cannot hold them all",
     )
     tmpdir: str = Field(
         "",
@@ -162,6 +181,13 @@ class Settings(BaseModel):
         ge=0,
         description="models kept by POST /v1/models and their decoded meshes, bytes; least "
         "recently used first out; 0: none kept (every mesh.model is a 404)",
+    )
+    model_store_tenant_bytes: int = Field(
+        0,
+        ge=0,
+        description="one tenant's (API key's) share of the model store, bytes: its uploads "
+        "evict its own models first and never more than this; 0: a quarter of the store when "
+        "API keys are set, the whole store when the service is open (one tenant)",
     )
 
     @field_validator("tmpdir")

@@ -198,6 +198,12 @@ def test_the_service_pods_drain_within_their_grace_and_fit_their_budget() -> Non
         assert limit.endswith("Gi")
         budget = int(env["TOONLIT_REQUEST_MEMORY_BYTES"])
         assert budget + int(1.6 * 2**30) + (256 << 20) <= int(limit[:-2]) * 2**30, name
+        # the process budget, the memory-backed /tmp and a margin fit the pod's limit
+        tmp = next(v for v in spec["volumes"] if v["name"] == "tmp")["emptyDir"]
+        assert tmp.get("medium") == "Memory" and tmp["sizeLimit"].endswith("Mi")
+        process = int(env["TOONLIT_MEMORY_BYTES"])
+        assert budget <= process
+        assert process + (int(tmp["sizeLimit"][:-2]) << 20) + (1 << 30) <= int(limit[:-2]) << 30
         assert "toonlit" in env["TOONLIT_ALLOWED_HOSTS"].split(",")
         assert env["TOONLIT_TMPDIR"] == "/tmp"
         assert {"mountPath": "/tmp", "name": "tmp"} in c["volumeMounts"]

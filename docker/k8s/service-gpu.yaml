@@ -39,6 +39,9 @@ spec:
             - {name: TOONLIT_RENDER_TIMEOUT, value: "60"}
             - {name: TOONLIT_SHUTDOWN_GRACE, value: "10"}
             - {name: TOONLIT_REQUEST_MEMORY_BYTES, value: "1073741824"}
+            # the process budget (docs/service.md): the 4Gi limit less the 512Mi memory-backed /tmp
+            # and 1Gi for what is never charged (interpreter, GL, answer cache, glibc's kept heap)
+            - {name: TOONLIT_MEMORY_BYTES, value: "2684354560"}
             - {name: TOONLIT_TMPDIR, value: /tmp}
             - name: TOONLIT_ALLOWED_HOSTS
               value: "toonlit,toonlit.default,toonlit.default.svc,toonlit.default.svc.cluster.local,localhost"

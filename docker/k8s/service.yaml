@@ -36,6 +36,9 @@ spec:
             - {name: TOONLIT_SHUTDOWN_GRACE, value: "10"}
             # one request's decoding (see resources below and docs/service.md, Hostile input and memory)
             - {name: TOONLIT_REQUEST_MEMORY_BYTES, value: "1073741824"}
+            # the process budget (docs/service.md): the 4Gi limit less the 512Mi memory-backed /tmp
+            # and 1Gi for what is never charged (interpreter, GL, answer cache, glibc's kept heap)
+            - {name: TOONLIT_MEMORY_BYTES, value: "2684354560"}
             # the decoder's temporary files go to the /tmp volume, never /dev/shm (64 MiB)
             - {name: TOONLIT_TMPDIR, value: /tmp}
             # the names clients reach the pods by: the Service's, and your Ingress host's

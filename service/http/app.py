@@ -13,9 +13,9 @@ import numpy as np
 from fastapi import FastAPI
 from starlette.middleware.cors import CORSMiddleware
 
-from renderer import sandbox
+from renderer import budget, sandbox
 from renderer.cpus import usable_cpus
-from renderer.images import decode_image, encode_png, set_png_mode, set_temp_root
+from renderer.images import decode_image, encode_png, set_png_mode, set_temp_root, sweep_folders
 from service.http import errors, ops, routes, store
 from service.http.cache import AnswerCache
 from service.http.metrics import Metrics, MetricsMiddleware
@@ -30,6 +30,15 @@ log = logging.getLogger("toonlit.app")
 
 def warm_codecs() -> None:
     decode_image(encode_png(np.zeros((1, 1, 4), np.uint8)), ("warm-up",))
+
+
+def tenant_share(settings: Settings) -> int:
+    """One tenant's share of the model store (TOONLIT_MODEL_STORE_TENANT_BYTES; by default a
+    quarter of the store once API keys make several tenants)."""
+    if settings.model_store_tenant_bytes:
+        return settings.model_store_tenant_bytes
+    keyed = bool(settings.api_keys or settings.api_key_file)
+    return settings.model_store_bytes // 4 if keyed else settings.model_store_bytes
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -61,9 +70,15 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         )
         worker.start()
         loop = asyncio.get_running_loop()
+        # the decoders' folders an earlier process left (killed before it could remove them)
+        swept = await loop.run_in_executor(None, sweep_folders)
+        if swept:
+            log.info("removed %d temporary folders that stopped processes left", swept)
         # the decoders that cannot be interrupted run in processes of their own
         # (renderer.sandbox); started beside the GL context, their forkserver imports them once
-        app.state.sandbox = await loop.run_in_executor(None, sandbox.start, settings.decode_workers)
+        app.state.sandbox = await loop.run_in_executor(
+            None, sandbox.start, settings.decode_workers, settings.decode_timeout
+        )
         # OpenImageIO loads its PNG plugin on first use (about 30 ms): pay it at start-up,
         # beside the GL context's creation, rather than in the first request
         await loop.run_in_executor(app.state.cpu_pool, warm_codecs)
@@ -88,7 +103,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.settings = settings
     app.state.metrics = metrics
     app.state.answer_cache = answer_cache = AnswerCache(settings.answer_cache_bytes)
-    app.state.model_store = ModelStore(settings.model_store_bytes)
+    # one account of memory for the process: requests in flight and the model store
+    app.state.memory = memory = budget.Process(settings.memory_bytes)
+    app.state.model_store = ModelStore(
+        settings.model_store_bytes, memory, tenant_bytes=tenant_share(settings)
+    )
     errors.install(app)
     # outermost last: metrics see every answer, CORS answers allowed origins' preflights,
     # then keys, rate and origin checks, then the routes
@@ -98,7 +117,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.add_middleware(
             CORSMiddleware,
             allow_origins=origins,
-            allow_methods=["GET", "POST"],
+            allow_methods=["GET", "POST", "DELETE"],
             allow_headers=["Authorization", "Content-Type", "Accept", "If-None-Match"],
             expose_headers=["Server-Timing", "Toonlit-Warnings", "Retry-After", "ETag"],
         )
@@ -123,6 +142,17 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         "toonlit_answer_cache_bytes",
         "bytes of the render answers kept in memory",
         lambda: float(answer_cache.bytes),
+    )
+    metrics.gauge(
+        "toonlit_memory_granted_bytes",
+        "bytes of the process's memory budget (TOONLIT_MEMORY_BYTES) held by work in flight "
+        "and the model store",
+        lambda: float(memory.used),
+    )
+    metrics.gauge(
+        "toonlit_memory_refusals",
+        "charges refused because the process's memory budget was held by other work (503s)",
+        lambda: float(memory.refused),
     )
     metrics.gauge(
         "toonlit_queue_depth",

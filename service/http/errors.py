@@ -12,7 +12,7 @@ from fastapi.responses import JSONResponse, Response
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.requests import ClientDisconnect
 
-from renderer.errors import LimitError, SceneError, StorageFull
+from renderer.errors import LimitError, MemoryBusy, SceneError, StorageFull
 from renderer.gl.context import GLUnavailable
 from schemas.parse import SceneInvalid
 from service.worker import QueueFull, WorkerStopped
@@ -104,6 +104,14 @@ def to_problem(exc: BaseException, *, retry_after: int = 1) -> Problem:
             headers={"Retry-After": str(retry_after)},
             slug="insufficient-storage",
         )
+    if isinstance(exc, MemoryBusy):
+        return Problem(
+            503,
+            "Memory busy",
+            str(exc),
+            headers={"Retry-After": str(max(retry_after, 2))},
+            slug="memory-busy",
+        )
     if isinstance(exc, QueueFull):
         return Problem(
             503,
@@ -140,6 +148,17 @@ def to_problem(exc: BaseException, *, retry_after: int = 1) -> Problem:
 CLIENT_CLOSED = 499  # nginx's "client closed request": the client left; nobody reads the answer
 
 
+def allowed_methods(request: Request) -> list[str]:
+    from starlette.routing import Match, Route
+
+    probe = {"type": "http", "path": request.url.path, "method": "", "root_path": ""}
+    methods: set[str] = set()
+    for route in request.app.router.routes:
+        if isinstance(route, Route) and route.methods and route.matches(probe)[0] != Match.NONE:
+            methods |= route.methods
+    return sorted(methods)
+
+
 def install(app: FastAPI) -> None:
     @app.exception_handler(ClientDisconnect)
     async def _gone(request: Request, exc: ClientDisconnect) -> Response:
@@ -157,9 +176,12 @@ def install(app: FastAPI) -> None:
     async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
         titles = {404: "Not found", 405: "Method not allowed"}
         title = titles.get(exc.status_code, "HTTP error")
-        return problem_response(
-            Problem(exc.status_code, title, str(exc.detail), headers=dict(exc.headers or {}))
-        )
+        headers = dict(exc.headers or {})
+        if exc.status_code == 405:
+            # every route of the path, not only the first that matched it (GET and DELETE of
+            # /v1/models/{id} are two routes)
+            headers["Allow"] = ", ".join(allowed_methods(request))
+        return problem_response(Problem(exc.status_code, title, str(exc.detail), headers=headers))
 
     @app.exception_handler(RequestValidationError)
     async def _validation(request: Request, exc: RequestValidationError) -> JSONResponse:
@@ -178,6 +200,7 @@ def install(app: FastAPI) -> None:
         SceneInvalid,
         SceneError,
         StorageFull,
+        MemoryBusy,
         QueueFull,
         TimeoutError,
         GLUnavailable,

@@ -217,16 +217,24 @@ def check_limits(document: doc.Scene, settings: Settings) -> None:
         )
 
 
-def check_dump(scene: RenderScene, settings: Settings, frames: int = 1) -> None:
+# what a dump's number takes while its answer is built: the arrays, their JSON (about 35 bytes)
+# or zip member (45) text, and the answer beside them
+DUMP_BYTES_A_VALUE = 65
+
+
+def check_dump(scene: RenderScene, settings: Settings, frames: int = 1, spent: Any = None) -> None:
     """Refuse a dump too large to build within the service's memory (the per-vertex lists
     peaked at about 65 bytes a number: 3.8 GB for a 655k-vertex sphere's detail), before any
-    work is done for it."""
+    work is done for it; one within the limit is charged to the request's budget `spent`
+    (renderer.budget.Budget), beside every other request in flight."""
     if not scene.outputs.vertices:
         return
     detail = scene.outputs.vertex_detail
     values = dump_values(scene, detail=detail) * frames  # a dump a frame
     limit = settings.max_dump_values
     if values <= limit:
+        if spent is not None:
+            spent.charge(values * DUMP_BYTES_A_VALUE, ("outputs", "vertices"), "the dump")
         return
     n = scene.mesh.vertex_count
     plain = dump_values(scene, detail=False)

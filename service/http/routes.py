@@ -17,7 +17,7 @@ from fastapi.responses import JSONResponse, Response
 from starlette.background import BackgroundTask
 
 from renderer import budget, shadergen
-from renderer.gl.draw import Frame
+from renderer.gl.draw import Frame, finish_frame
 from renderer.mesh import Mesh, MeshLimits
 from renderer.scene import Scene as RenderScene
 from schemas import scene as doc
@@ -31,7 +31,7 @@ from service.http.errors import Problem
 from service.http.limits import check_dump, check_limits, parse_request, read_request
 from service.http.security import TENANT
 from service.models import ModelStore
-from service.render import RenderResult, finish_render, image_answer
+from service.render import RenderResult, charge_frames, finish_render, image_answer
 from service.settings import Settings, mesh_limits
 from service.worker import Job, RenderWorker, WorkerStopped, cancels, fail, give, settle
 
@@ -117,32 +117,40 @@ def decode_scene(
     glb: bytes | None,
     deadline: float | None = None,
     store: ModelStore | None = None,
+    spent: budget.Budget | None = None,
+    tenant: str = "",
+    answer: str = "application/json",
 ) -> list[RenderScene]:
     """The renderer's scenes, a frame each (schemas.boundary.request_scenes), with the
     uploaded .glb (a multipart part) as the mesh. Loading stops at `deadline` (perf_counter
-    seconds), freeing its thread for other requests."""
+    seconds), freeing its thread for other requests. Every charge goes to `spent`, the
+    request's budget (which the caller closes once the answer is sent); without one, a budget
+    of the settings' limit alone."""
     limits = mesh_limits(settings, deadline)
+    if spent is None:
+        spent = budget.Budget(settings.request_memory_bytes, deadline)
     # one memory budget and one deadline for every decoder this request reaches
-    with budget.scope(budget.Budget(settings.request_memory_bytes, deadline)) as spent:
-        charge_frames(document, spent)
+    with budget.scope(spent):
+        charge_frames(document, spent, answer)
         mesh = None
         if document.mesh.model is not None:
-            glb, mesh = stored_model(document, limits, store)
+            glb, mesh = stored_model(document, limits, store, tenant)
         return request_scenes(
             document, limits=limits, glb=glb, mesh=mesh, max_texture_size=settings.max_texture_size
         )
 
 
 def stored_model(
-    document: doc.Scene, limits: MeshLimits, store: ModelStore | None
+    document: doc.Scene, limits: MeshLimits, store: ModelStore | None, tenant: str = ""
 ) -> tuple[bytes, Mesh | None]:
-    """The stored .glb that `mesh.model` names, and for a single pose its decoded mesh (kept
-    in the store after the first request). 404 naming the field when it is not stored."""
+    """The stored .glb that `mesh.model` names among the tenant's own, and for a single pose
+    its decoded mesh (kept in the store after the first request). 404 naming the field when it
+    is not stored: another tenant's model is not there, and answers so alike."""
     from renderer.gltf import from_glb
 
     ident = document.mesh.model
     assert ident is not None
-    data = store.get(ident) if store is not None else None
+    data = store.get(tenant, ident) if store is not None else None
     if store is None or data is None:
         raise Problem(
             404,
@@ -158,6 +166,7 @@ def stored_model(
     options = gltf_options(document)
     # None if the store let it go meanwhile: the request decodes its bytes itself
     mesh = store.mesh(
+        tenant,
         ident,
         repr(options),
         lambda glb: from_glb(glb, limits=limits, source="mesh", options=options),
@@ -165,29 +174,18 @@ def stored_model(
     return data, mesh
 
 
-# what a frame holds while a request is answered: its images as RGBA (the final and any other
-# asked for) and its PNG, with room for the multisampled and outline targets of the draw
-FRAME_BYTES_A_PIXEL = 12
+def owner_of(request: Request) -> str:
+    """Whose request, for the decoders' fair share: the API key's identity, else the client's
+    address."""
+    tenant = getattr(request.state, TENANT, None)
+    if tenant:
+        return str(tenant)
+    return "addr:" + (request.client.host if request.client else "?")
 
 
-def charge_frames(document: doc.Scene, spent: budget.Budget) -> None:
-    """Frames times pixels, charged before anything is decoded: a 64-frame turntable at
-    2048x2048 peaked at 2.3 GiB, and every frame's images are held until the answer is packed."""
-    frames = document.frame_count()
-    field: tuple[str | int, ...] = ("image",)
-    if document.animation is not None and document.animation.sampled() > 1:
-        field = ("animation", "times" if document.animation.times else "frames")
-    elif document.views is not None:
-        field = ("views",)
-    elif document.turntable is not None:
-        field = ("turntable", "frames")
-    pixels = document.image.width * document.image.height * document.downscale() ** 2
-    per_pixel = FRAME_BYTES_A_PIXEL + 4 * max(len(document.outputs.images) - 1, 0)
-    spent.charge(
-        frames * pixels * per_pixel,
-        field,
-        f"{frames} frame(s) of {document.image.width}x{document.image.height}",
-    )
+def answer_key(tenant: str, tag: str) -> str:
+    """Answers are kept per API key: a hit would tell one tenant what another rendered."""
+    return f"{tenant}|{tag}"
 
 
 Prepared = tuple[doc.Scene, str, str, "Cached | Drawing | None"]
@@ -233,10 +231,16 @@ def draw_frames(scenes: list[RenderScene], deadline: float, renderer: Any) -> li
     """Every frame in one job on the one context (the same program, compiled once at most),
     stopping between frames once the request's deadline has passed: nobody waits for them."""
     frames = []
-    for k, s in enumerate(scenes):
-        if k and time.perf_counter() > deadline:
-            raise TimeoutError(f"drawing frame {k} of {len(scenes)} passed the render timeout")
-        frames.append(renderer.render(s))
+    # passes that draw in chunks (the screen outline's ink) stop at the deadline within a frame
+    renderer.deadline = deadline
+    try:
+        for k, s in enumerate(scenes):
+            if k and time.perf_counter() > deadline:
+                raise TimeoutError(f"drawing frame {k} of {len(scenes)} passed the render timeout")
+            # the finish (pixel art, the silhouette ring) runs in the CPU pool after the draw
+            frames.append(renderer.render(s, finished=False))
+    finally:
+        renderer.deadline = None
     return frames
 
 
@@ -330,15 +334,18 @@ async def render(
 
     def decode(document: doc.Scene) -> list[RenderScene]:
         """Mesh decoding: one renderer scene a frame."""
-        scenes = decode_scene(settings, document, glb, deadline, store)
-        check_dump(scenes[0], settings, frames=len(scenes))
+        scenes = decode_scene(settings, document, glb, deadline, store, spent, tenant, answer)
+        check_dump(scenes[0], settings, frames=len(scenes), spent=spent)
         return scenes
 
     def finish(
         document: doc.Scene, scenes: list[RenderScene], decode_ms: float, frames: list[Frame]
     ) -> tuple[RenderResult, bytes]:
         """Encoding and the answer's bytes, in the CPU pool: a zip of a large dump deflates
-        for a second, which neither the event loop nor the GL thread must wait out."""
+        for a second, which neither the event loop nor the GL thread must wait out. The
+        frames' finish first: pixel-art downscale, palette and the silhouette ring held the GL
+        thread for up to 13 s."""
+        frames = [finish_frame(f, s) for f, s in zip(frames, scenes, strict=True)]
         many = document.several()
         if many and answer in ("image/png", "image/apng"):
             return image_answer(scenes, frames, decode_ms, animated=answer == "image/apng")
@@ -359,10 +366,6 @@ async def render(
     wanted = request.headers.get("if-none-match")
     tenant = getattr(request.state, TENANT, None) or ""
 
-    def cache_key(tag: str) -> str:
-        """Answers are kept per API key: a hit would tell one tenant what another rendered."""
-        return f"{tenant}|{tag}"
-
     pool = request.app.state.cpu_pool
 
     def prepare() -> Prepared:
@@ -380,7 +383,7 @@ async def render(
             )
         if none_match(wanted, tag):
             return document, tag, ident, None
-        hit = cache.get(cache_key(tag))
+        hit = cache.get(answer_key(tenant, tag))
         if hit is not None:
             return document, tag, ident, hit
         scenes = decode(document)
@@ -397,6 +400,34 @@ async def render(
     # encoding after it run in the CPU pool, so they overlap other requests' draws. One
     # timeout covers all three.
     deadline = time.perf_counter() + settings.render_timeout  # from the body's arrival
+    # the request's memory, granted by the process's account beside every other request in
+    # flight, and given back once the answer is sent (or the request fails)
+    spent = budget.Budget(
+        settings.request_memory_bytes, deadline, request.app.state.memory, owner_of(request)
+    )
+    try:
+        return await _answer(request, settings, answer, glb, spent, deadline, prepare, t0)
+    except BaseException:
+        spent.close()
+        raise
+
+
+async def _answer(
+    request: Request,
+    settings: Settings,
+    answer: str,
+    glb: bytes | None,
+    spent: budget.Budget,
+    deadline: float,
+    prepare: Callable[[], Prepared],
+    t0: float,
+) -> Response:
+    """The render's answer once `prepare` (in the CPU pool) and its draw are done; `spent` is
+    closed after the answer is sent."""
+    pool = request.app.state.cpu_pool
+    worker = worker_of(request)
+    cache = cache_of(request)
+    tenant = getattr(request.state, TENANT, None) or ""
     outcome, jobs = one_wake(pool, prepare)
     try:
         document, tag, ident, got, drawn = await by_deadline(
@@ -409,8 +440,10 @@ async def render(
     label = "not_modified" if got is None else "hit" if isinstance(got, Cached) else "miss"
     metrics_of(request).cache.labels(outcome=label).inc()
     if got is None:
+        spent.close()
         return Response(status_code=304, headers={"ETag": tag})
     if isinstance(got, Cached):
+        spent.close()
         return Response(
             got.content,
             media_type=got.media_type,
@@ -438,7 +471,7 @@ async def render(
         tag = await off_loop(
             request, deadline, entity_tag, document, glb, answer, identity_of(worker, settings)
         )
-    cache.put(cache_key(tag), Cached(content, answer, dict(headers)))
+    cache.put(answer_key(tenant, tag), Cached(content, answer, dict(headers)))
     headers["ETag"] = tag
     # after a large render, once the answer is sent, its freed heap goes back to the system
     # the whole answer's frames, not the first one's: every frame's images were held
@@ -449,11 +482,14 @@ async def render(
     textures |= {id(t): t.texels.nbytes for b in scene.batches for t in b.textures}
     held = len(content) + sum(textures.values())
     trim = memory.is_large(pixels, scene.mesh.vertex_count * frames, held)
+
+    def after_sending() -> None:
+        spent.close()
+        if trim:
+            memory.release_free_memory()
+
     return Response(
-        content,
-        media_type=answer,
-        headers=headers,
-        background=BackgroundTask(memory.release_free_memory) if trim else None,
+        content, media_type=answer, headers=headers, background=BackgroundTask(after_sending)
     )
 
 
@@ -476,8 +512,13 @@ async def shader(
 ) -> JSONResponse:
     document, glb = await parse_request(request, settings)
 
+    store = request.app.state.model_store
+    tenant = getattr(request.state, TENANT, None) or ""
+
     def job() -> dict[str, Any]:  # generation touches no GL: the GL thread is not needed
-        scene = decode_scene(settings, document, glb, deadline, request.app.state.model_store)[0]
+        # the scene is decoded (and charged) to be keyed, though nothing is drawn
+        with budget.Budget(settings.request_memory_bytes, deadline, memory, owner) as spent:
+            scene = decode_scene(settings, document, glb, deadline, store, spent, tenant)[0]
         key = shadergen.make_key(scene, uber=settings.ubershader)
         src = shadergen.generate(key)
         capture = shadergen.generate(
@@ -494,4 +535,6 @@ async def shader(
         }
 
     deadline = time.perf_counter() + settings.render_timeout
+    memory = request.app.state.memory
+    owner = owner_of(request)
     return JSONResponse(await off_loop(request, deadline, job))
