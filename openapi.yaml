@@ -306,6 +306,48 @@ paths:
           description: Not model/gltf-binary
         '422':
           description: Not a GLB this service can load, naming the glTF field
+  /v1/models/{id}:
+    get:
+      summary: 'What the store holds for a model id: its bytes and its decoded mesh''s'
+      operationId: model_info_v1_models__id__get
+      parameters:
+      - name: id
+        in: path
+        required: true
+        schema:
+          type: string
+          title: Id
+      responses:
+        '200':
+          description: the model's id, bytes, decoded_bytes and stored_at
+          content:
+            application/json:
+              schema: {}
+        '401':
+          description: An API key is needed (TOONLIT_API_KEYS)
+        '404':
+          description: Not stored (or another API key's)
+        '422':
+          description: Not a model id
+    delete:
+      summary: Let a stored model go
+      operationId: delete_model_v1_models__id__delete
+      parameters:
+      - name: id
+        in: path
+        required: true
+        schema:
+          type: string
+          title: Id
+      responses:
+        '204':
+          description: deleted
+        '401':
+          description: An API key is needed (TOONLIT_API_KEYS)
+        '404':
+          description: Not stored (or another API key's)
+        '422':
+          description: Not a model id
   /healthz:
     get:
       summary: The process is alive (touches no GL)
@@ -1258,13 +1300,14 @@ components:
           type: boolean
         fps:
           anyOf:
-          - exclusiveMinimum: 0.0
-            maximum: 1000.0
+          - maximum: 1000.0
+            minimum: 0.015259021896696421
             type: number
           - type: 'null'
           default: null
           description: frames a second in sheet.json and the animated PNGs, overriding the clip's own
-            timing (the gaps between the sampled times)
+            timing (the gaps between the sampled times); at least 1000/65535 (a frame at most 65.535 s,
+            as long as an animated PNG holds one)
           title: Fps
         pivot:
           anyOf:

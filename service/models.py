@@ -1,114 +1,260 @@
-"""The content-addressed model store (POST /v1/models, `mesh.model`): a .glb uploaded once and
-rendered by its id (`sha256:<hex>` of its bytes) without being sent again, least recently used
-first out within TOONLIT_MODEL_STORE_BYTES; the meshes decoded from a stored model are kept
-beside it (by the loader's options), so that a second request skips the decode."""
+"""The model store (POST /v1/models, `mesh.model`): a .glb uploaded once and rendered by its id
+(`sha256:<hex>` of its bytes) without being sent again, least recently used first out within
+TOONLIT_MODEL_STORE_BYTES.
+
+Entries are kept per tenant (the API key's identity, or the one open tenant): another tenant's
+id is looked up under its own tenant, misses as an unknown id would and in the same way, and
+cannot evict more than that tenant's quota. An entry's size is what it holds: the file's bytes
+and its one decoded mesh (the last loader options asked for; a request with other options
+replaces it), every array and byte string in it counted once. What the store holds is granted by
+the process's memory account (renderer.budget.Process) too, and given back when it lets go."""
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
+import sys
 import threading
+import time
 from collections import OrderedDict
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
+from renderer import budget
+from renderer.errors import LimitError, MemoryBusy
 from renderer.mesh import Mesh
 
 PREFIX = "sha256:"
+# what an entry costs beside its bytes: its record and its slots in the dictionaries
+ENTRY_OVERHEAD = 512
 
 
 def model_id(data: bytes) -> str:
     return PREFIX + hashlib.sha256(data).hexdigest()
 
 
+def held_bytes(value: Any, seen: set[int] | None = None) -> int:
+    """What `value` holds in memory: numpy arrays (their own buffers, a view's base once),
+    bytes, and the containers and dataclasses around them, each object counted once."""
+    seen = set() if seen is None else seen
+    if id(value) in seen:
+        return 0
+    seen.add(id(value))
+    if isinstance(value, np.ndarray):
+        base = value
+        while isinstance(base.base, np.ndarray):
+            base = base.base
+        if base is not value:
+            return held_bytes(base, seen)
+        return (
+            int(value.nbytes) + sys.getsizeof(value) - (value.nbytes if value.flags.owndata else 0)
+        )
+    if isinstance(value, bytes | bytearray | str):
+        return sys.getsizeof(value)
+    if isinstance(value, dict):
+        return sys.getsizeof(value) + sum(
+            held_bytes(k, seen) + held_bytes(v, seen) for k, v in value.items()
+        )
+    if isinstance(value, list | tuple | set | frozenset):
+        return sys.getsizeof(value) + sum(held_bytes(v, seen) for v in value)
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return sys.getsizeof(value) + sum(
+            held_bytes(getattr(value, f.name), seen) for f in dataclasses.fields(value)
+        )
+    return sys.getsizeof(value)
+
+
 def mesh_bytes(mesh: Mesh) -> int:
-    """What a decoded mesh holds: its arrays."""
-    total = 0
-    for value in vars(mesh).values():
-        if hasattr(value, "nbytes"):
-            total += int(value.nbytes)
-    return total + sum(len(b) for b in mesh.images)
+    """What a decoded mesh holds: its arrays, images and records."""
+    return held_bytes(mesh)
 
 
 @dataclass
 class Stored:
     data: bytes
-    meshes: dict[str, Mesh] = field(default_factory=dict)  # by the loader's options
+    stored_at: float
+    options: str | None = None  # the loader options of `mesh`
+    mesh: Mesh | None = None
     decoded_bytes: int = 0
 
     @property
     def size(self) -> int:
-        return len(self.data) + self.decoded_bytes
+        return len(self.data) + self.decoded_bytes + ENTRY_OVERHEAD
+
+
+Key = tuple[str, str]  # (tenant, id)
 
 
 class ModelStore:
-    def __init__(self, budget: int) -> None:
-        self.budget = budget
+    def __init__(
+        self,
+        budget_bytes: int,
+        memory: budget.Process | None = None,
+        tenant_bytes: int | None = None,
+    ) -> None:
+        self.budget = budget_bytes
+        # one tenant's share: the whole store unless told (the service gives a share when
+        # several API keys share it, so that one key cannot evict everyone's models)
+        self.tenant_budget = (
+            budget_bytes if tenant_bytes is None else min(tenant_bytes, budget_bytes)
+        )
+        self.memory = memory
         self.bytes = 0
         self.decodes = 0  # meshes decoded for stored models (a test counts them)
-        self._models: OrderedDict[str, Stored] = OrderedDict()
+        self._models: OrderedDict[Key, Stored] = OrderedDict()
+        self._tenant_bytes: dict[str, int] = {}
         self._lock = threading.Lock()
 
     def __len__(self) -> int:
         return len(self._models)
 
-    def put(self, data: bytes) -> str:
-        """Stores the bytes (a .glb already checked by the caller); returns its id."""
-        ident = model_id(data)
+    def tenant_usage(self, tenant: str) -> int:
         with self._lock:
-            if ident in self._models:
-                self._models.move_to_end(ident)
+            return self._tenant_bytes.get(tenant, 0)
+
+    def put(self, tenant: str, data: bytes) -> str:
+        """Stores the bytes (a .glb already checked by the caller) for `tenant`; returns its id.
+        LimitError when it is larger than the tenant's share; MemoryBusy when the process has
+        no room for it now."""
+        ident = model_id(data)
+        key = (tenant, ident)
+        size = len(data) + ENTRY_OVERHEAD
+        if size > self.tenant_budget:
+            raise LimitError(
+                ("mesh",),
+                f"the model has {len(data):,} bytes; one tenant's share of the model store is "
+                f"{self.tenant_budget:,} (TOONLIT_MODEL_STORE_BYTES, "
+                "TOONLIT_MODEL_STORE_TENANT_BYTES)",
+            )
+        with self._lock:
+            if key in self._models:
+                self._models.move_to_end(key)
                 return ident
-            self._models[ident] = Stored(data)
-            self.bytes += len(data)
-            self._evict(keep=ident)
+            # room in the tenant's share first (its own least recently used go), then in the
+            # store, then in the process
+            self._evict(lambda k: k[0] == tenant, tenant_room=size, tenant=tenant)
+            self._evict(lambda k: True, room=size)
+            self._take(size, "storing the model")
+            self._models[key] = Stored(data, time.time())
+            self._add(tenant, size)
         return ident
 
-    def get(self, ident: str) -> bytes | None:
+    def get(self, tenant: str, ident: str) -> bytes | None:
         with self._lock:
-            entry = self._models.get(ident)
+            entry = self._models.get((tenant, ident))
             if entry is None:
                 return None
-            self._models.move_to_end(ident)
+            self._models.move_to_end((tenant, ident))
             return entry.data
 
-    def mesh(self, ident: str, options: str, decode: Any) -> Mesh | None:
-        """The mesh of a stored model under the loader's `options` (a canonical string):
-        kept from an earlier request, else `decode(data)` now and kept within the budget.
-        None when the model is not stored (any more)."""
+    def info(self, tenant: str, ident: str) -> dict[str, Any] | None:
+        """What GET /v1/models/{id} answers: the id, its bytes, what its decoded mesh holds."""
         with self._lock:
-            entry = self._models.get(ident)
+            entry = self._models.get((tenant, ident))
             if entry is None:
                 return None
-            self._models.move_to_end(ident)
-            kept = entry.meshes.get(options)
+            return {
+                "id": ident,
+                "bytes": len(entry.data),
+                "decoded_bytes": entry.decoded_bytes,
+                "stored_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(entry.stored_at)),
+            }
+
+    def delete(self, tenant: str, ident: str) -> bool:
+        with self._lock:
+            entry = self._models.pop((tenant, ident), None)
+            if entry is None:
+                return False
+            self._drop(tenant, entry)
+            return True
+
+    def mesh(self, tenant: str, ident: str, options: str, decode: Any) -> Mesh | None:
+        """The mesh of a stored model under the loader's `options` (a canonical string): kept
+        from an earlier request with the same options, else `decode(data)` now and kept in the
+        place of the one before, within the budgets. None when the model is not stored (any
+        more)."""
+        key = (tenant, ident)
+        with self._lock:
+            entry = self._models.get(key)
+            if entry is None:
+                return None
+            self._models.move_to_end(key)
+            if entry.options == options and entry.mesh is not None:
+                return entry.mesh
             data = entry.data
-        if kept is not None:
-            return kept
         mesh: Mesh = decode(data)
         size = mesh_bytes(mesh)
         with self._lock:
             self.decodes += 1
-            entry = self._models.get(ident)
-            if entry is not None and options not in entry.meshes and size <= self.budget // 2:
-                entry.meshes[options] = mesh
-                entry.decoded_bytes += size
-                self.bytes += size
-                self._evict(keep=ident)
+            entry = self._models.get(key)
+            if entry is None or size > self.tenant_budget // 2:
+                return mesh
+            # one decoded mesh a model: the new one replaces the old
+            self._forget_mesh(tenant, entry)
+            self._evict(lambda k: k[0] == tenant and k != key, tenant_room=size, tenant=tenant)
+            self._evict(lambda k: k != key, room=size)
+            if self._tenant_bytes.get(tenant, 0) + size > self.tenant_budget:
+                return mesh
+            if self.bytes + size > self.budget:
+                return mesh
+            try:
+                self._take(size, "keeping the decoded model")
+            except (MemoryBusy, LimitError):
+                return mesh  # served, not kept
+            entry.mesh, entry.options, entry.decoded_bytes = mesh, options, size
+            self._add(tenant, size)
         return mesh
 
-    def _evict(self, keep: str) -> None:
-        """Least recently used first, the decoded meshes of the kept model before the model."""
-        while self.bytes > self.budget and self._models:
-            oldest = next(iter(self._models))
-            if oldest == keep:
-                entry = self._models[keep]
-                if entry.meshes:  # drop what was decoded, keep the model itself
-                    self.bytes -= entry.decoded_bytes
-                    entry.meshes.clear()
-                    entry.decoded_bytes = 0
-                if len(self._models) == 1 or self.bytes <= self.budget:
-                    break
-                self._models.move_to_end(keep)
+    # ---------------------------------------------------------------- under the lock
+
+    def _take(self, nbytes: int, what: str) -> None:
+        if self.memory is not None:
+            self.memory.take(nbytes, ("mesh",), what)
+
+    def _add(self, tenant: str, nbytes: int) -> None:
+        self.bytes += nbytes
+        self._tenant_bytes[tenant] = self._tenant_bytes.get(tenant, 0) + nbytes
+
+    def _sub(self, tenant: str, nbytes: int) -> None:
+        self.bytes -= nbytes
+        left = self._tenant_bytes.get(tenant, 0) - nbytes
+        if left > 0:
+            self._tenant_bytes[tenant] = left
+        else:
+            self._tenant_bytes.pop(tenant, None)
+        if self.memory is not None:
+            self.memory.give_back(nbytes)
+
+    def _forget_mesh(self, tenant: str, entry: Stored) -> None:
+        if entry.mesh is not None:
+            self._sub(tenant, entry.decoded_bytes)
+        entry.mesh, entry.options, entry.decoded_bytes = None, None, 0
+
+    def _drop(self, tenant: str, entry: Stored) -> None:
+        self._forget_mesh(tenant, entry)
+        self._sub(tenant, len(entry.data) + ENTRY_OVERHEAD)
+
+    def _evict(
+        self,
+        which: Any,
+        room: int = 0,
+        tenant_room: int = 0,
+        tenant: str | None = None,
+    ) -> None:
+        """Least recently used first among the entries `which` picks, until `room` more bytes
+        fit the store (or `tenant_room` more fit the tenant's share): a decoded mesh goes before
+        its model."""
+        for key in list(self._models):
+            owner = key[0] if tenant is None else tenant
+            over_store = room and self.bytes + room > self.budget
+            over_tenant = tenant_room and (
+                self._tenant_bytes.get(owner, 0) + tenant_room > self.tenant_budget
+            )
+            if not over_store and not over_tenant:
+                return
+            if not which(key):
                 continue
-            dropped = self._models.pop(oldest)
-            self.bytes -= dropped.size
+            entry = self._models.pop(key)
+            self._drop(key[0], entry)

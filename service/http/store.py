@@ -1,4 +1,6 @@
-"""POST /v1/models: a .glb stored once (service.models) and rendered by its id afterwards."""
+"""POST /v1/models: a .glb stored once (service.models) and rendered by its id afterwards;
+GET /v1/models/{id} says what is stored, DELETE lets it go. Every model is the tenant's own (the
+API key's identity): another tenant's id answers as an unknown one."""
 
 from __future__ import annotations
 
@@ -6,7 +8,7 @@ import asyncio
 from typing import Annotated
 
 from fastapi import APIRouter, Depends, Request
-from fastapi.responses import JSONResponse
+from fastapi.responses import JSONResponse, Response
 from starlette.datastructures import UploadFile
 
 from renderer import budget
@@ -14,20 +16,25 @@ from renderer.errors import MeshError
 from service.http.deps import settings_dependency
 from service.http.errors import Problem
 from service.http.limits import media_type, parse_form, read_body
-from service.models import ModelStore
+from service.http.security import TENANT
+from service.models import PREFIX, ModelStore
 from service.settings import Settings, mesh_limits
 
 router = APIRouter()
 
 
-def check_glb(data: bytes, settings: Settings) -> None:
+def tenant_of(request: Request) -> str:
+    return getattr(request.state, TENANT, None) or ""
+
+
+def check_glb(data: bytes, settings: Settings, memory: budget.Process | None = None) -> None:
     """The model is a GLB whose container, buffers and extensions load within the limits,
     with only embedded data (refused as a 422 naming the glTF field); its meshes are decoded
     by the first render that names it."""
     from renderer.gltf import open_gltf, parse_glb
 
     limits = mesh_limits(settings)
-    with budget.scope(budget.Budget(settings.request_memory_bytes)):
+    with budget.Budget(settings.request_memory_bytes, process=memory) as spent, budget.scope(spent):
         doc, binary = parse_glb(data)
         open_gltf(doc, binary, limits=limits, source="mesh")
 
@@ -82,7 +89,9 @@ async def store_model(
         )
     pool = request.app.state.cpu_pool
     try:
-        await asyncio.get_running_loop().run_in_executor(pool, check_glb, data, settings)
+        await asyncio.get_running_loop().run_in_executor(
+            pool, check_glb, data, settings, request.app.state.memory
+        )
     except MeshError as e:
         raise Problem(
             422,
@@ -91,7 +100,7 @@ async def store_model(
             [{"loc": list(e.loc), "msg": e.msg}],
             slug="invalid-model",
         ) from None
-    ident = store.put(data)
+    ident = store.put(tenant_of(request), data)
     return JSONResponse(
         {"id": ident, "bytes": len(data)},
         status_code=201,
@@ -114,3 +123,68 @@ async def _mesh_part(request: Request, body: bytes, settings: Settings) -> bytes
         return await part.read()
     finally:
         await form.close()
+
+
+ID_PATTERN = "^" + PREFIX + "[0-9a-f]{64}$"
+
+
+def _not_stored(ident: str) -> Problem:
+    # the same answer, by the same path, for an id nobody stored and for another tenant's
+    return Problem(
+        404,
+        "Model not stored",
+        f"no model {ident} is stored (never uploaded, deleted, or let go to keep "
+        "TOONLIT_MODEL_STORE_BYTES)",
+        [{"loc": ["path", "id"], "msg": "not stored"}],
+        slug="model-not-stored",
+    )
+
+
+def _checked_id(ident: str) -> str:
+    import re
+
+    if not re.fullmatch(ID_PATTERN, ident):
+        raise Problem(
+            422,
+            "Invalid request",
+            f"a model id is {PREFIX} and 64 lowercase hex digits, not {ident[:80]!r}",
+            [{"loc": ["path", "id"], "msg": "not a model id"}],
+            slug="invalid-request",
+        )
+    return ident
+
+
+@router.get(
+    "/v1/models/{id}",
+    summary="What the store holds for a model id: its bytes and its decoded mesh's",
+    responses={
+        200: {"description": "the model's id, bytes, decoded_bytes and stored_at"},
+        401: {"description": "An API key is needed (TOONLIT_API_KEYS)"},
+        404: {"description": "Not stored (or another API key's)"},
+        422: {"description": "Not a model id"},
+    },
+)
+async def model_info(request: Request, id: str) -> JSONResponse:
+    store: ModelStore = request.app.state.model_store
+    info = store.info(tenant_of(request), _checked_id(id))
+    if info is None:
+        raise _not_stored(id)
+    return JSONResponse(info)
+
+
+@router.delete(
+    "/v1/models/{id}",
+    summary="Let a stored model go",
+    status_code=204,
+    responses={
+        204: {"description": "deleted"},
+        401: {"description": "An API key is needed (TOONLIT_API_KEYS)"},
+        404: {"description": "Not stored (or another API key's)"},
+        422: {"description": "Not a model id"},
+    },
+)
+async def delete_model(request: Request, id: str) -> Response:
+    store: ModelStore = request.app.state.model_store
+    if not store.delete(tenant_of(request), _checked_id(id)):
+        raise _not_stored(id)
+    return Response(status_code=204)
