@@ -10,7 +10,9 @@ from dataclasses import replace
 from typing import Any, Literal
 
 import numpy as np
+from numpy.typing import NDArray
 
+from renderer import budget
 from renderer import mesh as meshes
 from renderer.errors import SceneError
 from renderer.images import decode_image
@@ -78,6 +80,17 @@ def make_batches(
         )
     decoded: dict[tuple[int, str, str, int, bool], Texture] = {}
     kept: list[object] = []  # the arrays whose ids key `decoded`, alive while it is
+    # one OPAQUE copy of an image (its alpha set to 255) however many samplers and slots use
+    # it, and every image's GL upload, charged once: a Texture per (image, filters, wraps,
+    # slot, opaque) shares its texels (a copy each took 2.9 GB for one 1 MiB image)
+    opaque_of: dict[int, NDArray[np.uint8]] = {}
+    charged: set[int] = set()
+    spent = budget.current()
+
+    def upload(texels: NDArray[np.uint8], loc: tuple[str | int, ...]) -> None:
+        if id(texels) not in charged:
+            charged.add(id(texels))
+            spent.charge(texels.nbytes, loc, "the texture's upload")
 
     def slot_texture(t: int, mat: meshes.Material) -> Texture:
         ref = mat.texture(slots[t])
@@ -95,13 +108,23 @@ def make_batches(
         opaque = mat.alpha_mode == "OPAQUE"
         ident = (id(texels), ref.filter, f"{ref.wrap},{ref.wrap_t},{ref.min_filter}", t, opaque)
         if ident not in decoded:
-            if opaque and texels.shape[2] == 4 and not (texels[..., 3] == 255).all():
-                # glTF 2.0 section 3.9.4: an OPAQUE material ignores its texture's alpha
-                texels = texels.copy()
-                texels[..., 3] = 255
-                kept.append(texels)
+            if opaque and texels.shape[2] == 4:
+                source = texels
+                if id(source) not in opaque_of:
+                    opaque_of[id(source)] = source
+                    if not (source[..., 3] == 255).all():
+                        # glTF 2.0 section 3.9.4: an OPAQUE material ignores its texture's alpha
+                        spent.charge(source.nbytes, loc, "the OPAQUE material's texture")
+                        copy = source.copy()
+                        copy[..., 3] = 255
+                        copy.flags.writeable = False
+                        opaque_of[id(source)] = copy
+                        kept.append(copy)
+                texels = opaque_of[id(source)]
+            texels = np.ascontiguousarray(texels)
+            upload(texels, loc)
             decoded[ident] = Texture(
-                np.ascontiguousarray(texels),
+                texels,
                 ref.filter or tex.filter,
                 ref.wrap,
                 tex.texel_rule,

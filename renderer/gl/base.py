@@ -100,15 +100,35 @@ class RendererBase(Targets):
         scene: Scene,
         key: ShaderKey,
         owned: list[Any],
-        uploaded: dict[int, Any] | None = None,
+        uploaded: dict[tuple[Any, ...], Any] | None = None,
     ) -> None:
+        """Binds the key's textures. A texture's texels are uploaded once a render, whatever
+        samplers use them (the batches of one image with several filters or wraps, or OPAQUE
+        and BLEND materials, share the upload); its sampler state is set at each use. Only two
+        units of one draw that want one image with different states get a copy each."""
         import moderngl
 
         fast = scene.accuracy == "fast"
+        states: dict[int, tuple[Any, ...]] = {}  # GL texture -> the state this draw set
         for unit, tk in enumerate(key.textures):
             tex = scene.textures[tk.index]
-            gl_tex = uploaded.get(id(tex)) if uploaded is not None else None
             srgb = tex.min_filter is not None
+            ws, wt = shadergen.wraps(tk)
+            if srgb:
+                mag = moderngl.LINEAR if tk.filter.startswith("linear") else moderngl.NEAREST
+                state: tuple[Any, ...] = ((tex.min_filter, mag), ws == "repeat", wt == "repeat")
+            else:
+                linear = fast and tk.filter == "linear"
+                filt = (moderngl.LINEAR, moderngl.LINEAR) if linear else (moderngl.NEAREST,) * 2
+                # hardware accuracy fetches texels itself; fast uses the sampler (mirror: the
+                # shader folds the coordinate onto a clamped sampler, see
+                # shadergen._sample_function)
+                state = (filt, fast and ws == "repeat", fast and wt == "repeat")
+            slot: tuple[Any, ...] = (id(tex.texels), srgb)
+            gl_tex = uploaded.get(slot) if uploaded is not None else None
+            if gl_tex is not None and states.get(id(gl_tex), state) != state:
+                slot = (*slot, state)  # this draw binds it with another state already
+                gl_tex = uploaded.get(slot) if uploaded is not None else None
             if gl_tex is None:
                 gl_tex = self.ctx.texture(
                     (tex.width, tex.height),
@@ -118,27 +138,15 @@ class RendererBase(Targets):
                     # filters and mipmaps (shadergen.SRGB_ENCODE encodes the result again)
                     internal_format=SRGB8_ALPHA8 if srgb else None,
                 )
-                if srgb and tex.min_filter in MIPMAPPED:
-                    gl_tex.build_mipmaps()
                 owned.append(gl_tex)
                 if uploaded is not None:
-                    uploaded[id(tex)] = gl_tex
-            ws, wt = shadergen.wraps(tk)
-            if srgb:
-                mag = moderngl.LINEAR if tk.filter.startswith("linear") else moderngl.NEAREST
-                gl_tex.filter = (tex.min_filter, mag)
-                gl_tex.repeat_x, gl_tex.repeat_y = ws == "repeat", wt == "repeat"
-                gl_tex.use(unit)
-                set_uniform(prog, f"u_tex{tk.index}", unit)
-                continue
-            if fast and tk.filter == "linear":
-                gl_tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
-            else:
-                gl_tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
-            # hardware accuracy fetches texels itself; fast uses the sampler (mirror: the shader
-            # folds the coordinate onto a clamped sampler, see shadergen._sample_function)
-            gl_tex.repeat_x = fast and ws == "repeat"
-            gl_tex.repeat_y = fast and wt == "repeat"
+                    uploaded[slot] = gl_tex
+            if srgb and tex.min_filter in MIPMAPPED and gl_tex.extra is None:
+                gl_tex.build_mipmaps()  # once, for the first sampler that filters by them
+                gl_tex.extra = "mipmapped"
+            states[id(gl_tex)] = state
+            gl_tex.filter = state[0]
+            gl_tex.repeat_x, gl_tex.repeat_y = state[1], state[2]
             gl_tex.use(unit)
             set_uniform(prog, f"u_tex{tk.index}", unit)
 

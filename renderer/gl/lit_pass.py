@@ -188,7 +188,7 @@ class LitPass(OutlinePass):
                 _attach_detail(vertices, gx.evaluate(scene, detail=True))
         images: dict[str, NDArray[np.uint8]] = {}
         if key.images:
-            uploaded: dict[int, Any] = {}
+            uploaded: dict[tuple[Any, ...], Any] = {}
 
             def setup(prog: Any, view: Scene, bkey: ShaderKey) -> None:
                 light_uniforms(prog, view, bkey)

@@ -53,7 +53,7 @@ class ReferencePass(LitPass):
             images = self._reference_pixel(scene, key, timings, owned)
         elif key.images:
             assert result is not None
-            uploaded: dict[int, Any] = {}
+            uploaded: dict[tuple[Any, ...], Any] = {}
             made = [
                 (self._buffer(owned, scene.mesh.positions), "3f", "in_position"),
                 (self._buffer(owned, scene.mesh.normals), "3f", "in_normal"),  # the outline

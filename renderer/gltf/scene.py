@@ -110,11 +110,49 @@ def poses(
     assert times is not None
     if options.hold_root_at is not None:
         options = replace(options, hold_root_at=times[0])
-    meshes = []
-    for t in times:
-        budget.current().check_time("posing the model")
-        meshes.append(place(g, limits, replace(options, animation=(index, t))))
+    meshes: list[Mesh] = []
+    spent = budget.current()
+    own = 0  # what the last pose held of its own: the next one is charged as much first
+    for k, t in enumerate(times):
+        spent.check_time("posing the model")
+        if own:
+            spent.charge(own, ("animation",), f"pose {k} of {len(times)}")
+        pose = place(g, limits, replace(options, animation=(index, t)))
+        if meshes:
+            pose, held = _share(meshes[0], pose)
+        else:
+            held = sum(a.nbytes for a in _arrays(pose).values())
+        if held > own:  # a pose may hold more than the one before (a morph, a skin)
+            spent.charge(held - own, ("animation",), f"pose {k} of {len(times)}")
+        own = held
+        meshes.append(pose)
     return meshes, times
+
+
+def _arrays(mesh: Mesh) -> dict[str, NDArray[Any]]:
+    return {name: value for name, value in vars(mesh).items() if isinstance(value, np.ndarray)}
+
+
+def _share(rest: Mesh, pose: Mesh) -> tuple[Mesh, int]:
+    """The pose with every array that equals the first pose's replaced by that one (indices,
+    colours, texture coordinates rarely move), and the bytes of the arrays it keeps of its own:
+    64 poses of one clip hold 64 positions and normals, not 64 copies of everything."""
+    first = _arrays(rest)
+    same: dict[str, Any] = {}
+    held = 0
+    for name, a in _arrays(pose).items():
+        b = first.get(name)
+        if b is not None and a.shape == b.shape and a.dtype == b.dtype and np.array_equal(a, b):
+            same[name] = b
+        else:
+            held += a.nbytes
+    uv = tuple(
+        (slot, dict(rest.material_uv).get(slot, a))
+        if np.array_equal(dict(rest.material_uv).get(slot, np.empty(0)), a)
+        else (slot, a)
+        for slot, a in pose.material_uv
+    )
+    return replace(pose, **same, material_uv=uv), held
 
 
 def place(g: Gltf, limits: MeshLimits | None, opts: GltfOptions) -> Mesh:
