@@ -129,6 +129,9 @@ class Animation(Model):
         return self.frames if self.frames is not None else 1
 
 
+MIN_FPS = 1000 / 65535
+
+
 class Sheet(Model):
     """The sprite sheet's layout (several frames): rows are directions and columns times by
     default."""
@@ -144,10 +147,12 @@ class Sheet(Model):
         description="crop every cell to the union of all cells' content, so that the pivot "
         "holds across cells",
     )
-    fps: Annotated[float, Field(gt=0.0, le=1000.0, allow_inf_nan=False)] | None = Field(
+    # an animated PNG holds a frame at most 65.535 s (a 16-bit delay in milliseconds)
+    fps: Annotated[float, Field(ge=MIN_FPS, le=1000.0, allow_inf_nan=False)] | None = Field(
         default=None,
         description="frames a second in sheet.json and the animated PNGs, overriding the "
-        "clip's own timing (the gaps between the sampled times)",
+        "clip's own timing (the gaps between the sampled times); at least 1000/65535 (a frame "
+        "at most 65.535 s, as long as an animated PNG holds one)",
     )
     pivot: (
         Literal["center", "bottom_center"]

@@ -156,7 +156,7 @@ def sample(g: Gltf, index: int, time: float, warnings: list[str]) -> Pose:
                 )
                 continue
             kind = "SCALAR"
-        elif path in PATHS:
+        elif isinstance(path, str) and path in PATHS:  # a list or object is no path
             width = PATHS[path]
             kind = "VEC4" if path == "rotation" else "VEC3"
         else:

@@ -142,21 +142,29 @@ def _texture_ref(
     if "sampler" in tex:
         smp = g.item("samplers", tex["sampler"])
         sloc = g.loc("samplers", tex["sampler"])
-        mag = smp.get("magFilter")
+        # each code is a whole number looked up in a table: a list or an object is no code
+        # (and, unhashable, was a TypeError and a 500)
+        mag = _code(smp.get("magFilter"))
         if mag in _NEAREST:
             filt = "nearest"
         elif mag in _LINEAR:
             filt = "linear"
-        ws, wt = smp.get("wrapS", 10497), smp.get("wrapT", 10497)
+        ws, wt = _code(smp.get("wrapS", 10497)), _code(smp.get("wrapT", 10497))
         if ws not in _WRAP or wt not in _WRAP:
             raise MeshError("wrapS and wrapT must be 33071, 33648 or 10497", sloc)
         wrap = _WRAP[ws]
         wrap_t = _WRAP[wt] if wt != ws else None
-        minf = smp.get("minFilter", 9987)
+        minf = _code(smp.get("minFilter", 9987))
         if minf not in _NEAREST | _LINEAR:
             raise MeshError("minFilter must be 9728, 9729 or 9984-9987", sloc)
         min_filter = int(minf)
     return MaterialTexture(int(source), tex_coord, filt, wrap, wrap_t, min_filter)
+
+
+def _code(value: Any) -> int | None:
+    """A sampler's GL enum as a whole number, None for anything else (a list, an object, a
+    boolean, a string)."""
+    return value if isinstance(value, int) and not isinstance(value, bool) else None
 
 
 def texture_transform(g: Gltf, prim: dict[str, Any], slot: str, loc: Loc) -> F64 | None:

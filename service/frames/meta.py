@@ -45,13 +45,18 @@ def _rows(scenes: list[RenderScene]) -> dict[int, list[int]]:
     return dict(sorted(rows.items()))
 
 
+# an APNG frame's delay is a 16-bit numerator over 1000 (Pillow writes milliseconds): 65.535 s
+MAX_FRAME_MS = 65_535
+
+
 def durations_ms(scenes: list[RenderScene]) -> list[int]:
     """Each frame's time on screen in milliseconds: 1000 / sheet.fps when given; else the gap
     to its direction's next sampled time (the last one's: the gap before it, which for
-    `frames: N` closes the loop), else 100 ms (one time, or views alone)."""
+    `frames: N` closes the loop), else 100 ms (one time, or views alone). At most
+    MAX_FRAME_MS, which every answer (APNG, sheet.json) can carry."""
     layout = scenes[0].sheet if scenes else None
     if layout is not None and layout.fps is not None:
-        return [max(1, round(1000.0 / layout.fps))] * len(scenes)
+        return [min(max(1, round(1000.0 / layout.fps)), MAX_FRAME_MS)] * len(scenes)
     out = [DEFAULT_FRAME_MS] * len(scenes)
     for members in _rows(scenes).values():
         times = [scenes[i].time for i in members]
@@ -61,7 +66,7 @@ def durations_ms(scenes: list[RenderScene]) -> list[int]:
         for j, i in enumerate(members):
             gap = ts[j + 1] - ts[j] if j + 1 < len(ts) else ts[j] - ts[j - 1]
             if gap > 0:
-                out[i] = max(1, round(gap * 1000))
+                out[i] = min(max(1, round(gap * 1000)), MAX_FRAME_MS)
     return out
 
 

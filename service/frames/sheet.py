@@ -21,7 +21,9 @@ def sprite_sheet(
     names the trimmed rectangle of the source, `trim_x` and `trim_y`)."""
     layout = layout or SheetLayout()
     n = len(images)
-    columns = layout.columns or columns or math.ceil(math.sqrt(n))
+    # never wider than the frames: the sheet is sized by them, not by `columns` (a 1-frame
+    # sheet of columns 64 at 4096 px was a 262,208 px wide allocation)
+    columns = min(layout.columns or columns or math.ceil(math.sqrt(n)), n)
     rows = math.ceil(n / columns)
     src_h, src_w = images[0].shape[:2]
     x0, y0, w, h = 0, 0, src_w, src_h
