@@ -139,8 +139,29 @@ class RenderWorker:
         try:
             self.queue.put_nowait(job)
         except queue.Full:
-            raise QueueFull(f"{self.queue.maxsize} renders are already waiting") from None
+            # jobs whose requests timed out wait for a GL thread that may be busy for long:
+            # they give their places up to this one
+            if not self._drop_abandoned():
+                raise QueueFull(f"{self.queue.maxsize} renders are already waiting") from None
+            try:
+                self.queue.put_nowait(job)
+            except queue.Full:
+                raise QueueFull(f"{self.queue.maxsize} renders are already waiting") from None
         return job
+
+    def _drop_abandoned(self) -> int:
+        """Takes the abandoned jobs out of the queue (their requests answered 503 already);
+        returns how many went."""
+        q = self.queue
+        with q.mutex:
+            kept = [j for j in q.queue if j is None or not j.abandoned]
+            dropped = len(q.queue) - len(kept)
+            if dropped:
+                q.queue.clear()
+                q.queue.extend(kept)
+                q.unfinished_tasks = max(q.unfinished_tasks - dropped, 0)
+                q.not_full.notify(dropped)
+        return dropped
 
     def submit_then(
         self, fn: Callable[[GLRenderer], Any], then: Callable[[Any], T], pool: Executor

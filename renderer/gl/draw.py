@@ -74,8 +74,11 @@ class GLRenderer(ReferencePass):
         images: tuple[str, ...] | None = None,
         capture: bool | None = None,
         ubershader: bool | None = None,
+        finished: bool = True,
     ) -> Frame:
-        """Images (and the per-vertex values, when the scene asks for them) of one scene."""
+        """Images (and the per-vertex values, when the scene asks for them) of one scene;
+        `finished=False` leaves the scene's finish (pixel art, the silhouette outline) to the
+        caller (`finish_frame`), so that a service's GL thread only draws."""
         want = scene.outputs.images if images is None else images
         capture = scene.outputs.vertices if capture is None else capture
         uber = self.ubershader if ubershader is None else ubershader
@@ -87,11 +90,17 @@ class GLRenderer(ReferencePass):
                 frame = self._render_reference(scene, key, capture, timings, owned)
             else:
                 frame = self._render_gpu(scene, key, capture, timings, owned)
-        if scene.finish is not None:  # pixel art, the silhouette outline (renderer.finish)
-            from renderer import finish
+        return finish_frame(frame, scene) if finished else frame
 
-            frame.images = finish.apply(frame.images, scene.finish)
-        return frame
+
+def finish_frame(frame: Frame, scene: Scene) -> Frame:
+    """The scene's finish applied to a drawn frame: pixel art, the silhouette outline
+    (renderer.finish); CPU work on the images alone, no GL."""
+    if scene.finish is not None:
+        from renderer import finish
+
+        frame.images = finish.apply(frame.images, scene.finish)
+    return frame
 
 
 def probe_frame(renderer: GLRenderer) -> None:
@@ -121,4 +130,4 @@ def _probe(renderer: GLRenderer, owned: list[Any]) -> None:
         raise RuntimeError(f"the GL test frame came back as {pixel!r}, not white")
 
 
-__all__ = ["Frame", "GLRenderer", "eye_space", "probe_frame"]
+__all__ = ["Frame", "GLRenderer", "eye_space", "finish_frame", "probe_frame"]

@@ -12,12 +12,14 @@ and before the multisample resolve. Two methods (schemas.scene.Outline says when
 from __future__ import annotations
 
 import math
+import time
 import weakref
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from renderer.errors import SceneError
 from renderer.gl import released
 from renderer.gl.base import RendererBase
 from renderer.gl.uniforms import set_uniform
@@ -181,10 +183,17 @@ void main() {
 )
 
 DEPTH_EPS = 0.01
+# The ink's work is its marks times the square each covers, known once the marks are read back:
+# bounded before it is drawn, at about 2 s of llvmpipe on this project's 2 cores (59,382 marks
+# of a knot at 512 px inked 988M fragments in 12.2 s at width 64, 65M in 0.9 s at width 16: some
+# 75M a second), and drawn in chunks of about 0.1 s that check the request's deadline
+MAX_INK_FRAGMENTS = 1 << 27
+INK_CHUNK_FRAGMENTS = 1 << 23
 
 
 class OutlinePass(RendererBase):
     _outline_progs: dict[str, Any]
+    deadline: float | None = None  # perf_counter seconds: set by whoever draws for a request
 
     def _outline_prog(self, name: str) -> Any:
         prog = self._outline_progs.get(name)
@@ -339,6 +348,15 @@ class OutlinePass(RendererBase):
         w, h = scene.image.width, scene.image.height
         prog = self._outline_prog("ink")
         reach = math.ceil(outline.width)
+        size = 2 * reach + 1
+        work = len(points) * size * size
+        if work > MAX_INK_FRAGMENTS:
+            raise SceneError(
+                ("outline", "width"),
+                f"the screen outline would ink {len(points):,} marked pixels {size}x{size} each "
+                f"({work:,} fragments, past {MAX_INK_FRAGMENTS:,}): a narrower width, a larger "
+                "crease angle or a smaller image marks less",
+            )
         values = (
             ("u_surface", 0),
             ("u_normal", 1),
@@ -354,8 +372,19 @@ class OutlinePass(RendererBase):
         ink = self.ctx.vertex_array(prog, [(self._buffer(owned, points), "3f", "in_mark")])
         owned.append(ink)
         self.ctx.enable(moderngl.PROGRAM_POINT_SIZE)
-        released.draw(ink, moderngl.POINTS)
-        self.ctx.disable(moderngl.PROGRAM_POINT_SIZE)
+        # in chunks, each finished before the next, so that a draw past the request's deadline
+        # stops within a chunk and frees the GL thread (a 4096^2 frame of marks at width 64
+        # drew for over 19 minutes in one call)
+        n, per = len(points), max(1, INK_CHUNK_FRAGMENTS // (size * size))
+        try:
+            for first in range(0, n, per):
+                if first:
+                    released.finish(self.ctx)
+                    if self.deadline is not None and time.perf_counter() > self.deadline:
+                        raise TimeoutError("the screen outline's ink passed the render timeout")
+                released.draw(ink, moderngl.POINTS, vertices=min(per, n - first), first=first)
+        finally:
+            self.ctx.disable(moderngl.PROGRAM_POINT_SIZE)
 
 
 def _material_id(material: int | None) -> float:
