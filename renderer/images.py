@@ -8,7 +8,9 @@ reaches ALPHA0/ALPHA1 exactly as stored.
 
 from __future__ import annotations
 
+import contextlib
 import os
+import shutil
 import tempfile
 from collections.abc import Mapping
 from pathlib import Path
@@ -49,6 +51,63 @@ def _oiio() -> Any:
     return oiio
 
 
+# A progressive JPEG's decoder goes over every pixel again for every scan: 1,000 scans of one
+# 4096x4096 image took 24 s. Encoders write about 10 (libjpeg's progressive script), so a JPEG
+# of more is refused before decoding
+MAX_JPEG_SCANS = 64
+
+
+def check_scans(data: bytes, loc: tuple[str | int, ...]) -> None:
+    """Refuses a JPEG of more than MAX_JPEG_SCANS scans. Each scan starts at an SOS marker
+    (FF DA); entropy-coded data never holds FF DA, since it stuffs every FF byte with 00."""
+    scans = data.count(b"\xff\xda")
+    if scans > MAX_JPEG_SCANS:
+        raise SceneError(
+            loc,
+            f"is a JPEG of {scans:,} scans; at most {MAX_JPEG_SCANS} are decoded (each scan "
+            "is another pass over every pixel)",
+        )
+
+
+def _folder_prefix() -> str:
+    """Temporary folders are named by their process, so that a later one knows whose they are
+    (sweep_folders)."""
+    return f"toonlit-{os.getpid()}-"
+
+
+def task_folder() -> str:
+    """A decoder's temporary folder, made by this process (which removes it)."""
+    root = temp_root()
+    try:
+        return tempfile.mkdtemp(prefix=_folder_prefix(), dir=root)
+    except OSError as e:
+        raise _storage(e, root) from None
+
+
+def sweep_folders(root: str | None = None) -> int:
+    """Removes the temporary folders that processes no longer running left in `root` (the
+    decoders' folder): a killed service's, say. Returns how many went."""
+    where = Path(root or temp_root() or tempfile.gettempdir())
+    gone = 0
+    for path in where.glob("toonlit-*-*"):
+        pid = path.name.split("-")[1]
+        if not pid.isdigit() or not path.is_dir() or _alive(int(pid)):
+            continue
+        shutil.rmtree(path, ignore_errors=True)
+        gone += 1
+    return gone
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process: alive, and not ours to sweep
+        return True
+    return True
+
+
 def _sniff(data: bytes) -> str | None:
     if data[:8] == b"\x89PNG\r\n\x1a\n":
         return ".png"
@@ -85,21 +144,30 @@ def decode_image(
         cached: NDArray[np.uint8] = hit
         return cached
     allowance = b.remaining()
+    if suffix == ".jpg":
+        check_scans(data, loc)
     pixels = _png_pixels(data) if suffix == ".png" else None
     if pixels is not None and pixels <= IN_PROCESS_PIXELS:
         arr = decode_file(data, suffix, loc, max_size, allowance, temp_root())
     else:
-        arr = sandbox.call(
-            decode_file,
-            data,
-            suffix,
-            loc,
-            max_size,
-            allowance,
-            temp_root(),
-            loc=loc,
-            what="decoding the image",
-        )
+        # the folder is this process's, made and removed here whatever the decoder's process
+        # did: one killed at its timeout (or dead) left its folder with the whole input behind
+        folder = task_folder()
+        try:
+            arr = sandbox.call(
+                decode_file,
+                data,
+                suffix,
+                loc,
+                max_size,
+                allowance,
+                temp_root(),
+                folder,
+                loc=loc,
+                what="decoding the image",
+            )
+        finally:
+            shutil.rmtree(folder, ignore_errors=True)
     b.charge(arr.nbytes, loc, "the decoded image")
     arr.flags.writeable = False
     b.keep_image(key, arr)
@@ -113,15 +181,20 @@ def decode_file(
     max_size: int,
     allowance: int | None,
     tmp_root: str | None,
+    folder: str | None = None,
 ) -> NDArray[np.uint8]:
-    """OpenImageIO's decode of one image through a private temporary file; its size (side
-    and bytes decoded, against `allowance`) is checked from the header before the pixels are
-    read."""
+    """OpenImageIO's decode of one image through a private temporary file (in `folder`, which
+    the caller made and removes; else in a folder of its own); its size (side and bytes
+    decoded, against `allowance`) is checked from the header before the pixels are read."""
     oiio = _oiio()
-    try:
-        tmp_ctx = tempfile.TemporaryDirectory(prefix="toonlit-", dir=tmp_root)
-    except OSError as e:
-        raise _storage(e, tmp_root) from None
+    tmp_ctx: Any
+    if folder is not None:
+        tmp_ctx = contextlib.nullcontext(folder)
+    else:
+        try:
+            tmp_ctx = tempfile.TemporaryDirectory(prefix=_folder_prefix(), dir=tmp_root)
+        except OSError as e:
+            raise _storage(e, tmp_root) from None
     with tmp_ctx as tmp:
         path = Path(tmp) / f"in{suffix}"
         try:

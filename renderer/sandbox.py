@@ -20,16 +20,17 @@ ready in about 50 ms.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import multiprocessing
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from concurrent.futures import CancelledError
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, TypeVar
 
 from renderer import budget
-from renderer.errors import LimitError, MeshError
+from renderer.errors import LimitError, MeshError, SceneError
 
 log = logging.getLogger("toonlit.sandbox")
 T = TypeVar("T")
@@ -45,28 +46,52 @@ class DecoderCrashed(MeshError):
     """A decoder's process died (a native crash) on this input."""
 
 
+# a decode's own time limit, well below the render timeout: a slow image costs its request a
+# 422 after this long, and the worker is free again for everyone else
+DECODE_TIMEOUT = 10.0
+
+
 class Sandbox:
-    def __init__(self, workers: int = 2) -> None:
-        import pebble
+    def __init__(self, workers: int = 2, task_timeout: float | None = DECODE_TIMEOUT) -> None:
 
         self.ctx = multiprocessing.get_context("forkserver")
         self.ctx.set_forkserver_preload(PRELOAD)
         self.workers = workers
-        self.pool = pebble.ProcessPool(max_workers=workers, context=self.ctx)
+        self.task_timeout = task_timeout
+        # each owner (an API key, else a client address; renderer.budget.Budget.owner) takes
+        # at most all the workers but one: two slow images of one client left another
+        # client's small one waiting out the whole render timeout
+        self.share = max(workers - 1, 1)
+        self._in_use: dict[str, int] = {}
+        self._turns = threading.Condition()
+        self.pool = self._pool()
         self._renewing = threading.Lock()
         self.crashes = 0
         self.timeouts = 0
         self.renewed = 0
 
+    def _pool(self) -> Any:
+        import os
+
+        import pebble
+
+        from renderer import sandbox_child
+
+        return pebble.ProcessPool(
+            max_workers=self.workers,
+            context=self.ctx,
+            initializer=sandbox_child.bound_to,
+            initargs=(os.getpid(),),
+        )
+
     def _renew(self, broken: Any) -> None:
         """A fresh pool for a broken one: pebble gives up on a pool whose worker died holding
         no task (killed between tasks, say by the kernel's OOM killer), and every later call
         would fail."""
-        import pebble
 
         with self._renewing:
             if self.pool is broken:
-                self.pool = pebble.ProcessPool(max_workers=self.workers, context=self.ctx)
+                self.pool = self._pool()
                 self.renewed += 1
         broken.stop()
 
@@ -85,14 +110,52 @@ class Sandbox:
     def _run_in(
         self, pool: Any, fn: Callable[..., T], args: tuple[Any, ...], *, loc: Loc, what: str
     ) -> T:
+
+        b = budget.current()
+        with self._turn(b, what):
+            return self._schedule(pool, fn, args, b, loc=loc, what=what)
+
+    @contextlib.contextmanager
+    def _turn(self, b: budget.Budget, what: str) -> Iterator[None]:
+        """Waits (until the request's deadline) while the request's owner holds its share of
+        the workers."""
+        owner = b.owner
+        with self._turns:
+            while self._in_use.get(owner, 0) >= self.share:
+                left = b.seconds_left()
+                if left is not None and left <= 0:
+                    raise TimeoutError(f"{what} waited for a decoder past the render timeout")
+                self._turns.wait(timeout=0.5 if left is None else min(left, 0.5))
+            self._in_use[owner] = self._in_use.get(owner, 0) + 1
+        try:
+            yield
+        finally:
+            with self._turns:
+                self._in_use[owner] -= 1
+                if not self._in_use[owner]:
+                    del self._in_use[owner]
+                self._turns.notify_all()
+
+    def _schedule(
+        self,
+        pool: Any,
+        fn: Callable[..., T],
+        args: tuple[Any, ...],
+        b: budget.Budget,
+        *,
+        loc: Loc,
+        what: str,
+    ) -> T:
         import pebble
 
         from renderer import sandbox_child
 
-        b = budget.current()
         remaining = b.remaining()
         allowance = None if remaining is None else remaining + SLACK_BYTES
-        timeout = b.seconds_left()
+        left = b.seconds_left()
+        # the request's time left, or the decode's own limit when that comes first
+        own = self.task_timeout is not None and (left is None or self.task_timeout < left)
+        timeout = self.task_timeout if own else left
         try:
             future = pool.schedule(
                 sandbox_child.limited, args=(fn, allowance, *args), timeout=timeout
@@ -101,11 +164,19 @@ class Sandbox:
             raise BrokenProcessPool(str(e)) from None
         try:
             # the task's own timeout starts when a worker takes it: wait no longer than the
-            # request does either way
-            result: T = future.result(timeout=None if timeout is None else timeout + 1.0)
+            # request does either way, and then cancel it (which stops its worker): waiting a
+            # second beyond held the CPU pool's threads, and the small renders behind them
+            # timed out too
+            result: T = future.result(timeout=None if timeout is None else timeout + 0.05)
         except TimeoutError:
             future.cancel()  # its worker is stopped and replaced
             self.timeouts += 1
+            if own:
+                raise SceneError(
+                    loc,
+                    f"{what} took longer than the decoder's limit of {self.task_timeout:g} s "
+                    "(TOONLIT_DECODE_TIMEOUT)",
+                ) from None
             raise TimeoutError(f"{what} passed the render timeout") from None
         except pebble.ProcessExpired as e:
             self.crashes += 1
@@ -127,7 +198,7 @@ class Sandbox:
 
     def stop(self) -> None:
         """Stops every worker now, running decodes included (their requests get errors)."""
-        self.pool.stop()  # type: ignore[no-untyped-call]
+        self.pool.stop()
         self.pool.join(timeout=5)
 
 
@@ -136,10 +207,10 @@ _users = [0]  # apps that started it and have not stopped it (tests run several 
 _lock = threading.Lock()
 
 
-def start(workers: int = 2) -> Sandbox:
+def start(workers: int = 2, task_timeout: float | None = DECODE_TIMEOUT) -> Sandbox:
     with _lock:
         if not _active:
-            _active.append(Sandbox(workers))
+            _active.append(Sandbox(workers, task_timeout))
         _users[0] += 1
         return _active[0]
 

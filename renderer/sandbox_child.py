@@ -36,3 +36,31 @@ def limited(fn: Callable[..., Any], allowance: int | None, *args: Any) -> Any:
         return fn(*args)
     finally:
         resource.setrlimit(resource.RLIMIT_AS, (hard, hard))
+
+
+def bound_to(server: int) -> None:
+    """A worker's start: it ends with the server that started the sandbox. A SIGKILLed server
+    left its decoders running for 30-40 s; now the kernel kills a worker when its parent (the
+    forkserver, which exits with the server) dies (PR_SET_PDEATHSIG, Linux), and a watchdog
+    that sees `server` gone ends it within half a second elsewhere."""
+    import contextlib
+    import ctypes
+    import os
+    import signal
+    import threading
+    import time
+
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+
+    def watch() -> None:
+        while True:
+            time.sleep(0.5)
+            try:
+                os.kill(server, 0)
+            except ProcessLookupError:
+                os._exit(1)
+            except PermissionError:
+                pass  # alive, as another user
+
+    threading.Thread(target=watch, name="toonlit-server-watch", daemon=True).start()

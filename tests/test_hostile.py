@@ -98,10 +98,11 @@ def test_one_source_behind_many_image_entries_is_decoded_once() -> None:
             "texgens": [{"source": "uv0"}],
         }
     )
-    # 16 decodes would be 64 MiB; one is 4 MiB: a budget of 8 MiB (and the accessors) holds it
-    with budget.scope(budget.Budget(8 << 20)) as spent:
+    # 16 decodes and uploads would be 128 MiB; one of each is 8 MiB: a budget of 12 MiB (and
+    # the accessors) holds them
+    with budget.scope(budget.Budget(12 << 20)) as spent:
         scene = to_render_scene(document)
-    assert spent.used < 8 << 20
+    assert spent.used < 12 << 20
     textures = {id(b.textures[0]) for b in scene.batches}
     assert len(scene.batches) == 16 and len(textures) == 1  # one upload too
     with budget.scope(budget.Budget(2 << 20)), pytest.raises(LimitError) as e:
@@ -230,7 +231,7 @@ def _meshopt_glb(encoded: bytes, n: int) -> bytes:
 def test_a_crashing_decoder_costs_its_request_only() -> None:
     """A decoder's process killed on purpose mid-decode: the call is a DecoderCrashed (422)
     naming its field, and the next decode works in a fresh process."""
-    jpeg = hostile.progressive_jpeg(2048, 400)
+    jpeg = hostile.progressive_jpeg(4096, 72)  # 64 scans (the most decoded): about 1.3 s
     box = sandbox.start(1)
     try:
         pids = _children(os.getpid())
@@ -424,14 +425,21 @@ def test_hostile_uploads_against_the_server(serve: Any) -> None:  # noqa: F811
 
 
 def test_a_progressive_jpeg_cannot_freeze_the_server(serve: Any) -> None:  # noqa: F811
-    """1,000 scans of a 4096x4096 JPEG (131 KB; 24 s to decode here): the render times out
-    at its deadline, /healthz answers within 1 s meanwhile, the decoder is stopped with its
-    request, and a small render right after is quick. Then SIGTERM during such a decode
-    exits within the grace."""
-    s = serve(render_timeout="3", shutdown_grace="2", decode_workers="2")
-    jpeg = hostile.progressive_jpeg(4096, 1000)
+    """1,000 scans of a 4096x4096 JPEG (131 KB; 24 s to decode here) are refused at once, a
+    422 naming the field (renderer.images.MAX_JPEG_SCANS). A decode slower than its request's
+    time (64 scans, 1.3 s here, under a 0.5 s render timeout): the render times out at its
+    deadline, /healthz answers within 1 s meanwhile, the decoder is stopped with its request,
+    and a small render right after is quick. Then SIGTERM during such a decode exits within the
+    grace."""
+    s = serve(render_timeout="0.5", shutdown_grace="2", decode_workers="2")
     small = {"mesh": {"builtin": "cube"}, "image": {"width": 16, "height": 16}}
+    # warm (the first render compiles its programs, past so short a timeout), then quick
+    assert 200 in [_post_json(s.url, small)[0] for _ in range(5)]
     assert _post_json(s.url, small)[0] == 200
+    t0 = time.perf_counter()
+    status, body = _post_json(s.url, hostile.texture_scene(hostile.progressive_jpeg(4096, 1000)))
+    assert status == 422 and b"scans" in body and time.perf_counter() - t0 < 2
+    jpeg = hostile.progressive_jpeg(4096, 72)  # 64 scans: the most decoded
     statuses: list[int] = []
     with Probe(s.url) as probe:
         t0 = time.perf_counter()
@@ -450,7 +458,8 @@ def test_a_progressive_jpeg_cannot_freeze_the_server(serve: Any) -> None:  # noq
     assert took < 8, f"four hostile JPEGs held their requests {took:.1f} s"
     assert probe.worst < 1000, f"/healthz took {probe.worst:.0f} ms"
     t0 = time.perf_counter()
-    assert _post_json(s.url, small)[0] == 200
+    after = _post_json(s.url, small)
+    assert after[0] == 200, after[1][:300]
     assert time.perf_counter() - t0 < 2
     # SIGTERM while a decode runs: the decode is stopped, the process exits 0 in the grace
     late = threading.Thread(target=lambda: _post_json(s.url, hostile.texture_scene(jpeg), 30))
