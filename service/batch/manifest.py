@@ -44,6 +44,26 @@ def is_done(task: Task, out: Path, digest: str) -> dict[str, Any] | None:
     return record
 
 
+# A scene that a run had started but never recorded (the run was killed: out of memory, say) is
+# tried again once; a second such run records it failed, so that one poison scene cannot stop a
+# shard for good (every resume would try it first and die again)
+MAX_ATTEMPTS = 2
+
+
+def started(task: Task, out: Path, digest: str) -> int:
+    """How many runs started this scene and never recorded it (its "started" mark), 0 for
+    none (or a mark of another version of the scene)."""
+    record_path = out / task.id / "record.json"
+    try:
+        record: dict[str, Any] = _read_json(record_path)
+    except (OSError, ValueError):
+        return 0
+    if record.get("status") != "started" or record.get("scene_hash") != digest:
+        return 0
+    attempts = record.get("attempts", 1)
+    return attempts if isinstance(attempts, int) and attempts > 0 else 1
+
+
 def _manifest_name(shard: tuple[int, int]) -> str:
     i, n = shard
     return MANIFEST if n == 1 else f"manifest.part-{i}-of-{n}.json"

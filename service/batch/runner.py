@@ -16,18 +16,21 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any, TextIO
 
+from renderer import budget
 from renderer.cpus import usable_cpus
-from renderer.errors import SceneError
+from renderer.errors import MemoryBusy, SceneError
 from renderer.gl.context import GLUnavailable
 from schemas.parse import SceneInvalid, parse_scene, scene_error
 from service.batch.interruption import Interruption, ignore_in_workers
 from service.batch.manifest import (
+    MAX_ATTEMPTS,
     _entry,
     _manifest_name,
     _sha256,
     _summary,
     _write_atomic,
     is_done,
+    started,
 )
 from service.batch.progress import Progress
 from service.batch.shards import shard_of
@@ -43,7 +46,7 @@ from service.batch.tasks import (
 
 def render_task(task: Task, out: str) -> dict[str, Any]:
     """Render one scene into out/<id> (runs in a worker process with its own GL context)."""
-    from service.render import render_document, write_outputs
+    from service.render import charge_frames, render_document, write_outputs
 
     out_dir = Path(out)
     digest = task.digest or scene_hash(task)  # hashing validates the scene: once is enough
@@ -52,20 +55,25 @@ def render_task(task: Task, out: str) -> dict[str, Any]:
     target = out_dir / task.id
     if task.error is not None:
         return _failed(base, target, task.error)
+    # the mark a killed run leaves behind (manifest.started): the next run knows this scene
+    # was the one running, and tries it once more at most
+    _write_mark(base, target, task.attempts)
     try:
-        doc = parse_scene(task.text, allow_file=True)
-        model = _model_path(task, doc.mesh.file)
-        refusal = _model_refusal(task, model) if model is not None else None
-        if refusal is not None:
-            return _failed(base, target, refusal)
-        frames = None
-        if doc.several():
-            from service.render import render_frames
+        with budget.Budget(*scene_memory()) as spent, budget.scope(spent):
+            doc = parse_scene(task.text, allow_file=True)
+            charge_frames(doc, spent)  # frames x pixels and the outputs, before any decode
+            model = _model_path(task, doc.mesh.file)
+            refusal = _model_refusal(task, model) if model is not None else None
+            if refusal is not None:
+                return _failed(base, target, refusal)
+            frames = None
+            if doc.several():
+                from service.render import render_frames
 
-            results, frames = render_frames(doc, base_dir=Path(task.base_dir))
-            result = results[0]
-        else:
-            result = render_document(doc, base_dir=Path(task.base_dir))
+                results, frames = render_frames(doc, base_dir=Path(task.base_dir))
+                result = results[0]
+            else:
+                result = render_document(doc, base_dir=Path(task.base_dir))
     except SceneInvalid as e:
         return _failed(
             base,
@@ -74,6 +82,8 @@ def render_task(task: Task, out: str) -> dict[str, Any]:
                 f"{'.'.join(map(str, x['loc'])) or '(document)'}: {x['msg']}" for x in e.errors
             ),
         )
+    except MemoryBusy as e:
+        return _failed(base, target, str(e))
     except SceneError as e:
         return _failed(base, target, str(scene_error(e)))
     except GLUnavailable as e:
@@ -105,6 +115,36 @@ def render_task(task: Task, out: str) -> dict[str, Any]:
     }
     _write_atomic(target / "record.json", json.dumps(record, indent=1))
     return record
+
+
+JOBS_ENV = "TOONLIT_BATCH_JOBS"  # set in each worker: how many share the process budget
+
+
+def scene_memory() -> tuple[int, None, budget.Process]:
+    """A batch scene's budget: TOONLIT_REQUEST_MEMORY_BYTES as a request's, granted by this
+    worker process's share of TOONLIT_MEMORY_BYTES (the jobs divide it), so that a scene
+    past the Job's memory is a failed record, not the end of the run."""
+    jobs = max(int(os.environ.get(JOBS_ENV, "1")), 1)
+    settings = _settings()
+    return settings.request_memory_bytes, None, budget.Process(settings.memory_bytes // jobs)
+
+
+def _settings() -> Any:
+    from service.settings import Settings
+
+    try:
+        return Settings.from_env()
+    except Exception:
+        return Settings()
+
+
+def _write_mark(base: dict[str, Any], target: Path, attempts: int) -> None:
+    try:
+        target.mkdir(parents=True, exist_ok=True)
+        mark = {**base, "status": "started", "attempts": attempts, "outputs": []}
+        _write_atomic(target / "record.json", json.dumps(mark, indent=1))
+    except OSError:
+        pass  # a full disk: the scene fails as it writes, and says so
 
 
 def _failed(base: dict[str, Any], target: Path, message: str) -> dict[str, Any]:
@@ -173,8 +213,18 @@ def _run(
         done = is_done(t, out, digest)
         if done is not None:
             records[t.id] = done
-        else:
-            todo.append(replace(t, digest=digest))
+            continue
+        tried = started(t, out, digest)
+        if tried >= MAX_ATTEMPTS:
+            base = {"id": t.id, "source": t.source, "scene_hash": digest}
+            records[t.id] = _failed(
+                base,
+                out / t.id,
+                f"{tried} runs stopped while rendering this scene (killed: out of memory?), so "
+                "it is not tried again; remove its record.json to retry it",
+            )
+            continue
+        todo.append(replace(t, digest=digest, attempts=tried + 1))
     jit = _jit_mode()  # before any context here sets GALLIVM_PERF itself
     progress = Progress(len(tasks), len(tasks) - len(todo), stream)
     if jobs is None:
@@ -308,6 +358,7 @@ def _worker_start(parent: int, jobs: int = 1) -> None:
     import threading
 
     os.environ.setdefault("LP_NUM_THREADS", str(rasteriser_threads(jobs)))
+    os.environ[JOBS_ENV] = str(jobs)  # the worker's share of the process budget (scene_memory)
     ignore_in_workers()
 
     try:

@@ -22,6 +22,7 @@ class Task:
     root: str = ""  # every file the scene reads lies inside (resolved); "" for none
     error: str | None = None  # why the input cannot be a scene: the task fails with it
     digest: str = ""  # scene_hash, once the batch has computed it to skip finished scenes
+    attempts: int = 1  # the runs that have started this scene, this one included
 
 
 def _read_json(path: Path) -> Any:
