@@ -43,6 +43,20 @@ def post(url: str, scene: dict[str, Any]) -> int:
         return int(e.code)
 
 
+def together(url: str, scene: dict[str, Any], n: int) -> str:
+    """`n` copies of the request at once: their statuses (the process budget answers some
+    with a 503 rather than let them pass the pod's memory together)."""
+    import threading
+
+    codes: list[int] = []
+    threads = [threading.Thread(target=lambda: codes.append(post(url, scene))) for _ in range(n)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(600)
+    return ",".join(map(str, sorted(codes)))
+
+
 def main() -> None:
     port = free_port()
     url = f"http://127.0.0.1:{port}"
@@ -71,6 +85,12 @@ def main() -> None:
             "texgens": [{"source": "uv0"}],
         }
         hardware = {**big, "accuracy": "hardware", "lighting_rate": "vertex"}
+        pose_scene = {"image": {"width": 64, "height": 64}, "animation": {"frames": 64}}
+        fan_out_scene = {**fan_scene, "image": {"width": 64, "height": 64}}
+        fan_out_scene["textures"] = [{"material": "baseColor"}] * 4
+        small = {"mesh": {"builtin": "cube"}, "image": {"width": 4096, "height": 4096}}
+        columns = {**small, "views": [{"azimuth": 0}, {"azimuth": 90}], "sheet": {"columns": 64}}
+        five_views = {**small, "views": [{"azimuth": 72.0 * k} for k in range(5)]}
         cases = [
             ("4096x4096, hardware accuracy, every image (zip)", lambda: post(url, hardware)),
             ("4096x4096, reference at the pixel rate, every image (zip)", lambda: post(url, big)),
@@ -79,6 +99,17 @@ def main() -> None:
                 "1,000 morph targets over 99,999 vertices (refused at the budget)",
                 lambda: _post_glb(url, hostile.morph_targets_over_meshopt(99_999, 1000), {}, 600),
             ),
+            # the third audit (issue 34)
+            (
+                "pose bomb: 1M vertices x 64 animation times (refused at the budget)",
+                lambda: _post_glb(url, hostile.pose_bomb(1_000_000), pose_scene, 600),
+            ),
+            (
+                "sampler fan-out: one 512 px translucent image x 108 OPAQUE samplers x 4 slots",
+                lambda: _post_glb(url, hostile.sampler_fan_out(512), fan_out_scene, 600),
+            ),
+            ("one 4096 view with sheet.columns 64", lambda: post(url, columns)),
+            ("four 5-view 4096x4096 zips at once", lambda: together(url, five_views, 4)),
         ]
         for name, call in cases:
             time.sleep(2)  # an abandoned render before may still be drawing: let it end

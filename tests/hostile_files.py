@@ -234,3 +234,98 @@ def texture_scene(image: bytes, **extra: Any) -> dict[str, Any]:
         "texgens": [{"source": "uv0"}],
         **extra,
     }
+
+
+# ------------------------------------------------------------------ the third audit (issue 34)
+
+
+def pose_bomb(vertices: int) -> bytes:
+    """`vertices` positions, zero but one (a sparse accessor with no buffer view: glTF fills
+    it with zeros, so the file stays about 1 KB), under a node one clip turns: every animation
+    time places the whole model again."""
+    b = Builder()
+    vertices -= vertices % 3
+    index = b.view(np.array([1], np.uint32).tobytes())
+    value = b.view(np.array([[1.0, 1.0, 0.0]], np.float32).tobytes())
+    b.doc["accessors"].append(
+        {
+            "componentType": 5126,
+            "count": vertices,
+            "type": "VEC3",
+            "min": [0, 0, 0],
+            "max": [1, 1, 0],
+            "sparse": {
+                "count": 1,
+                "indices": {"bufferView": index, "componentType": 5125},
+                "values": {"bufferView": value},
+            },
+        }
+    )
+    node = b.mesh([{"attributes": {"POSITION": 0}}])
+    t = b.accessor(np.array([0.0, 1.0], np.float32), min=[0.0], max=[1.0])
+    r = b.accessor(np.array([[0, 0, 0, 1], [0, 0.7071068, 0, 0.7071068]], np.float32))
+    b.doc["animations"] = [
+        {
+            "channels": [{"sampler": 0, "target": {"node": node, "path": "rotation"}}],
+            "samplers": [{"input": t, "output": r}],
+        }
+    ]
+    return b.glb()
+
+
+def png_rgba(side: int, alpha: int = 128) -> bytes:
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.new("RGBA", (side, side), (200, 120, 40, alpha)).save(buf, "PNG")
+    return buf.getvalue()
+
+
+def sampler_fan_out(side: int = 512) -> bytes:
+    """One translucent image behind every sampler combination (3 wrapS x 3 wrapT x 2
+    magFilter x 6 minFilter = 108), each an OPAQUE material on a primitive of its own: a
+    Texture per combination once copied the image for each (to set its alpha) and uploaded
+    each copy."""
+    b = Builder()
+    view = b.view(png_rgba(side))
+    pos = b.accessor(TRI)
+    uv = b.accessor(np.array([[0, 0], [1, 0], [0, 1]], np.float32))
+    b.doc["images"] = [{"bufferView": view, "mimeType": "image/png"}]
+    b.doc["samplers"] = [
+        {"wrapS": ws, "wrapT": wt, "magFilter": mag, "minFilter": mn}
+        for ws in (33071, 33648, 10497)
+        for wt in (33071, 33648, 10497)
+        for mag in (9728, 9729)
+        for mn in (9728, 9729, 9984, 9985, 9986, 9987)
+    ]
+    n = len(b.doc["samplers"])
+    b.doc["textures"] = [{"source": 0, "sampler": i} for i in range(n)]
+    b.doc["materials"] = [
+        {"alphaMode": "OPAQUE", "pbrMetallicRoughness": {"baseColorTexture": {"index": i}}}
+        for i in range(n)
+    ]
+    b.mesh([{"attributes": {"POSITION": pos, "TEXCOORD_0": uv}, "material": i} for i in range(n)])
+    return b.glb()
+
+
+def odd_codes(sampler: dict[str, Any] | None = None, path: Any = "rotation") -> bytes:
+    """A textured triangle whose sampler and animation target carry the given values (lists
+    and objects where glTF has numbers and names)."""
+    b = Builder()
+    view = b.view(png_rgba(4))
+    pos = b.accessor(TRI)
+    uv = b.accessor(np.array([[0, 0], [1, 0], [0, 1]], np.float32))
+    b.doc["images"] = [{"bufferView": view, "mimeType": "image/png"}]
+    b.doc["samplers"] = [sampler or {}]
+    b.doc["textures"] = [{"source": 0, "sampler": 0}]
+    b.doc["materials"] = [{"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}}]
+    node = b.mesh([{"attributes": {"POSITION": pos, "TEXCOORD_0": uv}, "material": 0}])
+    t = b.accessor(np.array([0.0, 1.0], np.float32), min=[0.0], max=[1.0])
+    r = b.accessor(np.array([[0, 0, 0, 1], [0, 0.7071068, 0, 0.7071068]], np.float32))
+    b.doc["animations"] = [
+        {
+            "channels": [{"sampler": 0, "target": {"node": node, "path": path}}],
+            "samplers": [{"input": t, "output": r}],
+        }
+    ]
+    return b.glb()
