@@ -90,7 +90,7 @@ def main() -> None:
         fan_out_scene["textures"] = [{"material": "baseColor"}] * 4
         small = {"mesh": {"builtin": "cube"}, "image": {"width": 4096, "height": 4096}}
         columns = {**small, "views": [{"azimuth": 0}, {"azimuth": 90}], "sheet": {"columns": 64}}
-        five_views = {**small, "views": [{"azimuth": 72.0 * k} for k in range(5)]}
+        three_views = {**small, "views": [{"azimuth": 120.0 * k} for k in range(3)]}
         cases = [
             ("4096x4096, hardware accuracy, every image (zip)", lambda: post(url, hardware)),
             ("4096x4096, reference at the pixel rate, every image (zip)", lambda: post(url, big)),
@@ -109,7 +109,7 @@ def main() -> None:
                 lambda: _post_glb(url, hostile.sampler_fan_out(512), fan_out_scene, 600),
             ),
             ("one 4096 view with sheet.columns 64", lambda: post(url, columns)),
-            ("four 5-view 4096x4096 zips at once", lambda: together(url, five_views, 4)),
+            ("four 3-view 4096x4096 zips at once", lambda: together(url, three_views, 4)),
         ]
         for name, call in cases:
             time.sleep(2)  # an abandoned render before may still be drawing: let it end

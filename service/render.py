@@ -200,14 +200,16 @@ def write_outputs(result: RenderResult, out: Path) -> list[str]:
 # what a frame holds while a request is answered: its images as RGBA (the final and any other
 # asked for) and its PNG, with room for the multisampled and outline targets of the draw
 FRAME_BYTES_A_PIXEL = 12
-# what the answer's bytes add a pixel of every image it carries, beyond the frames: PNG and zip
-# members at worst as large as RGBA (deflate's stored blocks), APNG the same, and JSON the PNG's
-# base64 (4/3) beside the PNG it was made from; a sheet adds its own RGBA (sheet_bytes)
+# what the answer's container adds a pixel of every image it carries, beyond the images' PNGs:
+# a zip copies each PNG (stored), JSON holds each as base64 (4/3, rounded up), an animated PNG
+# encodes the frames again; a PNG answer is the final image's PNG itself (a sheet: its RGBA and
+# PNG, sheet_bytes). At 4096x4096 with all 7 images as a zip that is 88 bytes a pixel in all,
+# where the server was measured at +1,372 MiB (scripts/peak_memory.py)
 ANSWER_BYTES_A_PIXEL = {
-    "image/png": 4,
+    "image/png": 0,
     "image/apng": 4,
     "application/zip": 4,
-    "application/json": 10,
+    "application/json": 6,
 }
 
 
@@ -234,10 +236,12 @@ def charge_frames(
         f"{frames} frame(s) of {document.image.width}x{document.image.height}",
     )
     out_pixels = document.image.width * document.image.height
+    # the other images' PNGs (the final's is in FRAME_BYTES_A_PIXEL), then the container
     answer_images = 1 if answer in ("image/png", "image/apng") else images
+    per_image = 4 * (answer_images - 1) + answer_images * ANSWER_BYTES_A_PIXEL.get(answer, 6)
+    sheet = 2 * sheet_bytes(document) if document.several() else 0  # its RGBA and its PNG
     spent.charge(
-        frames * out_pixels * answer_images * ANSWER_BYTES_A_PIXEL.get(answer, 10)
-        + (sheet_bytes(document) if document.several() else 0),
+        frames * out_pixels * per_image + sheet,
         field,
         f"the {answer} answer of {frames} frame(s)",
     )

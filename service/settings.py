@@ -125,8 +125,10 @@ class Settings(BaseModel):
         "bytes) or small (zlib level 6: about 0.6x the bytes at twice OpenImageIO's time)",
     )
 
+    # 1.5 GiB: the largest render the other limits allow (4096x4096, all 7 images, a zip)
+    # is charged 1.48 GB with its answer's bytes (service.render.charge_frames)
     request_memory_bytes: int = Field(
-        1024 * 1024 * 1024,
+        1536 * 1024 * 1024,
         gt=0,
         description="memory one request's decoding may take, bytes: every count in a model that "
         "sizes an allocation (accessors, Draco and meshopt output, images by decoded size, "

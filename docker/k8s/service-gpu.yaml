@@ -38,7 +38,7 @@ spec:
             - {name: TOONLIT_QUEUE_SIZE, value: "32"}
             - {name: TOONLIT_RENDER_TIMEOUT, value: "60"}
             - {name: TOONLIT_SHUTDOWN_GRACE, value: "10"}
-            - {name: TOONLIT_REQUEST_MEMORY_BYTES, value: "1073741824"}
+            - {name: TOONLIT_REQUEST_MEMORY_BYTES, value: "1610612736"}
             # the process budget (docs/service.md): the 4Gi limit less the 512Mi memory-backed /tmp
             # and 1Gi for what is never charged (interpreter, GL, answer cache, glibc's kept heap)
             - {name: TOONLIT_MEMORY_BYTES, value: "2684354560"}

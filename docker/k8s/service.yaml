@@ -35,7 +35,7 @@ spec:
             - {name: TOONLIT_RENDER_TIMEOUT, value: "60"}
             - {name: TOONLIT_SHUTDOWN_GRACE, value: "10"}
             # one request's decoding (see resources below and docs/service.md, Hostile input and memory)
-            - {name: TOONLIT_REQUEST_MEMORY_BYTES, value: "1073741824"}
+            - {name: TOONLIT_REQUEST_MEMORY_BYTES, value: "1610612736"}
             # the process budget (docs/service.md): the 4Gi limit less the 512Mi memory-backed /tmp
             # and 1Gi for what is never charged (interpreter, GL, answer cache, glibc's kept heap)
             - {name: TOONLIT_MEMORY_BYTES, value: "2684354560"}
@@ -76,7 +76,7 @@ spec:
           resources:
             # one GL worker renders at a time: one core renders, one serves HTTP and encodes.
             # Memory: idle about 250 MiB with the two decode processes; one request's
-            # decoding is held to TOONLIT_REQUEST_MEMORY_BYTES (1 GiB) before it allocates,
+            # decoding is held to TOONLIT_REQUEST_MEMORY_BYTES (1.5 GiB) before it allocates,
             # and the largest render the default limits allow (4096x4096, every image) peaks
             # at about 1.6 GiB (docs/service.md, Hostile input and memory); the next request decodes while the previous
             # one draws, and the answer cache holds 64 MiB: hence 4 GiB
