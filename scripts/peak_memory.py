@@ -57,6 +57,24 @@ def together(url: str, scene: dict[str, Any], n: int) -> str:
     return ",".join(map(str, sorted(codes)))
 
 
+def stored_times(url: str, n: int) -> str:
+    """A model uploaded once (POST /v1/models), then rendered at `n` distinct animation times:
+    the store keeps one decoded mesh, counted whole (it kept one a time, uncounted)."""
+    from service.bench.frames import walker_glb
+
+    req = urllib.request.Request(
+        url + "/v1/models", data=walker_glb(), headers={"Content-Type": "model/gltf-binary"}
+    )
+    with urllib.request.urlopen(req, timeout=60) as r:
+        ident = json.loads(r.read())["id"]
+    codes = {
+        post(url, {"mesh": {"model": ident}, "image": {"width": 64, "height": 64},
+                   "animation": {"time": k / n}})
+        for k in range(n)
+    }  # fmt: skip
+    return ",".join(map(str, sorted(codes)))
+
+
 def main() -> None:
     port = free_port()
     url = f"http://127.0.0.1:{port}"
@@ -90,6 +108,11 @@ def main() -> None:
         fan_out_scene["textures"] = [{"material": "baseColor"}] * 4
         small = {"mesh": {"builtin": "cube"}, "image": {"width": 4096, "height": 4096}}
         columns = {**small, "views": [{"azimuth": 0}, {"azimuth": 90}], "sheet": {"columns": 64}}
+        outlined = {
+            "mesh": {"builtin": "knot", "detail": 5},
+            "image": {"width": 512, "height": 512},
+            "outline": {"method": "screen", "width": 64, "crease_angle": 0.01},
+        }
         three_views = {**small, "views": [{"azimuth": 120.0 * k} for k in range(3)]}
         cases = [
             ("4096x4096, hardware accuracy, every image (zip)", lambda: post(url, hardware)),
@@ -110,6 +133,8 @@ def main() -> None:
             ),
             ("one 4096 view with sheet.columns 64", lambda: post(url, columns)),
             ("four 3-view 4096x4096 zips at once", lambda: together(url, three_views, 4)),
+            ("a stored model rendered at 100 animation times", lambda: stored_times(url, 100)),
+            ("a screen outline marking every edge (width 64)", lambda: post(url, outlined)),
         ]
         for name, call in cases:
             time.sleep(2)  # an abandoned render before may still be drawing: let it end
