@@ -75,50 +75,10 @@ def sheet_json(
     grid: dict[str, int],
     image: str = "sprite_sheet.png",
 ) -> dict[str, Any]:
-    """sheet.json in the Aseprite / TexturePacker JSON-array layout that engines and sprite
-    tools import (Phaser's load.aseprite, Godot and Unity importers, LibGDX): `frames[]` with
-    filename, frame, rotated, trimmed, spriteSourceSize, sourceSize and duration, and `meta`
-    with the image, its size, format, scale and one frame tag a direction."""
-    w, h, columns = grid["cell_width"], grid["cell_height"], grid["columns"]
-    pad = grid.get("padding", 0)
-    src_w, src_h = grid.get("source_width", w), grid.get("source_height", h)
-    trim_x, trim_y = grid.get("trim_x", 0), grid.get("trim_y", 0)
-    layout = scenes[0].sheet
-    pivot = layout.pivot if layout is not None else (0.5, 0.5)
-    durations = durations_ms(scenes)
-    frames = []
-    for i, (s, ms) in enumerate(zip(scenes, durations, strict=True)):
-        x, y = pad + (i % columns) * (w + pad), pad + (i // columns) * (h + pad)
-        frames.append(
-            {
-                "filename": f"direction_{s.direction}/frame_{i:03d}",
-                "frame": {"x": x, "y": y, "w": w, "h": h},
-                "rotated": False,
-                "trimmed": (w, h) != (src_w, src_h),
-                "spriteSourceSize": {"x": trim_x, "y": trim_y, "w": w, "h": h},
-                "sourceSize": {"w": src_w, "h": src_h},
-                "pivot": {"x": pivot[0], "y": pivot[1]},
-                "duration": ms,
-            }
-        )
-    tags = [
-        {"name": f"direction_{d}", "from": first, "to": last, "direction": "forward"}
-        for d, (first, last, _) in zip(
-            _rows(scenes), direction_runs(scenes, durations), strict=True
-        )
-    ]
-    return {
-        "frames": frames,
-        "meta": {
-            "app": "toonlit",
-            "version": "1",
-            "image": image,
-            "format": "RGBA8888",
-            "size": {"w": pad + columns * (w + pad), "h": pad + grid["rows"] * (h + pad)},
-            "scale": "1",
-            "frameTags": tags,
-        },
-    }
+    """sheet.json in the Aseprite / TexturePacker JSON-array layout (service.frames.formats)."""
+    from service.frames.formats import aseprite, describe
+
+    return aseprite.write(describe(scenes, grid, image))
 
 
 def direction_runs(
