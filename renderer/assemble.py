@@ -428,6 +428,16 @@ def _box(box: framing.Box) -> tuple[tuple[float, ...], tuple[float, ...]]:
     return tuple(float(x) for x in box[0]), tuple(float(x) for x in box[1])
 
 
+def clip_of(inputs: Inputs, mesh: meshes.Mesh) -> str | None:
+    """The name of the clip a request samples (None without animation)."""
+    t = inputs.times
+    if not t.several() and t.time is None:
+        return None
+    anim = getattr(getattr(inputs.source, "options", None), "animation", None)
+    index = anim[0] if anim is not None else 0
+    return mesh.clips[index] if 0 <= index < len(mesh.clips) else None
+
+
 def frames(inputs: Inputs, limits: meshes.MeshLimits | None = None) -> list[Scene]:
     """Every frame of the request: directions (views, a turntable, or the one camera) by
     animation times, direction-major (a sheet's rows are directions, its columns times). With
@@ -437,6 +447,7 @@ def frames(inputs: Inputs, limits: meshes.MeshLimits | None = None) -> list[Scen
     t = inputs.times
     if not t.several():
         base, lights = _posed(inputs, load_mesh(inputs.source, limits))
+        base = replace(base, clip=clip_of(inputs, base.mesh))
         box = base.mesh.bounds() if inputs.shared else None
         return directions(inputs, base, lights, box, t.time)
     g = open_model(inputs.source, limits)
@@ -448,6 +459,7 @@ def frames(inputs: Inputs, limits: meshes.MeshLimits | None = None) -> list[Scen
         frames=t.frames,
     )
     bases = [_posed(inputs, m) for m in posed]
+    bases = [(replace(b, clip=clip_of(inputs, b.mesh)), lights) for b, lights in bases]
     box = framing.union([b.mesh.bounds() for b, _ in bases]) if inputs.shared else None
     per_time = [
         directions(inputs, b, lights, box, s) for (b, lights), s in zip(bases, times, strict=True)

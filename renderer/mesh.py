@@ -115,6 +115,7 @@ class Mesh:
     cameras: tuple[FileCamera | None, ...] = ()  # by glTF camera index; None: no node places it
     lights: tuple[FileLight, ...] = ()  # KHR_lights_punctual, in the scene's node order
     warnings: tuple[str, ...] = ()  # what the loader ignored or decided
+    clips: tuple[str, ...] = ()  # glTF animation names, by index ("clip<i>" for an unnamed one)
 
     @property
     def vertex_count(self) -> int:

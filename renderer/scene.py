@@ -172,6 +172,7 @@ class Scene:
     # document's single time or none), and the box its camera framed; draws ignore it
     direction: int = 0
     time: float | None = None
+    clip: str | None = None  # the animation clip's name, when the request samples one
     framed: tuple[tuple[float, ...], tuple[float, ...]] | None = None
     sheet: SheetLayout | None = None  # how a request of several frames lays its sheet out
     finish: Finish | None = None  # pixel art and the silhouette outline, after the draw

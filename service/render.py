@@ -28,7 +28,6 @@ from service.frames import (
     durations_ms,
     frames_meta,
     sheet_columns,
-    sheet_json,
     sheet_png,
 )
 
@@ -169,9 +168,13 @@ def write_frames(results: list[RenderResult], frames: list[Frame], out: Path) ->
 def sheet_files(
     scenes: list[RenderScene], frames: list[Frame], grid: dict[str, int]
 ) -> dict[str, bytes]:
-    """sheet.json (the Aseprite array layout) and, for a request of several animation times,
-    one animated PNG a direction at the clip's own timing (animation_NN.png)."""
-    out = {"sheet.json": json.dumps(sheet_json(scenes, grid), indent=1).encode()}
+    """Every engine's sheet file (service.frames.formats: sheet.json for Phaser and Aseprite
+    importers, sheet.pixi.json, sheet.tres for Godot 4, sheet.godot3.tres) and, for a request of
+    several animation times, one animated PNG a direction at the clip's own timing
+    (animation_NN.png)."""
+    from service.frames.formats import describe, files
+
+    out = files(describe(scenes, grid))
     if sheet_columns(scenes) is not None:
         for d, (first, last, ms) in enumerate(direction_runs(scenes)):
             out[f"animation_{d:02d}.png"] = animation_png(frames[first : last + 1], ms)

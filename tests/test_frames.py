@@ -425,10 +425,13 @@ def test_the_sheet_json_is_the_aseprite_array_layout_with_the_clips_timing(
         )
     # the clip's own timing: the gaps between the sampled times, the last one repeating
     assert [f["duration"] for f in sheet["frames"]] == [300, 300, 100, 100] * 2
+    # tags <clip>_<direction>: the walker's clip has no name (clip0); the front and the back
     assert sheet["meta"]["frameTags"] == [
-        {"name": "direction_0", "from": 0, "to": 3, "direction": "forward"},
-        {"name": "direction_1", "from": 4, "to": 7, "direction": "forward"},
+        {"name": "clip0_S", "from": 0, "to": 3, "direction": "forward"},
+        {"name": "clip0_N", "from": 4, "to": 7, "direction": "forward"},
     ]
+    # frames named as Aseprite's {frame} item filename writes them: Phaser looks them up so
+    assert [f["filename"] for f in sheet["frames"]] == [str(i) for i in range(8)]
     for d in range(2):
         apng = Image.open(io.BytesIO(z.read(f"animation_{d:02d}.png")))
         assert apng.n_frames == 4

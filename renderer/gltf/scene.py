@@ -281,9 +281,20 @@ def place(g: Gltf, limits: MeshLimits | None, opts: GltfOptions) -> Mesh:
             cameras=placed,
             lights=tuple(file_lights),
             warnings=tuple(warnings),
+            clips=clip_names(g),
         ),
         limits,
     )
+
+
+def clip_names(g: Gltf) -> tuple[str, ...]:
+    """Each animation's name, as sheets tag their frames (`<clip>_<direction>`): its glTF name,
+    else clip<i>."""
+    names = []
+    for i, anim in enumerate(g.items("animations")):
+        name = anim.get("name") if isinstance(anim, dict) else None
+        names.append(name.strip() if isinstance(name, str) and name.strip() else f"clip{i}")
+    return tuple(names)
 
 
 def check_work(g: Gltf, limits: MeshLimits) -> None:

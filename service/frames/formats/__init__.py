@@ -1,10 +1,19 @@
 """The sheet's engine formats, one module a format, each a pure function of one description of
 the sheet (`describe`): its cells, their durations and directions, the pivot and the tags. Adding
-an engine adds one module here and one line to `FILES`."""
+an engine adds one module here and one line to `files`.
+
+Tags name what a game needs: `<clip>_<direction>` (`Walk_S`), the direction named by where the
+character faces on screen, from the camera that drew it: `S` faces the viewer (the camera on
+the model's front, glTF's +Z), `W` screen-left (the camera at +X), `N` away, `E` right; 4, 8 or
+16 names as the request has directions."""
 
 from __future__ import annotations
 
+import json
+import math
 from dataclasses import dataclass
+
+import numpy as np
 
 from renderer.scene import Scene as RenderScene
 from service.frames.meta import _rows, direction_runs, durations_ms
@@ -18,6 +27,30 @@ class Cell:
     h: int
     duration_ms: int
     direction: int
+
+
+# the facing directions clockwise on screen from S, a 16th of a turn apart (the camera's azimuth
+# about +y, from +z towards +x, is 0 for S and 90 for W: renderer.framing.toward_eye)
+COMPASS = ("S", "SSW", "SW", "WSW", "W", "WNW", "NW", "NNW",
+           "N", "NNE", "NE", "ENE", "E", "ESE", "SE", "SSE")  # fmt: skip
+
+
+def azimuth(view: np.ndarray) -> float:
+    """The camera's azimuth in degrees, [0, 360), from its view matrix: its +z axis (the third
+    row of the rotation) points from the target to the eye."""
+    back = view[2, :3]
+    return math.degrees(math.atan2(float(back[0]), float(back[2]))) % 360.0
+
+
+def direction_names(azimuths: list[float]) -> list[str]:
+    """A compass name a direction: of 4 names for up to 4 directions, 8 for up to 8, else 16;
+    two directions that round to one name keep it with their index after it."""
+    n = len(azimuths)
+    every = 4 if n <= 4 else 2 if n <= 8 else 1
+    names = COMPASS[::every]
+    step = 360.0 / len(names)
+    picked = [names[round(a / step) % len(names)] for a in azimuths]
+    return [p if picked.count(p) == 1 else f"{p}{k}" for k, p in enumerate(picked)]
 
 
 @dataclass(frozen=True)
@@ -61,11 +94,12 @@ def describe(
         )
         for i, (s, ms) in enumerate(zip(scenes, durations, strict=True))
     )
+    rows = _rows(scenes)
+    named = direction_names([azimuth(scenes[members[0]].camera.view) for members in rows.values()])
+    clip = scenes[0].clip
     tags = tuple(
-        Tag(f"direction_{d}", first, last)
-        for d, (first, last, _) in zip(
-            _rows(scenes), direction_runs(scenes, durations), strict=True
-        )
+        Tag(f"{clip}_{name}" if clip else name, first, last)
+        for name, (first, last, _) in zip(named, direction_runs(scenes, durations), strict=True)
     )
     return Sheet(
         image=image,
@@ -76,3 +110,15 @@ def describe(
         cells=cells,
         tags=tags,
     )
+
+
+def files(sheet: Sheet) -> dict[str, bytes]:
+    """Every engine's file of the sheet, by name, as a sheet zip and batch carry them."""
+    from service.frames.formats import aseprite, godot, pixi
+
+    return {
+        "sheet.json": json.dumps(aseprite.write(sheet), indent=1).encode(),
+        "sheet.pixi.json": json.dumps(pixi.write(sheet), indent=1).encode(),
+        "sheet.tres": godot.write(sheet, version=4).encode(),
+        "sheet.godot3.tres": godot.write(sheet, version=3).encode(),
+    }

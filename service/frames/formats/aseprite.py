@@ -1,5 +1,6 @@
-"""sheet.json: the Aseprite / TexturePacker JSON-array layout that engines and sprite tools import
-(Phaser's load.aseprite, Godot and Unity importers, LibGDX)."""
+"""sheet.json: the JSON array that Aseprite writes with the `{frame}` item filename, which engines
+and sprite tools import (Phaser's load.aseprite and anims.createFromAseprite, Godot and Unity
+importers, LibGDX): frames are named "0", "1", ... as Phaser looks them up."""
 
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ def write(sheet: Sheet) -> dict[str, Any]:
     src_w, src_h = sheet.source
     frames = [
         {
-            "filename": f"direction_{c.direction}/frame_{i:03d}",
+            "filename": str(i),
             "frame": {"x": c.x, "y": c.y, "w": c.w, "h": c.h},
             "rotated": False,
             "trimmed": (c.w, c.h) != (src_w, src_h),
