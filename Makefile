@@ -21,10 +21,11 @@ lint: setup
 	$(BIN)/ruff format --check $(SRC) tests
 	$(BIN)/mypy $(SRC)
 
-# the browser tests drive Debian's Chromium; `make test` installs it (root) or names it
+# the browser tests drive Debian's Chromium and the sheet tests its Godot 3; `make test` installs them (root) or names them
 test: setup lint
-	@TOONLIT_OPTIONAL_PACKAGES="chromium fonts-dejavu-core" bash scripts/setup-system.sh
+	@TOONLIT_OPTIONAL_PACKAGES="chromium fonts-dejavu-core godot3-server" bash scripts/setup-system.sh
 	@$(BIN)/python scripts/fetch_three.py  # three.js for the viewer reference test, once
+	@$(BIN)/python scripts/fetch_engines.py  # Phaser and PixiJS for the sheet tests, once
 	$(BIN)/python -m pytest
 
 # the property tests with fresh random examples each run (make test always draws the same)

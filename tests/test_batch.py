@@ -671,6 +671,17 @@ def test_a_full_disk_fails_scenes_cleans_up_and_resumes(tmp_path: Path) -> None:
         subprocess.run(["umount", str(disk)], check=True)
 
 
+def _done_records(out: Path) -> list[Path]:
+    found = []
+    for p in out.glob("*/record.json"):
+        try:
+            if json.loads(p.read_text())["status"] == "done":
+                found.append(p)
+        except (OSError, ValueError):
+            continue  # being replaced
+    return found
+
+
 @pytest.mark.parametrize("jobs", ["1", "2"])
 def test_ctrl_c_finishes_the_scenes_in_hand_and_writes_the_manifest(
     tmp_path: Path, jobs: str
@@ -687,7 +698,7 @@ def test_ctrl_c_finishes_the_scenes_in_hand_and_writes_the_manifest(
         start_new_session=True,  # its own process group, as a terminal's foreground job
     )
     deadline = time.time() + 90
-    while time.time() < deadline and not list(out.glob("*/record.json")):
+    while time.time() < deadline and not _done_records(out):  # a "started" mark is not one
         time.sleep(0.05)
     os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C: the whole group
     _, stderr = proc.communicate(120)
