@@ -422,6 +422,16 @@ components:
           minimum: 0
           title: Index
           type: integer
+        name:
+          anyOf:
+          - maxLength: 256
+            minLength: 1
+            type: string
+          - type: 'null'
+          default: null
+          description: the clip by its glTF name instead of its index (an unnamed clip is clip<i>, as
+            sheets tag it); a name the model lacks is a 422 that lists its clips
+          title: Name
         time:
           default: 0.0
           description: seconds; clamped to the animation's range (a warning)

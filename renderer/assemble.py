@@ -433,7 +433,10 @@ def clip_of(inputs: Inputs, mesh: meshes.Mesh) -> str | None:
     t = inputs.times
     if not t.several() and t.time is None:
         return None
-    anim = getattr(getattr(inputs.source, "options", None), "animation", None)
+    options = getattr(inputs.source, "options", None)
+    if getattr(options, "clip_name", None):
+        return str(options.clip_name)  # type: ignore[union-attr]
+    anim = getattr(options, "animation", None)
     index = anim[0] if anim is not None else 0
     return mesh.clips[index] if 0 <= index < len(mesh.clips) else None
 

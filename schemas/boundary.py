@@ -50,6 +50,7 @@ def gltf_options(document: doc.Scene) -> gltf.GltfOptions:
     return gltf.GltfOptions(
         morph_weights={int(k): tuple(v) for k, v in weights.items()},
         animation=(anim.index, anim.time) if anim is not None else None,
+        clip_name=anim.name if anim is not None else None,
         # in place holds the root at the first sampled time (gltf.poses sets it); one time
         # alone is already where it is held
         hold_root_at=anim.time if anim is not None and anim.in_place and anim.sampling() else None,

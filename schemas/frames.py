@@ -87,6 +87,11 @@ AnimationTime = Annotated[
 
 class Animation(Model):
     index: Annotated[int, Field(ge=0)] = 0
+    name: Annotated[str, Field(min_length=1, max_length=256)] | None = Field(
+        default=None,
+        description="the clip by its glTF name instead of its index (an unnamed clip is "
+        "clip<i>, as sheets tag it); a name the model lacks is a 422 that lists its clips",
+    )
     time: AnimationTime = Field(
         default=0.0, description="seconds; clamped to the animation's range (a warning)"
     )
@@ -111,6 +116,10 @@ class Animation(Model):
 
     @model_validator(mode="after")
     def _one_way(self) -> Animation:
+        if "index" in self.model_fields_set and self.name is not None:
+            raise PydanticCustomError(
+                "animation_clip", "give the clip's index or its name, not both"
+            )
         given = [f for f in ("time", "times", "frames") if f in self.model_fields_set]
         if len(given) > 1:
             raise PydanticCustomError(

@@ -51,6 +51,7 @@ class GltfOptions:
     material_colors: bool = False
     material_slots: frozenset[str] = frozenset()  # material textures asked for: their uvs
     scene: int | None = None  # mesh.scene: which of the file's scenes (None: the file's own)
+    clip_name: str | None = None  # animation.name: the clip by name (resolve_clip), not index
 
 
 def from_gltf(
@@ -102,6 +103,7 @@ def poses(
     loops). The file is read once: its accessors and compressed data are decoded once and
     kept for every pose (Gltf.memo); only the placing is done again. Returns the meshes and
     the times sampled."""
+    options = resolve_clip(g, options)
     index = options.animation[0] if options.animation is not None else 0
     g.memo = {}
     if frames is not None:
@@ -157,6 +159,7 @@ def _share(rest: Mesh, pose: Mesh) -> tuple[Mesh, int]:
 
 def place(g: Gltf, limits: MeshLimits | None, opts: GltfOptions) -> Mesh:
     """The document's default scene, placed and concatenated, posed as `opts` says."""
+    opts = resolve_clip(g, opts)
     doc, source = g.doc, g.source
     max_vertices = limits.max_vertices if limits is not None else 2**32 - 1
     max_triangles = limits.max_triangles if limits is not None else 2**32 - 1
@@ -285,6 +288,21 @@ def place(g: Gltf, limits: MeshLimits | None, opts: GltfOptions) -> Mesh:
         ),
         limits,
     )
+
+
+def resolve_clip(g: Gltf, opts: GltfOptions) -> GltfOptions:
+    """The options with `animation.name` turned into the clip's index; a name the model lacks
+    is a 422 that lists the model's clips."""
+    if opts.clip_name is None:
+        return opts
+    names = clip_names(g)
+    if opts.clip_name not in names:
+        listed = ", ".join(repr(n) for n in names[:50]) or "none"
+        raise MeshError(
+            f"the model has no clip {opts.clip_name!r}; its clips: {listed}", ("animation", "name")
+        )
+    time = opts.animation[1] if opts.animation is not None else 0.0
+    return replace(opts, animation=(names.index(opts.clip_name), time), clip_name=None)
 
 
 def clip_names(g: Gltf) -> tuple[str, ...]:
