@@ -245,14 +245,46 @@ def root_node(g: Gltf, pose: Pose) -> int | None:
 
 
 def hold_root(g: Gltf, pose: Pose, start: Pose, warnings: list[str]) -> None:
-    """Removes root motion (animation.in_place): the root's translation keeps its x and z
-    (glTF's horizontal plane, +y up) from `start`, the pose at the first sampled time; its y,
-    a jump or a bob, is kept as animated."""
+    """Removes root motion (animation.in_place): the root's origin keeps, in the world, the
+    horizontal position (glTF's x and z, +y up) it has in `start`, the pose at the first sampled
+    time; its world height, a jump or a bob, is kept as animated. The parents' transforms count:
+    a root joint under a rotated parent (Blender's Z-up armature turned to glTF's Y-up) moves in
+    the world's plane along local axes that are not x and z."""
+    from renderer.gltf.nodes import Hierarchy
+
     root = root_node(g, pose)
     if root is None or root not in start.trs or "translation" not in start.trs[root]:
         warnings.append("animation.in_place: the animation moves no node's translation")
         return
-    moved = pose.trs[root]["translation"].copy()
+    parent = _parent_of(g, root)
+
+    def parent_world(p: Pose) -> F64:
+        if parent is None:
+            return np.eye(4)
+        return Hierarchy(g, p).world(parent, g.loc("nodes", parent))
+
+    now, then = parent_world(pose), parent_world(start)
+    moved = pose.trs[root]["translation"]
     held = start.trs[root]["translation"]
-    moved[0], moved[2] = held[0], held[2]
-    pose.trs[root] = {**pose.trs[root], "translation": moved}
+    if parent is None:  # the world is the root's own frame: the same floats as ever
+        kept = moved.copy()
+        kept[0], kept[2] = held[0], held[2]
+        pose.trs[root] = {**pose.trs[root], "translation": kept}
+        return
+    w_now = now[:3, :3] @ moved + now[:3, 3]
+    w_then = then[:3, :3] @ held + then[:3, 3]
+    target = np.array([w_then[0], w_now[1], w_then[2]])
+    try:
+        local = np.linalg.solve(now[:3, :3], target - now[:3, 3])
+    except np.linalg.LinAlgError:
+        warnings.append("animation.in_place: the root's parent is degenerate; motion is kept")
+        return
+    pose.trs[root] = {**pose.trs[root], "translation": local}
+
+
+def _parent_of(g: Gltf, node: int) -> int | None:
+    for p, n in enumerate(g.items("nodes")):
+        kids = n.get("children", []) if isinstance(n, dict) else []
+        if isinstance(kids, list) and node in kids:
+            return p
+    return None
