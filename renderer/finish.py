@@ -23,6 +23,7 @@ class Finish:
     alpha_threshold: int | None = None
     palette: int = 0
     silhouette: tuple[RGBA, int] | None = None
+    fixed_palette: tuple[tuple[int, int, int], ...] = ()  # the colours given (nearest in OKLab)
 
 
 def downscale_majority(image: U8, k: int) -> U8:
@@ -74,6 +75,59 @@ def limit_palette(image: U8, colours: int) -> U8:
     return out
 
 
+def _oklab(rgb: NDArray[np.float64]) -> NDArray[np.float64]:
+    """sRGB colours (0-255, rows) in OKLab (Björn Ottosson's perceptual space): distances there
+    follow how different colours look, so the nearest palette colour is the one that looks
+    nearest."""
+    c = rgb / 255.0
+    lin = np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+    lms = lin @ np.array(
+        [
+            [0.4122214708, 0.2119034982, 0.0883024619],
+            [0.5363325363, 0.6806995451, 0.2817188376],
+            [0.0514459929, 0.1073969566, 0.6299787005],
+        ]
+    )
+    root = np.cbrt(lms)
+    out: NDArray[np.float64] = root @ np.array(
+        [
+            [0.2104542553, 1.9779984951, 0.0259040371],
+            [0.7936177850, -2.4285922050, 0.7827717662],
+            [-0.0040720468, 0.4505937099, -0.8086757660],
+        ]
+    )
+    return out
+
+
+def nearest_palette(image: U8, colours: tuple[tuple[int, int, int], ...]) -> U8:
+    """Every opaque pixel becomes the given colour nearest to it in OKLab (the first of ties);
+    transparent pixels stay as they are."""
+    opaque = image[:, :, 3] > 0
+    if not opaque.any() or not colours:
+        return image
+    pixels = image[opaque, :3]
+    distinct, back = np.unique(pixels, axis=0, return_inverse=True)
+    lab, pal = _oklab(distinct.astype(np.float64)), _oklab(np.array(colours, np.float64))
+    pick = np.argmin(((lab[:, None, :] - pal[None, :, :]) ** 2).sum(axis=2), axis=1)
+    out = image.copy()
+    out[opaque, :3] = np.array(colours, np.uint8)[pick][back.reshape(-1)]
+    return out
+
+
+def sheet_palette(finals: list[U8], colours: int) -> list[U8]:
+    """One palette of at most `colours` over every frame of a sheet, so that a colour does not
+    flicker from frame to frame (a palette a frame gave 8-15 colours a frame but 191-343 over the
+    sheet): the frames are quantised as one image, stacked, by the same median cut."""
+    if len(finals) == 1:
+        return [limit_palette(finals[0], colours)]
+    stacked = limit_palette(np.concatenate(finals, axis=0), colours)
+    out, at = [], 0
+    for f in finals:
+        out.append(stacked[at : at + f.shape[0]])
+        at += f.shape[0]
+    return out
+
+
 def silhouette(image: U8, colour: RGBA, width: int) -> U8:
     """A ring of `colour` `width` pixels thick outside the alpha mask (the pixels within
     `width` steps of it, diagonal steps included), and no ink inside the figure."""
@@ -95,10 +149,10 @@ def silhouette(image: U8, colour: RGBA, width: int) -> U8:
     return out
 
 
-def apply(images: dict[str, U8], finish: Finish) -> dict[str, U8]:
+def apply(images: dict[str, U8], finish: Finish, palette: bool = True) -> dict[str, U8]:
     """The finish on a frame's images: every image is reduced; the final one is also given its
     silhouette, binary alpha and palette (the others are the pipeline's inputs, kept as
-    drawn)."""
+    drawn). `palette=False` leaves a counted palette to `sheet_palette`, over every frame."""
     out = {name: downscale_majority(img, finish.downscale) for name, img in images.items()}
     if "final" in out:
         final = out["final"]
@@ -106,7 +160,9 @@ def apply(images: dict[str, U8], finish: Finish) -> dict[str, U8]:
             final = threshold_alpha(final, finish.alpha_threshold)
         if finish.silhouette is not None:
             final = silhouette(final, *finish.silhouette)
-        if finish.palette:
+        if finish.fixed_palette:
+            final = nearest_palette(final, finish.fixed_palette)
+        elif finish.palette and palette:
             final = limit_palette(final, finish.palette)
         out["final"] = final
     return out

@@ -322,8 +322,11 @@ def finish_of(document: doc.Scene) -> Finish | None:
     return Finish(
         downscale=art.downscale if art is not None else 1,
         alpha_threshold=art.alpha_threshold if art is not None else None,
-        palette=art.palette if art is not None else 0,
+        palette=art.palette if art is not None and isinstance(art.palette, int) else 0,
         silhouette=ring,
+        fixed_palette=tuple((c[0], c[1], c[2]) for c in art.palette)
+        if art is not None and isinstance(art.palette, list)
+        else (),
     )
 
 

@@ -56,14 +56,26 @@ class PixelArt(Model):
     alpha_threshold: Annotated[int, Field(ge=0, le=255)] = Field(
         default=128, description="alpha at or above it becomes 255, below it 0 (and clear)"
     )
-    palette: Annotated[int, Field(ge=0, le=256)] = Field(
+    palette: (
+        Annotated[int, Field(ge=0, le=256)]
+        | Annotated[
+            list[
+                Annotated[
+                    list[Annotated[int, Field(ge=0, le=255)]], Field(min_length=3, max_length=3)
+                ]
+            ],
+            Field(min_length=1, max_length=256),
+        ]
+    ) = Field(
         default=0,
-        description="at most this many colours (Pillow's median cut, dithering off); 0: no limit",
+        description="at most this many colours (Pillow's median cut, dithering off), chosen "
+        "once over every frame of a sheet so that no colour flickers; or the colours "
+        "themselves, [[r, g, b], ...], each pixel taking the nearest in OKLab; 0: no limit",
     )
 
     @field_validator("palette")
     @classmethod
-    def _palette(cls, v: int) -> int:
+    def _palette(cls, v: int | list[list[int]]) -> int | list[list[int]]:
         if v == 1:
             raise ValueError("a palette of 1 colour draws nothing: give 0 (no limit) or 2 to 256")
         return v
@@ -108,10 +120,10 @@ class Animation(Model):
     )
     in_place: bool = Field(
         default=False,
-        description="remove root motion: the root's horizontal translation (x, z) is held at "
+        description="remove root motion: the root's world horizontal position (x, z) is held at "
         "its value at the first sampled time, so a walk walks on the spot; its height (a jump) "
-        "is kept. The root is the node nearest the scene's root whose translation the "
-        "animation drives",
+        "is kept, both in the world (the root's parents' transforms counted). The root is the "
+        "node nearest the scene's root whose translation the animation drives",
     )
 
     @model_validator(mode="after")

@@ -15,7 +15,7 @@ import orjson
 
 from renderer import budget
 from renderer.gl import GLRenderer
-from renderer.gl.draw import Frame
+from renderer.gl.draw import Frame, finish_frames
 from renderer.gx.evaluate import dump_arrays
 from renderer.images import encode_pngs
 from renderer.mesh import Mesh, MeshLimits
@@ -102,7 +102,8 @@ def render_frames(
     scenes = request_scenes(document, base_dir=base_dir)
     decode_ms = (time.perf_counter() - t0) * 1e3
     r = renderer or thread_renderer()
-    frames = [r.render(s) for s in scenes]
+    # drawn, then finished together: a counted palette is one over the whole sheet
+    frames = finish_frames([r.render(s, finished=False) for s in scenes], scenes)
     results = [
         finish_render(s, f, decode_ms if k == 0 else 0.0)
         for k, (s, f) in enumerate(zip(scenes, frames, strict=True))

@@ -93,14 +93,30 @@ class GLRenderer(ReferencePass):
         return finish_frame(frame, scene) if finished else frame
 
 
-def finish_frame(frame: Frame, scene: Scene) -> Frame:
+def finish_frame(frame: Frame, scene: Scene, palette: bool = True) -> Frame:
     """The scene's finish applied to a drawn frame: pixel art, the silhouette outline
-    (renderer.finish); CPU work on the images alone, no GL."""
+    (renderer.finish); CPU work on the images alone, no GL. `palette=False`: a counted
+    palette is left for finish_frames to take over every frame."""
     if scene.finish is not None:
         from renderer import finish
 
-        frame.images = finish.apply(frame.images, scene.finish)
+        frame.images = finish.apply(frame.images, scene.finish, palette=palette)
     return frame
+
+
+def finish_frames(frames: list[Frame], scenes: list[Scene]) -> list[Frame]:
+    """Every frame of a request finished, a counted palette (pixel_art.palette: N) taken once
+    over all their final images (renderer.finish.sheet_palette); one frame as finish_frame."""
+    f0 = scenes[0].finish if scenes else None
+    if len(frames) < 2 or f0 is None or not f0.palette or f0.fixed_palette:
+        return [finish_frame(f, s) for f, s in zip(frames, scenes, strict=True)]
+    from renderer import finish
+
+    done = [finish_frame(f, s, palette=False) for f, s in zip(frames, scenes, strict=True)]
+    finals = finish.sheet_palette([f.images["final"] for f in done], f0.palette)
+    for f, final in zip(done, finals, strict=True):
+        f.images["final"] = final
+    return done
 
 
 def probe_frame(renderer: GLRenderer) -> None:
@@ -130,4 +146,4 @@ def _probe(renderer: GLRenderer, owned: list[Any]) -> None:
         raise RuntimeError(f"the GL test frame came back as {pixel!r}, not white")
 
 
-__all__ = ["Frame", "GLRenderer", "eye_space", "finish_frame", "probe_frame"]
+__all__ = ["Frame", "GLRenderer", "eye_space", "finish_frame", "finish_frames", "probe_frame"]
