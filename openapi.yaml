@@ -143,12 +143,14 @@ paths:
                 mesh:
                   type: string
                   format: binary
-                  description: a .glb (model/gltf-binary)
+                  description: a .glb (model/gltf-binary); a .gltf (model/gltf+json) with each file it
+                    names as a further part whose filename is that URI; or a zip (application/zip) of
+                    a .gltf or .glb with its files
             encoding:
               scene:
                 contentType: application/json
               mesh:
-                contentType: model/gltf-binary
+                contentType: model/gltf-binary, model/gltf+json, application/zip
       parameters:
       - name: If-None-Match
         in: header
@@ -175,7 +177,9 @@ paths:
                 mesh:
                   type: string
                   format: binary
-                  description: a .glb (model/gltf-binary)
+                  description: a .glb (model/gltf-binary); a .gltf (model/gltf+json) with each file it
+                    names as a further part whose filename is that URI; or a zip (application/zip) of
+                    a .gltf or .glb with its files
               type: object
               required:
               - scene
@@ -183,7 +187,7 @@ paths:
               scene:
                 contentType: application/json
               mesh:
-                contentType: model/gltf-binary
+                contentType: model/gltf-binary, model/gltf+json, application/zip
         required: true
       responses:
         '200':
@@ -464,9 +468,10 @@ components:
           title: Frames
         in_place:
           default: false
-          description: 'remove root motion: the root''s horizontal translation (x, z) is held at its value
-            at the first sampled time, so a walk walks on the spot; its height (a jump) is kept. The root
-            is the node nearest the scene''s root whose translation the animation drives'
+          description: 'remove root motion: the root''s world horizontal position (x, z) is held at its
+            value at the first sampled time, so a walk walks on the spot; its height (a jump) is kept,
+            both in the world (the root''s parents'' transforms counted). The root is the node nearest
+            the scene''s root whose translation the animation drives'
           title: In Place
           type: boolean
       title: Animation
@@ -1198,12 +1203,26 @@ components:
           title: Alpha Threshold
           type: integer
         palette:
+          anyOf:
+          - maximum: 256
+            minimum: 0
+            type: integer
+          - items:
+              items:
+                maximum: 255
+                minimum: 0
+                type: integer
+              maxItems: 3
+              minItems: 3
+              type: array
+            maxItems: 256
+            minItems: 1
+            type: array
           default: 0
-          description: 'at most this many colours (Pillow''s median cut, dithering off); 0: no limit'
-          maximum: 256
-          minimum: 0
+          description: 'at most this many colours (Pillow''s median cut, dithering off), chosen once over
+            every frame of a sheet so that no colour flickers; or the colours themselves, [[r, g, b],
+            ...], each pixel taking the nearest in OKLab; 0: no limit'
           title: Palette
-          type: integer
       title: PixelArt
       type: object
     Ramp:

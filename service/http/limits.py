@@ -103,6 +103,48 @@ def media_type(request: Request, allowed: tuple[str, ...], send: str) -> str:
     return media
 
 
+GLTF_TYPES = ("model/gltf+json", "application/json")
+MESH_TYPES = ("model/gltf-binary", "application/octet-stream", *GLTF_TYPES, "application/zip")
+
+
+async def mesh_of(form: Any, part: UploadFile, settings: Settings) -> bytes:
+    """The mesh part as GLB bytes: a .glb as sent; a .gltf (model/gltf+json) packed with the
+    other file parts of the form, each named by its filename as the .gltf's URIs name it; a zip
+    of a .gltf (or .glb) and its files (renderer.gltf.pack). Nothing else is ever read."""
+    from renderer.errors import MeshError
+    from renderer.gltf.pack import pack_gltf, unzip_model
+
+    mtype = (part.content_type or "").lower().split(";")[0].strip()
+    name = (part.filename or "").lower()
+    if mtype not in MESH_TYPES:
+        raise Problem(
+            415,
+            "Unsupported media type",
+            f"the mesh part is {mtype or '(untyped)'}; send model/gltf-binary (a .glb), "
+            "model/gltf+json (a .gltf, its files as parts named by their URIs) or "
+            "application/zip (a .gltf or .glb with its files)",
+            [{"loc": ["mesh"], "msg": "expected model/gltf-binary, model/gltf+json or a zip"}],
+            slug="unsupported-media-type",
+        )
+    data = await part.read()
+    try:
+        if mtype == "application/zip":
+            return await asyncio.to_thread(unzip_model, data, settings.body_limit)
+        if mtype in GLTF_TYPES or name.endswith(".gltf"):
+            files: dict[str, bytes] = {}
+            for key, value in form.multi_items():
+                if key in ("scene", "mesh") or not isinstance(value, UploadFile):
+                    continue
+                if value.filename:
+                    files[value.filename] = await value.read()
+            return await asyncio.to_thread(pack_gltf, data, files)
+    except MeshError as e:
+        raise Problem(
+            422, "Invalid model", str(e), [{"loc": list(e.loc), "msg": e.msg}], slug="invalid-model"
+        ) from None
+    return data
+
+
 async def read_request(
     request: Request, settings: Settings
 ) -> tuple[bytes | dict[str, Any], bytes | None]:
@@ -134,16 +176,7 @@ async def read_request(
         )
         glb = None
         if isinstance(mesh_part, UploadFile):
-            mtype = (mesh_part.content_type or "").lower()
-            if mtype not in ("model/gltf-binary", "application/octet-stream"):
-                raise Problem(
-                    415,
-                    "Unsupported media type",
-                    f"the mesh part is {mtype or '(untyped)'}; send model/gltf-binary",
-                    [{"loc": ["mesh"], "msg": "expected model/gltf-binary"}],
-                    slug="unsupported-media-type",
-                )
-            glb = await mesh_part.read()
+            glb = await mesh_of(form, mesh_part, settings)
         elif mesh_part is not None:
             raise Problem(
                 422,

@@ -17,7 +17,7 @@ from fastapi.responses import JSONResponse, Response
 from starlette.background import BackgroundTask
 
 from renderer import budget, shadergen
-from renderer.gl.draw import Frame, finish_frame
+from renderer.gl.draw import Frame, finish_frames
 from renderer.mesh import Mesh, MeshLimits
 from renderer.scene import Scene as RenderScene
 from schemas import scene as doc
@@ -97,13 +97,16 @@ REQUEST_BODY: dict[str, Any] = {
                         "mesh": {
                             "type": "string",
                             "format": "binary",
-                            "description": "a .glb (model/gltf-binary)",
+                            "description": "a .glb (model/gltf-binary); a .gltf "
+                            "(model/gltf+json) with each file it names as a further part whose "
+                            "filename is that URI; or a zip (application/zip) of a .gltf or "
+                            ".glb with its files",
                         },
                     },
                 },
                 "encoding": {
                     "scene": {"contentType": "application/json"},
-                    "mesh": {"contentType": "model/gltf-binary"},
+                    "mesh": {"contentType": "model/gltf-binary, model/gltf+json, application/zip"},
                 },
             },
         },
@@ -345,7 +348,7 @@ async def render(
         for a second, which neither the event loop nor the GL thread must wait out. The
         frames' finish first: pixel-art downscale, palette and the silhouette ring held the GL
         thread for up to 13 s."""
-        frames = [finish_frame(f, s) for f, s in zip(frames, scenes, strict=True)]
+        frames = finish_frames(frames, scenes)
         many = document.several()
         if many and answer in ("image/png", "image/apng"):
             return image_answer(scenes, frames, decode_ms, animated=answer == "image/apng")

@@ -15,7 +15,7 @@ from renderer import budget
 from renderer.errors import MeshError
 from service.http.deps import settings_dependency
 from service.http.errors import Problem
-from service.http.limits import media_type, parse_form, read_body
+from service.http.limits import media_type, mesh_of, parse_form, read_body
 from service.http.security import TENANT
 from service.models import PREFIX, ModelStore
 from service.settings import Settings, mesh_limits
@@ -116,11 +116,12 @@ async def _mesh_part(request: Request, body: bytes, settings: Settings) -> bytes
             raise Problem(
                 422,
                 "Invalid request",
-                "multipart needs a 'mesh' part: the .glb (model/gltf-binary)",
+                "multipart needs a 'mesh' part: the .glb (model/gltf-binary), a .gltf "
+                "(model/gltf+json) with its files as parts, or a zip of them",
                 [{"loc": ["mesh"], "msg": "missing"}],
                 slug="invalid-request",
             )
-        return await part.read()
+        return await mesh_of(form, part, settings)
     finally:
         await form.close()
 
