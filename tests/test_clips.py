@@ -81,3 +81,171 @@ def test_direction_names_by_count() -> None:
     assert direction_names([0, 180]) == ["S", "N"]
     assert direction_names([22.5 * k for k in range(16)])[:4] == ["S", "SSW", "SW", "WSW"]
     assert direction_names([0, 10]) == ["S0", "S1"]  # two that round to one name stay apart
+
+
+def _root_under_a_rotated_parent() -> bytes:
+    """A triangle on a root joint under a parent turned -90 degrees about x (Blender's Z-up
+    armature as glTF's Y-up): the clip moves the root along its local +y (the world's -z, a
+    walk's drift) by 2 and its local +z (the world's +y, a bob) by 0.5."""
+    import numpy as np
+
+    from tests.gltf_builder import TRI, Builder
+
+    b = Builder()
+    pos = b.accessor(TRI)
+    root = b.mesh([{"attributes": {"POSITION": pos}}])
+    b.doc["scenes"][0]["nodes"] = [len(b.doc["nodes"])]
+    b.doc["nodes"].append({"rotation": [-0.7071068, 0, 0, 0.7071068], "children": [root]})
+    t = b.accessor(np.array([0.0, 1.0], np.float32), min=[0.0], max=[1.0])
+    moves = b.accessor(np.array([[0, 0, 0], [0, 2, 0.5]], np.float32))
+    b.doc["animations"] = [
+        {
+            "channels": [{"sampler": 0, "target": {"node": root, "path": "translation"}}],
+            "samplers": [{"input": t, "output": moves}],
+        }
+    ]
+    return b.glb()
+
+
+def test_in_place_holds_the_world_horizontal_position_of_a_root_under_a_rotated_parent() -> None:
+    import numpy as np
+
+    from renderer.gltf import open_gltf, parse_glb
+    from renderer.gltf.scene import GltfOptions, poses
+
+    doc, binary = parse_glb(_root_under_a_rotated_parent())
+
+    def centres(in_place: bool) -> list[np.ndarray]:
+        g = open_gltf(doc, binary, source="mesh")
+        options = GltfOptions(animation=(0, 0.0), hold_root_at=0.0 if in_place else None)
+        meshes, _ = poses(g, None, options, times=[0.0, 0.5, 1.0])
+        return [m.positions.mean(axis=0) for m in meshes]
+
+    free, held = centres(False), centres(True)
+    # without in_place: the walk drifts along the world's -z and bobs up the world's y
+    assert free[2][2] == pytest.approx(free[0][2] - 2.0, abs=1e-5)
+    assert free[2][1] == pytest.approx(free[0][1] + 0.5, abs=1e-5)
+    # in place: no world horizontal drift at any time, and the world height kept as animated
+    for c, f in zip(held, free, strict=True):
+        assert c[0] == pytest.approx(held[0][0], abs=1e-6)
+        assert c[2] == pytest.approx(held[0][2], abs=1e-6)
+        assert c[1] == pytest.approx(f[1], abs=1e-6)
+
+
+def _opaque_colours(png: bytes) -> set[tuple[int, int, int]]:
+    import numpy as np
+
+    from renderer.images import decode_image
+
+    img = decode_image(png, ("sheet",))
+    return {tuple(int(v) for v in c) for c in np.unique(img[img[:, :, 3] > 0][:, :3], axis=0)}
+
+
+def test_a_counted_palette_holds_over_the_whole_sheet(client: Any) -> None:
+    doc = _doc(
+        walker_glb(),
+        turntable={"frames": 8},
+        animation={"frames": 4},
+        pixel_art={"downscale": 2, "palette": 6},
+        look={"kind": "cel"},
+    )
+    r = client.post("/v1/render", json=doc, headers={"Accept": "application/zip"})
+    assert r.status_code == 200, r.text[:300]
+    z = zipfile.ZipFile(io.BytesIO(r.content))
+    sheet = _opaque_colours(z.read("sprite_sheet.png"))
+    assert 2 <= len(sheet) <= 6, len(sheet)  # at most 6 over all 32 frames, not 6 a frame
+    frames = [n for n in z.namelist() if n.startswith("frames/") and n.endswith("final.png")]
+    assert all(_opaque_colours(z.read(n)) <= sheet for n in frames)
+    # one frame alone keeps the palette it always had (its own median cut)
+    one = _doc(walker_glb(), pixel_art={"downscale": 2, "palette": 6}, look={"kind": "cel"})
+    assert len(_opaque_colours(client.post("/v1/render", json=one).content)) <= 6
+
+
+def test_a_fixed_palette_takes_the_nearest_colour_in_oklab(client: Any) -> None:
+    import numpy as np
+
+    from renderer.finish import nearest_palette
+
+    palette = [[200, 40, 40], [40, 40, 200], [240, 240, 240]]
+    doc = _doc(walker_glb(), pixel_art={"palette": palette}, look={"kind": "cel"})
+    r = client.post("/v1/render", json=doc)
+    assert r.status_code == 200, r.text[:300]
+    assert _opaque_colours(r.content) <= {tuple(c) for c in palette}
+    img = np.zeros((1, 3, 4), np.uint8)
+    img[0, :, 3] = 255
+    img[0, 0, :3] = (180, 70, 60)  # reddish
+    img[0, 1, :3] = (70, 80, 170)  # bluish
+    img[0, 2, :3] = (210, 210, 200)  # light
+    out = nearest_palette(img, tuple(tuple(c) for c in palette))  # type: ignore[misc]
+    assert [tuple(int(v) for v in p[:3]) for p in out[0]] == [tuple(c) for c in palette]
+    bad = client.post("/v1/render", json=_doc(walker_glb(), pixel_art={"palette": [[300, 0, 0]]}))
+    assert bad.status_code == 422 and bad.json()["errors"][0]["loc"][:2] == ["pixel_art", "palette"]
+
+
+# ------------------------------------------------------------- .gltf with its files over HTTP
+
+
+def _separate(glb: bytes) -> tuple[bytes, dict[str, bytes]]:
+    """A .glb as Blender's "glTF Separate" writes it: the JSON, a .bin, each image a file."""
+    from renderer.gltf import parse_glb
+
+    doc, binary = parse_glb(glb)
+    assert binary is not None
+    files: dict[str, bytes] = {}
+    for i, image in enumerate(doc.get("images", [])):
+        view = doc["bufferViews"][image.pop("bufferView")]
+        start = view.get("byteOffset", 0)
+        name = f"textures/image {i}.png"  # a folder and a space: URIs are percent-encoded
+        files[name] = binary[start : start + view["byteLength"]]
+        image["uri"] = f"textures/image%20{i}.png"
+        image.pop("mimeType", None)
+    doc["buffers"] = [{"byteLength": len(binary), "uri": "model.bin"}]
+    files["model.bin"] = binary
+    return json.dumps(doc).encode(), files
+
+
+def test_a_gltf_with_its_files_renders_as_its_glb(client: Any, assets: Path) -> None:
+    duck = (assets / "Duck.glb").read_bytes()
+    scene = json.dumps({"image": {"width": 48, "height": 48}, "look": {"kind": "cel"}})
+    glb = client.post(
+        "/v1/render",
+        files={"scene": (None, scene, "application/json"),
+               "mesh": ("duck.glb", duck, "model/gltf-binary")},
+    )  # fmt: skip
+    assert glb.status_code == 200, glb.text[:300]
+    text, files = _separate(duck)
+    parts: list[tuple[str, tuple[str | None, bytes | str, str]]] = [
+        ("scene", (None, scene, "application/json")),
+        ("mesh", ("duck.gltf", text, "model/gltf+json")),
+    ]
+    parts += [("file", (name, data, "application/octet-stream")) for name, data in files.items()]
+    separate = client.post("/v1/render", files=parts)
+    assert separate.status_code == 200, separate.text[:300]
+    assert separate.content == glb.content
+    # one zip of the folder, too, and POST /v1/models takes either
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as z:
+        z.writestr("duck/duck.gltf", text)
+        for name, data in files.items():
+            z.writestr(f"duck/{name}", data)
+    zipped = client.post(
+        "/v1/render",
+        files={"scene": (None, scene, "application/json"),
+               "mesh": ("duck.zip", buf.getvalue(), "application/zip")},
+    )  # fmt: skip
+    assert zipped.status_code == 200 and zipped.content == glb.content
+    stored = client.post("/v1/models", files=parts[1:])
+    assert stored.status_code == 201, stored.text[:300]
+    # a file it names that was not sent: a 422 naming the URI's field
+    missing = client.post("/v1/render", files=parts[:2])
+    assert missing.status_code == 422
+    assert missing.json()["errors"][0]["loc"] == ["mesh", "buffers", 0, "uri"]
+    assert "model.bin" in missing.json()["detail"]
+    # a path is never opened: a URI naming /etc/passwd is just a part nobody sent
+    doc = json.loads(text)
+    doc["buffers"][0]["uri"] = "/etc/passwd"
+    escaped = client.post(
+        "/v1/render",
+        files=[parts[0], ("mesh", ("x.gltf", json.dumps(doc), "model/gltf+json"))],
+    )
+    assert escaped.status_code == 422 and "did not send" in escaped.json()["detail"]
