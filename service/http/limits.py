@@ -107,16 +107,18 @@ GLTF_TYPES = ("model/gltf+json", "application/json")
 MESH_TYPES = ("model/gltf-binary", "application/octet-stream", *GLTF_TYPES, "application/zip")
 
 
-async def mesh_of(form: Any, part: UploadFile, settings: Settings) -> bytes:
+async def mesh_of(form: Any, part: UploadFile, settings: Settings, strict: bool = True) -> bytes:
     """The mesh part as GLB bytes: a .glb as sent; a .gltf (model/gltf+json) packed with the
     other file parts of the form, each named by its filename as the .gltf's URIs name it; a zip
-    of a .gltf (or .glb) and its files (renderer.gltf.pack). Nothing else is ever read."""
+    of a .gltf (or .glb) and its files (renderer.gltf.pack). Nothing else is ever read. Not
+    `strict` (POST /v1/models, whose part has no declared type), another type is read as a
+    .glb and checked as one."""
     from renderer.errors import MeshError
     from renderer.gltf.pack import pack_gltf, unzip_model
 
     mtype = (part.content_type or "").lower().split(";")[0].strip()
     name = (part.filename or "").lower()
-    if mtype not in MESH_TYPES:
+    if mtype not in MESH_TYPES and strict:
         raise Problem(
             415,
             "Unsupported media type",

@@ -121,7 +121,7 @@ async def _mesh_part(request: Request, body: bytes, settings: Settings) -> bytes
                 [{"loc": ["mesh"], "msg": "missing"}],
                 slug="invalid-request",
             )
-        return await mesh_of(form, part, settings)
+        return await mesh_of(form, part, settings, strict=False)
     finally:
         await form.close()
 
