@@ -449,7 +449,7 @@ components:
               maximum: 1000000.0
               minimum: -1000000.0
               type: number
-            maxItems: 64
+            maxItems: 512
             minItems: 1
             type: array
           - type: 'null'
@@ -459,7 +459,7 @@ components:
           title: Times
         frames:
           anyOf:
-          - maximum: 64
+          - maximum: 512
             minimum: 1
             type: integer
           - type: 'null'
@@ -1307,7 +1307,7 @@ components:
       properties:
         columns:
           anyOf:
-          - maximum: 64
+          - maximum: 512
             minimum: 1
             type: integer
           - type: 'null'
@@ -1675,7 +1675,7 @@ components:
       properties:
         frames:
           default: 8
-          maximum: 64
+          maximum: 512
           minimum: 1
           title: Frames
           type: integer
@@ -1781,7 +1781,7 @@ components:
           anyOf:
           - items:
               $ref: '#/components/schemas/Camera'
-            maxItems: 64
+            maxItems: 512
             minItems: 1
             type: array
           - type: 'null'

@@ -23,7 +23,9 @@ MAX_CAMERA_COORD = 1e7
 MAX_MORPH_TARGETS = 1024
 MAX_MORPH_WEIGHT = 1e3
 MAX_ANIMATION_TIME = 1e6
-MAX_FRAMES = 64
+# a request's frames (directions x times) at most: the schema's bound; the service's
+# TOONLIT_MAX_FRAMES may lower it, and the memory budget bounds frames x pixels
+MAX_FRAMES = 512
 
 Byte = Annotated[int, Field(ge=0, le=255)]
 Finite = Annotated[float, Field(allow_inf_nan=False)]

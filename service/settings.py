@@ -50,6 +50,13 @@ class Settings(BaseModel):
     max_pixels: int = Field(
         4096 * 4096, gt=0, description="most pixels in an image (width x height)"
     )
+    max_frames: int = Field(
+        512,
+        ge=1,
+        le=512,
+        description="most frames in a request (directions x animation times): 8 directions x "
+        "3 clips x 12 frames fit; the memory budget bounds frames x pixels beside it",
+    )
     max_dump_values: int = Field(
         10_000_000,
         gt=0,

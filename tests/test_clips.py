@@ -249,3 +249,43 @@ def test_a_gltf_with_its_files_renders_as_its_glb(client: Any, assets: Path) -> 
         files=[parts[0], ("mesh", ("x.gltf", json.dumps(doc), "model/gltf+json"))],
     )
     assert escaped.status_code == 422 and "did not send" in escaped.json()["detail"]
+
+
+def test_an_anti_aliased_silhouette_ring_leaves_no_background_inside(client: Any) -> None:
+    """With samples 4 the figure's edge is partly transparent; the ring is laid under it, so no
+    partly transparent pixel is left between body and ink (14,000 were, on a sheet)."""
+    import numpy as np
+
+    from renderer.images import decode_image
+
+    doc = {
+        "mesh": {"builtin": "sphere", "detail": 3},
+        "image": {"width": 96, "height": 96, "background": [0, 0, 0, 0], "samples": 4},
+        "outline": {"method": "silhouette", "width": 2, "color": [20, 10, 30, 255]},
+        "look": {"kind": "cel"},
+    }
+    img = decode_image(client.post("/v1/render", json=doc).content, ("final",))
+    alpha = img[:, :, 3]
+    assert not ((alpha > 0) & (alpha < 255)).any()
+    ink = (img[:, :, :3] == (20, 10, 30)).all(axis=2) & (alpha == 255)
+    assert ink.sum() > 100
+    # the edge blended into the ink: pixels neither body nor ink lie between them, opaque
+    plain = {**doc, "image": {**doc["image"], "samples": 1}}
+    aliased = decode_image(client.post("/v1/render", json=plain).content, ("final",))
+    assert set(np.unique(aliased[:, :, 3])) <= {0, 255}  # without AA nothing changes
+
+
+def test_eight_directions_by_twelve_frames_fit_one_request(client: Any) -> None:
+    """96 frames (the 64-frame limit refused 8 directions x 12 frames); TOONLIT_MAX_FRAMES
+    bounds them, with a 413 that names the field and the setting."""
+    doc = _doc(walker_glb(), turntable={"frames": 8}, animation={"frames": 12})
+    doc["image"] = {"width": 16, "height": 16, "background": [0, 0, 0, 0]}
+    r = client.post("/v1/render", json=doc, headers={"Accept": "application/zip"})
+    assert r.status_code == 200, r.text[:300]
+    sheet = json.loads(zipfile.ZipFile(io.BytesIO(r.content)).read("sheet.json"))
+    assert len(sheet["frames"]) == 96 and len(sheet["meta"]["frameTags"]) == 8
+    with TestClient(create_app(Settings(max_frames=64)), base_url="http://localhost") as small:
+        refused = small.post("/v1/render", json=doc)
+    assert refused.status_code == 413, refused.text[:300]
+    assert refused.json()["errors"][0]["loc"] == ["animation"]
+    assert "TOONLIT_MAX_FRAMES" in refused.json()["detail"]

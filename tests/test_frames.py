@@ -318,11 +318,12 @@ def test_a_sheet_of_times_lays_rows_by_direction(client: TestClient) -> None:
 
 
 def test_too_many_directions_by_times_is_refused_naming_the_field(client: TestClient) -> None:
-    doc = _sheet_doc(turntable={"frames": 16}, animation={"frames": 8})
+    # past the schema's 512 (64 directions x 16 times): a 422 naming the field
+    doc = _sheet_doc(turntable={"frames": 64}, animation={"frames": 16})
     r = client.post("/v1/render", json=doc)
     assert r.status_code == 422
     assert r.json()["errors"][0]["loc"][-2:] == ["animation", "frames"]
-    assert "128 frames" in r.json()["detail"]
+    assert "1024 frames" in r.json()["detail"]
     both = client.post("/v1/render", json=_sheet_doc(animation={"time": 0.5, "frames": 4}))
     assert both.status_code == 422 and "time and frames" in both.json()["detail"]
 
@@ -534,14 +535,14 @@ def test_sheet_columns_padding_trim_and_pivot(client: TestClient) -> None:
     ("patch", "loc"),
     [
         ({"animation": {"times": []}}, "animation"),
-        ({"animation": {"times": [0.0] * 65}}, "animation"),
+        ({"animation": {"times": [0.0] * 513}}, "animation"),
         ({"animation": {"times": ["0.5"]}}, "animation"),  # strict: a string is no number
         ({"animation": {"frames": 0}}, "animation"),
-        ({"animation": {"frames": 65}}, "animation"),
+        ({"animation": {"frames": 513}}, "animation"),
         ({"animation": {"frames": 2, "in_place": "yes"}}, "animation"),
         ({"framing": "tight"}, "framing"),
         ({"sheet": {"columns": 0}}, "sheet"),
-        ({"sheet": {"columns": 65}}, "sheet"),
+        ({"sheet": {"columns": 513}}, "sheet"),
         ({"sheet": {"padding": 65}}, "sheet"),
         ({"sheet": {"pivot": [1.5, 0.0]}}, "sheet"),
         ({"sheet": {"pivot": "top"}}, "sheet"),

@@ -237,6 +237,23 @@ async def parse_form(request: Request, body: bytes, settings: Settings) -> FormD
 
 
 def check_limits(document: doc.Scene, settings: Settings) -> None:
+    frames = document.frame_count()
+    if frames > settings.max_frames:
+        field = ["animation"] if document.animation is not None else ["views"]
+        if document.turntable is not None and document.animation is None:
+            field = ["turntable", "frames"]
+        raise Problem(
+            413,
+            "Too many frames",
+            f"the request makes {frames} frames (directions x animation times); this service "
+            f"renders at most {settings.max_frames} a request (TOONLIT_MAX_FRAMES)",
+            [{"loc": field, "msg": f"{frames} frames; the limit is {settings.max_frames}"}],
+            slug="too-many-frames",
+        )
+    _check_pixels(document, settings)
+
+
+def _check_pixels(document: doc.Scene, settings: Settings) -> None:
     # pixel art draws downscale x downscale pixels for each pixel of the answer
     k = document.downscale()
     pixels = document.image.width * document.image.height * k * k
