@@ -103,7 +103,9 @@ def render_frames(
     decode_ms = (time.perf_counter() - t0) * 1e3
     r = renderer or thread_renderer()
     # drawn, then finished together: a counted palette is one over the whole sheet
-    frames = finish_frames([r.render(s, finished=False) for s in scenes], scenes)
+    with r.textures_kept():  # uploaded once for every frame
+        drawn = [r.render(s, finished=False) for s in scenes]
+    frames = finish_frames(drawn, scenes)
     results = [
         finish_render(s, f, decode_ms if k == 0 else 0.0)
         for k, (s, f) in enumerate(zip(scenes, frames, strict=True))

@@ -289,3 +289,41 @@ def test_eight_directions_by_twelve_frames_fit_one_request(client: Any) -> None:
     assert refused.status_code == 413, refused.text[:300]
     assert refused.json()["errors"][0]["loc"] == ["animation"]
     assert "TOONLIT_MAX_FRAMES" in refused.json()["detail"]
+
+
+@pytest.mark.gl
+def test_a_textured_sheet_uploads_its_texture_once(assets: Path) -> None:
+    """The Milk Truck's 2048 px texture, turned 4 times: uploaded (and mipmapped) for the
+    sheet as often as for one frame, not once a frame, and each frame the bytes it has drawn
+    alone."""
+    import numpy as np
+
+    from renderer.gl import GLRenderer
+    from schemas.boundary import request_scenes
+    from schemas.parse import parse_scene
+    from service.render import render_frames
+
+    truck = (assets / "CesiumMilkTruck.glb").read_bytes()
+    doc = parse_scene(_doc(truck, turntable={"frames": 4}, look={"kind": "cel"}))
+    gl = GLRenderer()
+    try:
+        sizes: list[tuple[int, int]] = []
+        texture = gl.ctx.texture
+
+        def counted(size: Any, *args: Any, **kwargs: Any) -> Any:
+            sizes.append(tuple(size))
+            return texture(size, *args, **kwargs)
+
+        gl.ctx.texture = counted  # type: ignore[method-assign]
+        _, frames = render_frames(doc, renderer=gl)
+        sheet = len([s for s in sizes if max(s) >= 1024])
+        sizes.clear()
+        alone = [gl.render(s) for s in request_scenes(doc)]
+        apart = len([s for s in sizes if max(s) >= 1024])
+        # the look reads the image twice (its material colour, decoded from sRGB, and a
+        # stage's texel): uploaded that often for the whole sheet, where apart each frame did
+        assert 1 <= sheet <= 2 and apart == 4 * sheet, (sheet, apart)
+        for a, b in zip(frames, alone, strict=True):
+            np.testing.assert_array_equal(a.images["final"], b.images["final"])
+    finally:
+        gl.release()

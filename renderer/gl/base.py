@@ -94,6 +94,24 @@ class RendererBase(Targets):
         write_matrix(prog, "u_projection", mat32(scene.camera.projection))
         write_matrix(prog, "u_normal_matrix", mat32(np.linalg.inv(view[:3, :3]).T))
 
+    # a request's frames share their texture uploads (textures_kept): a sheet of a textured
+    # model uploaded and mipmapped its base colour again for every frame (0.36-0.49 s of a
+    # 1.05 s Fox sheet)
+    _kept_uploads: dict[tuple[Any, ...], Any] | None = None
+    _kept_owned: list[Any] | None = None
+
+    @contextmanager
+    def textures_kept(self) -> Iterator[None]:
+        """Within the block, every render's textures are uploaded once (by texels) and kept
+        until the block ends, on this (the GL) thread."""
+        self._kept_uploads, self._kept_owned = {}, []
+        try:
+            yield
+        finally:
+            self._kept_uploads = self._kept_owned = None
+            make_current(self.ctx)
+            self.ctx.gc()
+
     def _textures(
         self,
         prog: Any,
@@ -109,6 +127,8 @@ class RendererBase(Targets):
         import moderngl
 
         fast = scene.accuracy == "fast"
+        if self._kept_uploads is not None and self._kept_owned is not None:
+            uploaded, owned = self._kept_uploads, self._kept_owned
         states: dict[int, tuple[Any, ...]] = {}  # GL texture -> the state this draw set
         for unit, tk in enumerate(key.textures):
             tex = scene.textures[tk.index]

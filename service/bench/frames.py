@@ -40,10 +40,11 @@ def _stored_decode_ms(client: Any, repeat: int) -> float:
     return statistics.median(times)
 
 
-def walker_glb(rings: int = 24, segments: int = 32) -> bytes:
+def walker_glb(rings: int = 24, segments: int = 32, texture: int = 0) -> bytes:
     """A GLB of a tube 2 units tall (rings x segments vertices), skinned to two joints at
     y = 0 and y = 1, with one second of animation: the upper joint swings 0 -> 70 -> 0 degrees
-    about z while the root walks 1.2 units along +x."""
+    about z while the root walks 1.2 units along +x. `texture` > 0 gives it a base-colour
+    texture of that side (a PNG of stripes) on texture coordinates round the tube."""
     ys = np.linspace(0.0, 2.0, rings)
     angles = np.linspace(0.0, 2 * math.pi, segments, endpoint=False)
     pos = np.array(
@@ -88,6 +89,10 @@ def walker_glb(rings: int = 24, segments: int = 32) -> bytes:
         return len(accessors) - 1
 
     p = add(pos, "VEC3", 5126, min=pos.min(0).tolist(), max=pos.max(0).tolist())
+    extra: dict[str, Any] = {}
+    if texture:
+        uv = np.array([[a / (2 * math.pi), y / 2.0] for y in ys for a in angles], np.float32)
+        extra["TEXCOORD_0"] = add(uv, "VEC2", 5126)
     n = add(nor, "VEC3", 5126)
     i = add(np.array(idx, np.uint32), "SCALAR", 5125)
     j = add(joints, "VEC4", 5121)
@@ -109,8 +114,15 @@ def walker_glb(rings: int = 24, segments: int = 32) -> bytes:
             {
                 "primitives": [
                     {
-                        "attributes": {"POSITION": p, "NORMAL": n, "JOINTS_0": j, "WEIGHTS_0": w},
+                        "attributes": {
+                            "POSITION": p,
+                            "NORMAL": n,
+                            "JOINTS_0": j,
+                            "WEIGHTS_0": w,
+                            **extra,
+                        },
                         "indices": i,
+                        **({"material": 0} if texture else {}),
                     }
                 ]
             }
@@ -129,12 +141,59 @@ def walker_glb(rings: int = 24, segments: int = 32) -> bytes:
         "bufferViews": views,
         "buffers": [{"byteLength": len(blob)}],
     }
+    if texture:
+        png = _stripes_png(texture)
+        while len(blob) % 4:
+            blob.append(0)
+        views.append({"buffer": 0, "byteOffset": len(blob), "byteLength": len(png)})
+        blob.extend(png)
+        doc["images"] = [{"bufferView": len(views) - 1, "mimeType": "image/png"}]
+        doc["textures"] = [{"source": 0}]
+        doc["materials"] = [{"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}}]
+        doc["buffers"] = [{"byteLength": len(blob)}]
     text = json.dumps(doc).encode()
     text += b" " * (-len(text) % 4)
     binary = bytes(blob) + b"\0" * (-len(blob) % 4)
     body = struct.pack("<II", len(text), 0x4E4F534A) + text
     body += struct.pack("<II", len(binary), 0x004E4942) + binary
     return b"glTF" + struct.pack("<II", 2, 12 + len(body)) + body
+
+
+def _stripes_png(side: int) -> bytes:
+    """A side x side PNG of coloured stripes with some noise (so that it does not deflate to
+    nothing), made the same way every time."""
+    import io
+
+    from PIL import Image
+
+    rng = np.random.default_rng(7)
+    y = np.arange(side)[:, None] * np.ones((1, side), np.int64)
+    rgb = np.stack([y * 255 // side, (y // 32) % 2 * 160 + 60, np.full_like(y, 120)], axis=2)
+    rgb = (rgb + rng.integers(0, 24, rgb.shape)).clip(0, 255).astype(np.uint8)
+    buf = io.BytesIO()
+    Image.fromarray(rgb, "RGB").save(buf, "PNG")
+    return buf.getvalue()
+
+
+def _shared_model(name: str) -> bytes | None:
+    """A model of the shared test assets, where they are (TOONLIT_SHARED, or beside the
+    checkout); None elsewhere: the benchmark then reports the shipped models alone."""
+    import os
+    from pathlib import Path
+
+    roots = [os.environ.get("TOONLIT_SHARED", ""), str(Path(__file__).resolve().parents[3])]
+    for root in roots:
+        for where in (Path(root) / "assets" / name, Path(root) / "shared" / "assets" / name):
+            if root and where.is_file():
+                return where.read_bytes()
+    return None
+
+
+def _clip_seconds(glb: bytes) -> float:
+    """The first clip's length, from its samplers' input accessors' max."""
+    doc = json.loads(glb[20 : 20 + struct.unpack_from("<I", glb, 12)[0]])
+    anim = doc["animations"][0]
+    return max(float(doc["accessors"][smp["input"]]["max"][0]) for smp in anim["samplers"])
 
 
 def run(repeat: int) -> dict[str, Any]:
@@ -144,24 +203,42 @@ def run(repeat: int) -> dict[str, Any]:
     from service.http.app import create_app
     from service.settings import Settings
 
-    glb = base64.b64encode(walker_glb()).decode()
     directions, times, side = 8, 8, 128
-    base = {
-        "mesh": {"glb": glb},
-        "image": {"width": side, "height": side, "background": [0, 0, 0, 0]},
-    }
-    views = [{"azimuth": 360.0 * k / directions, "elevation": 15.0} for k in range(directions)]
-    sheet = {**base, "views": views, "animation": {"frames": times}}
-    singles = [
-        {**base, "views": [v], "animation": {"time": k / times}}
-        for v in views
-        for k in range(times)
-    ]
+
+    def sheet_and_singles(
+        glb: bytes, clip_s: float = 1.0, look: bool = False
+    ) -> tuple[Any, list[Any]]:
+        base: dict[str, Any] = {
+            "mesh": {"glb": base64.b64encode(glb).decode()},
+            "image": {"width": side, "height": side, "background": [0, 0, 0, 0]},
+        }
+        if look:  # the cel look draws the model in its own materials: its textures sampled
+            base["look"] = {"kind": "cel"}
+        views = [{"azimuth": 360.0 * k / directions, "elevation": 15.0} for k in range(directions)]
+        sheet = {**base, "views": views, "animation": {"frames": times}}
+        singles = [
+            {**base, "views": [v], "animation": {"time": clip_s * k / times}}
+            for v in views
+            for k in range(times)
+        ]
+        return sheet, singles
+
+    sheet, singles = sheet_and_singles(walker_glb())
+    textured = sheet_and_singles(walker_glb(texture=1024), look=True)
+    robot = _shared_model("RobotExpressive.glb")
     # no answer cache: every repeat renders (a cached repeat is a lookup, not a render)
     with TestClient(
         create_app(Settings(answer_cache_bytes=0)), base_url="http://localhost"
     ) as client:
         m_one, m_many = one_against_many(client.post, sheet, singles, repeat)
+        t_one, t_many = one_against_many(client.post, *textured, repeat)
+        rows = {"textured walker (1024 px base colour), cel look": (t_one, t_many)}
+        if robot is not None:
+            # its first clip (Dance) is about 1.8 s: the singles sample it as the sheet does
+            r_sheet, r_singles = sheet_and_singles(robot, _clip_seconds(robot), look=True)
+            rows["RobotExpressive.glb, cel look"] = one_against_many(
+                client.post, r_sheet, r_singles, repeat
+            )
         ready = client.get("/readyz").json()
         stored_ms = _stored_decode_ms(client, repeat)
     return {
@@ -175,6 +252,10 @@ def run(repeat: int) -> dict[str, Any]:
         "singles_median_ms": m_many * 1e3,
         "ratio": m_one / m_many,
         "goal_ratio": GOAL_RATIO,
+        "models": {
+            name: {"sheet_median_ms": a * 1e3, "singles_median_ms": b * 1e3, "ratio": a / b}
+            for name, (a, b) in rows.items()
+        },
         "runs": repeat,
         "gl_renderer": ready.get("gl_renderer", "?"),
         "jit": ready.get("jit", "?"),
@@ -195,5 +276,10 @@ def format_report(r: dict[str, Any]) -> str:
             f"-> {r['ratio']:.3f}x (goal <= {r['goal_ratio']}x)",
             f"  a request naming a stored model (mesh.model): decode {r['stored_decode_median_ms']:.2f} "
             f"ms (goal <= {r['goal_stored_decode_ms']:g} ms)",
+            *(
+                f"  {name}: the sheet {m['sheet_median_ms']:.1f} ms, {r['directions'] * r['times']} "
+                f"singles {m['singles_median_ms']:.1f} ms -> {m['ratio']:.3f}x"
+                for name, m in r.get("models", {}).items()
+            ),
         ]
     )

@@ -237,11 +237,15 @@ def draw_frames(scenes: list[RenderScene], deadline: float, renderer: Any) -> li
     # passes that draw in chunks (the screen outline's ink) stop at the deadline within a frame
     renderer.deadline = deadline
     try:
-        for k, s in enumerate(scenes):
-            if k and time.perf_counter() > deadline:
-                raise TimeoutError(f"drawing frame {k} of {len(scenes)} passed the render timeout")
-            # the finish (pixel art, the silhouette ring) runs in the CPU pool after the draw
-            frames.append(renderer.render(s, finished=False))
+        # the frames' textures are uploaded (and mipmapped) once for all of them
+        with renderer.textures_kept():
+            for k, s in enumerate(scenes):
+                if k and time.perf_counter() > deadline:
+                    raise TimeoutError(
+                        f"drawing frame {k} of {len(scenes)} passed the render timeout"
+                    )
+                # the finish (pixel art, the silhouette ring) runs in the CPU pool after the draw
+                frames.append(renderer.render(s, finished=False))
     finally:
         renderer.deadline = None
     return frames
