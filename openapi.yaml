@@ -1343,6 +1343,7 @@ components:
           - enum:
             - center
             - bottom_center
+            - ground
             type: string
           - items:
               maximum: 1.0
@@ -1352,8 +1353,11 @@ components:
             minItems: 2
             type: array
           default: center
-          description: 'each cell''s pivot in sheet.json: center, bottom_center or [x, y] as fractions
-            of the cell from its top left'
+          description: 'each cell''s pivot in the sheet''s files: center, bottom_center, [x, y] as fractions
+            of the cell from its top left, or ground: the point on the ground under the model''s root
+            (its animated root node, held with in_place; else the centre of its bounds), which a turntable
+            orbits, so that it is one pixel in every direction and time and a standing character''s feet
+            land on it. Default: ground when the request samples animation times, else center'
           title: Pivot
       title: Sheet
       type: object

@@ -399,18 +399,21 @@ def directions(
     lights: tuple[LightInput, ...],
     box: framing.Box | None = None,
     time: float | None = None,
+    ground: NDArray[np.float64] | None = None,
 ) -> list[Scene]:
     """One scene a direction: the base scene (mesh, textures, batches built once) with each
     direction's camera, fitted to `box` (default: the mesh's bounds), and its `lights` moved
     into that camera's eye space. One frame for a request without views or turntable (with `box`,
-    its own camera fitted to the box)."""
+    its own camera fitted to the box). With a `ground` point (the sheet's ground pivot) the
+    cameras frame a box about the vertical axis through it, so that a turntable orbits it, and
+    each frame's pivot is its projection."""
     fit = box if box is not None else base.mesh.bounds()
-    cameras = direction_cameras(inputs, base.mesh, fit)
+    cameras = direction_cameras(inputs, base.mesh, _about(fit, ground))
     if cameras is None:
         if box is None:
-            return [replace(base, time=time, framed=_box(fit))]
+            return [replace(base, time=time, framed=_box(fit), pivot=_pivot(ground, base.camera))]
         aspect = inputs.image.width / inputs.image.height
-        cameras = [make_camera(inputs.camera, base.mesh, aspect, [], box)]
+        cameras = [make_camera(inputs.camera, base.mesh, aspect, [], _about(box, ground))]
     return [
         replace(
             base,
@@ -419,9 +422,52 @@ def directions(
             direction=d,
             time=time,
             framed=_box(fit),
+            pivot=_pivot(ground, cam),
         )
         for d, cam in enumerate(cameras)
     ]
+
+
+def ground_point(
+    inputs: Inputs, first: meshes.Mesh, boxes: list[framing.Box]
+) -> NDArray[np.float64] | None:
+    """The sheet's ground pivot, when it has one: under the root node of the first pose (its
+    world x and z; held there with in_place), else under the centre of the bounds, on the
+    lowest point of every pose (the ground a standing character's feet touch)."""
+    if inputs.sheet is None or not inputs.sheet.ground:
+        return None
+    lo = np.min([b[0] for b in boxes], axis=0)
+    hi = np.max([b[1] for b in boxes], axis=0)
+    if first.root is not None:
+        x, z = first.root[0], first.root[2]
+    else:
+        x, z = (lo[0] + hi[0]) / 2, (lo[2] + hi[2]) / 2
+    return np.array([x, lo[1], z], np.float64)
+
+
+def _about(box: framing.Box, ground: NDArray[np.float64] | None) -> framing.Box:
+    """The box, widened to be symmetric about the vertical axis through `ground`: cameras
+    fitted to it look at that axis."""
+    if ground is None:
+        return box
+    lo, hi = box
+    hx = max(abs(float(lo[0] - ground[0])), abs(float(hi[0] - ground[0])))
+    hz = max(abs(float(lo[2] - ground[2])), abs(float(hi[2] - ground[2])))
+    return (
+        np.array([ground[0] - hx, lo[1], ground[2] - hz]),
+        np.array([ground[0] + hx, hi[1], ground[2] + hz]),
+    )
+
+
+def _pivot(ground: NDArray[np.float64] | None, cam: Camera) -> tuple[float, float] | None:
+    """Where `ground` falls in the frame, as fractions of the image from its top left."""
+    if ground is None:
+        return None
+    clip = cam.projection @ cam.view @ np.array([*ground, 1.0])
+    if clip[3] <= 0:
+        return None
+    x, y = clip[0] / clip[3], clip[1] / clip[3]
+    return float(x * 0.5 + 0.5), float(0.5 - y * 0.5)
 
 
 def _box(box: framing.Box) -> tuple[tuple[float, ...], tuple[float, ...]]:
@@ -452,7 +498,8 @@ def frames(inputs: Inputs, limits: meshes.MeshLimits | None = None) -> list[Scen
         base, lights = _posed(inputs, load_mesh(inputs.source, limits))
         base = replace(base, clip=clip_of(inputs, base.mesh))
         box = base.mesh.bounds() if inputs.shared else None
-        return directions(inputs, base, lights, box, t.time)
+        ground = ground_point(inputs, base.mesh, [base.mesh.bounds()])
+        return directions(inputs, base, lights, box, t.time, ground)
     g = open_model(inputs.source, limits)
     posed, times = gltf.poses(
         g,
@@ -464,7 +511,9 @@ def frames(inputs: Inputs, limits: meshes.MeshLimits | None = None) -> list[Scen
     bases = [_posed(inputs, m) for m in posed]
     bases = [(replace(b, clip=clip_of(inputs, b.mesh)), lights) for b, lights in bases]
     box = framing.union([b.mesh.bounds() for b, _ in bases]) if inputs.shared else None
+    ground = ground_point(inputs, bases[0][0].mesh, [b.mesh.bounds() for b, _ in bases])
     per_time = [
-        directions(inputs, b, lights, box, s) for (b, lights), s in zip(bases, times, strict=True)
+        directions(inputs, b, lights, box, s, ground)
+        for (b, lights), s in zip(bases, times, strict=True)
     ]
     return [per_time[j][d] for d in range(len(per_time[0])) for j in range(len(per_time))]

@@ -116,6 +116,9 @@ class Mesh:
     lights: tuple[FileLight, ...] = ()  # KHR_lights_punctual, in the scene's node order
     warnings: tuple[str, ...] = ()  # what the loader ignored or decided
     clips: tuple[str, ...] = ()  # glTF animation names, by index ("clip<i>" for an unnamed one)
+    # the world position of the animation's root node in this pose (animation.root_node; held
+    # with in_place), None without one: a sheet's ground pivot lies under it
+    root: tuple[float, float, float] | None = None
 
     @property
     def vertex_count(self) -> int:

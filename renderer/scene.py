@@ -173,6 +173,9 @@ class Scene:
     direction: int = 0
     time: float | None = None
     clip: str | None = None  # the animation clip's name, when the request samples one
+    # this frame's pivot as fractions of its image from the top left (the ground pivot's
+    # projection), None: the sheet layout's own
+    pivot: tuple[float, float] | None = None
     framed: tuple[tuple[float, ...], tuple[float, ...]] | None = None
     sheet: SheetLayout | None = None  # how a request of several frames lays its sheet out
     finish: Finish | None = None  # pixel art and the silhouette outline, after the draw
@@ -192,6 +195,9 @@ class SheetLayout:
     trim: bool = False
     pivot: tuple[float, float] = (0.5, 0.5)
     fps: float | None = None  # a frame's time on screen, overriding the sampled times' gaps
+    # the pivot on the ground under the root node, one pixel in every direction and time
+    # (each frame's own `Scene.pivot`); `pivot` is then unused
+    ground: bool = False
 
 
 def batch_scene(scene: Scene, batch: Batch) -> Scene:

@@ -227,16 +227,21 @@ def inputs_of(
     # pixel art draws `downscale` times larger and reduces after the draw (renderer.finish)
     scale = document.downscale()
     sheet = None
+    anim_times = document.animation is not None and document.animation.sampling()
     if document.sheet is not None:
-        pivots = {"center": (0.5, 0.5), "bottom_center": (0.5, 1.0)}
+        pivots = {"center": (0.5, 0.5), "bottom_center": (0.5, 1.0), "ground": (0.5, 0.5)}
         p = document.sheet.pivot
+        given = "pivot" in document.sheet.model_fields_set
         sheet = SheetLayout(
             document.sheet.columns,
             document.sheet.padding,
             document.sheet.trim,
             pivots[p] if isinstance(p, str) else (p[0], p[1]),
             document.sheet.fps,
+            ground=p == "ground" or (not given and anim_times),
         )
+    elif anim_times:
+        sheet = SheetLayout(ground=True)  # the default of a request of animation times
     anim = document.animation
     times = assemble.Times()
     if anim is not None:

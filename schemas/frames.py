@@ -176,13 +176,17 @@ class Sheet(Model):
         "at most 65.535 s, as long as an animated PNG holds one)",
     )
     pivot: (
-        Literal["center", "bottom_center"]
+        Literal["center", "bottom_center", "ground"]
         | Annotated[
             list[Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)]],
             Field(min_length=2, max_length=2),
         ]
     ) = Field(
         default="center",
-        description="each cell's pivot in sheet.json: center, bottom_center or [x, y] as "
-        "fractions of the cell from its top left",
+        description="each cell's pivot in the sheet's files: center, bottom_center, [x, y] as "
+        "fractions of the cell from its top left, or ground: the point on the ground under the "
+        "model's root (its animated root node, held with in_place; else the centre of its "
+        "bounds), which a turntable orbits, so that it is one pixel in every direction and "
+        "time and a standing character's feet land on it. Default: ground when the request "
+        "samples animation times, else center",
     )

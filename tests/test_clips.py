@@ -327,3 +327,57 @@ def test_a_textured_sheet_uploads_its_texture_once(assets: Path) -> None:
             np.testing.assert_array_equal(a.images["final"], b.images["final"])
     finally:
         gl.release()
+
+
+# ------------------------------------------------------------------------ the ground pivot
+
+
+def _sheet(client: Any, doc: dict[str, Any]) -> tuple[dict[str, Any], zipfile.ZipFile]:
+    r = client.post("/v1/render", json=doc, headers={"Accept": "application/zip"})
+    assert r.status_code == 200, r.text[:300]
+    z = zipfile.ZipFile(io.BytesIO(r.content))
+    return json.loads(z.read("sheet.json")), z
+
+
+@pytest.mark.parametrize("model", ["RobotExpressive.glb", "rotated parent"])
+def test_the_ground_pivot_is_one_pixel_in_every_direction_and_time(
+    client: Any, assets: Path, model: str
+) -> None:
+    glb = (
+        (assets / model).read_bytes() if model.endswith(".glb") else _root_under_a_rotated_parent()
+    )
+    animation: dict[str, Any] = {"frames": 4, "in_place": True}
+    if model == "RobotExpressive.glb":
+        animation["name"] = "Walking"
+    doc = _doc(glb, animation=animation, turntable={"frames": 8})
+    doc["image"] = {"width": 96, "height": 96, "background": [0, 0, 0, 0]}
+    sheet, _ = _sheet(client, doc)  # no sheet.pivot: ground, the default with times
+    pivots = {(f["pivot"]["x"] * 96, f["pivot"]["y"] * 96) for f in sheet["frames"]}
+    xs, ys = [p[0] for p in pivots], [p[1] for p in pivots]
+    assert max(xs) - min(xs) <= 0.5 and max(ys) - min(ys) <= 0.5, pivots
+    pixi = json.loads(_sheet(client, doc)[1].read("sheet.pixi.json"))
+    anchors = {(f["anchor"]["x"], f["anchor"]["y"]) for f in pixi["frames"].values()}
+    assert anchors == {(f["pivot"]["x"], f["pivot"]["y"]) for f in sheet["frames"]}
+
+
+def test_a_standing_characters_feet_land_on_the_ground_pivot(client: Any, assets: Path) -> None:
+    """Seen level (elevation 0) through an orthographic lens, the ground is a line: the lowest
+    opaque pixel of every direction of the robot standing is the pivot's row, within 1 px.
+    (Through the default perspective lens a foot's near edge falls below the point under the
+    root: 1.6 px at 128 px, seen level.)"""
+    import numpy as np
+
+    from renderer.images import decode_image
+
+    robot = (assets / "RobotExpressive.glb").read_bytes()
+    doc = _doc(
+        robot, animation={"name": "Idle", "frames": 2}, turntable={"frames": 4, "elevation": 0}
+    )
+    doc["image"] = {"width": 128, "height": 128, "background": [0, 0, 0, 0]}
+    doc["camera"] = {"projection": "orthographic"}
+    sheet, z = _sheet(client, doc)
+    for i, f in enumerate(sheet["frames"]):
+        img = decode_image(z.read(f"frames/{i:03d}/final.png"), ("f",))
+        rows = np.flatnonzero(img[:, :, 3].any(axis=1))
+        feet = rows[-1] + 1  # the bottom edge of the lowest opaque pixel
+        assert abs(feet - f["pivot"]["y"] * 128) <= 1.0, (i, feet, f["pivot"])

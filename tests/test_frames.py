@@ -261,7 +261,10 @@ def test_directions_by_times_equal_the_single_renders_and_decode_once(
         return real(self, i, **kw)
 
     monkeypatch.setattr(container.Gltf, "_accessor", counted)
-    many = _sheet_doc(views=DIRECTIONS, animation={"frames": 4}, framing="each")
+    # the centre pivot: the ground pivot (the default with times) frames a sheet about its root
+    many = _sheet_doc(
+        views=DIRECTIONS, animation={"frames": 4}, framing="each", sheet={"pivot": "center"}
+    )
     results, _ = render_frames(parse_scene(many), renderer=gl)
     assert len(results) == 16
     assert reads and set(reads.values()) == {1}, reads  # every accessor decoded once
@@ -503,7 +506,12 @@ def test_sheet_columns_padding_trim_and_pivot(client: TestClient) -> None:
     import jsonschema
 
     base = _sheet_doc(views=DIRECTIONS[::2], animation={"times": [0.0, 0.4, 0.8]})
-    plain = client.post("/v1/render", json=base, headers={"Accept": "application/zip"})
+    # the same pivot in both: the default with times, ground, frames the sheet about its root
+    plain = client.post(
+        "/v1/render",
+        json={**base, "sheet": {"pivot": "bottom_center"}},
+        headers={"Accept": "application/zip"},
+    )
     laid = {**base, "sheet": {"columns": 2, "padding": 3, "trim": True, "pivot": "bottom_center"}}
     r = client.post("/v1/render", json=laid, headers={"Accept": "application/zip"})
     assert plain.status_code == 200 and r.status_code == 200, r.text

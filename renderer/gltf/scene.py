@@ -277,6 +277,12 @@ def place(g: Gltf, limits: MeshLimits | None, opts: GltfOptions) -> Mesh:
     if not parts.primitives:
         raise MeshError("contains no primitives in its scene", ("mesh", source))
     placed = tuple(at_nodes.get(i) for i in range(len(g.items("cameras"))))
+    root_at = None
+    if pose is not None:
+        r = animation.root_node(g, pose)
+        if r is not None:
+            w = hier.world(r, g.loc("nodes", r))
+            root_at = (float(w[0, 3]), float(w[1, 3]), float(w[2, 3]))
     return check_mesh(
         parts.mesh(
             images=g.images(),
@@ -285,6 +291,7 @@ def place(g: Gltf, limits: MeshLimits | None, opts: GltfOptions) -> Mesh:
             lights=tuple(file_lights),
             warnings=tuple(warnings),
             clips=clip_names(g),
+            root=root_at,
         ),
         limits,
     )

@@ -4,6 +4,7 @@ request has several animation times) and the animated PNG."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -42,7 +43,7 @@ def sprite_sheet(
         y, x = pad + r * (h + pad), pad + c * (w + pad)
         sheet[y : y + h, x : x + w] = img[y0 : y0 + h, x0 : x0 + w]
     grid = {"columns": columns, "rows": rows, "cell_width": w, "cell_height": h, "frames": n}
-    if layout != SheetLayout():
+    if replace(layout, ground=False) != SheetLayout():  # the ground pivot lays nothing out
         grid |= {
             "padding": pad,
             "source_width": src_w,

@@ -27,6 +27,7 @@ class Cell:
     h: int
     duration_ms: int
     direction: int
+    pivot: tuple[float, float]  # fractions of the source, from its top left
 
 
 # the facing directions clockwise on screen from S, a 16th of a turn apart (the camera's azimuth
@@ -66,7 +67,7 @@ class Sheet:
     size: tuple[int, int]  # the sheet image's width and height
     source: tuple[int, int]  # a cell's size before any trim
     trim: tuple[int, int]  # where the trimmed cell lies in its source
-    pivot: tuple[float, float]  # fractions of the source, from its top left
+    pivot: tuple[float, float]  # the first cell's (every cell's, but for views' own ground)
     cells: tuple[Cell, ...]
     tags: tuple[Tag, ...]
 
@@ -82,6 +83,7 @@ def describe(
     w, h, columns = grid["cell_width"], grid["cell_height"], grid["columns"]
     pad = grid.get("padding", 0)
     layout = scenes[0].sheet
+    pivot = layout.pivot if layout is not None else (0.5, 0.5)
     durations = durations_ms(scenes)
     cells = tuple(
         Cell(
@@ -91,6 +93,7 @@ def describe(
             h,
             ms,
             s.direction,
+            s.pivot if s.pivot is not None else pivot,
         )
         for i, (s, ms) in enumerate(zip(scenes, durations, strict=True))
     )
@@ -106,7 +109,7 @@ def describe(
         size=(pad + columns * (w + pad), pad + grid["rows"] * (h + pad)),
         source=(grid.get("source_width", w), grid.get("source_height", h)),
         trim=(grid.get("trim_x", 0), grid.get("trim_y", 0)),
-        pivot=layout.pivot if layout is not None else (0.5, 0.5),
+        pivot=cells[0].pivot if cells else pivot,
         cells=cells,
         tags=tags,
     )

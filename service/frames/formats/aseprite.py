@@ -21,7 +21,7 @@ def write(sheet: Sheet) -> dict[str, Any]:
             "trimmed": (c.w, c.h) != (src_w, src_h),
             "spriteSourceSize": {"x": sheet.trim[0], "y": sheet.trim[1], "w": c.w, "h": c.h},
             "sourceSize": {"w": src_w, "h": src_h},
-            "pivot": {"x": sheet.pivot[0], "y": sheet.pivot[1]},
+            "pivot": {"x": c.pivot[0], "y": c.pivot[1]},
             "duration": c.duration_ms,
         }
         for i, c in enumerate(sheet.cells)
