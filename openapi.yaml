@@ -1106,6 +1106,30 @@ components:
       - positions
       title: MeshArrays
       type: object
+    ModelFacing:
+      additionalProperties: false
+      description: 'Which way the model faces: glTF''s front is +Z; a model made facing elsewhere names
+        it,
+
+        so that a sheet''s `S` is still its front.'
+      properties:
+        forward:
+          anyOf:
+          - enum:
+            - +z
+            - +x
+            - -x
+            - -z
+            type: string
+          - maximum: 360.0
+            minimum: -360.0
+            type: number
+          default: +z
+          description: 'where the model''s front faces: an axis, or an azimuth in degrees about +y from
+            +z towards +x; sheets name directions from it (S: the front towards the viewer)'
+          title: Forward
+      title: ModelFacing
+      type: object
     Outline:
       additionalProperties: false
       description: 'An ink line around the silhouette, and with `crease_angle` along creases and material
@@ -1804,6 +1828,12 @@ components:
           - type: 'null'
           default: null
           description: the sprite sheet's layout
+        model:
+          anyOf:
+          - $ref: '#/components/schemas/ModelFacing'
+          - type: 'null'
+          default: null
+          description: 'which way the model faces (model.forward; glTF: +z)'
         pixel_art:
           anyOf:
           - $ref: '#/components/schemas/PixelArt'

@@ -198,6 +198,7 @@ class SheetLayout:
     # the pivot on the ground under the root node, one pixel in every direction and time
     # (each frame's own `Scene.pivot`); `pivot` is then unused
     ground: bool = False
+    forward: float = 0.0  # the model's front, an azimuth about +y from +z: where S is
 
 
 def batch_scene(scene: Scene, batch: Batch) -> Scene:

@@ -228,6 +228,7 @@ def inputs_of(
     scale = document.downscale()
     sheet = None
     anim_times = document.animation is not None and document.animation.sampling()
+    forward = document.model.azimuth() if document.model is not None else 0.0
     if document.sheet is not None:
         pivots = {"center": (0.5, 0.5), "bottom_center": (0.5, 1.0), "ground": (0.5, 0.5)}
         p = document.sheet.pivot
@@ -239,9 +240,11 @@ def inputs_of(
             pivots[p] if isinstance(p, str) else (p[0], p[1]),
             document.sheet.fps,
             ground=p == "ground" or (not given and anim_times),
+            forward=forward,
         )
-    elif anim_times:
-        sheet = SheetLayout(ground=True)  # the default of a request of animation times
+    elif anim_times or forward:
+        # the default of a request of animation times; a model that faces elsewhere
+        sheet = SheetLayout(ground=anim_times, forward=forward)
     anim = document.animation
     times = assemble.Times()
     if anim is not None:

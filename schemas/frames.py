@@ -152,6 +152,26 @@ class Animation(Model):
 
 MIN_FPS = 1000 / 65535
 
+FORWARD = {"+z": 0.0, "+x": 90.0, "-z": 180.0, "-x": 270.0}
+
+
+class ModelFacing(Model):
+    """Which way the model faces: glTF's front is +Z; a model made facing elsewhere names it,
+    so that a sheet's `S` is still its front."""
+
+    forward: (
+        Literal["+z", "+x", "-x", "-z"]
+        | Annotated[float, Field(ge=-360.0, le=360.0, allow_inf_nan=False)]
+    ) = Field(
+        default="+z",
+        description="where the model's front faces: an axis, or an azimuth in degrees about +y "
+        "from +z towards +x; sheets name directions from it (S: the front towards the viewer)",
+    )
+
+    def azimuth(self) -> float:
+        f = self.forward
+        return FORWARD[f] if isinstance(f, str) else float(f) % 360.0
+
 
 class Sheet(Model):
     """The sprite sheet's layout (several frames): rows are directions and columns times by

@@ -48,7 +48,7 @@ from schemas.base import (
     _error,
     _norm,
 )
-from schemas.frames import Animation, Outline, PixelArt, Sheet, Turntable
+from schemas.frames import Animation, ModelFacing, Outline, PixelArt, Sheet, Turntable
 from schemas.looks import Look, expand_document
 from schemas.ramps import Ramp, ramp_rows
 
@@ -655,6 +655,9 @@ class Scene(Model):
         description="frames around the model; `camera` may give the lens (fov_y, projection)",
     )
     sheet: Sheet | None = Field(default=None, description="the sprite sheet's layout")
+    model: ModelFacing | None = Field(
+        default=None, description="which way the model faces (model.forward; glTF: +z)"
+    )
     pixel_art: PixelArt | None = Field(
         default=None, description="a sprite's finish: majority downscale, binary alpha, palette"
     )

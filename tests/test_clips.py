@@ -381,3 +381,19 @@ def test_a_standing_characters_feet_land_on_the_ground_pivot(client: Any, assets
         rows = np.flatnonzero(img[:, :, 3].any(axis=1))
         feet = rows[-1] + 1  # the bottom edge of the lowest opaque pixel
         assert abs(feet - f["pivot"]["y"] * 128) <= 1.0, (i, feet, f["pivot"])
+
+
+def test_model_forward_names_the_front_s(client: Any, assets: Path) -> None:
+    """A model made facing +x says so (model.forward), and the camera on +x is then S."""
+    robot = (assets / "RobotExpressive.glb").read_bytes()
+    doc = _doc(robot, animation={"name": "Idle", "frames": 1}, turntable={"frames": 8})
+    tags = [
+        t["name"]
+        for t in _sheet(client, {**doc, "model": {"forward": "+x"}})[0]["meta"]["frameTags"]
+    ]
+    # the turntable from azimuth 0 towards +x: its third direction (azimuth 90) is on +x
+    assert tags == [f"Idle_{d}" for d in ("E", "SE", "S", "SW", "W", "NW", "N", "NE")]
+    as_angle = _sheet(client, {**doc, "model": {"forward": 90.0}})[0]["meta"]["frameTags"]
+    assert [t["name"] for t in as_angle] == tags
+    bad = client.post("/v1/render", json={**doc, "model": {"forward": "up"}})
+    assert bad.status_code == 422 and bad.json()["errors"][0]["loc"][:2] == ["model", "forward"]

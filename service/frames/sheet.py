@@ -43,7 +43,8 @@ def sprite_sheet(
         y, x = pad + r * (h + pad), pad + c * (w + pad)
         sheet[y : y + h, x : x + w] = img[y0 : y0 + h, x0 : x0 + w]
     grid = {"columns": columns, "rows": rows, "cell_width": w, "cell_height": h, "frames": n}
-    if replace(layout, ground=False) != SheetLayout():  # the ground pivot lays nothing out
+    # the ground pivot and the model's facing lay nothing out
+    if replace(layout, ground=False, forward=0.0) != SheetLayout():
         grid |= {
             "padding": pad,
             "source_width": src_w,

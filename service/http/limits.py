@@ -103,7 +103,7 @@ def media_type(request: Request, allowed: tuple[str, ...], send: str) -> str:
     return media
 
 
-GLTF_TYPES = ("model/gltf+json", "application/json")
+GLTF_TYPES = ("model/gltf+json",)
 MESH_TYPES = ("model/gltf-binary", "application/octet-stream", *GLTF_TYPES, "application/zip")
 
 

@@ -98,7 +98,10 @@ def describe(
         for i, (s, ms) in enumerate(zip(scenes, durations, strict=True))
     )
     rows = _rows(scenes)
-    named = direction_names([azimuth(scenes[members[0]].camera.view) for members in rows.values()])
+    front = layout.forward if layout is not None else 0.0  # model.forward: where S is
+    named = direction_names(
+        [azimuth(scenes[members[0]].camera.view) - front for members in rows.values()]
+    )
     clip = scenes[0].clip
     tags = tuple(
         Tag(f"{clip}_{name}" if clip else name, first, last)
