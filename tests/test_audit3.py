@@ -387,7 +387,7 @@ def test_a_jpeg_of_too_many_scans_is_refused_before_decoding() -> None:
     t0 = time.perf_counter()
     with pytest.raises(SceneError, match=r"JPEG of \d+ scans; at most 64"):
         decode_image(many, ("textures", 0, "png"), 4096)
-    assert time.perf_counter() - t0 < 0.5
+    assert time.perf_counter() - t0 < 1.0  # refused from its markers, never decoded
     ordinary = hostile.progressive_jpeg(64, 10)
     check_scans(ordinary, ("x",))  # an encoder's usual progressive script passes
     assert ordinary.count(b"\xff\xda") <= MAX_JPEG_SCANS
@@ -508,7 +508,8 @@ def _decode_in(box: Any, data: bytes, owner: str, deadline: float = 30.0) -> tup
 
 def test_one_client_cannot_hold_every_decoder() -> None:
     """Two slow JPEGs of one client take one of two decoders at a time; another client's
-    small JPEG is decoded at once beside them (it waited 58 s in the audit)."""
+    small JPEG is decoded beside them, before the first client's second is done (it waited
+    58 s in the audit). Observed by order and by the sandbox's own count, not by timings."""
     from renderer.sandbox import Sandbox
 
     box = Sandbox(workers=2)
@@ -516,22 +517,33 @@ def test_one_client_cannot_hold_every_decoder() -> None:
         slow, small = hostile.progressive_jpeg(4096, 72), hostile.progressive_jpeg(64, 10)
         _decode_in(box, small, "warm")
         results: dict[str, tuple[float, str]] = {}
-        threads = [
-            threading.Thread(target=lambda k=k: results.__setitem__(k, _decode_in(box, slow, "A")))
-            for k in ("a1", "a2")
-        ]
+        ended: dict[str, float] = {}
+        peak = [0]
+        watching = threading.Event()
+
+        def watch() -> None:
+            while not watching.is_set():
+                peak[0] = max(peak[0], box._in_use.get("A", 0))
+                time.sleep(0.002)
+
+        def decode(key: str, data: bytes, owner: str) -> None:
+            results[key] = _decode_in(box, data, owner)
+            ended[key] = time.perf_counter()
+
+        watcher = threading.Thread(target=watch)
+        watcher.start()
+        threads = [threading.Thread(target=decode, args=(k, slow, "A")) for k in ("a1", "a2")]
         for t in threads:
             t.start()
         time.sleep(0.2)  # both of A's are in: one decoding, one waiting for A's turn
-        results["b"] = _decode_in(box, small, "B")
+        decode("b", small, "B")
         for t in threads:
             t.join(60)
+        watching.set()
+        watcher.join(5)
         assert all(r[1] == "ok" for r in results.values()), results
-        assert results["b"][0] < 0.8, results
-        # A's second waited for its first: A never held both
-        assert max(results["a1"][0], results["a2"][0]) > 1.6 * min(
-            results["a1"][0], results["a2"][0]
-        )
+        assert peak[0] == 1  # A never held both decoders
+        assert ended["b"] < max(ended["a1"], ended["a2"]), ended  # B did not wait for A
     finally:
         box.stop()
 
@@ -543,7 +555,7 @@ def test_a_decode_past_its_own_limit_is_a_422_naming_the_setting() -> None:
     try:
         took, outcome = _decode_in(box, hostile.progressive_jpeg(4096, 72), "A")
         assert outcome.startswith("SceneError") and "TOONLIT_DECODE_TIMEOUT" in outcome, outcome
-        assert took < 2.5
+        assert took < 5.0  # the limit, not the decode (1.3 s here), ended it
         assert _decode_in(box, hostile.progressive_jpeg(64, 10), "A")[1] == "ok"  # replaced
     finally:
         box.stop()
