@@ -59,6 +59,18 @@ def _loc(e: dict[str, Any]) -> str:
     return ".".join(str(x) for x in e["loc"]) or "(document)"
 
 
+def model_not_stored(ident: str, loc: list[str], why: str, then: str = "") -> Problem:
+    """The 404 of a model id the caller's store lacks: the same answer, by the same path, for an
+    id nobody stored and for another tenant's."""
+    return Problem(
+        404,
+        "Model not stored",
+        f"no model {ident} is stored ({why})" + (f": {then}" if then else ""),
+        [{"loc": loc, "msg": "not stored"}],
+        slug="model-not-stored",
+    )
+
+
 def to_problem(exc: BaseException, *, retry_after: int = 1) -> Problem:
     if isinstance(exc, Problem):
         return exc

@@ -27,9 +27,9 @@ from service import memory
 from service.http.answers import answer_bytes, choose_answer, frames_answer, server_timing, total
 from service.http.cache import Cached, entity_tag, identity, none_match
 from service.http.deps import cache_of, metrics_of, settings_dependency, settings_of, worker_of
-from service.http.errors import Problem
+from service.http.errors import Problem, model_not_stored
 from service.http.limits import check_dump, check_limits, parse_request, read_request
-from service.http.security import TENANT
+from service.http.security import tenant_of
 from service.models import ModelStore
 from service.render import RenderResult, charge_frames, finish_render, image_answer
 from service.settings import Settings, mesh_limits
@@ -155,13 +155,11 @@ def stored_model(
     assert ident is not None
     data = store.get(tenant, ident) if store is not None else None
     if store is None or data is None:
-        raise Problem(
-            404,
-            "Model not stored",
-            f"no model {ident} is stored (never uploaded, or let go to keep "
-            "TOONLIT_MODEL_STORE_BYTES): POST it to /v1/models again",
-            [{"loc": ["mesh", "model"], "msg": "not stored"}],
-            slug="model-not-stored",
+        raise model_not_stored(
+            ident,
+            ["mesh", "model"],
+            "never uploaded, or let go to keep TOONLIT_MODEL_STORE_BYTES",
+            "POST it to /v1/models again",
         )
     anim = document.animation
     if anim is not None and anim.sampling():
@@ -180,10 +178,7 @@ def stored_model(
 def owner_of(request: Request) -> str:
     """Whose request, for the decoders' fair share: the API key's identity, else the client's
     address."""
-    tenant = getattr(request.state, TENANT, None)
-    if tenant:
-        return str(tenant)
-    return "addr:" + (request.client.host if request.client else "?")
+    return tenant_of(request) or "addr:" + (request.client.host if request.client else "?")
 
 
 def answer_key(tenant: str, tag: str) -> str:
@@ -371,7 +366,7 @@ async def render(
     cache = cache_of(request)
     store = request.app.state.model_store
     wanted = request.headers.get("if-none-match")
-    tenant = getattr(request.state, TENANT, None) or ""
+    tenant = tenant_of(request)
 
     pool = request.app.state.cpu_pool
 
@@ -434,7 +429,7 @@ async def _answer(
     pool = request.app.state.cpu_pool
     worker = worker_of(request)
     cache = cache_of(request)
-    tenant = getattr(request.state, TENANT, None) or ""
+    tenant = tenant_of(request)
     outcome, jobs = one_wake(pool, prepare)
     try:
         document, tag, ident, got, drawn = await by_deadline(
@@ -520,7 +515,7 @@ async def shader(
     document, glb = await parse_request(request, settings)
 
     store = request.app.state.model_store
-    tenant = getattr(request.state, TENANT, None) or ""
+    tenant = tenant_of(request)
 
     def job() -> dict[str, Any]:  # generation touches no GL: the GL thread is not needed
         # the scene is decoded (and charged) to be keyed, though nothing is drawn

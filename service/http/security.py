@@ -41,6 +41,11 @@ PROBE_PATHS = ("/healthz", "/readyz")
 TENANT = "toonlit_tenant"
 
 
+def tenant_of(request: Any) -> str:
+    """The caller's key identity that the middleware left (TENANT); "" for the open service."""
+    return getattr(request.state, TENANT, None) or ""
+
+
 def allowed_hosts(setting: str) -> list[str]:
     return [h.lower() for h in comma_list(setting)]
 

@@ -5,7 +5,7 @@ API key's identity): another tenant's id answers as an unknown one."""
 from __future__ import annotations
 
 import asyncio
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, Request
 from fastapi.responses import JSONResponse, Response
@@ -14,17 +14,13 @@ from starlette.datastructures import UploadFile
 from renderer import budget
 from renderer.errors import MeshError
 from service.http.deps import settings_dependency
-from service.http.errors import Problem
+from service.http.errors import Problem, model_not_stored
 from service.http.limits import media_type, mesh_of, parse_form, read_body
-from service.http.security import TENANT
+from service.http.security import tenant_of
 from service.models import PREFIX, ModelStore
 from service.settings import Settings, mesh_limits
 
 router = APIRouter()
-
-
-def tenant_of(request: Request) -> str:
-    return getattr(request.state, TENANT, None) or ""
 
 
 def check_glb(data: bytes, settings: Settings, memory: budget.Process | None = None) -> None:
@@ -130,15 +126,19 @@ ID_PATTERN = "^" + PREFIX + "[0-9a-f]{64}$"
 
 
 def _not_stored(ident: str) -> Problem:
-    # the same answer, by the same path, for an id nobody stored and for another tenant's
-    return Problem(
-        404,
-        "Model not stored",
-        f"no model {ident} is stored (never uploaded, deleted, or let go to keep "
-        "TOONLIT_MODEL_STORE_BYTES)",
-        [{"loc": ["path", "id"], "msg": "not stored"}],
-        slug="model-not-stored",
+    return model_not_stored(
+        ident,
+        ["path", "id"],
+        "never uploaded, deleted, or let go to keep TOONLIT_MODEL_STORE_BYTES",
     )
+
+
+# what GET and DELETE /v1/models/{id} answer beside their own success
+_BY_ID: dict[int | str, dict[str, Any]] = {
+    401: {"description": "An API key is needed (TOONLIT_API_KEYS)"},
+    404: {"description": "Not stored (or another API key's)"},
+    422: {"description": "Not a model id"},
+}
 
 
 def _checked_id(ident: str) -> str:
@@ -160,9 +160,7 @@ def _checked_id(ident: str) -> str:
     summary="What the store holds for a model id: its bytes and its decoded mesh's",
     responses={
         200: {"description": "the model's id, bytes, decoded_bytes and stored_at"},
-        401: {"description": "An API key is needed (TOONLIT_API_KEYS)"},
-        404: {"description": "Not stored (or another API key's)"},
-        422: {"description": "Not a model id"},
+        **_BY_ID,
     },
 )
 async def model_info(request: Request, id: str) -> JSONResponse:
@@ -177,12 +175,7 @@ async def model_info(request: Request, id: str) -> JSONResponse:
     "/v1/models/{id}",
     summary="Let a stored model go",
     status_code=204,
-    responses={
-        204: {"description": "deleted"},
-        401: {"description": "An API key is needed (TOONLIT_API_KEYS)"},
-        404: {"description": "Not stored (or another API key's)"},
-        422: {"description": "Not a model id"},
-    },
+    responses={204: {"description": "deleted"}, **_BY_ID},
 )
 async def delete_model(request: Request, id: str) -> Response:
     store: ModelStore = request.app.state.model_store
