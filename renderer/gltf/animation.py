@@ -227,12 +227,7 @@ def root_node(g: Gltf, pose: Pose) -> int | None:
     """The animation's root for `in_place`: of the nodes whose translation it drives, the one
     nearest the scene's root (fewest ancestors; the first in node order on a tie). A walk's
     root motion lives there (the skin's root joint, or the node above it)."""
-    parent: dict[int, int] = {}
-    for p, n in enumerate(g.items("nodes")):
-        kids = n.get("children", []) if isinstance(n, dict) else []
-        for c in kids if isinstance(kids, list) else []:
-            if isinstance(c, int):
-                parent.setdefault(c, p)
+    parent = _parents(g)
 
     def depth(i: int) -> int:
         d = 0
@@ -256,7 +251,7 @@ def hold_root(g: Gltf, pose: Pose, start: Pose, warnings: list[str]) -> None:
     if root is None or root not in start.trs or "translation" not in start.trs[root]:
         warnings.append("animation.in_place: the animation moves no node's translation")
         return
-    parent = _parent_of(g, root)
+    parent = _parents(g).get(root)
 
     def parent_world(p: Pose) -> F64:
         if parent is None:
@@ -282,9 +277,12 @@ def hold_root(g: Gltf, pose: Pose, start: Pose, warnings: list[str]) -> None:
     pose.trs[root] = {**pose.trs[root], "translation": local}
 
 
-def _parent_of(g: Gltf, node: int) -> int | None:
+def _parents(g: Gltf) -> dict[int, int]:
+    """Each node's parent (the first that names it as a child)."""
+    parent: dict[int, int] = {}
     for p, n in enumerate(g.items("nodes")):
         kids = n.get("children", []) if isinstance(n, dict) else []
-        if isinstance(kids, list) and node in kids:
-            return p
-    return None
+        for c in kids if isinstance(kids, list) else []:
+            if isinstance(c, int):
+                parent.setdefault(c, p)
+    return parent

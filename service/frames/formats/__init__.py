@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -116,6 +117,30 @@ def describe(
         cells=cells,
         tags=tags,
     )
+
+
+def frame_fields(sheet: Sheet, c: Cell) -> dict[str, Any]:
+    """A cell as both TexturePacker-style layouts (Aseprite's array, Pixi's hash) describe it:
+    its rectangle, its trim within the source, and its duration."""
+    src_w, src_h = sheet.source
+    return {
+        "frame": {"x": c.x, "y": c.y, "w": c.w, "h": c.h},
+        "rotated": False,
+        "trimmed": (c.w, c.h) != (src_w, src_h),
+        "spriteSourceSize": {"x": sheet.trim[0], "y": sheet.trim[1], "w": c.w, "h": c.h},
+        "sourceSize": {"w": src_w, "h": src_h},
+    }
+
+
+def meta(sheet: Sheet) -> dict[str, Any]:
+    return {
+        "app": "toonlit",
+        "version": "1",
+        "image": sheet.image,
+        "format": "RGBA8888",
+        "size": {"w": sheet.size[0], "h": sheet.size[1]},
+        "scale": "1",
+    }
 
 
 def files(sheet: Sheet) -> dict[str, bytes]:

@@ -6,21 +6,16 @@ from __future__ import annotations
 
 from typing import Any
 
-from service.frames.formats import Sheet
+from service.frames.formats import Sheet, frame_fields, meta
 
 
 def write(sheet: Sheet) -> dict[str, Any]:
     """`frames[]` with filename, frame, rotated, trimmed, spriteSourceSize, sourceSize, pivot
     and duration, and `meta` with the image, its size, format, scale and the frame tags."""
-    src_w, src_h = sheet.source
     frames = [
         {
             "filename": str(i),
-            "frame": {"x": c.x, "y": c.y, "w": c.w, "h": c.h},
-            "rotated": False,
-            "trimmed": (c.w, c.h) != (src_w, src_h),
-            "spriteSourceSize": {"x": sheet.trim[0], "y": sheet.trim[1], "w": c.w, "h": c.h},
-            "sourceSize": {"w": src_w, "h": src_h},
+            **frame_fields(sheet, c),
             "pivot": {"x": c.pivot[0], "y": c.pivot[1]},
             "duration": c.duration_ms,
         }
@@ -29,15 +24,4 @@ def write(sheet: Sheet) -> dict[str, Any]:
     tags = [
         {"name": t.name, "from": t.first, "to": t.last, "direction": "forward"} for t in sheet.tags
     ]
-    return {
-        "frames": frames,
-        "meta": {
-            "app": "toonlit",
-            "version": "1",
-            "image": sheet.image,
-            "format": "RGBA8888",
-            "size": {"w": sheet.size[0], "h": sheet.size[1]},
-            "scale": "1",
-            "frameTags": tags,
-        },
-    }
+    return {"frames": frames, "meta": {**meta(sheet), "frameTags": tags}}

@@ -7,38 +7,19 @@ from __future__ import annotations
 
 from typing import Any
 
-from service.frames.formats import Sheet
+from service.frames.formats import Sheet, frame_fields, meta
 
 
 def write(sheet: Sheet) -> dict[str, Any]:
-    src_w, src_h = sheet.source
     frames: dict[str, Any] = {}
     animations: dict[str, list[str]] = {}
     for tag in sheet.tags:
-        keys = []
-        for n, i in enumerate(range(tag.first, tag.last + 1)):
-            c = sheet.cells[i]
-            key = f"{tag.name}/{n}"
+        keys = [f"{tag.name}/{n}" for n in range(tag.last - tag.first + 1)]
+        for key, c in zip(keys, sheet.cells[tag.first : tag.last + 1], strict=True):
             frames[key] = {
-                "frame": {"x": c.x, "y": c.y, "w": c.w, "h": c.h},
-                "rotated": False,
-                "trimmed": (c.w, c.h) != (src_w, src_h),
-                "spriteSourceSize": {"x": sheet.trim[0], "y": sheet.trim[1], "w": c.w, "h": c.h},
-                "sourceSize": {"w": src_w, "h": src_h},
+                **frame_fields(sheet, c),
                 "anchor": {"x": c.pivot[0], "y": c.pivot[1]},
                 "duration": c.duration_ms,
             }
-            keys.append(key)
         animations[tag.name] = keys
-    return {
-        "frames": frames,
-        "animations": animations,
-        "meta": {
-            "app": "toonlit",
-            "version": "1",
-            "image": sheet.image,
-            "format": "RGBA8888",
-            "size": {"w": sheet.size[0], "h": sheet.size[1]},
-            "scale": "1",
-        },
-    }
+    return {"frames": frames, "animations": animations, "meta": meta(sheet)}
