@@ -4,7 +4,6 @@ document -> frozen scene -> GL frame -> PNG bytes and the per-vertex dump."""
 from __future__ import annotations
 
 import json
-import math
 import threading
 import time
 from dataclasses import dataclass, field
@@ -256,14 +255,15 @@ def charge_frames(
 def sheet_bytes(document: doc.Scene) -> int:
     """The sprite sheet's RGBA: its cells (frames, `columns` a row, never more than the frames:
     service.frames.sheet.sprite_sheet) with their padding."""
-    n = document.frame_count()
+    from service.frames.sheet import grid_shape
+
     times = document.animation.sampled() if document.animation is not None else 1
     layout = document.sheet
-    columns = (layout.columns if layout is not None else None) or (
-        times if times > 1 else math.ceil(math.sqrt(n))
+    columns, rows = grid_shape(
+        document.frame_count(),
+        times if times > 1 else None,  # as sheet_columns gives the scenes' times
+        layout.columns if layout is not None else None,
     )
-    columns = min(columns, n)
-    rows = math.ceil(n / columns)
     pad = layout.padding if layout is not None else 0
     w, h = document.image.width, document.image.height
     return 4 * (pad + columns * (w + pad)) * (pad + rows * (h + pad))

@@ -134,18 +134,9 @@ def test_a_killed_run_resumes_and_matches_an_uninterrupted_one(
         stderr=subprocess.DEVNULL,
     )
 
-    def done() -> list[Path]:  # a scene's "started" mark is a record.json too, until it ends
-        out_records = []
-        for p in out.glob("*/record.json"):
-            try:
-                if json.loads(p.read_text())["status"] == "done":
-                    out_records.append(p)
-            except (OSError, ValueError):
-                continue  # being replaced
-        return out_records
-
     deadline = time.monotonic() + 120
-    while len(done()) < 3 and time.monotonic() < deadline:
+    # a scene's "started" mark is a record.json too, until it ends
+    while len(_done_records(out)) < 3 and time.monotonic() < deadline:
         time.sleep(0.01)
     assert proc.poll() is None, "the batch finished before it could be killed"
     proc.send_signal(signal.SIGKILL)

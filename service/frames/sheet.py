@@ -13,6 +13,14 @@ from renderer.scene import Scene as RenderScene
 from renderer.scene import SheetLayout
 
 
+def grid_shape(frames: int, columns: int | None, layout_columns: int | None) -> tuple[int, int]:
+    """A sheet's columns and rows: the layout's columns, else `columns` (a request's times, so
+    that its rows are directions), else as square as it goes; never wider than the frames (a
+    1-frame sheet of columns 64 at 4096 px was a 262,208 px wide allocation)."""
+    cols = min(layout_columns or columns or math.ceil(math.sqrt(frames)), frames)
+    return cols, math.ceil(frames / cols)
+
+
 def sprite_sheet(
     images: list[np.ndarray], columns: int | None = None, layout: SheetLayout | None = None
 ) -> tuple[np.ndarray, dict[str, int]]:
@@ -22,10 +30,7 @@ def sprite_sheet(
     names the trimmed rectangle of the source, `trim_x` and `trim_y`)."""
     layout = layout or SheetLayout()
     n = len(images)
-    # never wider than the frames: the sheet is sized by them, not by `columns` (a 1-frame
-    # sheet of columns 64 at 4096 px was a 262,208 px wide allocation)
-    columns = min(layout.columns or columns or math.ceil(math.sqrt(n)), n)
-    rows = math.ceil(n / columns)
+    columns, rows = grid_shape(n, columns, layout.columns)
     src_h, src_w = images[0].shape[:2]
     x0, y0, w, h = 0, 0, src_w, src_h
     if layout.trim:
