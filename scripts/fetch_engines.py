@@ -35,6 +35,12 @@ ENGINES = (
 )
 
 
+def integrity_holds(data: bytes, integrity: str) -> bool:
+    """Whether `data` has the npm registry's `integrity` ("sha512-<base64>")."""
+    algo, _, want = integrity.partition("-")
+    return base64.b64encode(hashlib.new(algo, data).digest()).decode() == want
+
+
 def kept(name: str, version: str, member: str) -> Path:
     return DEST / f"{name}-{version}" / Path(member).name
 
@@ -50,9 +56,8 @@ def main() -> int:
         except OSError as e:
             print(f"fetch_engines: cannot reach the npm registry ({e})", file=sys.stderr)
             return 1
-        algo, _, want = integrity.partition("-")
-        if base64.b64encode(hashlib.new(algo, data).digest()).decode() != want:
-            print(f"fetch_engines: {name} {version} does not match its pinned {algo}", file=sys.stderr)
+        if not integrity_holds(data, integrity):
+            print(f"fetch_engines: {name} {version} does not match its pinned hash", file=sys.stderr)
             return 1
         with tarfile.open(fileobj=io.BytesIO(data), mode="r:gz") as tar:
             source = tar.extractfile(member)

@@ -8,14 +8,14 @@ Run: python3 scripts/fetch_three.py
 
 from __future__ import annotations
 
-import base64
-import hashlib
 import io
 import json
 import sys
 import tarfile
 import urllib.request
 from pathlib import Path
+
+from fetch_engines import integrity_holds  # scripts/, beside this file
 
 VERSION = "0.187.0"  # three.js r187, the release the issue compared against
 ROOT = Path(__file__).resolve().parent.parent
@@ -51,10 +51,8 @@ def main() -> int:
             file=sys.stderr,
         )
         return 1
-    algo, _, want = meta["dist"]["integrity"].partition("-")
-    got = base64.b64encode(hashlib.new(algo, data).digest()).decode()
-    if got != want:
-        print(f"fetch_three: three {VERSION} does not match the registry's {algo}", file=sys.stderr)
+    if not integrity_holds(data, meta["dist"]["integrity"]):
+        print(f"fetch_three: three {VERSION} does not match the registry's hash", file=sys.stderr)
         return 1
     DEST.mkdir(parents=True, exist_ok=True)
     with tarfile.open(fileobj=io.BytesIO(data), mode="r:gz") as tar:

@@ -10,7 +10,6 @@ import io
 import json
 import shutil
 import zipfile
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -21,11 +20,11 @@ from service.bench.frames import walker_glb
 from service.http.app import create_app
 from service.settings import Settings
 from tests.conftest import ROOT
+from tests.test_preview import CHROMIUM, browser  # noqa: F401 - the fixture
 
 ENGINES = ROOT / "tests" / ".engines"
 PHASER = ENGINES / "phaser-3.90.0" / "phaser.min.js"
 PIXI = ENGINES / "pixi.js-8.23.0" / "pixi.min.js"
-CHROMIUM = "/usr/bin/chromium"
 ORIGIN = "http://toonlit.test"
 
 PAGE = """<!doctype html><html><body><script src="/engine.js"></script></body></html>"""
@@ -109,23 +108,16 @@ def sheet_zip() -> dict[str, bytes]:
 
 
 @pytest.fixture(scope="module")
-def browser() -> Iterator[Any]:
+def engines(browser: Any) -> Any:  # noqa: F811
+    """Chromium (test_preview's) with the engines fetched: a missing piece fails, naming it."""
     missing = _missing()
     if missing is not None:
         pytest.fail(f"the engine tests need {missing}")
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        b = p.chromium.launch(
-            executable_path=CHROMIUM,
-            args=["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking"],
-        )
-        yield b
-        b.close()
+    return browser
 
 
-def _run(browser: Any, engine: Path, files: dict[str, bytes], script: str) -> Any:
-    page = browser.new_page()
+def _run(chromium: Any, engine: Path, files: dict[str, bytes], script: str) -> Any:
+    page = chromium.new_page()
 
     def route(r: Any) -> None:
         path = r.request.url.removeprefix(ORIGIN)
@@ -153,9 +145,9 @@ def _expected(files: dict[str, bytes]) -> tuple[dict[str, Any], list[dict[str, A
     return sheet, sheet["meta"]["frameTags"]
 
 
-def test_phaser_plays_every_tag_of_sheet_json(browser: Any, sheet_zip: dict[str, bytes]) -> None:
+def test_phaser_plays_every_tag_of_sheet_json(engines: Any, sheet_zip: dict[str, bytes]) -> None:
     sheet, tags = _expected(sheet_zip)
-    got = {t["key"]: t for t in _run(browser, PHASER, sheet_zip, PHASER_RUN)}
+    got = {t["key"]: t for t in _run(engines, PHASER, sheet_zip, PHASER_RUN)}
     names = [t["name"] for t in tags]
     assert sorted(got) == sorted(names)
     assert set(names) == {f"clip0_{d}" for d in ("S", "SW", "W", "NW", "N", "NE", "E", "SE")}
@@ -173,11 +165,11 @@ def test_phaser_plays_every_tag_of_sheet_json(browser: Any, sheet_zip: dict[str,
 
 
 def test_pixi_reads_every_animation_of_sheet_pixi_json(
-    browser: Any, sheet_zip: dict[str, bytes]
+    engines: Any, sheet_zip: dict[str, bytes]
 ) -> None:
     sheet, tags = _expected(sheet_zip)
     pixi = json.loads(sheet_zip["sheet.pixi.json"])
-    got = {t["key"]: t for t in _run(browser, PIXI, sheet_zip, PIXI_RUN)}
+    got = {t["key"]: t for t in _run(engines, PIXI, sheet_zip, PIXI_RUN)}
     assert sorted(got) == sorted(t["name"] for t in tags)
     src = sheet["frames"][0]["sourceSize"]
     for tag in tags:
