@@ -553,12 +553,17 @@ def test_one_client_cannot_hold_every_decoder() -> None:
 def test_a_decode_past_its_own_limit_is_a_422_naming_the_setting() -> None:
     from renderer.sandbox import Sandbox
 
+    # the limit well under the decode: 200 scans take some 2 s on an idle machine (72 took
+    # 0.7 s idle and 1.3 s under the suite, too near a limit of 0.8 s)
     box = Sandbox(workers=1, task_timeout=0.8)
     try:
-        took, outcome = _decode_in(box, hostile.progressive_jpeg(4096, 72), "A")
+        took, outcome = _decode_in(box, hostile.progressive_jpeg(4096, 200), "A")
         assert outcome.startswith("SceneError") and "TOONLIT_DECODE_TIMEOUT" in outcome, outcome
-        assert took < 5.0  # the limit, not the decode (1.3 s here), ended it
-        assert _decode_in(box, hostile.progressive_jpeg(64, 10), "A")[1] == "ok"  # replaced
+        assert took < 5.0  # the limit, not the decode, ended it
+        # the killed decoder replaced: a later decode works (its limit raised, so that the
+        # new process's start, about a second on 2 busy cores, is not what is measured)
+        box.task_timeout = 30.0
+        assert _decode_in(box, hostile.progressive_jpeg(64, 10), "A")[1] == "ok"
     finally:
         box.stop()
 
