@@ -466,6 +466,19 @@ components:
           default: null
           description: N times evenly over the clip, its end left out (so that a loop loops)
           title: Frames
+        clips:
+          anyOf:
+          - items:
+              $ref: '#/components/schemas/Clip'
+            maxItems: 64
+            minItems: 1
+            type: array
+          - type: 'null'
+          default: null
+          description: 'several clips in one sheet, each with its frames or times: their cells follow
+            one another (each clip''s directions a row each), tagged <clip>_<direction>; instead of index,
+            name, time, times and frames'
+          title: Clips
         in_place:
           default: false
           description: 'remove root motion: the root''s world horizontal position (x, z) is held at its
@@ -658,6 +671,51 @@ components:
         alpha1:
           $ref: '#/components/schemas/Channel'
       title: Channels
+      type: object
+    Clip:
+      additionalProperties: false
+      description: 'One clip of a sheet of several (animation.clips): which clip, and its times.'
+      properties:
+        name:
+          anyOf:
+          - maxLength: 256
+            minLength: 1
+            type: string
+          - type: 'null'
+          default: null
+          description: 'the clip by its glTF name (unnamed: clip<i>)'
+          title: Name
+        index:
+          anyOf:
+          - minimum: 0
+            type: integer
+          - type: 'null'
+          default: null
+          description: the clip by index
+          title: Index
+        frames:
+          anyOf:
+          - maximum: 512
+            minimum: 1
+            type: integer
+          - type: 'null'
+          default: null
+          description: N times evenly over the clip, its end left out
+          title: Frames
+        times:
+          anyOf:
+          - items:
+              maximum: 1000000.0
+              minimum: -1000000.0
+              type: number
+            maxItems: 512
+            minItems: 1
+            type: array
+          - type: 'null'
+          default: null
+          description: the clip's times, seconds
+          title: Times
+      title: Clip
       type: object
     Distance:
       additionalProperties: false
@@ -1362,6 +1420,28 @@ components:
             timing (the gaps between the sampled times); at least 1000/65535 (a frame at most 65.535 s,
             as long as an animated PNG holds one)
           title: Fps
+        max_size:
+          default: 4096
+          description: 'the widest and tallest a sheet image may be: rows wrap within it, and cells past
+            it continue on further pages, sprite_sheet_2.png, sprite_sheet_3.png, ... (a clip''s cells
+            kept on one page where they fit one), which every format names'
+          maximum: 16384
+          minimum: 16
+          title: Max Size
+          type: integer
+        maps:
+          description: 'sheets of the same cells for 2D lighting: normal, sprite_sheet_normal.png (view-space
+            normals as RGB = n * 0.5 + 0.5, x right, y up, z towards the viewer, the sheet''s alpha);
+            depth, sprite_sheet_depth.png (16-bit grey, 0 at the near side of the framed bounds to 65535
+            at the far side and the background)'
+          items:
+            enum:
+            - normal
+            - depth
+            type: string
+          maxItems: 2
+          title: Maps
+          type: array
         pivot:
           anyOf:
           - enum:

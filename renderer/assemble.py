@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 
 from renderer import builtins, framing, gltf, load, materials
 from renderer import mesh as meshes
-from renderer.errors import SceneError
+from renderer.errors import MeshError, SceneError
 from renderer.finish import Finish
 from renderer.framing import look_at, orthographic, perspective, placed
 from renderer.gltf import GltfOptions
@@ -126,9 +126,20 @@ class Times:
     time: float | None = None
     times: tuple[float, ...] | None = None
     frames: int | None = None
+    clips: tuple[ClipTimes, ...] | None = None  # animation.clips: several clips, one sheet
 
     def several(self) -> bool:
-        return self.times is not None or self.frames is not None
+        return self.times is not None or self.frames is not None or self.clips is not None
+
+
+@dataclass(frozen=True)
+class ClipTimes:
+    """One clip of animation.clips: by glTF name or index, its times or N frames over it."""
+
+    name: str | None = None
+    index: int = 0
+    times: tuple[float, ...] | None = None
+    frames: int | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -474,14 +485,14 @@ def _box(box: framing.Box) -> tuple[tuple[float, ...], tuple[float, ...]]:
     return tuple(float(x) for x in box[0]), tuple(float(x) for x in box[1])
 
 
-def clip_of(inputs: Inputs, mesh: meshes.Mesh) -> str | None:
+def clip_of(inputs: Inputs, mesh: meshes.Mesh, options: Any = None) -> str | None:
     """The name of the clip a request samples (None without animation)."""
     t = inputs.times
     if not t.several() and t.time is None:
         return None
-    options = getattr(inputs.source, "options", None)
+    options = options if options is not None else getattr(inputs.source, "options", None)
     if getattr(options, "clip_name", None):
-        return str(options.clip_name)  # type: ignore[union-attr]
+        return str(options.clip_name)
     anim = getattr(options, "animation", None)
     index = anim[0] if anim is not None else 0
     return mesh.clips[index] if 0 <= index < len(mesh.clips) else None
@@ -501,19 +512,76 @@ def frames(inputs: Inputs, limits: meshes.MeshLimits | None = None) -> list[Scen
         ground = ground_point(inputs, base.mesh, [base.mesh.bounds()])
         return directions(inputs, base, lights, box, t.time, ground)
     g = open_model(inputs.source, limits)
-    posed, times = gltf.poses(
-        g,
-        limits,
-        inputs.source.options,
-        times=list(t.times) if t.times is not None else None,
-        frames=t.frames,
-    )
-    bases = [_posed(inputs, m) for m in posed]
-    bases = [(replace(b, clip=clip_of(inputs, b.mesh)), lights) for b, lights in bases]
-    box = framing.union([b.mesh.bounds() for b, _ in bases]) if inputs.shared else None
-    ground = ground_point(inputs, bases[0][0].mesh, [b.mesh.bounds() for b, _ in bases])
-    per_time = [
-        directions(inputs, b, lights, box, s, ground)
-        for (b, lights), s in zip(bases, times, strict=True)
-    ]
-    return [per_time[j][d] for d in range(len(per_time[0])) for j in range(len(per_time))]
+    clips = t.clips or (ClipTimes(times=t.times, frames=t.frames),)
+    # each clip's index in clips, name, posed scenes, times and where its root is held
+    runs: list[
+        tuple[
+            int,
+            str | None,
+            list[tuple[Scene, tuple[LightInput, ...]]],
+            list[float],
+            tuple[int, float] | None,
+        ]
+    ] = []
+    for k, clip in enumerate(clips):
+        options = inputs.source.options
+        if t.clips is not None:
+            try:
+                options = gltf.resolve_clip(
+                    g, replace(options, animation=(clip.index, 0.0), clip_name=clip.name)
+                )
+            except MeshError as e:  # the 422 names this clip's field
+                raise SceneError(("animation", "clips", k, "name"), e.msg) from None
+            if k and runs[0][4] is not None:
+                options = replace(options, hold_clip=runs[0][4])
+            index = options.animation[0] if options.animation is not None else 0
+            if not 0 <= index < len(g.items("animations")):
+                n = len(g.items("animations"))
+                raise SceneError(
+                    ("animation", "clips", k, "index"),
+                    f"the model has {n} animation(s); there is no clip {index}",
+                )
+        posed, times = gltf.poses(
+            g,
+            limits,
+            options,
+            times=list(clip.times) if clip.times is not None else None,
+            frames=clip.frames,
+        )
+        bases = [_posed(inputs, m) for m in posed]
+        name = clip_of(inputs, bases[0][0].mesh, options)
+        runs.append((k, name, bases, times, _held(options, times)))
+    _unique_clips([r[1] for r in runs])
+    every = [b for r in runs for b in r[2]]
+    box = framing.union([b.mesh.bounds() for b, _ in every]) if inputs.shared else None
+    ground = ground_point(inputs, every[0][0].mesh, [b.mesh.bounds() for b, _ in every])
+    out: list[Scene] = []
+    for k, name, bases, times, _ in runs:
+        per_time = [
+            directions(inputs, replace(b, clip=name, clip_index=k), lights, box, s, ground)
+            for (b, lights), s in zip(bases, times, strict=True)
+        ]
+        out += [per_time[j][d] for d in range(len(per_time[0])) for j in range(len(per_time))]
+    return out
+
+
+def _held(options: Any, times: list[float]) -> tuple[int, float] | None:
+    """Where a clip's root is held (in_place): its clip and first time, which the later clips
+    of animation.clips hold to as well, so that every clip stands on the one ground pivot."""
+    if options.hold_root_at is None:
+        return None
+    if options.hold_clip is not None:
+        return options.hold_clip  # type: ignore[no-any-return]
+    index = options.animation[0] if options.animation is not None else 0
+    return (index, times[0])
+
+
+def _unique_clips(names: list[str | None]) -> None:
+    """Two clips of animation.clips that are one (a name and an index of the same clip) would
+    give one tag twice."""
+    for k, name in enumerate(names):
+        if name is not None and name in names[:k]:
+            raise SceneError(
+                ("animation", "clips", k),
+                f"clip {k} is clip {names.index(name)} again ({name!r}): their tags would collide",
+            )

@@ -105,15 +105,26 @@ def deflate(pixels: NDArray[np.uint8], mode: PngMode) -> bytes:
 
 def encode(pixels: NDArray[np.uint8], mode: PngMode = "fast") -> bytes:
     """(H, W, C) uint8, C in 1-4, row 0 at the top, as PNG bytes (8 bits a channel, straight
-    alpha). Deterministic: same pixels and mode, same bytes."""
-    if pixels.ndim != 3 or pixels.dtype != np.uint8 or pixels.shape[2] not in COLOUR_TYPE:
-        raise ValueError(f"PNG needs (H, W, 1-4) uint8 pixels, got {pixels.shape} {pixels.dtype}")
+    alpha); or (H, W, 1) uint16 as 16-bit grey (a sheet's depth map). Deterministic: same
+    pixels and mode, same bytes."""
+    grey16 = pixels.ndim == 3 and pixels.dtype == np.uint16 and pixels.shape[2] == 1
+    if not grey16 and (
+        pixels.ndim != 3 or pixels.dtype != np.uint8 or pixels.shape[2] not in COLOUR_TYPE
+    ):
+        raise ValueError(
+            f"PNG needs (H, W, 1-4) uint8 or (H, W, 1) uint16 pixels, got {pixels.shape} "
+            f"{pixels.dtype}"
+        )
     h, w, c = pixels.shape
     if h < 1 or w < 1:
         raise ValueError(f"PNG needs at least one pixel, got {w}x{h}")
-    if pixels.strides[1] != c or pixels.strides[2] != 1:
+    depth = 8
+    if grey16:  # PNG's samples are big-endian: each pixel two bytes of a scanline
+        pixels = np.ascontiguousarray(pixels.astype(">u2")).view(np.uint8).reshape(h, w, 2)
+        depth, c = 16, 1
+    elif pixels.strides[1] != c or pixels.strides[2] != 1:
         pixels = np.ascontiguousarray(pixels)  # rows of packed pixels (a reversed view is fine)
-    header = struct.pack(">IIBBBBB", w, h, 8, COLOUR_TYPE[c], 0, 0, 0)
+    header = struct.pack(">IIBBBBB", w, h, depth, COLOUR_TYPE[c], 0, 0, 0)
     return b"".join(
         (
             SIGNATURE,

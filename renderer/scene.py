@@ -173,6 +173,7 @@ class Scene:
     direction: int = 0
     time: float | None = None
     clip: str | None = None  # the animation clip's name, when the request samples one
+    clip_index: int = 0  # which of animation.clips (a sheet's tags run by clip, then direction)
     # this frame's pivot as fractions of its image from the top left (the ground pivot's
     # projection), None: the sheet layout's own
     pivot: tuple[float, float] | None = None
@@ -199,6 +200,8 @@ class SheetLayout:
     # (each frame's own `Scene.pivot`); `pivot` is then unused
     ground: bool = False
     forward: float = 0.0  # the model's front, an azimuth about +y from +z: where S is
+    max_size: int = 4096  # the widest and tallest a page may be; more cells: more pages
+    maps: tuple[str, ...] = ()  # sheets of the same cells beside the final: normal, depth
 
 
 def batch_scene(scene: Scene, batch: Batch) -> Scene:

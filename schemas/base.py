@@ -26,6 +26,8 @@ MAX_ANIMATION_TIME = 1e6
 # a request's frames (directions x times) at most: the schema's bound; the service's
 # TOONLIT_MAX_FRAMES may lower it, and the memory budget bounds frames x pixels
 MAX_FRAMES = 512
+# the largest sheet image (sheet.max_size): 16384 is the texture size most GPUs load
+MAX_SHEET_SIZE = 16384
 
 Byte = Annotated[int, Field(ge=0, le=255)]
 Finite = Annotated[float, Field(allow_inf_nan=False)]

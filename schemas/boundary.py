@@ -241,6 +241,8 @@ def inputs_of(
             document.sheet.fps,
             ground=p == "ground" or (not given and anim_times),
             forward=forward,
+            max_size=document.sheet.max_size,
+            maps=tuple(document.sheet.maps),
         )
     elif anim_times or forward:
         # the default of a request of animation times; a model that faces elsewhere
@@ -249,7 +251,20 @@ def inputs_of(
     times = assemble.Times()
     if anim is not None:
         times = assemble.Times(
-            anim.time, tuple(anim.times) if anim.times is not None else None, anim.frames
+            anim.time,
+            tuple(anim.times) if anim.times is not None else None,
+            anim.frames,
+            None
+            if anim.clips is None
+            else tuple(
+                assemble.ClipTimes(
+                    c.name,
+                    c.index or 0,
+                    tuple(c.times) if c.times is not None else None,
+                    c.frames,
+                )
+                for c in anim.clips
+            ),
         )
     return Inputs(
         source=mesh_source(

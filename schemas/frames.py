@@ -8,7 +8,7 @@ from typing import Annotated, Literal
 from pydantic import Field, field_validator, model_validator
 from pydantic_core import PydanticCustomError
 
-from schemas.base import MAX_ANIMATION_TIME, MAX_FRAMES, RGBA8, Model
+from schemas.base import MAX_ANIMATION_TIME, MAX_FRAMES, MAX_SHEET_SIZE, RGBA8, Model
 
 
 class Outline(Model):
@@ -97,6 +97,32 @@ AnimationTime = Annotated[
 ]
 
 
+class Clip(Model):
+    """One clip of a sheet of several (animation.clips): which clip, and its times."""
+
+    name: Annotated[str, Field(min_length=1, max_length=256)] | None = Field(
+        default=None, description="the clip by its glTF name (unnamed: clip<i>)"
+    )
+    index: Annotated[int, Field(ge=0)] | None = Field(default=None, description="the clip by index")
+    frames: Annotated[int, Field(ge=1, le=MAX_FRAMES)] | None = Field(
+        default=None, description="N times evenly over the clip, its end left out"
+    )
+    times: Annotated[list[AnimationTime], Field(min_length=1, max_length=MAX_FRAMES)] | None = (
+        Field(default=None, description="the clip's times, seconds")
+    )
+
+    @model_validator(mode="after")
+    def _one_each(self) -> Clip:
+        if (self.name is None) == (self.index is None):
+            raise PydanticCustomError("clip_which", "give the clip's name or its index (one)")
+        if (self.frames is None) == (self.times is None):
+            raise PydanticCustomError("clip_times", "give the clip's frames or its times (one)")
+        return self
+
+    def sampled(self) -> int:
+        return len(self.times) if self.times is not None else self.frames or 1
+
+
 class Animation(Model):
     index: Annotated[int, Field(ge=0)] = 0
     name: Annotated[str, Field(min_length=1, max_length=256)] | None = Field(
@@ -118,6 +144,12 @@ class Animation(Model):
         default=None,
         description="N times evenly over the clip, its end left out (so that a loop loops)",
     )
+    clips: Annotated[list[Clip], Field(min_length=1, max_length=64)] | None = Field(
+        default=None,
+        description="several clips in one sheet, each with its frames or times: their cells "
+        "follow one another (each clip's directions a row each), tagged <clip>_<direction>; "
+        "instead of index, name, time, times and frames",
+    )
     in_place: bool = Field(
         default=False,
         description="remove root motion: the root's world horizontal position (x, z) is held at "
@@ -132,6 +164,28 @@ class Animation(Model):
             raise PydanticCustomError(
                 "animation_clip", "give the clip's index or its name, not both"
             )
+        if self.clips is not None:
+            beside = [
+                f
+                for f in ("index", "name", "time", "times", "frames")
+                if f in self.model_fields_set
+            ]
+            if beside:
+                raise PydanticCustomError(
+                    "animation_clips",
+                    f"clips names each clip and its times: leave out {' and '.join(beside)}",
+                )
+            seen: dict[str | int, int] = {}
+            for k, c in enumerate(self.clips):
+                which: str | int = c.name if c.name is not None else c.index or 0
+                if which in seen:
+                    raise PydanticCustomError(
+                        "animation_clips",
+                        f"clips {seen[which]} and {k} are the same clip ({which!r}): their "
+                        "tags would collide",
+                    )
+                seen[which] = k
+            return self
         given = [f for f in ("time", "times", "frames") if f in self.model_fields_set]
         if len(given) > 1:
             raise PydanticCustomError(
@@ -140,11 +194,17 @@ class Animation(Model):
         return self
 
     def sampling(self) -> bool:
-        """Whether several times are asked for (times or frames): frames over time."""
-        return self.times is not None or self.frames is not None
+        """Whether several times are asked for (times, frames or clips): frames over time."""
+        return self.times is not None or self.frames is not None or self.clips is not None
+
+    def sampling_field(self) -> str:
+        """The field that asks for the request's times (where a 422 on their count points)."""
+        return "clips" if self.clips is not None else "times" if self.times else "frames"
 
     def sampled(self) -> int:
-        """How many times the animation is sampled (1 for `time`)."""
+        """How many times the animation is sampled (1 for `time`), over every clip."""
+        if self.clips is not None:
+            return sum(c.sampled() for c in self.clips)
         if self.times is not None:
             return len(self.times)
         return self.frames if self.frames is not None else 1
@@ -195,6 +255,19 @@ class Sheet(Model):
         "clip's own timing (the gaps between the sampled times); at least 1000/65535 (a frame "
         "at most 65.535 s, as long as an animated PNG holds one)",
     )
+    max_size: Annotated[int, Field(ge=16, le=MAX_SHEET_SIZE)] = Field(
+        default=4096,
+        description="the widest and tallest a sheet image may be: rows wrap within it, and "
+        "cells past it continue on further pages, sprite_sheet_2.png, sprite_sheet_3.png, ... "
+        "(a clip's cells kept on one page where they fit one), which every format names",
+    )
+    maps: Annotated[list[Literal["normal", "depth"]], Field(max_length=2)] = Field(
+        default_factory=list,
+        description="sheets of the same cells for 2D lighting: normal, sprite_sheet_normal.png "
+        "(view-space normals as RGB = n * 0.5 + 0.5, x right, y up, z towards the viewer, the "
+        "sheet's alpha); depth, sprite_sheet_depth.png (16-bit grey, 0 at the near side of the "
+        "framed bounds to 65535 at the far side and the background)",
+    )
     pivot: (
         Literal["center", "bottom_center", "ground"]
         | Annotated[
@@ -210,3 +283,10 @@ class Sheet(Model):
         "time and a standing character's feet land on it. Default: ground when the request "
         "samples animation times, else center",
     )
+
+    @field_validator("maps")
+    @classmethod
+    def _maps(cls, v: list[str]) -> list[str]:
+        if len(set(v)) != len(v):
+            raise ValueError(f"each map once, got {v}")
+        return v

@@ -765,7 +765,7 @@ class Scene(Model):
         ):
             errors.append(_error(("animation",), "only applies to a glTF mesh"))
         if self.frame_count() > MAX_FRAMES:
-            which = "times" if self.animation and self.animation.times else "frames"
+            which = self.animation.sampling_field() if self.animation else "frames"
             errors.append(
                 _error(
                     ("animation", which),
@@ -773,6 +773,17 @@ class Scene(Model):
                     f"time(s) make {self.frame_count()} frames; a request renders at most {MAX_FRAMES}",
                 )
             )
+        if self.sheet is not None:
+            pad = self.sheet.padding
+            w, h = self.image.width, self.image.height
+            if max(w, h) + 2 * pad > self.sheet.max_size:
+                errors.append(
+                    _error(
+                        ("sheet", "max_size"),
+                        f"a {w}x{h} cell with padding {pad} needs {max(w, h) + 2 * pad} px, past "
+                        f"max_size {self.sheet.max_size}",
+                    )
+                )
         if self.gltf_lights:
             if "lights" in self.model_fields_set:
                 for loc in (("gltf_lights",), ("lights",)):

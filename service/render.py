@@ -13,6 +13,7 @@ from typing import Any
 import orjson
 
 from renderer import budget
+from renderer.errors import SceneError
 from renderer.gl import GLRenderer
 from renderer.gl.draw import Frame, finish_frames
 from renderer.gx.evaluate import dump_arrays
@@ -29,6 +30,7 @@ from service.frames import (
     sheet_columns,
     sheet_png,
 )
+from service.frames.sheet import DEFAULT_MAX_SIZE, Grid, page_name, sprite_sheet
 
 STAGES = ("decode", "lighting", "raster", "readback", "encode")
 
@@ -114,12 +116,14 @@ def render_frames(
 
 def sheet_and_frames(
     results: list[RenderResult], frames: list[Frame]
-) -> tuple[bytes, dict[str, Any]]:
-    """The sprite sheet of the final images as PNG, and frames.json: the grid, and each
-    frame's cell, view and projection."""
+) -> tuple[dict[str, bytes], dict[str, Any], Grid]:
+    """The sprite sheet of the final images, a PNG a page (and each map's pages) by file
+    name, frames.json (the grid, and each frame's cell, view and projection) and the grid."""
     scenes = [r.scene for r in results]
-    png, grid = sheet_png(frames, sheet_columns(scenes), scenes[0].sheet)
-    return png, frames_meta(scenes, grid)
+    pngs, grid = sheet_png(scenes, frames)
+    images = {page_name(k): png for k, png in enumerate(pngs)}
+    images |= map_sheets(scenes, frames, grid)
+    return images, frames_meta(scenes, grid), grid
 
 
 def image_answer(
@@ -136,7 +140,15 @@ def image_answer(
         timed = columns is not None or (layout is not None and layout.fps is not None)
         content = animation_png(frames, durations_ms(scenes) if timed else None)
     else:
-        content = sheet_png(frames, columns, scenes[0].sheet)[0]
+        pngs, _ = sheet_png(scenes, frames)
+        if len(pngs) > 1:
+            raise SceneError(
+                ("sheet", "max_size"),
+                f"the sheet takes {len(pngs)} pages of at most {grid_limit(scenes)} px and a PNG "
+                "answer is one image: ask for a zip (every page and every engine's file) or a "
+                "larger max_size",
+            )
+        content = pngs[0]
     timings = {k: sum(f.timings_ms.get(k, 0.0) for f in frames) for k in STAGES}
     timings["decode"] = decode_ms
     timings["encode"] = (time.perf_counter() - t0) * 1e3
@@ -157,19 +169,41 @@ def write_frames(results: list[RenderResult], frames: list[Frame], out: Path) ->
         written += [
             f"frames/{i:03d}/{n}" for n in write_outputs(result, out / "frames" / f"{i:03d}")
         ]
-    sheet_png, meta = sheet_and_frames(results, frames)
-    (out / "sprite_sheet.png").write_bytes(sheet_png)
+    sheets, meta, grid = sheet_and_frames(results, frames)
+    for name, data in sheets.items():
+        (out / name).write_bytes(data)
     (out / "animation.png").write_bytes(animation_png(frames))
     (out / "frames.json").write_text(json.dumps(meta, indent=1))
-    extra = sheet_files([r.scene for r in results], frames, meta["grid"])
+    extra = sheet_files([r.scene for r in results], frames, grid)
     for name, data in extra.items():
         (out / name).write_bytes(data)
-    return [*written, "sprite_sheet.png", "animation.png", "frames.json", *extra]
+    return [*written, *sheets, "animation.png", "frames.json", *extra]
 
 
-def sheet_files(
-    scenes: list[RenderScene], frames: list[Frame], grid: dict[str, int]
-) -> dict[str, bytes]:
+def grid_limit(scenes: list[RenderScene]) -> int:
+    layout = scenes[0].sheet
+    return layout.max_size if layout is not None else DEFAULT_MAX_SIZE
+
+
+def map_sheets(scenes: list[RenderScene], frames: list[Frame], grid: Grid) -> dict[str, bytes]:
+    """The sheet's maps (sheet.maps): each map's pages, cell for cell as the sprite sheet's,
+    from each frame's map images (renderer.gl.maps)."""
+    from renderer.images import encode_png
+
+    layout = scenes[0].sheet
+    out: dict[str, bytes] = {}
+    for kind in layout.maps if layout is not None else ():
+        images = [f.maps[kind] for f in frames]
+        channels = images[0].shape[2] if images[0].ndim == 3 else 1
+        # the depth sheet's background, and the cells' padding, lie at the far side
+        fill = 65535 if kind == "depth" else 0
+        pages = sprite_sheet(grid, images, channels, images[0].dtype, fill)
+        for k, page in enumerate(pages):
+            out[page_name(k, kind=kind)] = encode_png(page)
+    return out
+
+
+def sheet_files(scenes: list[RenderScene], frames: list[Frame], grid: Grid) -> dict[str, bytes]:
     """Every engine's sheet file (service.frames.formats: sheet.json for Phaser and Aseprite
     importers, sheet.pixi.json, sheet.tres for Godot 4, sheet.godot3.tres) and, for a request of
     several animation times, one animated PNG a direction at the clip's own timing
@@ -227,7 +261,7 @@ def charge_frames(
     frames = document.frame_count()
     field: tuple[str | int, ...] = ("image",)
     if document.animation is not None and document.animation.sampled() > 1:
-        field = ("animation", "times" if document.animation.times else "frames")
+        field = ("animation", document.animation.sampling_field())
     elif document.views is not None:
         field = ("views",)
     elif document.turntable is not None:
@@ -255,15 +289,25 @@ def charge_frames(
 def sheet_bytes(document: doc.Scene) -> int:
     """The sprite sheet's RGBA: its cells (frames, `columns` a row, never more than the frames:
     service.frames.sheet.sprite_sheet) with their padding."""
-    from service.frames.sheet import grid_shape
+    from service.frames.sheet import grid_shape, place
 
-    times = document.animation.sampled() if document.animation is not None else 1
+    anim = document.animation
+    times = anim.sampled() if anim is not None else 1
     layout = document.sheet
-    columns, rows = grid_shape(
-        document.frame_count(),
-        times if times > 1 else None,  # as sheet_columns gives the scenes' times
-        layout.columns if layout is not None else None,
+    directions = document.directions()
+    runs = (
+        [c.sampled() for c in anim.clips for _ in range(directions)]
+        if anim is not None and anim.clips is not None
+        else [times] * directions
+    )
+    longest = max(runs) if times > 1 else None  # as sheet_columns gives the scenes' times
+    columns, _ = grid_shape(
+        document.frame_count(), longest, layout.columns if layout is not None else None
     )
     pad = layout.padding if layout is not None else 0
     w, h = document.image.width, document.image.height
-    return 4 * (pad + columns * (w + pad)) * (pad + rows * (h + pad))
+    max_size = layout.max_size if layout is not None else DEFAULT_MAX_SIZE
+    places = place(runs, (w, h), pad, columns, max_size, len(runs) > directions)
+    maps = 1 + (len(layout.maps) if layout is not None else 0)  # each map a sheet as large
+    width = pad + places.columns * (w + pad)
+    return maps * 4 * width * sum(pad + r * (h + pad) for r in places.page_rows)

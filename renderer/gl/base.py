@@ -32,6 +32,8 @@ class Frame:
     vertices: VertexResult | None
     key: ShaderKey
     timings_ms: dict[str, float] = field(default_factory=dict)
+    # sheet.maps: the frame's normal (RGBA8) and depth (16-bit) images at the answer's size
+    maps: dict[str, NDArray[Any]] = field(default_factory=dict)
 
 
 class RendererBase(Targets):

@@ -16,6 +16,7 @@ import numpy as np
 from renderer import shadergen
 from renderer.gl.base import Frame
 from renderer.gl.context import create_context, renderer_name
+from renderer.gl.maps import MapsPass, maps_alpha
 from renderer.gl.programs import ProgramCache, make_current
 from renderer.gl.reference_pass import ReferencePass
 from renderer.gl.uniforms import write_matrix
@@ -23,7 +24,7 @@ from renderer.gx.evaluate import eye_space
 from renderer.scene import Scene
 
 
-class GLRenderer(ReferencePass):
+class GLRenderer(ReferencePass, MapsPass):
     """Owns one GL context and its program cache. Not thread-safe: use it from one thread.
     Its passes live in lit_pass and reference_pass, its targets in targets."""
 
@@ -60,7 +61,7 @@ class GLRenderer(ReferencePass):
         self._targets.clear()
         self._readbacks.clear()
         self._outline_progs = {}
-        self._trivial_prog = self._tf_fbo = self._tf_target = None
+        self._trivial_prog = self._tf_fbo = self._tf_target = self._maps_prog = None
         self.ctx.gc()
         self.ctx.release()
         self.ctx = None
@@ -90,6 +91,10 @@ class GLRenderer(ReferencePass):
                 frame = self._render_reference(scene, key, capture, timings, owned)
             else:
                 frame = self._render_gpu(scene, key, capture, timings, owned)
+            if scene.sheet is not None and scene.sheet.maps:
+                k = scene.finish.downscale if scene.finish is not None else 1
+                size = (scene.image.width // k, scene.image.height // k)
+                frame.maps = self._maps(scene, owned, size)
         return finish_frame(frame, scene) if finished else frame
 
 
@@ -101,6 +106,8 @@ def finish_frame(frame: Frame, scene: Scene, palette: bool = True) -> Frame:
         from renderer import finish
 
         frame.images = finish.apply(frame.images, scene.finish, palette=palette)
+    if frame.maps:
+        frame.maps = maps_alpha(frame.maps, frame.images["final"])
     return frame
 
 

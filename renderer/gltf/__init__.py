@@ -1,7 +1,15 @@
 """glTF 2.0 loading: container and accessors, nodes, the scene's primitives."""
 
 from renderer.gltf.container import GLB_MAGIC, SUPPORTED_EXTENSIONS, Gltf, Resolver, parse_glb
-from renderer.gltf.scene import GltfOptions, from_glb, from_gltf, open_gltf, place, poses
+from renderer.gltf.scene import (
+    GltfOptions,
+    from_glb,
+    from_gltf,
+    open_gltf,
+    place,
+    poses,
+    resolve_clip,
+)
 
 __all__ = [
     "GLB_MAGIC",
@@ -15,4 +23,5 @@ __all__ = [
     "parse_glb",
     "place",
     "poses",
+    "resolve_clip",
 ]

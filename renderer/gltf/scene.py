@@ -52,6 +52,9 @@ class GltfOptions:
     material_slots: frozenset[str] = frozenset()  # material textures asked for: their uvs
     scene: int | None = None  # mesh.scene: which of the file's scenes (None: the file's own)
     clip_name: str | None = None  # animation.name: the clip by name (resolve_clip), not index
+    # animation.clips with in_place: every clip's root held where the first clip's is, at
+    # that clip's first time (clip index, seconds), so that all stand on one ground pivot
+    hold_clip: tuple[int, float] | None = None
 
 
 def from_gltf(
@@ -110,7 +113,7 @@ def poses(
         start, end = animation.time_range(g, index)
         times = [start + (end - start) * k / frames for k in range(frames)]
     assert times is not None
-    if options.hold_root_at is not None:
+    if options.hold_root_at is not None and options.hold_clip is None:
         options = replace(options, hold_root_at=times[0])
     meshes: list[Mesh] = []
     spent = budget.current()
@@ -180,7 +183,8 @@ def place(g: Gltf, limits: MeshLimits | None, opts: GltfOptions) -> Mesh:
     if opts.animation is not None:
         pose = animation.sample(g, opts.animation[0], opts.animation[1], warnings)
         if opts.hold_root_at is not None:
-            start = animation.sample(g, opts.animation[0], opts.hold_root_at, [])
+            clip, at = opts.hold_clip or (opts.animation[0], opts.hold_root_at)
+            start = animation.sample(g, clip, at, [])
             animation.hold_root(g, pose, start, warnings)
     elif g.items("animations"):
         n = len(g.items("animations"))

@@ -3,9 +3,12 @@ camera and bounds) and the box each frame framed."""
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from renderer.scene import Scene as RenderScene
+
+if TYPE_CHECKING:
+    from service.frames.sheet import Grid
 
 
 def bounds_of(scene: RenderScene) -> dict[str, list[float]]:
@@ -15,33 +18,38 @@ def bounds_of(scene: RenderScene) -> dict[str, list[float]]:
     return {"min": [float(x) for x in lo], "max": [float(x) for x in hi]}
 
 
-def frames_meta(scenes: list[RenderScene], grid: dict[str, int]) -> dict[str, Any]:
-    """frames.json: the sheet's grid, and each frame's cell, view and projection."""
-    per_frame = [
-        {
-            "index": i,
-            "column": i % grid["columns"],
-            "row": i // grid["columns"],
-            "direction": s.direction,
-            "time": s.time,
+def frames_meta(scenes: list[RenderScene], grid: Grid) -> dict[str, Any]:
+    """frames.json: the sheet's grid, and each frame's cell (with its page and clip where the
+    sheet has several), view and projection."""
+    clips = len({s.clip_index for s in scenes}) > 1
+    per_frame = []
+    for i, s in enumerate(scenes):
+        page, column, row = grid.places.cells[i]
+        frame: dict[str, Any] = {"index": i, "column": column, "row": row}
+        if grid.pages > 1:
+            frame["page"] = page + 1
+        frame |= {"direction": s.direction, "time": s.time}
+        if clips:
+            frame["clip"] = s.clip
+        frame |= {
             "view": s.camera.view.tolist(),
             "projection": s.camera.projection.tolist(),
             "bounds": bounds_of(s),
         }
-        for i, s in enumerate(scenes)
-    ]
-    return {"grid": grid, "bounds": bounds_of(scenes[0]), "frames": per_frame}
+        per_frame.append(frame)
+    return {"grid": grid.meta(), "bounds": bounds_of(scenes[0]), "frames": per_frame}
 
 
 # a frame's time on screen where the request names no spacing (one time, or views alone)
 DEFAULT_FRAME_MS = 100
 
 
-def _rows(scenes: list[RenderScene]) -> dict[int, list[int]]:
-    """Each direction's frame indices, in frame order (a sheet's rows), by direction."""
-    rows: dict[int, list[int]] = {}
+def _rows(scenes: list[RenderScene]) -> dict[tuple[int, int], list[int]]:
+    """Each run's frame indices, in frame order (a sheet's rows), by clip (of
+    animation.clips) and direction."""
+    rows: dict[tuple[int, int], list[int]] = {}
     for i, s in enumerate(scenes):
-        rows.setdefault(s.direction, []).append(i)
+        rows.setdefault((s.clip_index, s.direction), []).append(i)
     return dict(sorted(rows.items()))
 
 
@@ -70,15 +78,12 @@ def durations_ms(scenes: list[RenderScene]) -> list[int]:
     return out
 
 
-def sheet_json(
-    scenes: list[RenderScene],
-    grid: dict[str, int],
-    image: str = "sprite_sheet.png",
-) -> dict[str, Any]:
-    """sheet.json in the Aseprite / TexturePacker JSON-array layout (service.frames.formats)."""
+def sheet_json(scenes: list[RenderScene], grid: Grid) -> dict[str, Any]:
+    """sheet.json in the Aseprite / TexturePacker JSON-array layout (service.frames.formats):
+    the first page's."""
     from service.frames.formats import aseprite, describe
 
-    return aseprite.write(describe(scenes, grid, image))
+    return aseprite.write(describe(scenes, grid).page(0))
 
 
 def direction_runs(

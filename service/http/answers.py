@@ -162,17 +162,18 @@ def frames_answer(
     """Several frames (views, turntable) as zip or JSON: zip holds frames/NNN/ (each frame's
     images and dump), sprite_sheet.png, animation.png and frames.json; JSON lists the frames
     and carries the sheet. (image/png and image/apng: service.render.image_answer.)"""
-    sheet_png, meta = sheet_and_frames(results, frames)
+    sheets, meta, grid = sheet_and_frames(results, frames)
     warnings = list(results[0].scene.warnings)
     if answer == "application/zip":
         buf = io.BytesIO()
         with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
             for i, r in enumerate(results):
                 _result_members(z, r, f"frames/{i:03d}/")
-            z.writestr(zipfile.ZipInfo("sprite_sheet.png", ZIP_DATE), sheet_png)
+            for name, data in sheets.items():
+                z.writestr(zipfile.ZipInfo(name, ZIP_DATE), data)
             z.writestr(zipfile.ZipInfo("animation.png", ZIP_DATE), animation_png(frames))
             z.writestr(zipfile.ZipInfo("frames.json", ZIP_DATE), json.dumps(meta, indent=1))
-            for name, data in sheet_files([r.scene for r in results], frames, meta["grid"]).items():
+            for name, data in sheet_files([r.scene for r in results], frames, grid).items():
                 z.writestr(zipfile.ZipInfo(name, ZIP_DATE), data)
             _document_members(z, document, warnings)
         return buf.getvalue()
@@ -187,8 +188,14 @@ def frames_answer(
         ],
         "grid": meta["grid"],
         "bounds": meta["bounds"],
-        "sheet": sheet_json([r.scene for r in results], meta["grid"]),
-        "sprite_sheet": base64.b64encode(sheet_png).decode(),
+        "sheet": sheet_json([r.scene for r in results], grid),
+        "sprite_sheet": base64.b64encode(sheets["sprite_sheet.png"]).decode(),
+        # every sheet image by name: the further pages and the maps (sheet.max_size, maps)
+        **(
+            {"sheets": {k: base64.b64encode(v).decode() for k, v in sheets.items()}}
+            if len(sheets) > 1
+            else {}
+        ),
         "shader_key": results[0].shader_key,
         "timings_ms": total(results).timings_ms,
         "warnings": warnings,

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 
-from service.frames.formats import Sheet, Tag
+from service.frames.formats import Page, Sheet, Tag
 
 
 def _speed(sheet: Sheet, tag: Tag) -> tuple[float, list[float]]:
@@ -32,60 +32,109 @@ def offset(sheet: Sheet) -> tuple[float, float]:
 
 
 def write(sheet: Sheet, version: int = 4) -> str:
-    cells = sorted({i for t in sheet.tags for i in range(t.first, t.last + 1)})
+    """The resource of every page: an ext_resource a page image (and a map), an AtlasTexture
+    a frame. A normal map goes where each Godot reads it: Godot 4 draws an AtlasTexture of a
+    CanvasTexture (its diffuse_texture the page, normal_texture the page's normal sheet);
+    Godot 3 takes animation `<tag>_normal` as `<tag>`'s normal map (SpriteFrames' rule)."""
+    v4 = version == 4
+    pages = sheet.pages or (Page(sheet.image, sheet.size),)
     src_w, src_h = sheet.source
     ox, oy = offset(sheet)
-
-    def region(i: int) -> tuple[str, str]:
-        c = sheet.cells[i]
-        rect = f"Rect2({c.x}, {c.y}, {c.w}, {c.h})"
-        margin = f"Rect2({sheet.trim[0]}, {sheet.trim[1]}, {src_w - c.w}, {src_h - c.h})"
-        return rect, margin
-
+    normals = [dict(p.maps).get("normal") for p in pages]
     lines: list[str] = []
-    steps = len(cells) + 2
-    if version == 4:
-        lines += [f'[gd_resource type="SpriteFrames" load_steps={steps} format=3]', ""]
-        lines += [f'[ext_resource type="Texture2D" path="res://{sheet.image}" id="1"]', ""]
-    else:
-        lines += [f'[gd_resource type="SpriteFrames" load_steps={steps} format=2]', ""]
-        lines += [f'[ext_resource path="res://{sheet.image}" type="Texture" id=1]', ""]
-    for i in cells:
-        rect, margin = region(i)
-        if version == 4:
-            lines += [f'[sub_resource type="AtlasTexture" id="AtlasTexture_{i}"]']
-            lines += ['atlas = ExtResource("1")']
-        else:
-            lines += [f'[sub_resource type="AtlasTexture" id={i + 1}]']
-            lines += ["atlas = ExtResource( 1 )"]
-        lines += [f"region = {rect}"]
+    ext: dict[str, str] = {}  # image -> its ext_resource reference
+
+    def ext_resource(image: str) -> str:
+        if image not in ext:
+            n = len(ext) + 1
+            if v4:
+                lines.append(f'[ext_resource type="Texture2D" path="res://{image}" id="{n}"]')
+                ext[image] = f'ExtResource("{n}")'
+            else:
+                lines.append(f'[ext_resource path="res://{image}" type="Texture" id={n}]')
+                ext[image] = f"ExtResource( {n} )"
+        return ext[image]
+
+    for page, normal in zip(pages, normals, strict=True):
+        ext_resource(page.image)
+        if normal is not None:
+            ext_resource(normal)
+    lines.append("")
+    atlas = {p.image: ext[p.image] for p in pages}
+    subs: list[str] = []
+    if v4:  # a page with a normal map is drawn through a CanvasTexture
+        for k, (page, normal) in enumerate(zip(pages, normals, strict=True)):
+            if normal is None:
+                continue
+            subs += [f'[sub_resource type="CanvasTexture" id="CanvasTexture_{k}"]']
+            subs += [f"diffuse_texture = {ext[page.image]}", f"normal_texture = {ext[normal]}", ""]
+            atlas[page.image] = f'SubResource("CanvasTexture_{k}")'
+    cells = sorted({i for t in sheet.tags for i in range(t.first, t.last + 1)})
+    ids: dict[tuple[int, bool], str] = {}
+
+    def atlas_texture(i: int, normal: bool) -> str:
+        c = sheet.cells[i]
+        page = pages[c.page]
+        source = ext[normals[c.page] or ""] if normal else atlas[page.image]
+        n = len(ids) + 1
+        ref = f'SubResource("AtlasTexture_{n}")' if v4 else f"SubResource( {n} )"
+        subs.append(
+            f'[sub_resource type="AtlasTexture" id="AtlasTexture_{n}"]'
+            if v4
+            else f'[sub_resource type="AtlasTexture" id={n}]'
+        )
+        subs.append(f"atlas = {source}")
+        subs.append(f"region = Rect2({c.x}, {c.y}, {c.w}, {c.h})")
         if sheet.trimmed:
-            lines += [f"margin = {margin}"]
-        lines += [""]
-    lines += ["[resource]"]
+            subs.append(
+                f"margin = Rect2({sheet.trim[0]}, {sheet.trim[1]}, {src_w - c.w}, {src_h - c.h})"
+            )
+        subs.append("")
+        ids[(i, normal)] = ref
+        return ref
+
+    for i in cells:
+        atlas_texture(i, False)
+    if not v4:
+        for i in cells:
+            if normals[sheet.cells[i].page] is not None:
+                atlas_texture(i, True)
+    steps = len(ext) + _subs(subs) + 1  # every resource the file loads, and itself
+    head = f'[gd_resource type="SpriteFrames" load_steps={steps} format={3 if v4 else 2}]'
     animations = []
     for tag in sheet.tags:
         fps, durations = _speed(sheet, tag)
-        indices = range(tag.first, tag.last + 1)
-        if version == 4:
-            frames = ", ".join(
-                f'{{\n"duration": {_num(d)},\n"texture": SubResource("AtlasTexture_{i}")\n}}'
-                for i, d in zip(indices, durations, strict=True)
-            )
-            animations.append(
-                f'{{\n"frames": [{frames}],\n"loop": true,\n"name": &"{tag.name}",\n'
-                f'"speed": {_num(fps)}\n}}'
-            )
-        else:
-            frames = ", ".join(f"SubResource( {i + 1} )" for i in indices)
-            animations.append(
-                f'{{\n"frames": [ {frames} ],\n"loop": true,\n"name": "{tag.name}",\n'
-                f'"speed": {_num(fps)}\n}}'
-            )
-    if version == 4:
-        lines += [f"animations = [{', '.join(animations)}]"]
-        lines += [f"metadata/offset = Vector2({_num(ox)}, {_num(oy)})"]
+        indices = list(range(tag.first, tag.last + 1))
+        refs = [ids[(i, False)] for i in indices]
+        animations.append(_animation(v4, tag.name, fps, refs, durations))
+        if not v4 and all((i, True) in ids for i in indices):
+            refs = [ids[(i, True)] for i in indices]
+            animations.append(_animation(v4, f"{tag.name}_normal", fps, refs, durations))
+    out = [head, "", *lines, *subs, "[resource]"]
+    if v4:
+        out += [f"animations = [{', '.join(animations)}]"]
+        out += [f"metadata/offset = Vector2({_num(ox)}, {_num(oy)})"]
     else:
-        lines += [f"animations = [ {', '.join(animations)} ]"]
-        lines += [f'__meta__ = {{\n"offset": Vector2( {_num(ox)}, {_num(oy)} )\n}}']
-    return "\n".join(lines) + "\n"
+        out += [f"animations = [ {', '.join(animations)} ]"]
+        out += [f'__meta__ = {{\n"offset": Vector2( {_num(ox)}, {_num(oy)} )\n}}']
+    return "\n".join(out) + "\n"
+
+
+def _subs(subs: list[str]) -> int:
+    return sum(1 for line in subs if line.startswith("[sub_resource"))
+
+
+def _animation(v4: bool, name: str, fps: float, refs: list[str], durations: list[float]) -> str:
+    if v4:
+        frames = ", ".join(
+            f'{{\n"duration": {_num(d)},\n"texture": {ref}\n}}'
+            for ref, d in zip(refs, durations, strict=True)
+        )
+        return (
+            f'{{\n"frames": [{frames}],\n"loop": true,\n"name": &"{name}",\n'
+            f'"speed": {_num(fps)}\n}}'
+        )
+    return (
+        f'{{\n"frames": [ {", ".join(refs)} ],\n"loop": true,\n"name": "{name}",\n'
+        f'"speed": {_num(fps)}\n}}'
+    )

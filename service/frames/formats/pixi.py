@@ -10,11 +10,14 @@ from typing import Any
 from service.frames.formats import Sheet, frame_fields, meta
 
 
-def write(sheet: Sheet) -> dict[str, Any]:
+def write(sheet: Sheet, packs: list[str] | None = None) -> dict[str, Any]:
+    """One page's hash; the first page of several names the others in
+    `meta.related_multi_packs`, which Pixi loads beside it (each page's `animations` are its
+    own tags: a sheet's `linkedSheets` hold the rest)."""
     frames: dict[str, Any] = {}
     animations: dict[str, list[str]] = {}
     for tag in sheet.tags:
-        keys = [f"{tag.name}/{n}" for n in range(tag.last - tag.first + 1)]
+        keys = [f"{tag.name}/{tag.start + n}" for n in range(tag.last - tag.first + 1)]
         for key, c in zip(keys, sheet.cells[tag.first : tag.last + 1], strict=True):
             frames[key] = {
                 **frame_fields(sheet, c),
@@ -22,4 +25,7 @@ def write(sheet: Sheet) -> dict[str, Any]:
                 "duration": c.duration_ms,
             }
         animations[tag.name] = keys
-    return {"frames": frames, "animations": animations, "meta": meta(sheet)}
+    info = meta(sheet)
+    if packs:
+        info["related_multi_packs"] = packs
+    return {"frames": frames, "animations": animations, "meta": info}
