@@ -591,8 +591,15 @@ def test_decoders_end_with_a_sigkilled_server(serve: Any) -> None:  # noqa: F811
     assert family, "no decoder processes"
     os.kill(s.proc.pid, signal.SIGKILL)
     s.proc.wait(10)
-    time.sleep(0.6)  # well before the decode would end by itself
-    alive = [p for p in family if Path(f"/proc/{p}").exists() and "Z" not in _state(p)]
+    # gone within 1 s, before the decode would end by itself (the forkserver sees the
+    # server's socket close and its workers die with it: 0.6 s sufficed on an idle machine,
+    # not always under the suite); without the binding a decoder worked on to its end
+    alive = family
+    for _ in range(10):
+        alive = [p for p in family if Path(f"/proc/{p}").exists() and "Z" not in _state(p)]
+        if not alive:
+            break
+        time.sleep(0.1)
     assert not alive, f"decoder processes {alive} outlived the server"
 
 
