@@ -987,11 +987,14 @@ components:
             maxItems: 3
             minItems: 3
             type: array
+          - $ref: '#/components/schemas/LookLight'
           - type: 'null'
           default: null
-          description: 'one white directional light along this world direction (as a directional light''s
-            `direction`); default: the scene''s lights where it gives them, else along [0.6, -0.7, -0.9],
-            from the upper left in front'
+          description: 'one white directional light along this direction (as a directional light''s `direction`),
+            camera-relative: in the view''s space (x right, y up, z towards the viewer), so that every
+            direction of a sheet is lit alike; {"direction": [x, y, z], "space": "world"} fixes it in
+            the world. Default: the scene''s lights where it gives them, else along [0.6, -0.7, -0.9]
+            in the view, from the upper left in front'
           title: Light
         filter:
           default: nearest
@@ -1002,6 +1005,32 @@ components:
           title: Filter
           type: string
       title: Look
+      type: object
+    LookLight:
+      additionalProperties: false
+      description: 'The look''s light with its space: camera-relative (view, the default) or fixed in
+        the
+
+        world.'
+      properties:
+        direction:
+          description: where the light travels (as a directional light's `direction`)
+          items:
+            type: number
+          maxItems: 3
+          minItems: 3
+          title: Direction
+          type: array
+        space:
+          default: view
+          description: 'view: camera-relative (x right, y up, z towards the viewer), every view lit alike;
+            world: fixed in the world'
+          enum:
+          - view
+          - world
+          title: Space
+          type: string
+      title: LookLight
       type: object
     Mesh:
       additionalProperties: false
@@ -1818,7 +1847,8 @@ components:
           $ref: '#/components/schemas/Image'
           description: size, background, culling, anti-aliasing samples
         lights:
-          description: up to 8 lights; default one white directional light along (-1, -1, -1)
+          description: 'up to 8 lights; default one white directional light along (-1, -1, -1), in the
+            world (a sheet''s, of several frames: in each view, so that every direction is lit alike)'
           items:
             $ref: '#/components/schemas/Light'
           maxItems: 8
@@ -2045,6 +2075,13 @@ components:
         sprite_sheet:
           type: string
           contentEncoding: base64
+        sheets:
+          type: object
+          description: 'with several sheet images (pages past sheet.max_size, sheet.maps): every one by
+            file name (sprite_sheet.png, sprite_sheet_2.png, sprite_sheet_normal.png, ...)'
+          additionalProperties:
+            type: string
+            contentEncoding: base64
     ShaderAnswer:
       type: object
       properties:

@@ -37,6 +37,21 @@ DEFAULT_LIGHT = [0.6, -0.7, -0.9]
 DEMO_COLOURS = ([38, 28, 70, 255], [98, 62, 140, 255], [214, 120, 150, 255], [255, 214, 170, 255])
 
 
+class LookLight(Model):
+    """The look's light with its space: camera-relative (view, the default) or fixed in the
+    world."""
+
+    direction: Vec3 = Field(
+        default_factory=lambda: list(DEFAULT_LIGHT),
+        description="where the light travels (as a directional light's `direction`)",
+    )
+    space: Literal["view", "world"] = Field(
+        default="view",
+        description="view: camera-relative (x right, y up, z towards the viewer), every view "
+        "lit alike; world: fixed in the world",
+    )
+
+
 class Look(Model):
     kind: Literal["cel"] = "cel"
     color: Literal["material", "ramp"] | RGBA8 = Field(
@@ -54,11 +69,14 @@ class Look(Model):
         description="the shadow band's colour when bands are not given (it multiplies)",
     )
     ambient: Byte = Field(default=0, description="the lit value where no light reaches, 0-255")
-    light: Vec3 | None = Field(
+    light: Vec3 | LookLight | None = Field(
         default=None,
-        description="one white directional light along this world direction (as a directional "
-        "light's `direction`); default: the scene's lights where it gives them, else along "
-        "[0.6, -0.7, -0.9], from the upper left in front",
+        description="one white directional light along this direction (as a directional "
+        "light's `direction`), camera-relative: in the view's space (x right, y up, z towards "
+        "the viewer), so that every direction of a sheet is lit alike; "
+        '{"direction": [x, y, z], "space": "world"} fixes it in the world. Default: the '
+        "scene's lights where it gives them, else along [0.6, -0.7, -0.9] in the view, from the "
+        "upper left in front",
     )
     filter: Literal["nearest", "linear"] = Field(
         default="nearest", description="the bands' filter: nearest for hard bands"
@@ -137,14 +155,17 @@ def expand(look: Look, file_lights: bool = False) -> dict[str, Any]:
         }
         out["stages"] = [{"texgen": 0, "texture": 0, "raster": "pair0", "preset": "modulate"}]
     if look.light is not None:
-        out["lights"] = [{"kind": "directional", "direction": list(look.light)}]
+        light = look.light if isinstance(look.light, LookLight) else LookLight(direction=look.light)
+        out["lights"] = [
+            {"kind": "directional", "space": light.space, "direction": list(light.direction)}
+        ]
     return out
 
 
 def _light_default(data: dict[str, Any], look: Look) -> Look:
     """The look's light where neither it nor the scene gives one."""
     if look.light is None and "lights" not in data and not data.get("gltf_lights"):
-        return look.model_copy(update={"light": list(DEFAULT_LIGHT)})
+        return look.model_copy(update={"light": LookLight()})
     return look
 
 
@@ -165,4 +186,4 @@ def expand_document(data: dict[str, Any], look: Look) -> Expanded:
     return {**data, **fields}, conflicts
 
 
-__all__ = ["LOOK_FIELDS", "Look", "expand", "expand_document"]
+__all__ = ["LOOK_FIELDS", "Look", "LookLight", "expand", "expand_document"]

@@ -611,7 +611,9 @@ class Scene(Model):
     )
     lights: Annotated[list[Light], Field(max_length=MAX_LIGHTS)] = Field(
         default_factory=_default_light,
-        description="up to 8 lights; default one white directional light along (-1, -1, -1)",
+        description="up to 8 lights; default one white directional light along (-1, -1, -1), "
+        "in the world (a sheet's, of several frames: in each view, so that every direction is "
+        "lit alike)",
     )
     channels: Channels = Field(
         default_factory=Channels,
@@ -848,6 +850,11 @@ class Scene(Model):
             # inks a blob where one part passes in front of another (docs/finish.md, Outlines)
             line = self.outline.model_copy(update={"method": "silhouette"})
             object.__setattr__(self, "outline", line)
+        if self.several() and "lights" not in self.model_fields_set and not self.gltf_lights:
+            # a sheet's default light turns with its camera: every direction lit alike (a
+            # world light left the back rows of a turntable in the shadow band)
+            lights = [light.model_copy(update={"space": "view"}) for light in self.lights]
+            object.__setattr__(self, "lights", lights)
         if self.several() and "vertices" not in self.outputs.model_fields_set:
             # a sheet's answer carries the per-vertex dump only when asked: 9.4 MB of an
             # 8-frame 128 px zip was dump, 40 KB the rest (api.md, sprite sheets)

@@ -49,9 +49,14 @@ def test_each_view_is_the_render_of_its_camera_byte_for_byte(client: TestClient)
     )
     assert r.status_code == 200, r.text
     z = zipfile.ZipFile(io.BytesIO(r.content))
+    # a sheet's default light turns with each view: the single render's is the same light in
+    # view space (the default light of one frame stays in the world)
+    view_light = [{"kind": "directional", "direction": [-1, -1, -1], "space": "view"}]
+    world = client.post("/v1/render", json={**BASE, "camera": VIEWS[1]}).content
     for i, cam in enumerate(VIEWS):
-        single = client.post("/v1/render", json={**BASE, "camera": cam})
+        single = client.post("/v1/render", json={**BASE, "camera": cam, "lights": view_light})
         assert z.read(f"frames/{i:03d}/final.png") == single.content, i
+    assert z.read("frames/001/final.png") != world  # lit from elsewhere in the world
     meta = json.loads(z.read("frames.json"))
     assert meta["grid"] == {
         "columns": 2,

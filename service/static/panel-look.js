@@ -153,9 +153,15 @@ function bandsEditor(look) {
 
 let sphere = null; // the canvas of the panel now shown
 
+/** The look's light direction as given (a bare vector or {direction, space}). */
+function towardLightDirection(look) {
+  return Array.isArray(look.light) ? look.light : (look.light && look.light.direction) || DEFAULT_LIGHT;
+}
+
 /** The unit vector toward the light (where it comes from) for the look's light direction. */
 function towardLight(look) {
-  const d = look.light || DEFAULT_LIGHT;
+  // a bare direction or {direction, space}: both camera-relative unless space is "world"
+  const d = towardLightDirection(look);
   const n = Math.hypot(...d) || 1;
   return [-d[0] / n, -d[1] / n, -d[2] / n];
 }
@@ -223,7 +229,7 @@ function lightControl(look) {
     setFrom(p[0] + step[0], p[1] + step[1]);
   });
   const wrap = el("span", { class: "light-control" }, sphere,
-    el("span", { class: "hint", text: look.light ? `direction ${look.light.map((v) => v.toFixed(2)).join(", ")}` : "default: from the upper left, in front" }));
+    el("span", { class: "hint", text: look.light ? `direction ${towardLightDirection(look).map((v) => v.toFixed(2)).join(", ")}, camera-relative` : "default: from the upper left in front of the camera" }));
   wrap.id = sphere.id = nextId();
   return wrap;
 }
