@@ -121,6 +121,7 @@ class Budget:
         self.used = 0
         self.granted = 0  # what `process` granted and `close` gives back
         self._images: dict[tuple[bytes, int], Any] = {}
+        self._digests: dict[int, tuple[bytes, bytes]] = {}
 
     def remaining(self) -> int | None:
         return None if self.limit is None else max(self.limit - self.used, 0)
@@ -146,6 +147,7 @@ class Budget:
             self.process.give_back(self.granted)
         self.granted = 0
         self._images.clear()
+        self._digests.clear()
 
     def __enter__(self) -> Budget:
         return self
@@ -166,11 +168,30 @@ class Budget:
     def image(self, data: bytes, max_size: int) -> tuple[tuple[bytes, int], Any]:
         """The cache key of an image's bytes, and its decoded pixels if this request decoded
         them already."""
-        key = (hashlib.sha256(data).digest(), max_size)
+        known = self._digests.get(id(data))
+        digest = known[1] if known is not None and known[0] is data else None
+        key = (digest or hashlib.sha256(data).digest(), max_size)
         return key, self._images.get(key)
 
     def keep_image(self, key: tuple[bytes, int], pixels: Any) -> None:
         self._images[key] = pixels
+
+    def seed_images(
+        self,
+        images: dict[tuple[bytes, int], Any],
+        digests: dict[int, tuple[bytes, bytes]] | None = None,
+    ) -> None:
+        """Images decoded before this request (a stored model's, kept by the model store and
+        charged there): found by `image` as if this request had decoded them. `digests`: the
+        sha256 of image bytes known already, by the bytes object (its id, and the object to be
+        sure it is that one), so that a stored model's images are not hashed again (1.2 ms of
+        a 1024 px texture's PNG)."""
+        self._images.update(images)
+        self._digests.update(digests or {})
+
+    def decoded_images(self) -> dict[tuple[bytes, int], Any]:
+        """Every image this request decoded or was given, by its cache key."""
+        return dict(self._images)
 
 
 _current: contextvars.ContextVar[Budget | None] = contextvars.ContextVar(

@@ -77,11 +77,17 @@ class Stored:
     stored_at: float
     options: str | None = None  # the loader options of `mesh`
     mesh: Mesh | None = None
-    decoded_bytes: int = 0
+    decoded_bytes: int = 0  # the mesh's
+    image_bytes: int = 0  # the decoded images'
+    # the model's embedded images decoded (renderer.budget's key: sha256, max size): kept
+    # beside the mesh whatever its options, so that no request decodes them again
+    images: dict[tuple[bytes, int], Any] = dataclasses.field(default_factory=dict)
+    # the sha256 of the kept mesh's image bytes, by id (the bytes object beside it, to be sure)
+    digests: dict[int, tuple[bytes, bytes]] = dataclasses.field(default_factory=dict)
 
     @property
     def size(self) -> int:
-        return len(self.data) + self.decoded_bytes + ENTRY_OVERHEAD
+        return len(self.data) + self.decoded_bytes + self.image_bytes + ENTRY_OVERHEAD
 
 
 Key = tuple[str, str]  # (tenant, id)
@@ -158,7 +164,7 @@ class ModelStore:
             return {
                 "id": ident,
                 "bytes": len(entry.data),
-                "decoded_bytes": entry.decoded_bytes,
+                "decoded_bytes": entry.decoded_bytes + entry.image_bytes,
                 "stored_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(entry.stored_at)),
             }
 
@@ -207,6 +213,63 @@ class ModelStore:
             self._add(tenant, size)
         return mesh
 
+    def images(
+        self, tenant: str, ident: str
+    ) -> tuple[dict[tuple[bytes, int], Any], dict[int, tuple[bytes, bytes]]]:
+        """The stored model's images decoded so far (renderer.budget keys), and the digests of
+        its kept mesh's image bytes (Budget.seed_images)."""
+        with self._lock:
+            entry = self._models.get((tenant, ident))
+            if entry is None:
+                return {}, {}
+            return dict(entry.images), dict(entry.digests)
+
+    def keep_images(
+        self,
+        tenant: str,
+        ident: str,
+        embedded: tuple[bytes, ...],
+        decoded: dict[tuple[bytes, int], Any],
+    ) -> None:
+        """Keeps the decoded pixels of the model's own `embedded` images among `decoded` (a
+        request's), within the tenant's and the store's budgets; a request's other images
+        (a ramp's PNG) are not the model's and are not kept."""
+        import hashlib
+
+        key = (tenant, ident)
+        with self._lock:
+            entry = self._models.get(key)
+            if entry is None:
+                return
+            known = entry.digests
+        digests = {
+            id(data): known.get(id(data)) or (data, hashlib.sha256(data).digest())
+            for data in embedded
+            if data
+        }
+        own = {d for _, d in digests.values()}
+        with self._lock:
+            entry = self._models.get(key)
+            if entry is None:
+                return
+            if entry.mesh is not None and entry.mesh.images is embedded:
+                entry.digests = digests  # the kept mesh's own bytes
+            for k, pixels in decoded.items():
+                if k[0] not in own or k in entry.images:
+                    continue
+                size = int(getattr(pixels, "nbytes", 0))
+                if self._tenant_bytes.get(tenant, 0) + size > self.tenant_budget:
+                    continue
+                if self.bytes + size > self.budget:
+                    continue
+                try:
+                    self._take(size, "keeping the model's decoded image")
+                except (MemoryBusy, LimitError):
+                    continue
+                entry.images[k] = pixels
+                entry.image_bytes += size
+                self._add(tenant, size)
+
     # ---------------------------------------------------------------- under the lock
 
     def _take(self, nbytes: int, what: str) -> None:
@@ -228,12 +291,17 @@ class ModelStore:
             self.memory.give_back(nbytes)
 
     def _forget_mesh(self, tenant: str, entry: Stored) -> None:
+        """The decoded mesh let go (its images serve any options, and stay)."""
         if entry.mesh is not None:
             self._sub(tenant, entry.decoded_bytes)
         entry.mesh, entry.options, entry.decoded_bytes = None, None, 0
+        entry.digests = {}
 
     def _drop(self, tenant: str, entry: Stored) -> None:
         self._forget_mesh(tenant, entry)
+        if entry.images:
+            self._sub(tenant, entry.image_bytes)
+        entry.images, entry.image_bytes = {}, 0
         self._sub(tenant, len(entry.data) + ENTRY_OVERHEAD)
 
     def _evict(

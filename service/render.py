@@ -279,6 +279,9 @@ def charge_frames(
     answer_images = 1 if answer in ("image/png", "image/apng") else images
     per_image = 4 * (answer_images - 1) + answer_images * ANSWER_BYTES_A_PIXEL.get(answer, 6)
     sheet = 2 * sheet_bytes(document) if document.several() else 0  # its RGBA and its PNG
+    # sheet.maps: each frame keeps its normal (RGBA8) and depth (16-bit) images
+    maps = document.sheet.maps if document.sheet is not None else []
+    sheet += frames * out_pixels * (4 * ("normal" in maps) + 2 * ("depth" in maps))
     spent.charge(
         frames * out_pixels * per_image + sheet,
         field,

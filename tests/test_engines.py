@@ -319,3 +319,65 @@ def test_sheet_tres_is_a_godot4_sprite_frames_resource(sheet_zip: dict[str, byte
     assert sorted(names) == sorted(t["name"] for t in tags)
     assert len(re.findall(r'"duration": [\d.]+', animations)) == len(sheet["frames"])
     assert re.fullmatch(r"Vector2\(-?[\d.]+, -?[\d.]+\)", resource["metadata/offset"])
+
+
+# Phaser draws one sprite a tag, each at its first frame, with the frame's pivot (sheet.json's
+# `pivot`, which Phaser makes the origin) on the sprite's position, into a 2D canvas
+PHASER_FEET = """async () => new Promise((resolve, reject) => {
+  const W = 640, Y = 150;
+  const game = new Phaser.Game({
+    type: Phaser.CANVAS, width: W, height: 200, banner: false, audio: {noAudio: true},
+    transparent: true, render: {antialias: false, pixelArt: true},
+    scene: {
+      preload() { this.load.aseprite('hero', '/sheet/sprite_sheet.png', '/sheet/sheet.json'); },
+      create() {
+        try {
+          const tags = this.cache.json.get('hero').meta.frameTags;
+          const placed = tags.map((t, k) => {
+            const x = 80 + k * 150;
+            const s = this.add.sprite(x, Y, 'hero', String(t.from));
+            return {name: t.name, x, originY: s.originY};
+          });
+          game.events.once('postrender', () => {
+            const g = game.canvas.getContext('2d');
+            const px = g.getImageData(0, 0, W, 200).data;
+            resolve(placed.map(p => {
+              let lowest = -1;
+              for (let y = 0; y < 200; y++) {
+                for (let x = p.x - 70; x < p.x + 70; x++) {
+                  if (px[(y * W + x) * 4 + 3] > 0) { lowest = y; break; }
+                }
+              }
+              return {...p, y: Y, feet: lowest + 1};
+            }));
+          });
+        } catch (e) { reject(String(e)); }
+      },
+    },
+  });
+})"""
+
+
+def test_phaser_stands_the_feet_on_the_sprites_position(engines: Any, assets: Path) -> None:
+    """A standing character, seen level through an orthographic lens (a sprite game's usual
+    camera), drawn by Phaser with the pivot each frame reports: in every direction the lowest
+    opaque pixel's bottom edge is the sprite's position, within 1 px. (Through a perspective
+    lens the nearer foot falls a little below the ground under the root: 1.6 px at 128 px.)"""
+    robot = (assets / "RobotExpressive.glb").read_bytes()
+    doc = {
+        "mesh": {"glb": base64.b64encode(robot).decode()},
+        "image": {"width": 128, "height": 128, "background": [0, 0, 0, 0]},
+        "camera": {"projection": "orthographic"},
+        "turntable": {"frames": 4, "elevation": 0},
+        "animation": {"name": "Idle", "frames": 1},
+    }
+    with TestClient(create_app(Settings()), base_url="http://localhost") as c:
+        r = c.post("/v1/render", json=doc, headers={"Accept": "application/zip"})
+    assert r.status_code == 200, r.text[:300]
+    z = zipfile.ZipFile(io.BytesIO(r.content))
+    files = {name: z.read(name) for name in z.namelist()}
+    got = _run(engines, PHASER, files, PHASER_FEET)
+    assert [g["name"] for g in got] == [f"Idle_{d}" for d in ("S", "W", "N", "E")]
+    for g in got:
+        assert g["originY"] != 0.5, g  # the pivot was read (Phaser's default origin is 0.5)
+        assert abs(g["feet"] - g["y"]) <= 1.0, g

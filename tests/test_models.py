@@ -93,3 +93,40 @@ def test_the_command_line_sends_a_model_id_only_through_a_server(tmp_path: Path)
     scene.write_text('{"mesh": {"model": "sha256:' + "a" * 64 + '"}}')
     r = toonlit("render", str(scene), "--out", str(tmp_path / "out"))
     assert r.returncode == 2 and "--server" in r.stderr
+
+
+def test_a_stored_model_keeps_its_decoded_textures(
+    duck: bytes, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Issue 35: the first request naming a textured stored model decodes its base colour;
+    the next ones, at other sizes and with other options, take it from the store (no decode),
+    and draw what the .glb sent itself draws."""
+    import renderer.images as images
+
+    decoded: list[int] = []
+    real = images.decode_file
+
+    def counting(data: bytes, *args: Any, **kwargs: Any) -> Any:
+        decoded.append(len(data))
+        return real(data, *args, **kwargs)
+
+    monkeypatch.setattr(images, "decode_file", counting)
+    monkeypatch.setattr(images, "IN_PROCESS_PIXELS", 1 << 30)  # decoded here, where it counts
+    look = {"look": {"kind": "cel"}}
+    with TestClient(create_app(Settings()), base_url="http://localhost") as c:
+        ident = _store(c, duck).json()["id"]
+        first = c.post("/v1/render", json={**SCENE, **look, "mesh": {"model": ident}})
+        assert first.status_code == 200, first.text
+        assert len(duck) - 1 > max(decoded) > 10_000  # the duck's texture among them
+        info = c.get(f"/v1/models/{ident}").json()
+        assert info["decoded_bytes"] >= 256 * 256 * 4  # its pixels kept (Duck: 512 px)
+        for size in (33, 40):
+            scene = {"image": {"width": size, "height": size}, **look}
+            before = len(decoded)
+            by_id = c.post("/v1/render", json={**scene, "mesh": {"model": ident}})
+            assert by_id.status_code == 200, by_id.text
+            assert len(decoded) == before, "decoded again"
+            sent = c.post(
+                "/v1/render", json={**scene, "mesh": {"glb": base64.b64encode(duck).decode()}}
+            )
+            assert sent.content == by_id.content

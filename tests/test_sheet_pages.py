@@ -384,3 +384,47 @@ def test_sheet_tres_draws_a_page_with_its_normal_map_through_a_canvas_texture(
     assert {re.fullmatch(r'SubResource\("([^"]+)"\)', a).group(1) for a in atlases} == set(  # type: ignore[union-attr]
         canvases
     )
+
+
+# ----------------------------------------------------------------------------- the light
+
+
+def _shadow_shares(client: TestClient, doc: dict[str, Any]) -> list[float]:
+    """Each direction's share of the sphere's covered pixels in the cel look's shadow band
+    (darker than the lit band's white)."""
+    r = client.post("/v1/render", json=doc, headers={"Accept": "application/zip"})
+    assert r.status_code == 200, r.text[:300]
+    z = zipfile.ZipFile(io.BytesIO(r.content))
+    shares = []
+    for i in range(doc["turntable"]["frames"]):
+        img = _png(z.read(f"frames/{i:03d}/final.png")).astype(int)
+        covered = img[..., 3] > 0
+        dark = covered & (img[..., :3].sum(axis=2) < 3 * 250)
+        shares.append(dark.sum() / covered.sum())
+    return shares
+
+
+def test_a_sheets_light_turns_with_the_camera(client: TestClient) -> None:
+    """The cel look on a sphere turned about: with its default, camera-relative light every
+    direction shows the same share of shadow; the same light fixed in the world leaves the
+    back view mostly in shadow. A sheet's own default light (no look) turns too."""
+    base = {
+        "mesh": {"builtin": "sphere"},
+        "image": {"width": 48, "height": 48},
+        "turntable": {"frames": 4, "elevation": 0},
+    }
+    view = _shadow_shares(client, {**base, "look": {"kind": "cel"}})
+    assert max(view) - min(view) < 0.03, view
+    world_light = {"direction": [0.6, -0.7, -0.9], "space": "world"}
+    world = _shadow_shares(client, {**base, "look": {"kind": "cel", "light": world_light}})
+    assert world[2] > world[0] + 0.3, world  # the back (N) in shadow, the front lit
+    r = client.post(
+        "/v1/render", json={**base, "look": {"kind": "cel"}}, headers={"Accept": "application/json"}
+    )
+    assert r.json()["scene"]["lights"] == [
+        {"kind": "directional", "space": "view", "direction": [0.6, -0.7, -0.9]}
+    ]
+    ramp = {"texgens": [{"source": "color0"}], "stages": [{"preset": "replace"}],
+            "textures": [{"rows": [[[60, 60, 60, 255], [255, 255, 255, 255]]]}]}  # fmt: skip
+    plain = _shadow_shares(client, {**base, **ramp})
+    assert max(plain) - min(plain) < 0.03, plain

@@ -18,20 +18,29 @@ import numpy as np
 GOAL_RATIO = 0.3
 # and a request that names a stored model (mesh.model) spends at most this in decode
 GOAL_STORED_DECODE_MS = 5.0
+TEXTURE = 1024  # the textured walker's base colour, pixels a side
 
 
 def _stored_decode_ms(client: Any, repeat: int) -> float:
-    """The decode stage (Server-Timing) of requests naming a stored model: the figure stored
-    once with POST /v1/models, then rendered by its id (the first render decodes and keeps the
-    mesh; the ones measured after it do not)."""
+    """The decode stage (Server-Timing) of requests naming a stored model: the textured,
+    skinned figure at one animation time with the cel look (its base-colour texture read),
+    stored once with POST /v1/models, then rendered by its id (the first render decodes and
+    keeps the mesh and the texture; the ones measured after it do not)."""
     r = client.post(
-        "/v1/models", content=walker_glb(), headers={"Content-Type": "model/gltf-binary"}
+        "/v1/models",
+        content=walker_glb(texture=TEXTURE),
+        headers={"Content-Type": "model/gltf-binary"},
     )
     assert r.status_code == 201, r.text
     ident = r.json()["id"]
     times = []
     for k in range(max(3, repeat) + 1):
-        doc = {"mesh": {"model": ident}, "image": {"width": 128 + k, "height": 128}}
+        doc = {
+            "mesh": {"model": ident},
+            "image": {"width": 128 + k, "height": 128},
+            "animation": {"time": 0.25},
+            "look": {"kind": "cel"},
+        }
         answer = client.post("/v1/render", json=doc)
         assert answer.status_code == 200, answer.text
         stages = dict(part.split(";dur=") for part in answer.headers["server-timing"].split(", "))
@@ -224,7 +233,7 @@ def run(repeat: int) -> dict[str, Any]:
         return sheet, singles
 
     sheet, singles = sheet_and_singles(walker_glb())
-    textured = sheet_and_singles(walker_glb(texture=1024), look=True)
+    textured = sheet_and_singles(walker_glb(texture=TEXTURE), look=True)
     robot = _shared_model("RobotExpressive.glb")
     # no answer cache: every repeat renders (a cached repeat is a lookup, not a render)
     with TestClient(
@@ -274,7 +283,7 @@ def format_report(r: dict[str, Any]) -> str:
             f"  one request (the sheet): {r['sheet_median_ms']:.1f} ms; "
             f"{r['directions'] * r['times']} single requests: {r['singles_median_ms']:.1f} ms "
             f"-> {r['ratio']:.3f}x (goal <= {r['goal_ratio']}x)",
-            f"  a request naming a stored model (mesh.model): decode {r['stored_decode_median_ms']:.2f} "
+            f"  a request naming a stored model (mesh.model; the textured walker at one time, cel look): decode {r['stored_decode_median_ms']:.2f} "
             f"ms (goal <= {r['goal_stored_decode_ms']:g} ms)",
             *(
                 f"  {name}: the sheet {m['sheet_median_ms']:.1f} ms, {r['directions'] * r['times']} "

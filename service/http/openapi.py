@@ -119,6 +119,13 @@ RENDER_ANSWER_SCHEMA: dict[str, Any] = {
         },
         "grid": {"type": "object", "description": "the sprite sheet's columns, rows and cells"},
         "sprite_sheet": {"type": "string", "contentEncoding": "base64"},
+        "sheets": {
+            "type": "object",
+            "description": "with several sheet images (pages past sheet.max_size, sheet.maps): "
+            "every one by file name (sprite_sheet.png, sprite_sheet_2.png, "
+            "sprite_sheet_normal.png, ...)",
+            "additionalProperties": {"type": "string", "contentEncoding": "base64"},
+        },
     },
 }
 SHADER_ANSWER_SCHEMA: dict[str, Any] = {

@@ -136,11 +136,25 @@ def decode_scene(
     with budget.scope(spent):
         charge_frames(document, spent, answer)
         mesh = None
-        if document.mesh.model is not None:
-            glb, mesh = stored_model(document, limits, store, tenant)
-        return request_scenes(
+        if document.mesh.model is None:
+            return request_scenes(
+                document,
+                limits=limits,
+                glb=glb,
+                mesh=mesh,
+                max_texture_size=settings.max_texture_size,
+            )
+        glb, mesh = stored_model(document, limits, store, tenant)
+        assert store is not None and document.mesh.model is not None
+        # the model's images as the store keeps them decoded: a textured model's base colour
+        # was decoded again by every request (20-45 ms of the textured Fox's)
+        spent.seed_images(*store.images(tenant, document.mesh.model))
+        scenes = request_scenes(
             document, limits=limits, glb=glb, mesh=mesh, max_texture_size=settings.max_texture_size
         )
+        if mesh is not None:
+            store.keep_images(tenant, document.mesh.model, mesh.images, spent.decoded_images())
+        return scenes
 
 
 def stored_model(
