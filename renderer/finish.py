@@ -128,43 +128,6 @@ def sheet_palette(finals: list[U8], colours: int) -> list[U8]:
     return out
 
 
-def silhouette(image: U8, colour: RGBA, width: int) -> U8:
-    """A ring of `colour` `width` pixels thick outside the alpha mask (the pixels within
-    `width` steps of it, diagonal steps included), no ink inside the figure, and the figure's
-    partly transparent edge laid over the ink (the coverage of an anti-aliased draw)."""
-    mask = image[:, :, 3] > 0
-    grown = mask.copy()
-    for _ in range(width):
-        step = grown.copy()
-        step[1:] |= grown[:-1]
-        step[:-1] |= grown[1:]
-        step[:, 1:] |= grown[:, :-1]
-        step[:, :-1] |= grown[:, 1:]
-        step[1:, 1:] |= grown[:-1, :-1]
-        step[1:, :-1] |= grown[:-1, 1:]
-        step[:-1, 1:] |= grown[1:, :-1]
-        step[:-1, :-1] |= grown[1:, 1:]
-        grown = step
-    out = image.copy()
-    out[grown & ~mask] = colour
-    # an anti-aliased edge (samples > 1) is partly transparent inside the ring, and showed the
-    # background between body and line (14,000 such pixels on a sheet): the line is laid under
-    # it, so the edge blends into the ink instead (a binary mask has no such pixel)
-    alpha = image[:, :, 3]
-    edge = (alpha > 0) & (alpha < 255)
-    if edge.any():
-        t = alpha[edge].astype(np.float64)[:, None] / 255.0
-        ink = np.array(colour, np.float64)
-        body = image[edge].astype(np.float64)
-        a_out = t[:, 0] + ink[3] / 255.0 * (1.0 - t[:, 0])
-        rgb = (body[:, :3] * t + ink[:3] * (ink[3] / 255.0) * (1.0 - t)) / np.maximum(
-            a_out[:, None], 1e-9
-        )
-        out[edge, :3] = np.clip(np.rint(rgb), 0, 255).astype(np.uint8)
-        out[edge, 3] = np.clip(np.rint(a_out * 255.0), 0, 255).astype(np.uint8)
-    return out
-
-
 def apply(images: dict[str, U8], finish: Finish, palette: bool = True) -> dict[str, U8]:
     """The finish on a frame's images: every image is reduced; the final one is also given its
     silhouette, binary alpha and palette (the others are the pipeline's inputs, kept as
@@ -175,6 +138,8 @@ def apply(images: dict[str, U8], finish: Finish, palette: bool = True) -> dict[s
         if finish.alpha_threshold is not None:
             final = threshold_alpha(final, finish.alpha_threshold)
         if finish.silhouette is not None:
+            from renderer.gl.outline.silhouette import silhouette  # its method's module
+
             final = silhouette(final, *finish.silhouette)
         if finish.fixed_palette:
             final = nearest_palette(final, finish.fixed_palette)

@@ -221,7 +221,7 @@ def test_crease_edges_weld_vertices_whose_zeros_differ_in_sign() -> None:
     from dataclasses import replace
 
     from renderer.builtins import builtin
-    from renderer.gl.outline_pass import _crease_edges
+    from renderer.gl.outline import _crease_edges
 
     cube = builtin("cube", 0)
     positions = cube.positions + 0.5  # corners at 0.0 and 1.0

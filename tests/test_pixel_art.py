@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from renderer import finish
+from renderer.gl.outline.silhouette import silhouette
 from renderer.images import decode_image
 from schemas.parse import SceneInvalid, parse_scene
 
@@ -42,7 +43,7 @@ def test_silhouette_is_a_ring_outside_the_mask_exactly_width_thick() -> None:
     img[14:18, 10:13] = [90, 90, 90, 255]
     ink = (5, 6, 7, 255)
     for width in (1, 2, 3):
-        out = finish.silhouette(img, ink, width)
+        out = silhouette(img, ink, width)
         mask = img[:, :, 3] > 0
         np.testing.assert_array_equal(out[mask], img[mask])  # no ink inside the figure
         ring = (out == ink).all(axis=2) & ~mask
@@ -106,7 +107,7 @@ def test_the_silhouette_outline_rings_the_final_mask(client: Any) -> None:
     mask = plain[:, :, 3] > 0
     np.testing.assert_array_equal(lined[mask], plain[mask])  # no ink inside the figure
     np.testing.assert_array_equal(
-        lined, finish.silhouette(plain, (20, 10, 30, 255), 1)
+        lined, silhouette(plain, (20, 10, 30, 255), 1)
     )  # exactly the 1 px ring outside the mask
 
 

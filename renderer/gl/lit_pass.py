@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 from renderer import gx, shadergen
 from renderer.gl import released
 from renderer.gl.base import Frame
-from renderer.gl.outline_pass import OutlinePass
+from renderer.gl.outline import OutlinePass
 from renderer.gl.uniforms import light_uniforms, set_uniform
 from renderer.gx.evaluate import VertexResult, sampled_texels
 from renderer.gx.lighting import ChannelResult
