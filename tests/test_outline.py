@@ -230,3 +230,54 @@ def test_crease_edges_weld_vertices_whose_zeros_differ_in_sign() -> None:
     assert (np.signbit(positions) & (positions == 0.0)).any()
     assert (~np.signbit(positions) & (positions == 0.0)).any()
     assert len(_crease_edges(replace(cube, positions=positions), None, 45.0)) == 12
+
+
+def _voxels() -> dict[str, Any]:
+    """Three unit cubes in an L, each face its own four vertices (flat normals, split at every
+    edge, as a voxel model's are): the hull opened at every hard edge before its normals were
+    welded by position."""
+    quads = []
+    for ox, oy in ((0, 0), (1, 0), (0, 1)):
+        for axis in range(3):
+            for side in (0, 1):
+                corners = []
+                for u, v in ((0, 0), (1, 0), (1, 1), (0, 1)):
+                    p = [0.0, 0.0, 0.0]
+                    p[axis] = side
+                    p[(axis + 1) % 3], p[(axis + 2) % 3] = u, v
+                    corners.append([p[0] + ox, p[1] + oy, p[2]])
+                n = [0.0, 0.0, 0.0]
+                n[axis] = 1.0 if side else -1.0
+                if side == 0:
+                    corners = corners[::-1]
+                quads.append((corners, n))
+    positions = [c for q, _ in quads for c in q]
+    normals = [n for _, n in quads for _ in range(4)]
+    indices = [4 * k + i for k in range(len(quads)) for i in (0, 1, 2, 0, 2, 3)]
+    return {"arrays": {"positions": positions, "normals": normals, "indices": indices}}
+
+
+@pytest.mark.parametrize("eye", [[4.0, 3.0, 5.0], [-3.0, 4.0, 4.0], [5.0, -2.0, 3.0]])
+def test_the_hull_is_closed_on_a_hard_edged_mesh(gl: GLRenderer, eye: list[float]) -> None:
+    """Issue 36: on split-normal voxels the hull's ink separates the body from the background
+    everywhere (no background pixel touches a body pixel), where it showed gaps at the edges."""
+    doc = {
+        "mesh": _voxels(),
+        "camera": {"eye": eye, "target": [0.8, 0.8, 0.5], "fov_y": 40.0},
+        "image": {"width": 160, "height": 160, "background": [0, 0, 255, 255]},
+        "outline": {"color": RED, "width": 3.0},
+        "lights": [{"kind": "directional", "direction": [-0.3, -1, -0.5]}],
+        "registers": {"material0": [200, 200, 200, 255], "ambient0": [60, 60, 60, 255]},
+    }
+    img = _pixels(_final(gl, doc).images["final"])
+    background = (img[..., :3] == [0, 0, 255]).all(axis=2)
+    ink = (img[..., :3] == [255, 0, 0]).all(axis=2)
+    body = ~background & ~ink
+    assert body.sum() > 2000 and ink.sum() > 300
+    touching = np.zeros_like(body)
+    touching[1:] |= body[:-1]
+    touching[:-1] |= body[1:]
+    touching[:, 1:] |= body[:, :-1]
+    touching[:, :-1] |= body[:, 1:]
+    gaps = background & touching
+    assert gaps.sum() == 0, f"{gaps.sum()} background pixels touch the body"

@@ -42,7 +42,7 @@ class OutlinePass(HullMethod, ScreenMethod):
         if outline.method == "screen":
             self._screen(scene, ibo, owned)
             return
-        self._hull(scene, ibo, vao_for)
+        self._hull(scene, ibo, vao_for, owned)
         if outline.crease_angle is not None:
             self._creases(scene, owned)
 

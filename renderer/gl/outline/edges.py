@@ -9,7 +9,7 @@ import weakref
 import numpy as np
 from numpy.typing import NDArray
 
-from renderer.mesh import Mesh, weld
+from renderer.mesh import Mesh, smooth_normals, weld
 
 
 def _material_id(material: int | None) -> float:
@@ -76,3 +76,34 @@ def _crease_edges(
     chosen = keys[pair[bend]]
     ends = np.stack([chosen // len(positions), chosen % len(positions)], axis=1)
     return np.asarray(positions[ends], np.float64)
+
+
+def hull_normals(mesh: Mesh) -> NDArray[np.float64]:
+    """The normals the hull extrudes along: the mesh's own, except where vertices at one
+    position disagree (a hard edge, glTF's split vertices), which take the area-weighted normal
+    of every face at that position, so that the pushed-out hull stays closed there (it opened
+    at every hard edge of a voxel model: a dashed outline). A mesh without such a position gets
+    its own normals back (the same array: the same bytes as ever). Kept per mesh."""
+    found = _HULL_NORMALS.get(mesh)
+    if found is None:
+        found = _HULL_NORMALS[mesh] = _hull_normals(mesh)
+    return found
+
+
+_HULL_NORMALS: weakref.WeakKeyDictionary[Mesh, NDArray[np.float64]] = weakref.WeakKeyDictionary()
+
+
+def _hull_normals(mesh: Mesh) -> NDArray[np.float64]:
+    n = mesh.normals
+    if not mesh.triangle_count:
+        return n
+    first, group = weld(mesh.positions)
+    differs = np.any(n[first][group] != n, axis=1)
+    if not differs.any():
+        return n
+    split = np.zeros(len(first), bool)
+    split[group[differs]] = True
+    chosen = split[group]
+    out = np.array(n, np.float64, copy=True)
+    out[chosen] = smooth_normals(mesh.positions, mesh.indices)[chosen]
+    return out

@@ -10,7 +10,7 @@ import numpy as np
 
 from renderer.gl import released
 from renderer.gl.base import RendererBase
-from renderer.gl.outline.edges import crease_edges, material_ids
+from renderer.gl.outline.edges import crease_edges, hull_normals, material_ids
 from renderer.gl.outline.ink import INK_FS, set_ink
 from renderer.gl.uniforms import set_uniform
 from renderer.scene import Scene
@@ -57,10 +57,11 @@ SHADERS = {"hull": (HULL_VS, INK_FS), "crease": (CREASE_VS, INK_FS)}
 class HullMethod(RendererBase):
     def _outline_prog(self, name: str) -> Any: ...  # renderer.gl.outline.OutlinePass
 
-    def _hull(self, scene: Scene, ibo: Any, vao_for: Any) -> None:
-        """The inverted hull: back faces pushed out along their normals by the outline's width
-        in pixels (in clip space, so the width holds at any distance), drawn in its colour
-        behind the lit surface, which hides it inside the silhouette."""
+    def _hull(self, scene: Scene, ibo: Any, vao_for: Any, owned: list[Any]) -> None:
+        """The inverted hull: back faces pushed out along their normals (welded by position:
+        edges.hull_normals) by the outline's width in pixels (in clip space, so the width holds
+        at any distance), drawn in its colour behind the lit surface, which hides it inside the
+        silhouette."""
         import moderngl
 
         outline = scene.outline
@@ -73,7 +74,17 @@ class HullMethod(RendererBase):
         self.ctx.enable(moderngl.CULL_FACE)
         self.ctx.front_face = "ccw"
         self.ctx.cull_face = "front"
-        released.draw(vao_for(prog, ibo), moderngl.TRIANGLES)
+        normals = hull_normals(scene.mesh)
+        if normals is scene.mesh.normals:
+            vao = vao_for(prog, ibo)
+        else:
+            content = [
+                (self._buffer(owned, scene.mesh.positions), "3f", "in_position"),
+                (self._buffer(owned, normals), "3f", "in_normal"),
+            ]
+            vao = self.ctx.vertex_array(prog, content, index_buffer=ibo, index_element_size=4)
+            owned.append(vao)
+        released.draw(vao, moderngl.TRIANGLES)
         self._cull(scene.image.cull)
 
     def _creases(self, scene: Scene, owned: list[Any]) -> None:
