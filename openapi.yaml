@@ -1245,8 +1245,8 @@ components:
             (cheapest; needs smooth normals, its creases are the mesh''s edges); screen: a pass over eye-space
             position, face normal and material id (exact width, inner silhouettes and creases of any mesh,
             at the cost of two full-screen passes); silhouette: a ring `width` pixels thick (rounded)
-            outside the final image''s alpha mask, after any pixel_art downscale, with no ink inside the
-            figure: the clean line sprite art uses'
+            outside the figure (its alpha mask on a transparent background, else the pixels the mesh covers),
+            after any pixel_art downscale, with no ink inside the figure: the clean line sprite art uses'
           enum:
           - hull
           - screen

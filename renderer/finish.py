@@ -5,6 +5,7 @@ limited palette, and the silhouette outline (a ring of ink outside the final alp
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -30,12 +31,20 @@ def downscale_majority(image: U8, k: int) -> U8:
     """Each k x k block becomes the colour (RGBA, all four channels) that fills most of its
     pixels; of colours tied for most, the one met first in the block's row-major order. Hard
     edges stay hard: no colour is made that the render did not draw."""
+    return majority_pick(image, k)[0]
+
+
+def majority_pick(image: U8, k: int) -> tuple[U8, NDArray[np.intp] | None]:
+    """downscale_majority, and which pixel of each block (its row-major index in the block)
+    gave the block its colour, so that a mask of the image (the mesh's coverage) is reduced
+    as the image is; None for k = 1."""
     if k == 1:
-        return image
+        return image, None
     h, w = image.shape[0] // k, image.shape[1] // k
     packed = np.ascontiguousarray(image[: h * k, : w * k]).view(np.uint32)[..., 0]
     blocks = packed.reshape(h, k, w, k).transpose(0, 2, 1, 3).reshape(h * w, k * k)
     winner = np.empty(h * w, dtype=np.uint32)
+    picked = np.empty(h * w, dtype=np.intp)
     chunk = max(1, (16 << 20) // (k**4))  # about 16 MB of comparisons at a time
     for at in range(0, h * w, chunk):
         b = blocks[at : at + chunk]
@@ -43,8 +52,19 @@ def downscale_majority(image: U8, k: int) -> U8:
         counts = (b[:, :, None] == b[:, None, :]).sum(axis=2)
         first_best = counts.argmax(axis=1)  # argmax takes the first of the tied
         winner[at : at + chunk] = b[np.arange(b.shape[0]), first_best]
+        picked[at : at + chunk] = first_best
     out: U8 = winner.reshape(h, w).view(np.uint8).reshape(h, w, 4).copy()
-    return out
+    return out, picked.reshape(h, w)
+
+
+def reduce_mask(mask: NDArray[np.bool_], k: int, picked: NDArray[np.intp] | None) -> Any:
+    """A mask of the drawn image reduced as majority_pick reduced the image: each block takes
+    the value of the pixel that gave the block its colour."""
+    if picked is None:
+        return mask
+    h, w = picked.shape
+    blocks = mask[: h * k, : w * k].reshape(h, k, w, k).transpose(0, 2, 1, 3).reshape(h, w, k * k)
+    return np.take_along_axis(blocks, picked[..., None], axis=2)[..., 0]
 
 
 def threshold_alpha(image: U8, at: int) -> U8:
@@ -128,11 +148,23 @@ def sheet_palette(finals: list[U8], colours: int) -> list[U8]:
     return out
 
 
-def apply(images: dict[str, U8], finish: Finish, palette: bool = True) -> dict[str, U8]:
+def apply(
+    images: dict[str, U8],
+    finish: Finish,
+    palette: bool = True,
+    coverage: NDArray[np.bool_] | None = None,
+) -> dict[str, U8]:
     """The finish on a frame's images: every image is reduced; the final one is also given its
     silhouette, binary alpha and palette (the others are the pipeline's inputs, kept as
     drawn). `palette=False` leaves a counted palette to `sheet_palette`, over every frame."""
-    out = {name: downscale_majority(img, finish.downscale) for name, img in images.items()}
+    k = finish.downscale
+    picked = None
+    out = {}
+    for name, img in images.items():  # in the images' order, which answers keep
+        if name == "final":
+            out[name], picked = majority_pick(img, k)
+        else:
+            out[name] = downscale_majority(img, k)
     if "final" in out:
         final = out["final"]
         if finish.alpha_threshold is not None:
@@ -140,7 +172,8 @@ def apply(images: dict[str, U8], finish: Finish, palette: bool = True) -> dict[s
         if finish.silhouette is not None:
             from renderer.gl.outline.silhouette import silhouette  # its method's module
 
-            final = silhouette(final, *finish.silhouette)
+            covered = None if coverage is None else reduce_mask(coverage, k, picked)
+            final = silhouette(final, *finish.silhouette, covered=covered)
         if finish.fixed_palette:
             final = nearest_palette(final, finish.fixed_palette)
         elif finish.palette and palette:

@@ -25,9 +25,9 @@ class Outline(Model):
         "technique (cheapest; needs smooth normals, its creases are the mesh's edges); screen: "
         "a pass over eye-space position, face normal and material id (exact width, inner "
         "silhouettes and creases of any mesh, at the cost of two full-screen passes); "
-        "silhouette: a ring `width` pixels thick (rounded) outside the final image's alpha "
-        "mask, after any pixel_art downscale, with no ink inside the figure: the clean line "
-        "sprite art uses",
+        "silhouette: a ring `width` pixels thick (rounded) outside the figure (its alpha "
+        "mask on a transparent background, else the pixels the mesh covers), after any "
+        "pixel_art downscale, with no ink inside the figure: the clean line sprite art uses",
     )
     crease_angle: Annotated[float, Field(gt=0.0, lt=180.0, allow_inf_nan=False)] | None = Field(
         default=None,

@@ -281,3 +281,24 @@ def test_the_hull_is_closed_on_a_hard_edged_mesh(gl: GLRenderer, eye: list[float
     touching[:, :-1] |= body[:, 1:]
     gaps = background & touching
     assert gaps.sum() == 0, f"{gaps.sum()} background pixels touch the body"
+
+
+@pytest.mark.parametrize("downscale", [1, 2])
+def test_the_silhouette_rings_the_figure_on_an_opaque_background(
+    gl: GLRenderer, downscale: int
+) -> None:
+    """Issue 36: the silhouette method rings the mesh's coverage, so it draws on an opaque
+    background (the page's default) as on a transparent one, where the alpha mask was all
+    255 and it drew nothing: the same ring, `width` pixels outside the figure, none inside."""
+    base = _sphere(4.0, {"method": "silhouette", "color": RED, "width": 3})
+    if downscale > 1:
+        base["pixel_art"] = {"downscale": downscale}
+    rings = []
+    for background in ([0, 0, 0, 0], [0, 0, 255, 255]):
+        doc = {**base, "image": {**base["image"], "background": background}}
+        img = _pixels(_final(gl, doc).images["final"])
+        ink = (img[..., :3] == RED[:3]).all(axis=2) & (img[..., 3] == 255)
+        rings.append(ink)
+    transparent, opaque = rings
+    assert opaque.sum() > 500
+    assert (opaque == transparent).mean() > 0.999  # the same ring on either background

@@ -34,6 +34,8 @@ class Frame:
     timings_ms: dict[str, float] = field(default_factory=dict)
     # sheet.maps: the frame's normal (RGBA8) and depth (16-bit) images at the answer's size
     maps: dict[str, NDArray[Any]] = field(default_factory=dict)
+    # the silhouette ring on a background that is not transparent: the pixels the mesh covers
+    coverage: NDArray[np.bool_] | None = None
 
 
 class RendererBase(Targets):

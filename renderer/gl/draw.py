@@ -91,6 +91,9 @@ class GLRenderer(ReferencePass, MapsPass):
                 frame = self._render_reference(scene, key, capture, timings, owned)
             else:
                 frame = self._render_gpu(scene, key, capture, timings, owned)
+            ring = scene.finish is not None and scene.finish.silhouette is not None
+            if ring and scene.image.background[3] != 0:
+                frame.coverage = self._coverage(scene, owned)
             if scene.sheet is not None and scene.sheet.maps:
                 k = scene.finish.downscale if scene.finish is not None else 1
                 size = (scene.image.width // k, scene.image.height // k)
@@ -105,7 +108,9 @@ def finish_frame(frame: Frame, scene: Scene, palette: bool = True) -> Frame:
     if scene.finish is not None:
         from renderer import finish
 
-        frame.images = finish.apply(frame.images, scene.finish, palette=palette)
+        frame.images = finish.apply(
+            frame.images, scene.finish, palette=palette, coverage=frame.coverage
+        )
     if frame.maps:
         frame.maps = maps_alpha(frame.maps, frame.images["final"])
     return frame

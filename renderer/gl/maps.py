@@ -89,6 +89,16 @@ class MapsPass(RendererBase):
         depth_image = np.where(covered, np.floor(d * 65535.0 + 0.5), 65535).astype(np.uint16)
         return {"normal": normal, "depth": depth_image[..., None]}
 
+    def _coverage(self, scene: Scene, owned: list[Any]) -> NDArray[np.bool_]:
+        """Which pixels of the drawn image the mesh covers (at each pixel's centre), for the
+        silhouette ring on a background that is not transparent, where the final alpha says
+        nothing of the figure (the ring drew nothing on the page's opaque default)."""
+        w, h = scene.image.width, scene.image.height
+        if not scene.mesh.triangle_count:
+            return np.zeros((h, w), bool)
+        depth = self._maps(scene, owned, (w, h))["depth"][..., 0]
+        return np.asarray(depth < 65535)
+
 
 def depth_range(scene: Scene) -> tuple[float, float]:
     """The eye depths of the framed box's nearest and farthest corners."""

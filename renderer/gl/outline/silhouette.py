@@ -11,11 +11,13 @@ RGBA = tuple[int, int, int, int]
 U8 = NDArray[np.uint8]
 
 
-def silhouette(image: U8, colour: RGBA, width: int) -> U8:
-    """A ring of `colour` `width` pixels thick outside the alpha mask (the pixels within
-    `width` steps of it, diagonal steps included), no ink inside the figure, and the figure's
-    partly transparent edge laid over the ink (the coverage of an anti-aliased draw)."""
-    mask = image[:, :, 3] > 0
+def silhouette(image: U8, colour: RGBA, width: int, covered: NDArray[np.bool_] | None = None) -> U8:
+    """A ring of `colour` `width` pixels thick outside the figure (the pixels within `width`
+    steps of it, diagonal steps included), no ink inside the figure, and the figure's partly
+    transparent edge laid over the ink (the coverage of an anti-aliased draw). The figure is
+    the alpha mask on a transparent background, else `covered`, the pixels the mesh covers (on
+    an opaque background every pixel's alpha is 255)."""
+    mask = image[:, :, 3] > 0 if covered is None else covered
     grown = mask.copy()
     for _ in range(width):
         step = grown.copy()
