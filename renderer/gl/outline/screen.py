@@ -154,24 +154,20 @@ class ScreenMethod(RendererBase):
 
     def _outline_prog(self, name: str) -> Any: ...  # renderer.gl.outline.OutlinePass
 
-    def _screen(self, scene: Scene, ibo: Any, owned: list[Any]) -> None:
-        """The screen-space method: surface buffer, marks, ink (the module's docstring)."""
+    def _surface_buffer(self, scene: Scene, ibo: Any, owned: list[Any]) -> tuple[Any, Any]:
+        """The mesh drawn into eye-space position and material id (f4) and face normal (f2)
+        textures, nearest-filtered; left with depth test and culling off (the screen passes
+        after it draw full-screen)."""
         import moderngl
 
-        outline = scene.outline
-        assert outline is not None
-        target = self.ctx.fbo  # the final image's (multisampled) pass
         w, h = scene.image.width, scene.image.height
         surface = self.ctx.texture((w, h), 4, dtype="f4")
         normal = self.ctx.texture((w, h), 4, dtype="f2")
         depth = self.ctx.depth_renderbuffer((w, h))
-        mark = self.ctx.texture((w, h), 4, dtype="f1")
         gbuf = self.ctx.framebuffer(color_attachments=[surface, normal], depth_attachment=depth)
-        marks = self.ctx.framebuffer(color_attachments=[mark])
-        owned.extend([surface, normal, depth, mark, gbuf, marks])
-        for tex in (surface, normal, mark):
+        owned.extend([surface, normal, depth, gbuf])
+        for tex in (surface, normal):
             tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
-
         gbuf.use()
         gbuf.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         self.ctx.enable(moderngl.DEPTH_TEST)
@@ -188,8 +184,22 @@ class ScreenMethod(RendererBase):
         vao = self.ctx.vertex_array(prog, content, index_buffer=ibo, index_element_size=4)
         owned.append(vao)
         self._surfaces(vao, scene)
-
         self.ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+        return surface, normal
+
+    def _screen(self, scene: Scene, ibo: Any, owned: list[Any]) -> None:
+        """The screen-space method: surface buffer, marks, ink (the module's docstring)."""
+        import moderngl
+
+        outline = scene.outline
+        assert outline is not None
+        target = self.ctx.fbo  # the final image's (multisampled) pass
+        w, h = scene.image.width, scene.image.height
+        surface, normal = self._surface_buffer(scene, ibo, owned)
+        mark = self.ctx.texture((w, h), 4, dtype="f1")
+        marks = self.ctx.framebuffer(color_attachments=[mark])
+        owned.extend([mark, marks])
+        mark.filter = (moderngl.NEAREST, moderngl.NEAREST)
         surface.use(0)
         normal.use(1)
         creases = outline.crease_angle is not None
