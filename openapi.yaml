@@ -1004,6 +1004,15 @@ components:
           - linear
           title: Filter
           type: string
+        rate:
+          default: pixel
+          description: 'where the light is computed: pixel (a band edge follows the surface, not its triangles;
+            the scene''s lighting_rate) or vertex, the console''s (blocky band edges on a low-poly model)'
+          enum:
+          - pixel
+          - vertex
+          title: Rate
+          type: string
       title: Look
       type: object
     LookLight:
@@ -1241,16 +1250,21 @@ components:
           type: number
         method:
           default: hull
-          description: 'hull: back faces pushed out along the normal in clip space, the console technique
-            (cheapest; needs smooth normals, its creases are the mesh''s edges); screen: a pass over eye-space
-            position, face normal and material id (exact width, inner silhouettes and creases of any mesh,
-            at the cost of two full-screen passes); silhouette: a ring `width` pixels thick (rounded)
-            outside the figure (its alpha mask on a transparent background, else the pixels the mesh covers),
-            after any pixel_art downscale, with no ink inside the figure: the clean line sprite art uses'
+          description: 'lines: a screen-space line exactly `width` pixels wide (a jump flood from the
+            depth, normal and material discontinuities): closed around the figure on any background, inner
+            lines along contours, creases (crease_angle, default 60) and material boundaries with `inner`,
+            no blob where parts overlap; hull: back faces pushed out along the normal in clip space, the
+            console technique (cheapest; needs smooth normals, its creases are the mesh''s edges); screen:
+            a pass over eye-space position, face normal and material id (exact width, inner silhouettes
+            and creases of any mesh, at the cost of two full-screen passes); silhouette: a ring `width`
+            pixels thick (rounded) outside the figure (its alpha mask on a transparent background, else
+            the pixels the mesh covers), after any pixel_art downscale, with no ink inside the figure:
+            the clean line sprite art uses'
           enum:
           - hull
           - screen
           - silhouette
+          - lines
           title: Method
           type: string
         crease_angle:
@@ -1263,6 +1277,12 @@ components:
           description: 'degrees: lines also where the surface bends by more than this, and where one material
             meets another; absent: the silhouette only'
           title: Crease Angle
+        inner:
+          default: true
+          description: 'lines: also the lines inside the figure (contours where one part lies over another,
+            creases, material boundaries); false: the outer silhouette only'
+          title: Inner
+          type: boolean
       title: Outline
       type: object
     Outputs:

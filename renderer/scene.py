@@ -126,8 +126,9 @@ class Outputs:
 class Outline:
     color: RGBA
     width: float  # pixels
-    method: Literal["hull", "screen"] = "hull"
-    crease_angle: float | None = None  # degrees; None: the silhouette only
+    method: Literal["hull", "screen", "lines"] = "hull"
+    crease_angle: float | None = None  # degrees; None: the silhouette only (lines: 60)
+    inner: bool = True  # lines: contours inside the figure, creases and material boundaries
 
 
 @dataclass(frozen=True, eq=False)

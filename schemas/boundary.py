@@ -306,6 +306,7 @@ def inputs_of(
                 document.outline.width * scale,  # the same width in the answer's pixels
                 document.outline.method,
                 document.outline.crease_angle,
+                document.outline.inner,
             )
             if document.outline is not None and document.outline.method != "silhouette"
             else None

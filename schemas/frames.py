@@ -19,9 +19,13 @@ class Outline(Model):
     width: Annotated[float, Field(gt=0.0, le=64.0, allow_inf_nan=False)] = Field(
         default=2.0, description="pixels"
     )
-    method: Literal["hull", "screen", "silhouette"] = Field(
+    method: Literal["hull", "screen", "silhouette", "lines"] = Field(
         default="hull",
-        description="hull: back faces pushed out along the normal in clip space, the console "
+        description="lines: a screen-space line exactly `width` pixels wide (a jump flood "
+        "from the depth, normal and material discontinuities): closed around the figure on "
+        "any background, inner lines along contours, creases (crease_angle, default 60) and "
+        "material boundaries with `inner`, no blob where parts overlap; "
+        "hull: back faces pushed out along the normal in clip space, the console "
         "technique (cheapest; needs smooth normals, its creases are the mesh's edges); screen: "
         "a pass over eye-space position, face normal and material id (exact width, inner "
         "silhouettes and creases of any mesh, at the cost of two full-screen passes); "
@@ -33,6 +37,12 @@ class Outline(Model):
         default=None,
         description="degrees: lines also where the surface bends by more than this, and where "
         "one material meets another; absent: the silhouette only",
+    )
+
+    inner: bool = Field(
+        default=True,
+        description="lines: also the lines inside the figure (contours where one part lies "
+        "over another, creases, material boundaries); false: the outer silhouette only",
     )
 
     @model_validator(mode="after")

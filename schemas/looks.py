@@ -81,6 +81,12 @@ class Look(Model):
     filter: Literal["nearest", "linear"] = Field(
         default="nearest", description="the bands' filter: nearest for hard bands"
     )
+    rate: Literal["pixel", "vertex"] = Field(
+        default="pixel",
+        description="where the light is computed: pixel (a band edge follows the surface, not "
+        "its triangles; the scene's lighting_rate) or vertex, the console's (blocky band edges "
+        "on a low-poly model)",
+    )
 
 
 def _bands(look: Look) -> dict[str, Any]:
@@ -177,8 +183,15 @@ def expand_document(data: dict[str, Any], look: Look) -> Expanded:
     writes that the document gives too (each named at both places)."""
     fields = expand(_light_default(data, look), bool(data.get("gltf_lights")))
     conflicts: list[tuple[tuple[str | int, ...], str]] = []
+    raw = data.get("look")
+    given: dict[str, Any] = raw if isinstance(raw, dict) else {}
+    if "lighting_rate" not in data:
+        fields["lighting_rate"] = look.rate
+    elif "rate" in given:
+        conflicts.append((("look", "rate"), "give look.rate or lighting_rate, not both"))
+        conflicts.append((("lighting_rate",), "give look.rate or lighting_rate, not both"))
     for name in fields:
-        if name in data:
+        if name in data and name != "lighting_rate":
             conflicts.append(
                 (("look",), f"the look sets {name}, which the scene gives too: leave one out")
             )

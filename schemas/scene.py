@@ -843,12 +843,13 @@ class Scene(Model):
         if (
             self.outline is not None
             and "method" not in self.outline.model_fields_set
-            and self.animation is not None
-            and self.animation.sampled() > 1
+            and (self.look is not None or self.several())
         ):
-            # a sprite sheet's outline is the silhouette ring unless asked otherwise: the hull
-            # inks a blob where one part passes in front of another (docs/finish.md, Outlines)
-            line = self.outline.model_copy(update={"method": "silhouette"})
+            # a look's and a sheet's outline is the lines method unless asked otherwise: closed
+            # on any model and background, exactly `width` wide; the hull opens on split
+            # vertices and inks a blob where one part passes in front of another, the
+            # silhouette draws no inner line (docs/finish.md, Outlines)
+            line = self.outline.model_copy(update={"method": "lines"})
             object.__setattr__(self, "outline", line)
         if self.several() and "lights" not in self.model_fields_set and not self.gltf_lights:
             # a sheet's default light turns with its camera: every direction lit alike (a

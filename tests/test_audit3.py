@@ -591,11 +591,11 @@ def test_decoders_end_with_a_sigkilled_server(serve: Any) -> None:  # noqa: F811
     assert family, "no decoder processes"
     os.kill(s.proc.pid, signal.SIGKILL)
     s.proc.wait(10)
-    # gone within 1 s, before the decode would end by itself (the forkserver sees the
-    # server's socket close and its workers die with it: 0.6 s sufficed on an idle machine,
-    # not always under the suite); without the binding a decoder worked on to its end
+    # gone within 3 s (the forkserver sees the server's socket close and its workers die
+    # with it: 0.6 s sufficed on an idle machine, 1 s not always under the full suite, whose
+    # load also slows the decode); without the binding a decoder worked on for 30-40 s
     alive = family
-    for _ in range(10):
+    for _ in range(30):
         alive = [p for p in family if Path(f"/proc/{p}").exists() and "Z" not in _state(p)]
         if not alive:
             break

@@ -34,3 +34,18 @@ def test_tiny_accuracy_bench(tmp_path: Path) -> None:
         "reference_over_hardware",
         "pixel_over_vertex_hardware",
     }
+
+
+def test_the_full_suite_reads_its_scenes() -> None:
+    """The whole suite's scenes load from the repository's examples (a move of the module once
+    pointed it at service/examples, and only --tiny was run)."""
+    from schemas.boundary import to_render_scene
+    from schemas.parse import parse_scene
+    from service.bench.accuracy import suite
+
+    scenes = suite()
+    assert len(scenes) == 6
+    for s in scenes:
+        doc = {**s.doc, "outputs": {"images": ["final"], "vertices": False}}
+        scene = to_render_scene(parse_scene(doc, allow_file=True), base_dir=s.base_dir)
+        assert scene.mesh.vertex_count > 0, s.name

@@ -589,14 +589,22 @@ def test_new_fields_at_their_extremes_render(client: TestClient, patch: dict[str
     assert r.status_code == 200, r.text
 
 
-def test_a_sheets_outline_defaults_to_the_silhouette_and_fps_overrides_the_clip(
+def test_a_sheets_outline_defaults_to_lines_and_fps_overrides_the_clip(
     client: TestClient,
 ) -> None:
     from schemas.parse import parse_scene
 
     doc = _sheet_doc(animation={"frames": 4}, outline={"width": 1.0}, sheet={"fps": 8})
-    assert parse_scene(doc).outline.method == "silhouette"  # type: ignore[union-attr]
-    assert parse_scene({**doc, "animation": {"time": 0.2}}).outline.method == "hull"  # type: ignore[union-attr]
+    assert parse_scene(doc).outline.method == "lines"  # type: ignore[union-attr]
+    single = {k: v for k, v in doc.items() if k not in ("turntable", "views")}
+    assert parse_scene({**single, "animation": {"time": 0.2}}).outline.method == "hull"  # type: ignore[union-attr]
+    looked = {
+        "mesh": doc["mesh"],
+        "animation": {"time": 0.2},
+        "outline": {"width": 1.0},
+        "look": {"kind": "cel"},
+    }
+    assert parse_scene(looked).outline.method == "lines"  # type: ignore[union-attr]
     kept = {**doc, "outline": {"width": 1.0, "method": "hull"}}
     assert parse_scene(kept).outline.method == "hull"  # type: ignore[union-attr]
     r = client.post("/v1/render", json=doc, headers={"Accept": "application/zip"})

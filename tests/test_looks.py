@@ -292,3 +292,20 @@ def test_a_zip_answers_scene_json_posts_again_to_the_same_image(client: TestClie
     again = client.post("/v1/render", json=scene, headers={"Accept": "image/png"})
     assert again.status_code == 200, again.text
     assert again.content == final
+
+
+def test_a_look_lights_per_pixel_unless_it_says_vertex() -> None:
+    """Issue 36: a look's band edges follow the surface, not its triangles (lighting_rate
+    pixel); look.rate vertex keeps the console's rate, a scene's own lighting_rate wins, and
+    both at once are refused naming both."""
+    base = {"mesh": {"builtin": "sphere"}}
+    assert parse_scene({**base, "look": {"kind": "cel"}}).lighting_rate == "pixel"
+    vertex = parse_scene({**base, "look": {"kind": "cel", "rate": "vertex"}})
+    assert vertex.lighting_rate == "vertex"
+    own = parse_scene({**base, "look": {"kind": "cel"}, "lighting_rate": "vertex"})
+    assert own.lighting_rate == "vertex"
+    assert parse_scene(base).lighting_rate == "vertex"  # registers keep the seed's rate
+    with pytest.raises(SceneInvalid) as e:
+        parse_scene({**base, "look": {"kind": "cel", "rate": "pixel"}, "lighting_rate": "vertex"})
+    locs = {tuple(err["loc"]) for err in e.value.errors}
+    assert ("look", "rate") in locs and ("lighting_rate",) in locs

@@ -40,7 +40,7 @@ def _pixels(png: bytes) -> np.ndarray:
     return decode_image(png, ("final",)).astype(int)
 
 
-METHODS = ["hull", "screen"]
+METHODS = ["hull", "screen", "lines"]
 
 
 @pytest.mark.parametrize("method", METHODS)
@@ -131,6 +131,12 @@ FACES = [
 ]
 
 
+def _silhouette_only(method: str) -> dict[str, Any]:
+    """The outline options that draw the silhouette alone: no crease angle, and for the lines
+    method (whose inner lines are on by default) inner: false."""
+    return {"inner": False} if method == "lines" else {}
+
+
 def _edges() -> list[tuple[np.ndarray, np.ndarray, int, int]]:
     out = []
     for i, fi in enumerate(FACES):
@@ -152,7 +158,8 @@ def test_creases_draw_the_cubes_12_edges_and_nothing_across_its_faces(
     seen: set[int] = set()
     for eye in ([3.0, 2.5, 4.0], [-3.0, -2.5, -4.0]):
         img, scene = _cube(gl, eye, {"method": method, "crease_angle": 60.0})
-        plain, _ = _cube(gl, eye, {"method": method})
+        # the lines method draws creases unless told not to (inner: false)
+        plain, _ = _cube(gl, eye, {"method": method, **_silhouette_only(method)})
         red, plain_red = (img == RED).all(axis=2), (plain == RED).all(axis=2)
         facing = [f @ (np.array(eye) - 0.5 * f) > 0 for f in FACES]
         for k, (a, b, i, j) in enumerate(edges):
@@ -206,7 +213,7 @@ def test_creases_follow_material_boundaries_on_a_flat_surface(gl: GLRenderer, me
         }
         return (_pixels(_final(gl, doc).images["final"]) == RED).all(axis=2)
 
-    lined, plain = render({"crease_angle": 30.0}), render({})
+    lined, plain = render({"crease_angle": 30.0}), render(_silhouette_only(method))
     # the boundary: the middle column, between the squares' outer outlines
     boundary = lined[20:40, 58:62]
     assert boundary.any(axis=1).all()

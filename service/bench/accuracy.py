@@ -29,7 +29,8 @@ from service.bench.scenes import standard_scene_doc
 from service.bench.timing import gl_info, machine
 from service.render import STAGES, render_scene
 
-EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+# the repository's examples (this file is service/bench/accuracy.py)
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 TIERS = (
     ("fast", "vertex"),
     ("hardware", "vertex"),
@@ -74,6 +75,17 @@ def suite(tiny: bool = False) -> list[SuiteScene]:
         SuiteScene("knot, 8 lights in 4 channels", knot),
         SuiteScene("coarse cube (24 vertices)", cube),
         SuiteScene("standard sphere at 1024²", big),
+        # a look lights per pixel by default (look.rate): its cost beside the vertex rate
+        SuiteScene(
+            "cel look, Milk Truck (3,564 vertices)",
+            {
+                "mesh": {"file": "models/CesiumMilkTruck.glb"},
+                "image": {"width": 512, "height": 512, "cull": "material"},
+                "camera": {"view": "three_quarter"},
+                "look": {"kind": "cel"},
+            },
+            EXAMPLES,
+        ),
     ]
 
 

@@ -29,6 +29,16 @@ def _variants(base: dict[str, Any]) -> dict[str, dict[str, Any]]:
             **base,
             "outline": {**OUTLINE, "method": "screen", "crease_angle": 45.0},
         },
+        "outline lines": {**base, "outline": {**OUTLINE, "method": "lines"}},
+        "outline lines, outer only": {
+            **base,
+            "outline": {**OUTLINE, "method": "lines", "inner": False},
+        },
+        "samples 4 + outline lines": {
+            **base,
+            "image": {**image, "samples": 4},
+            "outline": {**OUTLINE, "method": "lines"},
+        },
         "samples 4 + outline hull": {
             **base,
             "image": {**image, "samples": 4},

@@ -14,16 +14,17 @@ from __future__ import annotations
 
 from typing import Any
 
-from renderer.gl.outline import hull, screen
+from renderer.gl.outline import hull, lines, screen
 from renderer.gl.outline.edges import _crease_edges, crease_edges, material_ids
 from renderer.gl.outline.hull import HullMethod
+from renderer.gl.outline.lines import LinesMethod
 from renderer.gl.outline.screen import ScreenMethod
 from renderer.scene import Scene
 
-SHADERS = {**hull.SHADERS, **screen.SHADERS}
+SHADERS = {**hull.SHADERS, **screen.SHADERS, **lines.SHADERS}
 
 
-class OutlinePass(HullMethod, ScreenMethod):
+class OutlinePass(HullMethod, LinesMethod, ScreenMethod):
     _outline_progs: dict[str, Any]
 
     def _outline_prog(self, name: str) -> Any:
@@ -41,6 +42,9 @@ class OutlinePass(HullMethod, ScreenMethod):
         assert outline is not None
         if outline.method == "screen":
             self._screen(scene, ibo, owned)
+            return
+        if outline.method == "lines":
+            self._lines(scene, ibo, owned)
             return
         self._hull(scene, ibo, vao_for, owned)
         if outline.crease_angle is not None:

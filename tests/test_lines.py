@@ -1,0 +1,221 @@
+"""The lines outline (issue 36), measured on byte-built hard cases through the real EGL path:
+closed around the figure on opaque and transparent backgrounds with and without anti-aliasing,
+exactly `width` wide, and no ink where one part merely lies over another (the hull's blob)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+
+from renderer.gl import GLRenderer
+from schemas.boundary import to_render_scene
+from schemas.parse import parse_scene
+from service.render import render_scene
+from tests.test_outline import _pixels, _voxels
+
+INK = [255, 0, 0, 255]
+BACK = [0, 0, 255, 255]
+
+
+def _box(
+    lo: list[float], hi: list[float]
+) -> tuple[list[list[float]], list[list[float]], list[int]]:
+    """A box with flat faces (split vertices), as arrays."""
+    positions, normals, indices = [], [], []
+    for axis in range(3):
+        for side in (0, 1):
+            n = [0.0, 0.0, 0.0]
+            n[axis] = 1.0 if side else -1.0
+            u, v = (axis + 1) % 3, (axis + 2) % 3
+            quad = []
+            for a, b in ((0, 0), (1, 0), (1, 1), (0, 1)):
+                p = [0.0, 0.0, 0.0]
+                p[axis] = hi[axis] if side else lo[axis]
+                p[u] = hi[u] if a else lo[u]
+                p[v] = hi[v] if b else lo[v]
+                quad.append(p)
+            if not side:
+                quad = quad[::-1]
+            k = len(positions)
+            positions += quad
+            normals += [n] * 4
+            indices += [k, k + 1, k + 2, k, k + 2, k + 3]
+    return positions, normals, indices
+
+
+def _sphere(c: list[float], r: float, rings: int = 24, segs: int = 32) -> Any:
+    positions, normals, indices = [], [], []
+    for i in range(rings + 1):
+        th = math.pi * i / rings
+        for j in range(segs + 1):
+            ph = 2 * math.pi * j / segs
+            n = [math.sin(th) * math.cos(ph), math.cos(th), math.sin(th) * math.sin(ph)]
+            positions.append([c[k] + r * n[k] for k in range(3)])
+            normals.append(n)
+    for i in range(rings):
+        for j in range(segs):
+            a, b = i * (segs + 1) + j, (i + 1) * (segs + 1) + j
+            indices += [a, a + 1, b, a + 1, b + 1, b]
+    return positions, normals, indices
+
+
+def _arrays(*parts: Any) -> dict[str, Any]:
+    positions: list[list[float]] = []
+    normals: list[list[float]] = []
+    indices: list[int] = []
+    for p, n, i in parts:
+        indices += [k + len(positions) for k in i]
+        positions += p
+        normals += n
+    return {"arrays": {"positions": positions, "normals": normals, "indices": indices}}
+
+
+BRIM = ([-0.9, 0.63, -0.5], [0.9, 0.7, 0.95])
+
+
+def _brim() -> dict[str, Any]:
+    """A head under a hat brim that juts out towards the viewer: seen from above, the brim lies
+    over the head."""
+    return _arrays(_sphere([0, 0, 0], 0.6), _box(*BRIM))
+
+
+def _limb() -> dict[str, Any]:
+    """A body and a thin limb held away from it against the background."""
+    return _arrays(
+        _box([-0.4, -0.6, -0.3], [0.4, 0.6, 0.3]), _box([0.55, -0.5, -0.04], [0.63, 0.7, 0.04])
+    )
+
+
+CASES = {"voxels": _voxels, "brim": _brim, "limb": _limb}
+CAMERA = {"eye": [1.6, 1.2, 3.4], "target": [0.3, 0.3, 0.2], "fov_y": 45.0}
+
+
+def _render(gl: GLRenderer, mesh: dict[str, Any], size: int, **extra: Any) -> np.ndarray:
+    doc = {
+        "mesh": mesh,
+        "camera": CAMERA,
+        "lights": [{"kind": "directional", "direction": [-0.3, -1, -0.5]}],
+        "registers": {"material0": [200, 200, 200, 255], "ambient0": [60, 60, 60, 255]},
+        "image": {"width": size, "height": size, "background": BACK},
+        **extra,
+    }
+    return _pixels(render_scene(to_render_scene(parse_scene(doc)), gl).images["final"])
+
+
+def _grow(mask: np.ndarray, radius: float) -> np.ndarray:
+    """The pixels within `radius` (Euclidean, centre to centre) of the mask."""
+    out = mask.copy()
+    r = math.floor(radius)
+    h, w = mask.shape
+    for dy in range(-r, r + 1):
+        for dx in range(-r, r + 1):
+            if (dx or dy) and dx * dx + dy * dy <= radius * radius:
+                shifted = np.zeros_like(mask)
+                ys, yd = (
+                    (slice(0, h - dy), slice(dy, h))
+                    if dy >= 0
+                    else (slice(-dy, h), slice(0, h + dy))
+                )
+                xs, xd = (
+                    (slice(0, w - dx), slice(dx, w))
+                    if dx >= 0
+                    else (slice(-dx, w), slice(0, w + dx))
+                )
+                shifted[yd, xd] = mask[ys, xs]
+                out |= shifted
+    return out
+
+
+def _boundary(mask: np.ndarray) -> np.ndarray:
+    """The mask's pixels with a 4-neighbour outside it."""
+    outside = ~mask
+    edge = np.zeros_like(mask)
+    edge[1:] |= outside[:-1]
+    edge[:-1] |= outside[1:]
+    edge[:, 1:] |= outside[:, :-1]
+    edge[:, :-1] |= outside[:, 1:]
+    return mask & edge
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+@pytest.mark.parametrize("size", [64, 128, 512])
+@pytest.mark.parametrize("samples", [1, 4])
+@pytest.mark.parametrize("transparent", [False, True])
+def test_the_line_is_closed_and_exactly_as_wide_as_asked(
+    gl: GLRenderer, case: str, size: int, samples: int, transparent: bool
+) -> None:
+    """Outer lines only (inner: false), so that every ink pixel is the silhouette's: every
+    pixel outside the figure within width - 1 of it is ink (closed, and at least that wide),
+    and no ink pixel lies farther than width + 1 from it (at most that wide)."""
+    width = 3.0 if size > 64 else 2.0
+    mesh = CASES[case]()
+    body = ~(_render(gl, mesh, size)[..., :3] == BACK[:3]).all(axis=2)  # no outline, no AA
+    background = [0, 0, 0, 0] if transparent else BACK
+    img = _render(
+        gl,
+        mesh,
+        size,
+        image={"width": size, "height": size, "background": background, "samples": samples},
+        outline={"method": "lines", "width": width, "color": INK, "inner": False},
+    )
+    ink = (img[..., :3] == INK[:3]).all(axis=2) & (img[..., 3] == 255)
+    assert body.sum() > 100 and ink.sum() > 0
+    must = _grow(body, width - 1.0) & ~body
+    missed = must & ~ink
+    # an anti-aliased body edge may win a pixel the line would take (its centre uncovered)
+    assert missed.sum() <= (0 if samples == 1 else 0.02 * must.sum()), f"{missed.sum()} gaps"
+    stray = ink & ~_grow(body, width + 1.0)
+    assert stray.sum() == 0, f"{stray.sum()} ink pixels past width + 1"
+    assert not (ink & _grow(body, 0) & ~_boundary(body)).any() or samples > 1
+
+
+def test_no_ink_where_a_part_merely_lies_over_another(gl: GLRenderer) -> None:
+    """The brim over the head: the lines method inks the brim's contour on the head, `width`
+    wide, and nothing else of the head (creases off, to see the contours alone): every ink
+    pixel lies within width + 1 of the figure's or the brim's outline, and the brim's outline
+    over the head is inked along its whole length."""
+    mesh = _brim()
+    size = 256
+    body = ~(_render(gl, mesh, size)[..., :3] == BACK[:3]).all(axis=2)
+    brim = ~(_render(gl, _arrays(_box(*BRIM)), size)[..., :3] == BACK[:3]).all(axis=2)
+    head_only = body & ~brim
+    outline = {"method": "lines", "width": 3.0, "color": INK, "crease_angle": 179.0}
+    img = _render(gl, mesh, size, outline=outline)
+    ink = (img[..., :3] == INK[:3]).all(axis=2)
+    contours = _boundary(body) | _boundary(brim)
+    stray = ink & ~_grow(contours, 4.0)
+    assert stray.sum() == 0, f"{stray.sum()} ink pixels away from every contour"
+    over = _boundary(brim) & _grow(head_only, 1.0)  # the brim's outline where the head is
+    assert over.sum() > 50
+    assert (_grow(ink, 1.5) & over).sum() >= 0.95 * over.sum()
+    assert (ink & head_only).sum() <= 3.5 * over.sum()  # a line along it, not a blob
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+@pytest.mark.parametrize("transparent", [False, True])
+def test_the_line_holds_at_the_pixel_arts_downscale(
+    gl: GLRenderer, case: str, transparent: bool
+) -> None:
+    """Drawn twice as large and reduced by the majority rule (pixel_art.downscale 2), the line
+    is still closed and `width` answer pixels wide."""
+    size, width = 96, 2.0
+    mesh = CASES[case]()
+    art = {"pixel_art": {"downscale": 2, "alpha_threshold": 1}}
+    body = ~(_render(gl, mesh, size, **art)[..., :3] == BACK[:3]).all(axis=2)
+    background = [0, 0, 0, 0] if transparent else BACK
+    img = _render(
+        gl,
+        mesh,
+        size,
+        image={"width": size, "height": size, "background": background},
+        outline={"method": "lines", "width": width, "color": INK, "inner": False},
+        **art,
+    )
+    ink = (img[..., :3] == INK[:3]).all(axis=2) & (img[..., 3] == 255)
+    must = _grow(body, width - 1.0) & ~body
+    assert must.sum() > 0 and not (must & ~ink).any(), f"{(must & ~ink).sum()} gaps"
+    stray = ink & ~_grow(body, width + 1.0)
+    assert stray.sum() == 0, f"{stray.sum()} ink pixels past width + 1"
