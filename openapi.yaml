@@ -1004,6 +1004,15 @@ components:
           - linear
           title: Filter
           type: string
+        highlight:
+          anyOf:
+          - $ref: '#/components/schemas/LookHighlight'
+          - type: 'null'
+          default: null
+          description: 'a specular band, built from the seed''s pipeline: COLOR1''s green carries the
+            specular attenuation of a second, specular light along the look''s light (the band''s light
+            keeps red), a texgen reads both, and a stage adds the highlight texture''s colour where the
+            lobe passes 1 - size; needs the look''s own light'
         rate:
           default: pixel
           description: 'where the light is computed: pixel (a band edge follows the surface, not its triangles;
@@ -1014,6 +1023,31 @@ components:
           title: Rate
           type: string
       title: Look
+      type: object
+    LookHighlight:
+      additionalProperties: false
+      description: 'A specular band: where the specular lobe of the look''s light (semantics.md, specular
+
+        attenuation, shininess 16) passes 1 - size, `color` is added to the surface.'
+      properties:
+        size:
+          default: 0.2
+          description: 'how much of the lobe the band covers, 0-1 (larger: wider)'
+          exclusiveMinimum: 0.0
+          maximum: 1.0
+          title: Size
+          type: number
+        color:
+          description: added to the surface's colour in the band (alpha kept)
+          items:
+            maximum: 255
+            minimum: 0
+            type: integer
+          maxItems: 4
+          minItems: 4
+          title: Color
+          type: array
+      title: LookHighlight
       type: object
     LookLight:
       additionalProperties: false

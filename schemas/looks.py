@@ -21,7 +21,8 @@ stops (the `bands`, default: `shadow` below 0.5 and white from 0.5). Then by `co
 
 from __future__ import annotations
 
-from typing import Any, Literal
+import math
+from typing import Annotated, Any, Literal
 
 from pydantic import Field
 
@@ -49,6 +50,23 @@ class LookLight(Model):
         default="view",
         description="view: camera-relative (x right, y up, z towards the viewer), every view "
         "lit alike; world: fixed in the world",
+    )
+
+
+HIGHLIGHT_ROWS = 32  # the highlight texture's rows: t = the specular lobe, in 32 steps
+HIGHLIGHT_SHININESS = 16.0
+
+
+class LookHighlight(Model):
+    """A specular band: where the specular lobe of the look's light (semantics.md, specular
+    attenuation, shininess 16) passes 1 - size, `color` is added to the surface."""
+
+    size: Annotated[float, Field(gt=0.0, le=1.0, allow_inf_nan=False)] = Field(
+        default=0.2, description="how much of the lobe the band covers, 0-1 (larger: wider)"
+    )
+    color: RGBA8 = Field(
+        default_factory=lambda: [255, 255, 255, 255],
+        description="added to the surface's colour in the band (alpha kept)",
     )
 
 
@@ -80,6 +98,13 @@ class Look(Model):
     )
     filter: Literal["nearest", "linear"] = Field(
         default="nearest", description="the bands' filter: nearest for hard bands"
+    )
+    highlight: LookHighlight | None = Field(
+        default=None,
+        description="a specular band, built from the seed's pipeline: COLOR1's green carries "
+        "the specular attenuation of a second, specular light along the look's light (the "
+        "band's light keeps red), a texgen reads both, and a stage adds the highlight "
+        "texture's colour where the lobe passes 1 - size; needs the look's own light",
     )
     rate: Literal["pixel", "vertex"] = Field(
         default="pixel",
@@ -165,7 +190,47 @@ def expand(look: Look, file_lights: bool = False) -> dict[str, Any]:
         out["lights"] = [
             {"kind": "directional", "space": light.space, "direction": list(light.direction)}
         ]
+        if look.highlight is not None:
+            _highlight(out, look.highlight, light)
     return out
+
+
+def _highlight(out: dict[str, Any], h: LookHighlight, light: LookLight) -> None:
+    """The highlight's registers (LookHighlight): the band's light lights red alone, a
+    specular light along it green alone, in COLOR1 with specular attenuation (which leaves a
+    directional light's term as it is: its coefficients give 1), ambient green 0; the texgen's
+    t is then the lobe, and a stage adds the highlight texture's row for it."""
+    out["lights"][0]["color"] = [255, 0, 255, 255]
+    out["lights"].append(
+        {
+            "kind": "specular",
+            "space": light.space,
+            "direction": list(light.direction),
+            "color": [0, 255, 0, 255],
+            "shininess": HIGHLIGHT_SHININESS,
+        }
+    )
+    out["channels"]["color1"] = {**out["channels"]["color1"], "attenuation": "specular"}
+    ambient = out["registers"]["ambient1"]
+    out["registers"]["ambient1"] = [ambient[0], 0, ambient[2], 255]
+    # row j holds t in [(j - 0.5) / H, (j + 0.5) / H) (the seed's nearest rule): the band
+    # rows are those wholly at or past 1 - size
+    first = math.ceil((1.0 - h.size) * HIGHLIGHT_ROWS + 0.5)
+    off, on = [0, 0, 0, 0], list(h.color)
+    rows = [[on if j >= first else off] for j in range(HIGHLIGHT_ROWS)]
+    out["textures"].append(
+        {"rows": rows, "filter": "nearest", "wrap": "clamp", "texel_rule": "seed"}
+    )
+    keep_alpha = {"a": "zero", "b": "zero", "c": "zero", "d": "prev"}
+    out["stages"].append(
+        {
+            "texgen": 0,
+            "texture": len(out["textures"]) - 1,
+            "raster": "none",
+            "color": {"a": "texture", "b": "zero", "c": "zero", "d": "prev"},  # prev + highlight
+            "alpha": keep_alpha,
+        }
+    )
 
 
 def _light_default(data: dict[str, Any], look: Look) -> Look:
@@ -183,6 +248,14 @@ def expand_document(data: dict[str, Any], look: Look) -> Expanded:
     writes that the document gives too (each named at both places)."""
     fields = expand(_light_default(data, look), bool(data.get("gltf_lights")))
     conflicts: list[tuple[tuple[str | int, ...], str]] = []
+    if look.highlight is not None and "lights" not in fields:
+        conflicts.append(
+            (
+                ("look", "highlight"),
+                "the highlight follows the look's own light: give look.light instead of "
+                "lights (or gltf_lights)",
+            )
+        )
     raw = data.get("look")
     given: dict[str, Any] = raw if isinstance(raw, dict) else {}
     if "lighting_rate" not in data:
@@ -199,4 +272,4 @@ def expand_document(data: dict[str, Any], look: Look) -> Expanded:
     return {**data, **fields}, conflicts
 
 
-__all__ = ["LOOK_FIELDS", "Look", "LookLight", "expand", "expand_document"]
+__all__ = ["LOOK_FIELDS", "Look", "LookHighlight", "LookLight", "expand", "expand_document"]

@@ -18,6 +18,7 @@ import pytest
 from fastapi.testclient import TestClient
 from PIL import Image
 
+from renderer.images import decode_image
 from schemas.parse import SceneInvalid, parse_scene
 from service.http.app import create_app
 from service.render import render_document
@@ -309,3 +310,98 @@ def test_a_look_lights_per_pixel_unless_it_says_vertex() -> None:
         parse_scene({**base, "look": {"kind": "cel", "rate": "pixel"}, "lighting_rate": "vertex"})
     locs = {tuple(err["loc"]) for err in e.value.errors}
     assert ("look", "rate") in locs and ("lighting_rate",) in locs
+
+
+def _highlight_mask(size: float, w: int, half: float) -> Any:
+    """Where the highlight should be on a unit sphere seen head-on through an orthographic
+    lens of half-height `half`: the specular lobe of semantics.md (a specular light along the
+    look's default light, in the view; shininess 16: A = (0, 0, 1), K = (8, 0, -7)) times the
+    clamped diffuse term, as 8 bits, past the band's first row of the 32-row texture."""
+    import math
+
+    from schemas.looks import DEFAULT_LIGHT, HIGHLIGHT_ROWS
+
+    ys, xs = np.mgrid[0:w, 0:w]
+    ex = ((xs + 0.5) / w * 2 - 1) * half
+    ey = (1 - (ys + 0.5) / w * 2) * half
+    q = ex**2 + ey**2
+    n = np.stack([ex, ey, np.sqrt(np.clip(1 - q, 0, 1))], -1)
+    d = np.array(DEFAULT_LIGHT, float)
+    light = -d / np.linalg.norm(d)
+    half_vec = light + np.array([0.0, 0.0, 1.0])
+    half_vec /= np.linalg.norm(half_vec)
+    nl = n @ light
+    x = np.where(nl > 0, np.maximum(0.0, n @ half_vec), 0.0)
+    lobe = np.clip(nl, 0, 1) * np.clip(x**2 / (8 - 7 * x**2), 0, 1)
+    g = np.floor(lobe * 255 + 0.5)
+    first = math.ceil((1 - size) * HIGHLIGHT_ROWS + 0.5)
+    return (q < 1) & (np.floor(g / 255 * HIGHLIGHT_ROWS + 0.5) >= first)
+
+
+@pytest.mark.parametrize("accuracy", ["reference", "hardware"])
+@pytest.mark.parametrize("size", [0.15, 0.3, 0.6])
+def test_the_highlight_band_sits_where_the_specular_attenuation_says(
+    client: TestClient, accuracy: str, size: float
+) -> None:
+    """Issue 36: look.highlight on a sphere: the pixels it brightens are those where the
+    specular lobe (computed here on the CPU from the sphere's own normals) passes 1 - size;
+    exactly at the reference tier, within the band's edge at the hardware tier; a larger
+    size, a larger band."""
+    w = 160
+    doc = {
+        "mesh": {"builtin": "sphere", "detail": 5},
+        "image": {"width": w, "height": w},
+        "camera": {"eye": [0, 0, 5], "projection": "orthographic", "ortho_height": 2.4},
+        "look": {"kind": "cel", "color": [200, 80, 80, 255], "highlight": {"size": size}},
+        "accuracy": accuracy,
+    }
+    r = client.post("/v1/render", json=doc, headers={"Accept": "application/json"})
+    assert r.status_code == 200, r.text[:300]
+    img = decode_image(base64.b64decode(r.json()["images"]["final"]), ("x",)).astype(int)
+    got = img[..., 1] > 200  # the band's green 80, white added in the highlight
+    want = _highlight_mask(size, w, 1.2)
+    assert want.sum() > 40
+    wrong = (got ^ want).sum()
+    # at the band's edge the 8-bit lobe and this float model may round apart
+    assert wrong <= (0.03 if accuracy == "reference" else 0.1) * want.sum(), wrong
+
+
+def test_the_highlight_expands_into_registers_that_render_the_same_bytes(
+    client: TestClient,
+) -> None:
+    doc = {
+        "mesh": {"builtin": "knot", "detail": 2},
+        "image": {"width": 96, "height": 96},
+        "look": {
+            "kind": "cel",
+            "color": [200, 80, 80, 255],  # on white the highlight would add nothing visible
+            "highlight": {"size": 0.4, "color": [90, 90, 60, 255]},
+        },
+    }
+    r = client.post("/v1/render", json=doc, headers={"Accept": "application/json"})
+    assert r.status_code == 200, r.text[:300]
+    expansion = r.json()["scene"]
+    kinds = [light["kind"] for light in expansion["lights"]]
+    assert kinds == ["directional", "specular"]
+    assert expansion["channels"]["color1"]["attenuation"] == "specular"
+    again = client.post("/v1/render", json=expansion, headers={"Accept": "application/json"})
+    assert again.json()["images"]["final"] == r.json()["images"]["final"]
+    plain = client.post(
+        "/v1/render", json={**doc, "look": {"kind": "cel", "color": [200, 80, 80, 255]}}
+    )
+    assert plain.content != client.post("/v1/render", json=doc).content
+
+
+@pytest.mark.parametrize(
+    ("extra", "loc"),
+    [
+        ({"lights": [{"kind": "directional", "direction": [0, -1, 0]}]}, ["look", "highlight"]),
+        ({"look": {"kind": "cel", "highlight": {"size": 0}}}, ["look", "highlight", "size"]),
+        ({"look": {"kind": "cel", "highlight": {"size": 1.5}}}, ["look", "highlight", "size"]),
+    ],
+)
+def test_bad_highlights_are_422s(client: TestClient, extra: dict[str, Any], loc: list[Any]) -> None:
+    doc = {"mesh": {"builtin": "sphere"}, "look": {"kind": "cel", "highlight": {}}, **extra}
+    r = client.post("/v1/render", json=doc)
+    assert r.status_code == 422, r.text[:300]
+    assert any(e["loc"][: len(loc)] == loc for e in r.json()["errors"]), r.json()["errors"]
