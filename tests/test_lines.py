@@ -219,3 +219,35 @@ def test_the_line_holds_at_the_pixel_arts_downscale(
     assert must.sum() > 0 and not (must & ~ink).any(), f"{(must & ~ink).sum()} gaps"
     stray = ink & ~_grow(body, width + 1.0)
     assert stray.sum() == 0, f"{stray.sum()} ink pixels past width + 1"
+
+
+@pytest.mark.parametrize("model", ["RobotExpressive.glb", "Duck.glb", "CesiumMilkTruck.glb"])
+@pytest.mark.parametrize("samples", [1, 4])
+@pytest.mark.parametrize("transparent", [False, True])
+def test_the_line_is_closed_on_the_shared_models(
+    gl: GLRenderer, assets: Any, model: str, samples: int, transparent: bool
+) -> None:
+    """The shared real models (a rigged robot, the Duck, the Milk Truck with its hard edges):
+    the outer line closed and at most width + 1 wide, on either background, with and without
+    anti-aliasing."""
+    import base64
+
+    mesh = {"glb": base64.b64encode((assets / model).read_bytes()).decode()}
+    size, width = 128, 2.0
+    view = {"camera": {"view": "three_quarter"}}  # each framed as a viewer frames it
+    body = ~(_render(gl, mesh, size, **view)[..., :3] == BACK[:3]).all(axis=2)
+    background = [0, 0, 0, 0] if transparent else BACK
+    img = _render(
+        gl,
+        mesh,
+        size,
+        image={"width": size, "height": size, "background": background, "samples": samples},
+        outline={"method": "lines", "width": width, "color": INK, "inner": False},
+        **view,
+    )
+    ink = (img[..., :3] == INK[:3]).all(axis=2) & (img[..., 3] == 255)
+    must = _grow(body, width - 1.0) & ~body
+    missed = must & ~ink
+    assert must.sum() > 100
+    assert missed.sum() <= (0 if samples == 1 else 0.02 * must.sum()), f"{missed.sum()} gaps"
+    assert not (ink & ~_grow(body, width + 1.0)).any()
