@@ -1311,6 +1311,13 @@ components:
           description: 'degrees: lines also where the surface bends by more than this, and where one material
             meets another; absent: the silhouette only'
           title: Crease Angle
+        width_by_depth:
+          default: false
+          description: 'lines: the width holds at the nearest point of the framed bounds and thins with
+            distance (width x nearest depth / the line''s depth, at least 1 px), as a pen''s line recedes;
+            the other methods keep one width'
+          title: Width By Depth
+          type: boolean
         inner:
           default: true
           description: 'lines: also the lines inside the figure (contours where one part lies over another,

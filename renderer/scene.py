@@ -129,6 +129,7 @@ class Outline:
     method: Literal["hull", "screen", "lines"] = "hull"
     crease_angle: float | None = None  # degrees; None: the silhouette only (lines: 60)
     inner: bool = True  # lines: contours inside the figure, creases and material boundaries
+    width_by_depth: bool = False  # lines: width x nearest depth / the line's depth
 
 
 @dataclass(frozen=True, eq=False)

@@ -307,6 +307,7 @@ def inputs_of(
                 document.outline.method,
                 document.outline.crease_angle,
                 document.outline.inner,
+                document.outline.width_by_depth,
             )
             if document.outline is not None and document.outline.method != "silhouette"
             else None

@@ -39,6 +39,12 @@ class Outline(Model):
         "one material meets another; absent: the silhouette only",
     )
 
+    width_by_depth: bool = Field(
+        default=False,
+        description="lines: the width holds at the nearest point of the framed bounds and "
+        "thins with distance (width x nearest depth / the line's depth, at least 1 px), as "
+        "a pen's line recedes; the other methods keep one width",
+    )
     inner: bool = Field(
         default=True,
         description="lines: also the lines inside the figure (contours where one part lies "

@@ -851,6 +851,20 @@ class Scene(Model):
             # silhouette draws no inner line (docs/finish.md, Outlines)
             line = self.outline.model_copy(update={"method": "lines"})
             object.__setattr__(self, "outline", line)
+        if (
+            self.outline is not None
+            and self.outline.width_by_depth
+            and self.outline.method != "lines"
+        ):
+            raise ValidationError.from_exception_data(
+                "Scene",
+                [
+                    _error(
+                        ("outline", "width_by_depth"),
+                        f"only the lines method thins with depth, not {self.outline.method}",
+                    )
+                ],
+            )
         if self.several() and "lights" not in self.model_fields_set and not self.gltf_lights:
             # a sheet's default light turns with its camera: every direction lit alike (a
             # world light left the back rows of a turntable in the shadow band)

@@ -251,3 +251,40 @@ def test_the_line_is_closed_on_the_shared_models(
     assert must.sum() > 100
     assert missed.sum() <= (0 if samples == 1 else 0.02 * must.sum()), f"{missed.sum()} gaps"
     assert not (ink & ~_grow(body, width + 1.0)).any()
+
+
+def test_width_by_depth_thins_the_farther_line(gl: GLRenderer) -> None:
+    """Two equal spheres, one three times as far: with width_by_depth the farther one's ring
+    is about a third as wide (at least 1 px), the nearer one's as wide as asked; without it
+    both rings are the width. Other methods refuse the option."""
+    mesh = _arrays(_sphere([-0.9, 0.0, 0.0], 0.5), _sphere([1.2, 0.0, -6.0], 1.5))
+    camera = {"eye": [0.0, 0.0, 3.0], "target": [0.0, 0.0, 0.0], "fov_y": 60.0}
+
+    def rings(by_depth: bool) -> tuple[float, float]:
+        line = {"method": "lines", "width": 6.0, "color": INK, "inner": False}
+        img = _render(gl, mesh, 256, camera=camera, outline={**line, "width_by_depth": by_depth})
+        ink = (img[..., :3] == INK[:3]).all(axis=2)
+        left, right = ink[:, :110], ink[:, 140:]
+        body = ~(_render(gl, mesh, 256, camera=camera)[..., :3] == BACK[:3]).all(axis=2)
+        # a ring's width: its ink over its figure's perimeter
+        return (
+            left.sum() / _boundary(body[:, :110]).sum(),
+            right.sum() / _boundary(body[:, 140:]).sum(),
+        )
+
+    near, far = rings(False)
+    assert abs(near - far) < 1.0 and near > 5.0, (near, far)
+    near, far = rings(True)
+    assert near > 5.0 and 1.0 <= far < 3.0, (near, far)
+    r = parse_or_error({"mesh": {"builtin": "sphere"}, "outline": {"width_by_depth": True}})
+    assert r == ["outline", "width_by_depth"]
+
+
+def parse_or_error(doc: dict[str, Any]) -> list[Any] | None:
+    from schemas.parse import SceneInvalid
+
+    try:
+        parse_scene(doc)
+    except SceneInvalid as e:
+        return list(e.errors[0]["loc"])
+    return None

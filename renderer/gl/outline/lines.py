@@ -24,6 +24,7 @@ import numpy as np
 
 from renderer.gl import released
 from renderer.gl.base import RendererBase
+from renderer.gl.maps import depth_range
 from renderer.gl.outline.ink import set_ink
 from renderer.gl.outline.screen import _SURFACE_READ, DEPTH_EPS, SCREEN_VS
 from renderer.gl.uniforms import set_uniform
@@ -108,14 +109,20 @@ LINE_INK_FS = (
     + """
 uniform sampler2D u_contour; uniform sampler2D u_crease;
 uniform float u_width; uniform bool u_inner; uniform bool u_creases; uniform vec4 u_color;
+uniform float u_near;  // width_by_depth: the framed bounds' nearest depth; 0: one width
 layout(location = 0) out vec4 o_final;
+float width_at(ivec2 q) {
+    if (u_near <= 0.0) return u_width;
+    float z = -texelFetch(u_surface, q, 0).z;
+    return z > 0.0 ? clamp(u_width * u_near / z, 1.0, u_width) : u_width;
+}
 void main() {
     ivec2 p = ivec2(gl_FragCoord.xy);
     vec4 sp = texelFetch(u_surface, p, 0);
     vec2 s = texelFetch(u_contour, p, 0).xy;
     if (s.x >= 0.0) {
         float d = distance(s, vec2(p));
-        if (d > 0.0 && d <= u_width) {
+        if (d > 0.0 && d <= width_at(ivec2(s))) {
             ivec2 q = ivec2(s);
             vec4 sq = texelFetch(u_surface, q, 0);
             if (sp.w == 0.0) { o_final = u_color; return; }
@@ -125,7 +132,9 @@ void main() {
     }
     if (u_creases && sp.w > 0.0) {
         vec2 c = texelFetch(u_crease, p, 0).xy;
-        if (c.x >= 0.0 && distance(c, vec2(p)) <= u_width * 0.5) { o_final = u_color; return; }
+        if (c.x >= 0.0 && distance(c, vec2(p)) <= width_at(ivec2(c)) * 0.5) {
+            o_final = u_color; return;
+        }
     }
     discard;
 }
@@ -247,6 +256,7 @@ class LinesMethod(RendererBase):
             ("u_width", outline.width),
             ("u_inner", inner),
             ("u_creases", creases),
+            ("u_near", depth_range(scene)[0] if outline.width_by_depth else 0.0),
         ):
             set_uniform(prog, name, value)
         set_ink(prog, outline)
