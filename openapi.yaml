@@ -1013,6 +1013,14 @@ components:
             specular attenuation of a second, specular light along the look''s light (the band''s light
             keeps red), a texgen reads both, and a stage adds the highlight texture''s colour where the
             lobe passes 1 - size; needs the look''s own light'
+        rim:
+          anyOf:
+          - $ref: '#/components/schemas/LookRim'
+          - type: 'null'
+          default: null
+          description: 'a rim band, built from the seed''s pipeline: a normal texgen (s = the eye-space
+            normal''s z) reads a texture whose texels below `width` hold the rim''s colour, and a stage
+            adds it'
         rate:
           default: pixel
           description: 'where the light is computed: pixel (a band edge follows the surface, not its triangles;
@@ -1074,6 +1082,34 @@ components:
           title: Space
           type: string
       title: LookLight
+      type: object
+    LookRim:
+      additionalProperties: false
+      description: 'A rim band: where the surface turns away from the viewer (the eye-space normal''s
+        z,
+
+        the console''s normal texgen, below `width`), `color` is added.'
+      properties:
+        width:
+          default: 0.3
+          description: 'the band''s reach inwards from the silhouette, as the normal''s z (0-1): through
+            a perspective lens the silhouette''s normals lean towards the viewer by the angle the model
+            subtends, so a rim needs a larger width there than orthographically'
+          exclusiveMinimum: 0.0
+          maximum: 1.0
+          title: Width
+          type: number
+        color:
+          description: added to the surface's colour in the band (alpha kept)
+          items:
+            maximum: 255
+            minimum: 0
+            type: integer
+          maxItems: 4
+          minItems: 4
+          title: Color
+          type: array
+      title: LookRim
       type: object
     Mesh:
       additionalProperties: false
@@ -1749,15 +1785,21 @@ components:
       properties:
         source:
           default: color0
+          description: 'color0 / color1: s = R/255, t = G/255 of the lit pair; uv0 / uv1: the texture
+            coordinates through the matrix; normal: the eye-space unit normal (x right, y up, z towards
+            the viewer) through the matrix, the console''s normal texgen (a rim: [[0, 0, 1], [0, 0, 0]]
+            gives s = how much the surface faces the viewer)'
           enum:
           - color0
           - color1
           - uv0
           - uv1
+          - normal
           title: Source
           type: string
         matrix:
-          description: 2x3, applied to uv sources only
+          description: '2x3: applied to (u, v, 1) for uv sources, to (x, y, z) for the normal; colour
+            sources take none'
           items:
             items:
               type: number

@@ -46,7 +46,7 @@ class Channel:
 
 @dataclass(frozen=True)
 class Texgen:
-    source: Literal["color0", "color1", "uv0", "uv1"]
+    source: Literal["color0", "color1", "uv0", "uv1", "normal"]
     matrix: tuple[Vec3, Vec3]
 
 

@@ -407,6 +407,8 @@ def _texgen_expr(key: ShaderKey, k: int, pairs: tuple[str, str], uv: dict[str, s
         p = pairs[0 if src == "color0" else 1]
         # semantics.md section 6: s = R/255, t = G/255 of the lit colour; no matrix
         return f"{p}.rg / 255.0" if key.accuracy != "fast" else f"{p}.rg"
+    if src == "normal":  # the eye-space unit normal N (zero where degenerate), its 2x3 matrix
+        return f"vec2(dot(u_tm{k}_s, N), dot(u_tm{k}_t, N))"
     base = uv.get(src, "vec2(0.0)")
     return f"vec2(dot(u_tm{k}_s, vec3({base}, 1.0)), dot(u_tm{k}_t, vec3({base}, 1.0)))"
 
@@ -415,7 +417,7 @@ def _uv_uniforms(key: ShaderKey) -> list[str]:
     return [
         f"uniform vec3 u_tm{k}_s; uniform vec3 u_tm{k}_t;"
         for k, src in enumerate(key.texgens)
-        if src in ("uv0", "uv1")
+        if src in ("uv0", "uv1", "normal")
     ]
 
 

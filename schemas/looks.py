@@ -70,6 +70,25 @@ class LookHighlight(Model):
     )
 
 
+RIM_TEXELS = 64  # the rim texture's texels: s = the normal's z, in 64 steps
+
+
+class LookRim(Model):
+    """A rim band: where the surface turns away from the viewer (the eye-space normal's z,
+    the console's normal texgen, below `width`), `color` is added."""
+
+    width: Annotated[float, Field(gt=0.0, le=1.0, allow_inf_nan=False)] = Field(
+        default=0.3,
+        description="the band's reach inwards from the silhouette, as the normal's z (0-1): "
+        "through a perspective lens the silhouette's normals lean towards the viewer by the "
+        "angle the model subtends, so a rim needs a larger width there than orthographically",
+    )
+    color: RGBA8 = Field(
+        default_factory=lambda: [255, 255, 255, 255],
+        description="added to the surface's colour in the band (alpha kept)",
+    )
+
+
 class Look(Model):
     kind: Literal["cel"] = "cel"
     color: Literal["material", "ramp"] | RGBA8 = Field(
@@ -105,6 +124,12 @@ class Look(Model):
         "the specular attenuation of a second, specular light along the look's light (the "
         "band's light keeps red), a texgen reads both, and a stage adds the highlight "
         "texture's colour where the lobe passes 1 - size; needs the look's own light",
+    )
+    rim: LookRim | None = Field(
+        default=None,
+        description="a rim band, built from the seed's pipeline: a normal texgen (s = the "
+        "eye-space normal's z) reads a texture whose texels below `width` hold the rim's "
+        "colour, and a stage adds it",
     )
     rate: Literal["pixel", "vertex"] = Field(
         default="pixel",
@@ -192,7 +217,30 @@ def expand(look: Look, file_lights: bool = False) -> dict[str, Any]:
         ]
         if look.highlight is not None:
             _highlight(out, look.highlight, light)
+    if look.rim is not None:
+        _rim(out, look.rim)
     return out
+
+
+def _rim(out: dict[str, Any], rim: LookRim) -> None:
+    """The rim's registers (LookRim): a normal texgen with s = n.z, a texture row whose texels
+    wholly below `width` (the seed's nearest rule: texel i holds s in [(i - 0.5) / W,
+    (i + 0.5) / W)) hold the colour, and a stage that adds it."""
+    out["texgens"].append({"source": "normal", "matrix": [[0.0, 0.0, 1.0], [0.0, 0.0, 0.0]]})
+    off, on = [0, 0, 0, 0], list(rim.color)
+    row = [on if (i + 0.5) / RIM_TEXELS <= rim.width else off for i in range(RIM_TEXELS)]
+    out["textures"].append(
+        {"rows": [row], "filter": "nearest", "wrap": "clamp", "texel_rule": "seed"}
+    )
+    out["stages"].append(
+        {
+            "texgen": len(out["texgens"]) - 1,
+            "texture": len(out["textures"]) - 1,
+            "raster": "none",
+            "color": {"a": "texture", "b": "zero", "c": "zero", "d": "prev"},  # prev + rim
+            "alpha": {"a": "zero", "b": "zero", "c": "zero", "d": "prev"},
+        }
+    )
 
 
 def _highlight(out: dict[str, Any], h: LookHighlight, light: LookLight) -> None:
@@ -272,4 +320,12 @@ def expand_document(data: dict[str, Any], look: Look) -> Expanded:
     return {**data, **fields}, conflicts
 
 
-__all__ = ["LOOK_FIELDS", "Look", "LookHighlight", "LookLight", "expand", "expand_document"]
+__all__ = [
+    "LOOK_FIELDS",
+    "Look",
+    "LookHighlight",
+    "LookLight",
+    "LookRim",
+    "expand",
+    "expand_document",
+]

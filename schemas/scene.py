@@ -444,10 +444,17 @@ class Registers(Model):
 
 
 class Texgen(Model):
-    source: Literal["color0", "color1", "uv0", "uv1"] = "color0"
+    source: Literal["color0", "color1", "uv0", "uv1", "normal"] = Field(
+        default="color0",
+        description="color0 / color1: s = R/255, t = G/255 of the lit pair; uv0 / uv1: the "
+        "texture coordinates through the matrix; normal: the eye-space unit normal (x right, y "
+        "up, z towards the viewer) through the matrix, the console's normal texgen (a rim: "
+        "[[0, 0, 1], [0, 0, 0]] gives s = how much the surface faces the viewer)",
+    )
     matrix: Annotated[list[Vec3], Field(min_length=2, max_length=2)] = Field(
         default_factory=lambda: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
-        description="2x3, applied to uv sources only",
+        description="2x3: applied to (u, v, 1) for uv sources, to (x, y, z) for the normal; "
+        "colour sources take none",
     )
 
 

@@ -405,3 +405,70 @@ def test_bad_highlights_are_422s(client: TestClient, extra: dict[str, Any], loc:
     r = client.post("/v1/render", json=doc)
     assert r.status_code == 422, r.text[:300]
     assert any(e["loc"][: len(loc)] == loc for e in r.json()["errors"]), r.json()["errors"]
+
+
+@pytest.mark.parametrize("accuracy", ["reference", "hardware"])
+@pytest.mark.parametrize("width", [0.2, 0.5])
+def test_the_rim_band_follows_the_normal_texgen(
+    client: TestClient, accuracy: str, width: float
+) -> None:
+    """Issue 36: look.rim on a sphere seen orthographically: the pixels it colours are those
+    whose eye-space normal's z (the sphere's own, computed here) selects a rim texel; exact at
+    the reference tier, within the band's edge at the hardware tier."""
+    from schemas.looks import RIM_TEXELS
+
+    w = 160
+    doc = {
+        "mesh": {"builtin": "sphere", "detail": 5},
+        "image": {"width": w, "height": w},
+        "camera": {"eye": [0, 0, 5], "projection": "orthographic", "ortho_height": 2.4},
+        "look": {
+            "kind": "cel",
+            "color": [200, 80, 80, 255],
+            "rim": {"width": width, "color": [0, 0, 100, 255]},
+        },
+        "accuracy": accuracy,
+    }
+    r = client.post("/v1/render", json=doc, headers={"Accept": "application/json"})
+    assert r.status_code == 200, r.text[:300]
+    img = decode_image(base64.b64decode(r.json()["images"]["final"]), ("x",)).astype(int)
+    got = img[..., 2] > 140  # the bands' blue is at most 80; the rim adds 100
+    ys, xs = np.mgrid[0:w, 0:w]
+    ex = ((xs + 0.5) / w * 2 - 1) * 1.2
+    ey = (1 - (ys + 0.5) / w * 2) * 1.2
+    q = ex**2 + ey**2
+    texel = np.floor(np.sqrt(np.clip(1 - q, 0, 1)) * RIM_TEXELS + 0.5)
+    want = (q < 1) & ((texel + 0.5) / RIM_TEXELS <= width)
+    assert want.sum() > 100
+    wrong = (got ^ want).sum()
+    assert wrong <= (0.03 if accuracy == "reference" else 0.1) * want.sum(), wrong
+    expansion = r.json()["scene"]
+    assert expansion["texgens"][-1]["source"] == "normal"
+    again = client.post("/v1/render", json=expansion, headers={"Accept": "application/json"})
+    assert again.json()["images"]["final"] == r.json()["images"]["final"]
+
+
+def test_a_normal_texgen_is_the_eye_space_normal_through_its_matrix(client: TestClient) -> None:
+    """The texgen source `normal` (the console's normal texgen): the dump's coordinates are
+    the matrix times each vertex's eye-space normal, and the GPU's (hardware tier) agree with
+    the CPU reference's."""
+    doc = {
+        "mesh": {"builtin": "sphere", "detail": 2},
+        "image": {"width": 32, "height": 32},
+        "texgens": [{"source": "normal", "matrix": [[1, 0, 0], [0, 0.5, 0.5]]}],
+        "textures": [{"rows": [[[255, 0, 0, 255], [0, 255, 0, 255]]]}],
+        "stages": [{"preset": "replace"}],
+        "outputs": {"images": ["final"], "vertices": True},
+    }
+    dumps = {}
+    for accuracy in ("hardware", "reference"):
+        r = client.post(
+            "/v1/render", json={**doc, "accuracy": accuracy}, headers={"Accept": "application/json"}
+        )
+        assert r.status_code == 200, r.text[:300]
+        dumps[accuracy] = r.json()["vertices"]
+    n = np.array(dumps["reference"]["normal_eye"])
+    tc = np.array(dumps["reference"]["texcoords"][0])
+    assert np.allclose(tc[:, 0], n[:, 0], atol=1e-6)
+    assert np.allclose(tc[:, 1], 0.5 * n[:, 1] + 0.5 * n[:, 2], atol=1e-6)
+    assert np.allclose(np.array(dumps["hardware"]["texcoords"][0]), tc, atol=1e-5)

@@ -130,7 +130,7 @@ def evaluate_points(
         results[name] = res
     result = VertexResult(pos, nor, results, fast=fast)
     pairs = (result.pair(0), result.pair(1))
-    result.texcoords = [texcoords(tg, pairs, uv, fast) for tg in scene.texgens]
+    result.texcoords = [texcoords(tg, pairs, uv, fast, nor) for tg in scene.texgens]
     for tg, tex in sampled_texgens(scene).items():
         result.texels[tg] = selected_texel(scene.textures[tex], result.texcoords[tg], fast)
     return result

@@ -17,14 +17,24 @@ I64 = NDArray[np.int64]
 
 
 def texcoords(
-    texgen: Texgen, pair_colour: tuple[F64, F64], uv: tuple[F64 | None, F64 | None], fast: bool
+    texgen: Texgen,
+    pair_colour: tuple[F64, F64],
+    uv: tuple[F64 | None, F64 | None],
+    fast: bool,
+    normal: F64 | None = None,
 ) -> F64:
     """(s, t) per vertex. Colour sources: s = R/255, t = G/255 of the lit pair colour (8-bit
-    values, or the fast floats); no matrix applies. uv sources: the 2x3 matrix times (u, v, 1)."""
+    values, or the fast floats); no matrix applies. uv sources: the 2x3 matrix times (u, v, 1).
+    The normal source: the 2x3 matrix times the eye-space unit normal (x, y, z)."""
     if texgen.source in ("color0", "color1"):
         rgb = pair_colour[0 if texgen.source == "color0" else 1]
         st = rgb[:, :2] if fast else rgb[:, :2] / 255.0
         return np.ascontiguousarray(st, dtype=np.float64)
+    if texgen.source == "normal":
+        m = np.asarray(texgen.matrix, dtype=np.float64)
+        n = pair_colour[0].shape[0]
+        nor = normal if normal is not None else np.zeros((n, 3))
+        return np.asarray(nor @ m.T)
     src = uv[0 if texgen.source == "uv0" else 1]
     n = pair_colour[0].shape[0]
     if src is None:
