@@ -209,6 +209,7 @@ def test_the_newer_benchmarks_print_numbers(which: str) -> None:
     assert "goal" in r.stdout and re.search(r"\d+\.\d+ (ms|s)", r.stdout), r.stdout
     if which == "finish":
         assert "outline screen" in r.stdout and "turntable of 8 frames" in r.stdout
+        assert "outline lines" in r.stdout and "cel look + highlight + rim" in r.stdout
     if which == "encode":
         assert "OpenImageIO" in r.stdout and "fast" in r.stdout
     if which == "batch":

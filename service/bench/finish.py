@@ -44,6 +44,25 @@ def _variants(base: dict[str, Any]) -> dict[str, dict[str, Any]]:
             "image": {**image, "samples": 4},
             "outline": OUTLINE,
         },
+        # the look's extras, each against the look alone (its own row): simulated only when
+        # asked, so each costs its stage and texture
+        **_looks(base),
+    }
+
+
+def _looks(base: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """The standard scene's mesh in the cel look (flat red, so that a highlight shows), alone
+    and with its highlight, rim and both."""
+    keep = {k: v for k, v in base.items() if k in ("mesh", "image", "camera")}
+    look = {"kind": "cel", "color": [200, 80, 80, 255]}
+    return {
+        "cel look": {**keep, "look": look},
+        "cel look + highlight": {**keep, "look": {**look, "highlight": {"size": 0.2}}},
+        "cel look + rim": {**keep, "look": {**look, "rim": {"width": 0.3}}},
+        "cel look + highlight + rim": {
+            **keep,
+            "look": {**look, "highlight": {"size": 0.2}, "rim": {"width": 0.3}},
+        },
     }
 
 
