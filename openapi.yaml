@@ -1303,14 +1303,19 @@ components:
         boundaries, of a constant width in pixels at any distance.'
       properties:
         color:
-          items:
-            maximum: 255
-            minimum: 0
-            type: integer
-          maxItems: 4
-          minItems: 4
+          anyOf:
+          - items:
+              maximum: 255
+              minimum: 0
+              type: integer
+            maxItems: 4
+            minItems: 4
+            type: array
+          - const: material
+            type: string
+          description: 'the ink; material (lines): each line pixel takes the lit colour of the surface
+            it outlines, darkened (x 0.45), as anime line art colours its lines'
           title: Color
-          type: array
         width:
           default: 2.0
           description: pixels

@@ -130,6 +130,7 @@ class Outline:
     crease_angle: float | None = None  # degrees; None: the silhouette only (lines: 60)
     inner: bool = True  # lines: contours inside the figure, creases and material boundaries
     width_by_depth: bool = False  # lines: width x nearest depth / the line's depth
+    material_ink: bool = False  # lines: each ink pixel the lit colour of its seed, darkened
 
 
 @dataclass(frozen=True, eq=False)

@@ -302,12 +302,13 @@ def inputs_of(
         outputs=Outputs(tuple(out.images), out.vertices, out.vertex_detail),
         outline=(
             Outline(
-                _rgba(document.outline.color),
+                _rgba(document.outline.rgba()),
                 document.outline.width * scale,  # the same width in the answer's pixels
                 document.outline.method,
                 document.outline.crease_angle,
                 document.outline.inner,
                 document.outline.width_by_depth,
+                document.outline.color == "material",
             )
             if document.outline is not None and document.outline.method != "silhouette"
             else None
@@ -340,7 +341,7 @@ def finish_of(document: doc.Scene) -> Finish | None:
     art, line = document.pixel_art, document.outline
     ring = None
     if line is not None and line.method == "silhouette":
-        c = line.color
+        c = line.rgba()
         ring = ((c[0], c[1], c[2], c[3]), max(1, round(line.width)))
     if art is None and ring is None:
         return None

@@ -15,7 +15,11 @@ class Outline(Model):
     """An ink line around the silhouette, and with `crease_angle` along creases and material
     boundaries, of a constant width in pixels at any distance."""
 
-    color: RGBA8 = Field(default_factory=lambda: [0, 0, 0, 255])
+    color: RGBA8 | Literal["material"] = Field(
+        default_factory=lambda: [0, 0, 0, 255],
+        description="the ink; material (lines): each line pixel takes the lit colour of the "
+        "surface it outlines, darkened (x 0.45), as anime line art colours its lines",
+    )
     width: Annotated[float, Field(gt=0.0, le=64.0, allow_inf_nan=False)] = Field(
         default=2.0, description="pixels"
     )
@@ -50,6 +54,10 @@ class Outline(Model):
         description="lines: also the lines inside the figure (contours where one part lies "
         "over another, creases, material boundaries); false: the outer silhouette only",
     )
+
+    def rgba(self) -> list[int]:
+        """The ink as RGBA (material: black, which the lines method recolours)."""
+        return [0, 0, 0, 255] if self.color == "material" else list(self.color)
 
     @model_validator(mode="after")
     def _silhouette(self) -> Outline:

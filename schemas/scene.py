@@ -860,6 +860,20 @@ class Scene(Model):
             object.__setattr__(self, "outline", line)
         if (
             self.outline is not None
+            and self.outline.color == "material"
+            and self.outline.method != "lines"
+        ):
+            raise ValidationError.from_exception_data(
+                "Scene",
+                [
+                    _error(
+                        ("outline", "color"),
+                        f"material ink is the lines method's, not {self.outline.method}'s",
+                    )
+                ],
+            )
+        if (
+            self.outline is not None
             and self.outline.width_by_depth
             and self.outline.method != "lines"
         ):

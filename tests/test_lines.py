@@ -288,3 +288,35 @@ def parse_or_error(doc: dict[str, Any]) -> list[Any] | None:
     except SceneInvalid as e:
         return list(e.errors[0]["loc"])
     return None
+
+
+def test_material_ink_takes_the_outlined_surfaces_colour_darkened(gl: GLRenderer) -> None:
+    """outline.color material (lines): every pixel of the ring around a flat-coloured sphere in
+    the cel look is that colour (lit or shadow band) times 0.45, none the default black; the
+    ring is closed as the coloured ink's is. Other methods refuse it naming the field."""
+    from renderer.gl.outline.lines import MATERIAL_INK
+
+    mesh = {"builtin": "sphere", "detail": 4}
+
+    def render(**extra: Any) -> np.ndarray:
+        doc = {
+            "mesh": mesh,
+            "camera": CAMERA,
+            "image": {"width": 128, "height": 128, "background": BACK},
+            "look": {"kind": "cel", "color": [200, 80, 80, 255]},
+            **extra,
+        }
+        return _pixels(render_scene(to_render_scene(parse_scene(doc)), gl).images["final"])
+
+    plain = render()
+    body = ~(plain[..., :3] == BACK[:3]).all(axis=2)
+    outline = {"method": "lines", "width": 3.0, "color": "material", "inner": False}
+    img = render(outline=outline)
+    ring = _grow(body, 2.0) & ~body
+    assert ring.sum() > 100
+    bands = {tuple(c) for c in plain[body][:, :3].tolist()}
+    darkened = {tuple(int(v * MATERIAL_INK + 0.5) for v in c) for c in bands}
+    seen = {tuple(c) for c in img[ring][:, :3].tolist()}
+    assert seen <= darkened, seen - darkened
+    assert (0, 0, 0) not in seen
+    assert parse_or_error({"mesh": mesh, "outline": {"color": "material"}}) == ["outline", "color"]

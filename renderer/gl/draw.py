@@ -17,6 +17,7 @@ from renderer import shadergen
 from renderer.gl.base import Frame
 from renderer.gl.context import create_context, renderer_name
 from renderer.gl.maps import MapsPass, maps_alpha
+from renderer.gl.outline.lines import material_ink
 from renderer.gl.programs import ProgramCache, make_current
 from renderer.gl.reference_pass import ReferencePass
 from renderer.gl.uniforms import write_matrix
@@ -87,10 +88,15 @@ class GLRenderer(ReferencePass, MapsPass):
         key = shadergen.make_key(scene, want, uber=uber)
         timings: dict[str, float] = {}
         with self._per_render() as owned:
+            self._ink_seeds = None
             if scene.accuracy == "reference":
                 frame = self._render_reference(scene, key, capture, timings, owned)
             else:
                 frame = self._render_gpu(scene, key, capture, timings, owned)
+            if self._ink_seeds is not None and "final" in frame.images:
+                # outline.color material: each ink pixel its seed's lit colour, darkened
+                frame.images["final"] = material_ink(frame.images["final"], self._ink_seeds)
+                self._ink_seeds = None
             ring = scene.finish is not None and scene.finish.silhouette is not None
             if ring and scene.image.background[3] != 0:
                 frame.coverage = self._coverage(scene, owned)

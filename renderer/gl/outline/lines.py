@@ -110,7 +110,9 @@ LINE_INK_FS = (
 uniform sampler2D u_contour; uniform sampler2D u_crease;
 uniform float u_width; uniform bool u_inner; uniform bool u_creases; uniform vec4 u_color;
 uniform float u_near;  // width_by_depth: the framed bounds' nearest depth; 0: one width
+uniform bool u_seeds_out;  // material ink: write the seed's pixel, recoloured after readback
 layout(location = 0) out vec4 o_final;
+vec4 ink(ivec2 seed) { return u_seeds_out ? vec4(vec2(seed), 0.0, 1.0) : u_color; }
 float width_at(ivec2 q) {
     if (u_near <= 0.0) return u_width;
     float z = -texelFetch(u_surface, q, 0).z;
@@ -125,15 +127,15 @@ void main() {
         if (d > 0.0 && d <= width_at(ivec2(s))) {
             ivec2 q = ivec2(s);
             vec4 sq = texelFetch(u_surface, q, 0);
-            if (sp.w == 0.0) { o_final = u_color; return; }
+            if (sp.w == 0.0) { o_final = ink(q); return; }
             vec3 np = texelFetch(u_normal, p, 0).xyz, nq = texelFetch(u_normal, q, 0).xyz;
-            if (u_inner && -sp.z > -sq.z && apart(sp, np, sq, nq)) { o_final = u_color; return; }
+            if (u_inner && -sp.z > -sq.z && apart(sp, np, sq, nq)) { o_final = ink(q); return; }
         }
     }
     if (u_creases && sp.w > 0.0) {
         vec2 c = texelFetch(u_crease, p, 0).xy;
         if (c.x >= 0.0 && distance(c, vec2(p)) <= width_at(ivec2(c)) * 0.5) {
-            o_final = u_color; return;
+            o_final = ink(ivec2(c)); return;
         }
     }
     discard;
@@ -149,7 +151,28 @@ SHADERS = {
 }
 
 
+MATERIAL_INK = 0.45  # outline.color material: the surface's lit colour times this
+
+
+def material_ink(final: Any, seeds: Any) -> Any:
+    """The final image with each ink pixel (its seed's pixel, from lines' seed target, rows from
+    the top, GL's x and y) the lit colour of that seed darkened: the line takes the colour of
+    the surface it outlines, as anime line art does. Alpha: the seed's."""
+    h = final.shape[0]
+    ys, xs = np.nonzero(seeds[..., 0] >= 0.0)
+    if not len(xs):
+        return final
+    sx = seeds[ys, xs, 0].astype(np.intp)
+    sy = (h - 1 - seeds[ys, xs, 1]).astype(np.intp)  # GL's y counts from the bottom
+    out = final.copy()
+    colour = final[sy, sx].astype(np.float64)
+    out[ys, xs, :3] = np.floor(colour[:, :3] * MATERIAL_INK + 0.5).astype(np.uint8)
+    out[ys, xs, 3] = final[sy, sx, 3]
+    return out
+
+
 class LinesMethod(RendererBase):
+    _ink_seeds: Any = None  # material ink: the last lines pass's seeds, for material_ink
     if TYPE_CHECKING:  # OutlinePass's, and screen.ScreenMethod's (beside this in its bases)
 
         def _outline_prog(self, name: str) -> Any: ...
@@ -242,7 +265,15 @@ class LinesMethod(RendererBase):
                 at = 1 - at
             floods.append(ping[at])
 
-        target.use()
+        seeds = None
+        if outline.material_ink:  # the ink's seeds into a target of their own, read back
+            seeds = self.ctx.texture((w, h), 2, dtype="f4")
+            seed_fbo = self.ctx.framebuffer(color_attachments=[seeds])
+            owned.extend([seeds, seed_fbo])
+            seed_fbo.clear(-1.0, -1.0, 0.0, 0.0)
+            seed_fbo.use()
+        else:
+            target.use()
         self.ctx.viewport = box
         floods[0].use(4)
         floods[-1].use(5)
@@ -257,10 +288,15 @@ class LinesMethod(RendererBase):
             ("u_inner", inner),
             ("u_creases", creases),
             ("u_near", depth_range(scene)[0] if outline.width_by_depth else 0.0),
+            ("u_seeds_out", seeds is not None),
         ):
             set_uniform(prog, name, value)
         set_ink(prog, outline)
         full_screen(prog)
+        if seeds is not None:
+            raw_seeds = np.frombuffer(seed_fbo.read(components=2, dtype="f4"), np.float32)
+            self._ink_seeds = raw_seeds.reshape(h, w, 2)[::-1].copy()  # rows from the top
+            target.use()
         self.ctx.viewport = (0, 0, w, h)
         self.ctx.enable(moderngl.DEPTH_TEST)
         self._cull(scene.image.cull)
