@@ -22,7 +22,6 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from renderer.gl import released
 from renderer.gl.base import RendererBase
 from renderer.gl.maps import depth_range
 from renderer.gl.outline.ink import set_ink
@@ -177,7 +176,16 @@ class LinesMethod(RendererBase):
 
         def _outline_prog(self, name: str) -> Any: ...
 
-        def _surface_buffer(self, scene: Scene, ibo: Any, owned: list[Any]) -> tuple[Any, Any]: ...
+        def _full_screen(self, prog: Any, owned: list[Any]) -> None: ...
+
+        def _marks(
+            self,
+            scene: Scene,
+            ibo: Any,
+            owned: list[Any],
+            prog_name: str,
+            values: tuple[tuple[str, Any], ...],
+        ) -> tuple[Any, Any]: ...
 
     def _lines(self, scene: Scene, ibo: Any, owned: list[Any]) -> None:
         """The lines method (the module's docstring), inked into the bound target."""
@@ -187,36 +195,12 @@ class LinesMethod(RendererBase):
         assert outline is not None
         target = self.ctx.fbo  # the final image's (multisampled) pass
         w, h = scene.image.width, scene.image.height
-        surface, normal = self._surface_buffer(scene, ibo, owned)
-        mark = self.ctx.texture((w, h), 4, dtype="f1")
-        marks = self.ctx.framebuffer(color_attachments=[mark])
-        owned.extend([mark, marks])
-        mark.filter = (moderngl.NEAREST, moderngl.NEAREST)
-
-        def full_screen(prog: Any) -> None:
-            vao = self.ctx.vertex_array(prog, [])
-            owned.append(vao)
-            released.draw(vao, moderngl.TRIANGLES, vertices=3)
-
         inner = outline.inner
         crease = outline.crease_angle if outline.crease_angle is not None else DEFAULT_CREASE
-        surface.use(0)
-        normal.use(1)
-        marks.use()
-        marks.clear(0.0, 0.0, 0.0, 0.0)
-        prog = self._outline_prog("line_mark")
-        for name, value in (
-            ("u_surface", 0),
-            ("u_normal", 1),
-            ("u_depth_eps", DEPTH_EPS),
-            ("u_inner", inner),
-            ("u_crease_cos", math.cos(math.radians(crease))),
-        ):
-            set_uniform(prog, name, value)
-        full_screen(prog)
+        values = (("u_inner", inner), ("u_crease_cos", math.cos(math.radians(crease))))
+        mark, raw = self._marks(scene, ibo, owned, "line_mark", values)
         # the marks read back (a few MB at most): their box bounds every later pass (the ink
         # lies within the width of a mark), and a figure without a crease floods once
-        raw = np.frombuffer(marks.read(components=4, dtype="f1"), np.uint8).reshape(h, w, 4)
         ys, xs = np.nonzero((raw[..., 0] > 127) | (raw[..., 1] > 127))
         if not len(xs):
             self.ctx.enable(moderngl.DEPTH_TEST)
@@ -252,7 +236,7 @@ class LinesMethod(RendererBase):
             prog = self._outline_prog("seed_init")
             set_uniform(prog, "u_mark", 2)
             set_uniform(prog, "u_channel", channel)
-            full_screen(prog)
+            self._full_screen(prog, owned)
             prog = self._outline_prog("jump")
             at = 0
             for step in steps:
@@ -261,7 +245,7 @@ class LinesMethod(RendererBase):
                 self.ctx.viewport = box
                 set_uniform(prog, "u_seeds", 3)
                 set_uniform(prog, "u_step", step)
-                full_screen(prog)
+                self._full_screen(prog, owned)
                 at = 1 - at
             floods.append(ping[at])
 
@@ -292,7 +276,7 @@ class LinesMethod(RendererBase):
         ):
             set_uniform(prog, name, value)
         set_ink(prog, outline)
-        full_screen(prog)
+        self._full_screen(prog, owned)
         if seeds is not None:
             raw_seeds = np.frombuffer(seed_fbo.read(components=2, dtype="f4"), np.float32)
             self._ink_seeds = raw_seeds.reshape(h, w, 2)[::-1].copy()  # rows from the top

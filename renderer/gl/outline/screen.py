@@ -187,13 +187,27 @@ class ScreenMethod(RendererBase):
         self.ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
         return surface, normal
 
-    def _screen(self, scene: Scene, ibo: Any, owned: list[Any]) -> None:
-        """The screen-space method: surface buffer, marks, ink (the module's docstring)."""
+    def _full_screen(self, prog: Any, owned: list[Any]) -> None:
+        """`prog` drawn once over the viewport (SCREEN_VS's one triangle)."""
         import moderngl
 
-        outline = scene.outline
-        assert outline is not None
-        target = self.ctx.fbo  # the final image's (multisampled) pass
+        vao = self.ctx.vertex_array(prog, [])
+        owned.append(vao)
+        released.draw(vao, moderngl.TRIANGLES, vertices=3)
+
+    def _marks(
+        self,
+        scene: Scene,
+        ibo: Any,
+        owned: list[Any],
+        prog_name: str,
+        values: tuple[tuple[str, Any], ...],
+    ) -> tuple[Any, NDArray[np.uint8]]:
+        """The surface buffer (bound to units 0 and 1, where it stays for the passes after),
+        the marks program `prog_name` drawn over it with its `values`, and its RGBA8 marks
+        texture with the marks read back (rows from the bottom, as GL's)."""
+        import moderngl
+
         w, h = scene.image.width, scene.image.height
         surface, normal = self._surface_buffer(scene, ibo, owned)
         mark = self.ctx.texture((w, h), 4, dtype="f1")
@@ -202,24 +216,27 @@ class ScreenMethod(RendererBase):
         mark.filter = (moderngl.NEAREST, moderngl.NEAREST)
         surface.use(0)
         normal.use(1)
-        creases = outline.crease_angle is not None
-        crease_cos = math.cos(math.radians(outline.crease_angle or 0.0))
         marks.use()
         marks.clear(0.0, 0.0, 0.0, 0.0)
-        prog = self._outline_prog("mark")
-        values: tuple[tuple[str, Any], ...] = (
-            ("u_surface", 0),
-            ("u_normal", 1),
-            ("u_depth_eps", DEPTH_EPS),
-            ("u_creases", creases),
-            ("u_crease_cos", crease_cos),
-        )
-        for name, value in values:
+        prog = self._outline_prog(prog_name)
+        surface_values = (("u_surface", 0), ("u_normal", 1), ("u_depth_eps", DEPTH_EPS))
+        for name, value in (*surface_values, *values):
             set_uniform(prog, name, value)
-        empty = self.ctx.vertex_array(prog, [])
-        owned.append(empty)
-        released.draw(empty, moderngl.TRIANGLES, vertices=3)
+        self._full_screen(prog, owned)
         raw = np.frombuffer(marks.read(components=4, dtype="f1"), np.uint8).reshape(h, w, 4)
+        return mark, raw
+
+    def _screen(self, scene: Scene, ibo: Any, owned: list[Any]) -> None:
+        """The screen-space method: surface buffer, marks, ink (the module's docstring)."""
+        import moderngl
+
+        outline = scene.outline
+        assert outline is not None
+        target = self.ctx.fbo  # the final image's (multisampled) pass
+        creases = outline.crease_angle is not None
+        crease_cos = math.cos(math.radians(outline.crease_angle or 0.0))
+        values = (("u_creases", creases), ("u_crease_cos", crease_cos))
+        _, raw = self._marks(scene, ibo, owned, "mark", values)
         kind = (raw[..., 0] > 127).astype(np.uint8) | ((raw[..., 1] > 127).astype(np.uint8) << 1)
         ys, xs = np.nonzero(kind)
         target.use()
