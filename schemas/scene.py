@@ -856,36 +856,21 @@ class Scene(Model):
             # on any model and background, exactly `width` wide; the hull opens on split
             # vertices and inks a blob where one part passes in front of another, the
             # silhouette draws no inner line (docs/finish.md, Outlines)
-            line = self.outline.model_copy(update={"method": "lines"})
-            object.__setattr__(self, "outline", line)
-        if (
-            self.outline is not None
-            and self.outline.color == "material"
-            and self.outline.method != "lines"
-        ):
-            raise ValidationError.from_exception_data(
-                "Scene",
-                [
-                    _error(
-                        ("outline", "color"),
-                        f"material ink is the lines method's, not {self.outline.method}'s",
-                    )
-                ],
-            )
-        if (
-            self.outline is not None
-            and self.outline.width_by_depth
-            and self.outline.method != "lines"
-        ):
-            raise ValidationError.from_exception_data(
-                "Scene",
-                [
-                    _error(
-                        ("outline", "width_by_depth"),
-                        f"only the lines method thins with depth, not {self.outline.method}",
-                    )
-                ],
-            )
+            lines = self.outline.model_copy(update={"method": "lines"})
+            object.__setattr__(self, "outline", lines)
+        line = self.outline
+        if line is not None and line.method != "lines":
+            # the options only the lines method has, each refused by name for the others
+            refused = [
+                _error(("outline", field), f"{what}, not {line.method}'s")
+                for field, given, what in (
+                    ("color", line.color == "material", "material ink is the lines method's"),
+                    ("width_by_depth", line.width_by_depth, "thinning with depth is lines'"),
+                )
+                if given
+            ]
+            if refused:
+                raise ValidationError.from_exception_data("Scene", refused)
         if self.several() and "lights" not in self.model_fields_set and not self.gltf_lights:
             # a sheet's default light turns with its camera: every direction lit alike (a
             # world light left the back rows of a turntable in the shadow band)

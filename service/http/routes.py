@@ -135,14 +135,9 @@ def decode_scene(
     # one memory budget and one deadline for every decoder this request reaches
     with budget.scope(spent):
         charge_frames(document, spent, answer)
-        mesh = None
         if document.mesh.model is None:
             return request_scenes(
-                document,
-                limits=limits,
-                glb=glb,
-                mesh=mesh,
-                max_texture_size=settings.max_texture_size,
+                document, limits=limits, glb=glb, max_texture_size=settings.max_texture_size
             )
         glb, mesh = stored_model(document, limits, store, tenant)
         assert store is not None and document.mesh.model is not None
