@@ -140,6 +140,45 @@ def _boundary(mask: np.ndarray) -> np.ndarray:
     return mask & edge
 
 
+def _outer_ring(
+    gl: GLRenderer,
+    mesh: dict[str, Any],
+    size: int,
+    width: float,
+    transparent: bool,
+    samples: int = 1,
+    **extra: Any,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The figure (drawn without outline or anti-aliasing) and the ink of its outer lines
+    (inner: false, so that every ink pixel is the silhouette's), drawn on a transparent or the
+    opaque blue background with `samples`."""
+    body = ~(_render(gl, mesh, size, **extra)[..., :3] == BACK[:3]).all(axis=2)
+    background = [0, 0, 0, 0] if transparent else BACK
+    img = _render(
+        gl,
+        mesh,
+        size,
+        **{
+            **extra,
+            "image": {"width": size, "height": size, "background": background, "samples": samples},
+            "outline": {"method": "lines", "width": width, "color": INK, "inner": False},
+        },
+    )
+    return body, (img[..., :3] == INK[:3]).all(axis=2) & (img[..., 3] == 255)
+
+
+def _assert_ring(body: np.ndarray, ink: np.ndarray, width: float, gaps: float = 0.0) -> np.ndarray:
+    """Every pixel outside the figure within width - 1 of it is ink (closed, and at least that
+    wide) but for a share `gaps` of them, and no ink lies past width + 1 (at most that wide).
+    Returns the pixels that must be ink."""
+    must = _grow(body, width - 1.0) & ~body
+    missed = must & ~ink
+    assert missed.sum() <= gaps * must.sum(), f"{missed.sum()} gaps"
+    stray = ink & ~_grow(body, width + 1.0)
+    assert stray.sum() == 0, f"{stray.sum()} ink pixels past width + 1"
+    return must
+
+
 @pytest.mark.parametrize("case", sorted(CASES))
 @pytest.mark.parametrize("size", [64, 128, 512])
 @pytest.mark.parametrize("samples", [1, 4])
@@ -151,24 +190,10 @@ def test_the_line_is_closed_and_exactly_as_wide_as_asked(
     pixel outside the figure within width - 1 of it is ink (closed, and at least that wide),
     and no ink pixel lies farther than width + 1 from it (at most that wide)."""
     width = 3.0 if size > 64 else 2.0
-    mesh = CASES[case]()
-    body = ~(_render(gl, mesh, size)[..., :3] == BACK[:3]).all(axis=2)  # no outline, no AA
-    background = [0, 0, 0, 0] if transparent else BACK
-    img = _render(
-        gl,
-        mesh,
-        size,
-        image={"width": size, "height": size, "background": background, "samples": samples},
-        outline={"method": "lines", "width": width, "color": INK, "inner": False},
-    )
-    ink = (img[..., :3] == INK[:3]).all(axis=2) & (img[..., 3] == 255)
+    body, ink = _outer_ring(gl, CASES[case](), size, width, transparent, samples)
     assert body.sum() > 100 and ink.sum() > 0
-    must = _grow(body, width - 1.0) & ~body
-    missed = must & ~ink
     # an anti-aliased body edge may win a pixel the line would take (its centre uncovered)
-    assert missed.sum() <= (0 if samples == 1 else 0.02 * must.sum()), f"{missed.sum()} gaps"
-    stray = ink & ~_grow(body, width + 1.0)
-    assert stray.sum() == 0, f"{stray.sum()} ink pixels past width + 1"
+    _assert_ring(body, ink, width, 0.0 if samples == 1 else 0.02)
     assert not (ink & _grow(body, 0) & ~_boundary(body)).any() or samples > 1
 
 
@@ -201,24 +226,9 @@ def test_the_line_holds_at_the_pixel_arts_downscale(
 ) -> None:
     """Drawn twice as large and reduced by the majority rule (pixel_art.downscale 2), the line
     is still closed and `width` answer pixels wide."""
-    size, width = 96, 2.0
-    mesh = CASES[case]()
     art = {"pixel_art": {"downscale": 2, "alpha_threshold": 1}}
-    body = ~(_render(gl, mesh, size, **art)[..., :3] == BACK[:3]).all(axis=2)
-    background = [0, 0, 0, 0] if transparent else BACK
-    img = _render(
-        gl,
-        mesh,
-        size,
-        image={"width": size, "height": size, "background": background},
-        outline={"method": "lines", "width": width, "color": INK, "inner": False},
-        **art,
-    )
-    ink = (img[..., :3] == INK[:3]).all(axis=2) & (img[..., 3] == 255)
-    must = _grow(body, width - 1.0) & ~body
-    assert must.sum() > 0 and not (must & ~ink).any(), f"{(must & ~ink).sum()} gaps"
-    stray = ink & ~_grow(body, width + 1.0)
-    assert stray.sum() == 0, f"{stray.sum()} ink pixels past width + 1"
+    body, ink = _outer_ring(gl, CASES[case](), 96, 2.0, transparent, **art)
+    assert _assert_ring(body, ink, 2.0).sum() > 0
 
 
 @pytest.mark.parametrize("model", ["RobotExpressive.glb", "Duck.glb", "CesiumMilkTruck.glb"])
@@ -233,24 +243,10 @@ def test_the_line_is_closed_on_the_shared_models(
     import base64
 
     mesh = {"glb": base64.b64encode((assets / model).read_bytes()).decode()}
-    size, width = 128, 2.0
     view = {"camera": {"view": "three_quarter"}}  # each framed as a viewer frames it
-    body = ~(_render(gl, mesh, size, **view)[..., :3] == BACK[:3]).all(axis=2)
-    background = [0, 0, 0, 0] if transparent else BACK
-    img = _render(
-        gl,
-        mesh,
-        size,
-        image={"width": size, "height": size, "background": background, "samples": samples},
-        outline={"method": "lines", "width": width, "color": INK, "inner": False},
-        **view,
-    )
-    ink = (img[..., :3] == INK[:3]).all(axis=2) & (img[..., 3] == 255)
-    must = _grow(body, width - 1.0) & ~body
-    missed = must & ~ink
+    body, ink = _outer_ring(gl, mesh, 128, 2.0, transparent, samples, **view)
+    must = _assert_ring(body, ink, 2.0, 0.0 if samples == 1 else 0.02)
     assert must.sum() > 100
-    assert missed.sum() <= (0 if samples == 1 else 0.02 * must.sum()), f"{missed.sum()} gaps"
-    assert not (ink & ~_grow(body, width + 1.0)).any()
 
 
 def test_width_by_depth_thins_the_farther_line(gl: GLRenderer) -> None:
