@@ -208,36 +208,43 @@ func _init():
 """
 
 
+def run_godot3(
+    files: dict[str, bytes], script: str, tmp_path: Path
+) -> tuple[list[dict[str, Any]], str]:
+    """Debian's Godot 3 (godot3-server, headless) runs `script` in a project of `files`: the
+    records it prints as `ANIM <json>` lines, and its whole output."""
+    import subprocess
+
+    if not Path(GODOT3).exists():
+        pytest.fail("the Godot 3 test needs Debian's godot3-server (make test installs it)")
+    project = tmp_path / "project"
+    project.mkdir()
+    (project / "project.godot").write_text(
+        'config_version=4\n\n[application]\n\nconfig/name="check"\n'
+    )
+    for name, data in files.items():
+        (project / name).write_bytes(data)
+    (project / "check.gd").write_text(script)
+    run = subprocess.run(
+        [GODOT3, "--path", str(project), "-s", "check.gd"],
+        capture_output=True, text=True, timeout=120, env={"HOME": str(tmp_path), "PATH": "/usr/bin:/bin"},
+    )  # fmt: skip
+    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
+    anims = [json.loads(x[5:]) for x in run.stdout.splitlines() if x.startswith("ANIM ")]
+    return anims, run.stdout
+
+
 def test_godot3_loads_every_animation_of_sheet_godot3_tres(
     sheet_zip: dict[str, bytes], tmp_path: Path
 ) -> None:
     """Debian's Godot 3 (godot3-server, headless) loads the SpriteFrames resource beside the
     sheet image: an animation a tag, each frame the tag's cell as an AtlasTexture region whose
     margin gives it back its untrimmed size, the clip's speed, and the pivot's offset."""
-    import subprocess
 
-    if not Path(GODOT3).exists():
-        pytest.fail("the Godot 3 test needs Debian's godot3-server (make test installs it)")
     sheet, tags = _expected(sheet_zip)
-    project = tmp_path / "project"
-    project.mkdir()
-    (project / "project.godot").write_text(
-        'config_version=4\n\n[application]\n\nconfig/name="check"\n'
-    )
-    for name in ("sprite_sheet.png", "sheet.godot3.tres"):
-        (project / name).write_bytes(sheet_zip[name])
-    (project / "check.gd").write_text(GODOT3_CHECK)
-    run = subprocess.run(
-        [GODOT3, "--path", str(project), "-s", "check.gd"],
-        capture_output=True, text=True, timeout=120, env={"HOME": str(tmp_path), "PATH": "/usr/bin:/bin"},
-    )  # fmt: skip
-    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
-    got = {
-        a["name"]: a
-        for a in (
-            json.loads(line[5:]) for line in run.stdout.splitlines() if line.startswith("ANIM ")
-        )
-    }
+    files = {name: sheet_zip[name] for name in ("sprite_sheet.png", "sheet.godot3.tres")}
+    anims, stdout = run_godot3(files, GODOT3_CHECK, tmp_path)
+    got = {a["name"]: a for a in anims}
     assert sorted(got) == sorted(t["name"] for t in tags)
     src = sheet["frames"][0]["sourceSize"]
     for tag in tags:
@@ -250,7 +257,7 @@ def test_godot3_loads_every_animation_of_sheet_godot3_tres(
         assert all(c[4:6] == [spot["x"], spot["y"]] for c in read["cells"])
         assert all(c[6:8] == [src["w"], src["h"]] and c[8] for c in read["cells"])  # untrimmed
         assert abs(read["speed"] - 1000 / frames[0]["duration"]) < 1e-3
-    offset = json.loads(next(x for x in run.stdout.splitlines() if x.startswith("OFFSET "))[7:])
+    offset = json.loads(next(x for x in stdout.splitlines() if x.startswith("OFFSET "))[7:])
     assert offset == [0.0, -src["h"] / 2]  # the bottom centre on the node's position
 
 

@@ -7,7 +7,6 @@ from __future__ import annotations
 import io
 import json
 import re
-import subprocess
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -21,7 +20,7 @@ from renderer.images import decode_image
 from service.http.app import create_app
 from service.settings import Settings
 from tests.conftest import ROOT
-from tests.test_engines import GODOT3, PHASER, PIXI, _run, _tres, engines  # noqa: F401
+from tests.test_engines import PHASER, PIXI, _run, _tres, engines, run_godot3  # noqa: F401
 from tests.test_preview import browser  # noqa: F401 - the fixture
 
 ROBOT = (ROOT / ".." / "shared" / "assets" / "RobotExpressive.glb").resolve()
@@ -321,28 +320,13 @@ def test_godot3_loads_every_page_and_its_normal_map(
 ) -> None:
     """Godot 3 reads `<tag>_normal` as `<tag>`'s normal map (SpriteFrames): each tag's frames
     are regions of their page, each normal frame the same region of the page's normal sheet."""
-    if not Path(GODOT3).exists():
-        pytest.fail("the Godot 3 test needs Debian's godot3-server (make test installs it)")
-    project = tmp_path / "project"
-    project.mkdir()
-    (project / "project.godot").write_text(
-        'config_version=4\n\n[application]\n\nconfig/name="check"\n'
-    )
-    for name, data in paged.items():
-        if name.startswith("sprite_sheet") or name == "sheet.godot3.tres":
-            (project / name).write_bytes(data)
-    (project / "check.gd").write_text(GODOT3_PAGES)
-    run = subprocess.run(
-        [GODOT3, "--path", str(project), "-s", "check.gd"],
-        capture_output=True, text=True, timeout=120, env={"HOME": str(tmp_path), "PATH": "/usr/bin:/bin"},
-    )  # fmt: skip
-    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
-    got = {
-        a["name"]: a["cells"]
-        for a in (
-            json.loads(line[5:]) for line in run.stdout.splitlines() if line.startswith("ANIM ")
-        )
+    files = {
+        name: data
+        for name, data in paged.items()
+        if name.startswith("sprite_sheet") or name == "sheet.godot3.tres"
     }
+    anims, _ = run_godot3(files, GODOT3_PAGES, tmp_path)
+    got = {a["name"]: a["cells"] for a in anims}
     want = _cells_by_tag(paged)
     assert sorted(got) == sorted([*want, *(f"{k}_normal" for k in want)])
     for tag, cells in want.items():
