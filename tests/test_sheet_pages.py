@@ -19,13 +19,11 @@ from PIL import Image
 from renderer.images import decode_image
 from service.http.app import create_app
 from service.settings import Settings
-from tests.conftest import ROOT
+from tests.paths import ASSETS
 from tests.test_engines import PHASER, PIXI, _run, _tres, engines, run_godot3  # noqa: F401
 from tests.test_preview import browser  # noqa: F401 - the fixture
 
-ROBOT = (ROOT / ".." / "shared" / "assets" / "RobotExpressive.glb").resolve()
-if not ROBOT.is_file():
-    ROBOT = ROOT / "tests" / "data" / "RobotExpressive.glb"
+ROBOT = ASSETS / "RobotExpressive.glb"  # the shared assets, found as every test finds them
 CLIPS = [{"name": "Walking", "frames": 3}, {"name": "Running", "times": [0.0, 0.1, 0.2]}]
 
 
