@@ -193,11 +193,10 @@ def map_sheets(scenes: list[RenderScene], frames: list[Frame], grid: Grid) -> di
     layout = scenes[0].sheet
     out: dict[str, bytes] = {}
     for kind in layout.maps if layout is not None else ():
-        images = [f.maps[kind] for f in frames]
-        channels = images[0].shape[2] if images[0].ndim == 3 else 1
+        images = [f.maps[kind] for f in frames]  # (H, W, C): normal RGBA8, depth 16-bit grey
         # the depth sheet's background, and the cells' padding, lie at the far side
         fill = 65535 if kind == "depth" else 0
-        pages = sprite_sheet(grid, images, channels, images[0].dtype, fill)
+        pages = sprite_sheet(grid, images, images[0].shape[2], images[0].dtype, fill)
         for k, page in enumerate(pages):
             out[page_name(k, kind=kind)] = encode_png(page)
     return out
