@@ -873,6 +873,14 @@ components:
           - type: 'null'
           default: null
           title: K
+        shadows:
+          anyOf:
+          - type: boolean
+          - $ref: '#/components/schemas/ShadowOptions'
+          default: false
+          description: 'cast shadows from this light: true, or {size, pcf, bias}; computed per pixel (a
+            scene with a shadowed light lights per pixel unless lighting_rate says vertex, which is refused)'
+          title: Shadows
       title: Light
       type: object
     LitChannel:
@@ -1030,6 +1038,15 @@ components:
           - vertex
           title: Rate
           type: string
+        shadows:
+          anyOf:
+          - type: boolean
+          - $ref: '#/components/schemas/ShadowOptions'
+          default: false
+          description: 'the look''s light casts shadows (true, or {size, pcf, bias}): the parts it does
+            not reach fall in the shadow band; per pixel, so rate vertex is refused; needs the look''s
+            own light (with lights given, set lights[].shadows)'
+          title: Shadows
       title: Look
       type: object
     LookHighlight:
@@ -1510,6 +1527,43 @@ components:
           title: Ambient1
           type: array
       title: Registers
+      type: object
+    ShadowOptions:
+      additionalProperties: false
+      description: 'How a light''s cast shadows are drawn (an extension beyond the patent, at the pixel
+
+        rate): a depth map from the light, compared with a bias and filtered by a PCF kernel.'
+      properties:
+        size:
+          anyOf:
+          - maximum: 4096
+            minimum: 256
+            type: integer
+          - type: 'null'
+          default: null
+          description: the depth map's side in texels, 256-4096; default twice the image's larger side
+            as drawn (pixel art's downscale included), within 256-4096
+          title: Size
+        pcf:
+          default: 3
+          description: 'the filter kernel''s side in texels: 1 a hard edge, 3 or 5 softened (the term
+            is the share of taps that see the light)'
+          enum:
+          - 1
+          - 3
+          - 5
+          title: Pcf
+          type: integer
+        bias:
+          default: 3.0
+          description: 'the depth bias in map texels (3: no acne on the shared models'' smooth curved
+            surfaces, where 1 left specks near the terminator), beside the slope term (kernel radius +
+            1/2) x tan(angle between normal and light), tan at most 9.95'
+          maximum: 16.0
+          minimum: 0.0
+          title: Bias
+          type: number
+      title: ShadowOptions
       type: object
     Sheet:
       additionalProperties: false

@@ -34,6 +34,7 @@ from renderer.scene import (
     Outline,
     Outputs,
     Scene,
+    Shadows,
     SheetLayout,
     Stage,
     Texgen,
@@ -102,6 +103,7 @@ class LightInput:
     world: bool
     a: Vec3
     k: Vec3
+    shadows: Shadows | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -223,7 +225,7 @@ def eye_light(light: LightInput, view: F64) -> Light:
         None if pos is None else _vec(pos),
         None if direction is None else _vec(direction),
     )
-    return Light(light.kind, light.color, P, D, light.a, light.k)
+    return Light(light.kind, light.color, P, D, light.a, light.k, light.shadows)
 
 
 def _vec(v: F64) -> Vec3:

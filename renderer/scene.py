@@ -23,6 +23,17 @@ RGBA = tuple[int, int, int, int]
 
 
 @dataclass(frozen=True)
+class Shadows:
+    """A light's cast shadows (an extension beyond the patent: docs/accuracy-tiers.md,
+    Extensions): a depth map of `size` x `size` texels from the light, read with a
+    `pcf` x `pcf` kernel and a depth bias of `bias` texels plus the slope term."""
+
+    size: int | None = None  # None: twice the image's larger side (renderer/gl/shadows.py)
+    pcf: int = 3  # 1, 3 or 5
+    bias: float = 3.0
+
+
+@dataclass(frozen=True)
 class Light:
     """One light's registers, in eye space (semantics.md section 5)."""
 
@@ -32,6 +43,7 @@ class Light:
     direction: Vec3  # D: the reversed direction, or the half-angle vector H for specular
     a: Vec3
     k: Vec3
+    shadows: Shadows | None = None  # None: the light casts none (and costs nothing for it)
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,7 @@ import hashlib
 import json
 from dataclasses import asdict, dataclass
 
-from renderer.scene import CHANNELS, Scene, sampled_texgens
+from renderer.scene import CHANNELS, Light, Scene, sampled_texgens
 
 IMAGES = ("final", "color0", "alpha0", "color1", "alpha1", "texcoord0", "texel0")
 
@@ -49,6 +49,13 @@ class StageKey:
 
 
 @dataclass(frozen=True)
+class ShadowKey:
+    light: int
+    lens: str  # "ortho" (a directional or specular light) or "perspective" (point, spot)
+    pcf: int  # the kernel's side: 1, 3 or 5
+
+
+@dataclass(frozen=True)
 class ShaderKey:
     channels: tuple[ChannelKey, ChannelKey, ChannelKey, ChannelKey]
     texgens: tuple[str, ...]
@@ -61,11 +68,12 @@ class ShaderKey:
     alpha_test: bool = False  # glTF alphaMode MASK: discard below u_alpha_cutoff
     outline: bool = False  # the final image's pass draws the inverted hull after the scene
     linear_pairs: tuple[int, ...] = ()  # pairs interpolated in linear light (glTF colour)
+    shadows: tuple[ShadowKey, ...] = ()  # lit lights with a depth map (pixel rate only)
 
     @functools.lru_cache(maxsize=256)  # noqa: B019 - keys are small, frozen and few
     def canonical(self) -> str:
         fields = asdict(self)
-        for name in ("alpha_test", "outline", "linear_pairs"):
+        for name in ("alpha_test", "outline", "linear_pairs", "shadows"):
             if not fields[name]:
                 del fields[name]  # keys without them read as they always have
         return json.dumps(fields, sort_keys=True, separators=(",", ":"))
@@ -175,6 +183,15 @@ def make_key(
             attributes.append("uv0")
         if "uv1" in texgens and mesh.uv1 is not None:
             attributes.append("uv1")
+    lit = {i for c in channels if c.lighting for i in c.lights}
+    shadows = tuple(
+        ShadowKey(i, shadow_lens(light), light.shadows.pcf)
+        for i, light in enumerate(scene.lights)
+        if light.shadows is not None and i in lit
+    )
+    if rate != "pixel" or uber or scene.accuracy == "reference":
+        # a shadow is a per-pixel term; the reference tier reads the map on the CPU
+        shadows = ()
     return ShaderKey(
         channels=(channels[0], channels[1], channels[2], channels[3]),
         texgens=texgens,
@@ -187,6 +204,7 @@ def make_key(
         # the vertex rate interpolates the lit pair, the pixel rate the material colour that
         # each fragment is lit with
         linear_pairs=scene.linear_pairs if not uber else (),
+        shadows=shadows,
         alpha_test=scene.alpha_cutoff is not None and bool(wanted),
         # the hull writes the final image only: it is drawn in that image's own pass
         outline=(
@@ -195,6 +213,12 @@ def make_key(
             and not (scene.accuracy == "reference" and scene.lighting_rate == "pixel")
         ),
     )
+
+
+def shadow_lens(light: Light) -> str:
+    """A far light (directional, specular) casts along parallel rays: an orthographic map; a
+    point or spot light from its position: a perspective one."""
+    return "ortho" if light.kind in ("directional", "specular") else "perspective"
 
 
 def used_texgens(key: ShaderKey) -> list[int]:
@@ -294,6 +318,10 @@ def lighting_function(key: ShaderKey) -> str:
             f"    vec3 L{i} = on{i} ? N : Lr{i} / d{i};",
             f"    float NL{i} = dot(N, L{i});",
         ]
+    shadowed = {sk.light for sk in key.shadows}
+    for i in key.lights:
+        if i in shadowed:
+            lines.append(f"    float sh{i} = shadow{i}(v, NL{i});")
     for c, ch in enumerate(key.channels):
         name = CHANNELS[c]
         pair = c // 2
@@ -314,6 +342,8 @@ def lighting_function(key: ShaderKey) -> str:
         lines.append(f"    {typ} sum_{name} = {typ}(0.0);")
         for i in ch.lights:
             dif = {"none": "1.0", "signed": f"NL{i}", "clamp": f"max(NL{i}, 0.0)"}[ch.diffuse]
+            if i in shadowed:
+                dif = f"({dif} * sh{i})"  # the light's diffuse term times its shadow term
             if ch.attenuation == "none":
                 att_lines = ["float att = 1.0;"]
             else:
@@ -380,6 +410,48 @@ void lighting(vec3 v, vec3 N, vec4 vc0, vec4 vc1, out vec4 pair0, out vec4 pair1
 """
 
 
+def shadow_function(sk: ShadowKey) -> str:
+    """`float shadow<i>(v, NL)`: the share of the PCF kernel's taps of light i's depth map that
+    see the light at eye-space v (renderer/gl/shadows.py holds the rule and its numpy twin)."""
+    i, r = sk.light, sk.pcf // 2
+    lines = [
+        f"uniform sampler2D u_shadow{i}; uniform mat4 u_shadow_frame{i}; uniform vec3 u_shadow_lens{i};",
+        f"uniform vec2 u_shadow_depth{i};",
+        f"float shadow{i}_depth(ivec2 t) {{  // the stored window depth as a depth along the rays",
+        f"    float w = texelFetch(u_shadow{i}, t, 0).r;",
+        f"    return {'w * u_shadow_depth' + str(i) + '.x' if sk.lens == 'ortho' else f'u_shadow_depth{i}.y / (2.0 * w - 1.0 - u_shadow_depth{i}.x)'};",
+        "}",
+        f"float shadow{i}(vec3 v, float NL) {{",
+        f"    vec4 q = u_shadow_frame{i} * vec4(v, 1.0);  // the light's frame: depth along z",
+    ]
+    if sk.lens == "ortho":
+        lines.append(
+            f"    vec2 uv = q.xy * u_shadow_lens{i}.x + 0.5; float texel = u_shadow_lens{i}.y;"
+        )
+    else:
+        lines.append("    if (q.z <= 0.0) return 1.0;  // behind the light: outside its map")
+        lines.append(
+            f"    vec2 uv = q.xy / q.z * u_shadow_lens{i}.x + 0.5; float texel = q.z * u_shadow_lens{i}.y;"
+        )
+    lines += [
+        "    float c = clamp(abs(NL), 0.1, 1.0);",
+        f"    float depth = q.z - texel * (u_shadow_lens{i}.z + {_f(r + 0.5)} * (sqrt(1.0 - c * c) / c));",
+        f"    ivec2 size = textureSize(u_shadow{i}, 0);",
+        "    ivec2 t0 = ivec2(floor(clamp(uv, -1.0, 2.0) * vec2(size)));",
+        "    float lit = 0.0;",
+        f"    for (int dy = -{r}; dy <= {r}; dy++) {{",
+        f"        for (int dx = -{r}; dx <= {r}; dx++) {{",
+        "            ivec2 t = t0 + ivec2(dx, dy);",
+        "            bool inside = all(greaterThanEqual(t, ivec2(0))) && all(lessThan(t, size));",
+        f"            lit += (!inside || depth <= shadow{i}_depth(t)) ? 1.0 : 0.0;",
+        "        }",
+        "    }",
+        f"    return lit / {_f(float(sk.pcf * sk.pcf))};",
+        "}",
+    ]
+    return "\n".join(lines) + "\n"
+
+
 def lighting_source(key: ShaderKey) -> str:
     if key.uber:
         # hardware and reference sum T in units of 1/255 (semantics.md section 3); fast in 0-1
@@ -397,6 +469,7 @@ def lighting_declarations(key: ShaderKey) -> list[str]:
         *_uv_uniforms(key),
         HELPERS,
         HARDWARE_CHANNEL if key.accuracy == "hardware" else FAST_CHANNEL,
+        *(shadow_function(sk) for sk in key.shadows),
         lighting_source(key),
     ]
 

@@ -76,3 +76,28 @@ def _error(loc: tuple[str | int, ...], msg: str, value: Any = None) -> InitError
 
 def _norm(v: list[float]) -> float:
     return math.sqrt(sum(x * x for x in v))
+
+
+MAX_SHADOW_MAP = 4096
+
+
+class ShadowOptions(Model):
+    """How a light's cast shadows are drawn (an extension beyond the patent, at the pixel
+    rate): a depth map from the light, compared with a bias and filtered by a PCF kernel."""
+
+    size: Annotated[int, Field(ge=256, le=MAX_SHADOW_MAP)] | None = Field(
+        default=None,
+        description="the depth map's side in texels, 256-4096; default twice the image's "
+        "larger side as drawn (pixel art's downscale included), within 256-4096",
+    )
+    pcf: Literal[1, 3, 5] = Field(
+        default=3,
+        description="the filter kernel's side in texels: 1 a hard edge, 3 or 5 softened "
+        "(the term is the share of taps that see the light)",
+    )
+    bias: Annotated[float, Field(ge=0.0, le=16.0, allow_inf_nan=False)] = Field(
+        default=3.0,
+        description="the depth bias in map texels (3: no acne on the shared models' smooth "
+        "curved surfaces, where 1 left specks near the terminator), beside the slope term (kernel radius + "
+        "1/2) x tan(angle between normal and light), tan at most 9.95",
+    )

@@ -25,6 +25,7 @@ from renderer.scene import (
     Light,
     Outline,
     Outputs,
+    Shadows,
     SheetLayout,
     Stage,
     StageOp,
@@ -143,7 +144,13 @@ def light_input(i: int, light: doc.Light) -> LightInput:
         light.space == "world",
         a,
         k,
+        _shadows(light),
     )
+
+
+def _shadows(light: doc.Light) -> Shadows | None:
+    opts = light.shadow_options()
+    return None if opts is None else Shadows(opts.size, opts.pcf, opts.bias)
 
 
 def make_light(i: int, light: doc.Light, view: NDArray[np.float64]) -> Light:

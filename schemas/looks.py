@@ -26,7 +26,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import Field
 
-from schemas.base import RGBA8, Byte, Model, Vec3
+from schemas.base import RGBA8, Byte, Model, ShadowOptions, Vec3
 from schemas.ramps import Ramp
 
 # what a look writes: giving one of these beside a look is refused, naming both
@@ -137,6 +137,12 @@ class Look(Model):
         "its triangles; the scene's lighting_rate) or vertex, the console's (blocky band edges "
         "on a low-poly model)",
     )
+    shadows: bool | ShadowOptions = Field(
+        default=False,
+        description="the look's light casts shadows (true, or {size, pcf, bias}): the parts "
+        "it does not reach fall in the shadow band; per pixel, so rate vertex is refused; "
+        "needs the look's own light (with lights given, set lights[].shadows)",
+    )
 
 
 def _bands(look: Look) -> dict[str, Any]:
@@ -217,6 +223,12 @@ def expand(look: Look, file_lights: bool = False) -> dict[str, Any]:
         ]
         if look.highlight is not None:
             _highlight(out, look.highlight, light)
+        if look.shadows is not False:
+            # the band's light and the highlight's: no highlight where the light is shadowed
+            given = look.shadows
+            shadows = given.model_dump() if isinstance(given, ShadowOptions) else True
+            for entry in out["lights"]:
+                entry["shadows"] = shadows
     if look.rim is not None:
         _rim(out, look.rim)
     return out
@@ -303,6 +315,18 @@ def expand_document(data: dict[str, Any], look: Look) -> Expanded:
                 "the highlight follows the look's own light: give look.light instead of "
                 "lights (or gltf_lights)",
             )
+        )
+    if look.shadows is not False and "lights" not in fields:
+        conflicts.append(
+            (
+                ("look", "shadows"),
+                "the look's shadows are its own light's: give look.light, or set "
+                "lights[].shadows on the scene's lights",
+            )
+        )
+    if look.shadows is not False and look.rate == "vertex":
+        conflicts.append(
+            (("look", "shadows"), "shadows are computed per pixel: leave look.rate pixel")
         )
     raw = data.get("look")
     given: dict[str, Any] = raw if isinstance(raw, dict) else {}

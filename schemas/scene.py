@@ -42,6 +42,7 @@ from schemas.base import (
     ImageName,
     LightIndex,
     Model,
+    ShadowOptions,
     StageInput,
     Vec2,
     Vec3,
@@ -367,6 +368,17 @@ class Light(Model):
     shininess: Annotated[float, Field(ge=0.0, le=2 * MAX_COEFFICIENT, allow_inf_nan=False)] = 16.0
     a: Coefficients | None = None
     k: Coefficients | None = None
+    shadows: bool | ShadowOptions = Field(
+        default=False,
+        description="cast shadows from this light: true, or {size, pcf, bias}; computed per "
+        "pixel (a scene with a shadowed light lights per pixel unless lighting_rate says "
+        "vertex, which is refused)",
+    )
+
+    def shadow_options(self) -> ShadowOptions | None:
+        if self.shadows is False:
+            return None
+        return self.shadows if isinstance(self.shadows, ShadowOptions) else ShadowOptions()
 
     @model_validator(mode="after")
     def _needs(self) -> Light:
@@ -845,8 +857,21 @@ class Scene(Model):
                     errors.append(
                         _error(("textures", t, "mesh_image"), "the mesh is not a glTF model")
                     )
+        shadowed = [i for i, light in enumerate(self.lights) if light.shadows is not False]
+        if shadowed and self.lighting_rate == "vertex" and "lighting_rate" in self.model_fields_set:
+            for i in shadowed:
+                errors.append(
+                    _error(
+                        ("lights", i, "shadows"),
+                        "shadows are computed per pixel, and lighting_rate is vertex: set it "
+                        "to pixel, or leave it out",
+                    )
+                )
         if errors:
             raise ValidationError.from_exception_data("Scene", errors)
+        if shadowed and self.lighting_rate == "vertex":
+            # a shadow is a per-pixel term (docs/accuracy-tiers.md, Extensions)
+            object.__setattr__(self, "lighting_rate", "pixel")
         if (
             self.outline is not None
             and "method" not in self.outline.model_fields_set

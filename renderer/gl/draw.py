@@ -8,6 +8,7 @@ renderer. One renderer belongs to one thread.
 
 from __future__ import annotations
 
+import time
 from collections import OrderedDict
 from typing import Any
 
@@ -20,6 +21,7 @@ from renderer.gl.maps import MapsPass, maps_alpha
 from renderer.gl.outline.lines import material_ink
 from renderer.gl.programs import ProgramCache, make_current
 from renderer.gl.reference_pass import ReferencePass
+from renderer.gl.shadows import shadowed_lights
 from renderer.gl.uniforms import write_matrix
 from renderer.gx.evaluate import eye_space
 from renderer.scene import Scene
@@ -63,6 +65,7 @@ class GLRenderer(ReferencePass, MapsPass):
         self._readbacks.clear()
         self._outline_progs = {}
         self._trivial_prog = self._tf_fbo = self._tf_target = self._maps_prog = None
+        self._shadow_prog = None
         self.ctx.gc()
         self.ctx.release()
         self.ctx = None
@@ -84,15 +87,24 @@ class GLRenderer(ReferencePass, MapsPass):
         want = scene.outputs.images if images is None else images
         capture = scene.outputs.vertices if capture is None else capture
         uber = self.ubershader if ubershader is None else ubershader
-        uber = uber and scene.accuracy != "reference"
+        # the ubershader has no shadow code: a shadowed scene gets its own program
+        shadowed = bool(shadowed_lights(scene)) and bool(want)
+        uber = uber and scene.accuracy != "reference" and not shadowed
         key = shadergen.make_key(scene, want, uber=uber)
         timings: dict[str, float] = {}
         with self._per_render() as owned:
             self._ink_seeds = None
-            if scene.accuracy == "reference":
-                frame = self._render_reference(scene, key, capture, timings, owned)
-            else:
-                frame = self._render_gpu(scene, key, capture, timings, owned)
+            try:
+                if shadowed:
+                    t0 = time.perf_counter()
+                    self._shadow_maps = self._draw_shadow_maps(scene, owned)
+                    timings["shadows"] = (time.perf_counter() - t0) * 1e3
+                if scene.accuracy == "reference":
+                    frame = self._render_reference(scene, key, capture, timings, owned)
+                else:
+                    frame = self._render_gpu(scene, key, capture, timings, owned)
+            finally:
+                self._shadow_maps = None
             if self._ink_seeds is not None and "final" in frame.images:
                 # outline.color material: each ink pixel its seed's lit colour, darkened
                 frame.images["final"] = material_ink(frame.images["final"], self._ink_seeds)

@@ -14,6 +14,7 @@ from renderer import gx, shadergen
 from renderer.gl import released
 from renderer.gl.base import Frame
 from renderer.gl.outline import OutlinePass
+from renderer.gl.shadows import ShadowPass
 from renderer.gl.uniforms import light_uniforms, set_uniform
 from renderer.gx.evaluate import VertexResult, sampled_texels
 from renderer.gx.lighting import ChannelResult
@@ -21,7 +22,7 @@ from renderer.scene import CHANNELS, Batch, Scene, batch_scene, draw_order
 from renderer.shadergen import ShaderKey
 
 
-class LitPass(OutlinePass):
+class LitPass(OutlinePass, ShadowPass):
     def _passes(
         self,
         scene: Scene,
@@ -195,6 +196,7 @@ class LitPass(OutlinePass):
                 self._matrices(prog, view)
                 self._konst(prog, view)
                 self._textures(prog, view, bkey, owned, uploaded)
+                self._bind_shadows(prog, view, bkey)
 
             attributes = self._attributes(scene, owned)
             images = self._draw_images(scene, key, setup, attributes, owned, timings)

@@ -4,6 +4,7 @@ a g-buffer gives the CPU every covered pixel to light and shade; the GPU only ra
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping
 from dataclasses import replace
 from typing import Any
 
@@ -17,6 +18,7 @@ from renderer.gl.lit_pass import LitPass
 from renderer.gltf.materials import srgb_decode, srgb_encode
 from renderer.gx.combine import combine
 from renderer.gx.evaluate import VertexResult, vertex_colours
+from renderer.gx.lighting import ShadowTerm
 from renderer.gx.sampling import sample
 from renderer.mesh import normalize_rows
 from renderer.scene import Scene, batch_scene, draw_order
@@ -153,6 +155,7 @@ class ReferencePass(LitPass):
         # its own, so the images are the same for any band height, while the float64 working
         # set stays near REFERENCE_BAND_PIXELS whatever the image size (a 4096x4096 frame
         # peaked at 6.3 GB evaluated whole).
+        shadows = self._shadow_terms(scene)  # the same maps the hardware tier reads
         band = max(1, REFERENCE_BAND_PIXELS // w)
         for y0 in range(0, h, band):  # GL rows run bottom-up
             rows = min(band, h - y0)
@@ -193,7 +196,7 @@ class ReferencePass(LitPass):
                 duv = (c["duv0"], c["duv1"]) if "duv0" in c else None
                 top = h - y0 - rows  # the band's first row, counted from the image's top
                 if not scene.batches:
-                    rgba = _lit_points(scene, key.images, pos, nor, vcols, uv, duv)
+                    rgba = _lit_points(scene, key.images, pos, nor, vcols, uv, duv, shadows)
                     for name, img in out.items():
                         img[top : top + rows][covered] = rgba[name]
                 ids = (
@@ -213,6 +216,7 @@ class ReferencePass(LitPass):
                         (vcols[0][sel], vcols[1][sel]),
                         (uv[0][sel], uv[1][sel]),
                         (duv[0][sel], duv[1][sel]) if duv is not None else None,
+                        shadows,  # pointwise: from each pixel's own position and N.L
                     )
                     keep = np.ones(int(sel.sum()), dtype=bool)
                     if chosen is not None and chosen.alpha == "mask":
@@ -291,17 +295,24 @@ def _lit_points(
     vcols: tuple[NDArray[np.float64], NDArray[np.float64]],
     uv: tuple[NDArray[np.float64], NDArray[np.float64]],
     duv: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
+    shadows: Mapping[int, ShadowTerm] | None = None,
 ) -> dict[str, NDArray[np.uint8]]:
     """Sections 3-8 at every covered pixel, in float64, chunk by chunk in parallel. `duv`:
     each pixel's uv0 and uv1 screen derivatives (du/dx, dv/dx, du/dy, dv/dy), where a glTF
-    material texture needs its mipmap level."""
+    material texture needs its mipmap level; `shadows`: the shadow term of each shadowed
+    light, from a pixel's eye-space position and N.L."""
     n = pos.shape[0]
     step = REFERENCE_CHUNK_PIXELS
 
     def one(k: int) -> dict[str, NDArray[np.uint8]]:
         s = slice(k, min(k + step, n))
         res = gx.evaluate_points(
-            scene, pos[s], nor[s], (vcols[0][s], vcols[1][s]), (uv[0][s], uv[1][s])
+            scene,
+            pos[s],
+            nor[s],
+            (vcols[0][s], vcols[1][s]),
+            (uv[0][s], uv[1][s]),
+            shadows=shadows,
         )
         return _shade_points(scene, res, images, (duv[0][s], duv[1][s]) if duv else None)
 

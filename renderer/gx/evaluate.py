@@ -3,13 +3,14 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from renderer.gx.lighting import ChannelResult, LightCache, evaluate_channel
+from renderer.gx.lighting import ChannelResult, LightCache, ShadowTerm, evaluate_channel
 from renderer.gx.sampling import selected_texel, texcoords
 from renderer.mesh import normalize_rows
 from renderer.scene import CHANNELS, Scene, sampled_texgens
@@ -106,11 +107,13 @@ def evaluate_points(
     uv: tuple[F64 | None, F64 | None],
     *,
     detail: bool = False,
+    shadows: Mapping[int, ShadowTerm] | None = None,
 ) -> VertexResult:
     """Sections 3-7 at given eye-space points: mesh vertices, or fragments for the reference
-    tier's pixel lighting rate. Normals must be unit or zero; vertex colours 8-bit values."""
+    tier's pixel lighting rate. Normals must be unit or zero; vertex colours 8-bit values.
+    `shadows`: each shadowed light's shadow term (renderer/gl/shadows.py)."""
     fast = scene.accuracy == "fast"
-    cache = LightCache(pos, nor, scene.lights)
+    cache = LightCache(pos, nor, scene.lights, shadows or {})
     n = pos.shape[0]
     results: dict[str, ChannelResult] = {}
     for c, name in enumerate(CHANNELS):

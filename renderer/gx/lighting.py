@@ -4,6 +4,7 @@ light (L, d, N.L) is computed once and shared by every channel that uses the lig
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -16,6 +17,10 @@ I64 = NDArray[np.int64]
 
 ZERO_LENGTH_SQ = 1e-24  # semantics.md section 4: |v|^2 below this is a zero vector
 ZERO_DENOMINATOR = 1e-20  # semantics.md section 4: |denominator| below this is a zero division
+
+# a shadowed light's shadow term at eye-space points from their positions and N.L (cast
+# shadows, an extension: renderer/gl/shadows.py), multiplying the light's diffuse term
+ShadowTerm = Callable[[NDArray[np.float64], NDArray[np.float64]], NDArray[np.float64]]
 
 
 @dataclass
@@ -83,6 +88,7 @@ class LightCache:
     position: F64
     normal: F64
     lights: tuple[Light, ...]
+    shadows: Mapping[int, ShadowTerm] = field(default_factory=dict)
     geometry: dict[int, LightGeometry] = field(default_factory=dict)
     diffuse: dict[tuple[int, str], F64] = field(default_factory=dict)
     attenuation: dict[tuple[int, str], F64] = field(default_factory=dict)
@@ -96,7 +102,11 @@ class LightCache:
     def factors(self, i: int, diffuse: str, attenuation: str) -> tuple[F64, F64]:
         kd, ka = (i, diffuse), (i, attenuation)
         if kd not in self.diffuse:
-            self.diffuse[kd] = diffuse_factor(self.geom(i), diffuse)
+            dif = diffuse_factor(self.geom(i), diffuse)
+            shadow = self.shadows.get(i)
+            if shadow is not None:
+                dif = dif * shadow(self.position, self.geom(i).NL)
+            self.diffuse[kd] = dif
         if ka not in self.attenuation:
             self.attenuation[ka] = attenuation_factor(
                 self.geom(i), self.normal, self.lights[i], attenuation

@@ -52,7 +52,7 @@ def _variants(base: dict[str, Any]) -> dict[str, dict[str, Any]]:
 
 def _looks(base: dict[str, Any]) -> dict[str, dict[str, Any]]:
     """The standard scene's mesh in the cel look (flat red, so that a highlight shows), alone
-    and with its highlight, rim and both."""
+    and with its highlight, rim, both, and cast shadows."""
     keep = {k: v for k, v in base.items() if k in ("mesh", "image", "camera")}
     look = {"kind": "cel", "color": [200, 80, 80, 255]}
     return {
@@ -62,6 +62,12 @@ def _looks(base: dict[str, Any]) -> dict[str, dict[str, Any]]:
         "cel look + highlight + rim": {
             **keep,
             "look": {**look, "highlight": {"size": 0.2}, "rim": {"width": 0.3}},
+        },
+        # a depth map from the look's light a frame (2048 texels, PCF 3x3), then its taps
+        "cel look + shadows": {**keep, "look": {**look, "shadows": True}},
+        "cel look + shadows, 1024, pcf 1": {
+            **keep,
+            "look": {**look, "shadows": {"size": 1024, "pcf": 1}},
         },
     }
 
@@ -148,7 +154,7 @@ def format_report(r: dict[str, Any]) -> str:
     for row in r["rows"]:
         goal = f" (goal <= {row['goal_ratio']}x)" if row["goal_ratio"] else ""
         lines.append(
-            f"  {row['case']:<26} {row['median_ms']:8.2f} ms  {row['ratio']:.3f}x plain{goal}"
+            f"  {row['case']:<32} {row['median_ms']:8.2f} ms  {row['ratio']:.3f}x plain{goal}"
         )
     t = r["turntable"]
     lines.append(
