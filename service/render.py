@@ -273,6 +273,7 @@ def charge_frames(
         field,
         f"{frames} frame(s) of {document.image.width}x{document.image.height}",
     )
+    charge_shadow_maps(document, spent, frames)
     out_pixels = document.image.width * document.image.height
     # the other images' PNGs (the final's is in FRAME_BYTES_A_PIXEL), then the container
     answer_images = 1 if answer in ("image/png", "image/apng") else images
@@ -285,6 +286,29 @@ def charge_frames(
         frames * out_pixels * per_image + sheet,
         field,
         f"the {answer} answer of {frames} frame(s)",
+    )
+
+
+def charge_shadow_maps(document: doc.Scene, spent: budget.Budget, frames: int) -> None:
+    """Each shadowed light's depth map (4 bytes a texel; the reference tier reads it back, 4
+    more), and those a request's frames keep for later frames (renderer.gl.shadows)."""
+    from renderer.gl.shadows import KEPT_MAPS, MAX_MAP, MIN_MAP
+
+    side = 2 * max(document.image.width, document.image.height) * document.downscale()
+    sizes = []
+    for light in document.lights:
+        opts = light.shadow_options()
+        if opts is not None:
+            sizes.append(opts.size or min(MAX_MAP, max(MIN_MAP, side)))
+    if not sizes:
+        return
+    live = min(frames * len(sizes), KEPT_MAPS + len(sizes))
+    per_texel = 8 if document.accuracy == "reference" else 4
+    k = next(i for i, light in enumerate(document.lights) if light.shadow_options())
+    spent.charge(
+        live * max(sizes) ** 2 * per_texel,
+        ("lights", k, "shadows"),
+        f"{live} shadow map(s) of {max(sizes)}x{max(sizes)}",
     )
 
 

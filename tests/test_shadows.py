@@ -218,6 +218,13 @@ def test_a_sheets_directions_share_one_map_a_pose(monkeypatch: pytest.MonkeyPatc
         # the shadow shows in every frame: pixels of the plane with no light
         for f in frames:
             assert (f.images["final"][..., 0] < 128).sum() > 20
+        # a request keeps a few maps at most (the oldest released): the same frames with one
+        monkeypatch.setattr(shadows, "KEPT_MAPS", 1)
+        _, again = render_frames(parse_scene(doc))
+        monkeypatch.undo()
+        monkeypatch.setattr(GLRenderer, "_draw_map", counting)
+        for a, b in zip(frames, again, strict=True):
+            assert np.array_equal(a.images["final"], b.images["final"]), space
 
 
 def test_the_map_follows_the_image_and_bias_rule() -> None:
@@ -280,3 +287,30 @@ def test_the_look_shadows_its_own_light_and_the_highlights() -> None:
     assert len(options) == 2 and all(o is not None and o.pcf == 5 for o in options)
     again = parse_scene(doc.filled())
     assert again.lighting_rate == "pixel" and again.lights == doc.lights
+
+
+def test_the_maps_are_charged_to_the_request_and_refused_by_name() -> None:
+    """A 4096-texel map is 64 MiB: a request whose maps pass its memory budget is a 413 naming
+    the light's shadows, before anything is drawn; the same scene without shadows fits."""
+    from renderer.budget import Budget
+    from renderer.errors import LimitError
+    from service.render import charge_frames
+
+    occluder, light = CASES["directional, 45 degrees"]
+    doc = parse_scene(_scene(occluder, light, shadows={"size": 4096}))
+    with pytest.raises(LimitError) as exc:
+        charge_frames(doc, Budget(48 << 20), "image/png")
+    assert exc.value.loc == ("lights", 0, "shadows") and "shadow map" in str(exc.value)
+    charge_frames(parse_scene({**_scene(occluder, light), "lights": [light]}), Budget(48 << 20))
+    # through the app: the 413 problem names the field
+    from fastapi.testclient import TestClient
+
+    from service.http.app import create_app
+    from service.settings import Settings
+
+    app = create_app(Settings(request_memory_bytes=48 << 20))
+    with TestClient(app, base_url="http://localhost") as client:
+        r = client.post("/v1/render", json=_scene(occluder, light, shadows={"size": 4096}))
+    assert r.status_code == 413, r.text
+    assert r.headers["content-type"].startswith("application/problem+json")
+    assert r.json()["errors"][0]["loc"] == ["lights", 0, "shadows"]

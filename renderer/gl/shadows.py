@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+from collections import OrderedDict
 from dataclasses import dataclass
 from typing import Any
 
@@ -37,6 +38,9 @@ from renderer.scene import Light, Scene, Shadows
 F64 = NDArray[np.float64]
 
 SHADOW_UNIT = 16  # the first texture unit of the shadow maps (material textures use 0-7)
+# a request's frames keep at most this many maps for later frames of the same pose and light
+# (beside the ones a frame draws): service.render.charge_frames charges them
+KEPT_MAPS = 8
 MIN_MAP, MAX_MAP = 256, 4096  # schemas.base.ShadowOptions.size's bounds
 MAX_PERSPECTIVE_HALF = math.radians(60.0)  # a point light inside the model: a 120-degree map
 
@@ -226,7 +230,9 @@ class ShadowPass(RendererBase):
         lights = shadowed_lights(scene)
         if not lights or not scene.mesh.triangle_count:
             return maps
-        kept = self._kept_uploads
+        kept: OrderedDict[tuple[Any, ...], Drawn] | None = None
+        if self._kept_uploads is not None:
+            kept = self._kept_uploads.setdefault(("shadow maps",), OrderedDict())
         digest = hashlib.blake2b(
             np.ascontiguousarray(scene.mesh.positions).tobytes(), digest_size=16
         ).digest()
@@ -237,12 +243,19 @@ class ShadowPass(RendererBase):
             opts = light.shadows
             size = map_size(scene, opts)
             f = fit(scene, light, size)
-            slot = ("shadow", digest, f.lens, tuple(np.round(f.frame, 9).ravel()), size)
+            slot = (digest, f.lens, tuple(np.round(f.frame, 9).ravel()), size)
             drawn = kept.get(slot) if kept is not None else None
             if drawn is None:
-                drawn = self._draw_map(scene, f, size, owned)
+                drawn = self._draw_map(scene, f, size, owned, kept is not None)
                 if kept is not None:
                     kept[slot] = drawn
+                    while len(kept) > KEPT_MAPS:
+                        # the oldest: a sheet's frames come pose by pose, so an old pose's map
+                        # is seldom asked again (a camera-relative light's never is). Dropped,
+                        # it is released by this render's ctx.gc() (context_gc)
+                        kept.popitem(last=False)
+            else:
+                kept.move_to_end(slot)  # type: ignore[union-attr]
             # with the kept map its frame: a later frame's float64 fit may differ in the last
             # bits
             maps[i] = ShadowMap(
@@ -250,17 +263,21 @@ class ShadowPass(RendererBase):
             )
         return maps
 
-    def _draw_map(self, scene: Scene, f: Fit, size: int, owned: list[Any]) -> Drawn:
+    def _draw_map(
+        self, scene: Scene, f: Fit, size: int, owned: list[Any], kept: bool = False
+    ) -> Drawn:
+        """The map, drawn; a kept one lives until the request's frames are drawn (or it is
+        the oldest of more than KEPT_MAPS), else it goes with this render's objects."""
         import moderngl
 
         from renderer.gl import released
 
-        into = self._kept_owned if self._kept_owned is not None else owned
         tex = self.ctx.depth_texture((size, size))
         tex.compare_func = ""  # read as values (texelFetch), not compared by the sampler
         tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
         fbo = self.ctx.framebuffer(depth_attachment=tex)
-        into.append(tex)
+        if not kept:
+            owned.append(tex)
         owned.append(fbo)
         if self._shadow_prog is None:
             self._shadow_prog = self.ctx.program(vertex_shader=SHADOW_VS, fragment_shader=SHADOW_FS)
