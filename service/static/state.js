@@ -54,20 +54,25 @@ export const state = {
   timer: null,
   lastImages: {},
   lastVertices: null,
-  // An uploaded .glb travels as its own multipart part, not as base64 in the scene: requests
-  // stay a third smaller and "Copy as curl" names the file instead of inlining it.
-  meshFile: null, // File
-  meshBase64: null, // for "Download scene JSON" only, so that the file stands on its own
+  // The model the user gave (a .glb, a .gltf with its files, a zip), or null: its files, what
+  // the page read of it ({animations}) and the id the service stored it under (POST
+  // /v1/models), so that a tweak sends the scene alone. Replaced, never edited: the history
+  // keeps the model each scene was drawn with (store.js).
+  mesh: null, // {files: File[], info: {animations}, id: string | null}
   presets: {}, // each stage preset's ops, from GET /v1/stage-presets
   turntable: { frames: 8, elevation: 20, timer: null, frameCount: 0 },
   answers: new Map(), // request -> {etag, answer}: the page's copies, oldest first
   lastCamera: null, // the camera the last answer reports: a framed model is orbited around it
   expanded: null, // a look's expansion, as the last answer reports it (`scene`)
-  model: null, // what the page read of the model: {animations: [{name, duration}]}
+  lookDefaults: null, // GET /v1/look-defaults: the look's defaults (schemas/looks.py)
   apiKey: "", // kept for the tab only (sessionStorage), sent as a bearer token
   refused: [], // after a 422: [{path, value}] of the fields the service refused
   droppedNotice: null,
 };
+
+// the uploaded model's main file, and what the page read of a model: its animations
+Object.defineProperty(state, "meshFile", { get: () => state.mesh?.files?.[0] ?? null });
+Object.defineProperty(state, "model", { get: () => state.mesh?.info ?? null });
 
 export function getAt(obj, path) {
   let o = obj;
