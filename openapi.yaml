@@ -416,6 +416,19 @@ paths:
                   type: object
                 type: object
                 title: Response Stage Presets V1 Stage Presets Get
+  /v1/look-defaults:
+    get:
+      summary: The look's defaults (schemas/looks.py), as the preview page's Look panel offers them
+      operationId: look_defaults_v1_look_defaults_get
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                additionalProperties: true
+                type: object
+                title: Response Look Defaults V1 Look Defaults Get
 components:
   schemas:
     Animation:

@@ -34,6 +34,8 @@ LOOK_FIELDS = ("channels", "registers", "texgens", "textures", "stages")
 DEFAULT_SHADOW = [170, 150, 200, 255]
 # from the upper left, in front: about half of a three-quarter view in shadow
 DEFAULT_LIGHT = [0.6, -0.7, -0.9]
+# where the default bands turn from the shadow colour to white, as a lit value / 255
+BAND_EDGE = 0.5
 # the demo scene's four colours, from shadow to highlight
 DEMO_COLOURS = ([38, 28, 70, 255], [98, 62, 140, 255], [214, 120, 150, 255], [255, 214, 170, 255])
 
@@ -149,9 +151,11 @@ def _bands(look: Look) -> dict[str, Any]:
     if look.bands is not None:
         return look.bands.model_dump(mode="json")
     if look.color == "ramp":
-        stops = [{"at": k / 4, "color": list(c)} for k, c in enumerate(DEMO_COLOURS)]
+        stops = [
+            {"at": k / len(DEMO_COLOURS), "color": list(c)} for k, c in enumerate(DEMO_COLOURS)
+        ]
     else:
-        stops = [{"at": 0.0, "color": list(look.shadow)}, {"at": 0.5, "color": [255] * 4}]
+        stops = [{"at": 0.0, "color": list(look.shadow)}, {"at": BAND_EDGE, "color": [255] * 4}]
     return {"stops": stops, "interpolation": "constant", "size": 256}
 
 

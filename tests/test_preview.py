@@ -88,7 +88,7 @@ def test_the_page_works_under_its_own_csp(browser: Any, live_server: str) -> Non
     assert response is not None
     assert "frame-ancestors 'none'" in response.headers["content-security-policy"]
     pg.wait_for_selector("body[data-rendered]:not([data-rendering])", timeout=60_000)
-    pg.wait_for_selector("#timings .fill", timeout=60_000)  # a bar sized through the CSSOM
+    pg.wait_for_selector("#timings .fill", state="attached", timeout=60_000)  # sized via CSSOM
     assert pg.get_attribute("#final", "src").startswith("data:image/png;base64,")
     pg.close()
     assert blocked == [] and errors == [], (blocked, errors)
@@ -443,7 +443,7 @@ def test_a_repeat_is_answered_from_the_pages_copy(page: Any) -> None:
     assert page.evaluate("document.body.dataset.answerOrigin") == "page-copy"
     assert (final_pixels(page) == first).all()
     assert page.locator("#timings .bar").count() == 5
-    assert "not modified" in page.inner_text("#timings")
+    assert "not modified" in (page.text_content("#timings") or "")
 
 
 # ------------------------------------------------------------------ issue 17: items 7-10
@@ -533,17 +533,25 @@ def test_mesh_image_textures_and_gltf_uploads(page: Any, assets: Path, tmp_path:
     assert any(tg["source"] == "uv0" for tg in scene["texgens"])
     assert page.locator("#textures-panel").get_by_label("Mesh image").count() == 1
     assert "rendered" in page.inner_text("#status")
-    # a .gltf with its buffers as data: URIs travels inside the scene (a fresh page: the
-    # triangle has no image for the Duck's texture)
+    # a reload restores the work saved in the browser: the registers and the Duck
+    before = final_pixels(page)
+    page.wait_for_function("!document.body.dataset.saving")
+    page.evaluate("window.toonlit.flushed()")
     page.reload()
     seq = wait_rendered(page, 0)
+    assert page.evaluate("document.body.dataset.restored") == "1"
+    assert page.evaluate("window.toonlit.state.meshFile.name") == "Duck.glb"
+    assert page.evaluate("window.toonlit.state.scene.textures.at(-1).mesh_image") == 0
+    assert (final_pixels(page) == before).all()
+    # a .gltf (its buffers as data: URIs) is stored by the service as a .glb is, and drawn
+    # by its id, through the cel look (a scene of registers gets one with a new model)
     b = Builder()
     b.mesh([{"attributes": {"POSITION": b.accessor(TRI)}}])
     path = tmp_path / "tri.gltf"
     path.write_text(json.dumps(b.gltf()))
     page.set_input_files("input[type=file]", str(path))
     wait_rendered(page, seq)
-    assert page.evaluate("window.toonlit.state.scene.mesh.gltf.asset.version") == "2.0"
+    assert page.evaluate("window.toonlit.state.meshFile.name") == "tri.gltf"
     assert page.evaluate("window.toonlit.state.lastVertices.count") == 3
 
 
@@ -884,7 +892,12 @@ def test_the_api_key_is_kept_for_the_tab_and_left_out_of_curl(browser: Any, tmp_
         pg = browser.new_page(viewport={"width": 1400, "height": 1000}, bypass_csp=True)
         pg.goto(url + "/")
         pg.wait_for_selector("body[data-needs-key]", timeout=30_000)
-        assert "API key" in pg.inner_text("#status")
+        assert "an API key is needed" in pg.inner_text("#status")
+        pg.fill("#api-key", "not-the-key")
+        pg.press("#api-key", "Enter")
+        pg.wait_for_function(
+            "document.getElementById('status').textContent.includes('not accepted')"
+        )
         pg.fill("#api-key", key)
         pg.press("#api-key", "Enter")
         wait_rendered(pg, 0)
@@ -915,9 +928,9 @@ def test_the_api_key_is_kept_for_the_tab_and_left_out_of_curl(browser: Any, tmp_
 
 def test_the_look_panels_defaults_and_band_rule_are_the_schemas(page: Any) -> None:
     """The Look panel draws its gradient bar and light sphere in the browser, with no request
-    a drag, so it keeps copies of schemas/looks.py's defaults and of schemas/ramps.colour_at:
-    here the copies are held to the originals, on random bands (constant and linear, ties,
-    stops out of order) at random and boundary values of s."""
+    a drag: its defaults come from the service (GET /v1/look-defaults, schemas/looks.py's own
+    constants), and its band rule is held here to schemas/ramps.colour_at on random bands
+    (constant and linear, ties, stops out of order) at random and boundary values of s."""
     from schemas import looks, ramps
 
     rng = np.random.default_rng(25)
@@ -934,7 +947,8 @@ def test_the_look_panels_defaults_and_band_rule_are_the_schemas(page: Any) -> No
     got = page.evaluate(
         """async (cases) => {
             const m = await import('/static/panel-look.js');
-            return { shadow: m.DEFAULT_SHADOW, light: m.DEFAULT_LIGHT, plain: m.bandsOf({}),
+            const d = m.lookDefaults();
+            return { shadow: d.shadow, light: d.light, plain: m.bandsOf({}),
                      ramp: m.bandsOf({ color: 'ramp' }),
                      shaded: m.bandsOf({ shadow: [1, 2, 3, 255] }),
                      at: cases.map(([bands, s]) => m.bandAt(bands, s)) };
@@ -951,3 +965,146 @@ def test_the_look_panels_defaults_and_band_rule_are_the_schemas(page: Any) -> No
         assert js["stops"] == want["stops"] and js["interpolation"] == want["interpolation"]
     want_at = [ramps.colour_at(ramps.Ramp.model_validate(b), s) for b, s in cases]
     assert got["at"] == want_at
+
+
+# ------------------------------------------------------------- the page as an artist's workbench
+
+
+def _split_glb(glb: Path, out: Path) -> list[Path]:
+    """The .glb as Blender's "glTF Separate" export writes it: a .gltf, its buffer as a .bin
+    and each image as its own PNG, named by URIs."""
+    import struct
+
+    data = glb.read_bytes()
+    n = struct.unpack_from("<I", data, 12)[0]
+    doc = json.loads(data[20 : 20 + n])
+    binary = data[20 + n + 8 :]
+    views = doc["bufferViews"]
+    for k, image in enumerate(doc.get("images", [])):
+        view = views[image.pop("bufferView")]
+        start = view.get("byteOffset", 0)
+        name = f"texture_{k}.png"
+        (out / name).write_bytes(binary[start : start + view["byteLength"]])
+        image["uri"] = name
+        image.pop("mimeType", None)
+    doc["buffers"] = [{"uri": "model.bin", "byteLength": len(binary)}]
+    (out / "model.bin").write_bytes(binary)
+    (out / "model.gltf").write_text(json.dumps(doc))
+    return [out / "model.gltf", out / "model.bin", *sorted(out.glob("texture_*.png"))]
+
+
+def _upload(page: Any, *paths: Path) -> int:
+    seq = page.evaluate("Number(document.body.dataset.rendered)")
+    page.set_input_files("#open-file", [str(p) for p in paths])
+    return wait_rendered(page, seq)
+
+
+def test_undo_and_redo_restore_the_bytes_of_each_step(page: Any) -> None:
+    before = final_pixels(page)
+    scene_before = page.evaluate("window.toonlit.state.scene")
+    assert page.locator("#undo").is_disabled()
+    seq = page.evaluate("Number(document.body.dataset.rendered)")
+    page.get_by_label("Colour colour").first.evaluate(
+        "(e) => { e.value = '#00ff40'; e.dispatchEvent(new Event('input', {bubbles: true})); }"
+    )
+    seq = wait_rendered(page, seq)
+    after = final_pixels(page)
+    assert np.any(before != after)
+    page.locator("#final").focus()
+    page.keyboard.press("Control+z")
+    seq = wait_rendered(page, seq)
+    assert page.evaluate("window.toonlit.state.scene") == scene_before
+    assert (final_pixels(page) == before).all()
+    page.keyboard.press("Control+Shift+z")
+    seq = wait_rendered(page, seq)
+    assert (final_pixels(page) == after).all()
+    page.click("#undo")
+    wait_rendered(page, seq)
+    assert (final_pixels(page) == before).all() and page.locator("#undo").is_disabled()
+
+
+def test_a_look_survives_a_model_change_and_a_refused_model_changes_nothing(
+    page: Any, assets: Path, tmp_path: Path
+) -> None:
+    seq = page.evaluate("Number(document.body.dataset.rendered)")
+    page.click("#use-look")
+    seq = wait_rendered(page, seq)
+    page.get_by_label("Shadow colour colour").evaluate(
+        "(e) => { e.value = '#204080'; e.dispatchEvent(new Event('input', {bubbles: true})); }"
+    )
+    seq = wait_rendered(page, seq)
+    page.get_by_label("Ambient (0-255)").fill("40")
+    wait_rendered(page, seq)
+    look = page.evaluate("window.toonlit.state.scene.look")
+    assert look["shadow"][:3] == [32, 64, 128] and look["ambient"] == 40
+    _upload(page, assets / "Duck.glb")
+    assert page.evaluate("window.toonlit.state.scene.look") == look
+    assert page.evaluate("window.toonlit.state.uploads") == 1
+    shown = final_pixels(page)
+    # a file the service refuses: the problem is shown, the model and look stay
+    bad = tmp_path / "broken.glb"
+    bad.write_bytes(b"glTF\x02\x00\x00\x00" + b"\x00" * 16)
+    page.set_input_files("#open-file", str(bad))
+    page.wait_for_function("document.getElementById('status').textContent.includes('broken.glb')")
+    assert page.evaluate("window.toonlit.state.meshFile.name") == "Duck.glb"
+    assert page.evaluate("window.toonlit.state.scene.look") == look
+    assert page.locator("#errors p").count() >= 1
+    # tweaks send the scene alone: the model was stored once
+    seq = page.evaluate("Number(document.body.dataset.rendered)")
+    page.get_by_label("Ambient (0-255)").fill("60")
+    wait_rendered(page, seq)
+    assert page.evaluate("window.toonlit.state.uploads") == 1
+    assert np.any(final_pixels(page) != shown)
+
+
+def test_a_gltf_with_its_files_renders_like_its_glb(
+    page: Any, assets: Path, tmp_path: Path
+) -> None:
+    _upload(page, assets / "Duck.glb")
+    glb = final_pixels(page)
+    files = _split_glb(assets / "Duck.glb", tmp_path)
+    assert len(files) == 3  # .gltf, .bin and the Duck's PNG
+    _upload(page, *files)
+    assert page.evaluate("window.toonlit.state.meshFile.name") == "model.gltf"
+    assert (final_pixels(page) == glb).all()
+
+
+def test_save_and_download_image_are_what_the_api_answers(
+    page: Any, assets: Path, live_server: str, tmp_path: Path
+) -> None:
+    import urllib.request
+
+    _upload(page, assets / "Duck.glb")
+    with page.expect_download() as saved:
+        page.click("#download-json")
+    scene_file = tmp_path / "scene.json"
+    saved.value.save_as(scene_file)
+    with page.expect_download() as image:
+        page.click("#download-image")
+    png = tmp_path / "final.png"
+    image.value.save_as(png)
+    req = urllib.request.Request(
+        live_server + "/v1/render",
+        data=scene_file.read_bytes(),
+        headers={"Content-Type": "application/json", "Accept": "image/png"},
+    )
+    with urllib.request.urlopen(req, timeout=120) as resp:
+        answer = resp.read()
+    assert png.read_bytes() == answer
+    # and Open takes the scene file back
+    seq = page.evaluate("Number(document.body.dataset.rendered)")
+    page.set_input_files("#open-file", str(scene_file))
+    wait_rendered(page, seq)
+    assert decode_image(answer, ("final",)).tolist() == final_pixels(page).tolist()
+
+
+def test_a_superseded_request_is_cancelled(page: Any) -> None:
+    aborted: list[str] = []
+    page.on(
+        "requestfailed",
+        lambda r: aborted.append(r.url) if "/v1/render" in r.url else None,
+    )
+    seq = page.evaluate("Number(document.body.dataset.rendered)")
+    page.evaluate("() => { window.toonlit.render(); window.toonlit.render(); }")
+    wait_rendered(page, seq)
+    assert aborted, "the first of two renders was not cancelled"

@@ -69,6 +69,22 @@ async def stage_presets() -> dict[str, dict[str, dict[str, Any]]]:
     return {name: {"color": c, "alpha": a} for name, (c, a) in ops.items()}
 
 
+@router.get(
+    "/v1/look-defaults",
+    summary="The look's defaults (schemas/looks.py), as the preview page's Look panel offers them",
+)
+async def look_defaults() -> dict[str, Any]:
+    from schemas import looks
+
+    return {
+        "shadow": looks.DEFAULT_SHADOW,
+        "light": looks.DEFAULT_LIGHT,
+        "demo_colours": [list(c) for c in looks.DEMO_COLOURS],
+        "band_edge": looks.BAND_EDGE,
+        "look_fields": list(looks.LOOK_FIELDS),
+    }
+
+
 @router.get("/", include_in_schema=False)
 async def index() -> FileResponse:
     return FileResponse(STATIC / "index.html", media_type="text/html")

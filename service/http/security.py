@@ -22,7 +22,14 @@ from service.settings import Settings, comma_list
 
 log = logging.getLogger("toonlit.security")
 # open without a key: probes, and the page's own files (its API calls still need a key)
-OPEN_PATHS = ("/healthz", "/readyz", "/", "/v1/demo-scene", "/v1/stage-presets")
+OPEN_PATHS = (
+    "/healthz",
+    "/readyz",
+    "/",
+    "/v1/demo-scene",
+    "/v1/stage-presets",
+    "/v1/look-defaults",
+)
 # the page loads nothing from elsewhere; its images are data: URLs, its download a blob:
 PAGE_CSP = (
     "default-src 'self'; img-src 'self' data: blob:; style-src 'self'; script-src 'self'; "
@@ -176,10 +183,13 @@ class SecurityMiddleware:
                 limited = self._over_limit(scope, None)
                 if limited is not None:
                     return limited
+                given_one = scheme.lower() == "bearer" and bool(given.strip())
                 return _problem(
                     401,
                     "Unauthorized",
-                    "this service needs an API key: Authorization: Bearer <key>",
+                    "this API key is not accepted"
+                    if given_one
+                    else "this service needs an API key: Authorization: Bearer <key>",
                     [(b"www-authenticate", b'Bearer realm="toonlit"')],
                 )
             identity = "key:" + hmac.new(b"toonlit", given.strip().encode(), "sha256").hexdigest()

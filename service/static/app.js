@@ -13,7 +13,10 @@ import { buildFinish, buildImage } from "./panel-image.js";
 import { installOrbit, orbitFromScene } from "./camera.js";
 import { render, schedule, setStatus, stopTurntable } from "./preview.js";
 import { authHeaders } from "./client.js";
-import { applyJson, copyCurl, curlCommand, downloadJson } from "./actions.js";
+import { applyJson, copyCurl, curlCommand, downloadImage, downloadJson } from "./actions.js";
+import { canRedo, canUndo, listen, redo, reset, undo } from "./store.js";
+import { droppedFiles, loadScene, openFiles } from "./files.js";
+import * as persist from "./persist.js";
 
 export function buildControls() {
   buildLook();
@@ -60,39 +63,114 @@ function installApiKey() {
   });
 }
 
+/** The work as saved in the browser: the scene, the model's files, what the page read of it. */
+const work = () => ({ scene: state.scene, files: state.mesh ? state.mesh.files : [], info: state.mesh ? state.mesh.info : null });
+
+/** After every change: the undo buttons, the work saved; an undo or redo redraws the controls
+ * and renders the scene it restored. */
+function onChange(kind) {
+  document.getElementById("undo").disabled = !canUndo();
+  document.getElementById("redo").disabled = !canRedo();
+  if (kind === "reset" && !state.scene) return;
+  persist.saveSoon(work);
+  if (kind === "undo" || kind === "redo") {
+    orbitFromScene();
+    buildControls();
+    schedule();
+  }
+}
+
+function installShortcuts() {
+  document.getElementById("undo").addEventListener("click", () => undo());
+  document.getElementById("redo").addEventListener("click", () => redo());
+  document.addEventListener("keydown", (e) => {
+    if (!(e.ctrlKey || e.metaKey) || e.key.toLowerCase() !== "z") return;
+    if (e.target.closest && e.target.closest("textarea, input[type=text], input[type=password]")) return; // their own undo
+    e.preventDefault();
+    if (e.shiftKey) redo(); else undo();
+  });
+  document.getElementById("new-scene").addEventListener("click", startOver);
+  document.getElementById("open-scene").addEventListener("click", () => document.getElementById("open-file").click());
+  // drop a scene file, a model, or a model's files and folder anywhere on the page
+  document.addEventListener("dragover", (e) => { e.preventDefault(); document.body.dataset.dropping = "1"; });
+  document.addEventListener("dragleave", () => { delete document.body.dataset.dropping; });
+  document.addEventListener("drop", async (e) => {
+    e.preventDefault();
+    delete document.body.dataset.dropping;
+    openFiles(await droppedFiles(e.dataTransfer));
+  });
+}
+
+/** New: the saved work goes, and the page starts from the demo scene again. */
+async function startOver() {
+  if (state.scene && !window.confirm("Start over from the demo scene? The saved work in this browser goes (Save it first to keep it).")) return;
+  await persist.clear();
+  state.answers.clear();
+  const sr = await fetch("/v1/demo-scene", { headers: authHeaders() });
+  state.mesh = null;
+  state.scene = await sr.json();
+  reset();
+  orbitFromScene();
+  buildControls();
+  render();
+  setStatus("new: the demo scene");
+}
+
 async function init() {
   document.getElementById("copy-curl").addEventListener("click", copyCurl);
   document.getElementById("download-json").addEventListener("click", downloadJson);
+  document.getElementById("download-image").addEventListener("click", downloadImage);
   document.getElementById("apply-json").addEventListener("click", applyJson);
   document.getElementById("stop-turntable").addEventListener("click", stopTurntable);
+  listen(onChange);
+  installShortcuts();
   installOrbit();
   installApiKey();
   await start();
 }
 
-/** The demo scene and the stage presets, then the first render. A service with API keys
- * answers 401 until the key is given: the page says so and starts once it is. */
+/** The page's start: the look defaults and the stage presets, then the work saved in this
+ * browser (or the demo scene), then the first render. A service with API keys answers 401
+ * (no key) or 403 (a key it does not take) until a good one is given: the page says which. */
 async function start() {
-  const [sr, pr] = await Promise.all([
+  const [sr, pr, lr] = await Promise.all([
     fetch("/v1/demo-scene", { headers: authHeaders() }),
     fetch("/v1/stage-presets", { headers: authHeaders() }),
+    fetch("/v1/look-defaults", { headers: authHeaders() }),
   ]);
-  if (sr.status === 401 || pr.status === 401) {
-    setStatus("this service needs an API key: enter it above");
+  const refused = [sr, pr, lr].find((r) => r.status === 401 || r.status === 403);
+  if (refused) {
+    setStatus(keyMessage(refused.status));
     document.body.dataset.needsKey = "1";
     document.getElementById("api-key").focus();
     return;
   }
   delete document.body.dataset.needsKey;
-  state.scene = await sr.json();
   state.presets = await pr.json();
+  state.lookDefaults = await lr.json();
+  const saved = await persist.load();
+  if (saved && saved.scene) {
+    state.scene = saved.scene;
+    state.mesh = saved.files && saved.files.length ? { files: saved.files, info: saved.info || { animations: [] }, id: null } : null;
+    document.body.dataset.restored = "1";
+    setStatus("restored the work saved in this browser");
+  } else {
+    state.scene = await sr.json();
+  }
+  reset();
   orbitFromScene();
   buildControls();
   render();
 }
 
+/** What a refused key means, in words. */
+export function keyMessage(status) {
+  // 401 with a key sent: the service does not take that key
+  return status === 403 || state.apiKey ? "this API key is not accepted: check it above" : "an API key is needed: enter it above";
+}
+
 hooks.rebuild = buildControls;
 hooks.advanced = buildAdvanced;
 hooks.schedule = schedule;
-window.toonlit = { state, render, curlCommand };
+window.toonlit = { state, render, curlCommand, undo, redo, loadScene, flushed: persist.flushed };
 init();

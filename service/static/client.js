@@ -16,32 +16,67 @@ export function authHeaders() {
   return state.apiKey ? { Authorization: `Bearer ${state.apiKey}` } : {};
 }
 
-/** POST a scene for JSON, with the uploaded model as its own multipart part when there is one.
- * A scene the page has had answered before is sent with that answer's ETag in If-None-Match:
- * a 304 reuses the page's copy (answered.get). */
-export function postScene(scene, signal) {
-  let body = JSON.stringify(scene);
-  const memo = answerKey(body);
-  const headers = { Accept: "application/json", ...authHeaders() };
-  const known = state.answers.get(memo);
-  if (known) headers["If-None-Match"] = known.etag;
-  if (state.meshFile) {
-    const form = new FormData();
-    form.append("scene", body);
-    form.append("mesh", new Blob([state.meshFile], { type: "model/gltf-binary" }), state.meshFile.name);
-    body = form; // the browser sets the multipart Content-Type with its boundary
-  } else {
-    headers["Content-Type"] = "application/json";
-  }
-  return fetch("/v1/render", { method: "POST", headers, body, signal }).then((resp) => {
-    resp.memo = memo;
-    return resp;
-  });
+/** The model's files as the multipart form /v1/models and /v1/render read: the main file as
+ * `mesh` (a .glb, a .gltf, a zip), each other file as a part named by its filename, which is
+ * the URI the .gltf gives it (api.md). */
+export function modelForm(files, form = new FormData()) {
+  const [main, ...rest] = files;
+  const lower = main.name.toLowerCase();
+  const type = lower.endsWith(".gltf") ? "model/gltf+json" : lower.endsWith(".zip") ? "application/zip" : "model/gltf-binary";
+  form.append("mesh", new Blob([main], { type }), main.name);
+  for (const f of rest) form.append("file", f, relativeName(f));
+  return form;
 }
 
-function answerKey(body) {
-  const f = state.meshFile;
-  return f ? `${body}\n${f.name}\n${f.size}\n${f.lastModified}` : body;
+/** A file's name as the .gltf beside it names it: its path inside the folder given (a
+ * dropped folder's, or one picked with the folder input), else its name. */
+export function relativeName(f) {
+  if (f.relPath) return f.relPath;
+  const parts = (f.webkitRelativePath || "").split("/");
+  return parts.length > 1 ? parts.slice(1).join("/") : f.name;
+}
+
+/** The uploaded model stored once (POST /v1/models): its id, asked for again only when the
+ * model changes or the service no longer holds it. */
+async function storedModel(signal, again = false) {
+  const mesh = state.mesh;
+  if (!again && mesh.id) return mesh.id;
+  const resp = await fetch("/v1/models", { method: "POST", headers: authHeaders(), body: modelForm(mesh.files), signal });
+  const answer = await resp.json();
+  if (!resp.ok) {
+    const err = new Error(answer.detail || answer.title);
+    err.problem = answer;
+    err.status = resp.status;
+    throw err;
+  }
+  mesh.id = answer.id; // the same files, now with their id: the history's entry keeps it too
+  state.uploads = (state.uploads || 0) + 1;
+  return mesh.id;
+}
+
+/** POST a scene for JSON. An uploaded model is stored once and named by its id (mesh.model),
+ * so a tweak sends the scene alone; a model the service let go is stored again. A scene the
+ * page has had answered before is sent with that answer's ETag in If-None-Match: a 304 reuses
+ * the page's copy (answered.get). */
+export async function postScene(scene, signal) {
+  const send = async (again) => {
+    const body = JSON.stringify(state.mesh && state.mesh.files.length
+      ? { ...scene, mesh: { ...(scene.mesh || {}), model: await storedModel(signal, again) } }
+      : scene);
+    const memo = body;
+    const headers = { Accept: "application/json", "Content-Type": "application/json", ...authHeaders() };
+    const known = state.answers.get(memo);
+    if (known) headers["If-None-Match"] = known.etag;
+    const resp = await fetch("/v1/render", { method: "POST", headers, body, signal });
+    resp.memo = memo;
+    return resp;
+  };
+  const resp = await send(false);
+  if (resp.status === 404 && state.mesh && state.mesh.files.length) {
+    const problem = await resp.clone().json().catch(() => ({}));
+    if (String(problem.type || "").endsWith("/model-not-stored")) return send(true);
+  }
+  return resp;
 }
 
 /** The answer's JSON: the page's copy on a 304, else the body (kept with its ETag, the last

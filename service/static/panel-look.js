@@ -4,21 +4,26 @@
 // until "Edit as GX registers" makes that expansion the scene.
 
 import { state } from "./state.js";
+import { dispatch } from "./store.js";
 import { button, changed, colourInput, el, fromHex, nextId, numberInput, row, selectInput, toHex } from "./dom.js";
 import { finishControls } from "./panel-image.js";
 
-export const DEFAULT_SHADOW = [170, 150, 200, 255];
-export const DEFAULT_LIGHT = [0.6, -0.7, -0.9];
 const WHITE = [255, 255, 255, 255];
-const DEMO_COLOURS = [[38, 28, 70, 255], [98, 62, 140, 255], [214, 120, 150, 255], [255, 214, 170, 255]];
-// what a look writes: a scene that gives them and a look is refused, so they go
-const LOOK_FIELDS = ["channels", "registers", "texgens", "textures", "stages"];
+
+/** The look's defaults as the service expands them (GET /v1/look-defaults, from
+ * schemas/looks.py): the shadow colour, the light, the ramp look's colours, the fields a look
+ * writes. */
+export function lookDefaults() {
+  if (!state.lookDefaults) throw new Error("the look defaults are not loaded (GET /v1/look-defaults)");
+  return state.lookDefaults;
+}
 
 /** The bands the look uses: its own, or the defaults it expands to (schemas/looks.py). */
 export function bandsOf(look) {
   if (look.bands) return look.bands;
-  if (look.color === "ramp") return { stops: DEMO_COLOURS.map((c, k) => ({ at: k / 4, color: [...c] })), interpolation: "constant" };
-  return { stops: [{ at: 0, color: [...(look.shadow || DEFAULT_SHADOW)] }, { at: 0.5, color: [...WHITE] }], interpolation: "constant" };
+  const d = lookDefaults();
+  if (look.color === "ramp") return { stops: d.demo_colours.map((c, k) => ({ at: k / d.demo_colours.length, color: [...c] })), interpolation: "constant" };
+  return { stops: [{ at: 0, color: [...(look.shadow || d.shadow)] }, { at: d.band_edge, color: [...WHITE] }], interpolation: "constant" };
 }
 
 /** The band colour at s (constant: the last stop at or below s; linear: blended). */
@@ -52,18 +57,18 @@ export function useLook() {
 
 /** The scene as the cel look: the fields the look writes and the scene's lights go;
  * `materialCull`: a glTF model, culled as its materials say. */
-export function setLook(materialCull) {
-  for (const f of [...LOOK_FIELDS, "lights"]) delete state.scene[f];
-  state.scene.look = { kind: "cel" };
-  if (materialCull) state.scene.image = { ...(state.scene.image || {}), cull: "material" };
+export function setLook(materialCull, scene = state.scene) {
+  for (const f of [...lookDefaults().look_fields, "lights"]) delete scene[f];
+  scene.look = { kind: "cel" };
+  if (materialCull) scene.image = { ...(scene.image || {}), cull: "material" };
 }
 
 /** The look's expansion becomes the scene, for register-level editing. */
 function toRegisters() {
   if (!state.expanded) return;
   const scene = JSON.parse(JSON.stringify(state.expanded));
-  if (state.meshFile) delete scene.mesh; // the upload stays its own multipart part
-  state.scene = scene;
+  if (state.meshFile) delete scene.mesh; // the uploaded model stays the page's (state.mesh)
+  dispatch({ type: "replace", scene });
   changed(true);
 }
 
@@ -103,7 +108,7 @@ function bandsEditor(look) {
       const num = box.querySelector(`[data-stop-at="${k}"]`);
       if (num) num.value = String(own.stops[k].at);
       refresh();
-      changed();
+      changed(false, `look.bands.stops.${k}`);
     };
     handle.addEventListener("pointerdown", (e) => { handle.setPointerCapture(e.pointerId); handle.dataset.dragging = "1"; });
     handle.addEventListener("pointermove", (e) => {
@@ -155,13 +160,30 @@ let sphere = null; // the canvas of the panel now shown
 
 /** The look's light direction as given (a bare vector or {direction, space}). */
 function towardLightDirection(look) {
-  return Array.isArray(look.light) ? look.light : (look.light && look.light.direction) || DEFAULT_LIGHT;
+  return Array.isArray(look.light) ? look.light : (look.light && look.light.direction) || lookDefaults().light;
 }
 
-/** The unit vector toward the light (where it comes from) for the look's light direction. */
+const isWorld = (look) => !!look.light && !Array.isArray(look.light) && look.light.space === "world";
+
+/** World -> the camera's frame (rows: right, up, towards the viewer) of the camera the last
+ * answer reports, or null. */
+function viewRotation() {
+  const c = state.lastCamera;
+  if (!c || !c.eye || !c.target) return null;
+  const sub = (a, b) => a.map((v, i) => v - b[i]);
+  const cross = (a, b) => [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
+  const unit = (a) => { const n = Math.hypot(...a) || 1; return a.map((v) => v / n); };
+  const f = unit(sub(c.target, c.eye));
+  const r = unit(cross(f, c.up || [0, 1, 0]));
+  return [r, cross(r, f), f.map((v) => -v)];
+}
+
+/** The unit vector toward the light (where it comes from) as the current view sees it: a
+ * camera-relative light as given, one fixed in the world turned into the camera's frame. */
 function towardLight(look) {
-  // a bare direction or {direction, space}: both camera-relative unless space is "world"
-  const d = towardLightDirection(look);
+  let d = towardLightDirection(look);
+  const rot = isWorld(look) ? viewRotation() : null;
+  if (rot) d = rot.map((row) => row[0] * d[0] + row[1] * d[1] + row[2] * d[2]);
   const n = Math.hypot(...d) || 1;
   return [-d[0] / n, -d[1] / n, -d[2] / n];
 }
@@ -202,6 +224,18 @@ function drawSphere() {
   g.stroke();
 }
 
+/** Where the light comes from, in artist words: azimuth (0 in front, positive to the right) and
+ * elevation (positive from above), relative to the camera unless fixed in the world. */
+export function lightCaption(look) {
+  const p = towardLight(look);
+  const az = Math.round((Math.atan2(p[0], p[2]) * 180) / Math.PI);
+  const elev = Math.round((Math.asin(Math.max(-1, Math.min(1, p[1]))) * 180) / Math.PI);
+  const world = isWorld(look);
+  const side = az === 0 ? "in front" : `${Math.abs(az)}° to the ${az < 0 ? "left" : "right"}`;
+  const height = elev === 0 ? "level" : `${Math.abs(elev)}° ${elev > 0 ? "above" : "below"}`;
+  return `light from ${side}, ${height}${world ? ", fixed in the world" : ", relative to the camera"}${look.light ? "" : " (default)"}`;
+}
+
 function lightControl(look) {
   sphere = el("canvas", { width: 112, height: 112, class: "light-sphere", tabindex: "0", "data-loc": "look.light",
     "aria-label": "light direction: drag on the sphere to where the light comes from; arrow keys move it" });
@@ -209,9 +243,14 @@ function lightControl(look) {
     const q = x * x + y * y;
     const s = q > 1 ? 1 / Math.sqrt(q) : 1;
     const px = x * s, py = y * s, pz = Math.sqrt(Math.max(0, 1 - (px * px + py * py)));
-    look.light = [-px, -py, -pz].map((v) => Math.round(v * 1000) / 1000 || 0);
+    let d = [-px, -py, -pz];
+    const rot = isWorld(look) ? viewRotation() : null;
+    if (rot) d = [0, 1, 2].map((i) => rot[0][i] * d[0] + rot[1][i] * d[1] + rot[2][i] * d[2]);
+    d = d.map((v) => Math.round(v * 1000) / 1000 || 0);
+    look.light = isWorld(look) ? { ...look.light, direction: d } : d;
     drawSphere();
-    changed();
+    caption.textContent = lightCaption(look);
+    changed(false, "look.light");
   };
   const fromEvent = (e) => {
     const b = sphere.getBoundingClientRect();
@@ -228,8 +267,20 @@ function lightControl(look) {
     const p = towardLight(look);
     setFrom(p[0] + step[0], p[1] + step[1]);
   });
-  const wrap = el("span", { class: "light-control" }, sphere,
-    el("span", { class: "hint", text: look.light ? `direction ${towardLightDirection(look).map((v) => v.toFixed(2)).join(", ")}, camera-relative` : "default: from the upper left in front of the camera" }));
+  const caption = el("span", { class: "hint", "data-light-caption": "1", text: lightCaption(look) });
+  const fixed = el("label", { class: "check", title: "on: the light stays put in the world as the camera turns; off: it turns with the camera, so every view is lit alike" },
+    el("input", { type: "checkbox", id: "light-world", checked: isWorld(look), on: { change: (e) => {
+      const d = towardLightDirection(look);
+      // the same light in the view now, given in the other space
+      const rot = viewRotation();
+      let turned = d;
+      if (rot && e.target.checked) turned = [0, 1, 2].map((i) => rot[0][i] * d[0] + rot[1][i] * d[1] + rot[2][i] * d[2]);
+      if (rot && !e.target.checked) turned = rot.map((row) => row[0] * d[0] + row[1] * d[1] + row[2] * d[2]);
+      turned = turned.map((v) => Math.round(v * 1000) / 1000 || 0);
+      look.light = e.target.checked ? { direction: turned, space: "world" } : turned;
+      changed(true);
+    } } }), " fixed in the world");
+  const wrap = el("span", { class: "light-control" }, sphere, caption, fixed);
   wrap.id = sphere.id = nextId();
   return wrap;
 }
@@ -258,7 +309,7 @@ export function buildLook() {
   panel.append(row("Colour from", source, ["look", "color"]));
   if (mode === "flat") panel.append(colourInput(["look", "color"], [200, 120, 90, 255], "Flat colour"));
   panel.append(bandsEditor(look));
-  if (!look.bands && mode !== "ramp") panel.append(colourInput(["look", "shadow"], DEFAULT_SHADOW, "Shadow colour"));
+  if (!look.bands && mode !== "ramp") panel.append(colourInput(["look", "shadow"], lookDefaults().shadow, "Shadow colour"));
   panel.append(row("Light", lightControl(look), ["look", "light"]));
   if (state.scene.lights && !look.light) panel.append(el("p", { class: "hint", text: "Lit by the scene's own lights; drag the sphere to use one light instead." }));
   panel.append(row("Ambient (0-255)", numberInput(["look", "ambient"], 0, { int: true, step: 1 }), ["look", "ambient"]));

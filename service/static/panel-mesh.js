@@ -4,8 +4,9 @@
 
 import { BUILTINS, VIEWS, state } from "./state.js";
 import { button, changed, el, nextId, numberInput, row, selectInput, vec3Input } from "./dom.js";
-import { playFrames, setStatus } from "./preview.js";
-import { setLook } from "./panel-look.js";
+import { playFrames } from "./preview.js";
+import { openFiles } from "./files.js";
+import { dispatch } from "./store.js";
 
 /** What the page reads of a glTF document: its animations and their lengths (an animation
  * sampler's input accessor carries its max, glTF 2.0 section 3.11). */
@@ -96,15 +97,19 @@ export function buildMesh() {
   if (!options.includes(kind)) options.push(kind);
   const sel = el("select", { "data-loc": "mesh", on: { change: (e) => {
     if (BUILTINS.includes(e.target.value)) {
-      state.scene.mesh = { builtin: e.target.value, detail: 3 };
-      state.meshFile = state.meshBase64 = null;
+      const builtin = e.target.value;
+      dispatch({ type: "model", mesh: null, fn: (scene) => { scene.mesh = { builtin, detail: 3 }; } });
     }
     changed(true);
   } } }, ...options.map((o) => el("option", { value: o, text: o, selected: o === kind })));
   panel.append(row("Mesh", sel, ["mesh"]));
   if (mesh.builtin && !state.meshFile) panel.append(row("Detail", numberInput(["mesh", "detail"], 3, { int: true, step: 1 }), ["mesh", "detail"]));
-  const file = el("input", { type: "file", accept: ".glb,.gltf,model/gltf-binary,model/gltf+json", on: { change: uploadGlb } });
-  panel.append(row("Upload .glb or .gltf", file, ["mesh", "glb"]));
+  // a .glb, a .gltf with its .bin and images (pick them together), a zip, or a scene file
+  const file = el("input", { type: "file", multiple: true, id: "open-file",
+    accept: ".glb,.gltf,.bin,.zip,.json,.png,.jpg,.jpeg,.webp,.ktx2,model/gltf-binary,model/gltf+json,application/zip",
+    title: "a .glb, a .gltf with its files (pick them together), a zip of them, or a scene file; or drop them on the page",
+    on: { change: (e) => { openFiles(e.target.files); e.target.value = ""; } } });
+  panel.append(row("Open a model or scene", file, ["mesh", "glb"]));
   const cam = state.scene.camera || {};
   panel.append(row("Projection", selectInput(["camera", "projection"], ["perspective", "orthographic"], cam.projection || "perspective"), ["camera", "projection"]));
   panel.append(row("Field of view (°)", numberInput(["camera", "fov_y"], 45), ["camera", "fov_y"]));
@@ -115,41 +120,4 @@ export function buildMesh() {
   panel.append(el("span", { class: "error", "data-error-for": "camera" }));
   animationControls(panel);
   panel.append(el("span", { class: "error", "data-error-for": "animation" }));
-}
-
-function uploadGlb(e) {
-  const f = e.target.files[0];
-  if (!f) return;
-  if (f.name.toLowerCase().endsWith(".gltf")) {
-    // glTF JSON (its buffers and images as data: URIs) travels inside the scene
-    f.text().then((text) => {
-      let gltf;
-      try { gltf = JSON.parse(text); } catch (err) { setStatus(`${f.name} is not JSON: ${err.message}`); return; }
-      state.meshFile = state.meshBase64 = null;
-      state.scene.mesh = { gltf };
-      newModel(gltf);
-      setStatus(`loaded ${f.name} (${f.size} bytes)`);
-      changed(true);
-    });
-    return;
-  }
-  const reader = new FileReader();
-  reader.onload = async () => {
-    state.meshFile = f;
-    state.meshBase64 = reader.result.split(",", 2)[1];
-    delete state.scene.mesh; // the multipart mesh part carries it
-    newModel(glbJson(await f.arrayBuffer()) || {});
-    setStatus(`loaded ${f.name} (${f.size} bytes)`);
-    changed(true);
-  };
-  reader.readAsDataURL(f);
-}
-
-/** A new model: drawn in its own materials (the cel look) from the three-quarter view, the
- * service framing it, at rest. */
-function newModel(doc) {
-  state.model = gltfInfo(doc);
-  setLook(true);
-  delete state.scene.animation;
-  state.scene.camera = { view: "three_quarter" };
 }

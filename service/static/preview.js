@@ -134,8 +134,10 @@ export async function render() {
     if (seq !== state.seq) return;
     if (!got.ok) {
       showProblem(answer);
-      setStatus(got.status === 401 ? "this service needs an API key: enter it above" : `${got.status} ${answer.title}`);
-      if (got.status === 401) document.body.dataset.needsKey = "1";
+      const key = got.status === 401 || got.status === 403;
+      const wrong = got.status === 403 || !!state.apiKey; // 401 with a key sent: not that key
+      setStatus(key ? (wrong ? "this API key is not accepted: check it above" : "an API key is needed: enter it above") : `${got.status} ${answer.title}`);
+      if (key) document.body.dataset.needsKey = "1";
       if (got.status === 422) {
         state.refused = (answer.errors || []).filter((e) => Array.isArray(e.loc) && e.loc.length)
           .map((e) => ({ path: e.loc, value: JSON.stringify(getAt(state.scene, e.loc)) }))
@@ -180,6 +182,7 @@ export async function render() {
     document.body.dataset.rendered = String(seq);
   } catch (err) {
     if (err.name === "AbortError") return;
+    if (err.problem && seq === state.seq) { showProblem(err.problem); setStatus(`${err.status} ${err.problem.title}`); return; }
     if (seq === state.seq) setStatus(`request failed: ${err.message}`);
   } finally {
     if (seq === state.seq) delete document.body.dataset.rendering;
@@ -203,7 +206,7 @@ function clearErrors() {
 }
 
 /** Each API error appears next to the control of the field it names (the longest known prefix). */
-function showProblem(problem) {
+export function showProblem(problem) {
   clearErrors();
   document.getElementById("errors").append(el("p", { text: `${problem.title}: ${problem.detail}` }));
   for (const err of problem.errors || []) {
