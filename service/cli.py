@@ -151,6 +151,7 @@ BENCH_REPEAT = {
     "accuracy": 5,
     "stability": 40,  # scenes a class
     "placement": 5,
+    "page": 5,
 }
 
 

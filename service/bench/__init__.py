@@ -22,6 +22,7 @@ NAMES = (
     "frames",
     "stability",
     "placement",
+    "page",
 )
 
 
