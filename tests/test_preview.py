@@ -5,6 +5,7 @@ from __future__ import annotations
 import base64
 import json
 import shutil
+import zipfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -1108,3 +1109,35 @@ def test_a_superseded_request_is_cancelled(page: Any) -> None:
     page.evaluate("() => { window.toonlit.render(); window.toonlit.render(); }")
     wait_rendered(page, seq)
     assert aborted, "the first of two renders was not cancelled"
+
+
+def test_sheet_controls_and_downloads_are_what_the_api_answers(
+    page: Any, live_server: str, tmp_path: Path
+) -> None:
+    """Directions make a sheet; the zip and animated PNG buttons save the API's own answer for
+    the page's scene, byte for byte."""
+    import urllib.request
+
+    seq = page.evaluate("Number(document.body.dataset.rendered)")
+    page.locator("[data-loc='turntable.frames']").select_option("4")
+    seq = wait_rendered(page, seq)
+    assert page.evaluate("window.toonlit.state.scene.turntable.frames") == 4
+    page.get_by_label("Padding (px)").fill("2")
+    wait_rendered(page, seq)
+    scene = page.evaluate("window.toonlit.state.scene")
+    assert scene["sheet"]["padding"] == 2
+    for button, accept in (("#download-zip", "application/zip"), ("#download-apng", "image/apng")):
+        with page.expect_download() as got:
+            page.click(button)
+        path = tmp_path / got.value.suggested_filename
+        got.value.save_as(path)
+        req = urllib.request.Request(
+            live_server + "/v1/render",
+            data=json.dumps(scene).encode(),
+            headers={"Content-Type": "application/json", "Accept": accept},
+        )
+        with urllib.request.urlopen(req, timeout=120) as resp:
+            assert path.read_bytes() == resp.read(), accept
+    with zipfile.ZipFile(tmp_path / "render.zip") as z:
+        names = set(z.namelist())
+    assert {"sprite_sheet.png", "sheet.json", "sheet.pixi.json", "sheet.tres"} <= names

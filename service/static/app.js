@@ -10,6 +10,7 @@ import { buildChannels, buildLights, buildRegisters } from "./panel-lights.js";
 import { buildTextures } from "./panel-textures.js";
 import { buildStages } from "./panel-stages.js";
 import { buildFinish, buildImage } from "./panel-image.js";
+import { buildSheet } from "./panel-sheet.js";
 import { installOrbit, orbitFromScene } from "./camera.js";
 import { render, schedule, setStatus, stopTurntable } from "./preview.js";
 import { authHeaders } from "./client.js";
@@ -23,6 +24,7 @@ export function buildControls() {
   buildMesh();
   buildAdvanced();
   buildImage();
+  buildSheet();
   buildFinish();
 }
 

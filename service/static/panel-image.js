@@ -1,6 +1,6 @@
 // Image size, accuracy and rate; anti-aliasing, outline and the turntable.
 
-import { deleteAt, getAt, locKey, setAt, state } from "./state.js";
+import { deleteAt, getAt, locKey, setAt, severalFrames, state } from "./state.js";
 import { button, changed, colourInput, el, numberInput, row, selectInput } from "./dom.js";
 import { playTurntable } from "./preview.js";
 
@@ -12,7 +12,9 @@ export function buildImage() {
   panel.append(colourInput(["image", "background"], [0, 0, 0, 0], "Background"));
   panel.append(row("Cull", selectInput(["image", "cull"], ["none", "back", "front", "material"], "none"), ["image", "cull"]));
   panel.append(row("Accuracy", selectInput(["accuracy"], ["hardware", "reference", "fast"], "hardware"), ["accuracy"]));
-  panel.append(row("Lighting rate", selectInput(["lighting_rate"], ["vertex", "pixel"], "vertex"), ["lighting_rate"]));
+  // a look lights per pixel unless it says otherwise (look.rate)
+  const rate = state.scene.look ? ["look", "rate"] : ["lighting_rate"];
+  panel.append(row("Lighting rate", selectInput(rate, ["pixel", "vertex"], state.scene.look ? "pixel" : "vertex"), rate));
   panel.append(el("span", { class: "error", "data-error-for": "image" }));
 }
 
@@ -40,7 +42,9 @@ export function finishControls() {
   if (on) {
     out.push(colourInput(["outline", "color"], OUTLINE_DEFAULT.color, "Outline"));
     out.push(row("Outline width (px)", numberInput(["outline", "width"], 2.0, { step: 0.5 }), ["outline", "width"]));
-    out.push(row("Outline method", selectInput(["outline", "method"], ["hull", "screen", "silhouette"], "hull"), ["outline", "method"]));
+    // a look's and a sheet's outline is the lines method unless it names one
+    const fallback = state.scene.look || severalFrames(state.scene) ? "lines" : "hull";
+    out.push(row("Outline method", selectInput(["outline", "method"], ["lines", "hull", "screen", "silhouette"], fallback), ["outline", "method"]));
     // empty: the silhouette only (the field is left out)
     out.push(row("Crease angle (°, empty: silhouette only)", numberInput(["outline", "crease_angle"], ""), ["outline", "crease_angle"]));
   }

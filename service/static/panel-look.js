@@ -5,7 +5,7 @@
 
 import { state } from "./state.js";
 import { dispatch } from "./store.js";
-import { button, changed, colourInput, el, fromHex, nextId, numberInput, row, selectInput, toHex } from "./dom.js";
+import { button, changed, checkbox, colourInput, el, fromHex, nextId, numberInput, row, selectInput, toHex } from "./dom.js";
 import { finishControls } from "./panel-image.js";
 
 const WHITE = [255, 255, 255, 255];
@@ -314,6 +314,9 @@ export function buildLook() {
   if (state.scene.lights && !look.light) panel.append(el("p", { class: "hint", text: "Lit by the scene's own lights; drag the sphere to use one light instead." }));
   panel.append(row("Ambient (0-255)", numberInput(["look", "ambient"], 0, { int: true, step: 1 }), ["look", "ambient"]));
   panel.append(row("Band edges", selectInput(["look", "filter"], ["nearest", "linear"], "nearest"), ["look", "filter"]));
+  const shadows = checkbox(["look", "shadows"], false);
+  shadows.title = "the light's own shadows: what it does not reach (under a chin, a brim, an arm) falls in the shadow band";
+  panel.append(row("Cast shadows", shadows, ["look", "shadows"]));
   panel.append(...finishControls());
   panel.append(button("Edit as GX registers", toRegisters, { id: "look-to-registers", disabled: !state.expanded }));
   panel.append(el("span", { class: "error", "data-error-for": "look" }));
