@@ -673,8 +673,8 @@ def test_the_artist_flow(page: Any) -> None:
     zoom = int(final.get_attribute("data-zoom") or "0")
     assert zoom >= 2
     assert final.evaluate("(e) => getComputedStyle(e).imageRendering") == "pixelated"
-    shown = final.bounding_box()
-    assert abs(shown["width"] - 64 * zoom) < 1.5
+    # a whole multiple exactly: the content box, inside the 1 px border
+    assert final.evaluate("(e) => [e.clientWidth, e.clientHeight]") == [64 * zoom, 64 * zoom]
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     page.screenshot(path=str(ARTIFACTS / "preview-artist.png"))
 
@@ -1141,3 +1141,37 @@ def test_sheet_controls_and_downloads_are_what_the_api_answers(
     with zipfile.ZipFile(tmp_path / "render.zip") as z:
         names = set(z.namelist())
     assert {"sprite_sheet.png", "sheet.json", "sheet.pixi.json", "sheet.tres"} <= names
+
+
+def test_on_a_phone_the_image_stays_in_view_and_targets_are_large(
+    browser: Any, live_server: str
+) -> None:
+    pg = browser.new_page(viewport={"width": 390, "height": 844}, bypass_csp=True)
+    pg.goto(live_server + "/")
+    wait_rendered(pg, 0)
+    pg.click("#use-look")
+    wait_rendered(pg, 1)
+    ambient = pg.get_by_label("Ambient (0-255)")
+    ambient.scroll_into_view_if_needed()
+    ambient.focus()
+    box = pg.evaluate(
+        "(() => { const r = document.getElementById('final').getBoundingClientRect();"
+        " return [r.top, r.bottom, r.height, window.innerHeight]; })()"
+    )
+    top, bottom, height, inner = box
+    assert height > 100 and top >= -1 and bottom <= inner + 1, box  # the image in the viewport
+    small = pg.evaluate(
+        """() => [...document.querySelectorAll('#look-panel button, #look-panel select, #look-panel input')]
+            .filter(e => e.offsetParent !== null)
+            .filter(e => { const r = e.getBoundingClientRect(); return Math.min(r.width, r.height) < 31.5; })
+            .map(e => e.outerHTML.slice(0, 60))"""
+    )
+    assert small == []
+    pg.close()
+
+
+def test_on_a_wide_screen_the_image_is_shown_at_its_own_size(page: Any) -> None:
+    size = page.evaluate(
+        "(() => { const i = document.getElementById('final'); return [i.clientWidth, i.naturalWidth]; })()"
+    )
+    assert size[0] == size[1] == 512

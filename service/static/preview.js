@@ -86,21 +86,23 @@ function startPlayer(answerFrames, auto) {
   state.turntable.timer = setInterval(show, TURNTABLE_FRAME_MS);
 }
 
-/** A small image (a sprite) is shown at a whole multiple of its size with hard pixels, as
- * large as its box allows; larger ones fill the box as before. */
+/** An image is shown at its own size where it fits, never resampled by a fraction: a small
+ * one (a sprite) at the largest whole multiple its box allows, with hard pixels; one larger
+ * than its box fills the box (a phone). */
 export function fitPixels(img) {
   const w = img.naturalWidth, h = img.naturalHeight;
   const box = img.closest("section") || document.body;
-  const room = Math.min(512, box.clientWidth || 512);
-  const k = w ? Math.floor(room / Math.max(w, h)) : 0;
+  const room = (box.clientWidth || 512) - 2; // the image's border
+  const k = w ? Math.floor(Math.min(room, 512) / Math.max(w, h)) : 0;
   if (k >= 2) {
     img.classList.add("pixelated");
-    img.style.width = `${w * k}px`;
-    img.style.height = `${h * k}px`;
+    img.style.width = `${w * k + 2}px`; // border-box: its 1 px border each side
+    img.style.height = `${h * k + 2}px`;
     img.dataset.zoom = String(k);
   } else {
     img.classList.remove("pixelated");
-    img.style.width = img.style.height = "";
+    img.style.width = w && w <= room ? `${w + 2}px` : ""; // border-box: its 1 px border each side
+    img.style.height = "";
     delete img.dataset.zoom;
   }
   const note = document.getElementById("zoom-note");
