@@ -472,3 +472,35 @@ def test_a_normal_texgen_is_the_eye_space_normal_through_its_matrix(client: Test
     assert np.allclose(tc[:, 0], n[:, 0], atol=1e-6)
     assert np.allclose(tc[:, 1], 0.5 * n[:, 1] + 0.5 * n[:, 2], atol=1e-6)
     assert np.allclose(np.array(dumps["hardware"]["texcoords"][0]), tc, atol=1e-5)
+
+
+def test_the_answers_scene_posts_again_beside_the_same_mesh_part(client: TestClient) -> None:
+    """docs/look.md: ask for JSON, post its `scene` back with the model as the mesh part, and
+    the image is the same bytes; the zip's scene.json too."""
+    glb = (EXAMPLES / "models" / "Duck.glb").read_bytes()
+    part = {"mesh": ("Duck.glb", glb, "model/gltf-binary")}
+    doc = {"image": {"width": 64, "height": 64}, "look": {"kind": "cel"}}
+    first = client.post(
+        "/v1/render",
+        data={"scene": json.dumps(doc)},
+        files=part,
+        headers={"Accept": "application/json"},
+    ).json()
+    assert "mesh" not in first["scene"]  # the part's place is not written as "glb": ""
+    again = client.post(
+        "/v1/render",
+        data={"scene": json.dumps(first["scene"])},
+        files=part,
+        headers={"Accept": "application/json"},
+    )
+    assert again.status_code == 200, again.text
+    assert again.json()["images"]["final"] == first["images"]["final"]
+    zipped = client.post(
+        "/v1/render",
+        data={"scene": json.dumps(doc)},
+        files=part,
+        headers={"Accept": "application/zip"},
+    )
+    scene_json = json.loads(zipfile.ZipFile(io.BytesIO(zipped.content)).read("scene.json"))
+    png = client.post("/v1/render", data={"scene": json.dumps(scene_json)}, files=part)
+    assert png.status_code == 200 and png.content == base64.b64decode(first["images"]["final"])

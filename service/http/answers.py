@@ -88,6 +88,7 @@ def _document_members(z: zipfile.ZipFile, document: doc.Scene, warnings: list[st
     """scene.json (the defaults filled in; a look's expansion as given) and, when there are
     any, warnings.json. Either posts again as an ordinary scene."""
     filled = document.as_given() if document.look is not None else document.filled()
+    filled = without_uploaded_part(filled)
     z.writestr(zipfile.ZipInfo("scene.json", ZIP_DATE), json.dumps(filled, indent=1))
     if warnings:
         z.writestr(zipfile.ZipInfo("warnings.json", ZIP_DATE), json.dumps(warnings, indent=1))
@@ -132,7 +133,19 @@ def expansion(document: doc.Scene) -> dict[str, Any]:
     from the look to the registers; other scenes are answered without it."""
     if document.look is None:
         return {}
-    return {"scene": document.as_given()}
+    return {"scene": without_uploaded_part(document.as_given())}
+
+
+def without_uploaded_part(scene: dict[str, Any]) -> dict[str, Any]:
+    """The scene as it posts again beside the same mesh part: the uploaded model's place
+    (`"glb": ""`, which the part filled) left out, with the mesh field when nothing else is in
+    it (a scene holding it beside the part was refused as the mesh given twice)."""
+    mesh = scene.get("mesh")
+    if not isinstance(mesh, dict) or mesh.get("glb") != "":
+        return scene
+    rest = {k: v for k, v in mesh.items() if k != "glb"}
+    out = {k: v for k, v in scene.items() if k != "mesh"}
+    return {**out, "mesh": rest} if rest else out
 
 
 def camera_used(scene: Any) -> dict[str, Any]:

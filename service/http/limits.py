@@ -201,7 +201,12 @@ async def read_request(
     if glb is not None:
         options = data.get("mesh", {})
         # the scene's mesh may still carry the loader's options for the uploaded model
-        if isinstance(options, dict) and set(options) <= {"morph_weights", "scene"}:
+        # (and an empty glb: the part's place, as an older answer's scene held it)
+        if (
+            isinstance(options, dict)
+            and set(options) <= {"morph_weights", "scene", "glb"}
+            and options.get("glb", "") == ""
+        ):
             data = {**data, "mesh": {**options, "glb": ""}}  # the uploaded part replaces glb
             return data, glb
         if "mesh" in data:
