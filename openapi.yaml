@@ -1847,6 +1847,14 @@ components:
           minItems: 4
           title: Color
           type: array
+        soft:
+          default: 0.0
+          description: 'constant ramps: the width of brightness over which this stop''s edge blends from
+            the band below, centred on `at` (at most half of each band beside it); 0: a hard edge'
+          maximum: 1.0
+          minimum: 0.0
+          title: Soft
+          type: number
       required:
       - at
       - color

@@ -27,7 +27,7 @@ from typing import Annotated, Any, Literal
 from pydantic import Field
 
 from schemas.base import RGBA8, Byte, Model, ShadowOptions, Vec3
-from schemas.ramps import Ramp
+from schemas.ramps import Ramp, without_soft_edges
 
 # what a look writes: giving one of these beside a look is refused, naming both
 LOOK_FIELDS = ("channels", "registers", "texgens", "textures", "stages")
@@ -149,7 +149,12 @@ class Look(Model):
 
 def _bands(look: Look) -> dict[str, Any]:
     if look.bands is not None:
-        return look.bands.model_dump(mode="json")
+        # soft edges become the plain stops they stand for, so the expansion shows them
+        plain = without_soft_edges(look.bands).model_dump(mode="json")
+        for stop in plain["stops"]:
+            if not stop.get("soft"):
+                del stop["soft"]  # a hard edge: the stop as it always read
+        return plain
     if look.color == "ramp":
         stops = [
             {"at": k / len(DEMO_COLOURS), "color": list(c)} for k, c in enumerate(DEMO_COLOURS)

@@ -30,6 +30,12 @@ from schemas.base import MAX_TEXTURE_SIZE, RGBA8, Model
 class Stop(Model):
     at: Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)]
     color: RGBA8
+    soft: Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)] = Field(
+        default=0.0,
+        description="constant ramps: the width of brightness over which this stop's edge blends "
+        "from the band below, centred on `at` (at most half of each band beside it); 0: a "
+        "hard edge",
+    )
 
 
 class Ramp(Model):
@@ -68,7 +74,27 @@ def colour_at(ramp: Ramp, s: float) -> list[int]:
     return list(stops[-1].color)
 
 
+def without_soft_edges(ramp: Ramp) -> Ramp:
+    """A constant ramp with soft edges as the linear ramp it stands for: each band flat, and
+    each soft edge a blend from the band below to its own over `soft`, centred on its stop
+    (clamped to half of each band beside it); a hard edge is two stops at one point, which
+    switches exactly where the constant ramp does. Other ramps as they are."""
+    if ramp.interpolation != "constant" or not any(st.soft > 0 for st in ramp.stops):
+        return ramp
+    stops = sorted(ramp.stops, key=lambda st: st.at)  # stable: a later stop wins a tie
+    out = [Stop(at=stops[0].at, color=stops[0].color)]
+    for k in range(1, len(stops)):
+        a = stops[k].at
+        below = a - stops[k - 1].at
+        above = (stops[k + 1].at if k + 1 < len(stops) else 1.0) - a
+        half = min(stops[k].soft / 2, below / 2, above / 2)
+        out.append(Stop(at=max(a - half, 0.0), color=stops[k - 1].color))
+        out.append(Stop(at=min(a + half, 1.0), color=stops[k].color))
+    return Ramp(stops=out, interpolation="linear", size=ramp.size)
+
+
 def ramp_rows(ramp: Ramp, texel_rule: str, filter: str) -> list[list[list[int]]]:
     """The ramp as one row of `size` RGBA8 texels."""
     w = ramp.size
-    return [[colour_at(ramp, texel_centre(i, w, texel_rule, filter)) for i in range(w)]]
+    plain = without_soft_edges(ramp)
+    return [[colour_at(plain, texel_centre(i, w, texel_rule, filter)) for i in range(w)]]

@@ -504,3 +504,43 @@ def test_the_answers_scene_posts_again_beside_the_same_mesh_part(client: TestCli
     scene_json = json.loads(zipfile.ZipFile(io.BytesIO(zipped.content)).read("scene.json"))
     png = client.post("/v1/render", data={"scene": json.dumps(scene_json)}, files=part)
     assert png.status_code == 200 and png.content == base64.b64decode(first["images"]["final"])
+
+
+def test_a_soft_band_edge_blends_over_its_width_and_a_hard_one_stays_put() -> None:
+    """bands.stops[].soft: the look expands a soft edge into the plain stops of a linear ramp;
+    the hard edges switch exactly where the constant ramp does, and the soft one blends
+    over its width, centred on its stop."""
+    from schemas import ramps
+
+    dark, mid, light = [40, 30, 60, 255], [120, 100, 160, 255], [255, 255, 255, 255]
+    stops = [
+        {"at": 0.0, "color": dark},
+        {"at": 0.3, "color": mid},
+        {"at": 0.7, "color": light, "soft": 0.2},
+    ]
+    hard = ramps.Ramp.model_validate(
+        {"stops": [{k: v for k, v in st.items() if k != "soft"} for st in stops]}
+    )
+    soft = ramps.Ramp.model_validate({"stops": stops})
+    plain = ramps.without_soft_edges(soft)
+    assert plain.interpolation == "linear"
+    for s in np.linspace(0, 1, 201):
+        want = ramps.colour_at(hard, float(s))
+        got = ramps.colour_at(plain, float(s))
+        if abs(s - 0.7) >= 0.1 - 1e-9:
+            assert got == want, s  # outside the soft edge: the constant ramp's colour
+    at = ramps.colour_at(plain, 0.7)
+    assert all(
+        min(a, b) < c < max(a, b) for a, b, c in zip(mid[:3], light[:3], at[:3], strict=True)
+    )
+    assert ramps.colour_at(plain, 0.6) == mid and ramps.colour_at(plain, 0.8) == light
+    # through the look: the expansion holds the plain stops, and the rows follow them
+    from schemas.looks import Look, expand
+
+    expanded = expand(Look.model_validate({"bands": {"stops": stops}}))["textures"][0]["ramp"]
+    scene = parse_scene({"mesh": {"builtin": "cube"}, "look": {"bands": {"stops": stops}}})
+    assert expanded["interpolation"] == "linear" and all(
+        "soft" not in st for st in expanded["stops"]
+    )
+    rows = scene.textures[0].rows
+    assert rows is not None and len({tuple(c) for c in rows[0]}) > 3  # blended texels

@@ -945,6 +945,22 @@ def test_the_look_panels_defaults_and_band_rule_are_the_schemas(page: Any) -> No
         bands = {"stops": stops, "interpolation": "linear" if k % 2 else "constant"}
         for s in [*rng.uniform(0, 1, 5).round(4).tolist(), *at, 0.0, 1.0]:
             cases.append((bands, s))
+    # soft edges (the look's bands.stops[].soft): the page draws the linear ramp they stand for
+    soft_cases = []
+    for _ in range(30):
+        n = int(rng.integers(2, 6))
+        at = sorted(np.round(rng.uniform(0, 1, n), 2).tolist())
+        stops = [
+            {
+                "at": a,
+                "color": rng.integers(0, 256, 4).tolist(),
+                "soft": float(np.round(rng.uniform(0, 0.4), 2)),
+            }
+            for a in at
+        ]
+        for s in rng.uniform(0, 1, 6).round(4).tolist():
+            soft_cases.append(({"stops": stops, "interpolation": "constant"}, s))
+    cases += soft_cases
     got = page.evaluate(
         """async (cases) => {
             const m = await import('/static/panel-look.js');
@@ -964,7 +980,9 @@ def test_the_look_panels_defaults_and_band_rule_are_the_schemas(page: Any) -> No
     ):
         want = looks._bands(look)
         assert js["stops"] == want["stops"] and js["interpolation"] == want["interpolation"]
-    want_at = [ramps.colour_at(ramps.Ramp.model_validate(b), s) for b, s in cases]
+    want_at = [
+        ramps.colour_at(ramps.without_soft_edges(ramps.Ramp.model_validate(b)), s) for b, s in cases
+    ]
     assert got["at"] == want_at
 
 
@@ -1175,3 +1193,33 @@ def test_on_a_wide_screen_the_image_is_shown_at_its_own_size(page: Any) -> None:
         "(() => { const i = document.getElementById('final'); return [i.clientWidth, i.naturalWidth]; })()"
     )
     assert size[0] == size[1] == 512
+
+
+def test_bands_an_artist_edits(page: Any) -> None:
+    """Listed in order; Add band splits the widest band in a colour that shows; the shadow
+    colour stays editable once the bands are the look's; an edge's softness reaches the
+    ramp."""
+    seq = page.evaluate("Number(document.body.dataset.rendered)")
+    page.click("#use-look")
+    seq = wait_rendered(page, seq)
+    page.click("#add-band")
+    seq = wait_rendered(page, seq)
+    stops = page.evaluate("window.toonlit.state.scene.look.bands.stops")
+    # the first of the two widest bands, [0, 0.5), split at its middle
+    assert [st["at"] for st in stops] == sorted(st["at"] for st in stops) == [0.0, 0.25, 0.5]
+    new, below = stops[1]["color"], stops[0]["color"]
+    assert max(abs(a - b) for a, b in zip(new[:3], below[:3], strict=True)) >= 40
+    # the shadow colour: the darkest band's, still in the panel
+    page.get_by_label("Shadow colour colour").evaluate(
+        "(e) => { e.value = '#102030'; e.dispatchEvent(new Event('input', {bubbles: true})); }"
+    )
+    seq = wait_rendered(page, seq)
+    assert page.evaluate("window.toonlit.state.scene.look.bands.stops[0].color")[:3] == [16, 32, 48]
+    before = final_pixels(page)
+    page.get_by_label("band 1 edge softness").fill("0.3")
+    page.get_by_label("band 1 edge softness").dispatch_event("change")
+    wait_rendered(page, seq)
+    assert page.evaluate("window.toonlit.state.scene.look.bands.stops[1].soft") == 0.3
+    after = final_pixels(page)
+    colours = lambda img: len(np.unique(img.reshape(-1, 4), axis=0))  # noqa: E731
+    assert colours(after) > colours(before)  # the soft edge's blend: more colours

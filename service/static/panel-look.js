@@ -26,8 +26,28 @@ export function bandsOf(look) {
   return { stops: [{ at: 0, color: [...(look.shadow || d.shadow)] }, { at: d.band_edge, color: [...WHITE] }], interpolation: "constant" };
 }
 
+/** A constant ramp with soft edges as the linear ramp it stands for (schemas/ramps.py
+ * without_soft_edges): each band flat, each soft edge a blend over `soft` centred on its stop,
+ * at most half of each band beside it; a hard edge two stops at one point. */
+export function plainBands(bands) {
+  const constant = (bands.interpolation || "constant") === "constant";
+  if (!constant || !bands.stops.some((st) => (st.soft || 0) > 0)) return bands;
+  const stops = [...bands.stops].sort((a, b) => a.at - b.at);
+  const out = [{ at: stops[0].at, color: stops[0].color }];
+  for (let k = 1; k < stops.length; k++) {
+    const a = stops[k].at;
+    const below = a - stops[k - 1].at;
+    const above = (k + 1 < stops.length ? stops[k + 1].at : 1) - a;
+    const half = Math.min((stops[k].soft || 0) / 2, below / 2, above / 2);
+    out.push({ at: Math.max(a - half, 0), color: stops[k - 1].color });
+    out.push({ at: Math.min(a + half, 1), color: stops[k].color });
+  }
+  return { stops: out, interpolation: "linear" };
+}
+
 /** The band colour at s (constant: the last stop at or below s; linear: blended). */
-export function bandAt(bands, s) {
+export function bandAt(given, s) {
+  const bands = plainBands(given);
   const stops = [...bands.stops].sort((a, b) => a.at - b.at);
   if (s < stops[0].at) return stops[0].color;
   if ((bands.interpolation || "constant") === "constant") return stops.filter((st) => st.at <= s).pop().color;
@@ -45,6 +65,21 @@ export function bandAt(bands, s) {
 function ownBands(look) {
   if (!look.bands) look.bands = JSON.parse(JSON.stringify(bandsOf(look)));
   return look.bands;
+}
+
+/** The bands listed in the order they lie (stable: a tie keeps which wins). */
+function sortBands(look) {
+  if (look.bands) look.bands.stops.sort((a, b) => a.at - b.at);
+}
+
+/** A colour that reads as its own band beside `c`: halfway to `next`, unless that is too
+ * close to tell apart, then `c` lightened or darkened by a third. */
+function distinctColour(c, next) {
+  const mid = c.map((v, i) => Math.round((v + (next ? next[i] : v)) / 2));
+  const diff = Math.max(...[0, 1, 2].map((i) => Math.abs(mid[i] - c[i])));
+  if (diff >= 40) return [mid[0], mid[1], mid[2], c[3]];
+  const light = (c[0] + c[1] + c[2]) / 3 > 127;
+  return [0, 1, 2].map((i) => Math.round(light ? c[i] * 0.66 : c[i] + (255 - c[i]) * 0.34)).concat([c[3]]);
 }
 
 /** Turn the scene into a look: the fields the look writes go, and so do the scene's lights
@@ -72,7 +107,8 @@ function toRegisters() {
   changed(true);
 }
 
-function gradientCss(bands) {
+function gradientCss(given) {
+  const bands = plainBands(given);
   const stops = [...bands.stops].sort((a, b) => a.at - b.at);
   const rgb = (c) => `rgb(${c[0]}, ${c[1]}, ${c[2]})`;
   if ((bands.interpolation || "constant") === "linear") {
@@ -87,6 +123,7 @@ function gradientCss(bands) {
 }
 
 function bandsEditor(look) {
+  sortBands(look);
   const bands = bandsOf(look);
   const box = el("div", { class: "bands", "data-loc": "look.bands" });
   const bar = el("div", { class: "ramp-bar", role: "group", "aria-label": "bands: drag a stop along the brightness" });
@@ -130,8 +167,19 @@ function bandsEditor(look) {
     const at = el("input", { type: "number", min: 0, max: 1, step: 0.01, value: stop.at, "data-stop-at": k, "aria-label": `band ${k} starts at`,
       on: { change: (e) => { const own = ownBands(look); own.stops[k].at = Math.max(0, Math.min(1, parseFloat(e.target.value || "0"))); changed(true); } } });
     const remove = button("−", () => { const own = ownBands(look); own.stops.splice(k, 1); changed(true); },
-      { "aria-label": `remove band ${k}`, disabled: bands.stops.length <= 1 });
-    const line = el("span", { class: "stop-line" }, colour, at, remove);
+      { "aria-label": `remove band ${k}`, disabled: bands.stops.length <= 1, title: "remove this band" });
+    const soft = el("input", { type: "number", min: 0, max: 0.5, step: 0.01, value: stop.soft || 0, "data-stop-soft": k,
+      "aria-label": `band ${k} edge softness`, disabled: k === 0,
+      title: "how soft the edge into this band is: the width of brightness over which it blends from the band below (0: a hard edge)",
+      on: { change: (e) => {
+        const own = ownBands(look);
+        const v = Math.max(0, Math.min(1, parseFloat(e.target.value || "0")));
+        if (v > 0) own.stops[k].soft = v; else delete own.stops[k].soft;
+        changed(true);
+      } } });
+    colour.title = "this band's colour (it multiplies the model's own)";
+    at.title = "the brightness (0 dark to 1 lit) where this band begins";
+    const line = el("span", { class: "stop-line" }, colour, at, soft, remove);
     line.id = nextId();
     box.append(row(`Band ${k} from`, line, ["look", "bands", "stops", k]));
   });
@@ -143,9 +191,12 @@ function bandsEditor(look) {
       const end = k + 1 < sorted.length ? sorted[k + 1].at : 1;
       if (end - st.at > best.gap) best = { gap: end - st.at, at: (st.at + end) / 2 };
     });
-    own.stops.push({ at: Math.round(best.at * 1000) / 1000, color: [...bandAt(own, best.at)] });
+    // the widest band split in two, the new half in a colour that shows
+    const below = [...sorted].reverse().find((st) => st.at <= best.at) || sorted[0];
+    const above = sorted.find((st) => st.at > best.at);
+    own.stops.push({ at: Math.round(best.at * 1000) / 1000, color: distinctColour(below.color, above && above.color) });
     changed(true);
-  }, { id: "add-band", disabled: bands.stops.length >= 16 }));
+  }, { id: "add-band", disabled: bands.stops.length >= 16, title: "split the widest band in two" }));
   const interp = el("select", { "data-loc": "look.bands.interpolation", on: { change: (e) => { ownBands(look).interpolation = e.target.value; changed(true); } } },
     ...["constant", "linear"].map((o) => el("option", { value: o, text: o, selected: o === (bands.interpolation || "constant") })));
   box.append(row("Between bands", interp, ["look", "bands", "interpolation"]));
@@ -306,14 +357,23 @@ export function buildLook() {
     changed(true);
   } } }, ...[["material", "the model's own materials"], ["flat", "one flat colour"], ["ramp", "the bands' colours"]]
     .map(([v, t]) => el("option", { value: v, text: t, selected: v === mode })));
+  source.title = "where the model's colour comes from: its own materials and textures, one flat colour, or the bands' colours";
   panel.append(row("Colour from", source, ["look", "color"]));
   if (mode === "flat") panel.append(colourInput(["look", "color"], [200, 120, 90, 255], "Flat colour"));
   panel.append(bandsEditor(look));
-  if (!look.bands && mode !== "ramp") panel.append(colourInput(["look", "shadow"], lookDefaults().shadow, "Shadow colour"));
+  // the shadow colour: the look's `shadow`, or the darkest band's once the bands are the look's
+  if (mode !== "ramp") {
+    const path = look.bands ? ["look", "bands", "stops", 0, "color"] : ["look", "shadow"];
+    panel.append(colourInput(path, lookDefaults().shadow, "Shadow colour"));
+  }
   panel.append(row("Light", lightControl(look), ["look", "light"]));
   if (state.scene.lights && !look.light) panel.append(el("p", { class: "hint", text: "Lit by the scene's own lights; drag the sphere to use one light instead." }));
-  panel.append(row("Ambient (0-255)", numberInput(["look", "ambient"], 0, { int: true, step: 1 }), ["look", "ambient"]));
-  panel.append(row("Band edges", selectInput(["look", "filter"], ["nearest", "linear"], "nearest"), ["look", "filter"]));
+  const ambient = numberInput(["look", "ambient"], 0, { int: true, step: 1 });
+  ambient.title = "light that reaches everywhere (0-255): every point gets this much brighter before the bands are chosen, so the shadow band shrinks towards the dark side";
+  panel.append(row("Ambient (0-255)", ambient, ["look", "ambient"]));
+  const filter = selectInput(["look", "filter"], ["nearest", "linear"], "nearest");
+  filter.title = "nearest: hard band edges; linear: each edge blended over one texel (barely visible; soften an edge with its softness instead)";
+  panel.append(row("Band edges", filter, ["look", "filter"]));
   const shadows = checkbox(["look", "shadows"], false);
   shadows.title = "the light's own shadows: what it does not reach (under a chin, a brim, an arm) falls in the shadow band";
   panel.append(row("Cast shadows", shadows, ["look", "shadows"]));
