@@ -19,6 +19,8 @@ COPY scripts ./scripts
 COPY renderer ./renderer
 COPY schemas ./schemas
 COPY service ./service
+# the preview page opens on this model in the cel look (GET /v1/demo-model)
+COPY examples/models/CesiumMilkTruck.glb ./examples/models/CesiumMilkTruck.glb
 
 # the same set-up script as `make`: system libraries (EGL, Mesa), Python, the project
 RUN apt-get update -qq && apt-get install -y -qq --no-install-recommends ca-certificates curl \

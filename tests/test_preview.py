@@ -54,7 +54,7 @@ def page(browser: Any, live_server: str) -> Iterator[Any]:
     pg = browser.new_page(viewport={"width": 1400, "height": 1000}, bypass_csp=True)
     errors: list[str] = []
     pg.on("pageerror", lambda e: errors.append(str(e)))
-    pg.goto(live_server + "/")
+    pg.goto(live_server + "/?demo=registers")  # the GX-register demo the tests drive
     wait_rendered(pg, 0)
     yield pg
     pg.close()
@@ -1165,10 +1165,8 @@ def test_on_a_phone_the_image_stays_in_view_and_targets_are_large(
     browser: Any, live_server: str
 ) -> None:
     pg = browser.new_page(viewport={"width": 390, "height": 844}, bypass_csp=True)
-    pg.goto(live_server + "/")
+    pg.goto(live_server + "/")  # the first visit: a look on the Milk Truck
     wait_rendered(pg, 0)
-    pg.click("#use-look")
-    wait_rendered(pg, 1)
     ambient = pg.get_by_label("Ambient (0-255)")
     ambient.scroll_into_view_if_needed()
     ambient.focus()
@@ -1223,3 +1221,50 @@ def test_bands_an_artist_edits(page: Any) -> None:
     after = final_pixels(page)
     colours = lambda img: len(np.unique(img.reshape(-1, 4), axis=0))  # noqa: E731
     assert colours(after) > colours(before)  # the soft edge's blend: more colours
+
+
+def test_an_orbit_is_a_custom_view_one_undo_away_and_the_histogram_has_the_bands_colours(
+    page: Any,
+) -> None:
+    seq = page.evaluate("Number(document.body.dataset.rendered)")
+    page.click("#use-look")
+    seq = wait_rendered(page, seq)
+    # the bars take the colours of the texels they select, from the look's expansion
+    colours = page.evaluate(
+        """() => { const c = document.getElementById('histogram'); const g = c.getContext('2d');
+            const d = g.getImageData(0, 0, c.width, c.height - 16).data; const seen = new Set();
+            for (let i = 0; i < d.length; i += 4) if (d[i + 3]) seen.add(`${d[i]},${d[i + 1]},${d[i + 2]}`);
+            return [...seen]; }"""
+    )
+    assert "136,153,170" not in colours and len(colours) >= 2, colours  # not the one grey
+    camera = page.evaluate("window.toonlit.state.scene.camera")
+    box = page.locator("#final").bounding_box()
+    page.mouse.move(box["x"] + 100, box["y"] + 100)
+    page.mouse.down()
+    for k in range(5):
+        page.mouse.move(box["x"] + 110 + 10 * k, box["y"] + 100)
+    page.mouse.up()
+    seq = wait_rendered(page, seq)
+    menu = page.locator("[data-loc='camera.view']")
+    assert menu.input_value() == "(placed)"
+    assert menu.locator("option:checked").inner_text() == "custom"
+    page.click("#undo")  # the whole drag is one step
+    wait_rendered(page, seq)
+    assert page.evaluate("window.toonlit.state.scene.camera") == camera
+
+
+def test_the_page_opens_on_a_look_on_a_real_model(browser: Any, live_server: str) -> None:
+    """A first visit: the Milk Truck in the cel look, outlined, the registers folded away; New
+    comes back to it."""
+    pg = browser.new_page(viewport={"width": 1400, "height": 1000}, bypass_csp=True)
+    pg.goto(live_server + "/")
+    wait_rendered(pg, 0)
+    state = pg.evaluate("window.toonlit.state.scene")
+    assert state["look"] == {"kind": "cel"} and "outline" in state
+    assert pg.evaluate("window.toonlit.state.meshFile.name") == "CesiumMilkTruck.glb"
+    assert pg.evaluate("document.getElementById('advanced').open") is False
+    pixels = final_pixels(pg)
+    assert (pixels[..., 3] > 0).mean() > 0.1  # the truck, not an empty image
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    pg.screenshot(path=str(ARTIFACTS / "preview-first.png"))
+    pg.close()

@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from fastapi import APIRouter, Request
-from fastapi.responses import FileResponse, JSONResponse, PlainTextResponse
+from fastapi.responses import FileResponse, JSONResponse, PlainTextResponse, Response
 from prometheus_client import CONTENT_TYPE_LATEST
 
 from renderer.gl.context import jit_mode
@@ -18,6 +18,8 @@ from service.http.errors import Problem
 
 STATIC = Path(__file__).resolve().parent.parent / "static"
 DEMO_SCENE = Path(__file__).resolve().parent.parent / "demo" / "demo_scene.json"
+# the model the preview page opens on, in the cel look (the Milk Truck, examples/models)
+DEMO_MODEL = Path(__file__).resolve().parents[2] / "examples" / "models" / "CesiumMilkTruck.glb"
 router = APIRouter()
 
 
@@ -58,6 +60,18 @@ async def metrics_route(request: Request) -> PlainTextResponse:
 @router.get("/v1/demo-scene", summary="The demo scene the preview page starts from")
 async def demo_scene() -> JSONResponse:
     return JSONResponse(json.loads(DEMO_SCENE.read_text()))
+
+
+@router.get(
+    "/v1/demo-model",
+    summary="The model the preview page opens on (a .glb), drawn in the cel look",
+    response_class=Response,
+    responses={200: {"content": {"model/gltf-binary": {}}}, 404: {"description": "no demo model"}},
+)
+async def demo_model() -> Response:
+    if not DEMO_MODEL.is_file():
+        raise Problem(404, "Not found", "this installation has no demo model", slug="no-demo-model")
+    return Response(DEMO_MODEL.read_bytes(), media_type="model/gltf-binary")
 
 
 @router.get(

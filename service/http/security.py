@@ -29,6 +29,7 @@ OPEN_PATHS = (
     "/v1/demo-scene",
     "/v1/stage-presets",
     "/v1/look-defaults",
+    "/v1/demo-model",
 )
 # the page loads nothing from elsewhere; its images are data: URLs, its download a blob:
 PAGE_CSP = (

@@ -13,7 +13,8 @@ import { buildFinish, buildImage } from "./panel-image.js";
 import { buildSheet } from "./panel-sheet.js";
 import { installOrbit, orbitFromScene } from "./camera.js";
 import { render, schedule, setStatus, stopTurntable } from "./preview.js";
-import { authHeaders } from "./client.js";
+import { authHeaders, modelForm } from "./client.js";
+import { glbJson, gltfInfo } from "./panel-mesh.js";
 import { applyJson, copyCurl, curlCommand, downloadImage, downloadJson } from "./actions.js";
 import { canRedo, canUndo, listen, redo, reset, undo } from "./store.js";
 import { droppedFiles, loadScene, openFiles } from "./files.js";
@@ -108,14 +109,16 @@ async function startOver() {
   if (state.scene && !window.confirm("Start over from the demo scene? The saved work in this browser goes (Save it first to keep it).")) return;
   await persist.clear();
   state.answers.clear();
-  const sr = await fetch("/v1/demo-scene", { headers: authHeaders() });
   state.mesh = null;
-  state.scene = await sr.json();
+  if (!(await firstImpression())) {
+    const sr = await fetch("/v1/demo-scene", { headers: authHeaders() });
+    state.scene = await sr.json();
+  }
   reset();
   orbitFromScene();
   buildControls();
   render();
-  setStatus("new: the demo scene");
+  setStatus("new: the demo model in the cel look");
 }
 
 async function init() {
@@ -156,13 +159,41 @@ async function start() {
     state.mesh = saved.files && saved.files.length ? { files: saved.files, info: saved.info || { animations: [] }, id: null } : null;
     document.body.dataset.restored = "1";
     setStatus("restored the work saved in this browser");
-  } else {
-    state.scene = await sr.json();
+  } else if (!(await firstImpression())) {
+    state.scene = await sr.json(); // ?demo=registers, or a service with no demo model
   }
+  // the GX registers are for later: folded away under a look
+  document.getElementById("advanced").open = !state.scene.look;
   reset();
   orbitFromScene();
   buildControls();
   render();
+}
+
+/** The page's first scene: the demo model (GET /v1/demo-model, the Milk Truck) in the cel
+ * look, stored once as any model is. False where the page is asked for the register demo
+ * (?demo=registers) or the service has no demo model. */
+async function firstImpression() {
+  if (new URLSearchParams(location.search).get("demo") === "registers") return false;
+  try {
+    const got = await fetch("/v1/demo-model");
+    if (!got.ok) return false;
+    const file = new File([await got.blob()], "CesiumMilkTruck.glb", { type: "model/gltf-binary" });
+    const form = modelForm([file]);
+    const stored = await fetch("/v1/models", { method: "POST", headers: authHeaders(), body: form });
+    if (!stored.ok) return false;
+    const info = gltfInfo(glbJson(await file.arrayBuffer()) || {});
+    state.mesh = { files: [file], info, id: (await stored.json()).id };
+    state.scene = {
+      image: { width: 512, height: 512, background: [0, 0, 0, 0], cull: "material" },
+      camera: { view: "three_quarter" },
+      look: { kind: "cel" },
+      outline: { width: 2, color: [30, 24, 40, 255] },
+    };
+    return true;
+  } catch {
+    return false;
+  }
 }
 
 /** What a refused key means, in words. */

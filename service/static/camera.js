@@ -2,6 +2,8 @@
 
 import { getAt, state } from "./state.js";
 import { schedule } from "./preview.js";
+import { dispatch } from "./store.js";
+import { el } from "./dom.js";
 
 export function orbitFromScene() {
   const cam = state.scene.camera;
@@ -24,8 +26,22 @@ function applyOrbit() {
   const cam = { ...(state.scene.camera || {}) };
   // a placed camera: the automatic camera's direction fields do not apply to it
   for (const k of ["view", "azimuth", "elevation", "gltf"]) delete cam[k];
-  state.scene.camera = { ...cam, eye: eye.map((x) => Math.round(x * 1e4) / 1e4), target: t, up: [0, 1, 0] };
+  const camera = { ...cam, eye: eye.map((x) => Math.round(x * 1e4) / 1e4), target: t, up: [0, 1, 0] };
+  dispatch({ type: "set", path: ["camera"], value: camera }, "camera.orbit"); // a drag: one step
+  showCustomView();
   schedule();
+}
+
+/** The View menu says "custom" once the camera is placed by an orbit. */
+function showCustomView() {
+  const menu = document.querySelector('[data-loc="camera.view"]');
+  if (!menu) return;
+  let custom = [...menu.options].find((o) => o.value === "(placed)");
+  if (!custom) {
+    custom = el("option", { value: "(placed)", text: "custom" });
+    menu.prepend(custom);
+  }
+  menu.value = "(placed)";
 }
 
 export function installOrbit() {

@@ -40,7 +40,7 @@ function viewControls(panel) {
     const lens = Object.fromEntries(Object.entries(state.scene.camera || {}).filter(([k]) => ["fov_y", "projection", "ortho_height", "near", "far", "pixels_per_unit"].includes(k)));
     state.scene.camera = e.target.value === "(placed)" ? { ...lens, eye: [0, 0, 3] } : { ...lens, view: e.target.value };
     changed(true);
-  } } }, ...[...(placed ? ["(placed)"] : []), ...VIEWS].map((v) => el("option", { value: v, text: v.replace("_", "-"), selected: placed ? v === "(placed)" : v === (cam.view || "front") })));
+  } } }, ...[...(placed ? ["(placed)"] : []), ...VIEWS].map((v) => el("option", { value: v, text: v === "(placed)" ? "custom" : v.replace("_", "-"), selected: placed ? v === "(placed)" : v === (cam.view || "front") })));
   panel.append(row("View", preset, ["camera", "view"]));
   if (!placed && !(cam.gltf !== undefined)) {
     panel.append(row("Azimuth (°)", numberInput(["camera", "azimuth"], "", { rebuild: false }), ["camera", "azimuth"]));

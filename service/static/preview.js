@@ -257,8 +257,10 @@ function drawHistogram(vertices) {
   g.font = "12px sans-serif";
   if (!vertices || !vertices.texcoords.length) { g.fillText("no texgen: nothing to plot", 10, 20); return; }
   const s = vertices.texcoords[0].map((st) => st[0]);
-  const stage = (state.scene.stages || []).find((st) => (st.texgen ?? 0) === 0);
-  const tex = state.scene.textures?.[stage ? stage.texture ?? 0 : 0];
+  // a look's textures are in its expansion (the answer's scene), with their rows
+  const source = state.scene.look ? state.expanded || {} : state.scene;
+  const stage = (source.stages || []).find((st) => (st.texgen ?? 0) === 0);
+  const tex = source.textures?.[stage ? stage.texture ?? 0 : 0];
   const at = (vertices.texel_texgens || []).indexOf(0);
   const texels = at >= 0 ? vertices.texels[at] : null;
   const bins = 64;
