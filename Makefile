@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 SRC := renderer schemas service
 
-.PHONY: setup system test test-explore lint run openapi reference docs gpu-kit goldens glsl-snapshots container-smoke lock clean
+.PHONY: setup system test test-explore lint run openapi reference docs guide gpu-kit goldens glsl-snapshots container-smoke lock clean
 
 $(STAMP): pyproject.toml requirements.lock requirements-build.lock requirements-dev.lock scripts/setup.sh scripts/setup-system.sh
 	VENV=$(VENV) bash scripts/setup.sh --dev
@@ -27,6 +27,11 @@ test: setup lint
 	@$(BIN)/python scripts/fetch_three.py  # three.js for the viewer reference test, once
 	@$(BIN)/python scripts/fetch_engines.py  # Phaser and PixiJS for the sheet tests, once
 	$(BIN)/python -m pytest
+
+# docs/preview.md's screenshots taken again from the page (the suite compares them): after the
+# page changes on purpose
+guide: setup
+	TOONLIT_UPDATE_GUIDE=1 $(BIN)/python -m pytest tests/test_preview.py -k guides_screenshots
 
 # the property tests with fresh random examples each run (make test always draws the same)
 test-explore: setup

@@ -399,6 +399,17 @@ paths:
           content:
             application/json:
               schema: {}
+  /v1/demo-model:
+    get:
+      summary: The model the preview page opens on (a .glb), drawn in the cel look
+      operationId: demo_model_v1_demo_model_get
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            model/gltf-binary: {}
+        '404':
+          description: no demo model
   /v1/stage-presets:
     get:
       summary: Each stage preset's colour and alpha op (a, b, c, d, bias, scale)

@@ -1268,3 +1268,61 @@ def test_the_page_opens_on_a_look_on_a_real_model(browser: Any, live_server: str
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     pg.screenshot(path=str(ARTIFACTS / "preview-first.png"))
     pg.close()
+
+
+# ------------------------------------------------------------- the guide's screenshots
+
+GUIDE = ROOT / "docs"
+
+
+def _guide_steps(pg: Any, name: str) -> None:
+    if name == "guide-bands":
+        # a third band, its edge softened, and the shadow colour warmer
+        seq = pg.evaluate("Number(document.body.dataset.rendered)")
+        pg.click("#add-band")
+        seq = wait_rendered(pg, seq)
+        pg.get_by_label("band 2 edge softness").fill("0.2")
+        pg.get_by_label("band 2 edge softness").dispatch_event("change")
+        seq = wait_rendered(pg, seq)
+        pg.get_by_label("Shadow colour colour").evaluate(
+            "(e) => { e.value = '#8a6aa0'; e.dispatchEvent(new Event('input', {bubbles: true})); }"
+        )
+        wait_rendered(pg, seq)
+
+
+@pytest.mark.parametrize(
+    ("name", "width", "height"),
+    [("guide-first", 1400, 900), ("guide-bands", 1400, 900), ("guide-phone", 390, 844)],
+)
+def test_the_guides_screenshots_are_what_the_page_shows(
+    browser: Any, live_server: str, name: str, width: int, height: int
+) -> None:
+    """docs/preview.md's "The page in five minutes" shows these: the page as a first visit
+    sees it, after the band edits the guide makes, and on a phone. Each is taken again here and
+    compared with the one in docs/ (at most 3% of pixels differ by more than 24 levels: text
+    antialiasing aside, the page looks as the guide shows). TOONLIT_UPDATE_GUIDE=1 (make
+    guide) writes them instead, when the page changes on purpose."""
+    import os
+
+    from PIL import Image
+
+    pg = browser.new_page(viewport={"width": width, "height": height}, bypass_csp=True)
+    pg.goto(live_server + "/")
+    wait_rendered(pg, 0)
+    _guide_steps(pg, name)
+    pg.mouse.move(0, 0)
+    shot = ARTIFACTS / f"{name}.png"
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    pg.screenshot(path=str(shot))
+    pg.close()
+    want = GUIDE / f"{name}.png"
+    if os.environ.get("TOONLIT_UPDATE_GUIDE"):
+        shutil.copyfile(shot, want)
+        return
+    got = np.asarray(Image.open(shot).convert("RGB"), dtype=int)
+    ref = np.asarray(Image.open(want).convert("RGB"), dtype=int)
+    assert got.shape == ref.shape, (got.shape, ref.shape)
+    differ = (np.abs(got - ref).max(axis=-1) > 24).mean()
+    assert differ <= 0.03, (
+        f"{name}: {differ:.1%} of pixels differ from docs/{name}.png (make guide)"
+    )
