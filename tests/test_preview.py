@@ -1326,3 +1326,27 @@ def test_the_guides_screenshots_are_what_the_page_shows(
     assert differ <= 0.03, (
         f"{name}: {differ:.1%} of pixels differ from docs/{name}.png (make guide)"
     )
+
+
+def test_look_presets_apply_to_any_model(page: Any, assets: Path) -> None:
+    """A built-in look and one the user saved by name, applied after a model change."""
+    seq = page.evaluate("Number(document.body.dataset.rendered)")
+    page.click("#use-look")
+    seq = wait_rendered(page, seq)
+    page.locator("#look-preset").select_option("builtin:soft shadow")
+    seq = wait_rendered(page, seq)
+    look = page.evaluate("window.toonlit.state.scene.look")
+    assert look["bands"]["stops"][1]["soft"] == 0.3
+    page.get_by_label("Ambient (0-255)").fill("30")
+    seq = wait_rendered(page, seq)
+    page.once("dialog", lambda d: d.accept("my soft look"))
+    page.click("#save-look")
+    mine = page.evaluate("window.toonlit.state.scene.look")
+    seq = _upload(page, assets / "Duck.glb")
+    page.locator("#look-preset").select_option("builtin:cel, two bands")
+    seq = wait_rendered(page, seq)
+    assert page.evaluate("window.toonlit.state.scene.look") == {"kind": "cel"}
+    page.locator("#look-preset").select_option("user:my soft look")
+    wait_rendered(page, seq)
+    assert page.evaluate("window.toonlit.state.scene.look") == mine
+    assert page.evaluate("window.toonlit.state.meshFile.name") == "Duck.glb"

@@ -336,6 +336,47 @@ function lightControl(look) {
   return wrap;
 }
 
+// ---------------------------------------------------------------------------- look presets
+
+// looks to start from; any of them (and the user's own) applies to any model
+export const BUILTIN_LOOKS = {
+  "cel, two bands": { kind: "cel" },
+  "cel, three warm bands": { kind: "cel", bands: { stops: [
+    { at: 0, color: [120, 80, 110, 255] }, { at: 0.35, color: [220, 170, 160, 255], soft: 0.05 }, { at: 0.7, color: [255, 250, 240, 255] }] } },
+  "soft shadow": { kind: "cel", bands: { stops: [{ at: 0, color: [150, 140, 200, 255] }, { at: 0.5, color: [255, 255, 255, 255], soft: 0.3 }] } },
+  "glossy: highlight and rim": { kind: "cel", light: [0.6, -0.7, -0.9], highlight: { size: 0.2 }, rim: { width: 0.35, color: [120, 140, 200, 255] } },
+  "long shadows": { kind: "cel", light: [0.9, -0.35, -0.4], shadows: true },
+};
+const USER_LOOKS = "toonlit-looks";
+
+/** The user's own looks, saved by name in this browser. */
+export function userLooks() {
+  try { return JSON.parse(localStorage.getItem(USER_LOOKS) || "{}"); } catch { return {}; }
+}
+
+function presetControls(look) {
+  const own = userLooks();
+  const pick = el("select", { id: "look-preset", "aria-label": "look preset", title: "start from a look: the built-in ones and those you saved; it applies to any model",
+    on: { change: (e) => {
+      const [from, name] = e.target.value.split(":", 2);
+      const chosen = from === "builtin" ? BUILTIN_LOOKS[name] : userLooks()[name];
+      if (chosen) dispatch({ type: "set", path: ["look"], value: JSON.parse(JSON.stringify(chosen)) });
+      changed(true);
+    } } },
+  el("option", { value: "", text: "(choose a look)" }),
+  ...Object.keys(BUILTIN_LOOKS).map((n) => el("option", { value: `builtin:${n}`, text: n })),
+  ...Object.keys(own).map((n) => el("option", { value: `user:${n}`, text: `${n} (yours)` })));
+  const save = button("Save look as…", () => {
+    const name = window.prompt("Name this look:");
+    if (!name) return;
+    localStorage.setItem(USER_LOOKS, JSON.stringify({ ...userLooks(), [name]: JSON.parse(JSON.stringify(look)) }));
+    changed(true);
+  }, { id: "save-look", title: "keep this look by name, to apply it to any model later" });
+  const line = el("span", { class: "stop-line" }, pick, save);
+  line.id = nextId();
+  return row("Look presets", line, ["look"]);
+}
+
 // ---------------------------------------------------------------------------- the panel
 
 export function buildLook() {
@@ -349,6 +390,7 @@ export function buildLook() {
     panel.append(...finishControls());
     return;
   }
+  panel.append(presetControls(look));
   const mode = Array.isArray(look.color) ? "flat" : look.color || "material";
   const source = el("select", { "data-loc": "look.color", on: { change: (e) => {
     if (e.target.value === "flat") look.color = [200, 120, 90, 255];
