@@ -1292,7 +1292,12 @@ def _guide_steps(pg: Any, name: str) -> None:
 
 @pytest.mark.parametrize(
     ("name", "width", "height"),
-    [("guide-first", 1400, 900), ("guide-bands", 1400, 900), ("guide-phone", 390, 844)],
+    [
+        ("guide-first", 1400, 900),
+        ("guide-bands", 1400, 900),
+        ("guide-tablet", 800, 900),
+        ("guide-phone", 390, 844),
+    ],
 )
 def test_the_guides_screenshots_are_what_the_page_shows(
     browser: Any, live_server: str, name: str, width: int, height: int
