@@ -274,6 +274,135 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+  /v1/export:
+    post:
+      summary: The scene's look as a three.js or Godot material (a zip); nothing is rendered
+      operationId: export_route_v1_export_post
+      parameters:
+      - name: target
+        in: query
+        required: false
+        schema:
+          type: string
+          description: threejs, godot4 or godot3
+          default: threejs
+          title: Target
+        description: threejs, godot4 or godot3
+      responses:
+        '200':
+          description: the engine's files, README.txt, warnings.json when something is not carried
+          content:
+            application/json:
+              schema: {}
+            application/zip:
+              schema:
+                type: string
+                format: binary
+        '401':
+          description: An API key is needed (TOONLIT_API_KEYS)
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: A cross-origin request from an origin not allowed
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '406':
+          description: Unsupported Accept
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '400':
+          description: Malformed body, or a Host this service does not answer to
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '408':
+          description: Headers or body too slow
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '412':
+          description: 'If-None-Match: * (it cannot hold for a render)'
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '413':
+          description: Body, mesh, image, dump or the request's memory budget over a limit
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '415':
+          description: Wrong media type
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '422':
+          description: Invalid scene, naming the field
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '404':
+          description: mesh.model names a model not stored (POST /v1/models)
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '429':
+          description: Over the rate limit (TOONLIT_RATE_LIMIT), with Retry-After
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '503':
+          description: Busy or timed out, with Retry-After
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '507':
+          description: No room for the decoder's temporary files (TOONLIT_TMPDIR)
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/Scene'
+          multipart/form-data:
+            schema:
+              type: object
+              required:
+              - scene
+              properties:
+                scene:
+                  type: string
+                  contentMediaType: application/json
+                  description: the scene as JSON; its mesh may be omitted, or hold only morph_weights
+                mesh:
+                  type: string
+                  format: binary
+                  description: a .glb (model/gltf-binary); a .gltf (model/gltf+json) with each file it
+                    names as a further part whose filename is that URI; or a zip (application/zip) of
+                    a .gltf or .glb with its files
+            encoding:
+              scene:
+                contentType: application/json
+              mesh:
+                contentType: model/gltf-binary, model/gltf+json, application/zip
   /v1/models:
     post:
       summary: Store a .glb, to render it by its id (mesh.model) without sending it again

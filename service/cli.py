@@ -136,6 +136,37 @@ def cmd_batch(args: argparse.Namespace) -> int:
     return 1 if s["failed"] else 0
 
 
+def cmd_export(args: argparse.Namespace) -> int:
+    """The scene's look as an engine's files (renderer/export), written into --out."""
+    from schemas.boundary import to_render_scene
+    from service.export import export_files
+
+    path = Path(args.scene)
+    try:
+        text = path.read_bytes()
+    except OSError as e:
+        print(f"toonlit: cannot read {path}: {e.strerror}", file=sys.stderr)
+        return 2
+    try:
+        document = parse_scene(text, allow_file=True)
+        scene = to_render_scene(document, base_dir=path.parent.resolve())
+        files, warnings = export_files(document, scene, args.target)
+    except SceneInvalid as exc:
+        _print_invalid(str(path), exc)
+        return 2
+    except SceneError as exc:
+        _print_invalid(str(path), scene_error(exc))
+        return 2
+    out = Path(args.out)
+    for name, data in files.items():
+        (out / name).parent.mkdir(parents=True, exist_ok=True)
+        (out / name).write_bytes(data)
+        print(out / name)
+    for warning in warnings:
+        print(f"toonlit: warning: {warning}", file=sys.stderr)
+    return 0
+
+
 # Timed repetitions when --repeat is not given: the render ratio moves by 10% between runs of 5
 # on a shared 2-core machine, so it and the HTTP overhead take more.
 BENCH_REPEAT = {
@@ -181,6 +212,12 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", default=".", help="output folder (default: .)")
     r.add_argument("--server", help="render through a running service at this URL instead")
     r.set_defaults(func=cmd_render)
+
+    ex = sub.add_parser("export", help="export a scene's look as a three.js or Godot material")
+    ex.add_argument("scene", help="scene JSON (spec/api.md)")
+    ex.add_argument("--target", required=True, choices=["threejs", "godot4", "godot3"])
+    ex.add_argument("--out", default=".", help="output folder (default: .)")
+    ex.set_defaults(func=cmd_export)
 
     s = sub.add_parser("serve", help="serve the HTTP API and the preview page")
     s.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")

@@ -16,7 +16,7 @@ from starlette.middleware.cors import CORSMiddleware
 from renderer import budget, sandbox
 from renderer.cpus import usable_cpus
 from renderer.images import decode_image, encode_png, set_png_mode, set_temp_root, sweep_folders
-from service.http import errors, ops, routes, store
+from service.http import errors, export, ops, routes, store
 from service.http.cache import AnswerCache
 from service.http.metrics import Metrics, MetricsMiddleware
 from service.http.openapi import install_openapi
@@ -165,6 +165,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         lambda: float(app.state.worker.contexts_created) if hasattr(app.state, "worker") else 0.0,
     )
     app.include_router(routes.router)
+    app.include_router(export.router)
     app.include_router(store.router)
     app.include_router(ops.router)
     install_openapi(app)
