@@ -25,6 +25,7 @@ nav:
       - glTF models: gltf.md
       - Finished images: finish.md
       - The preview page: preview.md
+      - The look in your engine: export.md
       - The service: service.md
       - The command line: cli.md
       - Batch, containers and Kubernetes: batch.md

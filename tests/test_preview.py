@@ -1355,3 +1355,24 @@ def test_look_presets_apply_to_any_model(page: Any, assets: Path) -> None:
     wait_rendered(page, seq)
     assert page.evaluate("window.toonlit.state.scene.look") == mine
     assert page.evaluate("window.toonlit.state.meshFile.name") == "Duck.glb"
+
+
+def test_export_to_engine_saves_what_the_route_answers(
+    page: Any, live_server: str, tmp_path: Path
+) -> None:
+    import urllib.request
+
+    scene = page.evaluate("window.toonlit.state.scene")
+    for target in ("threejs", "godot4"):
+        with page.expect_download() as got:
+            page.click(f"#export-{target}")
+        path = tmp_path / got.value.suggested_filename
+        got.value.save_as(path)
+        req = urllib.request.Request(
+            f"{live_server}/v1/export?target={target}",
+            data=json.dumps(scene).encode(),
+            headers={"Content-Type": "application/json"},
+        )
+        with urllib.request.urlopen(req, timeout=120) as resp:
+            assert path.read_bytes() == resp.read(), target
+        assert "README.txt" in zipfile.ZipFile(path).namelist()

@@ -100,13 +100,13 @@ export async function readAnswer(resp) {
 
 /** POST the scene as it stands (the page's model named by its id) for an answer of type
  * `accept`: what a download button saves. */
-export async function postFor(accept) {
+export async function postFor(accept, url = "/v1/render") {
   const scene = JSON.parse(JSON.stringify(state.scene));
   const send = async (again) => {
     const body = state.mesh && state.mesh.files.length
       ? { ...scene, mesh: { ...(scene.mesh || {}), model: await storedModel(undefined, again) } }
       : scene;
-    return fetch("/v1/render", { method: "POST", headers: { Accept: accept, "Content-Type": "application/json", ...authHeaders() }, body: JSON.stringify(body) });
+    return fetch(url, { method: "POST", headers: { Accept: accept, "Content-Type": "application/json", ...authHeaders() }, body: JSON.stringify(body) });
   };
   const resp = await send(false);
   return resp.status === 404 && state.mesh && state.mesh.files.length ? send(true) : resp;

@@ -62,9 +62,9 @@ function pixelArt() {
 }
 
 /** Download what the API answers for the scene as `accept` (the sheet zip, the animated PNG). */
-async function download(accept, name) {
+async function download(accept, name, url = "/v1/render") {
   setStatus(`rendering ${name}…`);
-  const resp = await postFor(accept);
+  const resp = await postFor(accept, url);
   if (!resp.ok) {
     const problem = await resp.json().catch(() => ({ title: String(resp.status), detail: "" }));
     showProblem(problem);
@@ -98,6 +98,11 @@ export function buildSheet() {
   panel.append(el("div", { class: "row downloads" },
     button("Download zip (images, sheet, engine files)", () => download("application/zip", "render.zip"), { id: "download-zip" }),
     button("Download animated PNG", () => download("image/apng", "frames.png"), { id: "download-apng", disabled: !several })));
+  // the look as the engine's own material: three.js, Godot 4, Godot 3 (POST /v1/export)
+  panel.append(el("div", { class: "row downloads" }, el("span", { class: "hint", text: "Export to engine:" }),
+    ...[["threejs", "three.js"], ["godot4", "Godot 4"], ["godot3", "Godot 3"]].map(([target, label]) =>
+      button(label, () => download("application/zip", `toonlit-${target}.zip`, `/v1/export?target=${target}`),
+        { id: `export-${target}`, title: `the look as a ${label} material: shader, ramps, README.txt` }))));
   panel.append(el("span", { class: "error", "data-error-for": "sheet" }));
   panel.append(el("span", { class: "error", "data-error-for": "pixel_art" }));
 }
