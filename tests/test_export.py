@@ -39,7 +39,8 @@ ORIGIN = "http://export.test"
 SIZE = 96
 
 PAGE = """<!doctype html><html><head><meta charset="utf-8">
-<script type="importmap">{"imports": {"three": "/three/build/three.module.js"}}</script></head>
+<script type="importmap">{"imports": {"three": "/three/build/three.module.js",
+  "three/addons/": "/three/jsm/"}}</script></head>
 <body><canvas id="c"></canvas>
 <script type="module">
 import * as THREE from 'three';
@@ -76,6 +77,29 @@ window.draw = async (module, mesh, view, proj, w, h, lights) => {
   renderer.dispose();
   return { png: out, error: err, log: material.userData.compileLog || null };
 };
+window.drawGltf = async (module, url, view, proj, w, h) => {
+  const m = await import(module);
+  const { GLTFLoader } = await import('three/addons/loaders/GLTFLoader.js');
+  const gltf = await new GLTFLoader().parseAsync(await (await fetch(url)).arrayBuffer(), '');
+  const meshes = m.applyTo(THREE, gltf.scene);
+  const cam = new THREE.Camera();
+  cam.matrixAutoUpdate = false;
+  const V = new THREE.Matrix4().fromArray(view).transpose();
+  cam.matrix.copy(V).invert();
+  cam.matrixWorld.copy(cam.matrix);
+  cam.matrixWorldInverse.copy(V);
+  cam.projectionMatrix.fromArray(proj).transpose();
+  cam.projectionMatrixInverse.copy(cam.projectionMatrix).invert();
+  const canvas = document.getElementById('c');
+  const renderer = new THREE.WebGLRenderer({ canvas, antialias: false, alpha: true, premultipliedAlpha: false, preserveDrawingBuffer: true });
+  renderer.setPixelRatio(1);
+  renderer.setSize(w, h, false);
+  renderer.setClearColor(0x000000, 0);
+  renderer.render(gltf.scene, cam);
+  const out = canvas.toDataURL('image/png');
+  renderer.dispose();
+  return { png: out, meshes };
+};
 window.ready = true;
 </script></body></html>"""
 
@@ -101,7 +125,8 @@ def three() -> Iterator[Any]:
                 body=(THREE / path.removeprefix("/three/")).read_bytes(),
             )
         elif path in modules:
-            r.fulfill(status=200, content_type="text/javascript", body=modules[path])
+            kind = "model/gltf-binary" if path.endswith(".glb") else "text/javascript"
+            r.fulfill(status=200, content_type=kind, body=modules[path])
         else:
             r.fulfill(status=404, body="")
 
@@ -282,6 +307,59 @@ def test_three_draws_random_register_scenes_as_toonlit_does(three: Any) -> None:
 
     check()
     assert compared, "no drawn scene covered enough of the image to compare"
+
+
+@pytest.mark.parametrize("model", ["Duck.glb", "CesiumMilkTruck.glb"])
+def test_three_draws_the_default_look_on_a_gltf_model_in_its_own_materials(
+    three: Any, model: str
+) -> None:
+    """The cel look in the model's own materials: each three.js material (GLTFLoader's) gives
+    its base colour and base-colour texture to its copy of the exported material."""
+    page, modules, _ = three
+    glb = (EXAMPLES / "models" / model).read_bytes()
+    doc = _small(
+        {
+            "mesh": {"glb": base64.b64encode(glb).decode()},
+            "camera": {"view": "three_quarter"},
+            "look": {"kind": "cel"},
+        }
+    )
+    doc["image"]["cull"] = "material"
+    document = parse_scene(doc)
+    scene = to_render_scene(document)
+    files, warnings = export_files(document, scene, "threejs")
+    assert not any("base" in w for w in warnings), warnings  # carried now
+    name = f"/export/{len(modules)}.js"
+    modules[name] = files["toonlit-material.js"]
+    modules[f"/export/{model}"] = glb
+    got = page.evaluate(
+        "([m, u, v, p, s]) => window.drawGltf(m, u, v, p, s, s)",
+        [
+            name,
+            f"/export/{model}",
+            scene.camera.view.reshape(-1).tolist(),
+            scene.camera.projection.reshape(-1).tolist(),
+            SIZE,
+        ],
+    )
+    assert got["meshes"] >= 1
+    theirs = np.asarray(
+        Image.open(io.BytesIO(base64.b64decode(got["png"].split(",", 1)[1]))).convert("RGBA")
+    )
+    ours = np.asarray(
+        Image.open(io.BytesIO(render_document(document).images["final"])).convert("RGBA")
+    )
+    share, stray = _agreement(ours, theirs)
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    Image.fromarray(np.concatenate([ours, theirs], axis=1)).save(ARTIFACTS / f"export-{model}.png")
+    both = (ours[..., 3] > 0) & (theirs[..., 3] > 0)
+    mean = float(np.abs(ours[..., :3].astype(int) - theirs[..., :3].astype(int))[both].mean())
+    print(f"{model}: {share:.4f} the same, {stray} stray, mean difference {mean:.2f}")
+    # the base-colour texture is sampled by each GPU's own sampler (mipmaps, trilinear
+    # filtering: glTF's rules, which leave the arithmetic to the GPU), so its colours differ by
+    # a level or two where it is minified; the bands fall where toonlit's do: at most 0.2% of
+    # the pixels off by more than a band, a mean difference of at most 1.5 levels
+    assert stray <= 0.002 * both.sum() and mean <= 1.5, (share, stray, mean)
 
 
 def test_lights_moved_through_the_material_match_toonlit_with_the_lights_moved(three: Any) -> None:
@@ -469,10 +547,17 @@ def test_the_route_answers_a_zip_with_readme_and_says_what_is_not_carried(
     assert {"toonlit-material.js", "README.txt", "warnings.json"} <= names
     warnings = json.loads(z.read("warnings.json"))
     readme = z.read("README.txt").decode()
-    assert any("outline" in w for w in warnings) and any("base-colour" in w for w in warnings)
-    assert all(w in readme for w in warnings) and int(r.headers["toonlit-warnings"]) == len(
-        warnings
+    # three.js binds each glTF material's own colour and texture; the outline is toonlit's
+    assert any("outline" in w for w in warnings) and not any("base-colour" in w for w in warnings)
+    assert all(w in readme for w in warnings)
+    assert int(r.headers["toonlit-warnings"]) == len(warnings)
+    godot = client.post(
+        "/v1/export?target=godot4",
+        data={"scene": json.dumps({"look": {"kind": "cel"}})},
+        files={"mesh": ("Duck.glb", glb, "model/gltf-binary")},
     )
+    said = json.loads(zipfile.ZipFile(io.BytesIO(godot.content)).read("warnings.json"))
+    assert any("base-colour" in w for w in said)  # Godot's material is the scene's key alone
     # the same scene gives the same bytes
     again = client.post(
         "/v1/export?target=threejs",

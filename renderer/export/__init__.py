@@ -18,7 +18,7 @@ import numpy as np
 from renderer import shadergen
 from renderer.errors import SceneError
 from renderer.png import encode
-from renderer.scene import Scene
+from renderer.scene import Scene, batch_scene
 from renderer.shadergen import ShaderKey
 
 TARGETS = ("threejs", "godot4", "godot3")
@@ -59,15 +59,17 @@ class Prepared:
     warnings: list[str]
 
 
-def not_carried(scene: Scene, key: ShaderKey) -> list[str]:
-    """What toonlit draws for the scene that an exported material does not."""
+def not_carried(scene: Scene, key: ShaderKey, materials: bool) -> list[str]:
+    """What toonlit draws for the scene that an exported material does not. `materials`: the
+    target takes each glTF material's base colour and texture from the engine's own."""
     out = []
-    if scene.batches and any(t.min_filter is not None for b in scene.batches for t in b.textures):
+    gltf_textures = any(t.min_filter is not None for b in scene.batches for t in b.textures)
+    if gltf_textures and not materials:
         out.append(
             "the glTF materials' base-colour textures are not carried: give the material a "
             "flat colour or a ramp look (look.color), or bind your own texture to the sampler"
         )
-    if scene.linear_pairs:
+    if scene.linear_pairs and not materials:
         out.append(
             "the glTF materials' base colours (material_source gltf) are not carried: the "
             "exported material reads the mesh's vertex colour attribute (white without one)"
@@ -86,8 +88,13 @@ def not_carried(scene: Scene, key: ShaderKey) -> list[str]:
     return out
 
 
-def prepare(scene: Scene, lights: list[LightSpec], raw: dict[str, Any]) -> Prepared:
-    """A renderer scene's key (the final image alone) and GLSL, with its lights as given."""
+def prepare(
+    scene: Scene, lights: list[LightSpec], raw: dict[str, Any], materials: bool = False
+) -> Prepared:
+    """A renderer scene's key (the final image alone) and GLSL, with its lights as given.
+    `materials`: the target binds each glTF material's own base colour and texture, so the
+    key is the first material's (a material texture sampled as glTF says, decoded from sRGB),
+    which every material of the model shares but for the values the engine binds."""
     warnings = []
     if scene.accuracy == "reference":
         # the reference tier lights on the CPU: an engine gets the hardware tier's arithmetic
@@ -96,9 +103,10 @@ def prepare(scene: Scene, lights: list[LightSpec], raw: dict[str, Any]) -> Prepa
             "reference accuracy is the CPU's float64 evaluation: the material uses the "
             "hardware tier's arithmetic, which agrees with it but for rare 8-bit steps"
         )
-    key = shadergen.make_key(scene, ("final",))
-    warnings += not_carried(scene, key)
-    return Prepared(scene, key, shadergen.generate(key), lights, raw, warnings)
+    view = batch_scene(scene, scene.batches[0]) if materials and scene.batches else scene
+    key = shadergen.make_key(view, ("final",))
+    warnings += not_carried(scene, key, materials)
+    return Prepared(view, key, shadergen.generate(key), lights, raw, warnings)
 
 
 def texture_pngs(scene: Scene, key: ShaderKey) -> dict[int, bytes]:
@@ -149,7 +157,7 @@ def export(scene: Scene, target: str, lights: list[LightSpec], raw: dict[str, An
     """The engine's files for the scene (`raw`: the document as given, for the README)."""
     if target not in TARGETS:
         raise SceneError(("target",), f"no exporter {target!r}: one of {', '.join(TARGETS)}")
-    prepared = prepare(scene, lights, raw)
+    prepared = prepare(scene, lights, raw, materials=target == "threejs")
     if target == "threejs":
         from renderer.export import threejs
 

@@ -44,18 +44,38 @@ COLOUR = """#if defined( USE_COLOR_ALPHA )
 """
 
 
-def vertex_shader(source: str) -> str:
-    """The key's vertex stage with three's inputs in place of toonlit's."""
+# a glTF material's colour as toonlit makes it (renderer/gltf/materials.material_colors): the
+# base colour factor times COLOR_0, sRGB-encoded, rounded to 8 bits; three's GLTFLoader gives
+# the factor (linear) as the material's colour and opacity, set into u_base_color
+MATERIAL = """uniform vec4 u_base_color;
+vec4 toonlit_material() {
+    vec4 lin = u_base_color;
+#if defined( USE_COLOR_ALPHA )
+    lin *= color;
+#elif defined( USE_COLOR )
+    lin.rgb *= color;
+#endif
+    vec3 c = clamp(lin.rgb, 0.0, 1.0);
+    vec3 enc = mix(1.055 * pow(c, vec3(1.0 / 2.4)) - 0.055, c * 12.92, vec3(lessThanEqual(c, vec3(0.0031308))));
+    return floor(clamp(vec4(enc, lin.a), 0.0, 1.0) * 255.0 + 0.5);
+}
+"""
+
+
+def vertex_shader(source: str, material_pairs: tuple[int, ...] = ()) -> str:
+    """The key's vertex stage with three's inputs in place of toonlit's; `material_pairs`:
+    pairs whose colour is the glTF material's (ShaderKey.linear_pairs)."""
     out = source.replace("#version 330 core\n", "")
     out = out.replace(
         "uniform mat4 u_modelview; uniform mat3 u_normal_matrix; uniform mat4 u_projection;\n",
-        POSE_PARS + COLOUR,
+        POSE_PARS + COLOUR + (MATERIAL if material_pairs else ""),
     )
     out = out.replace("in vec3 in_position; in vec3 in_normal;\n", "")
     locals_ = []
+    colour = {p: "toonlit_material()" if p in material_pairs else "TOONLIT_COLOR" for p in (0, 1)}
     for name, value in (
-        ("in_color0", "TOONLIT_COLOR"),
-        ("in_color1", "TOONLIT_COLOR"),
+        ("in_color0", colour[0]),
+        ("in_color1", colour[1]),
         ("in_uv0", "uv"),
         ("in_uv1", "uv1"),
     ):
@@ -106,6 +126,7 @@ const USED_LIGHTS = __USED__;
 const TEXTURES = __TEXTURES__;  // {index: {width, height, rgba: base64}}, row t = 0 first
 const START = __UNIFORMS__;
 const SIDE = __SIDE__;
+const MAPS = __MAPS__;  // samplers that take a glTF material's base-colour texture
 const VERTEX = __VERTEX__;
 const FRAGMENT = __FRAGMENT__;
 const LARGE = -(2 ** 20); // a far light's distance (libogc's, semantics.md section 5)
@@ -164,6 +185,12 @@ export function createMaterial(THREE, options = {}) {
     uniforms[name] = { value: v.length === 4 ? new THREE.Vector4(...v) : new THREE.Vector3(...v) };
   }
   for (const [index, t] of Object.entries(TEXTURES)) uniforms[`u_tex${index}`] = { value: rampTexture(THREE, t) };
+  // a glTF material (three's GLTFLoader's): its base colour, opacity and base-colour map
+  const from = options.material || null;
+  const white = () => rampTexture(THREE, { width: 1, height: 1, rgba: "/////w==" });
+  for (const index of MAPS) uniforms[`u_tex${index}`] = { value: (from && from.map) || white() };
+  const base = from ? [from.color.r, from.color.g, from.color.b, from.opacity ?? 1] : [1, 1, 1, 1];
+  uniforms.u_base_color = { value: new THREE.Vector4(...base) };
   const lights = JSON.parse(JSON.stringify(options.lights || LIGHTS));
   for (const i of USED_LIGHTS) {
     const l = lights[i];
@@ -178,13 +205,27 @@ export function createMaterial(THREE, options = {}) {
     vertexShader: VERTEX,
     fragmentShader: FRAGMENT,
     uniforms,
-    side: SIDE === "none" ? THREE.DoubleSide : SIDE === "front" ? THREE.BackSide : THREE.FrontSide,
+    side: from ? from.side : SIDE === "none" ? THREE.DoubleSide : SIDE === "front" ? THREE.BackSide : THREE.FrontSide,
+    vertexColors: !!(options.vertexColors ?? (from && from.vertexColors)),
   });
   material.name = "toonlit";
   material.userData.toonlit = { lights };
   // the eye-space registers of the camera drawing it, before every draw
   material.onBeforeRender = (renderer, scene, camera) => updateLights(material, camera.matrixWorldInverse);
   return material;
+}
+
+/** Every mesh under `object` (a loaded glTF scene) drawn with the look, each material its
+ * own copy with its glTF base colour and texture; returns how many meshes. */
+export function applyTo(THREE, object, options = {}) {
+  let n = 0;
+  object.traverse((o) => {
+    if (!o.isMesh) return;
+    const one = (m) => createMaterial(THREE, { ...options, material: m, vertexColors: m.vertexColors });
+    o.material = Array.isArray(o.material) ? o.material.map(one) : one(o.material);
+    n++;
+  });
+  return n;
 }
 
 /** Set the material's light registers for a world -> eye matrix (onBeforeRender does). */
@@ -248,7 +289,10 @@ def module(prepared: Prepared) -> str:
             "rgba": base64.b64encode(scene.textures[t.index].texels.tobytes()).decode(),
         }
         for t in key.textures
+        if not t.filter.endswith("+srgb")
     }
+    # the glTF material's base-colour texture: the engine's own (its loader's map)
+    material_maps = [t.index for t in key.textures if t.filter.endswith("+srgb")]
     lights = [
         {
             "kind": spec.kind,
@@ -269,7 +313,8 @@ def module(prepared: Prepared) -> str:
         "__TEXTURES__": json.dumps(textures),
         "__UNIFORMS__": json.dumps(uniforms(prepared)),
         "__SIDE__": json.dumps(scene.image.cull),
-        "__VERTEX__": json.dumps(vertex_shader(prepared.sources.vertex)),
+        "__MAPS__": json.dumps(material_maps),
+        "__VERTEX__": json.dumps(vertex_shader(prepared.sources.vertex, key.linear_pairs)),
         "__FRAGMENT__": json.dumps(fragment_shader(prepared.sources.fragment or "")),
     }
     text = MODULE
@@ -282,10 +327,11 @@ USAGE = """
 three.js (r150 or later; tested with r187):
 
     import * as THREE from "three";
-    import { createMaterial, fromThreeLights, setLight } from "./toonlit-material.js";
+    import { applyTo, createMaterial, fromThreeLights, setLight } from "./toonlit-material.js";
     const material = createMaterial(THREE);
     mesh.material = material;          // a SkinnedMesh poses as three poses it
     fromThreeLights(material, scene);  // or setLight(material, 0, {direction: [1, -1, -1]})
+    applyTo(THREE, gltf.scene);        // a loaded glTF: each material's own colour and map
 
 The ramps are in the module as DataTextures and beside it as textures/*.png.
 """
