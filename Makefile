@@ -21,9 +21,9 @@ lint: setup
 	$(BIN)/ruff format --check $(SRC) tests
 	$(BIN)/mypy $(SRC)
 
-# the browser tests drive Debian's Chromium and the sheet tests its Godot 3; `make test` installs them (root) or names them
+# the browser tests drive Debian's Chromium, the sheet tests its Godot 3 server and the export tests Godot 3 under Xvfb; `make test` installs them (root) or names them
 test: setup lint
-	@TOONLIT_OPTIONAL_PACKAGES="chromium fonts-dejavu-core godot3-server" bash scripts/setup-system.sh
+	@TOONLIT_OPTIONAL_PACKAGES="chromium fonts-dejavu-core godot3-server godot3 xvfb xauth" bash scripts/setup-system.sh
 	@$(BIN)/python scripts/fetch_three.py  # three.js for the viewer reference test, once
 	@$(BIN)/python scripts/fetch_engines.py  # Phaser and PixiJS for the sheet tests, once
 	$(BIN)/python -m pytest

@@ -496,6 +496,7 @@ def test_the_godot_shaders_follow_the_shading_language(name: str, version: int) 
     def strip(text: str) -> str:
         names = (
             r"MODELVIEW_NORMAL_MATRIX|mat3\(MODELVIEW_MATRIX\)| : filter_nearest, repeat_disable"
+            r"| \+ 0\.5 / 255\.0"  # Godot 3's half level before its truncating encode
         )
         return re.sub(names, "", text)
 
@@ -512,15 +513,127 @@ def test_godot_checker_refuses_what_is_not_the_language() -> None:
     )
 
 
-def test_godot3_has_no_renderer_here() -> None:
-    """The evidence for keeping Godot 3's band criterion for a machine where it renders:
-    Debian's godot3-server (the build installed for the sheet tests) runs with the dummy
-    rasterizer, which draws nothing, and no windowed godot3 or X server is installed."""
+GODOT_MAIN = """extends Spatial
+
+# draws the mesh of mesh.json with the exported material through camera.json's camera, then
+# saves the frame as out.png and quits
+func _ready():
+	VisualServer.set_default_clear_color(Color(1, 0, 1))  # magenta: no surface
+	var f = File.new()
+	f.open("res://mesh.json", File.READ)
+	var m = parse_json(f.get_as_text())
+	f.close()
+	var verts = PoolVector3Array()
+	var norms = PoolVector3Array()
+	for i in range(0, m["positions"].size(), 3):
+		verts.append(Vector3(m["positions"][i], m["positions"][i + 1], m["positions"][i + 2]))
+		norms.append(Vector3(m["normals"][i], m["normals"][i + 1], m["normals"][i + 2]))
+	var idx = PoolIntArray()
+	for i in range(0, m["indices"].size(), 3):
+		# Godot's front faces wind clockwise: each triangle reversed
+		idx.append(m["indices"][i])
+		idx.append(m["indices"][i + 2])
+		idx.append(m["indices"][i + 1])
+	var arrays = []
+	arrays.resize(Mesh.ARRAY_MAX)
+	arrays[Mesh.ARRAY_VERTEX] = verts
+	arrays[Mesh.ARRAY_NORMAL] = norms
+	arrays[Mesh.ARRAY_INDEX] = idx
+	var mesh = ArrayMesh.new()
+	mesh.add_surface_from_arrays(Mesh.PRIMITIVE_TRIANGLES, arrays)
+	var mi = MeshInstance.new()
+	mi.mesh = mesh
+	mi.material_override = load("res://toonlit.godot3.tres")
+	mi.set_script(load("res://toonlit_lights.godot3.gd"))
+	add_child(mi)
+	var cam = Camera.new()
+	var c = m["camera"]
+	cam.transform = Transform(Vector3(c[0], c[1], c[2]), Vector3(c[3], c[4], c[5]), Vector3(c[6], c[7], c[8]), Vector3(c[9], c[10], c[11]))
+	cam.set_perspective(m["fov"], m["near"], m["far"])
+	add_child(cam)
+	cam.current = true
+	for _i in range(3):
+		yield(get_tree(), "idle_frame")
+	yield(VisualServer, "frame_post_draw")
+	var img = get_viewport().get_texture().get_data()
+	img.flip_y()
+	img.save_png("res://out.png")
+	get_tree().quit()
+"""
+
+
+def _godot3_draws(files: dict[str, bytes], scene: Any, out: Path) -> np.ndarray:
+    """The exported Godot 3 material drawn by Debian's godot3 (GLES3 on Mesa, under Xvfb) on
+    the scene's mesh through its camera: the project imported first (the ramps by their
+    .import flags), then run once."""
+    import math
+    import subprocess
+
+    for name, data in files.items():
+        (out / name).parent.mkdir(parents=True, exist_ok=True)
+        (out / name).write_bytes(data)
+    view = scene.camera.view
+    cam = np.linalg.inv(view)  # the camera's placement: the view's inverse
+    proj = scene.camera.projection
+    near = proj[2, 3] / (proj[2, 2] - 1.0)
+    far = proj[2, 3] / (proj[2, 2] + 1.0)
+    mesh = scene.mesh
+    (out / "mesh.json").write_text(
+        json.dumps(
+            {
+                "positions": mesh.positions.ravel().tolist(),
+                "normals": mesh.normals.ravel().tolist(),
+                "indices": mesh.indices.ravel().tolist(),
+                "camera": [*cam[:3, 0], *cam[:3, 1], *cam[:3, 2], *cam[:3, 3]],
+                "fov": math.degrees(2 * math.atan(1.0 / proj[1, 1])),
+                "near": float(near),
+                "far": float(far),
+            }
+        )
+    )
+    (out / "main.gd").write_text(GODOT_MAIN)
+    (out / "main.tscn").write_text(
+        '[gd_scene load_steps=2 format=2]\n\n[ext_resource path="res://main.gd" type="Script" id=1]\n\n'
+        '[node name="Main" type="Spatial"]\nscript = ExtResource( 1 )\n'
+    )
+    (out / "project.godot").write_text(
+        'config_version=4\n\n[application]\nrun/main_scene="res://main.tscn"\n\n[display]\n'
+        f"window/size/width={SIZE}\nwindow/size/height={SIZE}\n\n[rendering]\n"
+        'quality/driver/driver_name="GLES3"\nenvironment/default_clear_color=Color( 1, 0, 1, 1 )\n'
+    )
+    run = ["xvfb-run", "-a", "-s", "-screen 0 640x480x24", "godot3", "--path", str(out)]
+    for extra in (["--editor", "--quit"], []):
+        subprocess.run([*run, *extra], capture_output=True, timeout=120)
+    png = out / "out.png"
+    assert png.is_file(), "godot3 saved no frame"
+    rgb = np.asarray(Image.open(png).convert("RGB"))
+    alpha = np.where((rgb == [255, 0, 255]).all(axis=-1), 0, 255).astype(np.uint8)
+    return np.dstack([rgb, alpha])
+
+
+@pytest.mark.parametrize(
+    "name", ["flat look", "flat look, highlight and rim", "ramp look, vertex rate"]
+)
+def test_godot3_draws_the_exported_look_as_toonlit_does(name: str, tmp_path: Path) -> None:
     import shutil
 
-    assert shutil.which("godot3") is None and shutil.which("Xvfb") is None
-    server = shutil.which("godot3-server")
-    assert server is not None
+    if shutil.which("godot3") is None or shutil.which("xvfb-run") is None:
+        pytest.fail("the Godot 3 conformance test needs godot3 and xvfb (make test installs them)")
+    doc = _small(LOOKS[name])
+    document = parse_scene(doc)
+    scene = to_render_scene(document)
+    files, _ = export_files(document, scene, "godot3")
+    theirs = _godot3_draws(files, scene, tmp_path)
+    ours = np.asarray(
+        Image.open(io.BytesIO(render_document(document).images["final"])).convert("RGBA")
+    )
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    Image.fromarray(np.concatenate([ours, theirs], axis=1)).save(
+        ARTIFACTS / f"export-godot3-{name}.png"
+    )
+    share, stray = _agreement(ours, theirs)
+    print(f"godot3 {name}: {share:.4f} the same band, {stray} stray")
+    assert stray == 0 and share >= 0.99, (name, share, stray)
 
 
 # --------------------------------------------------------------------------- the HTTP route

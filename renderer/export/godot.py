@@ -96,15 +96,37 @@ def shader_text(prepared: Prepared, version: int) -> str:
         text_lines.append(line)
     # functions: each definition once (the vertex and fragment stages may both hold helpers)
     functions = _dedupe_functions("\n".join(text_lines))
+    # a texel by its centre through the nearest sampler, not texelFetch: Godot 3 on Mesa
+    # decoded a texelFetch from sRGB whatever the texture's flags (measured: 170 read as 103),
+    # as if the sampler's skip-decode state did not reach a fetch; a nearest sample at the
+    # centre is the texel itself, with the texture's own state
+    fetch = []
+    for t in prepared.key.textures:
+        i = t.index
+        if f"texelFetch(u_tex{i}," in functions:
+            fetch.append(
+                f"vec4 toonlit_texel{i}(ivec2 i, int lod) {{\n"
+                f"    return texture(u_tex{i}, (vec2(i) + 0.5) / vec2(textureSize(u_tex{i}, 0)));\n}}"
+            )
+            functions = functions.replace(f"texelFetch(u_tex{i},", f"toonlit_texel{i}(")
+    if fetch:
+        functions = "\n".join(fetch) + "\n" + functions
     out += [*decls, "", *varyings, "", functions, LINEAR]
     normal_matrix = "MODELVIEW_NORMAL_MATRIX" if version == 4 else "mat3(MODELVIEW_MATRIX)"
     vb = vbody.replace("u_modelview", "MODELVIEW_MATRIX").replace("u_normal_matrix", normal_matrix)
     vb = re.sub(r"^\s*gl_Position = .*\n", "", vb, flags=re.M)  # Godot transforms VERTEX itself
     for name in ("in_position", "in_normal", "in_color0", "in_color1", "in_uv0", "in_uv1"):
         vb = re.sub(rf"\b{name}\b", _attribute(version, name), vb)
-    fb = fbody.replace("o_final = prev;", "ALBEDO = toonlit_linear(prev.rgb); ALPHA = prev.a;")
-    if "ALPHA = prev.a;" in fb and prepared.scene.image.background[3] == 255:
-        fb = fb.replace(" ALPHA = prev.a;", "")  # an opaque scene stays in the opaque pass
+    # Godot 3 truncates when it encodes the linear ALBEDO back to 8 bits (measured under Xvfb:
+    # every level one low without it, all 256 exact with it): half a level first
+    half = " + 0.5 / 255.0" if version == 3 else ""
+    fb = fbody.replace(
+        "o_final = prev;", f"ALBEDO = toonlit_linear(prev.rgb{half}); ALPHA = prev.a;"
+    )
+    if not any(b.alpha == "blend" for b in prepared.scene.batches):
+        # an opaque look stays in Godot's opaque pass (written ALPHA sends a material to the
+        # transparent one: no depth writes, sorted by object)
+        fb = fb.replace(" ALPHA = prev.a;", "")
     out += ["void vertex() {", vb.rstrip(), "}", "", "void fragment() {", fb.rstrip(), "}", ""]
     return "\n".join(out)
 
@@ -187,7 +209,7 @@ compress/mode=0
 flags/repeat=0
 flags/filter=false
 flags/mipmaps=false
-flags/srgb=2
+flags/srgb=0
 process/fix_alpha_border=false
 detect_3d=false
 """
@@ -265,7 +287,9 @@ def lights_script(prepared: Prepared, version: int) -> str:
         text = text.replace("view xform p", "view.xform(p)").replace(
             "view.basis xform d", "view.basis.xform(d)"
         )
-        text = text.replace("__MATERIAL__", "get_active_material(0)").replace("__PARAM__", "_param")
+        # Godot 3.2 has no get_active_material: the override, else the surface's own
+        material = "material_override if material_override else get_surface_material(0)"
+        text = text.replace("__MATERIAL__", material).replace("__PARAM__", "_param")
     return text
 
 
