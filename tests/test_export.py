@@ -607,7 +607,9 @@ def _godot3_draws(files: dict[str, bytes], scene: Any, out: Path) -> np.ndarray:
     png = out / "out.png"
     assert png.is_file(), "godot3 saved no frame"
     rgb = np.asarray(Image.open(png).convert("RGB"))
-    alpha = np.where((rgb == [255, 0, 255]).all(axis=-1), 0, 255).astype(np.uint8)
+    # the magenta clear colour (Godot 3 writes it 254, 0, 254: its output encode truncates)
+    clear = (np.abs(rgb.astype(int) - [255, 0, 255]) <= 2).all(axis=-1)
+    alpha = np.where(clear, 0, 255).astype(np.uint8)
     return np.dstack([rgb, alpha])
 
 
