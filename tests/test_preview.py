@@ -1064,7 +1064,8 @@ def test_a_look_survives_a_model_change_and_a_refused_model_changes_nothing(
     bad = tmp_path / "broken.glb"
     bad.write_bytes(b"glTF\x02\x00\x00\x00" + b"\x00" * 16)
     page.set_input_files("#open-file", str(bad))
-    page.wait_for_function("document.getElementById('status').textContent.includes('broken.glb')")
+    # the refusal's status ("storing broken.glb…" comes first, while it is sent)
+    page.wait_for_function("document.getElementById('status').textContent.includes('broken.glb: ')")
     assert page.evaluate("window.toonlit.state.meshFile.name") == "Duck.glb"
     assert page.evaluate("window.toonlit.state.scene.look") == look
     assert page.locator("#errors p").count() >= 1
