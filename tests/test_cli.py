@@ -202,7 +202,7 @@ def test_the_jit_mode_changes_speed_not_output(tmp_path: Path, accuracy: str) ->
     assert outs["nopt"] == outs["optimising"]
 
 
-@pytest.mark.parametrize("which", ["finish", "encode", "batch", "frames", "placement"])
+@pytest.mark.parametrize("which", ["finish", "encode", "batch", "frames", "placement", "page"])
 def test_the_newer_benchmarks_print_numbers(which: str) -> None:
     r = toonlit("bench", which, "--repeat", "1")
     assert r.returncode == 0, r.stderr
@@ -216,6 +216,8 @@ def test_the_newer_benchmarks_print_numbers(which: str) -> None:
         assert "jobs 1" in r.stdout and "jobs 2" in r.stdout
     if which == "placement":
         assert "15000-node glTF file" in r.stdout
+    if which == "page":
+        assert "stored once" in r.stdout and "walker" in r.stdout
     if which == "frames":
         assert "8 directions x 8 times" in r.stdout and "64 single requests" in r.stdout
         assert "stored model" in r.stdout and "decode" in r.stdout

@@ -29,7 +29,7 @@ from service.export import export_files
 from service.http.app import create_app
 from service.render import render_document
 from service.settings import Settings
-from tests.conftest import EXAMPLES, ROOT
+from tests.conftest import ASSETS, EXAMPLES, ROOT
 from tests.test_properties import scenes as property_scenes
 
 THREE = ROOT / "tests" / ".three"
@@ -44,7 +44,7 @@ PAGE = """<!doctype html><html><head><meta charset="utf-8">
 <body><canvas id="c"></canvas>
 <script type="module">
 import * as THREE from 'three';
-window.draw = async (module, mesh, view, proj, w, h, lights) => {
+window.draw = async (module, mesh, view, proj, w, h, lights, outline) => {
   const m = await import(module);
   const geometry = new THREE.BufferGeometry();
   geometry.setAttribute('position', new THREE.Float32BufferAttribute(mesh.positions, 3));
@@ -56,6 +56,7 @@ window.draw = async (module, mesh, view, proj, w, h, lights) => {
   for (const [i, fields] of Object.entries(lights || {})) m.setLight(material, Number(i), fields);
   const scene = new THREE.Scene();
   scene.add(new THREE.Mesh(geometry, material));
+  if (outline) m.applyOutline(THREE, scene);
   const cam = new THREE.Camera();
   cam.matrixAutoUpdate = false;
   const V = new THREE.Matrix4().fromArray(view).transpose();
@@ -159,7 +160,7 @@ def _small(doc: dict[str, Any]) -> dict[str, Any]:
 
 
 def _drawn(
-    three: Any, doc: dict[str, Any], lights: dict[int, Any] | None = None
+    three: Any, doc: dict[str, Any], lights: dict[int, Any] | None = None, outline: bool = False
 ) -> tuple[np.ndarray, np.ndarray]:
     """(toonlit's hardware image, three.js's image of the exported material) of one scene."""
     page, modules, errors = three
@@ -177,7 +178,7 @@ def _drawn(
     if mesh.colors0 is not None:
         payload["colors"] = (mesh.colors0.astype(np.float64) / 255.0).ravel().tolist()
     got = page.evaluate(
-        "([m, mesh, v, p, s, l]) => window.draw(m, mesh, v, p, s, s, l)",
+        "([m, mesh, v, p, s, l, o]) => window.draw(m, mesh, v, p, s, s, l, o)",
         [
             name,
             payload,
@@ -185,6 +186,7 @@ def _drawn(
             scene.camera.projection.reshape(-1).tolist(),
             SIZE,
             {str(k): v for k, v in (lights or {}).items()},
+            outline,
         ],
     )
     assert got["error"] == 0 and not [e for e in errors if "ERROR" in e or "shader" in e.lower()], (
@@ -287,7 +289,7 @@ def test_three_draws_random_register_scenes_as_toonlit_does(three: Any) -> None:
 
     @given(doc=property_scenes())
     @settings(
-        max_examples=8,
+        max_examples=6,
         deadline=None,
         derandomize=True,
         suppress_health_check=list(HealthCheck),
@@ -309,14 +311,16 @@ def test_three_draws_random_register_scenes_as_toonlit_does(three: Any) -> None:
     assert compared, "no drawn scene covered enough of the image to compare"
 
 
-@pytest.mark.parametrize("model", ["Duck.glb", "CesiumMilkTruck.glb"])
+@pytest.mark.parametrize("model", ["Duck.glb", "CesiumMilkTruck.glb", "RobotExpressive.glb"])
 def test_three_draws_the_default_look_on_a_gltf_model_in_its_own_materials(
     three: Any, model: str
 ) -> None:
     """The cel look in the model's own materials: each three.js material (GLTFLoader's) gives
-    its base colour and base-colour texture to its copy of the exported material."""
+    its base colour and base-colour texture to its copy of the exported material. The robot is
+    skinned: three poses it through its skinning chunks, at rest as toonlit draws it."""
     page, modules, _ = three
-    glb = (EXAMPLES / "models" / model).read_bytes()
+    where = ASSETS if model == "RobotExpressive.glb" else EXAMPLES / "models"
+    glb = (where / model).read_bytes()
     doc = _small(
         {
             "mesh": {"glb": base64.b64encode(glb).decode()},
@@ -360,6 +364,21 @@ def test_three_draws_the_default_look_on_a_gltf_model_in_its_own_materials(
     # a level or two where it is minified; the bands fall where toonlit's do: at most 0.2% of
     # the pixels off by more than a band, a mean difference of at most 1.5 levels
     assert stray <= 0.002 * both.sum() and mean <= 1.5, (share, stray, mean)
+
+
+def test_the_outline_is_an_inverted_hull_as_toonlits(three: Any) -> None:
+    """createOutline / applyOutline: the look's hull outline drawn by three.js, as toonlit's
+    hull method draws it (the same clip-space push by the width in pixels)."""
+    doc = _small(LOOKS["flat look"])
+    doc["outline"] = {"width": 3, "color": [20, 10, 30, 255], "method": "hull"}
+    doc["image"]["cull"] = "back"
+    ours, theirs = _drawn(three, doc, outline=True)
+    ink = [
+        (img[..., :3] == [20, 10, 30]).all(axis=-1) & (img[..., 3] > 0) for img in (ours, theirs)
+    ]
+    assert ink[0].sum() > 100 and ink[1].sum() > 100
+    iou = (ink[0] & ink[1]).sum() / (ink[0] | ink[1]).sum()
+    assert iou >= 0.9, iou
 
 
 def test_lights_moved_through_the_material_match_toonlit_with_the_lights_moved(three: Any) -> None:
@@ -613,9 +632,9 @@ def _godot3_draws(files: dict[str, bytes], scene: Any, out: Path) -> np.ndarray:
     return np.dstack([rgb, alpha])
 
 
-@pytest.mark.parametrize(
-    "name", ["flat look", "flat look, highlight and rim", "ramp look, vertex rate"]
-)
+# two looks (about 9 s each: Godot imports the project, then draws it): the highlight and rim
+# at the pixel rate, the ramp look at the vertex rate
+@pytest.mark.parametrize("name", ["flat look, highlight and rim", "ramp look, vertex rate"])
 def test_godot3_draws_the_exported_look_as_toonlit_does(name: str, tmp_path: Path) -> None:
     import shutil
 

@@ -1377,3 +1377,20 @@ def test_export_to_engine_saves_what_the_route_answers(
         with urllib.request.urlopen(req, timeout=120) as resp:
             assert path.read_bytes() == resp.read(), target
         assert "README.txt" in zipfile.ZipFile(path).namelist()
+
+
+def test_lighten_the_shadow_mixes_the_shadow_colour_towards_white(page: Any) -> None:
+    seq = page.evaluate("Number(document.body.dataset.rendered)")
+    page.click("#use-look")
+    seq = wait_rendered(page, seq)
+    before = final_pixels(page)
+    slider = page.get_by_label("lighten the shadow, percent")
+    slider.evaluate(
+        "(e) => { e.value = '50'; e.dispatchEvent(new Event('input', {bubbles: true})); }"
+    )
+    wait_rendered(page, seq)
+    # halfway from the default shadow colour (170, 150, 200) to white
+    assert page.evaluate("window.toonlit.state.scene.look.shadow") == [213, 203, 228, 255]
+    after = final_pixels(page)
+    covered = before[..., 3] > 0
+    assert after[covered][..., :3].sum() > before[covered][..., :3].sum()  # lighter

@@ -76,10 +76,11 @@ def not_carried(scene: Scene, key: ShaderKey, materials: bool) -> list[str]:
         )
     if key.alpha_test:
         out.append("alphaMode MASK is not carried: set the engine material's alpha test")
-    if scene.outline is not None:
+    if scene.outline is not None and not (materials and scene.outline.method == "hull"):
+        what = "an inverted hull (createOutline)" if materials else "the engine's outline effect"
         out.append(
-            f"the {scene.outline.method} outline is toonlit's own pass, not carried; draw an "
-            "inverted hull or the engine's outline effect"
+            f"the {scene.outline.method} outline is toonlit's own pass, not carried as it is: "
+            f"draw {what}"
         )
     if any(light.shadows is not None for light in scene.lights):
         out.append("cast shadows are not carried: use the engine's shadow maps")

@@ -126,6 +126,8 @@ const USED_LIGHTS = __USED__;
 const TEXTURES = __TEXTURES__;  // {index: {width, height, rgba: base64}}, row t = 0 first
 const START = __UNIFORMS__;
 const SIDE = __SIDE__;
+const OUTLINE = __OUTLINE__;  // the scene's outline ({width, color}), or null
+const POSE = __POSE__;
 const MAPS = __MAPS__;  // samplers that take a glTF material's base-colour texture
 const VERTEX = __VERTEX__;
 const FRAGMENT = __FRAGMENT__;
@@ -246,6 +248,66 @@ export function setLight(material, i, fields) {
   if (fields.color && material.uniforms[`u_C${i}`]) material.uniforms[`u_C${i}`].value.set(...fields.color);
 }
 
+// the inverted hull (renderer/gl/outline/hull.py): back faces pushed out along their normals
+// in clip space by the outline's width in pixels, drawn in the ink colour
+const OUTLINE_VS = `#include <common>
+#include <morphtarget_pars_vertex>
+#include <skinning_pars_vertex>
+uniform vec2 u_px;
+void main() {
+${POSE}
+    vec4 clip = projectionMatrix * (modelViewMatrix * vec4(transformed, 1.0));
+    vec2 dir = (projectionMatrix * vec4(normalMatrix * objectNormal, 0.0)).xy;
+    float len = length(dir);
+    if (len > 1e-12) clip.xy += dir / len * u_px * clip.w;
+    gl_Position = clip;
+}`;
+const OUTLINE_FS = `uniform vec4 u_ink;
+layout(location = 0) out vec4 o_ink;
+void main() { o_ink = u_ink; }`;
+
+/** The look's outline as an inverted-hull material (null when the scene has none and
+ * options give no width): `{width, color}` override the scene's. A hard-edged mesh wants
+ * smooth normals for its hull (toonlit welds them by position), or the hull opens at edges. */
+export function createOutline(THREE, options = {}) {
+  const o = { ...(OUTLINE || {}), ...options };
+  if (!o.width) return null;
+  const px = new THREE.Vector2();
+  const material = new THREE.ShaderMaterial({
+    glslVersion: THREE.GLSL3,
+    vertexShader: OUTLINE_VS,
+    fragmentShader: OUTLINE_FS,
+    side: THREE.BackSide,
+    uniforms: { u_px: { value: px }, u_ink: { value: new THREE.Vector4(...o.color.map((c) => c / 255)) } },
+  });
+  material.name = "toonlit outline";
+  const size = new THREE.Vector2();
+  material.onBeforeRender = (renderer) => {
+    renderer.getDrawingBufferSize(size);
+    px.set((2 * o.width) / size.x, (2 * o.width) / size.y);
+  };
+  return material;
+}
+
+/** Every mesh under `object` gets an outline: a copy of it (sharing its geometry and, when
+ * skinned, its skeleton) drawn with createOutline's material; returns how many. */
+export function applyOutline(THREE, object, options = {}) {
+  const meshes = [];
+  object.traverse((o) => { if (o.isMesh && o.material && o.material.name !== "toonlit outline") meshes.push(o); });
+  for (const mesh of meshes) {
+    const material = createOutline(THREE, options);
+    if (!material) return 0;
+    const hull = mesh.clone();
+    hull.material = material;
+    hull.name = `${mesh.name} outline`;
+    mesh.parent.add(hull);
+    hull.position.copy(mesh.position);
+    hull.quaternion.copy(mesh.quaternion);
+    hull.scale.copy(mesh.scale);
+  }
+  return meshes.length;
+}
+
 function byte(c, intensity) {
   // three's colours are linear; a GX light colour is the 8-bit value (sRGB)
   const hex = c.clone().multiplyScalar(Math.min(1, intensity)).getHex();
@@ -313,6 +375,16 @@ def module(prepared: Prepared) -> str:
         "__TEXTURES__": json.dumps(textures),
         "__UNIFORMS__": json.dumps(uniforms(prepared)),
         "__SIDE__": json.dumps(scene.image.cull),
+        "__OUTLINE__": json.dumps(
+            {"width": scene.outline.width, "color": list(scene.outline.color)}
+            if scene.outline is not None
+            else None
+        ),
+        "__POSE__": json.dumps(
+            POSE_MAIN.replace(
+                "    vec3 in_position = transformed; vec3 in_normal = objectNormal;\n", ""
+            )
+        ),
         "__MAPS__": json.dumps(material_maps),
         "__VERTEX__": json.dumps(vertex_shader(prepared.sources.vertex, key.linear_pairs)),
         "__FRAGMENT__": json.dumps(fragment_shader(prepared.sources.fragment or "")),
@@ -332,6 +404,7 @@ three.js (r150 or later; tested with r187):
     mesh.material = material;          // a SkinnedMesh poses as three poses it
     fromThreeLights(material, scene);  // or setLight(material, 0, {direction: [1, -1, -1]})
     applyTo(THREE, gltf.scene);        // a loaded glTF: each material's own colour and map
+    applyOutline(THREE, gltf.scene);   // the look's outline, as an inverted hull
 
 The ramps are in the module as DataTextures and beside it as textures/*.png.
 """
@@ -342,6 +415,11 @@ def export(prepared: Prepared) -> Export:
     out.files["toonlit-material.js"] = module(prepared).encode()
     for index, png in texture_pngs(prepared.scene, prepared.key).items():
         out.files[f"textures/texture_{index}.png"] = png
-    carried = ["skinning and morph targets (three's own chunks)", "lights moved at run time"]
+    carried = [
+        "skinning and morph targets (three's own chunks)",
+        "lights moved at run time",
+        "the outline as an inverted hull (createOutline, applyOutline), whatever method the "
+        "scene names",
+    ]
     out.files["README.txt"] = readme(prepared, "three.js", carried, USAGE)
     return out

@@ -9,6 +9,7 @@ import multiprocessing
 import os
 import queue
 import shutil
+import signal
 import sys
 import time
 from collections.abc import Iterator
@@ -297,7 +298,15 @@ def _render_all(
     ctx = multiprocessing.get_context("spawn")
     start = (os.getpid(), jobs)
     finished: queue.Queue[Any] = queue.Queue()
-    with ctx.Pool(processes=jobs, initializer=_worker_start, initargs=start) as pool:
+    # the workers start with Ctrl-C ignored (an ignored signal stays ignored across the exec
+    # and Python keeps it so): one arriving while a worker was still starting, before its
+    # initializer ignored it, printed that worker's KeyboardInterrupt traceback
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        pool = ctx.Pool(processes=jobs, initializer=_worker_start, initargs=start)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    with pool:
         pending = list(reversed(tasks))
         in_hand = 0
         while pending or in_hand:

@@ -336,6 +336,28 @@ function lightControl(look) {
   return wrap;
 }
 
+/** A slider that lightens the shadow band: the shadow colour mixed towards white by its value,
+ * from the colour it had when the slider was first moved (kept until the colour is set another
+ * way). It writes the shadow colour itself, so the scene stays an ordinary look. */
+function shadowLightness(look, path) {
+  const get = () => (path.length === 2 ? look.shadow : look.bands.stops[0].color) || lookDefaults().shadow;
+  const base = state.shadowBase && JSON.stringify(state.shadowBase.now) === JSON.stringify(get()) ? state.shadowBase : null;
+  const slider = el("input", { type: "range", min: 0, max: 100, step: 1, value: base ? base.t : 0, "aria-label": "lighten the shadow, percent",
+    title: "lightens the shadow band towards white (0: the shadow colour as chosen)",
+    on: { input: (e) => {
+      if (!state.shadowBase || JSON.stringify(state.shadowBase.now) !== JSON.stringify(get())) state.shadowBase = { from: [...get()], t: 0 };
+      const t = parseInt(e.target.value, 10) / 100;
+      const from = state.shadowBase.from;
+      const colour = [0, 1, 2].map((i) => Math.round(from[i] + (255 - from[i]) * t)).concat([from[3]]);
+      if (path.length === 2) look.shadow = colour; else look.bands.stops[0].color = colour;
+      state.shadowBase = { from, t: parseInt(e.target.value, 10), now: colour };
+      drawSphere();
+      changed(false, "look.shadow.lightness");
+    } } });
+  slider.id = nextId();
+  return slider;
+}
+
 // ---------------------------------------------------------------------------- look presets
 
 // looks to start from; any of them (and the user's own) applies to any model
@@ -407,6 +429,7 @@ export function buildLook() {
   if (mode !== "ramp") {
     const path = look.bands ? ["look", "bands", "stops", 0, "color"] : ["look", "shadow"];
     panel.append(colourInput(path, lookDefaults().shadow, "Shadow colour"));
+    panel.append(row("Lighten the shadow (%)", shadowLightness(look, path), path));
   }
   panel.append(row("Light", lightControl(look), ["look", "light"]));
   if (state.scene.lights && !look.light) panel.append(el("p", { class: "hint", text: "Lit by the scene's own lights; drag the sphere to use one light instead." }));
