@@ -1394,3 +1394,30 @@ def test_lighten_the_shadow_mixes_the_shadow_colour_towards_white(page: Any) -> 
     after = final_pixels(page)
     covered = before[..., 3] > 0
     assert after[covered][..., :3].sum() > before[covered][..., :3].sum()  # lighter
+
+
+def test_a_gltf_dropped_with_its_files_renders_like_its_glb(
+    page: Any, assets: Path, tmp_path: Path
+) -> None:
+    """Drag and drop: the .gltf, its .bin and its PNG dropped on the page together (a
+    DataTransfer of the three files, as a file manager's drop gives it) draw as the .glb does."""
+    _upload(page, assets / "Duck.glb")
+    glb = final_pixels(page)
+    files = _split_glb(assets / "Duck.glb", tmp_path)
+    payload = [{"name": f.name, "b64": base64.b64encode(f.read_bytes()).decode()} for f in files]
+    seq = page.evaluate("Number(document.body.dataset.rendered)")
+    page.evaluate(
+        """(files) => {
+            const dt = new DataTransfer();
+            for (const f of files) {
+                const bytes = Uint8Array.from(atob(f.b64), (c) => c.charCodeAt(0));
+                dt.items.add(new File([bytes], f.name));
+            }
+            document.dispatchEvent(new DragEvent('drop', { dataTransfer: dt, bubbles: true, cancelable: true }));
+        }""",
+        payload,
+    )
+    wait_rendered(page, seq)
+    assert page.evaluate("window.toonlit.state.meshFile.name") == "model.gltf"
+    assert page.evaluate("window.toonlit.state.mesh.files.length") == 3
+    assert (final_pixels(page) == glb).all()
