@@ -175,14 +175,19 @@ class Fit:
     unproject: tuple[float, float]
 
 
-def fit(scene: Scene, light: Light, size: int) -> Fit:
-    """The map's frame and lens: the model's bounding sphere (world), seen along a far light's
-    rays, or from a point or spot light's position."""
-    pos = scene.mesh.positions
+def bounding_sphere(pos: F64) -> tuple[F64, float]:
+    """(centre, radius) of the posed mesh's positions, the box's centre, with a margin so that
+    the outermost texels stay inside a map."""
     lo, hi = pos.min(axis=0), pos.max(axis=0)
     centre = (lo + hi) / 2.0
     radius = float(np.sqrt(((pos - centre) ** 2).sum(axis=1).max())) if len(pos) else 0.0
-    radius = max(radius, 1e-6) * 1.01  # a margin: the outermost texels stay inside
+    return centre, max(radius, 1e-6) * 1.01
+
+
+def fit(scene: Scene, light: Light, size: int, sphere: tuple[F64, float]) -> Fit:
+    """The map's frame and lens: the model's bounding sphere (world, bounding_sphere), seen
+    along a far light's rays, or from a point or spot light's position."""
+    centre, radius = sphere
     rot = scene.camera.view[:3, :3]
     inv = np.linalg.inv(scene.camera.view)
     p_eye = np.asarray(light.position, dtype=np.float64)
@@ -231,18 +236,21 @@ class ShadowPass(RendererBase):
         if not lights or not scene.mesh.triangle_count:
             return maps
         kept: OrderedDict[tuple[Any, ...], Drawn] | None = None
+        digest = b""
         if self._kept_uploads is not None:
             kept = self._kept_uploads.setdefault(("shadow maps",), OrderedDict())
-        digest = hashlib.blake2b(
-            np.ascontiguousarray(scene.mesh.positions).tobytes(), digest_size=16
-        ).digest()
-        digest += hashlib.blake2b(scene.mesh.indices.tobytes(), digest_size=16).digest()
+            # the pose, for finding its maps again: only where they are kept
+            digest = hashlib.blake2b(
+                np.ascontiguousarray(scene.mesh.positions).tobytes(), digest_size=16
+            ).digest()
+            digest += hashlib.blake2b(scene.mesh.indices.tobytes(), digest_size=16).digest()
+        sphere = bounding_sphere(scene.mesh.positions)
         for i in lights:
             light = scene.lights[i]
             assert light.shadows is not None
             opts = light.shadows
             size = map_size(scene, opts)
-            f = fit(scene, light, size)
+            f = fit(scene, light, size, sphere)
             slot = (digest, f.lens, tuple(np.round(f.frame, 9).ravel()), size)
             drawn = kept.get(slot) if kept is not None else None
             if drawn is None:
