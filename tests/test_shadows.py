@@ -154,12 +154,8 @@ def test_a_box_over_a_plane_casts_the_shadow_the_light_predicts(case: str) -> No
     assert ((img[3] > 0) & (img[3] < 255)).sum() > 100
 
 
-def test_no_shadows_means_the_same_key_bytes_and_no_map(monkeypatch: pytest.MonkeyPatch) -> None:
-    occluder, light = CASES["directional, 45 degrees"]
-    plain = _scene(occluder, light)
-    plain["lights"] = [light]
-    plain["lighting_rate"] = "pixel"
-    off = {**plain, "lights": [{**light, "shadows": False}]}
+def _count_maps(monkeypatch: pytest.MonkeyPatch) -> list[int]:
+    """A list that gains an item for each shadow map the renderer draws from now on."""
     drawn: list[int] = []
     real = GLRenderer._draw_map
 
@@ -168,6 +164,16 @@ def test_no_shadows_means_the_same_key_bytes_and_no_map(monkeypatch: pytest.Monk
         return real(self, *args)
 
     monkeypatch.setattr(GLRenderer, "_draw_map", counting)
+    return drawn
+
+
+def test_no_shadows_means_the_same_key_bytes_and_no_map(monkeypatch: pytest.MonkeyPatch) -> None:
+    occluder, light = CASES["directional, 45 degrees"]
+    plain = _scene(occluder, light)
+    plain["lights"] = [light]
+    plain["lighting_rate"] = "pixel"
+    off = {**plain, "lights": [{**light, "shadows": False}]}
+    drawn = _count_maps(monkeypatch)
     keys = [shadergen.make_key(to_render_scene(parse_scene(d))) for d in (plain, off)]
     assert keys[0] == keys[1] and keys[0].canonical() == keys[1].canonical()
     assert "shadows" not in keys[0].canonical()  # the key of every scene before shadows
@@ -199,14 +205,7 @@ def test_a_sheets_directions_share_one_map_a_pose(monkeypatch: pytest.MonkeyPatc
     """A turntable of one pose with a light fixed in the world draws one map for its four
     frames; with the camera-relative light, each direction is another light and has its own."""
     occluder, light = CASES["directional, 45 degrees"]
-    drawn: list[int] = []
-    real = GLRenderer._draw_map
-
-    def counting(self: Any, *args: Any) -> Any:
-        drawn.append(1)
-        return real(self, *args)
-
-    monkeypatch.setattr(GLRenderer, "_draw_map", counting)
+    drawn = _count_maps(monkeypatch)
     for space, maps in (("world", 1), ("view", 4)):
         doc = _scene(occluder, {**light, "space": space})
         del doc["camera"]
@@ -222,7 +221,7 @@ def test_a_sheets_directions_share_one_map_a_pose(monkeypatch: pytest.MonkeyPatc
         monkeypatch.setattr(shadows, "KEPT_MAPS", 1)
         _, again = render_frames(parse_scene(doc))
         monkeypatch.undo()
-        monkeypatch.setattr(GLRenderer, "_draw_map", counting)
+        drawn = _count_maps(monkeypatch)
         for a, b in zip(frames, again, strict=True):
             assert np.array_equal(a.images["final"], b.images["final"]), space
 
