@@ -31,19 +31,14 @@ from service.render import render_document
 from service.settings import Settings
 from tests.conftest import ASSETS, EXAMPLES, ROOT
 from tests.test_properties import scenes as property_scenes
+from tests.three_page import missing, page_html, three_page
 
-THREE = ROOT / "tests" / ".three"
 ARTIFACTS = ROOT / "tests" / "artifacts"
-CHROMIUM = "/usr/bin/chromium"
 ORIGIN = "http://export.test"
 SIZE = 96
 
-PAGE = """<!doctype html><html><head><meta charset="utf-8">
-<script type="importmap">{"imports": {"three": "/three/build/three.module.js",
-  "three/addons/": "/three/jsm/"}}</script></head>
-<body><canvas id="c"></canvas>
-<script type="module">
-import * as THREE from 'three';
+PAGE = page_html(
+    """
 window.draw = async (module, mesh, view, proj, w, h, lights, outline) => {
   const m = await import(module);
   const geometry = new THREE.BufferGeometry();
@@ -57,93 +52,29 @@ window.draw = async (module, mesh, view, proj, w, h, lights, outline) => {
   const scene = new THREE.Scene();
   scene.add(new THREE.Mesh(geometry, material));
   if (outline) m.applyOutline(THREE, scene);
-  const cam = new THREE.Camera();
-  cam.matrixAutoUpdate = false;
-  const V = new THREE.Matrix4().fromArray(view).transpose();
-  cam.matrix.copy(V).invert();
-  cam.matrixWorld.copy(cam.matrix);
-  cam.matrixWorldInverse.copy(V);
-  cam.projectionMatrix.fromArray(proj).transpose();
-  cam.projectionMatrixInverse.copy(cam.projectionMatrix).invert();
-  const canvas = document.getElementById('c');
   // not premultiplied: a pixel's colour is kept exact whatever its alpha, as in toonlit's PNG
-  const renderer = new THREE.WebGLRenderer({ canvas, antialias: false, alpha: true, premultipliedAlpha: false, preserveDrawingBuffer: true });
-  renderer.setPixelRatio(1);
-  renderer.setSize(w, h, false);
-  renderer.setClearColor(0x000000, 0);
-  renderer.render(scene, cam);
-  const gl = renderer.getContext();
-  const err = gl.getError();
-  const out = canvas.toDataURL('image/png');
-  renderer.dispose();
-  return { png: out, error: err, log: material.userData.compileLog || null };
+  return snapshot(scene, toonlitCamera(view, proj), w, h, { premultipliedAlpha: false });
 };
 window.drawGltf = async (module, url, view, proj, w, h) => {
   const m = await import(module);
   const { GLTFLoader } = await import('three/addons/loaders/GLTFLoader.js');
   const gltf = await new GLTFLoader().parseAsync(await (await fetch(url)).arrayBuffer(), '');
   const meshes = m.applyTo(THREE, gltf.scene);
-  const cam = new THREE.Camera();
-  cam.matrixAutoUpdate = false;
-  const V = new THREE.Matrix4().fromArray(view).transpose();
-  cam.matrix.copy(V).invert();
-  cam.matrixWorld.copy(cam.matrix);
-  cam.matrixWorldInverse.copy(V);
-  cam.projectionMatrix.fromArray(proj).transpose();
-  cam.projectionMatrixInverse.copy(cam.projectionMatrix).invert();
-  const canvas = document.getElementById('c');
-  const renderer = new THREE.WebGLRenderer({ canvas, antialias: false, alpha: true, premultipliedAlpha: false, preserveDrawingBuffer: true });
-  renderer.setPixelRatio(1);
-  renderer.setSize(w, h, false);
-  renderer.setClearColor(0x000000, 0);
-  renderer.render(gltf.scene, cam);
-  const out = canvas.toDataURL('image/png');
-  renderer.dispose();
-  return { png: out, meshes };
+  const shot = snapshot(gltf.scene, toonlitCamera(view, proj), w, h, { premultipliedAlpha: false });
+  return { ...shot, meshes };
 };
-window.ready = true;
-</script></body></html>"""
+"""
+)
 
 
 @pytest.fixture(scope="module")
 def three() -> Iterator[Any]:
-    if not (THREE / "build" / "three.module.js").is_file():
-        pytest.fail("three.js is missing: make test fetches it (scripts/fetch_three.py)")
-    if not Path(CHROMIUM).is_file():
-        pytest.fail(f"the three.js conformance test needs Debian's Chromium at {CHROMIUM}")
-    from playwright.sync_api import sync_playwright
-
+    need = missing()
+    if need is not None:
+        pytest.fail(f"the three.js conformance test needs {need}")
     modules: dict[str, bytes] = {}
-
-    def route(r: Any) -> None:
-        path = r.request.url.removeprefix(ORIGIN)
-        if path == "/":
-            r.fulfill(status=200, content_type="text/html", body=PAGE)
-        elif path.startswith("/three/"):
-            r.fulfill(
-                status=200,
-                content_type="text/javascript",
-                body=(THREE / path.removeprefix("/three/")).read_bytes(),
-            )
-        elif path in modules:
-            kind = "model/gltf-binary" if path.endswith(".glb") else "text/javascript"
-            r.fulfill(status=200, content_type=kind, body=modules[path])
-        else:
-            r.fulfill(status=404, body="")
-
-    with sync_playwright() as p:
-        browser = p.chromium.launch(
-            executable_path=CHROMIUM,
-            args=["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking"],
-        )
-        page = browser.new_page()
-        errors: list[str] = []
-        page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
-        page.route(f"{ORIGIN}/**", route)
-        page.goto(ORIGIN + "/")
-        page.wait_for_function("window.ready === true", timeout=30_000)
+    with three_page(ORIGIN, PAGE, modules) as (page, errors):
         yield page, modules, errors
-        browser.close()
 
 
 def _small(doc: dict[str, Any]) -> dict[str, Any]:

@@ -12,7 +12,6 @@ import base64
 import io
 import json
 import math
-import shutil
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -27,19 +26,14 @@ from service.render import render_document
 from tests.conftest import ASSETS, ROOT
 from tests.gltf_builder import Builder, pack_glb
 from tests.test_gltf_compression import _meshopt_doc, _twin_source, quantised_draco_doc
+from tests.three_page import missing, page_html, three_page
 
-THREE = ROOT / "tests" / ".three"
-CHROMIUM = "/usr/bin/chromium"
 SIZE = 128
 IOU_MIN, MEAN_MAX = 0.97, 8.0
 ORIGIN = "http://viewer.test"
 
-PAGE = """<!doctype html><html><head><meta charset="utf-8">
-<script type="importmap">{"imports": {"three": "/three/build/three.module.js",
-  "three/addons/": "/three/jsm/"}}</script></head>
-<body><canvas id="c"></canvas>
-<script type="module">
-import * as THREE from 'three';
+PAGE = page_html(
+    """
 import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
 import { DRACOLoader } from 'three/addons/loaders/DRACOLoader.js';
 import { MeshoptDecoder } from 'three/addons/libs/meshopt_decoder.module.js';
@@ -58,70 +52,20 @@ window.draw = async (url, view, proj, w, h) => {
       alphaTest: m.alphaTest, opacity: m.opacity, depthWrite: m.depthWrite });
     o.material = Array.isArray(o.material) ? o.material.map(unlit) : unlit(o.material);
   });
-  const cam = new THREE.Camera();
-  cam.matrixAutoUpdate = false;
-  const V = new THREE.Matrix4().fromArray(view).transpose();  // row-major in, column-major here
-  cam.matrix.copy(V).invert();
-  cam.matrixWorld.copy(cam.matrix);
-  cam.matrixWorldInverse.copy(V);
-  cam.projectionMatrix.fromArray(proj).transpose();
-  cam.projectionMatrixInverse.copy(cam.projectionMatrix).invert();
-  const canvas = document.getElementById('c');
-  const renderer = new THREE.WebGLRenderer({ canvas, antialias: false, alpha: true,
-    preserveDrawingBuffer: true });
-  renderer.setPixelRatio(1);
-  renderer.setSize(w, h, false);
-  renderer.setClearColor(0x000000, 0);
-  renderer.render(scene, cam);
-  const out = canvas.toDataURL('image/png');
-  renderer.dispose();
-  return out;
+  return snapshot(scene, toonlitCamera(view, proj), w, h).png;
 };
-window.ready = true;
-</script></body></html>"""
-
-
-def _missing() -> str | None:
-    if not (THREE / "build" / "three.module.js").is_file():
-        return "three.js in tests/.three (make test fetches it: python3 scripts/fetch_three.py)"
-    if not Path(CHROMIUM).exists() and not shutil.which("chromium"):
-        return f"Debian's Chromium at {CHROMIUM}"
-    return None
+"""
+)
 
 
 @pytest.fixture(scope="module")
 def viewer() -> Iterator[Any]:
-    missing = _missing()
-    if missing is not None:
-        pytest.fail(f"the viewer reference needs {missing}")
-    from playwright.sync_api import sync_playwright
-
+    need = missing()
+    if need is not None:
+        pytest.fail(f"the viewer reference needs {need}")
     models: dict[str, bytes] = {}
-
-    def route(r: Any) -> None:
-        path = r.request.url.removeprefix(ORIGIN)
-        if path == "/":
-            r.fulfill(status=200, content_type="text/html", body=PAGE)
-        elif path.startswith("/three/"):
-            f = THREE / path.removeprefix("/three/")
-            kind = "application/wasm" if f.suffix == ".wasm" else "text/javascript"
-            r.fulfill(status=200, content_type=kind, body=f.read_bytes())
-        elif path.startswith("/model/"):
-            r.fulfill(status=200, content_type="model/gltf-binary", body=models[path])
-        else:
-            r.fulfill(status=404, body="")
-
-    with sync_playwright() as p:
-        browser = p.chromium.launch(
-            executable_path=CHROMIUM,
-            args=["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking"],
-        )
-        page = browser.new_page()
-        page.route(f"{ORIGIN}/**", route)
-        page.goto(ORIGIN + "/")
-        page.wait_for_function("window.ready === true", timeout=30_000)
+    with three_page(ORIGIN, PAGE, models) as (page, _):
         yield page, models
-        browser.close()
 
 
 def unlit_scene(glb: bytes, mesh: dict[str, Any] | None = None) -> dict[str, Any]:
