@@ -150,13 +150,23 @@ def _dedupe_functions(text: str) -> str:
     return "\n".join(out)
 
 
-def _value(v: list[float], godot: int) -> str:
-    kind = {3: "Vector3", 4: "Color" if godot == 3 else "Vector4"}[len(v)]
+def _value(v: list[float], version: int) -> str:
+    """A uniform's value in a resource: a vec3 a Vector3; a vec4 a Vector4 (Godot 4) or a
+    Plane (Godot 3, whose Plane (x, y, z, d) carries four floats as given)."""
+    kind = "Vector3" if len(v) == 3 else ("Vector4" if version == 4 else "Plane")
     body = ", ".join(repr(float(x)) for x in v)
-    return f"{kind}({body})" if godot == 4 else f"{kind}( {body} )"
+    return f"{kind}({body})" if version == 4 else f"{kind}( {body} )"
+
+
+def _ext(version: int, kind: str, path: str, n: int) -> str:
+    """An ext_resource line, in the version's own order and quoting."""
+    if version == 4:
+        return f'[ext_resource type="{kind}" path="res://{path}" id="{n}"]'
+    return f'[ext_resource path="res://{path}" type="{kind}" id={n}]'
 
 
 def material_tres(prepared: Prepared, version: int, shader_path: str) -> str:
+    """The ShaderMaterial resource: the shader, every uniform's value, the ramps."""
     key = prepared.key
     textures = [t.index for t in key.textures]
     values = uniforms(prepared)
@@ -165,36 +175,26 @@ def material_tres(prepared: Prepared, version: int, shader_path: str) -> str:
         values[f"u_A{i}"], values[f"u_K{i}"] = list(light.a), list(light.k)
         values[f"u_C{i}"] = [float(c) for c in light.color]
     param = "shader_parameter" if version == 4 else "shader_param"
-    if version == 4:
-        lines = [f'[gd_resource type="ShaderMaterial" load_steps={2 + len(textures)} format=3]', ""]
-        lines.append(f'[ext_resource type="Shader" path="res://{shader_path}" id="1"]')
-        for n, t in enumerate(textures):
-            lines.append(
-                f'[ext_resource type="Texture2D" path="res://textures/texture_{t}.png" id="{n + 2}"]'
-            )
-        lines += ["", "[resource]", 'shader = ExtResource("1")']
-        for name, v in values.items():
-            lines.append(f"{param}/{name} = {_value(v, 4)}")
-        for n, t in enumerate(textures):
-            lines.append(f'{param}/u_tex{t} = ExtResource("{n + 2}")')
-    else:
-        lines = [f'[gd_resource type="ShaderMaterial" load_steps={2 + len(textures)} format=2]', ""]
-        lines.append(f'[ext_resource path="res://{shader_path}" type="Shader" id=1]')
-        for n, t in enumerate(textures):
-            lines.append(
-                f'[ext_resource path="res://textures/texture_{t}.png" type="Texture" id={n + 2}]'
-            )
-        lines += ["", "[resource]", "shader = ExtResource( 1 )"]
-        for name, v in values.items():
-            lines.append(f"{param}/{name} = {_value(v, 3) if len(v) == 3 else _color3(v)}")
-        for n, t in enumerate(textures):
-            lines.append(f"{param}/u_tex{t} = ExtResource( {n + 2} )")
+    texture = "Texture2D" if version == 4 else "Texture"
+
+    def ref(n: int) -> str:
+        return f'ExtResource("{n}")' if version == 4 else f"ExtResource( {n} )"
+
+    lines = [
+        f'[gd_resource type="ShaderMaterial" load_steps={2 + len(textures)} format={version - 1}]',
+        "",
+        _ext(version, "Shader", shader_path, 1),
+        *(
+            _ext(version, texture, f"textures/texture_{t}.png", n + 2)
+            for n, t in enumerate(textures)
+        ),
+        "",
+        "[resource]",
+        f"shader = {ref(1)}",
+        *(f"{param}/{name} = {_value(v, version)}" for name, v in values.items()),
+        *(f"{param}/u_tex{t} = {ref(n + 2)}" for n, t in enumerate(textures)),
+    ]
     return "\n".join(lines) + "\n"
-
-
-def _color3(v: list[float]) -> str:
-    """A vec4 uniform in a Godot 3 resource: a Plane (x, y, z, d) carries four floats as given."""
-    return "Plane( " + ", ".join(repr(float(x)) for x in v) + " )"
 
 
 # Godot 3's importer: no filter, no mipmaps, no repeat, lossless, no sRGB: the texels as given
