@@ -21,14 +21,21 @@ def _print_invalid(source: str, exc: SceneInvalid) -> None:
         print(f"  {loc}: {e['msg']}", file=sys.stderr)
 
 
+def _read_scene_file(path: Path) -> bytes | None:
+    """The scene file's bytes, or None once it said why it cannot be read."""
+    try:
+        return path.read_bytes()
+    except OSError as e:
+        print(f"toonlit: cannot read {path}: {e.strerror}", file=sys.stderr)
+        return None
+
+
 def cmd_render(args: argparse.Namespace) -> int:
     from service.render import render_document, write_outputs
 
     path = Path(args.scene)
-    try:
-        text = path.read_bytes()
-    except OSError as e:
-        print(f"toonlit: cannot read {path}: {e.strerror}", file=sys.stderr)
+    text = _read_scene_file(path)
+    if text is None:
         return 2
     if args.server:
         from service.client import render_remote
@@ -142,10 +149,8 @@ def cmd_export(args: argparse.Namespace) -> int:
     from service.export import export_files
 
     path = Path(args.scene)
-    try:
-        text = path.read_bytes()
-    except OSError as e:
-        print(f"toonlit: cannot read {path}: {e.strerror}", file=sys.stderr)
+    text = _read_scene_file(path)
+    if text is None:
         return 2
     try:
         document = parse_scene(text, allow_file=True)
