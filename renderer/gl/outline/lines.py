@@ -25,7 +25,7 @@ import numpy as np
 from renderer.gl.base import RendererBase
 from renderer.gl.maps import depth_range
 from renderer.gl.outline.ink import set_ink
-from renderer.gl.outline.screen import _SURFACE_READ, DEPTH_EPS, SCREEN_VS
+from renderer.gl.outline.screen import _SURFACE_READ, DEPTH_EPS, MARK_MAIN, SCREEN_VS
 from renderer.gl.uniforms import set_uniform
 from renderer.scene import Scene
 
@@ -46,33 +46,22 @@ LINE_MARK_FS = (
     + """
 uniform float u_crease_cos; uniform bool u_inner;
 layout(location = 0) out vec4 o_mark;  // r: a contour seed; g: a crease seed
-ivec2 p; vec4 sp; vec3 np; float contour = 0.0, crease = 0.0;
+ivec2 p; vec4 sp; vec3 np; float edge = 0.0, crease = 0.0;  // edge: a contour
 void neighbour(ivec2 step, bool crease_side) {
     ivec2 q = p + step;
-    if (!inside(q)) { contour = 1.0; return; }  // the image's edge bounds the figure too
+    if (!inside(q)) { edge = 1.0; return; }  // the image's edge bounds the figure too
     vec4 sq = texelFetch(u_surface, q, 0);
-    if (sq.w == 0.0) { contour = 1.0; return; }
+    if (sq.w == 0.0) { edge = 1.0; return; }
     if (!u_inner) return;
     vec3 nq = texelFetch(u_normal, q, 0).xyz;
     if (apart(sp, np, sq, nq)) {
-        if (-sp.z < -sq.z) contour = 1.0;
+        if (-sp.z < -sq.z) edge = 1.0;
     } else if (crease_side && (dot(np, nq) < u_crease_cos || sp.w != sq.w)) {
         crease = 1.0;
     }
 }
-void main() {
-    p = ivec2(gl_FragCoord.xy);
-    sp = texelFetch(u_surface, p, 0);
-    if (sp.w == 0.0) discard;
-    np = texelFetch(u_normal, p, 0).xyz;
-    neighbour(ivec2(1, 0), true);
-    neighbour(ivec2(0, 1), true);
-    neighbour(ivec2(-1, 0), false);
-    neighbour(ivec2(0, -1), false);
-    if (contour == 0.0 && crease == 0.0) discard;
-    o_mark = vec4(contour, crease, 0.0, 1.0);
-}
 """
+    + MARK_MAIN
 )
 # a seed texture holds each pixel's nearest seed's pixel (x, y), or -1 for none yet
 SEED_INIT_FS = """#version 330 core

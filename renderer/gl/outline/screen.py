@@ -62,38 +62,42 @@ bool apart(vec4 sp, vec3 np, vec4 sq, vec3 nq) {
     return gap > u_depth_eps * max(-sp.z, -sq.z) && gap > 0.26 * length(d);
 }
 """
-MARK_FS = (
-    _SURFACE_READ
-    + """
-uniform float u_crease_cos; uniform bool u_creases;
-layout(location = 0) out vec4 o_mark;  // r: near side of a discontinuity; g: beside a crease
-ivec2 p; vec4 sp; vec3 np; float near = 0.0, crease = 0.0;
-void neighbour(ivec2 step, bool crease_side) {
-    ivec2 q = p + step;
-    if (!inside(q)) return;
-    vec4 sq = texelFetch(u_surface, q, 0);
-    if (sq.w == 0.0) { near = 1.0; return; }
-    vec3 nq = texelFetch(u_normal, q, 0).xyz;
-    if (apart(sp, np, sq, nq)) {
-        if (-sp.z < -sq.z) near = 1.0;
-    } else if (crease_side && u_creases && (dot(np, nq) < u_crease_cos || sp.w != sq.w)) {
-        crease = 1.0;
-    }
-}
-void main() {
+# a mark pass's main(): each covered pixel asks its four neighbours (`neighbour`, the method's
+# own, sets `edge` and `crease`) and keeps a mark where either is set
+MARK_MAIN = """void main() {
     p = ivec2(gl_FragCoord.xy);
     sp = texelFetch(u_surface, p, 0);
-    if (sp.w == 0.0) discard;  // the background is never the near side (cleared to 0)
+    if (sp.w == 0.0) discard;  // the background is never marked (cleared to 0)
     np = texelFetch(u_normal, p, 0).xyz;
     // creases from the +x and +y neighbours only: one side of the crease, a line 1 px wide
     neighbour(ivec2(1, 0), true);
     neighbour(ivec2(0, 1), true);
     neighbour(ivec2(-1, 0), false);
     neighbour(ivec2(0, -1), false);
-    if (near == 0.0 && crease == 0.0) discard;
-    o_mark = vec4(near, crease, 0.0, 1.0);
+    if (edge == 0.0 && crease == 0.0) discard;
+    o_mark = vec4(edge, crease, 0.0, 1.0);
 }
 """
+MARK_FS = (
+    _SURFACE_READ
+    + """
+uniform float u_crease_cos; uniform bool u_creases;
+layout(location = 0) out vec4 o_mark;  // r: near side of a discontinuity; g: beside a crease
+ivec2 p; vec4 sp; vec3 np; float edge = 0.0, crease = 0.0;
+void neighbour(ivec2 step, bool crease_side) {
+    ivec2 q = p + step;
+    if (!inside(q)) return;
+    vec4 sq = texelFetch(u_surface, q, 0);
+    if (sq.w == 0.0) { edge = 1.0; return; }
+    vec3 nq = texelFetch(u_normal, q, 0).xyz;
+    if (apart(sp, np, sq, nq)) {
+        if (-sp.z < -sq.z) edge = 1.0;
+    } else if (crease_side && u_creases && (dot(np, nq) < u_crease_cos || sp.w != sq.w)) {
+        crease = 1.0;
+    }
+}
+"""
+    + MARK_MAIN
 )
 # Each marked pixel, read back, is drawn as a square point as wide as the line's reach; its
 # fragments ink the pixels within the width (a disc). Cheaper than a full-screen pass that
