@@ -13,7 +13,7 @@ import { buildFinish, buildImage } from "./panel-image.js";
 import { buildSheet } from "./panel-sheet.js";
 import { installOrbit, orbitFromScene } from "./camera.js";
 import { render, schedule, setStatus, stopTurntable } from "./preview.js";
-import { authHeaders, modelForm } from "./client.js";
+import { authHeaders, storeModel } from "./client.js";
 import { glbJson, gltfInfo } from "./panel-mesh.js";
 import { applyJson, copyCurl, curlCommand, downloadImage, downloadJson } from "./actions.js";
 import { canRedo, canUndo, listen, redo, reset, undo } from "./store.js";
@@ -179,11 +179,10 @@ async function firstImpression() {
     const got = await fetch("/v1/demo-model");
     if (!got.ok) return false;
     const file = new File([await got.blob()], "CesiumMilkTruck.glb", { type: "model/gltf-binary" });
-    const form = modelForm([file]);
-    const stored = await fetch("/v1/models", { method: "POST", headers: authHeaders(), body: form });
-    if (!stored.ok) return false;
+    const stored = await storeModel([file]);
+    if (stored.problem) return false;
     const info = gltfInfo(glbJson(await file.arrayBuffer()) || {});
-    state.mesh = { files: [file], info, id: (await stored.json()).id };
+    state.mesh = { files: [file], info, id: stored.id };
     state.scene = {
       image: { width: 512, height: 512, background: [0, 0, 0, 0], cull: "material" },
       camera: { view: "three_quarter" },

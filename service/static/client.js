@@ -36,47 +36,63 @@ export function relativeName(f) {
   return parts.length > 1 ? parts.slice(1).join("/") : f.name;
 }
 
-/** The uploaded model stored once (POST /v1/models): its id, asked for again only when the
- * model changes or the service no longer holds it. */
+/** A model's files stored by the service (POST /v1/models): {id}, or {problem, status} when
+ * it refuses them. */
+export async function storeModel(files, signal) {
+  const resp = await fetch("/v1/models", { method: "POST", headers: authHeaders(), body: modelForm(files), signal });
+  const answer = await resp.json().catch(() => ({ title: String(resp.status), detail: "" }));
+  if (!resp.ok) return { problem: answer, status: resp.status };
+  state.uploads = (state.uploads || 0) + 1;
+  return { id: answer.id };
+}
+
+/** The uploaded model stored once: its id, asked for again only when the model changes or the
+ * service no longer holds it. */
 async function storedModel(signal, again = false) {
   const mesh = state.mesh;
   if (!again && mesh.id) return mesh.id;
-  const resp = await fetch("/v1/models", { method: "POST", headers: authHeaders(), body: modelForm(mesh.files), signal });
-  const answer = await resp.json();
-  if (!resp.ok) {
-    const err = new Error(answer.detail || answer.title);
-    err.problem = answer;
-    err.status = resp.status;
+  const got = await storeModel(mesh.files, signal);
+  if (got.problem) {
+    const err = new Error(got.problem.detail || got.problem.title);
+    err.problem = got.problem;
+    err.status = got.status;
     throw err;
   }
-  mesh.id = answer.id; // the same files, now with their id: the history's entry keeps it too
-  state.uploads = (state.uploads || 0) + 1;
+  mesh.id = got.id; // the same files, now with their id: the history's entry keeps it too
   return mesh.id;
+}
+
+const uploaded = () => !!(state.mesh && state.mesh.files.length);
+
+/** The scene as it is sent: an uploaded model named by its stored id (mesh.model). */
+async function withModel(scene, signal, again) {
+  if (!uploaded()) return scene;
+  return { ...scene, mesh: { ...(scene.mesh || {}), model: await storedModel(signal, again) } };
+}
+
+/** `send(false)`'s answer, or, where the service let the uploaded model go, `send(true)`'s,
+ * which stores it again. */
+async function againIfLetGo(send) {
+  const resp = await send(false);
+  if (resp.status !== 404 || !uploaded()) return resp;
+  const problem = await resp.clone().json().catch(() => ({}));
+  return String(problem.type || "").endsWith("/model-not-stored") ? send(true) : resp;
 }
 
 /** POST a scene for JSON. An uploaded model is stored once and named by its id (mesh.model),
  * so a tweak sends the scene alone; a model the service let go is stored again. A scene the
  * page has had answered before is sent with that answer's ETag in If-None-Match: a 304 reuses
  * the page's copy (answered.get). */
-export async function postScene(scene, signal) {
-  const send = async (again) => {
-    const body = JSON.stringify(state.mesh && state.mesh.files.length
-      ? { ...scene, mesh: { ...(scene.mesh || {}), model: await storedModel(signal, again) } }
-      : scene);
-    const memo = body;
+export function postScene(scene, signal) {
+  return againIfLetGo(async (again) => {
+    const body = JSON.stringify(await withModel(scene, signal, again));
     const headers = { Accept: "application/json", "Content-Type": "application/json", ...authHeaders() };
-    const known = state.answers.get(memo);
+    const known = state.answers.get(body);
     if (known) headers["If-None-Match"] = known.etag;
     const resp = await fetch("/v1/render", { method: "POST", headers, body, signal });
-    resp.memo = memo;
+    resp.memo = body;
     return resp;
-  };
-  const resp = await send(false);
-  if (resp.status === 404 && state.mesh && state.mesh.files.length) {
-    const problem = await resp.clone().json().catch(() => ({}));
-    if (String(problem.type || "").endsWith("/model-not-stored")) return send(true);
-  }
-  return resp;
+  });
 }
 
 /** The answer's JSON: the page's copy on a 304, else the body (kept with its ETag, the last
@@ -100,14 +116,11 @@ export async function readAnswer(resp) {
 
 /** POST the scene as it stands (the page's model named by its id) for an answer of type
  * `accept`: what a download button saves. */
-export async function postFor(accept, url = "/v1/render") {
+export function postFor(accept, url = "/v1/render") {
   const scene = JSON.parse(JSON.stringify(state.scene));
-  const send = async (again) => {
-    const body = state.mesh && state.mesh.files.length
-      ? { ...scene, mesh: { ...(scene.mesh || {}), model: await storedModel(undefined, again) } }
-      : scene;
-    return fetch(url, { method: "POST", headers: { Accept: accept, "Content-Type": "application/json", ...authHeaders() }, body: JSON.stringify(body) });
-  };
-  const resp = await send(false);
-  return resp.status === 404 && state.mesh && state.mesh.files.length ? send(true) : resp;
+  return againIfLetGo(async (again) => fetch(url, {
+    method: "POST",
+    headers: { Accept: accept, "Content-Type": "application/json", ...authHeaders() },
+    body: JSON.stringify(await withModel(scene, undefined, again)),
+  }));
 }

@@ -6,7 +6,7 @@
 import { state } from "./state.js";
 import { dispatch } from "./store.js";
 import { hooks } from "./dom.js";
-import { authHeaders, modelForm } from "./client.js";
+import { storeModel } from "./client.js";
 import { glbJson, gltfInfo } from "./panel-mesh.js";
 import { setLook } from "./panel-look.js";
 import { orbitFromScene } from "./camera.js";
@@ -46,16 +46,14 @@ export async function openFiles(list) {
   }
   const rest = files.filter((f) => f !== main);
   setStatus(`storing ${main.name}…`);
-  const resp = await fetch("/v1/models", { method: "POST", headers: authHeaders(), body: modelForm([main, ...rest]) });
-  const answer = await resp.json().catch(() => ({ title: "not JSON", detail: "" }));
-  if (!resp.ok) {
+  const stored = await storeModel([main, ...rest]);
+  if (stored.problem) {
     // refused: the page keeps what it had, and says why at the model's field
-    showProblem(answer);
-    setStatus(`${main.name}: ${resp.status} ${answer.title}`);
+    showProblem(stored.problem);
+    setStatus(`${main.name}: ${stored.status} ${stored.problem.title}`);
     return;
   }
-  const mesh = { files: [main, ...rest], info: await infoOf(main), id: answer.id };
-  state.uploads = (state.uploads || 0) + 1;
+  const mesh = { files: [main, ...rest], info: await infoOf(main), id: stored.id };
   dispatch({ type: "model", mesh, fn: forNewModel });
   setStatus(`loaded ${main.name} (${main.size} bytes${rest.length ? `, ${rest.length} more file(s)` : ""})`);
   orbitFromScene();
