@@ -292,23 +292,24 @@ def charge_frames(
 def charge_shadow_maps(document: doc.Scene, spent: budget.Budget, frames: int) -> None:
     """Each shadowed light's depth map (4 bytes a texel; the reference tier reads it back, 4
     more), and those a request's frames keep for later frames (renderer.gl.shadows)."""
-    from renderer.gl.shadows import KEPT_MAPS, MAX_MAP, MIN_MAP
+    from renderer.gl.shadows import KEPT_MAPS, map_side
 
-    side = 2 * max(document.image.width, document.image.height) * document.downscale()
-    sizes = []
-    for light in document.lights:
-        opts = light.shadow_options()
-        if opts is not None:
-            sizes.append(opts.size or min(MAX_MAP, max(MIN_MAP, side)))
+    k = document.downscale()
+    w, h = document.image.width * k, document.image.height * k  # as drawn
+    sizes = [
+        (i, map_side(opts.size, w, h))
+        for i, light in enumerate(document.lights)
+        if (opts := light.shadow_options()) is not None
+    ]
     if not sizes:
         return
+    side = max(size for _, size in sizes)
     live = min(frames * len(sizes), KEPT_MAPS + len(sizes))
     per_texel = 8 if document.accuracy == "reference" else 4
-    k = next(i for i, light in enumerate(document.lights) if light.shadow_options())
     spent.charge(
-        live * max(sizes) ** 2 * per_texel,
-        ("lights", k, "shadows"),
-        f"{live} shadow map(s) of {max(sizes)}x{max(sizes)}",
+        live * side**2 * per_texel,
+        ("lights", sizes[0][0], "shadows"),
+        f"{live} shadow map(s) of {side}x{side}",
     )
 
 

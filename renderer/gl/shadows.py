@@ -140,13 +140,18 @@ def shadowed_lights(scene: Scene) -> list[int]:
     return [i for i, light in enumerate(scene.lights) if light.shadows is not None and i in lit]
 
 
+def map_side(given: int | None, width: int, height: int) -> int:
+    """A map's side: as given, else twice the larger side of the image as drawn (`width` x
+    `height`, pixel art's downscale included), so that a texel is about half a pixel across the
+    model (the map spans its bounding sphere)."""
+    if given is not None:
+        return given
+    return min(MAX_MAP, max(MIN_MAP, 2 * max(width, height)))
+
+
 def map_size(scene: Scene, shadows: Shadows) -> int:
-    """The map's side: as given, else twice the image's larger side as drawn, so that a texel
-    is about half a pixel across the model (the map spans its bounding sphere)."""
-    if shadows.size is not None:
-        return shadows.size
-    side = 2 * max(scene.image.width, scene.image.height)
-    return min(MAX_MAP, max(MIN_MAP, side))
+    """The side of a light's map in this scene (map_side)."""
+    return map_side(shadows.size, scene.image.width, scene.image.height)
 
 
 def _unit(v: F64) -> F64:
