@@ -31,7 +31,7 @@ test: setup lint
 # docs/preview.md's screenshots taken again from the page (the suite compares them): after the
 # page changes on purpose
 guide: setup
-	TOONLIT_UPDATE_GUIDE=1 $(BIN)/python -m pytest tests/test_preview.py -k guides_screenshots
+	TOONLIT_UPDATE_GUIDE=1 $(BIN)/python -m pytest tests/test_workbench.py -k guides_screenshots
 
 # the property tests with fresh random examples each run (make test always draws the same)
 test-explore: setup
